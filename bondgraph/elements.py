@@ -1,0 +1,731 @@
+"""Bond-graph elements: immutable values with their constitutive relations.
+
+Every element has a user-given ``name``; it becomes the sympy symbol of the element's
+parameter (``R("Ra", 8.13)`` has the symbol ``Ra``), the name of a source's input signal
+(``MSe("U")`` reads ``U(t)``) or of a sensor's measured signal (``Df("i")`` gives ``i(t)``).
+
+Constitutive laws are written for power flowing *into* a passive element (out of a
+source), with the placeholders :data:`effort`, :data:`flow`, :data:`momentum` and
+:data:`displacement`.
+
+Examples
+--------
+>>> import sympy as sp
+>>> R("Ra", 8.13).effort_of(sp.Symbol("x"))
+Ra*x
+>>> fc = R("fc", effort_law=sp.Symbol("Fc") * sp.sign(flow) + sp.Symbol("b") * flow,
+...        params={"Fc": 0.2, "b": 0.01})
+>>> fc.effort_of(sp.Symbol("w"))
+Fc*sign(w) + b*w
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import ClassVar
+
+import sympy as sp
+
+from bondgraph.errors import DerivationError, ModelError
+from bondgraph.uncertainty import ParamLike, _check_value
+
+__all__ = [
+    "C",
+    "GY",
+    "MGY",
+    "MSe",
+    "MSf",
+    "MTF",
+    "TF",
+    "De",
+    "Df",
+    "Element",
+    "I",
+    "Junction",
+    "One",
+    "R",
+    "Se",
+    "Sensor",
+    "Sf",
+    "Source",
+    "Zero",
+    "displacement",
+    "effort",
+    "flow",
+    "momentum",
+    "signal",
+    "t",
+]
+
+#: Time, the independent variable of every signal.
+t = sp.Symbol("t", real=True)
+#: Placeholder for a port's effort in constitutive laws.
+effort = sp.Symbol("effort")
+#: Placeholder for a port's flow in constitutive laws.
+flow = sp.Symbol("flow")
+#: Placeholder for the momentum of an I element in its law.
+momentum = sp.Symbol("momentum")
+#: Placeholder for the displacement of a C element in its law.
+displacement = sp.Symbol("displacement")
+
+_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+_RESERVED = {"t", "effort", "flow", "momentum", "displacement"}
+
+
+def signal(name: str) -> sp.Expr:
+    """The measured or input signal ``name`` as a function of time, ``name(t)``.
+
+    Use it in modulated laws: ``MTF("r", modulus=sp.cos(signal("theta")))``.
+
+    Examples
+    --------
+    >>> signal("theta")
+    theta(t)
+    """
+    return sp.Function(name)(t)
+
+
+def _solve_unique(expr: sp.Expr, unknown: sp.Symbol, owner: str, what: str) -> sp.Expr:
+    """Solve ``expr = 0`` for ``unknown``; raise naming the element unless unique."""
+    try:
+        sols = sp.solve(sp.Eq(expr, 0), unknown, dict=False)
+    except (NotImplementedError, ValueError, TypeError) as exc:
+        raise DerivationError(f"cannot invert the law of {owner} for its {what}: {exc}") from exc
+    if len(sols) != 1:
+        raise DerivationError(
+            f"cannot invert the law of {owner} for its {what}: "
+            f"{'no solution' if not sols else f'{len(sols)} solutions {sols}'}"
+        )
+    return sols[0]
+
+
+@dataclass(frozen=True)
+class Element:
+    """Base class of every element: a name and the parameters of its law.
+
+    Examples
+    --------
+    >>> One("je").name
+    'je'
+    """
+
+    name: str
+    kind: ClassVar[str] = "element"
+    #: number of bonds the element takes (None: any number >= 2)
+    n_ports: ClassVar[int | None] = 1
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not _NAME.match(self.name):
+            raise ModelError(
+                f"element name {self.name!r} must start with a letter and hold only "
+                "letters, digits and underscores"
+            )
+        if self.name in _RESERVED:
+            raise ModelError(f"element name {self.name!r} is reserved")
+
+    @property
+    def symbol(self) -> sp.Symbol:
+        """The sympy symbol named after the element."""
+        return sp.Symbol(self.name)
+
+    @property
+    def parameters(self) -> dict[sp.Symbol, ParamLike | None]:
+        """The element's parameters: symbol to value (None when symbolic)."""
+        return {}
+
+    def renamed(self, names: Mapping[str, str]) -> Element:
+        """A copy with element, parameter and signal names mapped through ``names``."""
+        raise NotImplementedError  # pragma: no cover - every concrete class overrides it
+
+    def _rename_expr(self, expr: sp.Expr | None, names: Mapping[str, str]) -> sp.Expr | None:
+        if expr is None:
+            return None
+        syms = {s: sp.Symbol(names[s.name]) for s in expr.free_symbols if s.name in names}
+        expr = expr.xreplace(syms)
+        for fn in {a.func for a in expr.atoms(sp.core.function.AppliedUndef)}:
+            if fn.__name__ in names:
+                expr = expr.replace(fn, sp.Function(names[fn.__name__]))
+        return expr
+
+
+def _params_tuple(owner: str, params: Mapping[str, ParamLike] | None) -> tuple:
+    if params is None:
+        return ()
+    if not isinstance(params, Mapping):
+        raise ModelError(f"params of {owner!r} must be a mapping of name to value")
+    out = []
+    for key, value in params.items():
+        key = str(key)
+        if not _NAME.match(key) or key in _RESERVED:
+            raise ModelError(f"parameter name {key!r} of {owner!r} is not a valid name")
+        out.append((key, _check_value(value, owner)))
+    return tuple(sorted(out))
+
+
+@dataclass(frozen=True)
+class _Lawful(Element):
+    """An element with an optional value and optional named law parameters."""
+
+    value: ParamLike | None = None
+    params: tuple = field(default=(), kw_only=True)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.value is not None:
+            object.__setattr__(self, "value", _check_value(self.value, self.name))
+        if not isinstance(self.params, tuple):
+            object.__setattr__(self, "params", _params_tuple(self.name, self.params))
+
+    @property
+    def law_symbols(self) -> dict[sp.Symbol, ParamLike]:
+        return {sp.Symbol(k): v for k, v in self.params}
+
+    @property
+    def parameters(self) -> dict[sp.Symbol, ParamLike | None]:
+        out: dict[sp.Symbol, ParamLike | None] = {}
+        if self._uses_value:
+            out[self.symbol] = self.value
+        out.update(self.law_symbols)
+        return out
+
+    @property
+    def _uses_value(self) -> bool:
+        return True
+
+    def _renamed_fields(self, names: Mapping[str, str]) -> dict:
+        return {
+            "name": names.get(self.name, self.name),
+            "params": tuple(sorted((names.get(k, k), v) for k, v in self.params)),
+        }
+
+    def _check_law(self, law: sp.Expr | None, placeholder: sp.Symbol, label: str) -> None:
+        if law is None:
+            return
+        if not isinstance(law, sp.Expr):
+            raise ModelError(f"{label} of {self.name!r} must be a sympy expression, got {law!r}")
+        allowed = {placeholder, t} | set(self.law_symbols)
+        extra = law.free_symbols - allowed
+        if extra:
+            names = ", ".join(sorted(map(str, extra)))
+            raise ModelError(
+                f"{label} of {self.name!r} uses {names}: declare them in params= "
+                f"(the port variable is {placeholder})"
+            )
+
+
+# --- sources -------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Source(_Lawful):
+    """Base of the sources; the law gives the imposed effort (Se) or flow (Sf)."""
+
+    law: sp.Expr | None = field(default=None, kw_only=True)
+    imposes: ClassVar[str] = "effort"
+    modulated: ClassVar[bool] = False
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.law is not None:
+            if not isinstance(self.law, sp.Expr):
+                raise ModelError(f"law of {self.name!r} must be a sympy expression")
+            extra = self.law.free_symbols - {t} - set(self.law_symbols)
+            if extra:
+                names = ", ".join(sorted(map(str, extra)))
+                raise ModelError(f"law of {self.name!r} uses {names}: declare them in params=")
+        if not self.modulated and self.law is not None:
+            raise ModelError(f"{self.kind} {self.name!r} is constant: use M{self.kind} for a law")
+
+    @property
+    def _uses_value(self) -> bool:
+        return not self.modulated
+
+    @property
+    def output(self) -> sp.Expr:
+        """The imposed effort or flow, as an expression of time, signals and parameters."""
+        if self.law is not None:
+            return self.law
+        if self.modulated:
+            return signal(self.name)
+        return self.symbol
+
+    @property
+    def input_signal(self) -> str | None:
+        """The name of the known input this source reads (None for a constant source)."""
+        return self.name if self.modulated and self.law is None else None
+
+    def renamed(self, names: Mapping[str, str]) -> Source:
+        return type(self)(
+            value=self.value, law=self._rename_expr(self.law, names), **self._renamed_fields(names)
+        )
+
+    def __repr__(self) -> str:
+        if self.modulated:
+            return f"{self.kind}({self.name!r}" + (f", law={self.law}" if self.law else "") + ")"
+        return f"{self.kind}({self.name!r}, {self.value!r})"
+
+
+@dataclass(frozen=True, repr=False)
+class Se(Source):
+    """Constant effort source, ``Se("g", 9.81)``.
+
+    Examples
+    --------
+    >>> Se("V0", 12.0).output
+    V0
+    """
+
+    kind: ClassVar[str] = "Se"
+
+
+@dataclass(frozen=True, repr=False)
+class Sf(Source):
+    """Constant flow source, ``Sf("Q0", 1e-4)``.
+
+    Examples
+    --------
+    >>> Sf("Q0", 1e-4).imposes
+    'flow'
+    """
+
+    kind: ClassVar[str] = "Sf"
+    imposes: ClassVar[str] = "flow"
+
+
+@dataclass(frozen=True, repr=False)
+class MSe(Source):
+    """Modulated effort source: a known input ``U(t)`` or a law of time and signals.
+
+    Examples
+    --------
+    >>> MSe("U").output
+    U(t)
+    """
+
+    kind: ClassVar[str] = "MSe"
+    modulated: ClassVar[bool] = True
+
+
+@dataclass(frozen=True, repr=False)
+class MSf(Source):
+    """Modulated flow source: a known input ``Q(t)`` or a law of time and signals.
+
+    Examples
+    --------
+    >>> MSf("Qp").output
+    Qp(t)
+    """
+
+    kind: ClassVar[str] = "MSf"
+    imposes: ClassVar[str] = "flow"
+    modulated: ClassVar[bool] = True
+
+
+# --- passive one-ports -----------------------------------------------------------------------
+
+
+@dataclass(frozen=True, repr=False)
+class R(_Lawful):
+    """Resistor: linear ``e = R f``, or a law ``effort_law(flow)`` / ``flow_law(effort)``.
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> R("Rv", 2.0).flow_of(sp.Symbol("x"))
+    x/Rv
+    """
+
+    effort_law: sp.Expr | None = field(default=None, kw_only=True)
+    flow_law: sp.Expr | None = field(default=None, kw_only=True)
+    kind: ClassVar[str] = "R"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.effort_law is not None and self.flow_law is not None:
+            raise ModelError(f"R {self.name!r}: give effort_law or flow_law, not both")
+        self._check_law(self.effort_law, flow, "effort_law")
+        self._check_law(self.flow_law, effort, "flow_law")
+
+    @property
+    def is_linear(self) -> bool:
+        return self.effort_law is None and self.flow_law is None
+
+    @property
+    def _uses_value(self) -> bool:
+        return self.is_linear
+
+    def effort_of(self, f: sp.Expr) -> sp.Expr:
+        """Effort as a function of the flow into the element (resistance causality)."""
+        if self.is_linear:
+            return self.symbol * f
+        if self.effort_law is not None:
+            return self.effort_law.xreplace({flow: f})
+        return self._inverse_flow_law.xreplace({effort: f})
+
+    def flow_of(self, e: sp.Expr) -> sp.Expr:
+        """Flow into the element as a function of its effort (conductance causality)."""
+        if self.is_linear:
+            return e / self.symbol
+        if self.flow_law is not None:
+            return self.flow_law.xreplace({effort: e})
+        return self._inverse_effort_law.xreplace({flow: e})
+
+    @cached_property
+    def _inverse_effort_law(self) -> sp.Expr:
+        # the result is a law in `flow` standing for the effort argument
+        x = sp.Dummy("x")
+        sol = _solve_unique(self.effort_law - x, flow, f"R {self.name!r}", "flow")
+        return sol.xreplace({x: flow})
+
+    @cached_property
+    def _inverse_flow_law(self) -> sp.Expr:
+        x = sp.Dummy("x")
+        sol = _solve_unique(self.flow_law - x, effort, f"R {self.name!r}", "effort")
+        return sol.xreplace({x: effort})
+
+    def renamed(self, names: Mapping[str, str]) -> R:
+        return R(
+            value=self.value,
+            effort_law=self._rename_expr(self.effort_law, names),
+            flow_law=self._rename_expr(self.flow_law, names),
+            **self._renamed_fields(names),
+        )
+
+    def __repr__(self) -> str:
+        if self.is_linear:
+            return f"R({self.name!r}, {self.value!r})"
+        law = self.effort_law if self.effort_law is not None else self.flow_law
+        which = "effort_law" if self.effort_law is not None else "flow_law"
+        return f"R({self.name!r}, {which}={law})"
+
+
+@dataclass(frozen=True, repr=False)
+class C(_Lawful):
+    """Capacitor (spring, tank): linear ``e = q / C``, or ``effort_law(displacement)``.
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> C("C1", 1e-3).effort_of_displacement(sp.Symbol("q"))
+    q/C1
+    """
+
+    effort_law: sp.Expr | None = field(default=None, kw_only=True)
+    kind: ClassVar[str] = "C"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self._check_law(self.effort_law, displacement, "effort_law")
+
+    @property
+    def is_linear(self) -> bool:
+        return self.effort_law is None
+
+    @property
+    def _uses_value(self) -> bool:
+        return self.is_linear
+
+    def effort_of_displacement(self, q: sp.Expr) -> sp.Expr:
+        """Effort as a function of the stored displacement (integral causality)."""
+        if self.is_linear:
+            return q / self.symbol
+        return self.effort_law.xreplace({displacement: q})
+
+    def displacement_of_effort(self, e: sp.Expr) -> sp.Expr:
+        """Displacement as a function of the effort (derivative causality)."""
+        if self.is_linear:
+            return self.symbol * e
+        x = sp.Dummy("x")
+        sol = _solve_unique(self.effort_law - x, displacement, f"C {self.name!r}", "displacement")
+        return sol.xreplace({x: e})
+
+    def renamed(self, names: Mapping[str, str]) -> C:
+        return C(
+            value=self.value,
+            effort_law=self._rename_expr(self.effort_law, names),
+            **self._renamed_fields(names),
+        )
+
+    def __repr__(self) -> str:
+        if self.is_linear:
+            return f"C({self.name!r}, {self.value!r})"
+        return f"C({self.name!r}, effort_law={self.effort_law})"
+
+
+@dataclass(frozen=True, repr=False)
+class I(_Lawful):
+    """Inertia (inductance, mass): linear ``f = p / I``, or ``flow_law(momentum)``.
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> I("La", 0.085).momentum_of_flow(sp.Symbol("x"))
+    La*x
+    """
+
+    flow_law: sp.Expr | None = field(default=None, kw_only=True)
+    kind: ClassVar[str] = "I"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self._check_law(self.flow_law, momentum, "flow_law")
+
+    @property
+    def is_linear(self) -> bool:
+        return self.flow_law is None
+
+    @property
+    def _uses_value(self) -> bool:
+        return self.is_linear
+
+    def flow_of_momentum(self, p: sp.Expr) -> sp.Expr:
+        """Flow as a function of the momentum (integral causality)."""
+        if self.is_linear:
+            return p / self.symbol
+        return self.flow_law.xreplace({momentum: p})
+
+    def momentum_of_flow(self, f: sp.Expr) -> sp.Expr:
+        """Momentum as a function of the flow (derivative causality)."""
+        if self.is_linear:
+            return self.symbol * f
+        x = sp.Dummy("x")
+        sol = _solve_unique(self.flow_law - x, momentum, f"I {self.name!r}", "momentum")
+        return sol.xreplace({x: f})
+
+    def renamed(self, names: Mapping[str, str]) -> I:
+        return I(
+            value=self.value,
+            flow_law=self._rename_expr(self.flow_law, names),
+            **self._renamed_fields(names),
+        )
+
+    def __repr__(self) -> str:
+        if self.is_linear:
+            return f"I({self.name!r}, {self.value!r})"
+        return f"I({self.name!r}, flow_law={self.flow_law})"
+
+
+# --- two-ports ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, repr=False)
+class _TwoPort(_Lawful):
+    """TF or GY: port 1 is the bond into the element, port 2 the bond out of it."""
+
+    modulus_law: sp.Expr | None = field(default=None, kw_only=True)
+    n_ports: ClassVar[int | None] = 2
+    modulated: ClassVar[bool] = False
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.modulated:
+            if self.modulus_law is None or not isinstance(self.modulus_law, sp.Expr):
+                raise ModelError(f"{self.kind} {self.name!r} needs a sympy modulus expression")
+            extra = self.modulus_law.free_symbols - {t} - set(self.law_symbols)
+            if extra:
+                names = ", ".join(sorted(map(str, extra)))
+                raise ModelError(
+                    f"modulus of {self.kind} {self.name!r} uses {names}: declare them in params="
+                )
+        elif self.modulus_law is not None:
+            raise ModelError(f"{self.kind} {self.name!r}: use M{self.kind} for a modulus law")
+
+    @property
+    def _uses_value(self) -> bool:
+        return not self.modulated
+
+    @property
+    def modulus(self) -> sp.Expr:
+        """The ratio: the element's symbol, or the modulus expression of an MTF/MGY."""
+        return self.modulus_law if self.modulated else self.symbol
+
+    def renamed(self, names: Mapping[str, str]) -> _TwoPort:
+        return type(self)(
+            value=self.value,
+            modulus_law=self._rename_expr(self.modulus_law, names),
+            **self._renamed_fields(names),
+        )
+
+    def __repr__(self) -> str:
+        if self.modulated:
+            return f"{self.kind}({self.name!r}, modulus={self.modulus_law})"
+        return f"{self.kind}({self.name!r}, {self.value!r})"
+
+
+@dataclass(frozen=True, repr=False)
+class TF(_TwoPort):
+    """Transformer of ratio n: ``f1 = n f2`` and ``e2 = n e1`` (port 1 = bond in).
+
+    For the gear of DESIGN.md, ``TF("N", 30)`` wired motor -> TF -> load means
+    motor speed = 30 x load speed.
+
+    Examples
+    --------
+    >>> TF("N", 30).modulus
+    N
+    """
+
+    kind: ClassVar[str] = "TF"
+
+
+@dataclass(frozen=True, repr=False)
+class GY(_TwoPort):
+    """Gyrator of ratio r: ``e1 = r f2`` and ``e2 = r f1`` (port 1 = bond in).
+
+    Examples
+    --------
+    >>> GY("K", 0.043).kind
+    'GY'
+    """
+
+    kind: ClassVar[str] = "GY"
+
+
+@dataclass(frozen=True, repr=False)
+class MTF(_TwoPort):
+    """Modulated transformer: the ratio is an expression of parameters and signals.
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> MTF("m", modulus_law=sp.cos(signal("theta"))).modulus
+    cos(theta(t))
+    """
+
+    kind: ClassVar[str] = "MTF"
+    modulated: ClassVar[bool] = True
+
+    def __init__(self, name: str, modulus_law: sp.Expr | None = None, *, params=()) -> None:
+        object.__setattr__(self, "name", name)
+        object.__setattr__(self, "value", None)
+        object.__setattr__(self, "params", params)
+        object.__setattr__(self, "modulus_law", modulus_law)
+        self.__post_init__()
+
+
+@dataclass(frozen=True, repr=False)
+class MGY(_TwoPort):
+    """Modulated gyrator: the ratio is an expression of parameters and signals.
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> MGY("g", modulus_law=sp.Symbol("k0") * signal("ifield"), params={"k0": 1.0}).kind
+    'MGY'
+    """
+
+    kind: ClassVar[str] = "MGY"
+    modulated: ClassVar[bool] = True
+
+    def __init__(self, name: str, modulus_law: sp.Expr | None = None, *, params=()) -> None:
+        object.__setattr__(self, "name", name)
+        object.__setattr__(self, "value", None)
+        object.__setattr__(self, "params", params)
+        object.__setattr__(self, "modulus_law", modulus_law)
+        self.__post_init__()
+
+
+# --- junctions and sensors ------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Junction(Element):
+    """Base of the 0- and 1-junctions."""
+
+    n_ports: ClassVar[int | None] = None
+    common: ClassVar[str] = "effort"
+
+    def renamed(self, names: Mapping[str, str]) -> Junction:
+        return type(self)(names.get(self.name, self.name))
+
+
+@dataclass(frozen=True)
+class Zero(Junction):
+    """0-junction: a common effort, flows sum to zero.
+
+    Examples
+    --------
+    >>> Zero("p1").common
+    'effort'
+    """
+
+    kind: ClassVar[str] = "0"
+
+
+@dataclass(frozen=True)
+class One(Junction):
+    """1-junction: a common flow, efforts sum to zero.
+
+    Examples
+    --------
+    >>> One("je").common
+    'flow'
+    """
+
+    kind: ClassVar[str] = "1"
+    common: ClassVar[str] = "flow"
+
+
+@dataclass(frozen=True)
+class Sensor(Element):
+    """Base of the sensors: they draw no power and report a measured signal.
+
+    ``bound`` is the sensor's error bound (|measured - true| <= bound); None means exact.
+    """
+
+    bound: float | None = None
+    measures: ClassVar[str] = "effort"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.bound is not None:
+            b = _check_value(self.bound, self.name)
+            if not isinstance(b, float) or b < 0:
+                raise ModelError(f"error bound of sensor {self.name!r} must be a number >= 0")
+            object.__setattr__(self, "bound", b)
+
+    @property
+    def signal(self) -> sp.Expr:
+        """The measured signal ``name(t)``."""
+        return signal(self.name)
+
+    def renamed(self, names: Mapping[str, str]) -> Sensor:
+        return type(self)(names.get(self.name, self.name), self.bound)
+
+
+@dataclass(frozen=True)
+class De(Sensor):
+    """Effort sensor on a 0-junction.
+
+    Examples
+    --------
+    >>> De("v", bound=0.01).signal
+    v(t)
+    """
+
+    kind: ClassVar[str] = "De"
+
+
+@dataclass(frozen=True)
+class Df(Sensor):
+    """Flow sensor on a 1-junction; ``integral=True`` measures the displacement (encoder).
+
+    Examples
+    --------
+    >>> Df("theta", integral=True).measures
+    'displacement'
+    """
+
+    integral: bool = False
+    kind: ClassVar[str] = "Df"
+
+    @property
+    def measures(self) -> str:  # type: ignore[override]
+        return "displacement" if self.integral else "flow"
+
+    def renamed(self, names: Mapping[str, str]) -> Df:
+        return Df(names.get(self.name, self.name), self.bound, self.integral)
+

@@ -1,0 +1,160 @@
+"""Uncertain parameters in BG-LFT form: a nominal value and a bounded deviation.
+
+``Uncertain(nominal, bound)`` is a symmetric absolute bound, ``Uncertain(nominal, rel=0.1)``
+a symmetric relative one, and ``Uncertain(nominal, lower=..., upper=...)`` an asymmetric
+interval of values ``lower <= theta <= upper``.  Internally every form is the multiplicative
+deviation of METHOD.md section 4: ``theta = nominal * (1 + delta)`` with
+``delta_low <= delta <= delta_high``.
+
+Examples
+--------
+>>> Ra = Uncertain(8.13, 0.5)
+>>> round(Ra.delta_high, 6), Ra.symmetric
+(0.061501, True)
+>>> Uncertain(0.4, lower=0.38, upper=0.5).interval
+(0.38, 0.5)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import sympy as sp
+
+from bondgraph.errors import ModelError
+
+__all__ = ["ParamLike", "Uncertain", "nominal_value", "param_value"]
+
+
+@dataclass(frozen=True, init=False)
+class Uncertain:
+    """A parameter value with a bounded deviation.
+
+    Parameters
+    ----------
+    nominal : float
+        The nominal value (must be non-zero: the deviation is multiplicative).
+    bound : float, optional
+        Symmetric absolute bound: the value lies in ``nominal +- bound``.
+    rel : float, optional
+        Symmetric relative bound: the value lies in ``nominal * (1 +- rel)``.
+    lower, upper : float, optional
+        An asymmetric interval of values, ``lower <= value <= upper``.
+
+    Examples
+    --------
+    >>> Uncertain(0.085, 0.005)
+    Uncertain(0.085, 0.005)
+    >>> Uncertain(2.0, rel=0.1).bound
+    0.2
+    """
+
+    nominal: float
+    lower: float
+    upper: float
+
+    def __init__(
+        self,
+        nominal: float,
+        bound: float | None = None,
+        *,
+        rel: float | None = None,
+        lower: float | None = None,
+        upper: float | None = None,
+    ) -> None:
+        nominal = float(nominal)
+        given = [x is not None for x in (bound, rel)] + [lower is not None or upper is not None]
+        if sum(given) != 1:
+            raise ModelError(
+                "Uncertain takes exactly one of: bound, rel=, or lower=/upper= "
+                f"(got nominal={nominal}, bound={bound}, rel={rel}, lower={lower}, upper={upper})"
+            )
+        if nominal == 0.0 or not math.isfinite(nominal):
+            raise ModelError(f"Uncertain needs a finite non-zero nominal value, got {nominal}")
+        if bound is not None:
+            b = float(bound)
+            if b < 0 or not math.isfinite(b):
+                raise ModelError(f"Uncertain bound must be finite and >= 0, got {bound}")
+            lo, hi = nominal - b, nominal + b
+        elif rel is not None:
+            r = float(rel)
+            if r < 0 or not math.isfinite(r):
+                raise ModelError(f"Uncertain rel must be finite and >= 0, got {rel}")
+            lo, hi = nominal - r * abs(nominal), nominal + r * abs(nominal)
+        else:
+            lo = nominal if lower is None else float(lower)
+            hi = nominal if upper is None else float(upper)
+            if not lo <= nominal <= hi:
+                raise ModelError(
+                    f"Uncertain interval [{lo}, {hi}] must contain the nominal value {nominal}"
+                )
+        object.__setattr__(self, "nominal", nominal)
+        object.__setattr__(self, "lower", lo)
+        object.__setattr__(self, "upper", hi)
+
+    @property
+    def interval(self) -> tuple[float, float]:
+        """The interval of admissible values ``(lower, upper)``."""
+        return (self.lower, self.upper)
+
+    @property
+    def symmetric(self) -> bool:
+        """True when the interval is symmetric about the nominal value (to rounding)."""
+        return math.isclose(
+            self.upper - self.nominal, self.nominal - self.lower, rel_tol=1e-12, abs_tol=1e-300
+        )
+
+    @property
+    def bound(self) -> float:
+        """The largest absolute deviation from the nominal value."""
+        return max(self.upper - self.nominal, self.nominal - self.lower)
+
+    @property
+    def delta_low(self) -> float:
+        """Lower end of the relative deviation ``delta`` (``theta = nominal (1 + delta)``)."""
+        return min(self.lower / self.nominal - 1.0, self.upper / self.nominal - 1.0)
+
+    @property
+    def delta_high(self) -> float:
+        """Upper end of the relative deviation ``delta``."""
+        return max(self.lower / self.nominal - 1.0, self.upper / self.nominal - 1.0)
+
+    def __repr__(self) -> str:
+        if self.symmetric:
+            return f"Uncertain({self.nominal:g}, {self.bound:g})"
+        return f"Uncertain({self.nominal:g}, lower={self.lower:g}, upper={self.upper:g})"
+
+
+ParamLike = float | int | sp.Expr | Uncertain
+
+
+def _check_value(value: object, owner: str) -> ParamLike:
+    if isinstance(value, Uncertain | sp.Expr):
+        return value
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ModelError(
+            f"parameter of {owner!r} must be a number, a sympy expression or Uncertain, "
+            f"got {value!r}"
+        )
+    if not math.isfinite(float(value)):
+        raise ModelError(f"parameter of {owner!r} must be finite, got {value!r}")
+    return float(value)
+
+
+def nominal_value(value: ParamLike) -> float | sp.Expr:
+    """The nominal value of a parameter (a number, or the expression itself).
+
+    Examples
+    --------
+    >>> nominal_value(Uncertain(3.0, 0.1)), nominal_value(2)
+    (3.0, 2.0)
+    """
+    if isinstance(value, Uncertain):
+        return value.nominal
+    if isinstance(value, sp.Expr):
+        return float(value) if value.is_number else value
+    return float(value)
+
+
+param_value = _check_value
