@@ -122,7 +122,7 @@ def _linear_solvers(coeffs: Mapping[Var, sp.Expr], const: Solver | None = None):
     return {k: make(k) for k in coeffs}, residual
 
 
-def _equality(owner: str, role: str, a: Var, b: Var, scale: sp.Expr = sp.Integer(1)) -> Equation:
+def _equality(owner: str, role: str, a: Var, b: Var, scale: sp.Expr = sp.S.One) -> Equation:
     """The equation a = scale * b, solvable for either side."""
     return Equation(
         owner,
@@ -149,9 +149,7 @@ def build_equations(bg: BondGraph, mode: str) -> tuple[list[Equation], dict[str,
     diagnosis = mode == "derivative"
     eqs: list[Equation] = []
     storage: dict[str, list[Equation]] = {}
-    sensed = {
-        bg.bonds_of(s.name)[0].other(s.name) for s in bg.of_type(Sensor)
-    }
+    sensed = {bg.bonds_of(s.name)[0].other(s.name) for s in bg.of_type(Sensor)}
     for el in bg:
         bonds = bg.bonds_of(el.name)
         if isinstance(el, Junction):
@@ -203,9 +201,15 @@ def build_equations(bg: BondGraph, mode: str) -> tuple[list[Equation], dict[str,
 
                 derivative = _assign(el.name, "storage", ev, deriv, (fv,))
                 integral = [
-                    _assign(el.name, "storage", fv, lambda v, el=el, x=x, s=s: s *
-                            el.flow_of_momentum(x)),
-                    _assign(el.name, "state", f"dx:{x.func.__name__}", lambda v, ev=ev: v[ev], (ev,)),
+                    _assign(
+                        el.name,
+                        "storage",
+                        fv,
+                        lambda v, el=el, x=x, s=s: s * el.flow_of_momentum(x),
+                    ),
+                    _assign(
+                        el.name, "state", f"dx:{x.func.__name__}", lambda v, ev=ev: v[ev], (ev,)
+                    ),
                 ]
             else:
                 x = state_function("q", el.name)
@@ -215,9 +219,16 @@ def build_equations(bg: BondGraph, mode: str) -> tuple[list[Equation], dict[str,
 
                 derivative = _assign(el.name, "storage", fv, deriv, (ev,))
                 integral = [
-                    _assign(el.name, "storage", ev, lambda v, el=el, x=x: el.
-                            effort_of_displacement(x)),
-                    _assign(el.name, "state", f"dx:{x.func.__name__}", lambda v, fv=fv, s=s: s * v[fv], (fv,)),
+                    _assign(
+                        el.name, "storage", ev, lambda v, el=el, x=x: el.effort_of_displacement(x)
+                    ),
+                    _assign(
+                        el.name,
+                        "state",
+                        f"dx:{x.func.__name__}",
+                        lambda v, fv=fv, s=s: s * v[fv],
+                        (fv,),
+                    ),
                 ]
             if diagnosis:
                 eqs.append(derivative)
@@ -244,12 +255,22 @@ def build_equations(bg: BondGraph, mode: str) -> tuple[list[Equation], dict[str,
                 eqs.append(_assign(el.name, "sensor", meas_var, lambda v, val=val: val))
             elif integral:
                 x = state_function("x", el.name)
-                eqs.append(_assign(el.name, "state", f"dx:{x.func.__name__}", lambda v, m=meas_var: v[m],
-                                   (meas_var,)))
+                eqs.append(
+                    _assign(
+                        el.name,
+                        "state",
+                        f"dx:{x.func.__name__}",
+                        lambda v, m=meas_var: v[m],
+                        (meas_var,),
+                    )
+                )
                 eqs.append(_assign(el.name, "output", f"y:{el.name}", lambda v, x=x: x))
             else:
-                eqs.append(_assign(el.name, "output", f"y:{el.name}", lambda v, m=meas_var: v[m],
-                                   (meas_var,)))
+                eqs.append(
+                    _assign(
+                        el.name, "output", f"y:{el.name}", lambda v, m=meas_var: v[m], (meas_var,)
+                    )
+                )
         else:  # pragma: no cover - new element kinds must be added here
             raise CausalityError(f"element {el.name!r} of kind {el.kind} has no equations")
     return eqs, storage
@@ -378,9 +399,7 @@ class Causality:
             who = self.effort_setter.get(b.index, "?")
             lines.append(f"  bond {b.index} {b.tail} -> {b.head}: effort set by {who}")
         if self.storage:
-            lines.append(
-                "  storages: " + ", ".join(f"{k} {v}" for k, v in self.storage.items())
-            )
+            lines.append("  storages: " + ", ".join(f"{k} {v}" for k, v in self.storage.items()))
         if self.dependent:
             lines.append("  dependent storages: " + ", ".join(self.dependent))
         for loop in self.loops:
@@ -403,8 +422,9 @@ def _conflict_message(bg: BondGraph, prop: _Propagation, k: int) -> str:
             if owner != eq.owner and owner not in sources:
                 sources.append(owner)
     el = bg[eq.owner]
-    where = f"{el.kind}-junction {el.name!r}" if isinstance(el, Junction) else \
-        f"{el.kind} {el.name!r}"
+    where = (
+        f"{el.kind}-junction {el.name!r}" if isinstance(el, Junction) else f"{el.kind} {el.name!r}"
+    )
     return (
         f"causal conflict at {where}: {', '.join(repr(s) for s in sources) or 'its neighbours'} "
         f"over-determine its {eq.role} equation"
@@ -415,8 +435,9 @@ def _solve_tears(bg: BondGraph, prop: _Propagation, tears: dict[sp.Expr, Var], c
     """Solve the loop-closing equations for the tear variables and substitute back."""
     syms = list(tears)
     residuals = [prop.equations[k].residual(prop.values) for k in closures]
-    names = sorted({prop.equations[k].owner for k in closures} | {tears[s].split(":")[-1]
-                                                                for s in syms})
+    names = sorted(
+        {prop.equations[k].owner for k in closures} | {tears[s].split(":")[-1] for s in syms}
+    )
     for r in residuals:
         if any(r.has(sp.Derivative(s, t)) for s in syms):
             raise CausalityError(
@@ -498,8 +519,11 @@ def assign_causality(bg: BondGraph, mode: str = "integral") -> Causality:
         prop.know(f_(b), tear)
         prop.run()
     if tears:
-        closures = [k for k in prop.redundant[n_before:]
-                    if any(prop.equations[k].residual(prop.values).has(s) for s in tears)]
+        closures = [
+            k
+            for k in prop.redundant[n_before:]
+            if any(prop.equations[k].residual(prop.values).has(s) for s in tears)
+        ]
         if len(closures) < len(tears) and not diagnosis:
             names = ", ".join(v.split(":")[1] for v in tears.values())
             raise CausalityError(f"the causality of {names} is not determined by the graph")
@@ -509,8 +533,12 @@ def assign_causality(bg: BondGraph, mode: str = "integral") -> Causality:
             for k in closures:
                 prop.redundant.remove(k)
                 prop.used.add(k)
-            loops.append(sorted({prop.equations[k].owner for k in closures}
-                                | {v.split(":")[1] for v in tears.values()}))
+            loops.append(
+                sorted(
+                    {prop.equations[k].owner for k in closures}
+                    | {v.split(":")[1] for v in tears.values()}
+                )
+            )
     if not diagnosis:
         left = sorted(prop.unknown_variables())
         if left:
@@ -541,4 +569,3 @@ def _strokes(bg: BondGraph, prop: _Propagation, diagnosis: bool) -> dict[int, st
             owner = b.other(flow_owner) if flow_owner in (b.tail, b.head) else "?"
         out[b.index] = owner
     return out
-

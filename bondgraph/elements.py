@@ -33,18 +33,18 @@ from bondgraph.errors import DerivationError, ModelError
 from bondgraph.uncertainty import ParamLike, _check_value
 
 __all__ = [
-    "C",
     "GY",
     "MGY",
-    "MSe",
-    "MSf",
     "MTF",
     "TF",
+    "C",
     "De",
     "Df",
     "Element",
     "I",
     "Junction",
+    "MSe",
+    "MSf",
     "One",
     "R",
     "Se",
@@ -728,4 +728,3 @@ class Df(Sensor):
 
     def renamed(self, names: Mapping[str, str]) -> Df:
         return Df(names.get(self.name, self.name), self.bound, self.integral)
-

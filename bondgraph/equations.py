@@ -138,9 +138,7 @@ class StateEquations:
         return "\n".join(lines)
 
 
-def _solve_state_derivatives(
-    dx: dict[sp.Expr, sp.Expr], graph_name: str
-) -> dict[sp.Expr, sp.Expr]:
+def _solve_state_derivatives(dx: dict[sp.Expr, sp.Expr], graph_name: str) -> dict[sp.Expr, sp.Expr]:
     """Solve dx_i = F_i(x, u, dx) for dx, one strongly connected group at a time."""
     deriv = {x: sp.Derivative(x, t) for x in dx}
     graph = nx.DiGraph()

@@ -257,4 +257,3 @@ class BondGraph:
         lines += [f"  {el!r}" for el in self._elements.values()]
         lines += [f"  {b!r}" for b in self._bonds]
         return "\n".join(lines)
-

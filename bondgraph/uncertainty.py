@@ -46,7 +46,7 @@ class Uncertain:
     --------
     >>> Uncertain(0.085, 0.005)
     Uncertain(0.085, 0.005)
-    >>> Uncertain(2.0, rel=0.1).bound
+    >>> round(Uncertain(2.0, rel=0.1).bound, 12)
     0.2
     """
 

@@ -19,7 +19,19 @@ def dc_motor_joint() -> BondGraph:
     Jz = bg.add(I("Jz", 1.0))
     i = bg.add(Df("i"))  # current sensor
     w = bg.add(Df("omega"))  # motor speed sensor
-    for a, b in [(U, je), (je, Ra), (je, La), (je, K), (K, jm), (jm, Jm),
-                 (jm, fm), (jm, N), (N, jl), (jl, Jz), (je, i), (jm, w)]:
+    for a, b in [
+        (U, je),
+        (je, Ra),
+        (je, La),
+        (je, K),
+        (K, jm),
+        (jm, Jm),
+        (jm, fm),
+        (jm, N),
+        (N, jl),
+        (jl, Jz),
+        (je, i),
+        (jm, w),
+    ]:
         bg.connect(a, b)  # power flows from a to b
     return bg
