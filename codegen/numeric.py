@@ -4,6 +4,19 @@ The input is a mapping of names to sympy expressions over named input symbols (s
 signals) and parameter symbols; the output is one function that evaluates all of them
 at once, with common subexpressions shared across the whole set.
 
+Backends (one interface, :class:`CompiledExpressions`):
+
+``"numpy"`` (default)
+    Generated Python source: CSE across all outputs, then every operation as a numpy
+    ufunc writing in place (``out=``) into scratch buffers of ``chunk_size`` samples, so
+    that the intermediate results stay in cache; no compiler needed.
+``"c"``
+    The same CSE'd expressions printed as a C99 loop (:mod:`codegen.c`), compiled with the
+    system ``gcc`` into a shared library and called through :mod:`ctypes`.
+``"lambdify"``
+    Plain :func:`sympy.lambdify` on whole arrays (the reference the others are
+    benchmarked against).
+
 Examples
 --------
 >>> import numpy as np, sympy as sp
@@ -15,15 +28,38 @@ array([3., 9.])
 
 from __future__ import annotations
 
+import ctypes
+import hashlib
+import math
+import os
+import shutil
+import subprocess
+import tempfile
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
 
 import numpy as np
 import sympy as sp
+from sympy.printing.pycode import PythonCodePrinter
 
-from codegen.errors import DataError, ExpressionError
+from codegen.errors import CodegenError, DataError, ExpressionError
 
-__all__ = ["CompiledExpressions", "compile_expressions", "compile_scalar"]
+__all__ = [
+    "BACKENDS",
+    "CompiledExpressions",
+    "available_backends",
+    "compile_expressions",
+    "compile_scalar",
+]
+
+#: Backend names accepted by :func:`compile_expressions`.
+BACKENDS = ("numpy", "c", "lambdify")
+
+NanPolicy = Literal["raise", "propagate"]
+
+_DEFAULT_CHUNK = 16384
 
 
 def _as_symbol(s: sp.Symbol | str) -> sp.Symbol:
@@ -40,12 +76,354 @@ def _check_free_symbols(
             raise ExpressionError(f"{what} {name!r} uses unknown symbol(s): {names}")
 
 
+def available_backends() -> tuple[str, ...]:
+    """The backends usable on this machine (``"c"`` needs ``gcc`` on the PATH).
+
+    Returns
+    -------
+    tuple of str
+
+    Examples
+    --------
+    >>> "numpy" in available_backends()
+    True
+    """
+    return tuple(b for b in BACKENDS if b != "c" or shutil.which("gcc") is not None)
+
+
+# --------------------------------------------------------------------------------------
+# The numpy backend: a small code generator emitting in-place ufunc calls.
+# --------------------------------------------------------------------------------------
+
+_UFUNCS: dict[type, str] = {
+    sp.Abs: "absolute",
+    sp.sin: "sin",
+    sp.cos: "cos",
+    sp.tan: "tan",
+    sp.asin: "arcsin",
+    sp.acos: "arccos",
+    sp.atan: "arctan",
+    sp.sinh: "sinh",
+    sp.cosh: "cosh",
+    sp.tanh: "tanh",
+    sp.exp: "exp",
+    sp.log: "log",
+    sp.sign: "sign",
+    sp.floor: "floor",
+    sp.ceiling: "ceil",
+}
+_BINARY: dict[type, str] = {sp.atan2: "arctan2", sp.Max: "maximum", sp.Min: "minimum"}
+
+
+@dataclass
+class _Operand:
+    """A value in the generated kernel: an array variable or a scalar expression."""
+
+    code: str
+    is_array: bool
+    owned: int | None = None  # scratch buffer index the consumer may overwrite and free
+
+
+class _NumpyKernel:
+    """Translate CSE'd assignments into straight-line numpy code over one chunk."""
+
+    def __init__(self, array_syms: Mapping[sp.Symbol, str], scalar_syms: Mapping[sp.Symbol, str]):
+        self.env: dict[sp.Symbol, _Operand] = {
+            s: _Operand(v, True) for s, v in array_syms.items()
+        } | {s: _Operand(v, False) for s, v in scalar_syms.items()}
+        self.pre: list[str] = []  # per call, outside the chunk loop
+        self.body: list[str] = []  # per chunk
+        self.nbuf = 0
+        self.free: list[int] = []
+        self.printer = PythonCodePrinter({"fully_qualified_modules": True})
+        self.nscalar = 0
+
+    # buffers ---------------------------------------------------------------------------
+    def _alloc(self) -> int:
+        if self.free:
+            return self.free.pop()
+        self.nbuf += 1
+        return self.nbuf - 1
+
+    def release(self, op: _Operand) -> None:
+        if op.owned is not None:
+            self.free.append(op.owned)
+            op.owned = None
+
+    def _dest(self, target: str | None, candidates: Sequence[_Operand]) -> _Operand:
+        """Where to write: the target slice, else an owned operand's buffer, else a new one."""
+        if target is not None:
+            return _Operand(target, True)
+        for c in candidates:
+            if c.owned is not None:
+                idx = c.owned
+                c.owned = None
+                return _Operand(f"t{idx}", True, idx)
+        idx = self._alloc()
+        return _Operand(f"t{idx}", True, idx)
+
+    # scalars ---------------------------------------------------------------------------
+    def _is_array(self, expr: sp.Expr) -> bool:
+        return any(self.env[s].is_array for s in expr.free_symbols)
+
+    def _scalar(self, expr: sp.Expr) -> _Operand:
+        if expr.is_Number:
+            return _Operand(repr(float(expr)), False)
+        sub = {s: sp.Symbol(self.env[s].code) for s in expr.free_symbols}
+        code = self.printer.doprint(expr.xreplace(sub))
+        name = f"s{self.nscalar}"
+        self.nscalar += 1
+        self.pre.append(f"{name} = float({code})")
+        return _Operand(name, False)
+
+    # arrays ----------------------------------------------------------------------------
+    def emit(self, expr: sp.Expr, target: str | None = None) -> _Operand:
+        """Emit code computing *expr*; write into *target* when given."""
+        if isinstance(expr, sp.Symbol) or not self._is_array(expr):
+            op = self.env[expr] if isinstance(expr, sp.Symbol) else self._scalar(expr)
+            if target is not None:
+                self.body.append(f"{target}[...] = {op.code}")
+                self.release(op)
+                return _Operand(target, True)
+            return op
+        if isinstance(expr, sp.Add):
+            return self._add(expr, target)
+        if isinstance(expr, sp.Mul):
+            return self._mul(expr, target)
+        if isinstance(expr, sp.Pow):
+            return self._pow(expr, target)
+        func = type(expr)
+        if func in _UFUNCS and len(expr.args) == 1:
+            a = self.emit(expr.args[0])
+            dst = self._dest(target, [a])
+            self.body.append(f"np.{_UFUNCS[func]}({a.code}, out={dst.code})")
+            self.release(a)
+            return dst
+        if func in _BINARY:
+            args = list(expr.args)
+            acc = self.emit(args[0])
+            for arg in args[1:]:
+                b = self.emit(arg)
+                dst = self._dest(target, [acc, b])
+                self.body.append(f"np.{_BINARY[func]}({acc.code}, {b.code}, out={dst.code})")
+                self.release(acc)
+                self.release(b)
+                acc = dst
+            return acc
+        raise ExpressionError(f"function {func.__name__} is not supported by the numpy backend")
+
+    def _binary_chain(
+        self, first: _Operand, rest: list[tuple[str, _Operand]], target: str | None
+    ) -> _Operand:
+        acc = first
+        for ufunc, b in rest:
+            dst = self._dest(target, [acc, b])
+            self.body.append(f"np.{ufunc}({acc.code}, {b.code}, out={dst.code})")
+            if acc.owned is not None and acc.owned != dst.owned:
+                self.release(acc)
+            self.release(b)
+            acc = dst
+        return acc
+
+    def _add(self, expr: sp.Add, target: str | None) -> _Operand:
+        scalars = [t for t in expr.args if not self._is_array(t)]
+        arrays = [t for t in expr.args if self._is_array(t)]
+        pos = [t for t in arrays if not t.could_extract_minus_sign()]
+        neg = [-t for t in arrays if t.could_extract_minus_sign()]
+        ops: list[tuple[str, sp.Expr]] = [("add", t) for t in pos] + [("subtract", t) for t in neg]
+        if ops[0][0] == "subtract":
+            # All array terms negative: start from the scalar part (or zero) minus the first.
+            start = self._scalar(sp.Add(*scalars)) if scalars else _Operand("0.0", False)
+            scalars = []
+        else:
+            start = self.emit(ops.pop(0)[1])
+        rest = [(u, self.emit(t)) for u, t in ops]
+        if scalars:
+            rest.append(("add", self._scalar(sp.Add(*scalars))))
+        return self._binary_chain(start, rest, target)
+
+    def _mul(self, expr: sp.Mul, target: str | None) -> _Operand:
+        scalars = [f for f in expr.args if not self._is_array(f)]
+        num: list[sp.Expr] = []
+        den: list[sp.Expr] = []
+        for f in expr.args:
+            if not self._is_array(f):
+                continue
+            if isinstance(f, sp.Pow) and f.exp.is_Number and f.exp < 0:
+                den.append(sp.Pow(f.base, -f.exp))
+            else:
+                num.append(f)
+        scal = self._scalar(sp.Mul(*scalars)) if scalars else None
+        rest: list[tuple[str, _Operand]] = []
+        if num:
+            start = self.emit(num[0])
+            rest += [("multiply", self.emit(f)) for f in num[1:]]
+            if scal is not None:
+                rest.append(("multiply", scal))
+        else:
+            start = scal if scal is not None else _Operand("1.0", False)
+        rest += [("divide", self.emit(f)) for f in den]
+        return self._binary_chain(start, rest, target)
+
+    def _pow(self, expr: sp.Pow, target: str | None) -> _Operand:
+        base, ex = expr.base, expr.exp
+        if self._is_array(ex):
+            b = self.emit(base)
+            e = self.emit(ex)
+            return self._binary_chain(b, [("power", e)], target)
+        if ex.is_Integer and 1 <= abs(int(ex)) <= 8:
+            k = abs(int(ex))
+            if k == 1:
+                return self._binary_chain(_Operand("1.0", False), [("divide", self.emit(base))],
+                                          target)
+            b = self.emit(base)
+            bidx, b.owned = b.owned, None  # the base is read k times: never overwrite it
+            acc = b
+            for j in range(k - 1):
+                # Left-to-right repeated product, the order the C printer uses too.
+                last = j == k - 2 and ex > 0
+                acc = self._binary_chain(acc, [("multiply", b)], target if last else None)
+            if bidx is not None:
+                self.free.append(bidx)
+            if ex < 0:
+                return self._binary_chain(_Operand("1.0", False), [("divide", acc)], target)
+            return acc
+        if ex == sp.S.Half or ex == -sp.S.Half:
+            b = self.emit(base)
+            dst = self._dest(target if ex > 0 else None, [b])
+            self.body.append(f"np.sqrt({b.code}, out={dst.code})")
+            self.release(b)
+            if ex < 0:
+                return self._binary_chain(_Operand("1.0", False), [("divide", dst)], target)
+            return dst
+        b = self.emit(base)
+        return self._binary_chain(b, [("power", self._scalar(ex))], target)
+
+
+def _numpy_source(
+    names: Sequence[str],
+    exprs: Sequence[sp.Expr],
+    inputs: Sequence[sp.Symbol],
+    free: Sequence[sp.Symbol],
+    cse: bool,
+) -> str:
+    """Source of ``kernel(ins, ps, outs, n, chunk)`` evaluating *exprs* chunk by chunk."""
+    array_syms = {s: f"x{k}" for k, s in enumerate(inputs)}
+    scalar_syms = {s: f"p{k}" for k, s in enumerate(free)}
+    if cse:
+        repl, reduced = sp.cse(list(exprs), symbols=sp.numbered_symbols("_cse"), order="none")
+    else:
+        repl, reduced = [], list(exprs)
+    gen = _NumpyKernel(array_syms, scalar_syms)
+    stmts: list[tuple[sp.Symbol | int, sp.Expr]] = list(repl) + list(enumerate(reduced))
+    last_use: dict[sp.Symbol, int] = {}
+    for idx, (_, e) in enumerate(stmts):
+        for s in e.free_symbols:
+            last_use[s] = idx
+    held: dict[sp.Symbol, int] = {}  # CSE temporaries and the buffer each one occupies
+    for idx, (lhs, e) in enumerate(stmts):
+        if isinstance(lhs, sp.Symbol):
+            op = gen.emit(e)
+            if op.owned is not None:
+                held[lhs] = op.owned
+            gen.env[lhs] = _Operand(op.code, op.is_array)  # shared: consumers must not steal it
+        else:
+            gen.emit(e, target=f"o{lhs}")
+        for s, last in last_use.items():
+            if last == idx and s in held:
+                gen.free.append(held.pop(s))
+    lines = ["def kernel(ins, ps, outs, n, chunk):"]
+    if inputs:
+        lines.append("    " + "".join(f"X{k}, " for k in range(len(inputs))) + "= ins")
+    if free:
+        lines.append("    " + "".join(f"p{k}, " for k in range(len(free))) + "= ps")
+    lines.append("    " + "".join(f"O{k}, " for k in range(len(names))) + "= outs")
+    lines += [f"    {p}" for p in gen.pre]
+    lines += [f"    B{k} = np.empty(chunk)" for k in range(gen.nbuf)]
+    lines.append("    for lo in range(0, n, chunk):")
+    lines.append("        hi = min(lo + chunk, n)")
+    if gen.nbuf:
+        lines.append("        m = hi - lo")
+    lines += [f"        x{k} = X{k}[lo:hi]" for k in range(len(inputs))]
+    lines += [f"        t{k} = B{k}[:m]" for k in range(gen.nbuf)]
+    lines += [f"        o{k} = O{k}[lo:hi]" for k in range(len(names))]
+    lines += [f"        {b}" for b in gen.body]
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------------------
+# The C backend: codegen.c's kernel compiled with gcc, called through ctypes.
+# --------------------------------------------------------------------------------------
+
+_C_FLAGS = ("-std=c99", "-O3", "-march=native", "-fno-math-errno", "-fPIC", "-shared")
+
+
+def _cache_dir() -> Path:
+    base = os.environ.get("CODEGEN_CACHE_DIR") or os.path.join(
+        tempfile.gettempdir(), f"codegen-cache-{os.getuid() if hasattr(os, 'getuid') else 0}"
+    )
+    path = Path(base)
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def _build_c(source: str, func: str, nin: int, npar: int, nout: int) -> Callable[..., None]:
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        raise CodegenError("backend 'c' needs gcc on the PATH")
+    key = hashlib.sha256((source + " ".join(_C_FLAGS)).encode()).hexdigest()[:20]
+    lib = _cache_dir() / f"k_{key}.so"
+    if not lib.exists():
+        src = lib.with_suffix(".c")
+        src.write_text(source)
+        tmp = lib.with_suffix(f".{os.getpid()}.tmp")
+        cmd = [gcc, *_C_FLAGS, "-o", str(tmp), str(src), "-lm"]
+        res = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        if res.returncode != 0 and "-march=native" in res.stderr:
+            cmd.remove("-march=native")
+            res = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        if res.returncode != 0:
+            raise CodegenError(f"gcc failed on the generated kernel:\n{res.stderr}")
+        os.replace(tmp, lib)  # atomic: concurrent builders never see a partial library
+    cfunc = getattr(ctypes.CDLL(str(lib)), func)
+    cfunc.restype = None
+    cfunc.argtypes = (
+        [ctypes.c_size_t]
+        + [ctypes.c_void_p] * nin
+        + [ctypes.c_double] * npar
+        + [ctypes.c_void_p] * nout
+    )
+    return cfunc
+
+
+# --------------------------------------------------------------------------------------
+# The evaluator object
+# --------------------------------------------------------------------------------------
+
+
 @dataclass(frozen=True)
 class CompiledExpressions:
-    """A set of named expressions compiled into one vectorised numpy function.
+    """A set of named expressions compiled into one vectorised evaluator.
 
     Call it with a mapping of input name to 1-D array (or scalar); it returns a dict of
-    output name to array.  Parameters not bound at compile time are passed per call.
+    output name to float64 array.  Parameters not bound at compile time are passed per
+    call.  Build it with :func:`compile_expressions`.
+
+    Attributes
+    ----------
+    names, inputs, free_params : tuple of str
+        Output names, input names (argument order) and per-call parameter names.
+    expressions : tuple of sympy expressions
+        The outputs, with the bound parameters substituted.
+    function : callable
+        ``function(*inputs, *free_params) -> list of arrays``, no input checks.
+    backend : str
+        ``"numpy"``, ``"c"`` or ``"lambdify"``.
+    nan_policy : str
+        ``"raise"``: a non-finite input raises :class:`DataError`; ``"propagate"``: the
+        outputs are NaN at the samples where any input is NaN or infinite.
+    source : str
+        The generated source (Python or C); empty for ``"lambdify"``.
 
     Examples
     --------
@@ -61,6 +439,13 @@ class CompiledExpressions:
     free_params: tuple[str, ...]
     expressions: tuple[sp.Expr, ...]
     function: Callable[..., Sequence[np.ndarray]]
+    backend: str = "numpy"
+    nan_policy: str = "raise"
+    chunk_size: int = _DEFAULT_CHUNK
+    source: str = ""
+    _run: Callable[[list[np.ndarray], list[float], list[np.ndarray], int], None] | None = field(
+        default=None, repr=False, compare=False
+    )
 
     def __call__(
         self,
@@ -69,42 +454,110 @@ class CompiledExpressions:
         *,
         check: bool = True,
     ) -> dict[str, np.ndarray]:
-        params = dict(params or {})
+        """Evaluate all outputs on *data*; see the class docstring.
+
+        Parameters
+        ----------
+        data : mapping of str to array or float
+            One entry per name in :attr:`inputs`.
+        params : mapping of str to float, optional
+            Values of :attr:`free_params`.
+        check : bool
+            Check shapes and finiteness (as :attr:`nan_policy` says).  ``False`` skips
+            the checks for trusted data.
+
+        Returns
+        -------
+        dict of str to ndarray
+        """
+        arrays, length = self._gather(data, check)
+        pvals = self._params(params)
+        if self._run is None:
+            shape = () if length is None else (length,)
+            out = self.function(*arrays, *pvals)
+            result = {
+                n: np.array(np.broadcast_to(np.asarray(v, dtype=np.float64), shape))
+                for n, v in zip(self.names, out, strict=True)
+            }
+            if check and self.nan_policy == "propagate":
+                self._mark(arrays, result)
+            return result
+        scalar = length is None
+        n = 1 if scalar else length
+        full = [
+            a if a.ndim == 1 else np.full(n, float(a)) for a in arrays
+        ] if self.backend == "c" else [
+            a if a.ndim == 1 else np.broadcast_to(a, (n,)) for a in arrays
+        ]
+        outs = [np.empty(n) for _ in self.names]
+        self._run(full, pvals, outs, n)
+        result = dict(zip(self.names, outs, strict=True))
+        if check and self.nan_policy == "propagate":
+            self._mark(full, result)
+        if scalar:
+            result = {k: v.reshape(()) for k, v in result.items()}
+        return result
+
+    def _gather(
+        self, data: Mapping[str, np.ndarray | float], check: bool
+    ) -> tuple[list[np.ndarray], int | None]:
         arrays = []
         length = None
         for name in self.inputs:
             if name not in data:
                 raise DataError(f"signal {name!r} is missing from the data")
             arr = np.asarray(data[name], dtype=np.float64)
-            if check:
-                if arr.ndim > 1:
-                    raise DataError(f"signal {name!r} must be 1-D, got shape {arr.shape}")
-                if arr.ndim == 1:
-                    if length is None:
-                        length = arr.shape[0]
-                    elif arr.shape[0] != length:
-                        raise DataError(
-                            f"signal {name!r} has {arr.shape[0]} samples, expected {length}"
-                        )
+            if arr.ndim == 1 and not arr.flags.c_contiguous:
+                arr = np.ascontiguousarray(arr)
+            if arr.ndim > 1:
+                raise DataError(f"signal {name!r} must be 1-D, got shape {arr.shape}")
+            if arr.ndim == 1:
+                if length is None:
+                    length = arr.shape[0]
+                elif arr.shape[0] != length:
+                    raise DataError(
+                        f"signal {name!r} has {arr.shape[0]} samples, expected {length} "
+                        f"(the length of {self.inputs[0]!r} and the other signals)"
+                    )
+            # Summing is one cheap pass; only a non-finite sum needs the exact search.
+            if check and self.nan_policy == "raise" and not math.isfinite(float(np.sum(arr))):
                 bad = ~np.isfinite(arr)
                 if bad.any():
                     first = int(np.flatnonzero(bad.ravel())[0])
                     raise DataError(
-                        f"signal {name!r} is not finite (NaN or inf) at sample {first}"
+                        f"signal {name!r} is not finite ({arr.ravel()[first]}) at sample {first}"
                     )
             arrays.append(arr)
+        return arrays, length
+
+    def _params(self, params: Mapping[str, float] | None) -> list[float]:
+        params = dict(params or {})
+        vals = []
         for name in self.free_params:
             if name not in params:
                 raise DataError(f"parameter {name!r} must be passed to this evaluator")
-            arrays.append(np.float64(params[name]))
-        out = self.function(*arrays)
-        shape = (length,) if length is not None else ()
-        return {
-            n: np.broadcast_to(np.asarray(v, dtype=np.float64), shape).copy()
-            if np.ndim(v) < len(shape)
-            else np.asarray(v, dtype=np.float64)
-            for n, v in zip(self.names, out, strict=True)
-        }
+            v = float(params[name])
+            if not math.isfinite(v):
+                raise DataError(f"parameter {name!r} is not finite: {v}")
+            vals.append(v)
+        return vals
+
+    @staticmethod
+    def _mark(arrays: list[np.ndarray], result: dict[str, np.ndarray]) -> None:
+        bad = None
+        for a in arrays:
+            if not math.isfinite(float(np.sum(a))):
+                b = ~np.isfinite(a)
+                bad = b if bad is None else bad | b
+        if bad is not None:
+            for v in result.values():
+                v[bad] = np.nan
+
+    def __repr__(self) -> str:
+        return (
+            f"CompiledExpressions(outputs={list(self.names)}, inputs={list(self.inputs)}, "
+            f"free_params={list(self.free_params)}, backend={self.backend!r})"
+        )
 
 
 def compile_expressions(
@@ -114,6 +567,9 @@ def compile_expressions(
     free_params: Iterable[sp.Symbol | str] = (),
     *,
     cse: bool = True,
+    backend: str = "numpy",
+    nan_policy: NanPolicy = "raise",
+    chunk_size: int = _DEFAULT_CHUNK,
 ) -> CompiledExpressions:
     """Compile named expressions into one vectorised evaluator.
 
@@ -129,10 +585,24 @@ def compile_expressions(
         Parameters passed at each call instead.
     cse : bool
         Share common subexpressions across all outputs.
+    backend : {"numpy", "c", "lambdify"}
+        Code generator; see the module docstring.  All give the same values to rounding.
+    nan_policy : {"raise", "propagate"}
+        What a NaN or infinite input does: raise :class:`DataError` naming the signal and
+        the first bad sample, or make the outputs NaN at the bad samples.
+    chunk_size : int
+        Samples per block of the ``"numpy"`` and ``"c"`` backends (cache locality).
 
     Returns
     -------
     CompiledExpressions
+
+    Raises
+    ------
+    ExpressionError
+        An expression uses an unknown symbol or an unsupported function.
+    CodegenError
+        The C backend cannot be built.
 
     Examples
     --------
@@ -141,19 +611,59 @@ def compile_expressions(
     >>> compile_expressions({"y": 2 * x}, [x])({"x": 1.5})["y"]
     array(3.)
     """
+    if backend not in BACKENDS:
+        raise CodegenError(f"unknown backend {backend!r}; choose one of {BACKENDS}")
+    if nan_policy not in ("raise", "propagate"):
+        raise CodegenError(f"nan_policy must be 'raise' or 'propagate', not {nan_policy!r}")
+    if chunk_size < 1:
+        raise CodegenError(f"chunk_size must be positive, not {chunk_size}")
     input_syms = [_as_symbol(s) for s in inputs]
     free_syms = [_as_symbol(s) for s in free_params]
     bound = {_as_symbol(k): sp.Float(float(v)) for k, v in (params or {}).items()}
     exprs = {n: sp.sympify(e).xreplace(bound) for n, e in expressions.items()}
     _check_free_symbols(exprs, set(input_syms) | set(free_syms), "expression")
     names = tuple(exprs)
-    fn = sp.lambdify(input_syms + free_syms, [exprs[n] for n in names], modules="numpy", cse=cse)
+    ordered = [exprs[n] for n in names]
+    fn = sp.lambdify(input_syms + free_syms, ordered, modules="numpy", cse=cse)
+    run = None
+    source = ""
+    if backend == "numpy":
+        source = _numpy_source(names, ordered, input_syms, free_syms, cse)
+        namespace: dict[str, Any] = {"np": np, "math": math}
+        exec(compile(source, "<codegen.numeric kernel>", "exec"), namespace)  # noqa: S102
+        kernel = namespace["kernel"]
+
+        def run(ins: list[np.ndarray], ps: list[float], outs: list[np.ndarray], n: int) -> None:
+            kernel(ins, ps, outs, n, min(chunk_size, n))
+
+    elif backend == "c":
+        from codegen.c import c_kernel_source
+
+        cname = "codegen_kernel"
+        source = c_kernel_source(cname, names, ordered, input_syms, free_syms, cse=cse)
+        cfunc = _build_c(source, cname, len(input_syms), len(free_syms), len(names))
+
+        def run(ins: list[np.ndarray], ps: list[float], outs: list[np.ndarray], n: int) -> None:
+            iptr = [a.ctypes.data for a in ins]
+            optr = [o.ctypes.data for o in outs]
+            # One call per block keeps the ctypes overhead negligible (a few us per call).
+            step = max(chunk_size, 1 << 16)
+            for lo in range(0, n, step):
+                m = min(step, n - lo)
+                off = 8 * lo
+                cfunc(m, *[p + off for p in iptr], *ps, *[p + off for p in optr])
+
     return CompiledExpressions(
         names=names,
         inputs=tuple(str(s) for s in input_syms),
         free_params=tuple(str(s) for s in free_syms),
-        expressions=tuple(exprs[n] for n in names),
+        expressions=tuple(ordered),
         function=fn,
+        backend=backend,
+        nan_policy=nan_policy,
+        chunk_size=chunk_size,
+        source=source,
+        _run=run,
     )
 
 
