@@ -173,8 +173,13 @@ class DHJoint:
 
 
 def revolute(
-    d: float = 0.0, a: float = 0.0, alpha: float = 0.0, *, offset: float = 0.0,
-    sign: float = 1.0, name: str = "",
+    d: float = 0.0,
+    a: float = 0.0,
+    alpha: float = 0.0,
+    *,
+    offset: float = 0.0,
+    sign: float = 1.0,
+    name: str = "",
 ) -> DHJoint:
     """A revolute DH row: ``theta = offset + sign * q``.
 
@@ -202,8 +207,13 @@ def revolute(
 
 
 def prismatic(
-    theta: float = 0.0, a: float = 0.0, alpha: float = 0.0, *, offset: float = 0.0,
-    sign: float = 1.0, name: str = "",
+    theta: float = 0.0,
+    a: float = 0.0,
+    alpha: float = 0.0,
+    *,
+    offset: float = 0.0,
+    sign: float = 1.0,
+    name: str = "",
 ) -> DHJoint:
     """A prismatic DH row: ``d = offset + sign * q``.
 
@@ -227,8 +237,7 @@ def prismatic(
     >>> prismatic(sign=-1).transform(0.1)[2, 3]
     np.float64(-0.1)
     """
-    return DHJoint(theta=theta, d=offset, a=a, alpha=alpha, kind="prismatic", sign=sign,
-                   name=name)
+    return DHJoint(theta=theta, d=offset, a=a, alpha=alpha, kind="prismatic", sign=sign, name=name)
 
 
 @dataclass(frozen=True, init=False)
@@ -379,9 +388,9 @@ class DHChain:
                [-1.]])
         """
         F = self.frames(q)
-        z = F[..., :-1, :3, 2]                      # S + (ndof, 3): z_{i-1}
-        o = F[..., :-1, :3, 3]                      # S + (ndof, 3): p_{i-1}
-        p = F[..., -1:, :3, 3]                      # S + (1, 3): tool origin
+        z = F[..., :-1, :3, 2]  # S + (ndof, 3): z_{i-1}
+        o = F[..., :-1, :3, 3]  # S + (ndof, 3): p_{i-1}
+        p = F[..., -1:, :3, 3]  # S + (1, 3): tool origin
         cols = np.where(
             np.array([k == "revolute" for k in self.kinds])[:, None],
             np.cross(z, p - o),

@@ -277,7 +277,10 @@ class Scara:
         return q[0] if single else q
 
     def _check_reachable(
-        self, P: NDArray[np.float64], D: NDArray[np.float64], d4: NDArray[np.float64],
+        self,
+        P: NDArray[np.float64],
+        D: NDArray[np.float64],
+        d4: NDArray[np.float64],
         single: bool,
     ) -> None:
         tol = BOUNDARY_TOL
@@ -293,19 +296,27 @@ class Scara:
         rho = math.hypot(P[i, 0], P[i, 1])
         r_in, r_out = self.reach
         if outer[i]:
-            reason = (f"horizontal reach rho = {_fmt(rho)} m is outside the outer radius "
-                      f"r1 + r2 = {_fmt(r_out)} m")
+            reason = (
+                f"horizontal reach rho = {_fmt(rho)} m is outside the outer radius "
+                f"r1 + r2 = {_fmt(r_out)} m"
+            )
         elif inner[i]:
-            reason = (f"horizontal reach rho = {_fmt(rho)} m is inside the inner radius "
-                      f"|r1 - r2| = {_fmt(r_in)} m")
+            reason = (
+                f"horizontal reach rho = {_fmt(rho)} m is inside the inner radius "
+                f"|r1 - r2| = {_fmt(r_in)} m"
+            )
         elif high[i]:
-            reason = (f"quill extension d4 = d1 - pz = {_fmt(d4[i])} m is below the stroke "
-                      f"[{_fmt(self.d4_min)}, {_fmt(self.d4_max)}] m: the point is too high "
-                      f"(pz > d1 - d4_min = {_fmt(self.d1 - self.d4_min)} m)")
+            reason = (
+                f"quill extension d4 = d1 - pz = {_fmt(d4[i])} m is below the stroke "
+                f"[{_fmt(self.d4_min)}, {_fmt(self.d4_max)}] m: the point is too high "
+                f"(pz > d1 - d4_min = {_fmt(self.d1 - self.d4_min)} m)"
+            )
         else:
-            reason = (f"quill extension d4 = d1 - pz = {_fmt(d4[i])} m is beyond the stroke "
-                      f"[{_fmt(self.d4_min)}, {_fmt(self.d4_max)}] m: the point is too low "
-                      f"(pz < d1 - d4_max = {_fmt(self.d1 - self.d4_max)} m)")
+            reason = (
+                f"quill extension d4 = d1 - pz = {_fmt(d4[i])} m is beyond the stroke "
+                f"[{_fmt(self.d4_min)}, {_fmt(self.d4_max)}] m: the point is too low "
+                f"(pz < d1 - d4_max = {_fmt(self.d1 - self.d4_max)} m)"
+            )
         raise Unreachable(f"{where}: {reason}")
 
     def is_reachable(self, p: ArrayLike) -> bool | NDArray[np.bool_]:
@@ -383,7 +394,11 @@ class Scara:
             )
 
     def joint_rates(
-        self, q: ArrayLike, pdot: ArrayLike, phidot: ArrayLike = 0.0, *,
+        self,
+        q: ArrayLike,
+        pdot: ArrayLike,
+        phidot: ArrayLike = 0.0,
+        *,
         tol: float = SINGULAR_TOL,
     ) -> NDArray[np.float64]:
         """Joint velocities for a tool velocity: ``J^-1 pdot`` (eq. 15), plus theta3.
@@ -425,7 +440,11 @@ class Scara:
         return self._rates(Q, pdot, phidot, tol, single)
 
     def _rates(
-        self, Q: NDArray[np.float64], pdot: ArrayLike, phidot: ArrayLike, tol: float,
+        self,
+        Q: NDArray[np.float64],
+        pdot: ArrayLike,
+        phidot: ArrayLike,
+        tol: float,
         single: bool,
     ) -> NDArray[np.float64]:
         V = np.asarray(pdot, dtype=float)
@@ -448,7 +467,12 @@ class Scara:
         return out[0] if single else out
 
     def joint_accelerations(
-        self, q: ArrayLike, qdot: ArrayLike, pddot: ArrayLike, phiddot: ArrayLike = 0.0, *,
+        self,
+        q: ArrayLike,
+        qdot: ArrayLike,
+        pddot: ArrayLike,
+        phiddot: ArrayLike = 0.0,
+        *,
         tol: float = SINGULAR_TOL,
     ) -> NDArray[np.float64]:
         """Joint accelerations for a tool acceleration: ``J^-1 (pddot - Jdot qdot)``.

@@ -57,8 +57,7 @@ class TrajectoryError(ValueError):
     """A path is malformed (bad duration, gap between segments, a branch-cut crossing)."""
 
 
-def quintic(tau: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64],
-                                     NDArray[np.float64]]:
+def quintic(tau: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """The quintic blend on ``[0, 1]`` and its first two derivatives with respect to tau.
 
     ``s = 10 tau^3 - 15 tau^4 + 6 tau^5``; ``tau`` outside ``[0, 1]`` is clipped, so the
@@ -155,9 +154,7 @@ class Segment:
     def __post_init__(self) -> None:
         start, end = float(self.start), float(self.end)
         if not (math.isfinite(start) and math.isfinite(end) and end > start):
-            raise TrajectoryError(
-                f"segment {self.name!r}: needs start < end, got [{start}, {end}]"
-            )
+            raise TrajectoryError(f"segment {self.name!r}: needs start < end, got [{start}, {end}]")
         object.__setattr__(self, "start", start)
         object.__setattr__(self, "end", end)
         object.__setattr__(self, "p0", _point(self.p0, f"segment {self.name!r}"))
@@ -224,8 +221,7 @@ class CartesianPath:
                 )
             if math.dist(prev.p1, nxt.p0) > _JOIN_TOL:
                 raise TrajectoryError(
-                    f"segment {nxt.name!r} starts at {nxt.p0} but {prev.name!r} ends at "
-                    f"{prev.p1}"
+                    f"segment {nxt.name!r} starts at {nxt.p0} but {prev.name!r} ends at {prev.p1}"
                 )
         object.__setattr__(self, "segments", segs)
         object.__setattr__(self, "_starts", np.array([s.start for s in segs]))
@@ -451,7 +447,7 @@ class ScaraTrajectory:
         u = 0.0 if d2 == 0.0 else min(1.0, max(0.0, -float(p0[:2] @ dp[:2]) / d2))
         rho_min = min([*rho_ends, float(np.hypot(*(p0[:2] + u * dp[:2])))])
         rho_max = max(rho_ends)
-        foot = p0 + u * dp                          # nearest point to the base axis
+        foot = p0 + u * dp  # nearest point to the base axis
         try:  # z is linear along the segment and the reach is extreme at these three points
             s.ik(np.array([seg.p0, seg.p1, foot]))
         except Unreachable as exc:
@@ -697,7 +693,7 @@ PRESETS: dict[str, DrillLayout] = {
         holes=((0.5, 0.0, 0.3), (0.503, 0.004, 0.3), (0.503, 0.007, 0.3)),
         descent=0.002,
         note="small moves the paper's motor parameters can follow (revolute joints "
-             "below 0.01 rad/s)",
+        "below 0.01 rad/s)",
     ),
     # A full-size drilling cell: holes some 0.3 m apart, peak tool speed about 0.5 m/s.
     "catalog": DrillLayout(
@@ -786,8 +782,9 @@ def drilling_task(
         bottoms = [np.array(_point(h, f"hole {i + 1}")) for i, h in enumerate(holes)]
         if not bottoms:
             raise ValueError("drilling_task needs at least one hole")
-        start = (bottoms[0] + [0.0, 0.0, 2.0 * depth] if home is None
-                 else np.asarray(home, dtype=float))
+        start = (
+            bottoms[0] + [0.0, 0.0, 2.0 * depth] if home is None else np.asarray(home, dtype=float)
+        )
     if len(timing.transfers) < len(bottoms) - 1:
         raise ValueError(
             f"timing has {len(timing.transfers)} transfer durations for {len(bottoms)} holes"
@@ -827,9 +824,7 @@ def _times(traj: ScaraTrajectory, samples: int) -> NDArray[np.float64]:
     return np.linspace(traj.path.start, traj.path.end, samples)
 
 
-def plot_cartesian_path(
-    traj: ScaraTrajectory, path: str | Path, samples: int = 2001
-) -> Path:
+def plot_cartesian_path(traj: ScaraTrajectory, path: str | Path, samples: int = 2001) -> Path:
     """Fig. 4: the 3-D tool path, holes marked; written as a PNG.
 
     Parameters

@@ -44,8 +44,12 @@ def jacobian_by_hand(q: np.ndarray) -> np.ndarray:
 def random_q(rng: np.random.Generator, n: int, branch: int = 1) -> np.ndarray:
     th2 = branch * rng.uniform(0.05, math.pi - 0.05, n)
     return np.column_stack(
-        [rng.uniform(-math.pi, math.pi, n), th2, rng.uniform(-math.pi, math.pi, n),
-         rng.uniform(0.0, 0.3, n)]
+        [
+            rng.uniform(-math.pi, math.pi, n),
+            th2,
+            rng.uniform(-math.pi, math.pi, n),
+            rng.uniform(0.0, 0.3, n),
+        ]
     )
 
 
@@ -60,12 +64,17 @@ def test_dh_single_row_matches_the_standard_matrix():
     th, d, a, al = 0.3, 0.2, 0.5, 0.7
     ct, st, ca, sa = math.cos(th), math.sin(th), math.cos(al), math.sin(al)
     expected = np.array(
-        [[ct, -st * ca, st * sa, a * ct], [st, ct * ca, -ct * sa, a * st],
-         [0, sa, ca, d], [0, 0, 0, 1]]
+        [
+            [ct, -st * ca, st * sa, a * ct],
+            [st, ct * ca, -ct * sa, a * st],
+            [0, sa, ca, d],
+            [0, 0, 0, 1],
+        ]
     )
     assert np.allclose(DHJoint(d=d, a=a, alpha=al).transform(th), expected, atol=1e-15)
-    assert np.allclose(DHJoint(theta=th, a=a, alpha=al, kind="prismatic").transform(d),
-                       expected, atol=1e-15)
+    assert np.allclose(
+        DHJoint(theta=th, a=a, alpha=al, kind="prismatic").transform(d), expected, atol=1e-15
+    )
 
 
 def test_dh_offsets_and_sign():
@@ -105,15 +114,18 @@ def test_dh_is_immutable_and_checks_q():
 def test_dh_jacobian_matches_finite_differences_for_a_general_arm():
     # A spatial arm with twists and both joint kinds, so every term of the formula matters.
     chain = DHChain(
-        [revolute(d=0.3, a=0.1, alpha=math.pi / 2), revolute(a=0.4, alpha=0.3),
-         prismatic(theta=0.2, a=0.05, alpha=-math.pi / 2), revolute(d=0.1, a=0.2, sign=-1.0)]
+        [
+            revolute(d=0.3, a=0.1, alpha=math.pi / 2),
+            revolute(a=0.4, alpha=0.3),
+            prismatic(theta=0.2, a=0.05, alpha=-math.pi / 2),
+            revolute(d=0.1, a=0.2, sign=-1.0),
+        ]
     )
     rng = np.random.default_rng(1)
     for q in rng.uniform(-2, 2, (20, 4)):
         h = 1e-6
         fd = np.column_stack(
-            [(chain.fk(q + h * e)[:3, 3] - chain.fk(q - h * e)[:3, 3]) / (2 * h)
-             for e in np.eye(4)]
+            [(chain.fk(q + h * e)[:3, 3] - chain.fk(q - h * e)[:3, 3]) / (2 * h) for e in np.eye(4)]
         )
         assert np.allclose(chain.jacobian(q), fd, atol=1e-8)
 
@@ -139,8 +151,13 @@ def test_fk_rotation_includes_theta3_errata_2():
 
 
 def test_scara_validation():
-    for kwargs in ({"r1": 0.0}, {"r2": -0.1}, {"d1": math.nan}, {"d4_min": 0.3, "d4_max": 0.3},
-                   {"r1": "long"}):
+    for kwargs in (
+        {"r1": 0.0},
+        {"r2": -0.1},
+        {"d1": math.nan},
+        {"d4_min": 0.3, "d4_max": 0.3},
+        {"r1": "long"},
+    ):
         with pytest.raises(ValueError, match="Scara"):
             Scara(**kwargs)  # type: ignore[arg-type]
     with pytest.raises(AttributeError):
@@ -253,7 +270,7 @@ def test_jacobian_against_hand_formula_finite_differences_and_determinant():
             e[k] = h
             fd.append((fk_by_hand(q + e)[:3, 3] - fk_by_hand(q - e)[:3, 3]) / (2 * h))
         assert np.allclose(j, np.column_stack(fd), atol=1e-9)
-        assert j[2, 2] == -1.0                                           # ERRATA 4
+        assert j[2, 2] == -1.0  # ERRATA 4
         assert np.linalg.det(j) == pytest.approx(-R1 * R2 * math.sin(q[1]), abs=1e-14)
 
 
@@ -272,8 +289,11 @@ def test_joint_rates_invert_the_jacobian():
 
 def test_joint_accelerations_against_finite_differences_of_a_joint_motion():
     # q(t) = q0 + w t + a t^2 / 2: the tool acceleration at t = 0 by differences of fk.
-    q0, w, a = np.array([0.3, 1.2, -0.4, 0.1]), np.array([0.5, -0.7, 0.2, 0.05]), \
-        np.array([1.0, 2.0, -1.0, 0.3])
+    q0, w, a = (
+        np.array([0.3, 1.2, -0.4, 0.1]),
+        np.array([0.5, -0.7, 0.2, 0.05]),
+        np.array([1.0, 2.0, -1.0, 0.3]),
+    )
     h = 1e-4
 
     def p(t):
@@ -295,7 +315,7 @@ def test_singular(th2):
 
 def test_singular_tolerance_and_index():
     Q = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 1e-3, 0.0, 0.0]])
-    ROBOT.joint_rates(Q, np.zeros((2, 3)))               # 1e-3 > default tolerance
+    ROBOT.joint_rates(Q, np.zeros((2, 3)))  # 1e-3 > default tolerance
     with pytest.raises(Singular, match="sample 1"):
         ROBOT.joint_rates(Q, np.zeros((2, 3)), tol=1e-2)
     assert issubclass(Singular, ValueError)

@@ -30,8 +30,12 @@ TASKS = {name: drilling_task(ROBOT, preset=name) for name in ("paper", "catalog"
 def fk_position(q: np.ndarray) -> np.ndarray:
     th1, th2, d4 = q[..., 0], q[..., 1], q[..., 3]
     return np.stack(
-        [0.4 * np.cos(th1) + 0.3 * np.cos(th1 + th2),
-         0.4 * np.sin(th1) + 0.3 * np.sin(th1 + th2), 0.5 - d4], axis=-1
+        [
+            0.4 * np.cos(th1) + 0.3 * np.cos(th1 + th2),
+            0.4 * np.sin(th1) + 0.3 * np.sin(th1 + th2),
+            0.5 - d4,
+        ],
+        axis=-1,
     )
 
 
@@ -54,9 +58,18 @@ def test_task_structure_and_duration(name):
     assert task.duration == pytest.approx(12.0)
     names = [row[0] for row in task.table()]
     assert names == [
-        "approach 1", "descend 1", "drill 1", "retract 1",
-        "transfer 1-2", "descend 2", "drill 2", "retract 2",
-        "transfer 2-3", "descend 3", "drill 3", "retract 3",
+        "approach 1",
+        "descend 1",
+        "drill 1",
+        "retract 1",
+        "transfer 1-2",
+        "descend 2",
+        "drill 2",
+        "retract 2",
+        "transfer 2-3",
+        "descend 3",
+        "drill 3",
+        "retract 3",
     ]
     for (_, _, e0), (_, s1, _) in zip(task.table(), task.table()[1:], strict=False):
         assert e0 == pytest.approx(s1)
@@ -91,7 +104,7 @@ def test_zero_velocity_while_drilling(name):
 @pytest.mark.parametrize("name", ["paper", "catalog"])
 def test_cartesian_derivatives_against_finite_differences(name):
     task = TASKS[name]
-    t = np.linspace(0.0, 12.0, 2401) + 1.234e-4     # off the joins, where the jerk jumps
+    t = np.linspace(0.0, 12.0, 2401) + 1.234e-4  # off the joins, where the jerk jumps
     h = 1e-5
     v_fd = (task.position(t + h) - task.position(t - h)) / (2 * h)
     a_fd = (task.velocity(t + h) - task.velocity(t - h)) / (2 * h)
@@ -110,8 +123,7 @@ def test_joint_references_against_finite_differences_and_fk(name):
     assert np.allclose(fk_position(ref.q), task.position(t), atol=1e-12)
     qp, qm = task.joints(t + h), task.joints(t - h)
     assert np.abs((qp.q - qm.q) / (2 * h) - ref.qdot).max() < 1e-6 * np.abs(ref.qdot).max()
-    assert np.abs((qp.qdot - qm.qdot) / (2 * h) - ref.qddot).max() \
-        < 1e-5 * np.abs(ref.qddot).max()
+    assert np.abs((qp.qdot - qm.qdot) / (2 * h) - ref.qddot).max() < 1e-5 * np.abs(ref.qddot).max()
     assert np.allclose(ref.q[:, 0] + ref.q[:, 1] + ref.q[:, 2], task.phi, atol=1e-12)
 
 
@@ -143,12 +155,12 @@ def test_paper_preset_is_slow_enough_for_the_papers_motors():
     t = np.linspace(0.0, 12.0, 12001)
     q = task.joints(t).q
     rates = np.abs(np.diff(q, axis=0) / np.diff(t)[:, None]).max(axis=0)
-    assert np.all(rates[:3] < 0.01), rates              # rad/s, revolute joints
-    assert rates[3] < 0.01                              # m/s, quill
+    assert np.all(rates[:3] < 0.01), rates  # rad/s, revolute joints
+    assert rates[3] < 0.01  # m/s, quill
     assert np.allclose(task.peak_joint_speeds(), rates, rtol=0.01)
     holes = np.array(PRESETS["paper"].holes)
     gaps = np.linalg.norm(np.diff(holes, axis=0), axis=1)
-    assert np.all((gaps > 0.002) & (gaps < 0.01))       # millimetres apart
+    assert np.all((gaps > 0.002) & (gaps < 0.01))  # millimetres apart
     assert 0.001 <= PRESETS["paper"].descent <= 0.005
 
 
@@ -179,7 +191,8 @@ def test_shapes_and_times_outside_the_path():
 
 def test_builder_and_validation():
     path = CartesianPath.from_waypoints(
-        [0.5, 0.0, 0.3], [Waypoint([0.5, 0.2, 0.3], 2.0, "a"), Waypoint([0.5, 0.2, 0.3], 1.0, "b")],
+        [0.5, 0.0, 0.3],
+        [Waypoint([0.5, 0.2, 0.3], 2.0, "a"), Waypoint([0.5, 0.2, 0.3], 1.0, "b")],
         t0=1.0,
     )
     assert path.table() == [("a", 1.0, 3.0), ("b", 3.0, 4.0)]
@@ -192,11 +205,13 @@ def test_builder_and_validation():
     with pytest.raises(TrajectoryError, match="start < end"):
         Segment("s", 1.0, 1.0, [0, 0, 0], [0, 0, 0])
     with pytest.raises(TrajectoryError, match=r"'b' starts at 1\.5"):
-        CartesianPath([Segment("a", 0, 1, [0, 0, 0], [0, 0, 0]),
-                       Segment("b", 1.5, 2, [0, 0, 0], [0, 0, 0])])
+        CartesianPath(
+            [Segment("a", 0, 1, [0, 0, 0], [0, 0, 0]), Segment("b", 1.5, 2, [0, 0, 0], [0, 0, 0])]
+        )
     with pytest.raises(TrajectoryError, match="'b' starts at"):
-        CartesianPath([Segment("a", 0, 1, [0, 0, 0], [0, 0, 0]),
-                       Segment("b", 1, 2, [1, 0, 0], [1, 0, 0])])
+        CartesianPath(
+            [Segment("a", 0, 1, [0, 0, 0], [0, 0, 0]), Segment("b", 1, 2, [1, 0, 0], [1, 0, 0])]
+        )
     with pytest.raises(TrajectoryError, match="at least one"):
         CartesianPath([])
 
@@ -204,15 +219,18 @@ def test_builder_and_validation():
 def test_infeasible_paths_are_rejected_naming_the_segment():
     # Both ends reachable, but the straight line passes through the inner hole.
     through = CartesianPath.from_waypoints(
-        [0.3, 0.05, 0.3], [Waypoint([-0.3, 0.05, 0.3], 1.0, "across")])
+        [0.3, 0.05, 0.3], [Waypoint([-0.3, 0.05, 0.3], 1.0, "across")]
+    )
     with pytest.raises(Unreachable, match=r"'across'.*inner radius"):
         ScaraTrajectory(through, ROBOT)
     near_outer = CartesianPath.from_waypoints(
-        [0.5, 0.0, 0.3], [Waypoint([0.6999, 0.0, 0.3], 1.0, "stretch")])
+        [0.5, 0.0, 0.3], [Waypoint([0.6999, 0.0, 0.3], 1.0, "stretch")]
+    )
     with pytest.raises(Singular, match="'stretch'"):
         ScaraTrajectory(near_outer, ROBOT)
     crossing = CartesianPath.from_waypoints(
-        [-0.45, -0.2, 0.3], [Waypoint([-0.3, -0.4, 0.3], 1.0, "behind")])
+        [-0.45, -0.2, 0.3], [Waypoint([-0.3, -0.4, 0.3], 1.0, "behind")]
+    )
     with pytest.raises(TrajectoryError, match=r"'behind'.*cut"):
         ScaraTrajectory(crossing, ROBOT)
     with pytest.raises(ValueError, match="unknown preset"):
@@ -228,7 +246,7 @@ def test_custom_holes_timing_and_branch():
     assert task.duration == pytest.approx(timing.total(2)) == pytest.approx(8.5)
     assert task.table()[-1][0] == "return home"
     assert np.allclose(task.position(0.0), task.position(8.5))
-    assert np.allclose(task.position(0.0), [0.45, -0.1, 0.35])   # 2 x descent above hole 1
+    assert np.allclose(task.position(0.0), [0.45, -0.1, 0.35])  # 2 x descent above hole 1
     q = task.joints(np.linspace(0, 8.5, 200)).q
     assert np.all(q[:, 1] < 0)
     assert np.allclose(fk_position(q), task.position(np.linspace(0, 8.5, 200)), atol=1e-12)
@@ -237,8 +255,11 @@ def test_custom_holes_timing_and_branch():
 def test_plots_write_pngs(tmp_path):
     pytest.importorskip("matplotlib")
     task = TASKS["catalog"]
-    for fn, name in ((plot_cartesian_path, "fig4.png"), (plot_positions, "fig5.png"),
-                     (plot_joints, "fig6.png")):
+    for fn, name in (
+        (plot_cartesian_path, "fig4.png"),
+        (plot_positions, "fig5.png"),
+        (plot_joints, "fig6.png"),
+    ):
         out = fn(task, tmp_path / name, samples=300)
         assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert math.isfinite(task.min_abs_sin_theta2)
