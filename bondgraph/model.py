@@ -121,6 +121,9 @@ class BondGraph:
             names[el.name] = prefix + el.name + suffix
             for sym in el.parameters:
                 names.setdefault(sym.name, prefix + sym.name + suffix)
+        clashes = [names[n] for n in other._elements if names[n] in self._elements]
+        if clashes:
+            raise ModelError(f"{self.name}: duplicate element name {clashes[0]!r}")
         out = {}
         for el in other._elements.values():
             out[el.name] = self.add(el.renamed(names))
