@@ -3,8 +3,14 @@
 from bondgraph import GY, TF, BondGraph, Df, I, MSe, One, R, Uncertain
 
 
-def dc_motor_joint() -> BondGraph:
-    """One SCARA joint of the paper: motor, gear N = 30, rigid load Jz."""
+def dc_motor_joint(
+    current_bound: float | None = None, speed_bound: float | None = None
+) -> BondGraph:
+    """One SCARA joint of the paper: motor, gear N = 30, rigid load Jz.
+
+    The sensors are exact unless error bounds are given (A for the current, rad/s for the
+    speed).
+    """
     bg = BondGraph("dc_motor_joint")
     U = bg.add(MSe("U"))  # controller voltage, a known input
     je = bg.add(One("je"))  # electrical mesh: one current
@@ -17,8 +23,8 @@ def dc_motor_joint() -> BondGraph:
     N = bg.add(TF("N", 30))  # gear: motor speed = N x load speed
     jl = bg.add(One("jl"))  # load shaft
     Jz = bg.add(I("Jz", 1.0))
-    i = bg.add(Df("i"))  # current sensor
-    w = bg.add(Df("omega"))  # motor speed sensor
+    i = bg.add(Df("i", current_bound))  # current sensor
+    w = bg.add(Df("omega", speed_bound))  # motor speed sensor
     for a, b in [
         (U, je),
         (je, Ra),

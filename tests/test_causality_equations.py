@@ -52,7 +52,7 @@ def test_dc_motor_state_equations_by_hand(dc_motor):
 
 
 def test_dc_motor_linear_matrices_and_time_constants(dc_motor):
-    A, B, Cm, D = dc_motor.state_equations().linear_matrices()
+    A, B, _C, D = dc_motor.state_equations().linear_matrices()
     vals = {sp.Symbol(k): v for k, v in PAPER.items()}
     A = A.subs(vals)
     J = PAPER["Jm"] + PAPER["Jz"] / PAPER["N"] ** 2
