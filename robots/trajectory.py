@@ -379,7 +379,17 @@ class CartesianPath:
 
 
 class JointReference(NamedTuple):
-    """Joint references ``q = (theta1, theta2, theta3, d4)`` and their two derivatives."""
+    """Joint references ``q = (theta1, theta2, theta3, d4)`` and their two derivatives.
+
+    Attributes
+    ----------
+    q : ndarray
+        Joint positions (rad, rad, rad, m), shape ``(4,)`` or ``(n, 4)``.
+    qdot : ndarray
+        Joint rates, same shape.
+    qddot : ndarray
+        Joint accelerations, same shape.
+    """
 
     q: NDArray[np.float64]
     qdot: NDArray[np.float64]
