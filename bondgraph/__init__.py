@@ -7,7 +7,9 @@ Examples
 BondGraph('demo': 0 elements, 0 bonds)
 """
 
+from bondgraph.arr import ARR, ARRSet
 from bondgraph.causality import Causality, assign_causality
+from bondgraph.controllers import PI
 from bondgraph.elements import (
     GY,
     MGY,
@@ -39,14 +41,20 @@ from bondgraph.errors import (
     ModelError,
     SimulationError,
 )
+from bondgraph.faults import ActuatorFault, ParameterChange, SensorBias
 from bondgraph.model import Bond, BondGraph
+from bondgraph.simulate import Simulator, Trajectory, simulate
 from bondgraph.uncertainty import Uncertain
 
 __all__ = [
+    "ARR",
     "GY",
     "MGY",
     "MTF",
+    "PI",
     "TF",
+    "ARRSet",
+    "ActuatorFault",
     "Bond",
     "BondGraph",
     "BondGraphError",
@@ -62,10 +70,14 @@ __all__ = [
     "MSf",
     "ModelError",
     "One",
+    "ParameterChange",
     "R",
     "Se",
+    "SensorBias",
     "Sf",
     "SimulationError",
+    "Simulator",
+    "Trajectory",
     "Uncertain",
     "Zero",
     "assign_causality",
@@ -74,6 +86,7 @@ __all__ = [
     "flow",
     "momentum",
     "signal",
+    "simulate",
     "t",
 ]
 

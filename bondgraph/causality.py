@@ -162,6 +162,8 @@ def build_equations(bg: BondGraph, mode: str) -> tuple[list[Equation], dict[str,
             prio = 1 if diagnosis and el.name in sensed else 0
             eqs.append(Equation(el.name, "balance", tuple(coeffs), solvers, residual, prio))
         elif isinstance(el, Source):
+            if diagnosis and not el.known:
+                continue  # a disturbance: its variable stays unknown to the diagnosis
             b = bonds[0]
             s = _port_sign(b, el.name, source=True)
             out = el.output

@@ -224,6 +224,8 @@ class Source(_Lawful):
     """Base of the sources; the law gives the imposed effort (Se) or flow (Sf)."""
 
     law: sp.Expr | None = field(default=None, kw_only=True)
+    #: False for a disturbance: an input the simulator is given but the diagnosis cannot see
+    known: bool = field(default=True, kw_only=True)
     imposes: ClassVar[str] = "effort"
     modulated: ClassVar[bool] = False
 
@@ -238,6 +240,10 @@ class Source(_Lawful):
                 raise ModelError(f"law of {self.name!r} uses {names}: declare them in params=")
         if not self.modulated and self.law is not None:
             raise ModelError(f"{self.kind} {self.name!r} is constant: use M{self.kind} for a law")
+        if not self.known and (not self.modulated or self.law is not None):
+            raise ModelError(
+                f"{self.kind} {self.name!r}: only a modulated source without a law can be unknown"
+            )
 
     @property
     def _uses_value(self) -> bool:
@@ -259,12 +265,17 @@ class Source(_Lawful):
 
     def renamed(self, names: Mapping[str, str]) -> Source:
         return type(self)(
-            value=self.value, law=self._rename_expr(self.law, names), **self._renamed_fields(names)
+            value=self.value,
+            law=self._rename_expr(self.law, names),
+            known=self.known,
+            **self._renamed_fields(names),
         )
 
     def __repr__(self) -> str:
         if self.modulated:
-            return f"{self.kind}({self.name!r}" + (f", law={self.law}" if self.law else "") + ")"
+            extra = f", law={self.law}" if self.law is not None else ""
+            extra += "" if self.known else ", known=False"
+            return f"{self.kind}({self.name!r}{extra})"
         return f"{self.kind}({self.name!r}, {self.value!r})"
 
 
@@ -298,6 +309,9 @@ class Sf(Source):
 @dataclass(frozen=True, repr=False)
 class MSe(Source):
     """Modulated effort source: a known input ``U(t)`` or a law of time and signals.
+
+    ``known=False`` makes it a disturbance (say, an unknown load torque): the simulator
+    takes its value, the diagnosis treats it as unknown and eliminates it or loses the ARR.
 
     Examples
     --------

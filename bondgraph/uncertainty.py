@@ -46,13 +46,14 @@ class Uncertain:
     --------
     >>> Uncertain(0.085, 0.005)
     Uncertain(0.085, 0.005)
-    >>> round(Uncertain(2.0, rel=0.1).bound, 12)
+    >>> Uncertain(2.0, rel=0.1).bound
     0.2
     """
 
     nominal: float
-    lower: float
-    upper: float
+    #: the deviations from nominal at the ends of the interval (minus <= 0 <= plus)
+    minus: float
+    plus: float
 
     def __init__(
         self,
@@ -76,22 +77,33 @@ class Uncertain:
             b = float(bound)
             if b < 0 or not math.isfinite(b):
                 raise ModelError(f"Uncertain bound must be finite and >= 0, got {bound}")
-            lo, hi = nominal - b, nominal + b
+            lo, hi = -b, b
         elif rel is not None:
             r = float(rel)
             if r < 0 or not math.isfinite(r):
                 raise ModelError(f"Uncertain rel must be finite and >= 0, got {rel}")
-            lo, hi = nominal - r * abs(nominal), nominal + r * abs(nominal)
+            lo, hi = -r * abs(nominal), r * abs(nominal)
         else:
-            lo = nominal if lower is None else float(lower)
-            hi = nominal if upper is None else float(upper)
-            if not lo <= nominal <= hi:
+            low = nominal if lower is None else float(lower)
+            high = nominal if upper is None else float(upper)
+            if not low <= nominal <= high:
                 raise ModelError(
-                    f"Uncertain interval [{lo}, {hi}] must contain the nominal value {nominal}"
+                    f"Uncertain interval [{low}, {high}] must contain the nominal value {nominal}"
                 )
+            lo, hi = low - nominal, high - nominal
         object.__setattr__(self, "nominal", nominal)
-        object.__setattr__(self, "lower", lo)
-        object.__setattr__(self, "upper", hi)
+        object.__setattr__(self, "minus", lo)
+        object.__setattr__(self, "plus", hi)
+
+    @property
+    def lower(self) -> float:
+        """The smallest admissible value."""
+        return self.nominal + self.minus
+
+    @property
+    def upper(self) -> float:
+        """The largest admissible value."""
+        return self.nominal + self.plus
 
     @property
     def interval(self) -> tuple[float, float]:
@@ -101,24 +113,22 @@ class Uncertain:
     @property
     def symmetric(self) -> bool:
         """True when the interval is symmetric about the nominal value (to rounding)."""
-        return math.isclose(
-            self.upper - self.nominal, self.nominal - self.lower, rel_tol=1e-12, abs_tol=1e-300
-        )
+        return math.isclose(self.plus, -self.minus, rel_tol=1e-12, abs_tol=1e-300)
 
     @property
     def bound(self) -> float:
         """The largest absolute deviation from the nominal value."""
-        return max(self.upper - self.nominal, self.nominal - self.lower)
+        return max(self.plus, -self.minus)
 
     @property
     def delta_low(self) -> float:
         """Lower end of the relative deviation ``delta`` (``theta = nominal (1 + delta)``)."""
-        return min(self.lower / self.nominal - 1.0, self.upper / self.nominal - 1.0)
+        return min(self.minus / self.nominal, self.plus / self.nominal)
 
     @property
     def delta_high(self) -> float:
         """Upper end of the relative deviation ``delta``."""
-        return max(self.lower / self.nominal - 1.0, self.upper / self.nominal - 1.0)
+        return max(self.minus / self.nominal, self.plus / self.nominal)
 
     def __repr__(self) -> str:
         if self.symmetric:

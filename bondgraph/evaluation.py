@@ -1,0 +1,352 @@
+"""Residuals, thresholds and alarms of an ARR set on sampled data.
+
+Every ARR's residual r and its bounds are compiled together (CSE across the whole set) by
+:mod:`codegen`.  Derivatives of measured signals come from one of:
+
+``"exact"``
+    derivatives given with the data (a simulation's exact ones); the sensor noise bounds
+    apply to the signals, the derivatives carry none.
+``"filter"`` (default for noisy data)
+    the derivative-free evaluation of METHOD.md section 5: every signal passes through the
+    same causal filter F(s) = 1/(tau s + 1)^n and derivatives are s^k F(s) of the raw
+    samples, so the filtered residual is exact for an LTI ARR and the thresholds, evaluated
+    on the filtered signals, stay valid bounds; noise bounds are multiplied by the L1 norm
+    of each filter's impulse response.
+``"savgol"`` and ``"diff"``
+    an offline Savitzky-Golay smoother, or plain differences (noise-free data only).
+
+Examples
+--------
+>>> import sys; sys.path.insert(0, "examples")
+>>> from dc_motor import dc_motor_joint
+>>> from bondgraph import simulate
+>>> bg = dc_motor_joint()
+>>> run = simulate(bg, t_end=1.0, inputs={"U": 24.0}, rate=1000.0)
+>>> ev = bg.arrs().evaluate(run)
+>>> ev.method, bool(ev.alarms["ARR1"].any())
+('exact', False)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+import sympy as sp
+
+from bondgraph.arr import ARRSet, _zeta
+from bondgraph.errors import DataError
+from codegen.errors import CodegenError
+from codegen.expressions import ExpressionSet
+from codegen.filters import (
+    FiniteDifference,
+    SavitzkyGolay,
+    StateVariableFilter,
+    check_time,
+    filtered_signals,
+)
+
+__all__ = ["Evaluation", "compile_arrs", "evaluate"]
+
+METHODS = ("exact", "filter", "savgol", "diff")
+
+
+@dataclass
+class Evaluation:
+    """Residuals, bounds and alarms per ARR on the samples ``t``.
+
+    Attributes
+    ----------
+    t : ndarray
+    residuals : dict of str to ndarray
+    thresholds : dict of str to ndarray
+        The symmetric bound a (for an asymmetric interval, the larger side).
+    lower, upper : dict of str to ndarray
+        The interval ``lower <= r <= upper`` that holds when healthy.
+    alarms : dict of str to ndarray of bool
+        ``r`` outside its interval.
+    method : str
+        How derivatives were obtained.
+
+    Examples
+    --------
+    >>> ev = Evaluation(np.arange(3.0), {"r": np.array([0., 2., 0.])}, {"r": np.ones(3)},
+    ...                 {"r": -np.ones(3)}, {"r": np.ones(3)}, "exact")
+    >>> ev.first_alarm("r"), ev.max_ratio("r")
+    (1.0, 2.0)
+    """
+
+    t: np.ndarray
+    residuals: dict[str, np.ndarray]
+    thresholds: dict[str, np.ndarray]
+    lower: dict[str, np.ndarray]
+    upper: dict[str, np.ndarray]
+    method: str
+    alarms: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not self.alarms:
+            self.alarms = {
+                n: (r < self.lower[n]) | (r > self.upper[n]) for n, r in self.residuals.items()
+            }
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(self.residuals)
+
+    def window(self, start: float | None = None, end: float | None = None) -> np.ndarray:
+        """Boolean mask of the samples with ``start <= t < end``."""
+        m = np.ones(self.t.shape, dtype=bool)
+        if start is not None:
+            m &= self.t >= start
+        if end is not None:
+            m &= self.t < end
+        return m
+
+    def first_alarm(self, name: str, after: float | None = None) -> float | None:
+        """Time of the first alarm of ARR ``name`` (at or after ``after``), or None."""
+        idx = np.flatnonzero(self.alarms[name] & self.window(after))
+        return float(self.t[idx[0]]) if idx.size else None
+
+    def fired(self, start: float | None = None, end: float | None = None) -> dict[str, bool]:
+        """Which ARRs raised an alarm inside the window."""
+        m = self.window(start, end)
+        return {n: bool(a[m].any()) for n, a in self.alarms.items()}
+
+    def max_ratio(self, name: str, start: float | None = None, end: float | None = None) -> float:
+        """max |r| / a over the window (a ratio above 1 is an alarm)."""
+        m = self.window(start, end)
+        r, a = np.abs(self.residuals[name][m]), self.thresholds[name][m]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(a > 0, r / a, np.where(r > 0, np.inf, 0.0))
+        return float(ratio.max()) if ratio.size else 0.0
+
+    def __repr__(self) -> str:
+        fired = [n for n, f in self.fired().items() if f]
+        return (
+            f"Evaluation({len(self.t)} samples, method {self.method!r}, "
+            f"alarms: {', '.join(fired) or 'none'})"
+        )
+
+
+def _estimator(method: str, tau: float | None, window: int | None, max_order: int):
+    if method == "filter":
+        return StateVariableFilter(
+            tau=tau if tau is not None else StateVariableFilter().tau, order=max(2, max_order + 1)
+        )
+    if method == "savgol":
+        w = window or 51
+        return SavitzkyGolay(w, max(3, max_order + 1))
+    return FiniteDifference()
+
+
+def compile_arrs(
+    arrs: ARRSet,
+    zeta_gains: Mapping[int, float] | None = None,
+    params: Mapping[str, float] | None = None,
+) -> ExpressionSet:
+    """The ARR set as one :class:`codegen.expressions.ExpressionSet`.
+
+    Outputs are ``r_<name>``, ``lo_<name>``, ``hi_<name>`` and ``a_<name>`` for each ARR; the
+    derivative noise bounds are ``zeta_gains[k]`` times the sensor bound.
+
+    Examples
+    --------
+    >>> import sys; sys.path.insert(0, "examples")
+    >>> from dc_motor import dc_motor_joint
+    >>> es = compile_arrs(dc_motor_joint().arrs())
+    >>> list(es.expressions)[:2], sorted(es.signals)
+    (['r_ARR1', 'lo_ARR1'], ['U', 'i', 'omega'])
+    """
+    gains = dict(zeta_gains or {})
+    values: dict[sp.Symbol, float] = {}
+    exprs: dict[str, sp.Expr] = {}
+    bounds = {s.name: s.bound for s in arrs.graph.of_type(_sensor_type()) if s.bound}
+    for a in arrs:
+        values.update(a.values)
+        for sig, order in a.measurement_terms:
+            if order > 0:
+                values[_zeta(sig, order)] = gains.get(order, 0.0) * bounds[sig]
+        exprs[f"r_{a.name}"] = a.residual
+        exprs[f"lo_{a.name}"] = a.threshold_low
+        exprs[f"hi_{a.name}"] = a.threshold_high
+        exprs[f"a_{a.name}"] = a.threshold
+    for name, v in (params or {}).items():
+        sym = sp.Symbol(name)
+        if sym not in values and not any(sym in e.free_symbols for e in exprs.values()):
+            raise DataError(f"{arrs.model}: params names unknown parameter {name!r}")
+        values[sym] = float(v)
+    missing = sorted(
+        {str(s) for e in exprs.values() for s in e.free_symbols} - {str(s) for s in values} - {"t"}
+    )
+    if missing:
+        raise DataError(f"{arrs.model}: parameter(s) {', '.join(missing)} have no value")
+    try:
+        return ExpressionSet.from_time_functions(arrs.model, exprs, values)
+    except CodegenError as exc:
+        raise DataError(f"{arrs.model}: {exc}") from exc
+
+
+def _sensor_type():
+    from bondgraph.elements import Sensor
+
+    return Sensor
+
+
+def _split_data(arrs: ARRSet, data):
+    from bondgraph.simulate import Trajectory
+
+    if isinstance(data, Trajectory):
+        signals = data.signals("measured")
+        return data.t, signals, data.true_derivatives, data
+    if not isinstance(data, Mapping):
+        raise DataError(
+            f"{arrs.model}: evaluate() takes a Trajectory or a mapping of signal arrays "
+            f"with 't', got {type(data).__name__}"
+        )
+    if "t" not in data:
+        raise DataError(f"{arrs.model}: the data has no time stamps 't'")
+    t = np.asarray(data["t"], dtype=float)
+    return t, {k: v for k, v in data.items() if k != "t"}, None, None
+
+
+def _add_startup_bound(arrs, es, est, t, raw, out) -> None:
+    """Widen the bounds by the exact start-up transient of the filters.
+
+    The filters start in steady state on the first samples, as if every signal had been
+    constant before ``t[0]``.  For an LTI ARR the filtered residual then carries the
+    residual of that fictitious constant history, ``r_static(y(t0))``, times the filter's
+    free response ``phi(t) = 1 - F[step](t)``; the true system's static residual lies within
+    ``|r_n,static| + a_static``, so that times ``phi`` is added to the bounds.
+    """
+    first = {}
+    for sname, syms in es.signals.items():
+        y0 = np.asarray(raw[sname], dtype=float)
+        y0 = float(y0) if y0.ndim == 0 else float(y0[0])
+        first[syms[0].name] = y0
+        for s in syms[1:]:
+            first[s.name] = 0.0
+    static = es.compile()(first)
+    step = np.ones_like(t)
+    step[0] = 0.0
+    phi = 1.0 - est.derivatives(t, step, 0, name="step")[0]
+    phi[0] = 1.0
+    for a in arrs.names:
+        extra = (abs(float(static[f"r_{a}"])) + float(static[f"a_{a}"])) * phi
+        out[f"a_{a}"] = out[f"a_{a}"] + extra
+        out[f"hi_{a}"] = out[f"hi_{a}"] + extra
+        out[f"lo_{a}"] = out[f"lo_{a}"] - extra
+
+
+def evaluate(
+    arrs: ARRSet,
+    data,
+    *,
+    method: str = "auto",
+    derivatives: Mapping[str, np.ndarray] | None = None,
+    tau: float | None = None,
+    window: int | None = None,
+    params: Mapping[str, float] | None = None,
+) -> Evaluation:
+    """Evaluate every ARR of ``arrs`` on sampled data.
+
+    Parameters
+    ----------
+    arrs : ARRSet
+    data : Trajectory or mapping
+        A simulation result, or a mapping with ``"t"`` and one array per signal the ARRs
+        read (sensor names and input names).
+    method : {"auto", "exact", "filter", "savgol", "diff"}
+        How derivatives of the signals are obtained (see the module docstring).  ``"auto"``
+        is ``"exact"`` for a noise-free simulation and ``"filter"`` otherwise.
+    derivatives : mapping, optional
+        First derivatives of the signals, for ``"exact"`` on a mapping.
+    tau : float, optional
+        Time constant of the derivative filter (``"filter"``).
+    window : int, optional
+        Window length of the Savitzky-Golay smoother (``"savgol"``).
+    params : mapping, optional
+        Parameter values overriding the nominal ones.
+
+    Returns
+    -------
+    Evaluation
+
+    Raises
+    ------
+    DataError
+        Missing signals, unequal lengths, NaN or inf, non-increasing or non-uniform time
+        stamps (naming the signal and the first bad sample).
+    """
+    if method not in (*METHODS, "auto"):
+        raise DataError(f"unknown evaluation method {method!r}: use one of {METHODS}")
+    t, signals, exact_d, run = _split_data(arrs, data)
+    if derivatives is not None:
+        exact_d = dict(derivatives)
+    if method == "auto":
+        noisy = run is None or any(b > 0 for b in run.sensor_bounds.values())
+        method = "filter" if noisy or exact_d is None else "exact"
+    max_order = max((k for a in arrs for k in a.derivative_orders.values()), default=0)
+    try:
+        if method == "exact":
+            if len(t) > 1 and np.any(np.diff(t) <= 0):
+                k = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
+                raise DataError(f"time stamps are not strictly increasing at sample {k}")
+            es = compile_arrs(arrs, {k: 0.0 for k in range(1, max_order + 1)}, params)
+            feed = {}
+            for sname, syms in es.signals.items():
+                if sname not in signals:
+                    raise DataError(f"{arrs.model}: signal {sname!r} is missing from the data")
+                feed[syms[0].name] = signals[sname]
+                for k, s in enumerate(syms[1:], start=1):
+                    if k > 1 or exact_d is None or sname not in exact_d:
+                        raise DataError(
+                            f"{arrs.model}: method 'exact' needs derivative {k} of {sname!r}; "
+                            "pass derivatives= or use method='filter'"
+                        )
+                    feed[s.name] = exact_d[sname]
+        else:
+            est = _estimator(method, tau, window, max_order)
+            dt = check_time(t)
+            gains = {k: est.noise_gain(k, dt) for k in range(0, max_order + 1)}
+            es = compile_arrs(arrs, gains, params)
+            # noise bounds on the order-0 signals scale by the filter's own gain too
+            g0 = gains[0]
+            if g0 != 1.0:
+                es = ExpressionSet(
+                    es.name,
+                    es.expressions,
+                    es.signals,
+                    {
+                        k: (v * g0 if str(k).startswith("zeta_") and "_d" not in str(k)[5:] else v)
+                        for k, v in es.params.items()
+                    },
+                )
+            for sname in es.signals:
+                if sname not in signals:
+                    raise DataError(f"{arrs.model}: signal {sname!r} is missing from the data")
+            raw = {s: signals[s] for s in es.signals}
+            feed = filtered_signals(es, t, raw, est)
+        out = dict(es.compile()(feed))
+        if method == "filter":
+            _add_startup_bound(arrs, es, est, t, raw, out)
+    except DataError:
+        raise
+    except CodegenError as exc:
+        raise DataError(f"{arrs.model}: {exc}") from exc
+    n = len(t)
+
+    def full(x):
+        x = np.asarray(x, dtype=float)
+        return np.broadcast_to(x, (n,)).copy() if x.shape != (n,) else x
+
+    names = arrs.names
+    return Evaluation(
+        t=t,
+        residuals={a: full(out[f"r_{a}"]) for a in names},
+        thresholds={a: full(out[f"a_{a}"]) for a in names},
+        lower={a: full(out[f"lo_{a}"]) for a in names},
+        upper={a: full(out[f"hi_{a}"]) for a in names},
+        method=method,
+    )
