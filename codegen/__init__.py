@@ -1,0 +1,151 @@
+"""Fast evaluators and source code for named sympy expressions over sampled signals.
+
+``codegen`` knows nothing of bond graphs.  An :class:`ExpressionSet` names expressions
+over raw signals (and the symbols of their derivatives) and parameters; it compiles into
+vectorised evaluators (:func:`compile_expressions`), is evaluated derivative-free on raw
+samples (:func:`evaluate_filtered` with a :class:`StateVariableFilter`), and is written
+out as C99, Octave/MATLAB or standalone Python (:func:`write_target`, :data:`TARGETS`).
+
+Examples
+--------
+>>> import numpy as np, sympy as sp
+>>> i, di, U = sp.symbols("i di U")
+>>> es = ExpressionSet("coil", {"r": U - 0.1 * di - 2.0 * i},
+...                    signals={"i": [i, di], "U": [U]})
+>>> t = np.arange(0.0, 1.0, 1e-3)
+>>> r = evaluate_filtered(es, t, {"i": np.full(t.size, 1.0), "U": 2.0})["r"]
+>>> float(np.max(np.abs(r)))
+0.0
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from codegen.c import generate_c, write_c
+from codegen.errors import CodegenError, DataError, ExpressionError
+from codegen.expressions import ExpressionSet
+from codegen.filters import (
+    DEFAULT_TAU,
+    DerivativeEstimator,
+    FiniteDifference,
+    SavitzkyGolay,
+    StateVariableFilter,
+    evaluate_filtered,
+    filtered_signals,
+)
+from codegen.numeric import (
+    BACKENDS,
+    CompiledExpressions,
+    available_backends,
+    compile_expressions,
+    compile_scalar,
+)
+from codegen.octave import generate_octave, write_octave
+from codegen.python import generate_python, write_python
+
+__all__ = [
+    "BACKENDS",
+    "DEFAULT_TAU",
+    "TARGETS",
+    "CodegenError",
+    "CompiledExpressions",
+    "DataError",
+    "DerivativeEstimator",
+    "ExpressionError",
+    "ExpressionSet",
+    "FiniteDifference",
+    "SavitzkyGolay",
+    "StateVariableFilter",
+    "available_backends",
+    "compile_expressions",
+    "compile_scalar",
+    "evaluate_filtered",
+    "filtered_signals",
+    "generate_target",
+    "write_target",
+]
+
+Generator = Callable[[ExpressionSet, "StateVariableFilter | None"], dict[str, str]]
+
+#: Source generators by target name: each maps (exprset, filter) to {file name: text}.
+TARGETS: dict[str, Generator] = {
+    "c": generate_c,
+    "octave": generate_octave,
+    "python": generate_python,
+}
+
+
+def generate_target(
+    target: str, exprset: ExpressionSet, estimator: StateVariableFilter | None = None
+) -> dict[str, str]:
+    """The generated files of *target* for *exprset*, as ``{file name: text}``.
+
+    Parameters
+    ----------
+    target : {"c", "octave", "python"}
+        A key of :data:`TARGETS`.
+    exprset : ExpressionSet
+        What to generate.
+    estimator : StateVariableFilter, optional
+        The derivative filter the code carries (default: ``tau = DEFAULT_TAU``, order
+        ``max(2, exprset.max_order + 1)``).
+
+    Returns
+    -------
+    dict of str to str
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> x = sp.Symbol("x")
+    >>> sorted(generate_target("c", ExpressionSet("sq", {"y": x**2}, {"x": [x]})))
+    ['sq.c', 'sq.h']
+    """
+    if target not in TARGETS:
+        raise CodegenError(f"unknown target {target!r}; choose one of {sorted(TARGETS)}")
+    return TARGETS[target](exprset, estimator)
+
+
+def write_target(
+    target: str,
+    exprset: ExpressionSet,
+    out_dir: str | Path,
+    estimator: StateVariableFilter | None = None,
+) -> list[Path]:
+    """Write the files of *target* for *exprset* into *out_dir* (created if absent).
+
+    Parameters
+    ----------
+    target : {"c", "octave", "python"}
+        A key of :data:`TARGETS`.
+    exprset : ExpressionSet
+        What to generate.
+    out_dir : str or Path
+        Target directory.
+    estimator : StateVariableFilter, optional
+        The derivative filter the code carries.
+
+    Returns
+    -------
+    list of Path
+        The files written, in a fixed order.
+
+    Examples
+    --------
+    >>> import sympy as sp, tempfile
+    >>> x = sp.Symbol("x")
+    >>> es = ExpressionSet("sq", {"y": x**2}, {"x": [x]})
+    >>> [p.name for p in write_target("python", es, tempfile.mkdtemp())]
+    ['sq.py']
+    """
+    files = generate_target(target, exprset, estimator)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for fname, text in files.items():
+        p = out / fname
+        p.write_text(text)
+        paths.append(p)
+    return paths

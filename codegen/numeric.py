@@ -307,7 +307,11 @@ def _numpy_source(
     free: Sequence[sp.Symbol],
     cse: bool,
 ) -> str:
-    """Source of ``kernel(ins, ps, outs, n, chunk)`` evaluating *exprs* chunk by chunk."""
+    """Source of ``kernel(ins, ps, outs, n, chunk, check)`` evaluating *exprs* by chunks.
+
+    With *check*, it returns the ``(lo, hi)`` chunks whose inputs do not sum to a finite
+    number (summing a chunk still in cache is far cheaper than a separate pass).
+    """
     array_syms = {s: f"x{k}" for k, s in enumerate(inputs)}
     scalar_syms = {s: f"p{k}" for k, s in enumerate(free)}
     if cse:
@@ -332,7 +336,7 @@ def _numpy_source(
         for s, last in last_use.items():
             if last == idx and s in held:
                 gen.free.append(held.pop(s))
-    lines = ["def kernel(ins, ps, outs, n, chunk):"]
+    lines = ["def kernel(ins, ps, outs, n, chunk, check):", "    flagged = []"]
     if inputs:
         lines.append("    " + "".join(f"X{k}, " for k in range(len(inputs))) + "= ins")
     if free:
@@ -347,7 +351,12 @@ def _numpy_source(
     lines += [f"        x{k} = X{k}[lo:hi]" for k in range(len(inputs))]
     lines += [f"        t{k} = B{k}[:m]" for k in range(gen.nbuf)]
     lines += [f"        o{k} = O{k}[lo:hi]" for k in range(len(names))]
+    if inputs:
+        total = " + ".join(f"x{k}.sum()" for k in range(len(inputs)))
+        lines.append(f"        if check and not isfinite({total}):")
+        lines.append("            flagged.append((lo, hi))")
     lines += [f"        {b}" for b in gen.body]
+    lines.append("    return flagged")
     return "\n".join(lines) + "\n"
 
 
@@ -386,7 +395,7 @@ def _build_c(source: str, func: str, nin: int, npar: int, nout: int) -> Callable
             raise CodegenError(f"gcc failed on the generated kernel:\n{res.stderr}")
         os.replace(tmp, lib)  # atomic: concurrent builders never see a partial library
     cfunc = getattr(ctypes.CDLL(str(lib)), func)
-    cfunc.restype = None
+    cfunc.restype = ctypes.c_int
     cfunc.argtypes = (
         [ctypes.c_size_t]
         + [ctypes.c_void_p] * nin
@@ -443,7 +452,7 @@ class CompiledExpressions:
     nan_policy: str = "raise"
     chunk_size: int = _DEFAULT_CHUNK
     source: str = ""
-    _run: Callable[[list[np.ndarray], list[float], list[np.ndarray], int], None] | None = field(
+    _run: Callable[..., list[tuple[int, int]]] | None = field(
         default=None, repr=False, compare=False
     )
 
@@ -453,6 +462,7 @@ class CompiledExpressions:
         params: Mapping[str, float] | None = None,
         *,
         check: bool = True,
+        out: Mapping[str, np.ndarray] | None = None,
     ) -> dict[str, np.ndarray]:
         """Evaluate all outputs on *data*; see the class docstring.
 
@@ -465,42 +475,66 @@ class CompiledExpressions:
         check : bool
             Check shapes and finiteness (as :attr:`nan_policy` says).  ``False`` skips
             the checks for trusted data.
+        out : mapping of str to ndarray, optional
+            Preallocated C-contiguous float64 output arrays of the data's length (the
+            ``"numpy"`` and ``"c"`` backends write into them; reusing them across calls
+            saves the page faults of fresh memory).
 
         Returns
         -------
         dict of str to ndarray
         """
-        arrays, length = self._gather(data, check)
+        arrays, length = self._gather(data)
         pvals = self._params(params)
         if self._run is None:
             shape = () if length is None else (length,)
-            out = self.function(*arrays, *pvals)
+            out_l = self.function(*arrays, *pvals)
             result = {
                 n: np.array(np.broadcast_to(np.asarray(v, dtype=np.float64), shape))
-                for n, v in zip(self.names, out, strict=True)
+                for n, v in zip(self.names, out_l, strict=True)
             }
-            if check and self.nan_policy == "propagate":
-                self._mark(arrays, result)
+            flat = [np.atleast_1d(a) for a in arrays]
+            if check and not all(math.isfinite(float(np.sum(a))) for a in flat):
+                self._bad(flat, [np.atleast_1d(v) for v in result.values()],
+                          [(0, max(len(a) for a in flat))])
             return result
         scalar = length is None
         n = 1 if scalar else length
-        full = [
-            a if a.ndim == 1 else np.full(n, float(a)) for a in arrays
-        ] if self.backend == "c" else [
-            a if a.ndim == 1 else np.broadcast_to(a, (n,)) for a in arrays
-        ]
-        outs = [np.empty(n) for _ in self.names]
-        self._run(full, pvals, outs, n)
+        if self.backend == "c":
+            full = [a if a.ndim == 1 else np.full(n, float(a)) for a in arrays]
+        else:
+            full = [a if a.ndim == 1 else np.broadcast_to(a, (n,)) for a in arrays]
+        outs = [self._out_array(out, name, n) for name in self.names]
+        flagged = self._run(full, pvals, outs, n, check)
+        if flagged:
+            self._bad(full, outs, flagged)
         result = dict(zip(self.names, outs, strict=True))
-        if check and self.nan_policy == "propagate":
-            self._mark(full, result)
         if scalar:
             result = {k: v.reshape(()) for k, v in result.items()}
         return result
 
-    def _gather(
-        self, data: Mapping[str, np.ndarray | float], check: bool
-    ) -> tuple[list[np.ndarray], int | None]:
+    def _bad(
+        self, arrays: list[np.ndarray], outs: list[np.ndarray], flagged: list[tuple[int, int]]
+    ) -> None:
+        """Raise for, or NaN-mark, the non-finite input samples inside the flagged chunks."""
+        for lo, hi in flagged:
+            masks = [~np.isfinite(np.broadcast_to(a, (len(outs[0]),))[lo:hi]) for a in arrays]
+            if self.nan_policy == "raise":
+                firsts = [
+                    (int(np.flatnonzero(m)[0]), k) for k, m in enumerate(masks) if m.any()
+                ]
+                if firsts:
+                    pos, k = min(firsts)
+                    value = np.broadcast_to(arrays[k], (len(outs[0]),))[lo + pos]
+                    raise DataError(
+                        f"signal {self.inputs[k]!r} is not finite ({value}) at sample {lo + pos}"
+                    )
+            else:
+                bad = np.logical_or.reduce(masks)
+                for o in outs:
+                    o[lo:hi][bad] = np.nan
+
+    def _gather(self, data: Mapping[str, np.ndarray | float]) -> tuple[list[np.ndarray], int | None]:
         arrays = []
         length = None
         for name in self.inputs:
@@ -517,15 +551,7 @@ class CompiledExpressions:
                 elif arr.shape[0] != length:
                     raise DataError(
                         f"signal {name!r} has {arr.shape[0]} samples, expected {length} "
-                        f"(the length of {self.inputs[0]!r} and the other signals)"
-                    )
-            # Summing is one cheap pass; only a non-finite sum needs the exact search.
-            if check and self.nan_policy == "raise" and not math.isfinite(float(np.sum(arr))):
-                bad = ~np.isfinite(arr)
-                if bad.any():
-                    first = int(np.flatnonzero(bad.ravel())[0])
-                    raise DataError(
-                        f"signal {name!r} is not finite ({arr.ravel()[first]}) at sample {first}"
+                        f"(the length of the signals before it)"
                     )
             arrays.append(arr)
         return arrays, length
@@ -543,15 +569,22 @@ class CompiledExpressions:
         return vals
 
     @staticmethod
-    def _mark(arrays: list[np.ndarray], result: dict[str, np.ndarray]) -> None:
-        bad = None
-        for a in arrays:
-            if not math.isfinite(float(np.sum(a))):
-                b = ~np.isfinite(a)
-                bad = b if bad is None else bad | b
-        if bad is not None:
-            for v in result.values():
-                v[bad] = np.nan
+    def _out_array(out: Mapping[str, np.ndarray] | None, name: str, n: int) -> np.ndarray:
+        if out is None or name not in out:
+            return np.empty(n)
+        arr = out[name]
+        if (
+            not isinstance(arr, np.ndarray)
+            or arr.dtype != np.float64
+            or arr.shape != (n,)
+            or not arr.flags.c_contiguous
+            or not arr.flags.writeable
+        ):
+            raise DataError(
+                f"output array {name!r} must be a writeable C-contiguous float64 array of "
+                f"shape ({n},)"
+            )
+        return arr
 
     def __repr__(self) -> str:
         return (
@@ -629,12 +662,14 @@ def compile_expressions(
     source = ""
     if backend == "numpy":
         source = _numpy_source(names, ordered, input_syms, free_syms, cse)
-        namespace: dict[str, Any] = {"np": np, "math": math}
+        namespace: dict[str, Any] = {"np": np, "math": math, "isfinite": math.isfinite}
         exec(compile(source, "<codegen.numeric kernel>", "exec"), namespace)  # noqa: S102
         kernel = namespace["kernel"]
 
-        def run(ins: list[np.ndarray], ps: list[float], outs: list[np.ndarray], n: int) -> None:
-            kernel(ins, ps, outs, n, min(chunk_size, n))
+        def run(
+            ins: list[np.ndarray], ps: list[float], outs: list[np.ndarray], n: int, check: bool
+        ) -> list[tuple[int, int]]:
+            return kernel(ins, ps, outs, n, min(chunk_size, n), check)
 
     elif backend == "c":
         from codegen.c import c_kernel_source
@@ -643,15 +678,21 @@ def compile_expressions(
         source = c_kernel_source(cname, names, ordered, input_syms, free_syms, cse=cse)
         cfunc = _build_c(source, cname, len(input_syms), len(free_syms), len(names))
 
-        def run(ins: list[np.ndarray], ps: list[float], outs: list[np.ndarray], n: int) -> None:
+        def run(
+            ins: list[np.ndarray], ps: list[float], outs: list[np.ndarray], n: int, check: bool
+        ) -> list[tuple[int, int]]:
             iptr = [a.ctypes.data for a in ins]
             optr = [o.ctypes.data for o in outs]
-            # One call per block keeps the ctypes overhead negligible (a few us per call).
+            flagged = []
+            # The kernel flags non-finite inputs itself; blocks of 64k samples keep the
+            # ctypes call overhead (a few microseconds) negligible.
             step = max(chunk_size, 1 << 16)
             for lo in range(0, n, step):
                 m = min(step, n - lo)
                 off = 8 * lo
-                cfunc(m, *[p + off for p in iptr], *ps, *[p + off for p in optr])
+                if cfunc(m, *[p + off for p in iptr], *ps, *[p + off for p in optr]) and check:
+                    flagged.append((lo, lo + m))
+            return flagged
 
     return CompiledExpressions(
         names=names,

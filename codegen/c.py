@@ -1,0 +1,408 @@
+"""C99 source for an expression set: one loop over arrays, and the derivative filter.
+
+:func:`generate_c` returns ``<name>.h`` and ``<name>.c`` (libm only):
+
+``int <name>_eval(size_t n, const double *<sym>..., double *<out>...)``
+    The expressions on samples of the signal symbols (derivatives already known).
+``int <name>_filter(size_t n, double dt, const double *raw_<signal>..., double *<sym>...)``
+    The state-variable filter: every signal symbol from the raw samples.
+``int <name>_eval_raw(size_t n, double dt, const double *raw_<signal>..., double *<out>...)``
+    Both at once, one sample at a time (no scratch arrays).
+
+All return 0, or -1 when ``dt`` is not positive or ``dt/tau > 700``.  The expressions are
+printed by sympy's C99 printer after CSE across all of them.
+
+Examples
+--------
+>>> import sympy as sp
+>>> x, k = sp.symbols("x k")
+>>> es = ExpressionSet("gain", {"y": k * x}, {"x": [x]}, {k: 2.0})
+>>> sorted(generate_c(es))
+['gain.c', 'gain.h']
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import sympy as sp
+from sympy.printing.c import C99CodePrinter
+
+from codegen._source import cse_all, default_filter, header_lines, output_weights
+from codegen.errors import ExpressionError
+from codegen.expressions import ExpressionSet
+from codegen.filters import StateVariableFilter
+
+__all__ = ["c_kernel_source", "generate_c", "write_c"]
+
+
+class _Printer(C99CodePrinter):
+    """C99 printer with small integer powers as products (exact, and vectorisable)."""
+
+    def _print_Pow(self, expr: sp.Pow) -> str:
+        base, ex = expr.base, expr.exp
+        if ex.is_Integer and 2 <= abs(int(ex)) <= 8:
+            b = self.parenthesize(base, 100)  # always parenthesise compound bases
+            prod = "*".join([b] * abs(int(ex)))
+            return f"({prod})" if ex > 0 else f"(1.0/({prod}))"
+        return super()._print_Pow(expr)
+
+
+def _print(expr: sp.Expr) -> str:
+    return _Printer().doprint(expr)
+
+
+def _c_body(
+    exprs: Sequence[sp.Expr],
+    subs: Mapping[sp.Symbol, str],
+    lvalues: Sequence[str],
+    taken: set[str],
+    indent: str,
+) -> list[str]:
+    """Statements computing *exprs* into *lvalues*; symbols printed as *subs* says."""
+    repl, reduced = cse_all(exprs, taken)
+    names = {s: sp.Symbol(v) for s, v in subs.items()}
+    lines = []
+    for sym, e in repl:
+        lines.append(f"{indent}const double {sym} = {_print(e.xreplace(names))};")
+    for lv, e in zip(lvalues, reduced, strict=True):
+        lines.append(f"{indent}{lv} = {_print(e.xreplace(names))};")
+    return lines
+
+
+def c_kernel_source(
+    func: str,
+    names: Sequence[str],
+    exprs: Sequence[sp.Expr],
+    inputs: Sequence[sp.Symbol],
+    free: Sequence[sp.Symbol] = (),
+    *,
+    cse: bool = True,
+) -> str:
+    """A self-contained C99 kernel ``int func(n, inputs..., free params..., outputs...)``.
+
+    Internal argument names (``x0``, ``p0``, ``o0`` ...) make any symbol names usable;
+    :mod:`codegen.numeric` compiles this for its ``"c"`` backend.
+
+    Parameters
+    ----------
+    func : str
+        Function name.
+    names : sequence of str
+        Output names (for the comment only).
+    exprs : sequence of sympy expressions
+        The outputs, parameters already substituted except *free*.
+    inputs : sequence of sympy symbols
+        Array arguments, in order.
+    free : sequence of sympy symbols
+        Scalar arguments, in order.
+    cse : bool
+        Share common subexpressions.
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> x = sp.Symbol("x")
+    >>> print(c_kernel_source("f", ["y"], [2 * x], [x]).splitlines()[-5])
+            o0[k] = 2*x0[k];
+    """
+    subs = {s: f"x{k}[k]" for k, s in enumerate(inputs)} | {s: f"p{k}" for k, s in enumerate(free)}
+    args = (
+        ["size_t n"]
+        + [f"const double *restrict x{k}" for k in range(len(inputs))]
+        + [f"double p{k}" for k in range(len(free))]
+        + [f"double *restrict o{k}" for k in range(len(names))]
+    )
+    taken = {f"x{k}" for k in range(len(inputs))} | {f"o{k}" for k in range(len(names))}
+    taken |= {f"p{k}" for k in range(len(free))}
+    lv = [f"o{k}[k]" for k in range(len(names))]
+    if cse:
+        body = _c_body(exprs, subs, lv, taken, "        ")
+    else:
+        nm = {s: sp.Symbol(v) for s, v in subs.items()}
+        body = [f"        {a} = {_print(e.xreplace(nm))};" for a, e in zip(lv, exprs, strict=True)]
+    outs = ", ".join(f"o{k} = {n}" for k, n in enumerate(names))
+    # Non-finite inputs are flagged by their exponent bits: integer operations that the
+    # compiler vectorises (isfinite() on doubles would need -ffast-math-like liberties).
+    flags = " | ".join(f"nonfinite(x{k}[k])" for k in range(len(inputs))) or "0"
+    return "\n".join(
+        [
+            "#include <math.h>",
+            "#include <stddef.h>",
+            "#include <stdint.h>",
+            "#include <string.h>",
+            "static inline uint64_t nonfinite(double v)",
+            "{",
+            "    uint64_t u;",
+            "    memcpy(&u, &v, sizeof u);",
+            "    return (u & 0x7ff0000000000000ULL) == 0x7ff0000000000000ULL;",
+            "}",
+            f"/* outputs: {outs}; returns 1 if any input is NaN or infinite */",
+            f"int {func}({', '.join(args)})",
+            "{",
+            "    uint64_t bad = 0;",
+            "    for (size_t k = 0; k < n; ++k) {",
+            f"        bad |= {flags};",
+            *body,
+            "    }",
+            "    return bad != 0;",
+            "}",
+            "",
+        ]
+    )
+
+
+def _filter_functions(name: str, filt: StateVariableFilter) -> list[str]:
+    """C source of the coefficient computation and the one-sample filter step."""
+    N = filt.order
+    P = name.upper()
+    return [
+        f"int {name}_filter_coefficients(double dt, double Ad[{P}_FILTER_ORDER][{P}_FILTER_ORDER],",
+        f"        double b0[{P}_FILTER_ORDER], double b1[{P}_FILTER_ORDER])",
+        "{",
+        f"    const double a = dt / {P}_FILTER_TAU;",
+        "    if (!(a > 0.0 && a <= 700.0)) return -1;",
+        "    const double e = exp(-a);",
+        f"    double c[{P}_FILTER_ORDER];",
+        "    c[0] = e;",
+        f"    for (int d = 1; d < {P}_FILTER_ORDER; ++d) c[d] = c[d - 1] * a / d;",
+        f"    for (int i = 0; i < {P}_FILTER_ORDER; ++i)",
+        f"        for (int j = 0; j < {P}_FILTER_ORDER; ++j) Ad[i][j] = j <= i ? c[i - j] : 0.0;",
+        "    /* positive series: b0[i] = e sum_{m>i} a^m/m! (i+1)/(m+1), b1[i] ... (m-i)/(m+1) */",
+        f"    for (int i = 0; i < {P}_FILTER_ORDER; ++i) {{",
+        "        double term = e;",
+        "        for (int m = 1; m <= i + 1; ++m) term *= a / m;",
+        "        double s0 = 0.0, s1 = 0.0;",
+        "        for (int m = i + 1;; ++m) {",
+        "            if (m > i + 1) term *= a / m;",
+        "            s0 += term * (i + 1.0) / (m + 1.0);",
+        "            s1 += term * (double)(m - i) / (m + 1.0);",
+        "            if ((m > a && term < 1e-17 * (s0 + s1)) || m > 100000) break;",
+        "        }",
+        "        b0[i] = s0;",
+        "        b1[i] = s1;",
+        "    }",
+        "    return 0;",
+        "}",
+        "",
+        f"static void {name}_step(const double Ad[{P}_FILTER_ORDER][{P}_FILTER_ORDER],",
+        f"        const double *b0, const double *b1, double *x, double u_prev, double u)",
+        "{",
+        f"    double xn[{P}_FILTER_ORDER];",
+        f"    for (int i = 0; i < {P}_FILTER_ORDER; ++i) {{",
+        "        double s = b0[i] * u_prev + b1[i] * u;",
+        "        for (int l = 0; l < i; ++l) s += Ad[i][l] * x[l];",
+        "        xn[i] = Ad[i][i] * x[i] + s;",
+        "    }",
+        f"    for (int i = 0; i < {P}_FILTER_ORDER; ++i) x[i] = xn[i];",
+        "}",
+        "",
+    ] if N > 0 else []
+
+
+def _outputs_of_states(filt: StateVariableFilter, state: str, k: int) -> str:
+    terms, scale = output_weights(filt, k)
+    s = " + ".join(f"({w!r}) * {state}[{j}]" for j, w in terms)
+    return f"({s}) * {scale!r}" if k else s
+
+
+def _signatures(exprset: ExpressionSet) -> tuple[str, str, str]:
+    n = exprset.name
+    syms = [s.name for s in exprset.symbols]
+    raws = [f"raw_{s}" for s in exprset.signals]
+    outs = list(exprset.names)
+    ev = ", ".join(
+        ["size_t n"] + [f"const double *{s}" for s in syms] + [f"double *{o}" for o in outs]
+    )
+    fi = ", ".join(
+        ["size_t n", "double dt"] + [f"const double *{r}" for r in raws]
+        + [f"double *{s}" for s in syms]
+    )
+    er = ", ".join(
+        ["size_t n", "double dt"] + [f"const double *{r}" for r in raws]
+        + [f"double *{o}" for o in outs]
+    )
+    return f"int {n}_eval({ev})", f"int {n}_filter({fi})", f"int {n}_eval_raw({er})"
+
+
+def generate_c(
+    exprset: ExpressionSet, estimator: StateVariableFilter | None = None
+) -> dict[str, str]:
+    """The text of ``<name>.h`` and ``<name>.c`` for *exprset*.
+
+    Parameters
+    ----------
+    exprset : ExpressionSet
+        The expressions, signals and parameter values.
+    estimator : StateVariableFilter, optional
+        The filter to carry; default as :func:`codegen._source.default_filter`.
+
+    Returns
+    -------
+    dict of file name to text
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> x = sp.Symbol("x")
+    >>> src = generate_c(ExpressionSet("sq", {"y": x**2}, {"x": [x]}))
+    >>> "y[k] = (x[k]*x[k]);" in src["sq.c"]
+    True
+    """
+    filt = default_filter(exprset, estimator)
+    name = exprset.name
+    P = name.upper()
+    raws = [f"raw_{s}" for s in exprset.signals]
+    used = {s.name for s in exprset.symbols} | set(exprset.names) | {p.name for p in exprset.params}
+    # Locals of the generated functions, and the libm functions they call.
+    local = set(raws) | {f"x_{s}" for s in exprset.signals} | {"Ad", "b0", "b1", "j"}
+    local |= {"exp", "fabs", "pow", "sqrt", "sin", "cos", "tan", "log", "fmax", "fmin"}
+    clash = used & local
+    if clash:
+        raise ExpressionError(
+            f"names {sorted(clash)} clash with locals or functions of the generated C"
+        )
+    sig_eval, sig_filter, sig_raw = _signatures(exprset)
+    head = header_lines(exprset, filt, [sig_eval + ";", sig_filter + ";", sig_raw + ";"])
+    comment = ["/*"] + [f" * {h}".rstrip() for h in head] + [" */"]
+    h = [
+        *comment,
+        f"#ifndef {P}_H",
+        f"#define {P}_H",
+        "",
+        "#include <stddef.h>",
+        "",
+        f"#define {P}_N_OUTPUTS {len(exprset.names)}",
+        f"#define {P}_FILTER_ORDER {filt.order}",
+        f"#define {P}_FILTER_TAU {filt.tau!r}",
+        "",
+        "/* The expressions on samples of the signal symbols; returns 0. */",
+        sig_eval + ";",
+        "/* The derivative filter on raw samples; returns 0, or -1 for a bad dt. */",
+        sig_filter + ";",
+        "/* Filter and expressions in one pass; returns 0, or -1 for a bad dt. */",
+        sig_raw + ";",
+        "/* The discretised filter x[k+1] = Ad x[k] + b0 y[k] + b1 y[k+1]; 0 or -1. */",
+        f"int {name}_filter_coefficients(double dt, double Ad[{P}_FILTER_ORDER]"
+        f"[{P}_FILTER_ORDER], double b0[{P}_FILTER_ORDER], double b1[{P}_FILTER_ORDER]);",
+        "",
+        f"#endif /* {P}_H */",
+        "",
+    ]
+    bound = list(exprset.bound_expressions().values())
+    syms = exprset.symbols
+    taken = used | set(raws) | {"n", "k", "dt"}
+    ev_body = _c_body(
+        bound, {s: f"{s.name}[k]" for s in syms}, [f"{o}[k]" for o in exprset.names],
+        taken, "        ",
+    )
+    # eval_raw: the filtered values as locals named after the symbols.
+    raw_body = _c_body(
+        bound, {s: s.name for s in syms}, [f"{o}[k]" for o in exprset.names], taken,
+        "        ",
+    )
+    states = {s: f"x_{s}" for s in exprset.signals}
+    coef = [
+        f"    double Ad[{P}_FILTER_ORDER][{P}_FILTER_ORDER], b0[{P}_FILTER_ORDER], "
+        f"b1[{P}_FILTER_ORDER];",
+        f"    if ({name}_filter_coefficients(dt, Ad, b0, b1) != 0) return -1;",
+        "    if (n == 0) return 0;",
+    ]
+    init = []
+    for s, xs in states.items():
+        init.append(f"    double {xs}[{P}_FILTER_ORDER];")
+        init.append(f"    for (int j = 0; j < {P}_FILTER_ORDER; ++j) {xs}[j] = raw_{s}[0];")
+    step = ["        if (k > 0) {"] + [
+        f"            {name}_step(Ad, b0, b1, {xs}, raw_{s}[k - 1], raw_{s}[k]);"
+        for s, xs in states.items()
+    ] + ["        }"]
+
+    def outputs(fmt: str) -> list[str]:
+        out = []
+        for s, syms_s in exprset.signals.items():
+            for k, sym in enumerate(syms_s):
+                out.append(fmt.format(sym=sym.name, val=_outputs_of_states(filt, states[s], k)))
+        return out
+
+    c = [
+        *comment,
+        f'#include "{name}.h"',
+        "",
+        "#include <math.h>",
+        "",
+        sig_eval,
+        "{",
+        "    for (size_t k = 0; k < n; ++k) {",
+        *ev_body,
+        "    }",
+        "    return 0;",
+        "}",
+        "",
+        *_filter_functions(name, filt),
+        sig_filter,
+        "{",
+        *coef,
+        *init,
+        "    for (size_t k = 0; k < n; ++k) {",
+        *step,
+        *outputs("        {sym}[k] = {val};"),
+        "    }",
+        "    return 0;",
+        "}",
+        "",
+        sig_raw,
+        "{",
+        *coef,
+        *init,
+        "    for (size_t k = 0; k < n; ++k) {",
+        *step,
+        *outputs("        const double {sym} = {val};"),
+        *raw_body,
+        "    }",
+        "    return 0;",
+        "}",
+        "",
+    ]
+    return {f"{name}.h": "\n".join(h), f"{name}.c": "\n".join(c)}
+
+
+def write_c(
+    exprset: ExpressionSet, out_dir: str | Path, estimator: StateVariableFilter | None = None
+) -> list[Path]:
+    """Write ``<name>.h`` and ``<name>.c`` into *out_dir* (created if absent).
+
+    Parameters
+    ----------
+    exprset : ExpressionSet
+        The set to generate.
+    out_dir : str or Path
+        Target directory.
+    estimator : StateVariableFilter, optional
+        The filter to carry.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+
+    Examples
+    --------
+    >>> import sympy as sp, tempfile
+    >>> x = sp.Symbol("x")
+    >>> paths = write_c(ExpressionSet("sq", {"y": x**2}, {"x": [x]}), tempfile.mkdtemp())
+    >>> [p.name for p in paths]
+    ['sq.h', 'sq.c']
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for fname, text in generate_c(exprset, estimator).items():
+        p = out / fname
+        p.write_text(text)
+        paths.append(p)
+    return paths

@@ -1,0 +1,213 @@
+"""Octave/MATLAB source for an expression set: vectorised functions, one per file.
+
+:func:`generate_octave` returns three function files:
+
+``[out1, out2, ...] = <name>_eval(sym1, sym2, ...)``
+    The expressions on samples of the signal symbols (element-wise, column or row vectors).
+``[sym1, sym2, ...] = <name>_filter(dt, raw1, raw2, ...)``
+    The state-variable filter: every signal symbol from the raw samples (uniform ``dt``);
+    each state is a first-order recursion run by the built-in ``filter``.
+``[out1, ...] = <name>_eval_raw(dt, raw1, raw2, ...)``
+    Both.
+
+Examples
+--------
+>>> import sympy as sp
+>>> x = sp.Symbol("x")
+>>> sorted(generate_octave(ExpressionSet("sq", {"y": x**2}, {"x": [x]})))
+['sq_eval.m', 'sq_eval_raw.m', 'sq_filter.m']
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import sympy as sp
+from sympy.printing.octave import OctaveCodePrinter
+
+from codegen._source import cse_all, default_filter, header_lines, output_weights
+from codegen.expressions import ExpressionSet
+from codegen.filters import StateVariableFilter
+
+__all__ = ["generate_octave", "write_octave"]
+
+
+def _print(expr: sp.Expr) -> str:
+    return OctaveCodePrinter({"inline": True}).doprint(expr)
+
+
+def _coefficients_function(name: str) -> list[str]:
+    return [
+        f"function [Ad, b0, b1] = {name}_coefficients(order, a)",
+        "  % Exact first-order-hold discretisation of the chain of lags (positive series).",
+        "  e = exp(-a);",
+        "  c = zeros(1, order);",
+        "  c(1) = e;",
+        "  for d = 2:order",
+        "    c(d) = c(d - 1) * a / (d - 1);",
+        "  end",
+        "  Ad = zeros(order, order);",
+        "  for i = 1:order",
+        "    for j = 1:i",
+        "      Ad(i, j) = c(i - j + 1);",
+        "    end",
+        "  end",
+        "  b0 = zeros(order, 1);",
+        "  b1 = zeros(order, 1);",
+        "  for i0 = 0:order - 1",
+        "    term = e;",
+        "    for m = 1:i0 + 1",
+        "      term = term * a / m;",
+        "    end",
+        "    s0 = 0.0;",
+        "    s1 = 0.0;",
+        "    m = i0 + 1;",
+        "    while true",
+        "      s0 = s0 + term * (i0 + 1.0) / (m + 1.0);",
+        "      s1 = s1 + term * (m - i0) / (m + 1.0);",
+        "      if (m > a && term < 1e-17 * (s0 + s1)) || m > 100000",
+        "        break;",
+        "      end",
+        "      m = m + 1;",
+        "      term = term * a / m;",
+        "    end",
+        "    b0(i0 + 1) = s0;",
+        "    b1(i0 + 1) = s1;",
+        "  end",
+        "end",
+    ]
+
+
+def _states_function(name: str) -> list[str]:
+    return [
+        f"function x = {name}_states(Ad, b0, b1, y)",
+        "  % States x(j, k) of the lag chain, at steady state on y(1); one filter() per state.",
+        "  y = y(:).';",
+        "  order = numel(b0);",
+        "  N = numel(y);",
+        "  x = zeros(order, N);",
+        "  p = Ad(1, 1);",
+        "  for j = 1:order",
+        "    x(j, 1) = y(1);",
+        "    if N > 1",
+        "      f = b0(j) * y(1:N - 1) + b1(j) * y(2:N);",
+        "      for m = 1:j - 1",
+        "        f = f + Ad(j, m) * x(m, 1:N - 1);",
+        "      end",
+        "      x(j, 2:N) = filter(1, [1, -p], f, p * y(1));",
+        "    end",
+        "  end",
+        "end",
+    ]
+
+
+def generate_octave(
+    exprset: ExpressionSet, estimator: StateVariableFilter | None = None
+) -> dict[str, str]:
+    """The text of ``<name>_eval.m``, ``<name>_filter.m`` and ``<name>_eval_raw.m``.
+
+    Parameters
+    ----------
+    exprset : ExpressionSet
+        The expressions, signals and parameter values.
+    estimator : StateVariableFilter, optional
+        The filter to carry; default as :func:`codegen._source.default_filter`.
+
+    Returns
+    -------
+    dict of file name to text
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> x = sp.Symbol("x")
+    >>> "y = x.^2;" in generate_octave(ExpressionSet("sq", {"y": x**2}, {"x": [x]}))["sq_eval.m"]
+    True
+    """
+    filt = default_filter(exprset, estimator)
+    name = exprset.name
+    syms = [s.name for s in exprset.symbols]
+    raws = [f"raw_{s}" for s in exprset.signals]
+    outs = list(exprset.names)
+    calls = [
+        f"[{', '.join(outs)}] = {name}_eval({', '.join(syms)})",
+        f"[{', '.join(syms)}] = {name}_filter(dt, {', '.join(raws)})",
+        f"[{', '.join(outs)}] = {name}_eval_raw(dt, {', '.join(raws)})",
+    ]
+    head = ["% " + h if h else "%" for h in header_lines(exprset, filt, calls)]
+    taken = set(syms) | set(outs) | set(raws) | {"dt"}
+    repl, reduced = cse_all(list(exprset.bound_expressions().values()), taken)
+    ev = [f"function [{', '.join(outs)}] = {name}_eval({', '.join(syms)})", *head]
+    ev += [f"  {s} = {_print(e)};" for s, e in repl]
+    ev += [f"  {o} = {_print(e)};" for o, e in zip(outs, reduced, strict=True)]
+    # Constant outputs and bare inputs still take the shape of the samples.
+    shape = syms[0]
+    ev += [f"  {o} = {o} + zeros(size({shape}));" for o, e in zip(outs, reduced, strict=True)
+           if not e.free_symbols]
+    ev.append("end")
+    fi = [f"function [{', '.join(syms)}] = {name}_filter(dt, {', '.join(raws)})", *head]
+    fi += [
+        f"  tau = {filt.tau!r};",
+        f"  order = {filt.order};",
+        "  a = dt / tau;",
+        "  if ~(a > 0 && a <= 700)",
+        f"    error('{name}_filter: dt/tau must be in (0, 700], got %g', a);",
+        "  end",
+        f"  [Ad, b0, b1] = {name}_coefficients(order, a);",
+    ]
+    for sname, ssyms in exprset.signals.items():
+        fi.append(f"  x = {name}_states(Ad, b0, b1, raw_{sname});")
+        for k, sym in enumerate(ssyms):
+            terms, scale = output_weights(filt, k)
+            comb = " + ".join(f"({w!r}) * x({j + 1}, :)" for j, w in terms)
+            val = f"({comb}) * {scale!r}" if k else comb
+            fi.append(f"  {sym.name} = reshape({val}, size(raw_{sname}));")
+    fi += ["end", "", *_coefficients_function(name), "", *_states_function(name)]
+    er = [
+        f"function [{', '.join(outs)}] = {name}_eval_raw(dt, {', '.join(raws)})",
+        *head,
+        f"  [{', '.join(syms)}] = {name}_filter(dt, {', '.join(raws)});",
+        f"  [{', '.join(outs)}] = {name}_eval({', '.join(syms)});",
+        "end",
+    ]
+    return {
+        f"{name}_eval.m": "\n".join(ev) + "\n",
+        f"{name}_filter.m": "\n".join(fi) + "\n",
+        f"{name}_eval_raw.m": "\n".join(er) + "\n",
+    }
+
+
+def write_octave(
+    exprset: ExpressionSet, out_dir: str | Path, estimator: StateVariableFilter | None = None
+) -> list[Path]:
+    """Write the ``.m`` files of :func:`generate_octave` into *out_dir*.
+
+    Parameters
+    ----------
+    exprset : ExpressionSet
+        The set to generate.
+    out_dir : str or Path
+        Target directory (created if absent).
+    estimator : StateVariableFilter, optional
+        The filter to carry.
+
+    Returns
+    -------
+    list of Path
+
+    Examples
+    --------
+    >>> import sympy as sp, tempfile
+    >>> x = sp.Symbol("x")
+    >>> paths = write_octave(ExpressionSet("sq", {"y": x**2}, {"x": [x]}), tempfile.mkdtemp())
+    >>> [p.name for p in paths]
+    ['sq_eval.m', 'sq_filter.m', 'sq_eval_raw.m']
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for fname, text in generate_octave(exprset, estimator).items():
+        p = out / fname
+        p.write_text(text)
+        paths.append(p)
+    return paths

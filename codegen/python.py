@@ -1,0 +1,233 @@
+"""A standalone Python module for an expression set, needing only numpy.
+
+:func:`generate_python` returns ``<name>.py`` with:
+
+``evaluate(sym1, sym2, ...) -> dict``
+    The expressions on samples of the signal symbols.
+``filter_signals(dt, raw1, raw2, ...) -> dict``
+    The state-variable filter: every signal symbol from raw samples (uniform ``dt``).
+    Each state is a first-order recursion, run blockwise (blocks of 64 samples as one
+    matrix product, the carries between blocks by the same method recursively), so there
+    is no Python loop per sample and no scipy.
+``evaluate_raw(dt, raw1, raw2, ...) -> dict``
+    Both.
+
+Examples
+--------
+>>> import sympy as sp
+>>> x = sp.Symbol("x")
+>>> src = generate_python(ExpressionSet("sq", {"y": x**2}, {"x": [x]}))["sq.py"]
+>>> "def evaluate(x):" in src
+True
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import sympy as sp
+from sympy.printing.numpy import NumPyPrinter
+
+from codegen._source import cse_all, default_filter, header_lines, output_weights
+from codegen.expressions import ExpressionSet
+from codegen.filters import StateVariableFilter
+
+__all__ = ["generate_python", "write_python"]
+
+
+def _print(expr: sp.Expr) -> str:
+    return NumPyPrinter({"fully_qualified_modules": True}).doprint(expr)
+
+
+_RUNTIME = '''
+
+def _coefficients(order, a):
+    """Exact first-order-hold discretisation of the chain of lags (positive series)."""
+    e = math.exp(-a)
+    c = [e]
+    for d in range(1, order):
+        c.append(c[-1] * a / d)
+    Ad = numpy.zeros((order, order))
+    for i in range(order):
+        for j in range(i + 1):
+            Ad[i, j] = c[i - j]
+    b0 = numpy.zeros(order)
+    b1 = numpy.zeros(order)
+    for i in range(order):
+        term = e
+        for m in range(1, i + 2):
+            term *= a / m
+        m = i + 1
+        s0 = s1 = 0.0
+        while True:
+            s0 += term * (i + 1.0) / (m + 1.0)
+            s1 += term * (m - i) / (m + 1.0)
+            if (m > a and term < 1e-17 * (s0 + s1)) or m > 100000:
+                break
+            m += 1
+            term *= a / m
+        b0[i] = s0
+        b1[i] = s1
+    return Ad, b0, b1
+
+
+def _recursion(f, p, y0, block=64):
+    """y[k] = p y[k-1] + f[k] with y[-1] = y0, without a Python loop per sample."""
+    n = f.shape[0]
+    if n <= block:
+        y = numpy.empty(n)
+        prev = y0
+        for k in range(n):
+            prev = p * prev + f[k]
+            y[k] = prev
+        return y
+    nb = -(-n // block)
+    padded = numpy.zeros(nb * block)
+    padded[:n] = f
+    lag = numpy.subtract.outer(numpy.arange(block), numpy.arange(block))
+    powers = p ** numpy.arange(block + 1, dtype=float)
+    T = numpy.where(lag >= 0, powers[numpy.clip(lag, 0, block)], 0.0)
+    local = padded.reshape(nb, block) @ T.T  # each block from a zero start
+    ends = _recursion(local[:, -1], powers[block], y0, block)  # the carries
+    starts = numpy.concatenate(([y0], ends[:-1]))
+    return (local + starts[:, None] * powers[1:][None, :]).ravel()[:n]
+
+
+def _states(Ad, b0, b1, y):
+    """States of the lag chain at every sample, at steady state on y[0]."""
+    order = b0.shape[0]
+    p = Ad[0, 0]
+    x = numpy.empty((order, y.shape[0]))
+    for j in range(order):
+        x[j, 0] = y[0]
+        if y.shape[0] > 1:
+            f = b0[j] * y[:-1] + b1[j] * y[1:]
+            for m in range(j):
+                f += Ad[j, m] * x[m, :-1]
+            x[j, 1:] = _recursion(f, p, p * y[0])
+    return x
+
+
+def _raw(name, y):
+    y = numpy.asarray(y, dtype=float)
+    if y.ndim != 1 or y.shape[0] < 1:
+        raise ValueError(f"raw signal {name!r} must be a non-empty 1-D array")
+    bad = ~numpy.isfinite(y)
+    if bad.any():
+        raise ValueError(f"raw signal {name!r} is not finite at sample {int(numpy.flatnonzero(bad)[0])}")
+    return y
+'''
+
+
+def generate_python(
+    exprset: ExpressionSet, estimator: StateVariableFilter | None = None
+) -> dict[str, str]:
+    """The text of the standalone module ``<name>.py``.
+
+    Parameters
+    ----------
+    exprset : ExpressionSet
+        The expressions, signals and parameter values.
+    estimator : StateVariableFilter, optional
+        The filter to carry; default as :func:`codegen._source.default_filter`.
+
+    Returns
+    -------
+    dict of file name to text
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> x = sp.Symbol("x")
+    >>> list(generate_python(ExpressionSet("sq", {"y": x**2}, {"x": [x]})))
+    ['sq.py']
+    """
+    filt = default_filter(exprset, estimator)
+    name = exprset.name
+    syms = [s.name for s in exprset.symbols]
+    raws = [f"raw_{s}" for s in exprset.signals]
+    outs = list(exprset.names)
+    calls = [
+        f"evaluate({', '.join(syms)}) -> dict of {', '.join(outs)}",
+        f"filter_signals(dt, {', '.join(raws)}) -> dict of {', '.join(syms)}",
+        f"evaluate_raw(dt, {', '.join(raws)}) -> dict of {', '.join(outs)}",
+    ]
+    head = header_lines(exprset, filt, calls)
+    taken = set(syms) | set(outs) | set(raws) | {"dt", "numpy", "math", "shape"}
+    repl, reduced = cse_all(list(exprset.bound_expressions().values()), taken)
+    lines = ['"""' + head[0], *head[1:], "", "Needs only numpy.", '"""', ""]
+    lines += ["import math", "", "import numpy", ""]
+    lines += [f"__all__ = ['evaluate', 'evaluate_raw', 'filter_signals']", ""]
+    lines += [f"NAME = {name!r}", f"OUTPUTS = {tuple(outs)!r}", f"SYMBOLS = {tuple(syms)!r}"]
+    lines += [
+        f"SIGNALS = {dict((s, tuple(x.name for x in v)) for s, v in exprset.signals.items())!r}",
+        f"FILTER_TAU = {filt.tau!r}",
+        f"FILTER_ORDER = {filt.order}",
+    ]
+    lines.append(_RUNTIME)
+    lines += ["", f"def evaluate({', '.join(syms)}):"]
+    lines.append('    """The expressions on samples of the signal symbols, as a dict."""')
+    lines += [f"    {s} = numpy.asarray({s}, dtype=float)" for s in syms]
+    lines.append(f"    shape = numpy.broadcast_shapes({', '.join(f'{s}.shape' for s in syms)})")
+    lines += [f"    {s} = {_print(e)}" for s, e in repl]
+    lines += [f"    {o} = {_print(e)}" for o, e in zip(outs, reduced, strict=True)]
+    items = ", ".join(f"{o!r}: numpy.broadcast_to({o}, shape).astype(float)" for o in outs)
+    lines += [f"    return {{{items}}}", ""]
+    lines += ["", f"def filter_signals(dt, {', '.join(raws)}):"]
+    lines.append('    """Every signal symbol from raw samples through the state-variable filter."""')
+    lines += [
+        "    a = dt / FILTER_TAU",
+        "    if not (0.0 < a <= 700.0):",
+        "        raise ValueError(f'dt/tau must be in (0, 700], got {a}')",
+        "    Ad, b0, b1 = _coefficients(FILTER_ORDER, a)",
+        "    out = {}",
+    ]
+    for sname, ssyms in exprset.signals.items():
+        lines.append(f"    x = _states(Ad, b0, b1, _raw({sname!r}, raw_{sname}))")
+        for k, sym in enumerate(ssyms):
+            terms, scale = output_weights(filt, k)
+            comb = " + ".join(f"({w!r}) * x[{j}]" for j, w in terms)
+            val = f"({comb}) * {scale!r}" if k else f"{comb} + 0.0"
+            lines.append(f"    out[{sym.name!r}] = {val}")
+    lines += ["    return out", ""]
+    lines += ["", f"def evaluate_raw(dt, {', '.join(raws)}):"]
+    lines.append('    """Filter the raw samples, then evaluate the expressions."""')
+    lines.append(f"    f = filter_signals(dt, {', '.join(raws)})")
+    lines.append(f"    return evaluate({', '.join(f'f[{s!r}]' for s in syms)})")
+    return {f"{name}.py": "\n".join(lines) + "\n"}
+
+
+def write_python(
+    exprset: ExpressionSet, out_dir: str | Path, estimator: StateVariableFilter | None = None
+) -> list[Path]:
+    """Write the module of :func:`generate_python` into *out_dir*.
+
+    Parameters
+    ----------
+    exprset : ExpressionSet
+        The set to generate.
+    out_dir : str or Path
+        Target directory (created if absent).
+    estimator : StateVariableFilter, optional
+        The filter to carry.
+
+    Returns
+    -------
+    list of Path
+
+    Examples
+    --------
+    >>> import sympy as sp, tempfile
+    >>> x = sp.Symbol("x")
+    >>> [p.name for p in write_python(ExpressionSet("sq", {"y": x**2}, {"x": [x]}),
+    ...                               tempfile.mkdtemp())]
+    ['sq.py']
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for fname, text in generate_python(exprset, estimator).items():
+        p = out / fname
+        p.write_text(text)
+        paths.append(p)
+    return paths
