@@ -26,6 +26,7 @@ import sympy as sp
 from sympy.printing.octave import OctaveCodePrinter
 
 from codegen._source import cse_all, default_filter, header_lines, output_weights
+from codegen.errors import ExpressionError
 from codegen.expressions import ExpressionSet
 from codegen.filters import StateVariableFilter
 
@@ -136,6 +137,10 @@ def generate_octave(
     ]
     head = ["% " + h if h else "%" for h in header_lines(exprset, filt, calls)]
     taken = set(syms) | set(outs) | set(raws) | {"dt"}
+    clash = {v for v in set(syms) | set(outs) if v.startswith("svf_") or v == "dt"}
+    clash |= (set(syms) | set(outs)) & set(raws)
+    if clash:
+        raise ExpressionError(f"names {sorted(clash)} clash with locals of the generated Octave")
     repl, reduced = cse_all(list(exprset.bound_expressions().values()), taken)
     ev = [f"function [{', '.join(outs)}] = {name}_eval({', '.join(syms)})", *head]
     ev += [f"  {s} = {_print(e)};" for s, e in repl]
@@ -147,19 +152,17 @@ def generate_octave(
     ev.append("end")
     fi = [f"function [{', '.join(syms)}] = {name}_filter(dt, {', '.join(raws)})", *head]
     fi += [
-        f"  tau = {filt.tau!r};",
-        f"  order = {filt.order};",
-        "  a = dt / tau;",
-        "  if ~(a > 0 && a <= 700)",
-        f"    error('{name}_filter: dt/tau must be in (0, 700], got %g', a);",
+        f"  svf_a = dt / {filt.tau!r};  % dt / tau",
+        "  if ~(svf_a > 0 && svf_a <= 700)",
+        f"    error('{name}_filter: dt/tau must be in (0, 700], got %g', svf_a);",
         "  end",
-        f"  [Ad, b0, b1] = {name}_coefficients(order, a);",
+        f"  [svf_Ad, svf_b0, svf_b1] = {name}_coefficients({filt.order}, svf_a);",
     ]
     for sname, ssyms in exprset.signals.items():
-        fi.append(f"  x = {name}_states(Ad, b0, b1, raw_{sname});")
+        fi.append(f"  svf_x = {name}_states(svf_Ad, svf_b0, svf_b1, raw_{sname});")
         for k, sym in enumerate(ssyms):
             terms, scale = output_weights(filt, k)
-            comb = " + ".join(f"({w!r}) * x({j + 1}, :)" for j, w in terms)
+            comb = " + ".join(f"({w!r}) * svf_x({j + 1}, :)" for j, w in terms)
             val = f"({comb}) * {scale!r}" if k else comb
             fi.append(f"  {sym.name} = reshape({val}, size(raw_{sname}));")
     fi += ["end", "", *_coefficients_function(name), "", *_states_function(name)]

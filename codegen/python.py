@@ -29,6 +29,7 @@ import sympy as sp
 from sympy.printing.numpy import NumPyPrinter
 
 from codegen._source import cse_all, default_filter, header_lines, output_weights
+from codegen.errors import ExpressionError
 from codegen.expressions import ExpressionSet
 from codegen.filters import StateVariableFilter
 
@@ -104,7 +105,7 @@ def _states(Ad, b0, b1, y):
             f = b0[j] * y[:-1] + b1[j] * y[1:]
             for m in range(j):
                 f += Ad[j, m] * x[m, :-1]
-            x[j, 1:] = _recursion(f, p, p * y[0])
+            x[j, 1:] = _recursion(f, p, y[0])
     return x
 
 
@@ -153,11 +154,15 @@ def generate_python(
         f"evaluate_raw(dt, {', '.join(raws)}) -> dict of {', '.join(outs)}",
     ]
     head = header_lines(exprset, filt, calls)
-    taken = set(syms) | set(outs) | set(raws) | {"dt", "numpy", "math", "shape"}
+    reserved = {"dt", "numpy", "math", "shape", "evaluate", "evaluate_raw", "filter_signals"}
+    taken = set(syms) | set(outs) | set(raws) | reserved
+    clash = (set(syms) | set(outs)) & (reserved | set(raws))
+    if clash:
+        raise ExpressionError(f"names {sorted(clash)} clash with names of the generated module")
     repl, reduced = cse_all(list(exprset.bound_expressions().values()), taken)
     lines = ['"""' + head[0], *head[1:], "", "Needs only numpy.", '"""', ""]
     lines += ["import math", "", "import numpy", ""]
-    lines += [f"__all__ = ['evaluate', 'evaluate_raw', 'filter_signals']", ""]
+    lines += ["__all__ = ['evaluate', 'evaluate_raw', 'filter_signals']", ""]
     lines += [f"NAME = {name!r}", f"OUTPUTS = {tuple(outs)!r}", f"SYMBOLS = {tuple(syms)!r}"]
     lines += [
         f"SIGNALS = {dict((s, tuple(x.name for x in v)) for s, v in exprset.signals.items())!r}",
@@ -174,7 +179,7 @@ def generate_python(
     items = ", ".join(f"{o!r}: numpy.broadcast_to({o}, shape).astype(float)" for o in outs)
     lines += [f"    return {{{items}}}", ""]
     lines += ["", f"def filter_signals(dt, {', '.join(raws)}):"]
-    lines.append('    """Every signal symbol from raw samples through the state-variable filter."""')
+    lines.append('    """Every signal symbol from raw samples through the derivative filter."""')
     lines += [
         "    a = dt / FILTER_TAU",
         "    if not (0.0 < a <= 700.0):",
