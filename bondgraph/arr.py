@@ -74,9 +74,17 @@ def _signal_atoms(expr: sp.Expr) -> dict[tuple[str, int], sp.Expr]:
 
 
 def _positive(expr: sp.Expr, positive: Mapping[sp.Symbol, sp.Symbol]) -> sp.Expr:
-    """|expr| simplified under the assumption that the mapped parameters are positive."""
+    """|expr| simplified: the mapped parameters are positive and signals are real."""
+    real = {
+        atom: sp.Dummy(f"s{k}", real=True) for k, atom in enumerate(_signal_atoms(expr).values())
+    }
+    # derivatives first, so that i(t) inside Derivative(i(t), t) is not replaced alone
+    ders = {a: d for a, d in real.items() if isinstance(a, sp.Derivative)}
+    plain = {a: d for a, d in real.items() if not isinstance(a, sp.Derivative)}
+    e = expr.xreplace(ders).xreplace(plain).xreplace(positive)
     back = {v: k for k, v in positive.items()}
-    return sp.Abs(expr.xreplace(positive)).xreplace(back)
+    back.update({d: a for a, d in real.items()})
+    return sp.Abs(e).xreplace(back)
 
 
 @dataclass(frozen=True)
@@ -314,7 +322,10 @@ def derive_arrs(bg: BondGraph) -> ARRSet:
             continue
         name = f"ARR{len(arrs) + 1}"
         supports.append(_support(caus, k))
-        arrs.append(_robust(name, eq.owner, r, params, positive, bounded, supports[-1]))
+        owner = eq.owner
+        if isinstance(bg[owner], Sensor):  # a redundant measurement: report its junction
+            owner = bg.bonds_of(owner)[0].other(owner)
+        arrs.append(_robust(name, owner, r, params, positive, bounded, supports[-1]))
     if not arrs:
         raise DerivationError(
             f"{bg.name}: the sensors {', '.join(s.name for s in sensors)} add no redundancy "

@@ -135,7 +135,9 @@ def _equality(owner: str, role: str, a: Var, b: Var, scale: sp.Expr = sp.S.One) 
 
 def _assign(owner: str, role: str, var: Var, value: Solver, deps: tuple[Var, ...] = ()):
     """The equation var = value(deps), solvable for ``var`` only."""
-    return Equation(owner, role, (var, *deps), {var: value}, lambda v: v[var] - value(v))
+    # known values (sources, measurements) go first so that ARRs read them directly
+    prio = -1 if role in ("source", "sensor") else 0
+    return Equation(owner, role, (var, *deps), {var: value}, lambda v: v[var] - value(v), prio)
 
 
 def build_equations(bg: BondGraph, mode: str) -> tuple[list[Equation], dict[str, list[Equation]]]:
@@ -433,13 +435,35 @@ def _conflict_message(bg: BondGraph, prop: _Propagation, k: int) -> str:
     )
 
 
-def _solve_tears(bg: BondGraph, prop: _Propagation, tears: dict[sp.Expr, Var], closures: list[int]):
-    """Solve the loop-closing equations for the tear variables and substitute back."""
+def _solve_tears(
+    bg: BondGraph,
+    prop: _Propagation,
+    tears: dict[sp.Expr, Var],
+    closures: list[int],
+    strict: bool = True,
+) -> tuple[dict[sp.Expr, sp.Expr], list[int]]:
+    """Solve the loop-closing equations for the tear variables and substitute back.
+
+    Returns the solution and the closing equations used.  With ``strict=False``
+    (diagnosis), closures through a derivative are not loops and are left alone.
+    """
     syms = list(tears)
     residuals = [prop.equations[k].residual(prop.values) for k in closures]
     names = sorted(
         {prop.equations[k].owner for k in closures} | {tears[s].split(":")[-1] for s in syms}
     )
+    if not strict:
+        algebraic = [
+            (k, r)
+            for k, r in zip(closures, residuals, strict=True)
+            if not any(r.has(sp.Derivative(s, t)) for s in syms)
+        ]
+        closures = [k for k, _ in algebraic]
+        residuals = [r for _, r in algebraic]
+        used = {s for r in residuals for s in syms if r.has(s)}
+        syms = [s for s in syms if s in used]
+        if not closures or len(closures) != len(syms):
+            return {}, []  # not loops: the torn part is simply not determined (unmonitored)
     for r in residuals:
         if any(r.has(sp.Derivative(s, t)) for s in syms):
             raise CausalityError(
@@ -465,7 +489,7 @@ def _solve_tears(bg: BondGraph, prop: _Propagation, tears: dict[sp.Expr, Var], c
     back = {s: sp.simplify(sol[0][d]) for s, d in zip(syms, dummies, strict=True)}
     for var, expr in list(prop.values.items()):
         prop.values[var] = expr.xreplace(back)
-    return back
+    return back, closures
 
 
 def assign_causality(bg: BondGraph, mode: str = "integral") -> Causality:
@@ -529,16 +553,17 @@ def assign_causality(bg: BondGraph, mode: str = "integral") -> Causality:
         if len(closures) < len(tears) and not diagnosis:
             names = ", ".join(v.split(":")[1] for v in tears.values())
             raise CausalityError(f"the causality of {names} is not determined by the graph")
-        closures = closures[: len(tears)]
-        if closures:
-            _solve_tears(bg, prop, tears, closures)
-            for k in closures:
-                prop.redundant.remove(k)
-                prop.used.add(k)
+        # prefer closing loops with unsensed equations: sensed balances are the ARRs
+        closures.sort(key=lambda k: prop.equations[k].priority)
+        chosen = closures[: len(tears)]
+        back, used = _solve_tears(bg, prop, tears, chosen, strict=not diagnosis)
+        for k in used:
+            prop.redundant.remove(k)
+            prop.used.add(k)
+        if used:
             loops.append(
                 sorted(
-                    {prop.equations[k].owner for k in closures}
-                    | {v.split(":")[1] for v in tears.values()}
+                    {prop.equations[k].owner for k in used} | {tears[s].split(":")[1] for s in back}
                 )
             )
     if not diagnosis:

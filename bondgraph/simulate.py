@@ -108,9 +108,7 @@ def _param_values(se: StateEquations, overrides: Mapping[str, float] | None) -> 
     for sym, v in se.parameters.items():
         if isinstance(v, Uncertain):
             values[sym.name] = v.nominal
-        elif isinstance(v, float | int):
-            values[sym.name] = float(v)
-        elif isinstance(v, sp.Expr) and v.is_number:
+        elif isinstance(v, float | int) or (isinstance(v, sp.Expr) and v.is_number):
             values[sym.name] = float(v)
     for name, v in (overrides or {}).items():
         if sp.Symbol(name) not in se.parameters:
