@@ -294,7 +294,8 @@ class _Propagation:
     def __post_init__(self) -> None:
         self._by_var: dict[Var, list[int]] = {}
         self._unknown: list[int] = []
-        self._heap: list[tuple[int, int]] = []
+        self._heap: list[tuple[int, int, int]] = []
+        self._seq = 0
         for k in range(len(self.equations)):
             self._index(k)
 
@@ -319,7 +320,10 @@ class _Propagation:
             if k not in self.redundant:
                 self.redundant.append(k)
         elif n == 1:
-            heapq.heappush(self._heap, (self.equations[k].priority, k))
+            # FIFO within a priority: breadth-first from the knowns, i.e. shortest causal
+            # paths, which keeps each ARR in its simplest form
+            self._seq += 1
+            heapq.heappush(self._heap, (self.equations[k].priority, self._seq, k))
 
     def know(self, var: Var, expr: sp.Expr, by: int | None = None) -> None:
         self.values[var] = expr
@@ -331,7 +335,7 @@ class _Propagation:
 
     def run(self) -> None:
         while self._heap:
-            _, k = heapq.heappop(self._heap)
+            _, _, k = heapq.heappop(self._heap)
             if k in self.used or self._unknown[k] != 1:
                 continue
             eq = self.equations[k]

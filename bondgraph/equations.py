@@ -192,6 +192,9 @@ def state_equations(bg: BondGraph) -> StateEquations:
     caus = assign_causality(bg, "integral")
     values = caus.values
     dx = {sp.Function(var[3:])(t): expr for var, expr in values.items() if var.startswith("dx:")}
+    # states in the order their elements were added to the graph
+    position = {name: k for k, name in enumerate(bg.elements)}
+    dx = dict(sorted(dx.items(), key=lambda kv: position[kv[0].func.__name__.partition("_")[2]]))
     outputs = {var[2:]: expr for var, expr in values.items() if var.startswith("y:")}
     # modulated laws may read sensor signals: replace them by the true outputs
     sensor_fns = {sp.Function(n)(t): h for n, h in outputs.items()}

@@ -20,6 +20,7 @@ Examples
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -288,12 +289,12 @@ class Simulator:
             return [*dx, *extra]
 
         cuts = sorted({0.0, float(t_end), *[f.at for f in faults if 0.0 < f.at < t_end]})
-        n_samples = int(math.floor(t_end * rate + 1e-9)) + 1
+        n_samples = math.floor(t_end * rate + 1e-9) + 1
         ts = np.arange(n_samples) / rate
         Xs = np.empty((offset, n_samples))
         seg_params = []
         X = X0
-        for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+        for a, b in itertools.pairwise(cuts):
             pvals, bias, act = self._active(faults, a, healthy)
             sol = solve_ivp(
                 rhs,

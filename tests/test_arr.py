@@ -79,7 +79,7 @@ def close(a, b, rel=1e-12, trials=5):
 def test_dc_motor_residuals_by_hand(dc_motor):
     arrs = dc_motor.arrs()
     assert len(arrs) == 2 and arrs.names == ("ARR1", "ARR2")
-    U, Ra, La, K, Jm, fm, N, Jz = sp.symbols("U Ra La K Jm fm N Jz")
+    _U, Ra, La, K, Jm, fm, N, Jz = sp.symbols("U Ra La K Jm fm N Jz")
     i, w = y("i"), y("omega")
     r1 = y("U") - La * y("i", 1) - Ra * i - K * w
     r2 = K * i - fm * w - (Jm + Jz / N**2) * y("omega", 1)
