@@ -2,11 +2,11 @@
 
 :func:`generate_c` returns ``<name>.h`` and ``<name>.c`` (libm only):
 
-``int <name>_eval(size_t n, const double *<sym>..., double *<out>...)``
+``int <name>_eval(size_t n_, const double *<sym>..., double *<out>...)``
     The expressions on samples of the signal symbols (derivatives already known).
-``int <name>_filter(size_t n, double dt, const double *raw_<signal>..., double *<sym>...)``
+``int <name>_filter(size_t n_, double dt, const double *raw_<signal>..., double *<sym>...)``
     The state-variable filter: every signal symbol from the raw samples.
-``int <name>_eval_raw(size_t n, double dt, const double *raw_<signal>..., double *<out>...)``
+``int <name>_eval_raw(size_t n_, double dt, const double *raw_<signal>..., double *<out>...)``
     Both at once, one sample at a time (no scratch arrays).
 
 All return 0, or -1 when ``dt`` is not positive or ``dt/tau > 700``.  The expressions are
@@ -217,14 +217,14 @@ def _signatures(exprset: ExpressionSet) -> tuple[str, str, str]:
     raws = [f"raw_{s}" for s in exprset.signals]
     outs = list(exprset.names)
     ev = ", ".join(
-        ["size_t n"] + [f"const double *{s}" for s in syms] + [f"double *{o}" for o in outs]
+        ["size_t n_"] + [f"const double *{s}" for s in syms] + [f"double *{o}" for o in outs]
     )
     fi = ", ".join(
-        ["size_t n", "double dt"] + [f"const double *{r}" for r in raws]
+        ["size_t n_", "double dt"] + [f"const double *{r}" for r in raws]
         + [f"double *{s}" for s in syms]
     )
     er = ", ".join(
-        ["size_t n", "double dt"] + [f"const double *{r}" for r in raws]
+        ["size_t n_", "double dt"] + [f"const double *{r}" for r in raws]
         + [f"double *{o}" for o in outs]
     )
     return f"int {n}_eval({ev})", f"int {n}_filter({fi})", f"int {n}_eval_raw({er})"
@@ -251,7 +251,7 @@ def generate_c(
     >>> import sympy as sp
     >>> x = sp.Symbol("x")
     >>> src = generate_c(ExpressionSet("sq", {"y": x**2}, {"x": [x]}))
-    >>> "y[k] = (x[k]*x[k]);" in src["sq.c"]
+    >>> "y[k_] = (x[k_]*x[k_]);" in src["sq.c"]
     True
     """
     filt = default_filter(exprset, estimator)
@@ -260,7 +260,7 @@ def generate_c(
     raws = [f"raw_{s}" for s in exprset.signals]
     used = {s.name for s in exprset.symbols} | set(exprset.names) | {p.name for p in exprset.params}
     # Locals of the generated functions, and the libm functions they call.
-    local = set(raws) | {f"x_{s}" for s in exprset.signals} | {"Ad", "b0", "b1", "j"}
+    local = set(raws) | {f"x_{s}" for s in exprset.signals} | {"Ad", "b0", "b1", "j_", "k_", "n_"}
     local |= {"exp", "fabs", "pow", "sqrt", "sin", "cos", "tan", "log", "fmax", "fmin"}
     clash = used & local
     if clash:
@@ -287,7 +287,7 @@ def generate_c(
         sig_filter + ";",
         "/* Filter and expressions in one pass; returns 0, or -1 for a bad dt. */",
         sig_raw + ";",
-        "/* The discretised filter x[k+1] = Ad x[k] + b0 y[k] + b1 y[k+1]; 0 or -1. */",
+        "/* The discretised filter x[k+1] = Ad x[k_] + b0 y[k_] + b1 y[k+1]; 0 or -1. */",
         f"int {name}_filter_coefficients(double dt, double Ad[{P}_FILTER_ORDER]"
         f"[{P}_FILTER_ORDER], double b0[{P}_FILTER_ORDER], double b1[{P}_FILTER_ORDER]);",
         "",
@@ -296,14 +296,14 @@ def generate_c(
     ]
     bound = list(exprset.bound_expressions().values())
     syms = exprset.symbols
-    taken = used | set(raws) | {"n", "k", "dt"}
+    taken = used | set(raws) | {"n_", "k_", "dt"}
     ev_body = _c_body(
-        bound, {s: f"{s.name}[k]" for s in syms}, [f"{o}[k]" for o in exprset.names],
+        bound, {s: f"{s.name}[k_]" for s in syms}, [f"{o}[k_]" for o in exprset.names],
         taken, "        ",
     )
     # eval_raw: the filtered values as locals named after the symbols.
     raw_body = _c_body(
-        bound, {s: s.name for s in syms}, [f"{o}[k]" for o in exprset.names], taken,
+        bound, {s: s.name for s in syms}, [f"{o}[k_]" for o in exprset.names], taken,
         "        ",
     )
     states = {s: f"x_{s}" for s in exprset.signals}
@@ -311,14 +311,14 @@ def generate_c(
         f"    double Ad[{P}_FILTER_ORDER][{P}_FILTER_ORDER], b0[{P}_FILTER_ORDER], "
         f"b1[{P}_FILTER_ORDER];",
         f"    if ({name}_filter_coefficients(dt, Ad, b0, b1) != 0) return -1;",
-        "    if (n == 0) return 0;",
+        "    if (n_ == 0) return 0;",
     ]
     init = []
     for s, xs in states.items():
         init.append(f"    double {xs}[{P}_FILTER_ORDER];")
-        init.append(f"    for (int j = 0; j < {P}_FILTER_ORDER; ++j) {xs}[j] = raw_{s}[0];")
-    step = ["        if (k > 0) {"] + [
-        f"            {name}_step(Ad, b0, b1, {xs}, raw_{s}[k - 1], raw_{s}[k]);"
+        init.append(f"    for (int j_ = 0; j_ < {P}_FILTER_ORDER; ++j_) {xs}[j_] = raw_{s}[0];")
+    step = ["        if (k_ > 0) {"] + [
+        f"            {name}_step(Ad, b0, b1, {xs}, raw_{s}[k_ - 1], raw_{s}[k_]);"
         for s, xs in states.items()
     ] + ["        }"]
 
@@ -337,7 +337,7 @@ def generate_c(
         "",
         sig_eval,
         "{",
-        "    for (size_t k = 0; k < n; ++k) {",
+        "    for (size_t k_ = 0; k_ < n_; ++k_) {",
         *ev_body,
         "    }",
         "    return 0;",
@@ -348,9 +348,9 @@ def generate_c(
         "{",
         *coef,
         *init,
-        "    for (size_t k = 0; k < n; ++k) {",
+        "    for (size_t k_ = 0; k_ < n_; ++k_) {",
         *step,
-        *outputs("        {sym}[k] = {val};"),
+        *outputs("        {sym}[k_] = {val};"),
         "    }",
         "    return 0;",
         "}",
@@ -359,7 +359,7 @@ def generate_c(
         "{",
         *coef,
         *init,
-        "    for (size_t k = 0; k < n; ++k) {",
+        "    for (size_t k_ = 0; k_ < n_; ++k_) {",
         *step,
         *outputs("        const double {sym} = {val};"),
         *raw_body,

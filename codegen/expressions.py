@@ -48,7 +48,7 @@ _RESERVED = frozenset(
         "register", "restrict", "return", "short", "signed", "sizeof", "static", "struct",
         "switch", "typedef", "union", "unsigned", "void", "volatile", "while", "end",
         "endif", "endfor", "endwhile", "endfunction", "function", "global", "persistent",
-        "otherwise", "until", "unwind_protect", "np", "n", "k", "dt", "size_t",
+        "otherwise", "until", "unwind_protect", "dt", "size_t", "ans", "pi", "Inf", "NaN",
     }
 ) | frozenset(keyword.kwlist)
 

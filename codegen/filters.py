@@ -85,7 +85,7 @@ def check_time(t: np.ndarray) -> float:
     ------
     DataError
         Naming the first bad sample: non-finite, not increasing, or an interval differing
-        from the mean by more than :data:`UNIFORM_RTOL` relative.
+        from the first by more than :data:`UNIFORM_RTOL` relative.
 
     Examples
     --------
@@ -102,14 +102,16 @@ def check_time(t: np.ndarray) -> float:
     nonpos = d <= 0
     if nonpos.any():
         k = int(np.flatnonzero(nonpos)[0]) + 1
-        raise DataError(f"time stamps are not strictly increasing at sample {k} (t = {t[k]!r})")
+        raise DataError(
+            f"time stamps are not strictly increasing at sample {k} (t = {float(t[k])!r})"
+        )
     dt = float((t[-1] - t[0]) / (t.shape[0] - 1))
-    off = np.abs(d - dt) > UNIFORM_RTOL * dt
+    off = np.abs(d - d[0]) > UNIFORM_RTOL * d[0]
     if off.any():
         k = int(np.flatnonzero(off)[0]) + 1
         raise DataError(
-            f"time stamps are not uniform at sample {k}: interval {d[k - 1]!r} against the "
-            f"mean {dt!r} (relative tolerance {UNIFORM_RTOL})"
+            f"time stamps are not uniform at sample {k}: interval {float(d[k - 1])!r} "
+            f"against the first interval {float(d[0])!r} (relative tolerance {UNIFORM_RTOL})"
         )
     return dt
 

@@ -493,6 +493,12 @@ class CompiledExpressions:
                 n: np.array(np.broadcast_to(np.asarray(v, dtype=np.float64), shape))
                 for n, v in zip(self.names, out_l, strict=True)
             }
+            if out is not None and length is not None:
+                for name in self.names:
+                    if name in out:
+                        dest = self._out_array(out, name, length)
+                        np.copyto(dest, result[name])
+                        result[name] = dest
             flat = [np.atleast_1d(a) for a in arrays]
             if check and not all(math.isfinite(float(np.sum(a))) for a in flat):
                 self._bad(flat, [np.atleast_1d(v) for v in result.values()],

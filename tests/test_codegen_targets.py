@@ -252,7 +252,7 @@ def test_generation_is_deterministic():
 def test_c_header_names_model_expressions_and_argument_order():
     h = generate_target("c", dc_motor_set())["dc_motor.h"]
     assert "dc_motor" in h and "r1 = " in h and "DC motor joint" in h
-    assert ("int dc_motor_eval(size_t n, const double *i, const double *i_d1, "
+    assert ("int dc_motor_eval(size_t n_, const double *i, const double *i_d1, "
             "const double *omega, const double *omega_d1, const double *U, double *r1") in h
 
 

@@ -23,23 +23,23 @@
  *   with a first-order hold (signal linear between samples); state at steady state on
  *   the first sample.  Uniform sample time dt required.
  * Functions and argument order:
- *   int dc_motor_eval(size_t n, const double *i, const double *i_d1, const double *omega, const double *omega_d1, const double *U, double *r1, double *r2, double *a1, double *a2);
- *   int dc_motor_filter(size_t n, double dt, const double *raw_i, const double *raw_omega, const double *raw_U, double *i, double *i_d1, double *omega, double *omega_d1, double *U);
- *   int dc_motor_eval_raw(size_t n, double dt, const double *raw_i, const double *raw_omega, const double *raw_U, double *r1, double *r2, double *a1, double *a2);
+ *   int dc_motor_eval(size_t n_, const double *i, const double *i_d1, const double *omega, const double *omega_d1, const double *U, double *r1, double *r2, double *a1, double *a2);
+ *   int dc_motor_filter(size_t n_, double dt, const double *raw_i, const double *raw_omega, const double *raw_U, double *i, double *i_d1, double *omega, double *omega_d1, double *U);
+ *   int dc_motor_eval_raw(size_t n_, double dt, const double *raw_i, const double *raw_omega, const double *raw_U, double *r1, double *r2, double *a1, double *a2);
  */
 #include "dc_motor.h"
 
 #include <math.h>
 
-int dc_motor_eval(size_t n, const double *i, const double *i_d1, const double *omega, const double *omega_d1, const double *U, double *r1, double *r2, double *a1, double *a2)
+int dc_motor_eval(size_t n_, const double *i, const double *i_d1, const double *omega, const double *omega_d1, const double *U, double *r1, double *r2, double *a1, double *a2)
 {
-    for (size_t k = 0; k < n; ++k) {
-        const double cse0 = fabs(i[k]);
-        const double cse1 = fabs(omega[k]);
-        r1[k] = U[k] - 8.1300000000000008*i[k] - 0.085000000000000006*i_d1[k] - 0.042999999999999997*omega[k];
-        r2[k] = 0.042999999999999997*i[k] - 0.40000000000000002*omega[k] - 0.03111111111111111*omega_d1[k];
-        a1[k] = 0.5*cse0 + 0.0040000000000000001*cse1 + 0.0050000000000000001*fabs(i_d1[k]) + 0.072349752499572609;
-        a2[k] = 0.0040000000000000001*cse0 + 0.040000000000000001*cse1 + 0.029999999999999999*fabs(omega_d1[k]) + 0.027105276339556412;
+    for (size_t k_ = 0; k_ < n_; ++k_) {
+        const double cse0 = fabs(i[k_]);
+        const double cse1 = fabs(omega[k_]);
+        r1[k_] = U[k_] - 8.1300000000000008*i[k_] - 0.085000000000000006*i_d1[k_] - 0.042999999999999997*omega[k_];
+        r2[k_] = 0.042999999999999997*i[k_] - 0.40000000000000002*omega[k_] - 0.03111111111111111*omega_d1[k_];
+        a1[k_] = 0.5*cse0 + 0.0040000000000000001*cse1 + 0.0050000000000000001*fabs(i_d1[k_]) + 0.072349752499572609;
+        a2[k_] = 0.0040000000000000001*cse0 + 0.040000000000000001*cse1 + 0.029999999999999999*fabs(omega_d1[k_]) + 0.027105276339556412;
     }
     return 0;
 }
@@ -84,48 +84,48 @@ static void dc_motor_step(const double Ad[DC_MOTOR_FILTER_ORDER][DC_MOTOR_FILTER
     for (int i = 0; i < DC_MOTOR_FILTER_ORDER; ++i) x[i] = xn[i];
 }
 
-int dc_motor_filter(size_t n, double dt, const double *raw_i, const double *raw_omega, const double *raw_U, double *i, double *i_d1, double *omega, double *omega_d1, double *U)
+int dc_motor_filter(size_t n_, double dt, const double *raw_i, const double *raw_omega, const double *raw_U, double *i, double *i_d1, double *omega, double *omega_d1, double *U)
 {
     double Ad[DC_MOTOR_FILTER_ORDER][DC_MOTOR_FILTER_ORDER], b0[DC_MOTOR_FILTER_ORDER], b1[DC_MOTOR_FILTER_ORDER];
     if (dc_motor_filter_coefficients(dt, Ad, b0, b1) != 0) return -1;
-    if (n == 0) return 0;
+    if (n_ == 0) return 0;
     double x_i[DC_MOTOR_FILTER_ORDER];
-    for (int j = 0; j < DC_MOTOR_FILTER_ORDER; ++j) x_i[j] = raw_i[0];
+    for (int j_ = 0; j_ < DC_MOTOR_FILTER_ORDER; ++j_) x_i[j_] = raw_i[0];
     double x_omega[DC_MOTOR_FILTER_ORDER];
-    for (int j = 0; j < DC_MOTOR_FILTER_ORDER; ++j) x_omega[j] = raw_omega[0];
+    for (int j_ = 0; j_ < DC_MOTOR_FILTER_ORDER; ++j_) x_omega[j_] = raw_omega[0];
     double x_U[DC_MOTOR_FILTER_ORDER];
-    for (int j = 0; j < DC_MOTOR_FILTER_ORDER; ++j) x_U[j] = raw_U[0];
-    for (size_t k = 0; k < n; ++k) {
-        if (k > 0) {
-            dc_motor_step(Ad, b0, b1, x_i, raw_i[k - 1], raw_i[k]);
-            dc_motor_step(Ad, b0, b1, x_omega, raw_omega[k - 1], raw_omega[k]);
-            dc_motor_step(Ad, b0, b1, x_U, raw_U[k - 1], raw_U[k]);
+    for (int j_ = 0; j_ < DC_MOTOR_FILTER_ORDER; ++j_) x_U[j_] = raw_U[0];
+    for (size_t k_ = 0; k_ < n_; ++k_) {
+        if (k_ > 0) {
+            dc_motor_step(Ad, b0, b1, x_i, raw_i[k_ - 1], raw_i[k_]);
+            dc_motor_step(Ad, b0, b1, x_omega, raw_omega[k_ - 1], raw_omega[k_]);
+            dc_motor_step(Ad, b0, b1, x_U, raw_U[k_ - 1], raw_U[k_]);
         }
-        i[k] = (1.0) * x_i[1];
-        i_d1[k] = ((1.0) * x_i[0] + (-1.0) * x_i[1]) * 100.0;
-        omega[k] = (1.0) * x_omega[1];
-        omega_d1[k] = ((1.0) * x_omega[0] + (-1.0) * x_omega[1]) * 100.0;
-        U[k] = (1.0) * x_U[1];
+        i[k_] = (1.0) * x_i[1];
+        i_d1[k_] = ((1.0) * x_i[0] + (-1.0) * x_i[1]) * 100.0;
+        omega[k_] = (1.0) * x_omega[1];
+        omega_d1[k_] = ((1.0) * x_omega[0] + (-1.0) * x_omega[1]) * 100.0;
+        U[k_] = (1.0) * x_U[1];
     }
     return 0;
 }
 
-int dc_motor_eval_raw(size_t n, double dt, const double *raw_i, const double *raw_omega, const double *raw_U, double *r1, double *r2, double *a1, double *a2)
+int dc_motor_eval_raw(size_t n_, double dt, const double *raw_i, const double *raw_omega, const double *raw_U, double *r1, double *r2, double *a1, double *a2)
 {
     double Ad[DC_MOTOR_FILTER_ORDER][DC_MOTOR_FILTER_ORDER], b0[DC_MOTOR_FILTER_ORDER], b1[DC_MOTOR_FILTER_ORDER];
     if (dc_motor_filter_coefficients(dt, Ad, b0, b1) != 0) return -1;
-    if (n == 0) return 0;
+    if (n_ == 0) return 0;
     double x_i[DC_MOTOR_FILTER_ORDER];
-    for (int j = 0; j < DC_MOTOR_FILTER_ORDER; ++j) x_i[j] = raw_i[0];
+    for (int j_ = 0; j_ < DC_MOTOR_FILTER_ORDER; ++j_) x_i[j_] = raw_i[0];
     double x_omega[DC_MOTOR_FILTER_ORDER];
-    for (int j = 0; j < DC_MOTOR_FILTER_ORDER; ++j) x_omega[j] = raw_omega[0];
+    for (int j_ = 0; j_ < DC_MOTOR_FILTER_ORDER; ++j_) x_omega[j_] = raw_omega[0];
     double x_U[DC_MOTOR_FILTER_ORDER];
-    for (int j = 0; j < DC_MOTOR_FILTER_ORDER; ++j) x_U[j] = raw_U[0];
-    for (size_t k = 0; k < n; ++k) {
-        if (k > 0) {
-            dc_motor_step(Ad, b0, b1, x_i, raw_i[k - 1], raw_i[k]);
-            dc_motor_step(Ad, b0, b1, x_omega, raw_omega[k - 1], raw_omega[k]);
-            dc_motor_step(Ad, b0, b1, x_U, raw_U[k - 1], raw_U[k]);
+    for (int j_ = 0; j_ < DC_MOTOR_FILTER_ORDER; ++j_) x_U[j_] = raw_U[0];
+    for (size_t k_ = 0; k_ < n_; ++k_) {
+        if (k_ > 0) {
+            dc_motor_step(Ad, b0, b1, x_i, raw_i[k_ - 1], raw_i[k_]);
+            dc_motor_step(Ad, b0, b1, x_omega, raw_omega[k_ - 1], raw_omega[k_]);
+            dc_motor_step(Ad, b0, b1, x_U, raw_U[k_ - 1], raw_U[k_]);
         }
         const double i = (1.0) * x_i[1];
         const double i_d1 = ((1.0) * x_i[0] + (-1.0) * x_i[1]) * 100.0;
@@ -134,10 +134,10 @@ int dc_motor_eval_raw(size_t n, double dt, const double *raw_i, const double *ra
         const double U = (1.0) * x_U[1];
         const double cse0 = fabs(i);
         const double cse1 = fabs(omega);
-        r1[k] = U - 8.1300000000000008*i - 0.085000000000000006*i_d1 - 0.042999999999999997*omega;
-        r2[k] = 0.042999999999999997*i - 0.40000000000000002*omega - 0.03111111111111111*omega_d1;
-        a1[k] = 0.5*cse0 + 0.0040000000000000001*cse1 + 0.0050000000000000001*fabs(i_d1) + 0.072349752499572609;
-        a2[k] = 0.0040000000000000001*cse0 + 0.040000000000000001*cse1 + 0.029999999999999999*fabs(omega_d1) + 0.027105276339556412;
+        r1[k_] = U - 8.1300000000000008*i - 0.085000000000000006*i_d1 - 0.042999999999999997*omega;
+        r2[k_] = 0.042999999999999997*i - 0.40000000000000002*omega - 0.03111111111111111*omega_d1;
+        a1[k_] = 0.5*cse0 + 0.0040000000000000001*cse1 + 0.0050000000000000001*fabs(i_d1) + 0.072349752499572609;
+        a2[k_] = 0.0040000000000000001*cse0 + 0.040000000000000001*cse1 + 0.029999999999999999*fabs(omega_d1) + 0.027105276339556412;
     }
     return 0;
 }

@@ -23,9 +23,9 @@
  *   with a first-order hold (signal linear between samples); state at steady state on
  *   the first sample.  Uniform sample time dt required.
  * Functions and argument order:
- *   int dc_motor_eval(size_t n, const double *i, const double *i_d1, const double *omega, const double *omega_d1, const double *U, double *r1, double *r2, double *a1, double *a2);
- *   int dc_motor_filter(size_t n, double dt, const double *raw_i, const double *raw_omega, const double *raw_U, double *i, double *i_d1, double *omega, double *omega_d1, double *U);
- *   int dc_motor_eval_raw(size_t n, double dt, const double *raw_i, const double *raw_omega, const double *raw_U, double *r1, double *r2, double *a1, double *a2);
+ *   int dc_motor_eval(size_t n_, const double *i, const double *i_d1, const double *omega, const double *omega_d1, const double *U, double *r1, double *r2, double *a1, double *a2);
+ *   int dc_motor_filter(size_t n_, double dt, const double *raw_i, const double *raw_omega, const double *raw_U, double *i, double *i_d1, double *omega, double *omega_d1, double *U);
+ *   int dc_motor_eval_raw(size_t n_, double dt, const double *raw_i, const double *raw_omega, const double *raw_U, double *r1, double *r2, double *a1, double *a2);
  */
 #ifndef DC_MOTOR_H
 #define DC_MOTOR_H
@@ -37,12 +37,12 @@
 #define DC_MOTOR_FILTER_TAU 0.01
 
 /* The expressions on samples of the signal symbols; returns 0. */
-int dc_motor_eval(size_t n, const double *i, const double *i_d1, const double *omega, const double *omega_d1, const double *U, double *r1, double *r2, double *a1, double *a2);
+int dc_motor_eval(size_t n_, const double *i, const double *i_d1, const double *omega, const double *omega_d1, const double *U, double *r1, double *r2, double *a1, double *a2);
 /* The derivative filter on raw samples; returns 0, or -1 for a bad dt. */
-int dc_motor_filter(size_t n, double dt, const double *raw_i, const double *raw_omega, const double *raw_U, double *i, double *i_d1, double *omega, double *omega_d1, double *U);
+int dc_motor_filter(size_t n_, double dt, const double *raw_i, const double *raw_omega, const double *raw_U, double *i, double *i_d1, double *omega, double *omega_d1, double *U);
 /* Filter and expressions in one pass; returns 0, or -1 for a bad dt. */
-int dc_motor_eval_raw(size_t n, double dt, const double *raw_i, const double *raw_omega, const double *raw_U, double *r1, double *r2, double *a1, double *a2);
-/* The discretised filter x[k+1] = Ad x[k] + b0 y[k] + b1 y[k+1]; 0 or -1. */
+int dc_motor_eval_raw(size_t n_, double dt, const double *raw_i, const double *raw_omega, const double *raw_U, double *r1, double *r2, double *a1, double *a2);
+/* The discretised filter x[k+1] = Ad x[k_] + b0 y[k_] + b1 y[k+1]; 0 or -1. */
 int dc_motor_filter_coefficients(double dt, double Ad[DC_MOTOR_FILTER_ORDER][DC_MOTOR_FILTER_ORDER], double b0[DC_MOTOR_FILTER_ORDER], double b1[DC_MOTOR_FILTER_ORDER]);
 
 #endif /* DC_MOTOR_H */
