@@ -23,7 +23,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
-from codegen.c import generate_c, write_c
+from codegen.c import generate_c
 from codegen.errors import CodegenError, DataError, ExpressionError
 from codegen.expressions import ExpressionSet
 from codegen.filters import (
@@ -42,8 +42,8 @@ from codegen.numeric import (
     compile_expressions,
     compile_scalar,
 )
-from codegen.octave import generate_octave, write_octave
-from codegen.python import generate_python, write_python
+from codegen.octave import generate_octave
+from codegen.python import generate_python
 
 __all__ = [
     "BACKENDS",

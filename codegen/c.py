@@ -108,7 +108,7 @@ def c_kernel_source(
     --------
     >>> import sympy as sp
     >>> x = sp.Symbol("x")
-    >>> print(c_kernel_source("f", ["y"], [2 * x], [x]).splitlines()[-5])
+    >>> print(c_kernel_source("f", ["y"], [2 * x], [x]).splitlines()[-4])
             o0[k] = 2*x0[k];
     """
     subs = {s: f"x{k}[k]" for k, s in enumerate(inputs)} | {s: f"p{k}" for k, s in enumerate(free)}
@@ -191,7 +191,7 @@ def _filter_functions(name: str, filt: StateVariableFilter) -> list[str]:
         "}",
         "",
         f"static void {name}_step(const double Ad[{P}_FILTER_ORDER][{P}_FILTER_ORDER],",
-        f"        const double *b0, const double *b1, double *x, double u_prev, double u)",
+        "        const double *b0, const double *b1, double *x, double u_prev, double u)",
         "{",
         f"    double xn[{P}_FILTER_ORDER];",
         f"    for (int i = 0; i < {P}_FILTER_ORDER; ++i) {{",

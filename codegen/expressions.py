@@ -422,7 +422,8 @@ class ExpressionSet:
         )
 
     def __str__(self) -> str:
-        lines = [f"ExpressionSet {self.name}" + (f": {self.description}" if self.description else "")]
+        desc = f": {self.description}" if self.description else ""
+        lines = [f"ExpressionSet {self.name}{desc}"]
         lines += [f"  {n} = {e}" for n, e in self.expressions.items()]
         lines.append("  signals: " + ", ".join(
             f"{s} -> ({', '.join(str(x) for x in syms)})" for s, syms in self.signals.items()

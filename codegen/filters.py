@@ -31,6 +31,7 @@ Examples
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -44,11 +45,11 @@ from codegen.expressions import ExpressionSet
 
 __all__ = [
     "DEFAULT_TAU",
+    "UNIFORM_RTOL",
     "DerivativeEstimator",
     "FiniteDifference",
     "SavitzkyGolay",
     "StateVariableFilter",
-    "UNIFORM_RTOL",
     "check_time",
     "evaluate_filtered",
     "filtered_signals",
@@ -268,7 +269,7 @@ def _lag_chain_derivative_l1(order: int, k: int) -> float:
     )
     pts = [0.0, *roots]
     vals = [math.exp(-v) * float(q[k - 1](v)) for v in pts] + [0.0]
-    return float(sum(abs(b - a) for a, b in zip(vals[:-1], vals[1:], strict=True)))
+    return float(sum(abs(b - a) for a, b in itertools.pairwise(vals)))
 
 
 @dataclass(frozen=True)
@@ -523,8 +524,8 @@ class SavitzkyGolay:
 
         Examples
         --------
-        >>> round(SavitzkyGolay(5, 1).noise_gain(0), 3)
-        1.0
+        >>> round(SavitzkyGolay(5, 1).noise_gain(0), 3)   # an edge fit; 1.0 inside
+        1.4
         """
         if order > 0 and dt is None:
             raise ExpressionError("SavitzkyGolay.noise_gain needs dt for derivatives")

@@ -540,7 +540,9 @@ class CompiledExpressions:
                 for o in outs:
                     o[lo:hi][bad] = np.nan
 
-    def _gather(self, data: Mapping[str, np.ndarray | float]) -> tuple[list[np.ndarray], int | None]:
+    def _gather(
+        self, data: Mapping[str, np.ndarray | float]
+    ) -> tuple[list[np.ndarray], int | None]:
         arrays = []
         length = None
         for name in self.inputs:
@@ -669,7 +671,8 @@ def compile_expressions(
     if backend == "numpy":
         source = _numpy_source(names, ordered, input_syms, free_syms, cse)
         namespace: dict[str, Any] = {"np": np, "math": math, "isfinite": math.isfinite}
-        exec(compile(source, "<codegen.numeric kernel>", "exec"), namespace)  # noqa: S102
+        # The source is generated here from sympy trees, never from user text.
+        exec(compile(source, "<codegen.numeric kernel>", "exec"), namespace)
         kernel = namespace["kernel"]
 
         def run(

@@ -127,7 +127,7 @@ def test_time_and_data_errors():
         f.derivatives(np.r_[t[:3], t[2], t[4:]], np.ones(10), 1)
     y = np.ones(10)
     y[6] = np.nan
-    with pytest.raises(DataError, match="signal 'i' is not finite.*sample 6"):
+    with pytest.raises(DataError, match=r"signal 'i' is not finite.*sample 6"):
         f.derivatives(t, y, 1, name="i")
     with pytest.raises(ExpressionError, match="order"):
         f.derivatives(t, np.ones(10), 2)
