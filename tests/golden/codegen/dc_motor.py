@@ -116,7 +116,8 @@ def _raw(name, y):
         raise ValueError(f"raw signal {name!r} must be a non-empty 1-D array")
     bad = ~numpy.isfinite(y)
     if bad.any():
-        raise ValueError(f"raw signal {name!r} is not finite at sample {int(numpy.flatnonzero(bad)[0])}")
+        first = int(numpy.flatnonzero(bad)[0])
+        raise ValueError(f"raw signal {name!r} is not finite at sample {first}")
     return y
 
 
