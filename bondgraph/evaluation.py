@@ -47,7 +47,7 @@ from codegen.filters import (
     filtered_signals,
 )
 
-__all__ = ["Evaluation", "compile_arrs", "evaluate"]
+__all__ = ["Evaluation", "compile_arrs", "evaluate", "evaluate_expressions"]
 
 METHODS = ("exact", "filter", "savgol", "diff")
 
@@ -145,11 +145,13 @@ def compile_arrs(
     arrs: ARRSet,
     zeta_gains: Mapping[int, float] | None = None,
     params: Mapping[str, float] | None = None,
+    extra: Mapping[str, sp.Expr] | None = None,
 ) -> ExpressionSet:
     """The ARR set as one :class:`codegen.expressions.ExpressionSet`.
 
-    Outputs are ``r_<name>``, ``lo_<name>``, ``hi_<name>`` and ``a_<name>`` for each ARR; the
-    derivative noise bounds are ``zeta_gains[k]`` times the sensor bound.
+    Outputs are ``r_<name>``, ``lo_<name>``, ``hi_<name>`` and ``a_<name>`` for each ARR, then
+    the ``extra`` expressions; the derivative noise bounds are ``zeta_gains[k]`` times the
+    sensor bound.
 
     Examples
     --------
@@ -172,6 +174,7 @@ def compile_arrs(
         exprs[f"lo_{a.name}"] = a.threshold_low
         exprs[f"hi_{a.name}"] = a.threshold_high
         exprs[f"a_{a.name}"] = a.threshold
+    exprs.update(extra or {})
     for name, v in (params or {}).items():
         sym = sp.Symbol(name)
         if sym not in values and not any(sym in e.free_symbols for e in exprs.values()):
@@ -239,6 +242,97 @@ def _add_startup_bound(arrs, es, est, t, raw, out) -> None:
         out[f"lo_{a}"] = out[f"lo_{a}"] - extra
 
 
+def evaluate_expressions(
+    arrs: ARRSet,
+    data,
+    *,
+    method: str = "auto",
+    derivatives: Mapping[str, np.ndarray] | None = None,
+    tau: float | None = None,
+    window: int | None = None,
+    params: Mapping[str, float] | None = None,
+    extra: Mapping[str, sp.Expr] | None = None,
+    startup_bound: bool = True,
+) -> tuple[np.ndarray, dict[str, np.ndarray], str]:
+    """The compiled ARR set (and ``extra`` expressions of the same signals) on data.
+
+    Returns the time stamps, every output by name (see :func:`compile_arrs`) as an array of
+    the samples' length, and the method used.  Parameters as :func:`evaluate`.
+    """
+    if method not in (*METHODS, "auto"):
+        raise DataError(f"unknown evaluation method {method!r}: use one of {METHODS}")
+    t, signals, exact_d, run = _split_data(arrs, data)
+    if derivatives is not None:
+        exact_d = dict(derivatives)
+    if method == "auto":
+        noisy = run is None or any(b > 0 for b in run.sensor_bounds.values())
+        method = "filter" if noisy or exact_d is None else "exact"
+    exprs_all = [a.residual for a in arrs] + list((extra or {}).values())
+    max_order = max((k for e in exprs_all for (_, k) in _orders(e)), default=0)
+    try:
+        if method == "exact":
+            if len(t) > 1 and np.any(np.diff(t) <= 0):
+                k = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
+                raise DataError(f"time stamps are not strictly increasing at sample {k}")
+            es = compile_arrs(arrs, {k: 0.0 for k in range(1, max_order + 1)}, params, extra)
+            feed = {}
+            for sname, syms in es.signals.items():
+                if sname not in signals:
+                    raise DataError(f"{arrs.model}: signal {sname!r} is missing from the data")
+                feed[syms[0].name] = signals[sname]
+                for k, s in enumerate(syms[1:], start=1):
+                    if k > 1 or exact_d is None or sname not in exact_d:
+                        raise DataError(
+                            f"{arrs.model}: method 'exact' needs derivative {k} of {sname!r}; "
+                            "pass derivatives= or use method='filter'"
+                        )
+                    feed[s.name] = exact_d[sname]
+        else:
+            est = _estimator(method, tau, window, max_order)
+            dt = check_time(t)
+            gains = {k: est.noise_gain(k, dt) for k in range(0, max_order + 1)}
+            es = compile_arrs(arrs, gains, params, extra)
+            g0 = gains[0]
+            if g0 != 1.0:  # the order-0 noise bounds scale by the estimator's own gain too
+                es = ExpressionSet(
+                    es.name,
+                    es.expressions,
+                    es.signals,
+                    {k: v * g0 if _is_order0_zeta(k) else v for k, v in es.params.items()},
+                )
+            for sname in es.signals:
+                if sname not in signals:
+                    raise DataError(f"{arrs.model}: signal {sname!r} is missing from the data")
+            raw = {s: signals[s] for s in es.signals}
+            feed = filtered_signals(es, t, raw, est)
+        out = dict(es.compile()(feed))
+        if method == "filter" and startup_bound:
+            _add_startup_bound(arrs, es, est, t, raw, out)
+    except DataError:
+        raise
+    except CodegenError as exc:
+        raise DataError(f"{arrs.model}: {exc}") from exc
+    n = len(t)
+    full = {}
+    for k, v in out.items():
+        v = np.asarray(v, dtype=float)
+        full[k] = np.broadcast_to(v, (n,)).copy() if v.shape != (n,) else v
+    return t, full, method
+
+
+def _orders(expr: sp.Expr):
+    from bondgraph.arr import _signal_atoms
+
+    return _signal_atoms(expr)
+
+
+def _is_order0_zeta(sym: sp.Symbol) -> bool:
+    name = str(sym)
+    return name.startswith("zeta_") and not any(
+        part.startswith("d") and part[1:].isdigit() for part in name.split("_")[2:]
+    )
+
+
 def evaluate(
     arrs: ARRSet,
     data,
@@ -279,74 +373,21 @@ def evaluate(
         Missing signals, unequal lengths, NaN or inf, non-increasing or non-uniform time
         stamps (naming the signal and the first bad sample).
     """
-    if method not in (*METHODS, "auto"):
-        raise DataError(f"unknown evaluation method {method!r}: use one of {METHODS}")
-    t, signals, exact_d, run = _split_data(arrs, data)
-    if derivatives is not None:
-        exact_d = dict(derivatives)
-    if method == "auto":
-        noisy = run is None or any(b > 0 for b in run.sensor_bounds.values())
-        method = "filter" if noisy or exact_d is None else "exact"
-    max_order = max((k for a in arrs for k in a.derivative_orders.values()), default=0)
-    try:
-        if method == "exact":
-            if len(t) > 1 and np.any(np.diff(t) <= 0):
-                k = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
-                raise DataError(f"time stamps are not strictly increasing at sample {k}")
-            es = compile_arrs(arrs, {k: 0.0 for k in range(1, max_order + 1)}, params)
-            feed = {}
-            for sname, syms in es.signals.items():
-                if sname not in signals:
-                    raise DataError(f"{arrs.model}: signal {sname!r} is missing from the data")
-                feed[syms[0].name] = signals[sname]
-                for k, s in enumerate(syms[1:], start=1):
-                    if k > 1 or exact_d is None or sname not in exact_d:
-                        raise DataError(
-                            f"{arrs.model}: method 'exact' needs derivative {k} of {sname!r}; "
-                            "pass derivatives= or use method='filter'"
-                        )
-                    feed[s.name] = exact_d[sname]
-        else:
-            est = _estimator(method, tau, window, max_order)
-            dt = check_time(t)
-            gains = {k: est.noise_gain(k, dt) for k in range(0, max_order + 1)}
-            es = compile_arrs(arrs, gains, params)
-            # noise bounds on the order-0 signals scale by the filter's own gain too
-            g0 = gains[0]
-            if g0 != 1.0:
-                es = ExpressionSet(
-                    es.name,
-                    es.expressions,
-                    es.signals,
-                    {
-                        k: (v * g0 if str(k).startswith("zeta_") and "_d" not in str(k)[5:] else v)
-                        for k, v in es.params.items()
-                    },
-                )
-            for sname in es.signals:
-                if sname not in signals:
-                    raise DataError(f"{arrs.model}: signal {sname!r} is missing from the data")
-            raw = {s: signals[s] for s in es.signals}
-            feed = filtered_signals(es, t, raw, est)
-        out = dict(es.compile()(feed))
-        if method == "filter":
-            _add_startup_bound(arrs, es, est, t, raw, out)
-    except DataError:
-        raise
-    except CodegenError as exc:
-        raise DataError(f"{arrs.model}: {exc}") from exc
-    n = len(t)
-
-    def full(x):
-        x = np.asarray(x, dtype=float)
-        return np.broadcast_to(x, (n,)).copy() if x.shape != (n,) else x
-
+    t, out, method = evaluate_expressions(
+        arrs,
+        data,
+        method=method,
+        derivatives=derivatives,
+        tau=tau,
+        window=window,
+        params=params,
+    )
     names = arrs.names
     return Evaluation(
         t=t,
-        residuals={a: full(out[f"r_{a}"]) for a in names},
-        thresholds={a: full(out[f"a_{a}"]) for a in names},
-        lower={a: full(out[f"lo_{a}"]) for a in names},
-        upper={a: full(out[f"hi_{a}"]) for a in names},
+        residuals={a: out[f"r_{a}"] for a in names},
+        thresholds={a: out[f"a_{a}"] for a in names},
+        lower={a: out[f"lo_{a}"] for a in names},
+        upper={a: out[f"hi_{a}"] for a in names},
         method=method,
     )
