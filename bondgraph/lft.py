@@ -694,8 +694,9 @@ def lft_arrs(bg: BondGraph, *, conductance: str = "exact") -> list[LFTARR]:
                 c0 = _without_w(c, w_fns)
                 if c0 != c:
                     first_order = True
-                coeffs[name][k] = c0
-                g_i += c0 * sp.diff(z, t, k)
+                if c0 != 0:
+                    coeffs[name][k] = c0
+                    g_i += c0 * sp.diff(z, t, k)
             terms[w.parameter] = terms.get(w.parameter, sp.S.Zero) + g_i
         values = dict(base_values)
         sym_terms, low_terms, high_terms = [], [], []
@@ -747,7 +748,7 @@ def lft_arrs(bg: BondGraph, *, conductance: str = "exact") -> list[LFTARR]:
 def _simplify(expr: sp.Expr, signs: Mapping[sp.Symbol, sp.Symbol]) -> sp.Expr:
     """Cancel the parameter magnitudes in a bound term (``Delta/Ra * Ra |i|``)."""
     back = {v: k for k, v in signs.items()}
-    return sp.expand(sp.cancel(expr.xreplace(signs))).xreplace(back)
+    return sp.factor_terms(sp.expand(sp.cancel(expr.xreplace(signs)))).xreplace(back)
 
 
 def _without_w(expr: sp.Expr, w_fns: Mapping[sp.Expr, FictitiousInput]) -> sp.Expr:
