@@ -47,6 +47,7 @@ from bondgraph.elements import (
     De,
     Df,
     I,
+    IField,
     Junction,
     One,
     R,
@@ -237,7 +238,7 @@ def build_equations(bg: BondGraph, mode: str) -> tuple[list[Equation], dict[str,
             if diagnosis:
                 eqs.append(derivative)
             else:
-                storage[el.name] = [derivative, *integral]
+                storage[el.name] = ([integral[0].variables[0]], [derivative], integral)
         elif isinstance(el, _TwoPort):
             (b1,) = [b for b in bonds if b.head == el.name]
             (b2,) = [b for b in bonds if b.tail == el.name]
@@ -254,30 +255,93 @@ def build_equations(bg: BondGraph, mode: str) -> tuple[list[Equation], dict[str,
             eqs.append(_assign(el.name, "no-power", zero_var, lambda v: sp.Integer(0)))
             y = el.signal
             integral = isinstance(el, Df) and el.integral
+            junction = b.other(el.name)
             if diagnosis:
                 val = sp.diff(y, t) if integral else y
                 eqs.append(_assign(el.name, "sensor", meas_var, lambda v, val=val: val))
+                if integral:
+                    eqs.append(_assign(el.name, "sensor", f"X:{junction}", lambda v, y=y: y))
             elif integral:
-                x = state_function("x", el.name)
                 eqs.append(
                     _assign(
                         el.name,
-                        "state",
-                        f"dx:{x.func.__name__}",
-                        lambda v, m=meas_var: v[m],
-                        (meas_var,),
+                        "output",
+                        f"y:{el.name}",
+                        lambda v, x=f"X:{junction}": v[x],
+                        (f"X:{junction}",),
                     )
                 )
-                eqs.append(_assign(el.name, "output", f"y:{el.name}", lambda v, x=x: x))
             else:
                 eqs.append(
                     _assign(
                         el.name, "output", f"y:{el.name}", lambda v, m=meas_var: v[m], (meas_var,)
                     )
                 )
+        elif isinstance(el, IField):
+            ports = [b for b in bonds if b.head == el.name]
+            flows = [f_(b) for b in ports]
+            disp = [f"X:{b.tail}" for b in ports]
+            derivative = []
+            for k, b in enumerate(ports):
+
+                def lagrange(v, el=el, k=k, flows=flows, disp=disp):
+                    return el.lagrange_forces([v[f] for f in flows], [v[x] for x in disp])[k]
+
+                derivative.append(_assign(el.name, "storage", e_(b), lagrange, (*flows, *disp)))
+            if diagnosis:
+                eqs.extend(derivative)
+            else:
+                storage[el.name] = (flows, derivative, _ifield_integral(el, ports, flows, disp))
         else:  # pragma: no cover - new element kinds must be added here
             raise CausalityError(f"element {el.name!r} of kind {el.kind} has no equations")
+    if not diagnosis:
+        # a 1-junction whose displacement is read (by an encoder or an I-field) integrates it
+        for j in sorted(
+            {v[2:] for eq in eqs for v in eq.variables if v.startswith("X:")}
+            | {
+                v[2:]
+                for eqs_ in storage.values()
+                for group in eqs_[1:]
+                for eq in group
+                for v in eq.variables
+                if v.startswith("X:")
+            }
+        ):
+            x = state_function("x", j)
+            eqs.append(_assign(j, "source", f"X:{j}", lambda v, x=x: x))
+            eqs.append(
+                _assign(
+                    j, "state", f"dx:{x.func.__name__}", lambda v, c=f"J:{j}": v[c], (f"J:{j}",)
+                )
+            )
     return eqs, storage
+
+
+def _ifield_integral(el: IField, ports, flows, disp) -> list[Equation]:
+    """Hamiltonian form: f = M(q)^-1 p and dp_k/dt = e_k + v^T (dM/dq_k) v / 2."""
+    moms = [state_function("p", f"{el.name}_{c}") for c in el.coordinates]
+    qs = el.coordinate_symbols
+    Minv = el.mass_matrix.inv()
+    out = []
+    for k in range(len(ports)):
+
+        def velocity(v, k=k):
+            q = [v[x] for x in disp]
+            return (Minv.xreplace(dict(zip(qs, q, strict=True))) * sp.Matrix(moms))[k]
+
+        out.append(_assign(el.name, "storage", flows[k], velocity, tuple(disp)))
+    for k, b in enumerate(ports):
+        dM = sp.diff(el.mass_matrix, qs[k])
+
+        def dp(v, k=k, b=b, dM=dM):
+            q = dict(zip(qs, [v[x] for x in disp], strict=True))
+            vel = sp.Matrix([v[f] for f in flows])
+            return v[e_(b)] + (vel.T * sp.Matrix(dM.xreplace(q)) * vel)[0, 0] / 2
+
+        out.append(
+            _assign(el.name, "state", f"dx:{moms[k].func.__name__}", dp, (e_(b), *flows, *disp))
+        )
+    return out
 
 
 @dataclass
@@ -522,12 +586,22 @@ def assign_causality(bg: BondGraph, mode: str = "integral") -> Causality:
         raise CausalityError(_conflict_message(bg, prop, prop.redundant[0]))
     storage: dict[str, str] = {}
     dependent: list[str] = []
-    for name, (derivative, *integral) in storage_eqs.items():
-        port_var = integral[0].variables[0]
-        if port_var in prop.values:
+    # one-port storages first, I-fields last: a rigid arm behind gears then becomes the
+    # dependent storage and the motors keep their states (no symbolic M(q)^-1 needed)
+    order = sorted(storage_eqs, key=lambda n: isinstance(bg[n], IField))
+    for name in order:
+        port_vars, derivative, integral = storage_eqs[name]
+        known = [v in prop.values for v in port_vars]
+        if any(known) and not all(known):
+            raise CausalityError(
+                f"IField {name!r} would need mixed causality (some ports imposed, some not): "
+                "not supported; make every port dependent or none"
+            )
+        if all(known):
             storage[name] = "derivative"
             dependent.append(name)
-            prop.add(derivative)
+            for eq in derivative:
+                prop.add(eq)
         else:
             storage[name] = "integral"
             for eq in integral:
@@ -536,7 +610,7 @@ def assign_causality(bg: BondGraph, mode: str = "integral") -> Causality:
         if prop.redundant:
             raise CausalityError(_conflict_message(bg, prop, prop.redundant[0]))
     if diagnosis:
-        storage = {el.name: "derivative" for el in bg.of_type(I, C)}
+        storage = {el.name: "derivative" for el in bg.of_type(I, C, IField)}
     tears: dict[sp.Expr, Var] = {}
     loops: list[list[str]] = []
     n_before = len(prop.redundant)

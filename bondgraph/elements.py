@@ -42,6 +42,7 @@ __all__ = [
     "Df",
     "Element",
     "I",
+    "IField",
     "Junction",
     "MSe",
     "MSf",
@@ -640,6 +641,123 @@ class MGY(_TwoPort):
         object.__setattr__(self, "params", params)
         object.__setattr__(self, "modulus_law", modulus_law)
         self.__post_init__()
+
+
+@dataclass(frozen=True, repr=False)
+class IField(Element):
+    """Multiport inertia of coupled rigid bodies: kinetic co-energy ``T* = v^T M(q) v / 2``.
+
+    Port k (the k-th bond *into* the element, in bond order) carries the generalised force
+    and velocity of coordinate ``coordinates[k]``; each port must come from a 1-junction,
+    whose displacement is that coordinate.  In integral causality the element gives the
+    Hamiltonian state equations (states: the momenta ``p = M(q) v`` and the coordinates);
+    in derivative causality Lagrange's equations
+    ``e_k = d/dt (dT*/dv_k) - dT*/dq_k`` (METHOD.md section 7).
+
+    Parameters
+    ----------
+    name : str
+    coordinates : sequence of str
+        Names of the generalised coordinates, in port order; ``mass_matrix`` uses them as
+        symbols.
+    mass_matrix : sympy Matrix
+        Symmetric, positive definite, a function of the coordinates and of ``params``.
+    params : mapping of str to value
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> q2, m = sp.symbols("q2 m")
+    >>> arm = IField("arm", ("q1", "q2"), sp.Matrix([[2 + sp.cos(q2), 1], [1, m]]),
+    ...              params={"m": 1.0})
+    >>> arm.coenergy([1, 0], [0, 0])
+    3/2
+    """
+
+    coordinates: tuple[str, ...] = ()
+    mass_matrix: sp.ImmutableMatrix = field(default_factory=lambda: sp.ImmutableMatrix([]))
+    params: tuple = field(default=(), kw_only=True)
+    kind: ClassVar[str] = "IField"
+    n_ports: ClassVar[int | None] = None
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        coords = tuple(str(c) for c in self.coordinates)
+        object.__setattr__(self, "coordinates", coords)
+        if not coords:
+            raise ModelError(f"IField {self.name!r} needs at least one coordinate")
+        for c in coords:
+            if not _NAME.match(c) or c in _RESERVED:
+                raise ModelError(f"IField {self.name!r}: coordinate name {c!r} is not valid")
+        if len(set(coords)) != len(coords):
+            raise ModelError(f"IField {self.name!r}: duplicate coordinate names {coords}")
+        if not isinstance(self.params, tuple):
+            object.__setattr__(self, "params", _params_tuple(self.name, self.params))
+        try:
+            M = sp.ImmutableMatrix(self.mass_matrix)
+        except (TypeError, ValueError) as exc:
+            raise ModelError(f"IField {self.name!r}: mass_matrix is not a matrix: {exc}") from exc
+        n = len(coords)
+        if M.shape != (n, n):
+            raise ModelError(
+                f"IField {self.name!r}: mass_matrix is {M.shape[0]}x{M.shape[1]}, "
+                f"expected {n}x{n} for coordinates {coords}"
+            )
+        if any(sp.simplify(M[i, j] - M[j, i]) != 0 for i in range(n) for j in range(i)):
+            raise ModelError(f"IField {self.name!r}: mass_matrix must be symmetric")
+        allowed = set(self.coordinate_symbols) | {sp.Symbol(k) for k, _ in self.params}
+        extra = M.free_symbols - allowed
+        if extra:
+            names = ", ".join(sorted(map(str, extra)))
+            raise ModelError(
+                f"IField {self.name!r}: mass_matrix uses {names}: declare them in params= "
+                "or as coordinates"
+            )
+        object.__setattr__(self, "mass_matrix", M)
+
+    @property
+    def coordinate_symbols(self) -> tuple[sp.Symbol, ...]:
+        return tuple(sp.Symbol(c) for c in self.coordinates)
+
+    @property
+    def parameters(self) -> dict[sp.Symbol, ParamLike | None]:
+        return {sp.Symbol(k): v for k, v in self.params}
+
+    def mass(self, q) -> sp.Matrix:
+        """M(q) with the coordinates replaced by ``q``."""
+        return sp.Matrix(
+            self.mass_matrix.xreplace(dict(zip(self.coordinate_symbols, q, strict=True)))
+        )
+
+    def coenergy(self, v, q) -> sp.Expr:
+        """T*(q, v) = v^T M(q) v / 2."""
+        v = sp.Matrix(v)
+        return (v.T * self.mass(q) * v)[0, 0] / 2
+
+    def lagrange_forces(self, v, q, time: sp.Symbol = t) -> list[sp.Expr]:
+        """``d/dt (M(q) v)_k - dT*/dq_k`` for velocities and coordinates given in time."""
+        v = sp.Matrix(v)
+        p = self.mass(q) * v
+        out = []
+        for k, qk in enumerate(self.coordinate_symbols):
+            dM = sp.Matrix(sp.diff(self.mass_matrix, qk)).xreplace(
+                dict(zip(self.coordinate_symbols, q, strict=True))
+            )
+            out.append(sp.diff(p[k], time) - (v.T * dM * v)[0, 0] / 2)
+        return out
+
+    def renamed(self, names: Mapping[str, str]) -> IField:
+        rename = {sp.Symbol(k): sp.Symbol(names[k]) for k, _ in self.params if k in names}
+        rename.update({sp.Symbol(c): sp.Symbol(names[c]) for c in self.coordinates if c in names})
+        return IField(
+            names.get(self.name, self.name),
+            tuple(names.get(c, c) for c in self.coordinates),
+            self.mass_matrix.xreplace(rename),
+            params=tuple(sorted((names.get(k, k), v) for k, v in self.params)),
+        )
+
+    def __repr__(self) -> str:
+        return f"IField({self.name!r}, coordinates={self.coordinates})"
 
 
 # --- junctions and sensors ------------------------------------------------------------------

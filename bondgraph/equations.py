@@ -167,7 +167,9 @@ def _solve_state_derivatives(dx: dict[sp.Expr, sp.Expr], graph_name: str) -> dic
             raise DerivationError(f"{graph_name}: the state derivatives of {names} are singular")
         sol = A.LUsolve(b) if len(members) > 1 else sp.Matrix([b[0] / A[0, 0]])
         for x, v in zip(members, sol, strict=True):
-            solved[x] = sp.simplify(v) if len(members) > 1 else sp.factor_terms(v)
+            # no simplify: it is very slow on coupled rigid-body terms, and the compiled
+            # evaluator shares common subexpressions anyway
+            solved[x] = v if len(members) > 1 else sp.factor_terms(v)
     return solved
 
 
@@ -191,10 +193,16 @@ def state_equations(bg: BondGraph) -> StateEquations:
     """
     caus = assign_causality(bg, "integral")
     values = caus.values
-    dx = {sp.Function(var[3:])(t): expr for var, expr in values.items() if var.startswith("dx:")}
+    prop = caus.propagation
+    owner = {
+        var[3:]: prop.equations[prop.computed_by[var]].owner
+        for var in values
+        if var.startswith("dx:")
+    }
     # states in the order their elements were added to the graph
     position = {name: k for k, name in enumerate(bg.elements)}
-    dx = dict(sorted(dx.items(), key=lambda kv: position[kv[0].func.__name__.partition("_")[2]]))
+    order = sorted(owner, key=lambda x: (position[owner[x]], x))
+    dx = {sp.Function(x)(t): values[f"dx:{x}"] for x in order}
     outputs = {var[2:]: expr for var, expr in values.items() if var.startswith("y:")}
     # modulated laws may read sensor signals: replace them by the true outputs
     sensor_fns = {sp.Function(n)(t): h for n, h in outputs.items()}
@@ -222,7 +230,7 @@ def state_equations(bg: BondGraph) -> StateEquations:
                 f"{bg.name}: the state equations read signal(s) "
                 f"{', '.join(sorted(map(str, stray)))} that no sensor or input provides"
             )
-    state_el = {str(x): str(x).partition("_")[2] for x in states}
+    state_el = {x: owner[x] for x in order}
     return StateEquations(
         graph_name=bg.name,
         states=states,

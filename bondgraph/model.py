@@ -15,7 +15,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from dataclasses import dataclass
 
-from bondgraph.elements import Element, Junction, Sensor, _TwoPort
+from bondgraph.elements import Element, IField, Junction, One, Sensor, _TwoPort
 from bondgraph.errors import ModelError
 
 __all__ = ["Bond", "BondGraph"]
@@ -195,6 +195,20 @@ class BondGraph:
                         f"{self.name}: {el.kind} {el.name!r} needs one bond in (port 1) and one "
                         f"out (port 2); it has {len(ins)} in and {len(outs)} out"
                     )
+            elif isinstance(el, IField):
+                n_c = len(el.coordinates)
+                if n != n_c or any(b.head != el.name for b in bonds):
+                    raise ModelError(
+                        f"{self.name}: IField {el.name!r} needs {n_c} bond(s) into it, one per "
+                        f"coordinate {el.coordinates}; it has {n} "
+                        f"({sum(b.head == el.name for b in bonds)} in)"
+                    )
+                for b, c in zip(bonds, el.coordinates, strict=True):
+                    if not isinstance(self._elements[b.tail], One):
+                        raise ModelError(
+                            f"{self.name}: port {c!r} of IField {el.name!r} must come from a "
+                            f"1-junction (its displacement is {c}), not from {b.tail!r}"
+                        )
             elif el.n_ports == 1:
                 if n == 0:
                     raise ModelError(f"{self.name}: {el.kind} {el.name!r} has an open port")
