@@ -13,8 +13,10 @@ obeys ``r_n = -sum_theta h_theta d_theta`` with ``h_theta = dr/dtheta`` at the n
 values, so ``|r_n| <= a = sum_theta B_theta |h_theta| + sum_y zeta_y |dr/dy|``.  The same
 ``h_theta z`` terms are what the expanded LFT graph of :mod:`bondgraph.lft` produces as the
 coefficients of its fictitious inputs ``w``; :func:`bondgraph.lft.lft_arrs` derives them
-that way and the tests check that both agree.  Parameters that enter ``r`` nonlinearly make
-the bound first order; such ARRs say so (:attr:`ARR.first_order`).
+that way and the tests check that both agree.  A parameter that enters as ``1/theta`` (an R
+in conductance causality) is bounded exactly through the deviation of ``1/theta``, whose
+interval is asymmetric (METHOD.md section 4).  Other nonlinear parameters, or products of
+two uncertain ones, make the bound first order; such ARRs say so (:attr:`ARR.first_order`).
 
 Examples
 --------
@@ -104,7 +106,8 @@ class ARR:
     threshold_low, threshold_high : sympy.Expr
         The interval form ``threshold_low <= r_n <= threshold_high`` (asymmetric bounds).
     parameter_terms : dict of sympy.Symbol to sympy.Expr
-        ``h_theta = dr/dtheta`` for every uncertain parameter theta.
+        ``h_theta = dr/dtheta`` for every uncertain parameter theta (``dr/d(1/theta)`` for a
+        parameter that enters as ``1/theta``, a conductance, whose bound is then exact).
     measurement_terms : dict of (str, int) to sympy.Expr
         ``dr/dy^(k)`` for every bounded sensor signal y and derivative order k.
     values : dict of sympy.Symbol to float
@@ -112,7 +115,8 @@ class ARR:
     support : tuple of str
         The elements whose equations the ARR was built from (its structural support).
     first_order : bool
-        True when some uncertain parameter enters r nonlinearly (the bound is first order).
+        True when the bound is first order: an uncertain parameter enters r nonlinearly
+        (other than as 1/theta) or two of them multiply each other.
 
     Examples
     --------
@@ -372,24 +376,41 @@ def _robust(
     h_terms: dict[sp.Symbol, sp.Expr] = {}
     uncertain = sp.S.Zero
     first_order = False
-    for s in sorted(r.free_symbols, key=str):
-        v = params.get(s)
-        if not isinstance(v, Uncertain):
-            continue
+    uncertain_syms = [
+        s
+        for s in sorted(r.free_symbols, key=str)
+        if isinstance(params.get(s), Uncertain) and sp.diff(r, s) != 0
+    ]
+    for k, s in enumerate(uncertain_syms):
+        if any(sp.diff(r, s, o) != 0 for o in uncertain_syms[k + 1 :]):
+            first_order = True  # products of deviations are left out of the bound
+    for s in uncertain_syms:
+        v = params[s]
         h = sp.diff(r, s)
-        if h == 0:
-            continue
-        if sp.diff(h, s) != 0:
-            first_order = True
-        h_terms[s] = h
         B, L, U = _bound_symbols(s.name)
-        values[B], values[L], values[U] = v.bound, v.minus, v.plus
+        lo, hi, bound = v.minus, v.plus, v.bound
+        symmetric = v.symmetric
+        if sp.diff(h, s) != 0:
+            phi = sp.Dummy("phi", positive=True)
+            r_phi = r.xreplace({s: 1 / phi})
+            if v.nominal > 0 and v.lower > 0 and sp.simplify(sp.diff(r_phi, phi, 2)) == 0:
+                # affine in 1/theta (a conductance): exact in the deviation of 1/theta,
+                # which lies in [1/(th+U) - 1/th, 1/(th+L) - 1/th]
+                h = sp.diff(r_phi, phi).xreplace({phi: 1 / s})
+                B, L, U = _bound_symbols(f"inv_{s.name}")
+                th = v.nominal
+                lo, hi = 1 / (th + v.plus) - 1 / th, 1 / (th + v.minus) - 1 / th
+                bound, symmetric = max(-lo, hi), False
+            else:
+                first_order = True
+        h_terms[s] = h
+        values[B], values[L], values[U] = bound, lo, hi
         absh = _positive(h, positive)
         sym_terms.append(B * absh)
         # r_n = -h d with d in [L, U]
-        low_terms.append(-((U + L) * h + (U - L) * absh) / 2 if not v.symmetric else -B * absh)
-        high_terms.append(-((U + L) * h - (U - L) * absh) / 2 if not v.symmetric else B * absh)
-        uncertain += sp.Symbol(f"delta_{s.name}") * s * h
+        low_terms.append(-((U + L) * h + (U - L) * absh) / 2 if not symmetric else -B * absh)
+        high_terms.append(-((U + L) * h - (U - L) * absh) / 2 if not symmetric else B * absh)
+        uncertain += sp.Symbol(f"delta_{s.name}") * s * sp.diff(r, s)
     meas_terms: dict[tuple[str, int], sp.Expr] = {}
     meas = sp.S.Zero
     for (sig, order), atom in sorted(_signal_atoms(r).items()):

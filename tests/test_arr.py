@@ -304,16 +304,21 @@ def test_effort_sensor_on_a_zero_junction():
     hand = (y("U") - v) / R1 - C1 * y("v", 1) - v / R2
     assert len(arrs) == 1 and arrs[0].junction == "n"
     assert same_up_to_sign(arrs[0].residual, hand)
-    # R1 in conductance causality: 1/R1 is nonlinear in R1 (first-order bound)
-    assert arrs[0].first_order
-    # a = 5 |U - v| / R1^2 + 1e-4 |dv/dt| + zeta_v |dr/dv|
-    a = numeric(arrs[0].threshold, arrs[0].values)
-    hand_a = (
-        5.0 * sp.Abs(y("U") - v) / 100.0**2
-        + 1e-4 * sp.Abs(y("v", 1))
-        + 0.01 * (1 / 100.0 + 1 / 200.0)
-    )
-    assert close(a, hand_a)
+    # R1 in conductance causality: bounded exactly through the deviation of 1/R1, which lies
+    # in [1/105 - 1/100, 1/95 - 1/100]; with g = U - v: r_n = -g d, so for U > v
+    # r_n in [-(U - v)(1/95 - 1/100), (U - v)(1/100 - 1/105)], plus the C1 and sensor terms
+    arr = arrs[0]
+    assert not arr.first_order
+    d_lo, d_hi = 1 / 105 - 1 / 100, 1 / 95 - 1 / 100
+    g = y("U") - v
+    meas = 0.01 * (1 / 100.0 + 1 / 200.0)
+    # -max(g l, g u) and -min(g l, g u), written with |g|
+    hand_hi = (-(d_hi + d_lo) * g + (d_hi - d_lo) * sp.Abs(g)) / 2 + 1e-4 * sp.Abs(y("v", 1)) + meas
+    hand_lo = (-(d_hi + d_lo) * g - (d_hi - d_lo) * sp.Abs(g)) / 2 - 1e-4 * sp.Abs(y("v", 1)) - meas
+    assert close(numeric(arr.threshold_low, arr.values), hand_lo)
+    assert close(numeric(arr.threshold_high, arr.values), hand_hi)
+    hand_a = d_hi * sp.Abs(g) + 1e-4 * sp.Abs(y("v", 1)) + meas
+    assert close(numeric(arr.threshold, arr.values), hand_a)
 
 
 def test_modulated_transformer_with_a_measured_modulus():

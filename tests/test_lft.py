@@ -284,15 +284,26 @@ def test_conductance_causality_exact_and_first_order():
     low = -DRl * (abs(p) + p) / (2 * Rl * (Rl + DRl)) - DRl * (abs(p) - p) / (2 * Rl * (Rl - DRl))
     assert same(lf.threshold_low, low)
     assert not lf.first_order
-    # arr.py differentiates 1/R once: D |p| / R^2, smaller by (R - D)/R, flagged first order
-    assert same(ar.threshold, DRl * abs(p) / Rl**2) and ar.first_order
+    # arr.py bounds the deviation of 1/R exactly too: the same interval, numerically
+    assert not ar.first_order
+    for pv in (3.0, -3.0):
+        at = {p: pv}
+        lf_vals = {Rl: 2.0, DRl: 0.2, **at}
+        for mine, theirs in [
+            (ar.threshold, lf.threshold),
+            (ar.threshold_low, lf.threshold_low),
+            (ar.threshold_high, lf.threshold_high),
+        ]:
+            got = float(mine.xreplace({k: sp.Float(v) for k, v in ar.values.items()}).subs(at))
+            assert got == pytest.approx(float(theirs.subs(lf_vals)), rel=1e-12)
+    # the first-order form differentiates 1/R once: D |p| / R^2, smaller by (R - D)/R
     (lf1,) = lft_arrs(bg, conductance="first_order")
-    assert same(lf1.threshold, ar.threshold) and same(lf1.threshold_low, ar.threshold_low)
+    assert same(lf1.threshold, DRl * abs(p) / Rl**2)
     # the exact bound is attained at the corner R = R_n - D of the box
     vals = {p: 3.0, Rl: 2.0, DRl: 0.2}
     r_at_corner = float((p / Rl - p / (Rl - DRl)).subs(vals))  # r_n when the true R is 1.8
     assert abs(r_at_corner) == pytest.approx(float(lf.threshold.subs(vals)))
-    assert abs(r_at_corner) > float(ar.threshold.subs(vals))
+    assert abs(r_at_corner) > float(lf1.threshold.subs(vals))
 
 
 def test_full_residual_reproduces_the_uncertain_model():
