@@ -809,15 +809,29 @@ class Sensor(Element):
     """
 
     bound: float | None = None
+    #: quantisation step (an encoder's resolution); the error bound is at least half of it
+    resolution: float | None = field(default=None, kw_only=True)
     measures: ClassVar[str] = "effort"
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if self.resolution is not None:
+            q = _check_value(self.resolution, self.name)
+            if not isinstance(q, float) or q <= 0:
+                raise ModelError(f"resolution of sensor {self.name!r} must be a number > 0")
+            object.__setattr__(self, "resolution", q)
+            if self.bound is None:
+                object.__setattr__(self, "bound", q / 2)
         if self.bound is not None:
             b = _check_value(self.bound, self.name)
             if not isinstance(b, float) or b < 0:
                 raise ModelError(f"error bound of sensor {self.name!r} must be a number >= 0")
             object.__setattr__(self, "bound", b)
+            if self.resolution is not None and b < self.resolution / 2 * (1 - 1e-12):
+                raise ModelError(
+                    f"error bound {b} of sensor {self.name!r} is below half its resolution "
+                    f"{self.resolution}: quantisation alone can exceed it"
+                )
 
     @property
     def signal(self) -> sp.Expr:
@@ -825,7 +839,7 @@ class Sensor(Element):
         return signal(self.name)
 
     def renamed(self, names: Mapping[str, str]) -> Sensor:
-        return type(self)(names.get(self.name, self.name), self.bound)
+        return type(self)(names.get(self.name, self.name), self.bound, resolution=self.resolution)
 
 
 @dataclass(frozen=True)
@@ -859,4 +873,6 @@ class Df(Sensor):
         return "displacement" if self.integral else "flow"
 
     def renamed(self, names: Mapping[str, str]) -> Df:
-        return Df(names.get(self.name, self.name), self.bound, self.integral)
+        return Df(
+            names.get(self.name, self.name), self.bound, self.integral, resolution=self.resolution
+        )

@@ -386,10 +386,17 @@ class Simulator:
         measured = {}
         bounds = {}
         for s in self.output_names:
-            bound = self.sensors[s].bound or 0.0
+            sensor = self.sensors[s]
+            bound = sensor.bound or 0.0
             bounds[s] = bound
-            noise_s = rng.uniform(-bound, bound, n) if (noise and bound > 0) else 0.0
-            measured[s] = true[s] + B[s] + noise_s
+            q = sensor.resolution
+            if q:  # an encoder: quantised, with the rest of the bound as noise
+                rest = bound - q / 2
+                noise_s = rng.uniform(-rest, rest, n) if (noise and rest > 0) else 0.0
+                measured[s] = np.round((true[s] + noise_s) / q) * q + B[s]
+            else:
+                noise_s = rng.uniform(-bound, bound, n) if (noise and bound > 0) else 0.0
+                measured[s] = true[s] + B[s] + noise_s
         states = {s: Xs[i] for i, s in enumerate(self.states)}
         for _k, ctrl, off in controllers:
             states[f"z_{ctrl.measure}_{off - n_x}"] = Xs[off]

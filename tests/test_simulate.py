@@ -151,3 +151,27 @@ def test_input_as_function_and_expression(dc_motor):
     a = simulate(dc_motor, 1.0, {"U": lambda tt: 24.0 * min(tt, 0.5)}, 100.0)
     b = simulate(dc_motor, 1.0, {"U": 24.0 * sp.Min(t, 0.5)}, 100.0)
     assert np.allclose(a.true["omega"], b.true["omega"], rtol=1e-6, atol=1e-9)
+
+
+def test_encoder_resolution_quantises_within_its_bound():
+    from bondgraph import Df, MSe, One, R
+
+    bg = BondGraph("enc")
+    for el in (
+        MSe("T"),
+        One("j"),
+        R("b", 1.0),
+        I("J", 1.0),
+        Df("th", integral=True, resolution=0.01),
+    ):
+        bg.add(el)
+    for a, b in [("T", "j"), ("j", "b"), ("j", "J"), ("j", "th")]:
+        bg.connect(a, b)
+    assert bg["th"].bound == 0.005  # half a step when no bound is given
+    run = simulate(bg, 2.0, {"T": 1.0}, 100.0, seed=0)
+    steps = run.measured["th"] / 0.01
+    assert np.allclose(steps, np.round(steps))
+    assert np.max(np.abs(run.measured["th"] - run.true["th"])) <= 0.005 + 1e-12
+    # true angle of a first-order speed response: w = 1 - e^-t, th = t - 1 + e^-t
+    t = run.t
+    assert np.allclose(run.true["th"], t - 1 + np.exp(-t), atol=1e-7)
