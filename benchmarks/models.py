@@ -20,13 +20,15 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from bondgraph import BondGraph
-
-_EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
-if str(_EXAMPLES) not in sys.path:
-    sys.path.insert(0, str(_EXAMPLES))
+# measure this checkout (and run without an install): the repository root and examples/
+_ROOT = Path(__file__).resolve().parent.parent
+for _p in (_ROOT / "examples", _ROOT):
+    if str(_p) not in sys.path:
+        sys.path.insert(0, str(_p))
 
 from dc_motor import dc_motor_joint  # noqa: E402
+
+from bondgraph import BondGraph  # noqa: E402
 
 __all__ = ["dc_motor_joint", "expected_counts", "motor_chains"]
 
