@@ -134,10 +134,14 @@ def _equality(owner: str, role: str, a: Var, b: Var, scale: sp.Expr = sp.S.One) 
     )
 
 
+#: Propagation order: knowns first, then derived ones, then the derivative of a measured
+#: displacement (a weaker known than a measured flow), then the balances of sensed junctions.
+PRIORITY = {"source": -1, "sensor": -1, "sensor-derivative": 1, "sensed-balance": 2}
+
+
 def _assign(owner: str, role: str, var: Var, value: Solver, deps: tuple[Var, ...] = ()):
     """The equation var = value(deps), solvable for ``var`` only."""
-    # known values (sources, measurements) go first so that ARRs read them directly
-    prio = -1 if role in ("source", "sensor") else 0
+    prio = PRIORITY.get(role, 0)
     return Equation(owner, role, (var, *deps), {var: value}, lambda v: v[var] - value(v), prio)
 
 
@@ -162,7 +166,7 @@ def build_equations(bg: BondGraph, mode: str) -> tuple[list[Equation], dict[str,
                 eqs.append(_equality(el.name, "common", along(b), common))
             coeffs = {across(b): sp.Integer(1 if b.head == el.name else -1) for b in bonds}
             solvers, residual = _linear_solvers(coeffs)
-            prio = 1 if diagnosis and el.name in sensed else 0
+            prio = PRIORITY["sensed-balance"] if diagnosis and el.name in sensed else 0
             eqs.append(Equation(el.name, "balance", tuple(coeffs), solvers, residual, prio))
         elif isinstance(el, Source):
             if diagnosis and not el.known:
@@ -258,7 +262,8 @@ def build_equations(bg: BondGraph, mode: str) -> tuple[list[Equation], dict[str,
             junction = b.other(el.name)
             if diagnosis:
                 val = sp.diff(y, t) if integral else y
-                eqs.append(_assign(el.name, "sensor", meas_var, lambda v, val=val: val))
+                role = "sensor-derivative" if integral else "sensor"
+                eqs.append(_assign(el.name, role, meas_var, lambda v, val=val: val))
                 if integral:
                     eqs.append(_assign(el.name, "sensor", f"X:{junction}", lambda v, y=y: y))
             elif integral:
