@@ -1,0 +1,557 @@
+"""The ``bondgraph`` command line: ARRs, generated code and quick simulations of a model.
+
+A model is named ``MODULE:FACTORY``: ``MODULE`` is a dotted module name importable from the
+current directory (which is put on ``sys.path``) or the path of a ``.py`` file, and
+``FACTORY`` a callable of that module that takes no arguments and returns a
+:class:`~bondgraph.model.BondGraph`.
+
+``bondgraph arrs MODULE:FACTORY [--json | --latex]``
+    The ARRs (residual r, threshold a), the fault signature matrix with Mb and Ib, and the
+    elements no ARR monitors.  ``--json`` prints the stable schema of DESIGN.md (see
+    :func:`arrs_to_json`); :func:`parse_expression` reads its expression strings back.
+``bondgraph codegen MODULE:FACTORY --target {c,octave,python} --out DIR [--tau T]``
+    The residuals and thresholds as C99, Octave/MATLAB or standalone Python source, carrying
+    the state-variable derivative filter of time constant ``T``.
+``bondgraph simulate MODULE:FACTORY --t-end T --input NAME=VALUE ... [--out FILE.csv]``
+    A run with constant inputs, written as CSV or summarised.
+
+Errors (an unusable ``MODULE:FACTORY``, a factory that does not return a bond graph, any
+:class:`~bondgraph.errors.BondGraphError` or :class:`~codegen.errors.CodegenError`) print
+one line ``bondgraph: error: ...`` on stderr and exit with status 2.
+
+Examples
+--------
+>>> main(["arrs", "examples/dc_motor.py:dc_motor_joint"])  # doctest: +ELLIPSIS
+ARR1 (on je)
+  r = -K*omega(t) - La*Derivative(i(t), t) - Ra*i(t) + U(t)
+...
+0
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import importlib
+import importlib.util
+import json
+import os
+import sys
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from types import ModuleType
+from typing import Any, NoReturn
+
+import sympy as sp
+
+from bondgraph.arr import ARRSet
+from bondgraph.elements import t as time_symbol
+from bondgraph.errors import BondGraphError
+from bondgraph.model import BondGraph
+from codegen.errors import CodegenError
+
+__all__ = [
+    "CLIError",
+    "arrs_to_json",
+    "arrs_to_text",
+    "compile_codegen",
+    "load_factory",
+    "main",
+    "parse_expression",
+]
+
+PROG = "bondgraph"
+
+
+class CLIError(Exception):
+    """A command-line problem reported as ``bondgraph: error: <message>`` with status 2."""
+
+
+# --------------------------------------------------------------------------------------
+# Loading a model
+# --------------------------------------------------------------------------------------
+
+
+def _import_file(path: Path) -> ModuleType:
+    name = path.stem
+    if not name.isidentifier():
+        name = "bondgraph_cli_model"
+    spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None:
+        raise CLIError(f"cannot import {str(path)!r} as a Python module")
+    module = importlib.util.module_from_spec(spec)
+    folder = str(path.resolve().parent)
+    if folder not in sys.path:  # sibling imports of the model file
+        sys.path.insert(0, folder)
+    sys.modules[name] = module  # dataclasses and pickling look the module up
+    try:
+        spec.loader.exec_module(module)
+    except BaseException:
+        sys.modules.pop(name, None)
+        raise
+    return module
+
+
+def load_factory(spec: str) -> BondGraph:
+    """Import ``MODULE:FACTORY``, call the factory and return its bond graph.
+
+    Parameters
+    ----------
+    spec : str
+        ``MODULE:FACTORY`` with ``MODULE`` a dotted module name importable from the current
+        directory, or a path to a ``.py`` file.
+
+    Returns
+    -------
+    BondGraph
+
+    Raises
+    ------
+    CLIError
+        A malformed spec, a module that cannot be imported, a missing or non-callable
+        factory, a factory that fails or returns something other than a BondGraph.
+
+    Examples
+    --------
+    >>> load_factory("examples/dc_motor.py:dc_motor_joint")
+    BondGraph('dc_motor_joint': 13 elements, 12 bonds)
+    """
+    module_name, sep, factory_name = spec.rpartition(":")
+    if not sep or not module_name or not factory_name:
+        raise CLIError(f"{spec!r} is not MODULE:FACTORY (e.g. examples/dc_motor.py:dc_motor_joint)")
+    if not factory_name.isidentifier():
+        raise CLIError(f"{spec!r}: the factory {factory_name!r} is not a Python name")
+    path = Path(module_name)
+    try:
+        if module_name.endswith(".py") or os.sep in module_name or "/" in module_name:
+            if not path.is_file():
+                raise CLIError(f"{spec!r}: no such file {module_name!r}")
+            module = _import_file(path)
+        else:
+            cwd = os.getcwd()
+            if cwd not in sys.path:
+                sys.path.insert(0, cwd)
+            module = importlib.import_module(module_name)
+    except CLIError:
+        raise
+    except ModuleNotFoundError as exc:
+        raise CLIError(f"{spec!r}: cannot import module {module_name!r}: {exc}") from exc
+    except Exception as exc:
+        raise CLIError(
+            f"{spec!r}: importing {module_name!r} failed: {type(exc).__name__}: {exc}"
+        ) from exc
+    factory = getattr(module, factory_name, None)
+    if factory is None:
+        raise CLIError(f"{spec!r}: module {module_name!r} has no attribute {factory_name!r}")
+    if not callable(factory):
+        raise CLIError(f"{spec!r}: {factory_name!r} is not callable")
+    try:
+        bg = factory()
+    except BondGraphError:
+        raise
+    except Exception as exc:
+        raise CLIError(
+            f"{spec!r}: calling {factory_name}() failed: {type(exc).__name__}: {exc}"
+        ) from exc
+    if not isinstance(bg, BondGraph):
+        raise CLIError(f"{spec!r}: {factory_name}() returned {type(bg).__name__}, not a BondGraph")
+    return bg
+
+
+# --------------------------------------------------------------------------------------
+# ARRs as text, LaTeX and JSON
+# --------------------------------------------------------------------------------------
+
+
+def arrs_to_text(arrs: ARRSet) -> str:
+    """A readable listing: every ARR, the signature table, the unmonitored elements.
+
+    Parameters
+    ----------
+    arrs : ARRSet
+
+    Returns
+    -------
+    str
+    """
+    lines = [f"{len(arrs)} ARR(s) of {arrs.model}", ""]
+    for a in arrs:
+        lines.append(f"{a.name} (on {a.junction})")
+        lines.append(f"  r = {a.residual}")
+        lines.append(f"  a = {a.threshold}")
+        if a.threshold_low != -a.threshold or a.threshold_high != a.threshold:
+            lines.append(f"  {a.threshold_low} <= r <= {a.threshold_high}")
+        if a.first_order:
+            lines.append("  (first-order bound)")
+        lines.append("")
+    lines.append("Fault signature matrix (Mb: detectable, Ib: isolable)")
+    lines.append(arrs.signature.table())
+    lines.append("")
+    lines.append("Not monitored: " + (", ".join(arrs.unmonitored) or "none"))
+    if arrs.non_redundant_sensors:
+        lines.append("Sensors without an ARR: " + ", ".join(arrs.non_redundant_sensors))
+    return "\n".join(lines)
+
+
+def _arrs_to_latex(arrs: ARRSet) -> str:
+    body = [rf"% ARRs of {arrs.model}"]
+    for a in arrs:
+        body.append(rf"\[ {a.to_latex()} \]")
+    body.append(r"% fault signature matrix with M_b (detectable) and I_b (isolable)")
+    body.append(rf"\[ {arrs.signature.to_latex()} \]")
+    return "\n".join(body)
+
+
+def arrs_to_json(arrs: ARRSet) -> dict[str, Any]:
+    """The ARR set in the stable JSON schema of DESIGN.md.
+
+    ``{"model", "arrs": [{"name", "residual", "threshold", "signals", "parameters",
+    "sensitive_to"}], "signature": {"faults", "arrs", "matrix", "detectable",
+    "isolable"}}``.  Each ARR also carries ``"junction"``, ``"threshold_low"``,
+    ``"threshold_high"`` (the interval form), ``"values"`` (a number for every parameter
+    and bound symbol) and ``"first_order"``; the top level ``"unmonitored"`` and
+    ``"non_redundant_sensors"``.  Expressions are ``str(expr)``: read them back with
+    :func:`parse_expression`.
+
+    Parameters
+    ----------
+    arrs : ARRSet
+
+    Returns
+    -------
+    dict
+        Plain JSON-serialisable data.
+
+    Examples
+    --------
+    >>> doc = arrs_to_json(load_factory("examples/dc_motor.py:dc_motor_joint").arrs())
+    >>> doc["arrs"][0]["residual"]
+    '-K*omega(t) - La*Derivative(i(t), t) - Ra*i(t) + U(t)'
+    >>> doc["signature"]["matrix"][0]
+    [1, 1, 1, 1, 0, 0, 0, 0, 1, 1]
+    """
+    sig = arrs.signature
+    out_arrs = []
+    for a in arrs:
+        out_arrs.append(
+            {
+                "name": a.name,
+                "residual": str(a.residual),
+                "threshold": str(a.threshold),
+                "signals": list(a.signals),
+                "parameters": [str(p) for p in a.parameters],
+                "sensitive_to": list(a.sensitive_to),
+                "junction": a.junction,
+                "threshold_low": str(a.threshold_low),
+                "threshold_high": str(a.threshold_high),
+                "values": {str(k): float(v) for k, v in a.values.items()},
+                "first_order": bool(a.first_order),
+            }
+        )
+    return {
+        "model": arrs.model,
+        "arrs": out_arrs,
+        "signature": {
+            "faults": list(sig.fault_names),
+            "arrs": list(sig.arrs),
+            "matrix": [list(row) for row in sig.matrix],
+            "detectable": dict(sig.detectable),
+            "isolable": dict(sig.isolable),
+        },
+        "unmonitored": list(arrs.unmonitored),
+        "non_redundant_sensors": list(arrs.non_redundant_sensors),
+    }
+
+
+def parse_expression(text: str, arr: Mapping[str, Any]) -> sp.Expr:
+    """Read an expression string of :func:`arrs_to_json` back into sympy.
+
+    Plain ``sympy.sympify`` misreads these strings: sympy's own names (``N``, ``I``, ``E``,
+    ``S``, ``Q``, ``O``, ``beta``, ``gamma`` ...) shadow parameters and signals of the same
+    name, and the library's time symbol is ``Symbol("t", real=True)``.  This passes
+    ``sympify`` a ``locals`` mapping built from the ARR record: ``t`` the real time symbol,
+    each name of ``"signals"`` a ``Function``, each name of ``"parameters"`` and of
+    ``"values"`` a ``Symbol``.
+
+    Parameters
+    ----------
+    text : str
+        ``"residual"``, ``"threshold"``, ``"threshold_low"`` or ``"threshold_high"``.
+    arr : mapping
+        The ARR's JSON record (its ``"signals"``, ``"parameters"``, ``"values"``).
+
+    Returns
+    -------
+    sympy.Expr
+        Equal (``==``) to the library's expression.
+
+    Examples
+    --------
+    >>> rec = {"signals": ["omega"], "parameters": ["N"], "values": {}}
+    >>> parse_expression("N**2*Derivative(omega(t), t)", rec)
+    N**2*Derivative(omega(t), t)
+    """
+    names: dict[str, Any] = {"t": time_symbol}
+    for name in list(arr.get("parameters", ())) + list(arr.get("values", {})):
+        names[name] = sp.Symbol(name)
+    for name in arr.get("signals", ()):
+        names[name] = sp.Function(name)
+    return sp.sympify(text, locals=names)
+
+
+# --------------------------------------------------------------------------------------
+# codegen
+# --------------------------------------------------------------------------------------
+
+
+def compile_codegen(arrs: ARRSet, tau: float | None = None):
+    """The ARR set's ExpressionSet and the derivative filter the generated code carries.
+
+    The filter is ``StateVariableFilter(tau, order)`` with ``order = max(2, m + 1)`` for the
+    highest derivative order ``m`` of the residuals; the derivative noise bounds are the
+    sensor bounds times the filter's gains ``||h_{s^k F}||_1``.
+
+    Parameters
+    ----------
+    arrs : ARRSet
+    tau : float, optional
+        Filter time constant (s); default :data:`codegen.filters.DEFAULT_TAU`.
+
+    Returns
+    -------
+    (ExpressionSet, StateVariableFilter)
+    """
+    from bondgraph.evaluation import compile_arrs
+    from codegen.filters import DEFAULT_TAU, StateVariableFilter
+
+    max_order = max((k for a in arrs for k in a.derivative_orders.values()), default=0)
+    est = StateVariableFilter(tau=DEFAULT_TAU if tau is None else tau, order=max(2, max_order + 1))
+    gains = {k: est.noise_gain(k) for k in range(max_order + 1)}
+    return compile_arrs(arrs, gains), est
+
+
+# --------------------------------------------------------------------------------------
+# Sub-commands
+# --------------------------------------------------------------------------------------
+
+
+def _cmd_arrs(args: argparse.Namespace) -> int:
+    arrs = load_factory(args.model).arrs()
+    if args.json:
+        print(json.dumps(arrs_to_json(arrs), indent=2))
+    elif args.latex:
+        print(_arrs_to_latex(arrs))
+    else:
+        print(arrs_to_text(arrs))
+    return 0
+
+
+def _cmd_codegen(args: argparse.Namespace) -> int:
+    from codegen import write_target
+
+    if args.tau is not None and not args.tau > 0:
+        raise CLIError(f"--tau must be positive, got {args.tau}")
+    arrs = load_factory(args.model).arrs()
+    es, est = compile_codegen(arrs, args.tau)
+    paths = write_target(args.target, es, args.out, estimator=est)
+    print(
+        f"{arrs.model}: {len(arrs)} ARR(s) as {args.target}, filter tau = {est.tau:g} s, "
+        f"order {est.order}"
+    )
+    for p in paths:
+        print(p)
+    return 0
+
+
+def _parse_inputs(items: Sequence[str]) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise CLIError(f"--input {item!r} is not NAME=VALUE")
+        try:
+            out[name] = float(value)
+        except ValueError:
+            raise CLIError(f"--input {item!r}: {value!r} is not a number") from None
+    return out
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from bondgraph.simulate import simulate
+
+    if not args.t_end > 0:
+        raise CLIError(f"--t-end must be positive, got {args.t_end}")
+    if not args.rate > 0:
+        raise CLIError(f"--rate must be positive, got {args.rate}")
+    bg = load_factory(args.model)
+    inputs = _parse_inputs(args.input or [])
+    run = simulate(bg, t_end=args.t_end, inputs=inputs, rate=args.rate, seed=args.seed)
+    measured = sorted(run.measured)
+    given = [n for n in sorted(run.inputs) if n not in run.measured]
+    if args.out is not None:
+        out = Path(args.out)
+        if out.parent and not out.parent.exists():
+            out.parent.mkdir(parents=True, exist_ok=True)
+        with out.open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["t", *measured, *given])
+            cols = [run.t] + [run.measured[n] for n in measured] + [run.inputs[n] for n in given]
+            for row in zip(*cols, strict=True):
+                w.writerow([repr(float(v)) for v in row])
+        print(f"{run.model}: {len(run.t)} samples, columns t, {', '.join(measured + given)}")
+        print(out)
+        return 0
+    print(repr(run))
+    width = max((len(n) for n in measured + given), default=4)
+    print(f"  {'signal':<{width}} {'first':>12} {'last':>12} {'min':>12} {'max':>12}")
+    for kind, names, data in (("", measured, run.measured), (" (input)", given, run.inputs)):
+        for n in names:
+            y = data[n]
+            print(
+                f"  {n:<{width}} {y[0]:12.6g} {y[-1]:12.6g} {y.min():12.6g} {y.max():12.6g}{kind}"
+            )
+    return 0
+
+
+# --------------------------------------------------------------------------------------
+# Parser and entry point
+# --------------------------------------------------------------------------------------
+
+_MODEL_HELP = (
+    "the model: MODULE:FACTORY, MODULE a dotted module importable from the current "
+    "directory or a path to a .py file, FACTORY a function taking no arguments that "
+    "returns a BondGraph"
+)
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with the project's error line and exit status."""
+
+    def error(self, message: str) -> NoReturn:
+        self.print_usage(sys.stderr)
+        self.exit(2, f"{PROG}: error: {message}\n")
+
+
+def _parser() -> argparse.ArgumentParser:
+    fmt = argparse.RawDescriptionHelpFormatter
+    p = _Parser(
+        prog=PROG,
+        description="Model-based fault diagnosis with bond graphs: ARRs with BG-LFT "
+        "thresholds, fault signatures, generated code, simulation.",
+        epilog="examples:\n"
+        "  bondgraph arrs examples/dc_motor.py:dc_motor_joint\n"
+        "  bondgraph arrs examples/dc_motor.py:dc_motor_joint --json\n"
+        "  bondgraph codegen examples/dc_motor.py:dc_motor_joint --target c --out gen/\n"
+        "  bondgraph simulate examples/dc_motor.py:dc_motor_joint --t-end 2 --input U=24\n"
+        "\nerrors print 'bondgraph: error: ...' on stderr and exit with status 2.",
+        formatter_class=fmt,
+    )
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    a = sub.add_parser(
+        "arrs",
+        help="derive and print the ARRs, thresholds and fault signature matrix",
+        description="Derive the ARRs of the model (residual r, BG-LFT threshold a), the "
+        "fault signature matrix with Mb (detectable) and Ib (isolable), and the elements "
+        "that no ARR monitors.",
+        epilog="examples:\n"
+        "  bondgraph arrs examples/dc_motor.py:dc_motor_joint\n"
+        "  bondgraph arrs mypkg.models:two_tanks --latex\n"
+        "  bondgraph arrs examples/dc_motor.py:dc_motor_joint --json > arrs.json\n"
+        "\nJSON: {model, arrs: [{name, residual, threshold, signals, parameters,\n"
+        "sensitive_to, junction, threshold_low, threshold_high, values, first_order}],\n"
+        "signature: {faults, arrs, matrix, detectable, isolable}, unmonitored,\n"
+        "non_redundant_sensors}; read expressions back with\n"
+        "bondgraph.cli.parse_expression(text, record) (docs/cli.md).",
+        formatter_class=fmt,
+    )
+    a.add_argument("model", metavar="MODULE:FACTORY", help=_MODEL_HELP)
+    form = a.add_mutually_exclusive_group()
+    form.add_argument("--json", action="store_true", help="print JSON (the stable schema)")
+    form.add_argument("--latex", action="store_true", help="print LaTeX")
+    a.set_defaults(run=_cmd_arrs)
+
+    c = sub.add_parser(
+        "codegen",
+        help="write the residuals and thresholds as C, Octave or Python source",
+        description="Compile the model's ARR set (residuals r_ARRk, bounds lo_ARRk, hi_ARRk, "
+        "a_ARRk) and write it as source code carrying the state-variable derivative filter "
+        "F(s) = 1/(tau s + 1)^n, n = max(2, highest derivative order + 1).",
+        epilog="examples:\n"
+        "  bondgraph codegen examples/dc_motor.py:dc_motor_joint --target c --out gen/\n"
+        "  bondgraph codegen examples/dc_motor.py:dc_motor_joint --target python "
+        "--out gen/ --tau 0.02",
+        formatter_class=fmt,
+    )
+    c.add_argument("model", metavar="MODULE:FACTORY", help=_MODEL_HELP)
+    c.add_argument("--target", required=True, choices=["c", "octave", "python"])
+    c.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
+    c.add_argument(
+        "--tau",
+        type=float,
+        default=None,
+        metavar="T",
+        help="filter time constant in seconds (default 0.01)",
+    )
+    c.set_defaults(run=_cmd_codegen)
+
+    s = sub.add_parser(
+        "simulate",
+        help="simulate with constant inputs; write a CSV or print a summary",
+        description="Simulate the model from rest with constant inputs and sample its "
+        "sensors (with bounded noise when they have an error bound). With --out, write "
+        "a CSV with columns t, the measured signals, then the inputs; otherwise print the "
+        "first, last, min and max of each signal.",
+        epilog="examples:\n"
+        "  bondgraph simulate examples/dc_motor.py:dc_motor_joint --t-end 2 --input U=24\n"
+        "  bondgraph simulate examples/dc_motor.py:dc_motor_joint --t-end 5 --input U=24 "
+        "--rate 500 --out run.csv",
+        formatter_class=fmt,
+    )
+    s.add_argument("model", metavar="MODULE:FACTORY", help=_MODEL_HELP)
+    s.add_argument("--t-end", type=float, required=True, metavar="T", help="end time (s)")
+    s.add_argument(
+        "--input",
+        action="append",
+        metavar="NAME=VALUE",
+        help="a constant input (repeat for several)",
+    )
+    s.add_argument(
+        "--rate", type=float, default=1000.0, metavar="R", help="sampling rate in Hz (default 1000)"
+    )
+    s.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
+    s.add_argument("--out", default=None, metavar="FILE.csv", help="write the samples as CSV")
+    s.set_defaults(run=_cmd_simulate)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``bondgraph`` command line.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The arguments after the program name (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        0 on success, 2 on an error (reported on stderr as ``bondgraph: error: ...``).
+    """
+    parser = _parser()
+    try:
+        args = parser.parse_args(None if argv is None else list(argv))
+    except SystemExit as exc:  # --help (0) or a usage error (2)
+        return int(exc.code or 0)
+    run: Callable[[argparse.Namespace], int] = args.run
+    try:
+        return run(args)
+    except (CLIError, BondGraphError, CodegenError) as exc:
+        msg = " ".join(str(exc).split()) or type(exc).__name__
+        print(f"{PROG}: error: {msg}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
