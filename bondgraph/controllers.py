@@ -1,5 +1,9 @@
 """Controller blocks with their own states, used as simulation inputs.
 
+A controller reads the values its sensors *report* (true value plus any sensor-bias fault:
+a biased sensor in the loop moves the plant, a biased sensor outside it does not) and
+returns the input it drives.  Its methods work on scalars and on numpy arrays alike.
+
 Examples
 --------
 >>> pi = PI(measure="theta", setpoint=1.0, kp=20.0, ki=5.0, limit=24.0)
@@ -9,29 +13,47 @@ Examples
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
 from bondgraph.errors import SimulationError
 
-__all__ = ["PI", "Controller"]
+__all__ = ["PI", "PIV", "Controller"]
+
+Signal = float | Callable[[float], float]
+
+
+def _value(spec: Signal, t):
+    if callable(spec):
+        return spec(t)
+    return float(spec)
+
+
+def _limits(limit, who: str):
+    if limit is None:
+        return None
+    lo, hi = (-abs(limit), abs(limit)) if np.isscalar(limit) else tuple(limit)
+    if not lo < hi:
+        raise SimulationError(f"controller on {who!r}: saturation {limit} is empty")
+    return (float(lo), float(hi))
 
 
 class Controller:
-    """Base class of controllers: a state vector, a derivative and an output."""
+    """Base class: states, their derivatives and the output, from reported sensor values."""
 
-    measure: str
     n_states: int = 0
 
-    def reference(self, t: float) -> float:  # pragma: no cover - interface
+    @property
+    def measures(self) -> tuple[str, ...]:
+        """The sensors the controller reads."""
+        raise NotImplementedError  # pragma: no cover
+
+    def derivative(self, t, z, reported: Mapping[str, float]):  # pragma: no cover
         raise NotImplementedError
 
-    def derivative(self, t: float, z: np.ndarray, y: float) -> np.ndarray:  # pragma: no cover
-        raise NotImplementedError
-
-    def control(self, t: float, z: np.ndarray, y: float) -> float:  # pragma: no cover
+    def control(self, t, z, reported: Mapping[str, float]):  # pragma: no cover
         raise NotImplementedError
 
 
@@ -46,9 +68,9 @@ class PI(Controller):
     Parameters
     ----------
     measure : str
-        The sensor whose *reported* value the controller reads (a bias on it affects control).
+        The sensor whose *reported* value the controller reads.
     setpoint : float or callable
-        The reference r, constant or a function of time.
+        The reference r, constant or a function of time (vectorised or not).
     kp, ki : float
         Proportional and integral gains.
     limit : float or (float, float), optional
@@ -63,7 +85,7 @@ class PI(Controller):
     """
 
     measure: str
-    setpoint: float | Callable[[float], float]
+    setpoint: Signal
     kp: float
     ki: float = 0.0
     limit: float | tuple[float, float] | None = None
@@ -71,33 +93,66 @@ class PI(Controller):
     n_states: int = 1
 
     def __post_init__(self) -> None:
-        if self.limit is not None:
-            lo, hi = (
-                (-abs(self.limit), abs(self.limit))
-                if np.isscalar(self.limit)
-                else tuple(self.limit)
-            )
-            if not lo < hi:
-                raise SimulationError(f"PI on {self.measure!r}: saturation {self.limit} is empty")
-            object.__setattr__(self, "limit", (float(lo), float(hi)))
+        object.__setattr__(self, "limit", _limits(self.limit, self.measure))
 
-    def reference(self, t: float) -> float:
+    @property
+    def measures(self) -> tuple[str, ...]:
+        return (self.measure,)
+
+    def reference(self, t):
         """The setpoint at time ``t``."""
-        return float(self.setpoint(t)) if callable(self.setpoint) else float(self.setpoint)
+        return _value(self.setpoint, t)
+
+    def _unsaturated(self, t, z, reported):
+        return self.kp * (self.reference(t) - reported[self.measure]) + self.ki * z[0]
+
+    def _saturate(self, v):
+        return v if self.limit is None else np.clip(v, *self.limit)
 
     def output(self, error: float, integral: float) -> float:
         """The saturated output for a control error and an integrator state."""
-        v = self.kp * error + self.ki * integral
-        if self.limit is not None:
-            v = min(max(v, self.limit[0]), self.limit[1])
-        return v
+        return float(self._saturate(self.kp * error + self.ki * integral))
 
-    def derivative(self, t: float, z: np.ndarray, y: float) -> np.ndarray:
-        e = self.reference(t) - y
-        v = self.kp * e + self.ki * z[0]
-        u = self.output(e, z[0])
-        aw = self.kaw * (u - v) / self.ki if self.ki else 0.0
-        return np.array([e + aw])
+    def derivative(self, t, z, reported):
+        e = self.reference(t) - reported[self.measure]
+        v = self._unsaturated(t, z, reported)
+        aw = self.kaw * (self._saturate(v) - v) / self.ki if self.ki else 0.0
+        return [e + aw]
 
-    def control(self, t: float, z: np.ndarray, y: float) -> float:
-        return self.output(self.reference(t) - y, z[0])
+    def control(self, t, z, reported):
+        return self._saturate(self._unsaturated(t, z, reported))
+
+
+@dataclass(frozen=True)
+class PIV(PI):
+    """PI position control with velocity feedback (a P-D term on a measured rate).
+
+    ``u = sat(kp (r - y) + ki z + kv (r_dot - scale * y_rate))``: the position loop of a
+    servo joint whose speed is measured (``rate_measure``, e.g. the motor speed, with
+    ``scale = 1/N`` to turn it into the joint rate).  Anti-windup as :class:`PI`.
+
+    Examples
+    --------
+    >>> c = PIV("q", setpoint=1.0, kp=10.0, ki=0.0, kv=2.0, rate_measure="w",
+    ...         rate_setpoint=0.0, rate_scale=0.5)
+    >>> float(c.control(0.0, [0.0], {"q": 0.5, "w": 2.0}))
+    3.0
+    """
+
+    kv: float = 0.0
+    rate_measure: str = ""
+    rate_setpoint: Signal = 0.0
+    rate_scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not self.rate_measure:
+            raise SimulationError(f"PIV on {self.measure!r} needs a rate_measure sensor")
+
+    @property
+    def measures(self) -> tuple[str, ...]:
+        return (self.measure, self.rate_measure)
+
+    def _unsaturated(self, t, z, reported):
+        rate_error = _value(self.rate_setpoint, t) - self.rate_scale * reported[self.rate_measure]
+        return super()._unsaturated(t, z, reported) + self.kv * rate_error

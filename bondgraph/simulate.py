@@ -240,10 +240,11 @@ class Simulator:
         for k, u in enumerate(self.input_names):
             spec = inputs[u]
             if isinstance(spec, Controller):
-                if spec.measure not in self.output_names:
-                    raise SimulationError(
-                        f"{name}: controller of {u!r} measures {spec.measure!r}, not a sensor"
-                    )
+                for m in spec.measures:
+                    if m not in self.output_names:
+                        raise SimulationError(
+                            f"{name}: controller of {u!r} measures {m!r}, not a sensor"
+                        )
                 controllers.append((k, spec, offset))
                 offset += spec.n_states
             else:
@@ -270,7 +271,7 @@ class Simulator:
             if controllers:
                 y = self._out(tt, *X[:n_x], *u, *pvals)
                 for k, ctrl, off in controllers:
-                    reported = y[out_index[ctrl.measure]] + bias.get(ctrl.measure, 0.0)
+                    reported = {m: y[out_index[m]] + bias.get(m, 0.0) for m in ctrl.measures}
                     u[k] = ctrl.control(tt, X[off : off + ctrl.n_states], reported)
             for k, f in act.items():
                 u[k] = f.applied_to(u[k])
@@ -284,7 +285,7 @@ class Simulator:
             y = self._out(tt, *X[:n_x], *u, *pvals)
             extra = []
             for _k, ctrl, off in controllers:
-                reported = y[out_index[ctrl.measure]] + bias.get(ctrl.measure, 0.0)
+                reported = {m: y[out_index[m]] + bias.get(m, 0.0) for m in ctrl.measures}
                 extra.extend(ctrl.derivative(tt, X[off : off + ctrl.n_states], reported))
             return [*dx, *extra]
 
@@ -368,13 +369,18 @@ class Simulator:
             zero_u = {u: np.zeros(n) for u in self.input_names}
             y0 = self._sample({**data, **zero_u, **pdata}, check=False) if self._sample else {}
             for k, ctrl, off in controllers:
-                reported = y0[f"y:{ctrl.measure}"] + B[ctrl.measure]
-                ref = _vectorised(ctrl.reference, ts)
-                e = ref - reported
-                v = ctrl.kp * e + ctrl.ki * Xs[off]
-                if ctrl.limit is not None:
-                    v = np.clip(v, *ctrl.limit)
-                U[k] = v
+                reported = {m: y0[f"y:{m}"] + B[m] for m in ctrl.measures}
+                try:
+                    U[k] = ctrl.control(ts, Xs[off : off + ctrl.n_states], reported)
+                except (TypeError, ValueError):  # a reference that does not vectorise
+                    U[k] = [
+                        ctrl.control(
+                            tk,
+                            Xs[off : off + ctrl.n_states, j],
+                            {m: v[j] for m, v in reported.items()},
+                        )
+                        for j, tk in enumerate(ts)
+                    ]
         for mask, _p, _b, act in seg_params:
             for k, f in act.items():
                 U[k, mask] = f.applied_to(U[k, mask])
@@ -398,8 +404,9 @@ class Simulator:
                 noise_s = rng.uniform(-bound, bound, n) if (noise and bound > 0) else 0.0
                 measured[s] = true[s] + B[s] + noise_s
         states = {s: Xs[i] for i, s in enumerate(self.states)}
-        for _k, ctrl, off in controllers:
-            states[f"z_{ctrl.measure}_{off - n_x}"] = Xs[off]
+        for k, ctrl, off in controllers:
+            for j in range(ctrl.n_states):
+                states[f"z_{self.input_names[k]}_{j}"] = Xs[off + j]
         return Trajectory(
             t=ts,
             states=states,

@@ -175,3 +175,27 @@ def test_encoder_resolution_quantises_within_its_bound():
     # true angle of a first-order speed response: w = 1 - e^-t, th = t - 1 + e^-t
     t = run.t
     assert np.allclose(run.true["th"], t - 1 + np.exp(-t), atol=1e-7)
+
+
+def test_piv_position_control_tracks_a_ramp(dc_motor):
+    """Position loop with speed feedback: angle of the load tracks a ramp (type-2 loop)."""
+    from bondgraph import Df
+    from bondgraph.controllers import PIV
+
+    dc_motor.add(Df("theta", integral=True))
+    dc_motor.connect("jl", "theta")
+    ramp = lambda tt: 0.002 * tt  # noqa: E731 - rad at the load, 0.06 rad/s at the motor
+    ctrl = PIV(
+        "theta",
+        ramp,
+        kp=2e4,
+        ki=4e4,
+        kv=300.0,
+        rate_measure="omega",
+        rate_setpoint=lambda tt: 0.002,
+        rate_scale=1 / 30,
+        limit=24.0,
+    )
+    run = simulate(dc_motor, 6.0, {"U": ctrl}, 50.0)
+    assert abs(run.true["theta"][-1] - 0.012) < 1e-5
+    assert np.max(np.abs(run.inputs["U"])) <= 24.0
