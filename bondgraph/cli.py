@@ -22,9 +22,12 @@ one line ``bondgraph: error: ...`` on stderr and exit with status 2.
 Examples
 --------
 >>> main(["arrs", "examples/dc_motor.py:dc_motor_joint"])  # doctest: +ELLIPSIS
+2 ARR(s) of dc_motor_joint
+<BLANKLINE>
 ARR1 (on je)
   r = -K*omega(t) - La*Derivative(i(t), t) - Ra*i(t) + U(t)
 ...
+Not monitored: none
 0
 """
 
