@@ -365,7 +365,10 @@ def _robust(
     support: set[str],
 ) -> ARR:
     values: dict[sp.Symbol, float] = {}
+    own = r.free_symbols
     for s, v in params.items():
+        if s not in own:
+            continue
         if isinstance(v, Uncertain):
             values[s] = v.nominal
         elif isinstance(v, float | int):

@@ -141,12 +141,13 @@ class StateEquations:
 def _solve_state_derivatives(dx: dict[sp.Expr, sp.Expr], graph_name: str) -> dict[sp.Expr, sp.Expr]:
     """Solve dx_i = F_i(x, u, dx) for dx, one strongly connected group at a time."""
     deriv = {x: sp.Derivative(x, t) for x in dx}
+    of_derivative = {d: x for x, d in deriv.items()}
     graph = nx.DiGraph()
     graph.add_nodes_from(dx)
     for x, f in dx.items():
-        for y in dx:
-            if f.has(deriv[y]):
-                graph.add_edge(y, x)  # x needs y's derivative
+        for d in f.atoms(sp.Derivative):
+            if d in of_derivative:
+                graph.add_edge(of_derivative[d], x)  # x needs that state's derivative
     solved: dict[sp.Expr, sp.Expr] = {}
     cond = nx.condensation(graph)
     for comp in nx.topological_sort(cond):

@@ -66,6 +66,7 @@ class BondGraph:
         self.name = name
         self._elements: dict[str, Element] = {}
         self._bonds: list[Bond] = []
+        self._by_element: dict[str, list[Bond]] = {}
 
     # -- building ------------------------------------------------------------------------------
 
@@ -96,6 +97,8 @@ class BondGraph:
             raise ModelError(f"{self.name}: a bond from {tail!r} to itself")
         bond = Bond(len(self._bonds) + 1, tail, head)
         self._bonds.append(bond)
+        self._by_element.setdefault(tail, []).append(bond)
+        self._by_element.setdefault(head, []).append(bond)
         return bond
 
     def include(self, other: BondGraph, suffix: str = "", prefix: str = "") -> dict[str, Element]:
@@ -161,7 +164,7 @@ class BondGraph:
     def bonds_of(self, name: str) -> list[Bond]:
         """The bonds touching element ``name``, in bond order."""
         self._resolve(name)
-        return [b for b in self._bonds if name in (b.tail, b.head)]
+        return list(self._by_element.get(name, ()))
 
     def of_type(self, *types: type) -> list[Element]:
         """The elements that are instances of ``types``, in order."""

@@ -77,14 +77,16 @@ class FaultSignatureMatrix:
         rows = []
         for a in arrset:
             funcs = {f.func.__name__ for f in a.residual.atoms(sp.core.function.AppliedUndef)}
+            symbols = {s.name for s in a.residual.free_symbols}
+            support = set(a.support)
             row = []
             for f in faults:
                 if f.kind == "parameter":
-                    hit = sp.Symbol(f.name) in a.residual.free_symbols
+                    hit = f.name in symbols
                 elif f.kind == "sensor":
                     hit = f.name in funcs
                 else:
-                    hit = f.element in a.support
+                    hit = f.element in support
                 row.append(int(hit))
             rows.append(tuple(row))
         return cls(tuple(arrset.names), tuple(faults), tuple(rows))

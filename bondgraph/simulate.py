@@ -257,10 +257,16 @@ class Simulator:
                     "(an algebraic loop through the controller)"
                 )
         X0 = np.zeros(offset)
+        slots = {s: i for i, s in enumerate(self.states)}
+        for k, ctrl, off in controllers:
+            for j in range(ctrl.n_states):
+                slots[f"z_{self.input_names[k]}_{j}"] = off + j
         for key, v in (x0 or {}).items():
-            if key not in self.states:
-                raise SimulationError(f"{name}: x0 names unknown state {key!r}")
-            X0[self.states.index(key)] = float(v)
+            if key not in slots:
+                raise SimulationError(
+                    f"{name}: x0 names unknown state {key!r} (states: {', '.join(slots)})"
+                )
+            X0[slots[key]] = float(v)
         out_index = {n: i for i, n in enumerate(self.output_names)}
         n_u = len(self.input_names)
 

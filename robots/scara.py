@@ -523,3 +523,151 @@ class Scara:
         if A.ndim not in (1, 2) or A.shape[-1] != 3:
             raise ValueError(f"pddot must have shape (3,) or (n, 3), got shape {A.shape}")
         return self._rates(Q, np.atleast_2d(A) - jdq, phiddot, tol, single)
+
+
+# ---------------------------------------------------------------------------------------
+# Plant, control and diagnosis model (bond graphs)
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ScaraPreset:
+    """Motor, transmission, sensors, arm and control of one SCARA parameter set.
+
+    ``paper`` is Table 2 exactly as printed (ERRATA 9-10: Jm +-100 %, and fm, Jm about a
+    thousand times too large for a motor of this torque constant, so that only small, slow
+    moves are possible within the 24 V supply); ``catalog`` keeps K, Ra and La and divides
+    fm and Jm by 1000 (the likely unit error), with a 10 % bound on Jm (ERRATA 9).
+    See ``docs/scara.md``.
+    """
+
+    name: str
+    motor: object
+    gear: float
+    lead: float
+    gear4: float
+    supply: float
+    current_bound: float
+    speed_bound: float
+    angle_resolution: float
+    stroke_resolution: float
+    controller: str
+    bandwidth: float
+    damping: float = 0.8
+    descent: float | None = None
+    timing: object = None
+    note: str = ""
+
+
+def _presets() -> dict[str, ScaraPreset]:
+    from bondgraph import Uncertain
+    from robots.parts import MotorParams
+    from robots.trajectory import DrillTiming
+
+    paper_motor = MotorParams(
+        K=Uncertain(0.043, 0.004), Ra=Uncertain(8.13, 0.5), La=Uncertain(0.085, 0.005),
+        Jm=Uncertain(0.03, 0.03), fm=Uncertain(0.4, 0.04),
+    )
+    catalog_motor = MotorParams(
+        K=Uncertain(0.043, 0.004), Ra=Uncertain(8.13, 0.5), La=Uncertain(0.085, 0.005),
+        Jm=Uncertain(3e-5, 3e-6), fm=Uncertain(4e-4, 4e-5),
+    )
+    return {
+        "paper": ScaraPreset(
+            name="paper", motor=paper_motor, gear=30.0, lead=0.2, gear4=30.0, supply=24.0,
+            current_bound=0.005, speed_bound=0.001, angle_resolution=2 * math.pi / 2**20,
+            stroke_resolution=1e-7, controller="PI", bandwidth=6.0, descent=5e-5,
+            note="Table 2 as printed: joints below 0.01 rad/s, a 0.05 mm plunge",
+        ),
+        "catalog": ScaraPreset(
+            name="catalog", motor=catalog_motor, gear=30.0, lead=0.025, gear4=2.0, supply=24.0,
+            current_bound=0.01, speed_bound=0.05, angle_resolution=2 * math.pi / 2**18,
+            stroke_resolution=1e-6, controller="PIV", bandwidth=25.0,
+            # a short first transfer (5 s to 6.5 s): at 6 s joint 2 brakes hard, so that
+            # current flows when the faults start (ERRATA 11; this motor's friction is small)
+            timing=DrillTiming(approach=3.0, transfers=(1.5, 1.5)),
+            note="fm and Jm / 1000: a full-size task, tool speeds about 0.5 m/s",
+        ),
+    }
+
+
+#: The two parameter sets, by name.
+SCARA_PRESETS: dict[str, ScaraPreset] = {}
+
+#: Link masses (kg) and inertias (kg m^2) of the arm, chosen plausibly for a 0.7 m SCARA
+#: (the paper gives none): aluminium links as rods, a wrist housing at the elbow's end, the
+#: rotating tool and the translating quill with its spindle and drill.
+ARM = {
+    "m1": 3.0, "m2": 2.0, "m_wrist": 0.8, "I_tool": 0.002, "m_quill": 1.0, "I_quill": 0.001,
+}
+GRAVITY = 9.81
+
+
+def _arm(robot: Scara):
+    import sympy as sp
+
+    from robots.parts import Link, arm_ifield
+
+    q1, q2, q3, q4 = sp.symbols("q1 q2 q3 q4")
+    rows = [(q1, robot.d1, robot.r1, 0), (q2, 0, robot.r2, 0), (q3, 0, 0, 0), (0, -q4, 0, 0)]
+    links = [
+        Link.rod(1, ARM["m1"], robot.r1),
+        Link.rod(2, ARM["m2"], robot.r2),
+        Link.point(2, ARM["m_wrist"]),
+        Link.point(3, 0.0, ARM["I_tool"]),
+        Link.point(4, ARM["m_quill"], ARM["I_quill"]),
+    ]
+    kinds = ["revolute", "revolute", "revolute", "prismatic"]
+    return arm_ifield("arm", ["q1", "q2", "q3", "q4"], rows, kinds, links)
+
+
+def scara_bond_graph(robot: Scara | None = None, preset: str = "paper"):
+    """The SCARA as one bond graph: four servo joints and the arm's I-field.
+
+    Joint k has the input ``Uk``, the current sensor ``ik``, the motor speed sensor
+    ``omegak`` and the encoder ``qk`` (joint angle, or the quill's stroke d4 for k = 4);
+    the arm ``arm`` couples the four load junctions ``jl1..jl4`` with its configuration-
+    dependent mass matrix; gravity ``G4`` acts on the vertical axis.
+
+    Examples
+    --------
+    >>> bg = scara_bond_graph(preset="catalog")
+    >>> len(bg.of_type(__import__("bondgraph").Df))
+    12
+    """
+    from bondgraph import BondGraph
+    from robots.parts import SensorSpec, servo_joint
+
+    robot = robot or Scara()
+    p = scara_preset(preset)
+    bg = BondGraph(f"scara_{p.name}")
+    bg.add(_arm(robot))
+    for k in (1, 2, 3, 4):
+        linear = k == 4
+        sensors = SensorSpec(
+            current=p.current_bound,
+            speed=p.speed_bound,
+            resolution=p.stroke_resolution if linear else p.angle_resolution,
+        )
+        sub = servo_joint(
+            p.motor,
+            p.gear4 if linear else p.gear,
+            screw_lead=p.lead if linear else None,
+            sensors=sensors,
+            gravity=ARM["m_quill"] * GRAVITY if linear else None,
+        )
+        bg.include(sub, suffix=str(k))
+        bg.connect(f"jl{k}", "arm")
+    return bg
+
+
+def scara_preset(name: str) -> ScaraPreset:
+    """The preset called ``name`` (``"paper"`` or ``"catalog"``)."""
+    if not SCARA_PRESETS:
+        SCARA_PRESETS.update(_presets())
+    try:
+        return SCARA_PRESETS[name]
+    except KeyError:
+        raise ValueError(
+            f"unknown SCARA preset {name!r}: use one of {', '.join(sorted(SCARA_PRESETS))}"
+        ) from None

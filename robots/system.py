@@ -1,0 +1,207 @@
+"""The SCARA as a running system: plant, drilling task, controllers, diagnosis.
+
+:class:`ScaraSystem` ties the bond graph of :func:`robots.scara.scara_bond_graph` to the
+drilling task of :mod:`robots.trajectory`, tunes one position controller per joint from
+the nominal plant, starts the robot at rest on its first pose (the quill held against
+gravity), and evaluates the derived ARRs on the simulated measurements with the
+derivative-free filter.
+
+Examples
+--------
+>>> sysm = ScaraSystem("catalog")
+>>> len(sysm.arrs), sorted(sysm.joint_of.values())[:3]
+(12, [1, 1, 1])
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from bondgraph import Simulator, Trajectory
+from bondgraph.controllers import PI, PIV
+from bondgraph.faults import Fault
+from bondgraph.uncertainty import nominal_value
+from robots.scara import ARM, GRAVITY, Scara, scara_bond_graph, scara_preset
+from robots.trajectory import drilling_task
+
+__all__ = ["ScaraSystem", "joint_gains"]
+
+
+@dataclass(frozen=True)
+class _Gains:
+    kp: float
+    ki: float
+    kv: float
+    ratio: float  # motor radians per joint unit (rad or m)
+
+
+def joint_gains(preset, ratio: float, inertia: float) -> _Gains:
+    """Controller gains of one joint from the nominal motor and the reflected inertia.
+
+    The joint, seen from its voltage with La neglected, is
+    ``q'' = g U - (b / J) q'`` with ``J = Jm + inertia / ratio^2``, ``b = fm + K^2 / Ra``
+    and ``g = K / (Ra J ratio)``.  A PI is tuned for a crossover at the preset's bandwidth
+    with its zero a fifth of it below; a PIV places the closed-loop poles at the bandwidth
+    with the preset's damping, the integral a tenth below.
+
+    Examples
+    --------
+    >>> g = joint_gains(scara_preset("paper"), 30.0, 1.0)
+    >>> g.kp > 0 and g.ki > 0
+    True
+    """
+    m = preset.motor
+    K, Ra, Jm, fm = (float(nominal_value(x)) for x in (m.K, m.Ra, m.Jm, m.fm))
+    J = Jm + inertia / ratio**2
+    b = fm + K**2 / Ra
+    g = K / (Ra * J * ratio)
+    w = preset.bandwidth
+    if preset.controller == "PI":
+        kp = w * abs(complex(0.0, w) + b / J) / g
+        return _Gains(kp, kp * w / 5, 0.0, ratio)
+    kp = w**2 / g
+    kv = max(0.0, (2 * preset.damping * w - b / J) / g)
+    return _Gains(kp, kp * w / 10, kv, ratio)
+
+
+class _Reference:
+    """The joint references of the task, with a one-entry cache (the ODE asks repeatedly)."""
+
+    def __init__(self, trajectory) -> None:
+        self.trajectory = trajectory
+        self._key = None
+        self._value = None
+
+    def __call__(self, t):
+        if np.ndim(t) == 0:
+            if self._key != t:
+                self._key, self._value = t, self.trajectory.joints(t)
+            return self._value
+        return self.trajectory.joints(t)
+
+
+class ScaraSystem:
+    """The SCARA of the paper running its drilling task, with its diagnosis.
+
+    Parameters
+    ----------
+    preset : {"paper", "catalog"}
+    robot : Scara, optional
+    rate : float
+        Sensor sampling rate (Hz).
+    """
+
+    def __init__(self, preset: str = "paper", robot: Scara | None = None,
+                 rate: float = 1000.0) -> None:
+        self.robot = robot or Scara()
+        self.preset = scara_preset(preset)
+        self.rate = rate
+        self.graph = scara_bond_graph(self.robot, preset)
+        p = self.preset
+        layout_home = None
+        if p.descent is not None:
+            from robots.trajectory import PRESETS
+
+            layout = PRESETS[p.name]
+            first = np.asarray(layout.holes[0], dtype=float)
+            layout_home = (*layout.home[:2], float(first[2] + p.descent))
+        self.trajectory = drilling_task(
+            self.robot, preset=p.name, descent=p.descent, home=layout_home, timing=p.timing
+        )
+        self._reference = _Reference(self.trajectory)
+
+    @cached_property
+    def simulator(self) -> Simulator:
+        """The compiled simulator (built on first use)."""
+        return Simulator(self.graph)
+
+    @cached_property
+    def arrs(self):
+        """The ARRs derived from the robot's diagnostic bond graph."""
+        return self.graph.arrs()
+
+    @cached_property
+    def joint_of(self) -> dict[str, int]:
+        """The joint (1-4) each ARR belongs to, from the suffix of its junction."""
+        return {a.name: int(re.search(r"(\d+)$", a.junction).group(1)) for a in self.arrs}
+
+    @cached_property
+    def kind_of(self) -> dict[str, str]:
+        """``"electrical"``, ``"mechanical"`` or ``"kinematic"`` for each ARR."""
+        out = {}
+        for a in self.arrs:
+            if a.junction.startswith("je"):
+                out[a.name] = "electrical"
+            elif any(s.startswith("i") for s in a.signals):
+                out[a.name] = "mechanical"
+            else:
+                out[a.name] = "kinematic"
+        return out
+
+    def ratio(self, k: int) -> float:
+        """Motor radians per unit of joint k's coordinate (rad, or m for the quill)."""
+        p = self.preset
+        return p.gear4 * 2 * math.pi / p.lead if k == 4 else p.gear
+
+    def _inertia(self, k: int) -> float:
+        arm = self.graph["arm"]
+        q0 = self.trajectory.joints(0.0).q
+        M = arm.mass(list(q0))
+        return float(M[k - 1, k - 1])
+
+    @cached_property
+    def gains(self) -> dict[int, _Gains]:
+        """Controller gains per joint."""
+        return {k: joint_gains(self.preset, self.ratio(k), self._inertia(k)) for k in (1, 2, 3, 4)}
+
+    def controllers(self) -> dict[str, object]:
+        """One position controller per joint, reading the encoder (and the speed sensor)."""
+        out = {}
+        for k in (1, 2, 3, 4):
+            g = self.gains[k]
+            ref = lambda t, k=k: self._reference(t).q[..., k - 1]  # noqa: E731
+            dref = lambda t, k=k: self._reference(t).qdot[..., k - 1]  # noqa: E731
+            if self.preset.controller == "PI":
+                out[f"U{k}"] = PI(f"q{k}", ref, g.kp, g.ki, limit=self.preset.supply)
+            else:
+                out[f"U{k}"] = PIV(
+                    f"q{k}", ref, g.kp, g.ki, limit=self.preset.supply, kv=g.kv,
+                    rate_measure=f"omega{k}", rate_setpoint=dref, rate_scale=1 / g.ratio,
+                )
+        return out
+
+    def initial_state(self) -> dict[str, float]:
+        """At rest on the task's first pose, the quill held against gravity."""
+        q0 = self.trajectory.joints(0.0).q
+        x0 = {f"x_jl{k}": float(q0[k - 1]) for k in (1, 2, 3, 4)}
+        m = self.preset.motor
+        K, Ra, La = (float(nominal_value(x)) for x in (m.K, m.Ra, m.La))
+        i_hold = -ARM["m_quill"] * GRAVITY / self.ratio(4) / K
+        x0["p_La4"] = La * i_hold
+        x0["z_U4_0"] = Ra * i_hold / self.gains[4].ki
+        return x0
+
+    def run(self, faults: Sequence[Fault] = (), seed: int | None = 0,
+            t_end: float | None = None, params=None) -> Trajectory:
+        """Simulate the task (with faults) and sample the sensors."""
+        t_end = t_end or self.trajectory.duration
+        return self.simulator.run(
+            t_end, self.controllers(), self.rate, faults=faults, params=params, seed=seed,
+            x0=self.initial_state(), rtol=1e-7, atol=1e-9,
+        )
+
+    def evaluate(self, run: Trajectory, **options):
+        """The ARRs on the run's measurements (derivative-free filter by default)."""
+        options.setdefault("method", "filter")
+        return self.arrs.evaluate(run, **options)
+
+    def tool_path(self, run: Trajectory) -> np.ndarray:
+        """The end effector's true position along the run, (n, 3)."""
+        q = np.column_stack([run.states[f"x_jl{k}"] for k in (1, 2, 3, 4)])
+        return self.robot.fk(q)[:, :3, 3]
