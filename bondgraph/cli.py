@@ -79,6 +79,12 @@ def _import_file(path: Path) -> ModuleType:
     name = path.stem
     if not name.isidentifier():
         name = "bondgraph_cli_model"
+    loaded = sys.modules.get(name)
+    if loaded is not None:
+        known = getattr(loaded, "__file__", None)
+        if known and Path(known).resolve() == path.resolve():
+            return loaded  # already imported (e.g. from examples/ on sys.path)
+        name = f"bondgraph_cli_{name}"  # never replace an unrelated module
     spec = importlib.util.spec_from_file_location(name, path)
     if spec is None or spec.loader is None:
         raise CLIError(f"cannot import {str(path)!r} as a Python module")
