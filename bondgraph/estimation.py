@@ -64,6 +64,9 @@ class Estimate:
         The ARRs used.
     nominal : float or None
         The parameter's nominal value (parameters only).
+    fit : float
+        Mean square of the fitted residuals relative to their thresholds, ``mean (r/a)^2``:
+        small when the candidate explains the data (compare candidates with it).
 
     Examples
     --------
@@ -80,6 +83,7 @@ class Estimate:
     n_samples: int
     arrs: tuple[str, ...]
     nominal: float | None = None
+    fit: float = 0.0
 
     @property
     def relative(self) -> float | None:
@@ -201,4 +205,7 @@ def estimate(
     dof = max(1, resid.size - 1)
     std = math.sqrt(float(resid @ resid) / dof / gg)
     bound = float(np.abs(g_all) @ a_all) / gg
-    return Estimate(fault, kind, b, std, bound, n, tuple(faulty), nominal)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.where(a_all > 0, resid / a_all, 0.0)
+    fit = float(np.mean(rel**2))
+    return Estimate(fault, kind, b, std, bound, n, tuple(faulty), nominal, fit)
