@@ -159,6 +159,22 @@ class ARR:
         """The parameter symbols of the residual, sorted by name."""
         return tuple(sorted(self.residual.free_symbols - {t}, key=str))
 
+    def numeric(self, expr: sp.Expr | None = None) -> sp.Expr:
+        """``expr`` (the threshold by default) with the numbers of :attr:`values` put in.
+
+        Derivative noise bounds (``zeta_*_d1``...) depend on how derivatives are estimated
+        and stay symbolic.
+
+        Examples
+        --------
+        >>> import sys; sys.path.insert(0, "examples")
+        >>> from dc_motor import dc_motor_joint
+        >>> dc_motor_joint().arrs()[0].numeric()
+        0.5*Abs(i(t)) + 0.004*Abs(omega(t)) + 0.005*Abs(Derivative(i(t), t))
+        """
+        expr = self.threshold if expr is None else expr
+        return expr.xreplace({k: sp.Float(v) for k, v in self.values.items()})
+
     def to_latex(self) -> str:
         """``r = ...`` and ``a = ...`` as a LaTeX ``aligned`` block."""
         r = sp.latex(self.residual)
