@@ -175,14 +175,17 @@ class ARR:
         expr = self.threshold if expr is None else expr
         return expr.xreplace({k: sp.Float(v) for k, v in self.values.items()})
 
-    def to_latex(self) -> str:
-        """``r = ...`` and ``a = ...`` as a LaTeX ``aligned`` block."""
+    def _latex_rows(self) -> str:
         r = sp.latex(self.residual)
         a = sp.latex(self.threshold)
         return (
-            rf"\begin{{aligned}} r_{{\mathrm{{{self.name}}}}} &= {r} \\ "
-            rf"a_{{\mathrm{{{self.name}}}}} &= {a} \end{{aligned}}"
+            rf"r_{{\mathrm{{{self.name}}}}} &= {r} \\ "
+            rf"a_{{\mathrm{{{self.name}}}}} &= {a}"
         )
+
+    def to_latex(self) -> str:
+        """``r = ...`` and ``a = ...`` as a LaTeX ``aligned`` block."""
+        return rf"\begin{{aligned}} {self._latex_rows()} \end{{aligned}}"
 
     def _repr_latex_(self) -> str:
         return f"$\\displaystyle {self.to_latex()}$"
@@ -253,7 +256,9 @@ class ARRSet(Sequence):
         return evaluate(self, data, **options)
 
     def to_latex(self) -> str:
-        return r" \\ ".join(a.to_latex() for a in self.arrs)
+        """Every ARR's ``r`` and ``a`` in one LaTeX ``aligned`` block."""
+        rows = r" \\ ".join(a._latex_rows() for a in self.arrs)
+        return rf"\begin{{aligned}} {rows} \end{{aligned}}"
 
     def _repr_latex_(self) -> str:
         return f"$\\displaystyle {self.to_latex()}$"
