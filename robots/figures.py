@@ -1,0 +1,609 @@
+"""The paper's Figs. 4-12 (and one more) from the SCARA scenarios, as PNG files.
+
+Every figure is a :class:`matplotlib.figure.Figure` drawn on the Agg canvas without pyplot,
+so that nothing here touches global plotting state (safe in tests and in threads).  Each
+carries the paper's number and caption as its title and a short note below saying what is
+plotted, on which preset, and how it differs from the paper where it does:
+
+=========  ==================================================================================
+Fig. 4     the 3-D tool path of the healthy run (simulated motion; reference dashed)
+Fig. 5     the tool position px, py, pz against time
+Fig. 6     the joint positions theta1..theta3 and d4 against time
+Fig. 7     joint 2's electrical and mechanical residuals with their thresholds, healthy
+Fig. 8     the same with the 0.6 A current-sensor bias at t = 6 s (first alarms marked)
+Fig. 9     the current-sensor fault estimate over a growing window, with its guaranteed bound
+Fig. 10    the tool path healthy against the Ra fault, and the deviation against time
+Fig. 11    joint 2's residuals with the Ra fault
+Fig. 12    the Ra fault estimate over a growing window
+Fig. 13    beyond the paper: all ARRs normalised r/a on the healthy run, and beside them the
+           paper's decoupled mechanical ARRs on the same data
+=========  ==================================================================================
+
+The running estimates of Figs. 9 and 12 use the least-squares estimator of
+:mod:`bondgraph.estimation` on the window ``[start, T)`` for every ``T``: the fault enters
+the ARRs linearly, so the sensitivity ``g = dr/db`` is the change of the residuals when the
+data (sensor bias) or the parameter (parameter fault) is moved by one unit, and the
+estimate ``b(T) = -sum g r / sum g^2`` and its guaranteed bound ``sum |g| a / sum g^2``
+follow from cumulative sums.  At the end of the run they equal the batch estimate.
+"""
+
+from __future__ import annotations
+
+import textwrap
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from robots.scenarios import ESTIMATION_DELAY, ScenarioResult
+from robots.system import ScaraSystem
+
+__all__ = [
+    "FIGURES",
+    "RunningEstimate",
+    "fig_cartesian_path",
+    "fig_estimate",
+    "fig_joint_positions",
+    "fig_normalised_residuals",
+    "fig_residuals",
+    "fig_tool_path_fault",
+    "fig_tool_position",
+    "running_estimate",
+    "write_figures",
+]
+
+#: The files :func:`write_figures` writes, by figure number.
+FIGURES: dict[int, str] = {
+    4: "fig04_cartesian_path.png",
+    5: "fig05_tool_position.png",
+    6: "fig06_joint_positions.png",
+    7: "fig07_residuals_healthy.png",
+    8: "fig08_residuals_current_sensor.png",
+    9: "fig09_estimate_current_sensor.png",
+    10: "fig10_tool_path_resistance.png",
+    11: "fig11_residuals_resistance.png",
+    12: "fig12_estimate_resistance.png",
+    13: "fig13_normalised_residuals.png",
+}
+
+_DPI = 120
+_JOINT_LABELS = (r"$\theta_1$ (rad)", r"$\theta_2$ (rad)", r"$\theta_3$ (rad)", r"$d_4$ (mm)")
+_FAULT_UNITS = {"i": "A", "omega": "rad/s", "q": "rad", "Ra": "Ω", "La": "H", "K": "N m/A",
+                "Jm": "kg m²", "fm": "N m s/rad", "U": "V"}
+_RESIDUAL_UNITS = {"electrical": "V", "mechanical": "N m", "kinematic": "rad/s"}
+
+
+def _figure(size: tuple[float, float]) -> Figure:
+    fig = Figure(figsize=size, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _caption(fig: Figure, number: int, caption: str, note: str) -> None:
+    title = textwrap.fill(f"Fig. {number}. {caption}", width=int(9 * fig.get_figwidth()))
+    fig.suptitle(title, fontsize=12, fontweight="bold")
+    lines = textwrap.wrap(note, width=int(15.5 * fig.get_figwidth()))
+    fig.text(0.5, 0.006, "\n".join(lines), ha="center", va="bottom", fontsize=8, color="0.25")
+    bottom = (0.16 * len(lines) + 0.06) / fig.get_figheight()
+    fig.get_layout_engine().set(rect=(0.0, bottom, 1.0, 1.0 - bottom))
+
+
+def _unit(name: str) -> str:
+    base = name.rstrip("0123456789")
+    return _FAULT_UNITS.get(base, "")
+
+
+def _joint_arr(system: ScaraSystem, joint: int, kind: str) -> str:
+    for name in system.arrs.names:
+        if system.joint_of[name] == joint and system.kind_of[name] == kind:
+            return name
+    raise ValueError(f"no {kind} ARR for joint {joint}")
+
+
+def _reference(system: ScaraSystem, t: np.ndarray):
+    return system.trajectory.position(t), system.trajectory.joints(t).q
+
+
+def _joints(run) -> np.ndarray:
+    return np.column_stack([run.states[f"x_jl{k}"] for k in (1, 2, 3, 4)])
+
+
+def _preset_note(system: ScaraSystem) -> str:
+    return f"preset '{system.preset.name}'"
+
+
+def _length_scale(span: float) -> tuple[float, str]:
+    """A unit for lengths of this span: m, mm or µm."""
+    if span < 1e-3:
+        return 1e6, "µm"
+    if span < 0.05:
+        return 1e3, "mm"
+    return 1.0, "m"
+
+
+def fig_cartesian_path(system: ScaraSystem, healthy: ScenarioResult) -> Figure:
+    """Fig. 4: the 3-D tool path of the healthy run, reference dashed, holes marked.
+
+    Parameters
+    ----------
+    system : ScaraSystem
+    healthy : ScenarioResult
+        The healthy scenario.
+
+    Returns
+    -------
+    Figure
+    """
+    p = healthy.tool_path
+    ref, _ = _reference(system, healthy.run.t)
+    fig = _figure((7.0, 6.0))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(p[:, 0] * 1e3, p[:, 1] * 1e3, p[:, 2] * 1e3, lw=1.8, color="C3",
+            label="simulated tool path")
+    ax.plot(ref[:, 0] * 1e3, ref[:, 1] * 1e3, ref[:, 2] * 1e3, "k--", lw=0.9,
+            label="reference")
+    holes = np.array([s.p0 for s in system.trajectory.segments if s.is_dwell])
+    if holes.size:
+        ax.scatter(holes[:, 0] * 1e3, holes[:, 1] * 1e3, holes[:, 2] * 1e3, color="C0", s=30,
+                   depthshade=False, label="holes (drilling)")
+    ax.scatter(*(p[0] * 1e3), color="k", marker="^", s=30, depthshade=False, label="start")
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.get_major_formatter().set_useOffset(False)
+    ax.set_xlabel("x (mm)", labelpad=10)
+    ax.set_ylabel("y (mm)", labelpad=10)
+    ax.set_zlabel("z (mm)", labelpad=10)
+    ax.legend(loc="upper left", fontsize=8)
+    _caption(fig, 4, "SCARA robot end effector Cartesian trajectory when subjected to healthy "
+             "conditions.",
+             f"Drilling three holes; healthy run, {_preset_note(system)}: true end-effector "
+             "position from the simulated joints (forward kinematics), the task's reference "
+             "dashed.")
+    return fig
+
+
+def fig_tool_position(system: ScaraSystem, healthy: ScenarioResult) -> Figure:
+    """Fig. 5: the tool position px, py, pz against time (simulated; reference dashed).
+
+    Parameters
+    ----------
+    system : ScaraSystem
+    healthy : ScenarioResult
+
+    Returns
+    -------
+    Figure
+    """
+    t = healthy.run.t
+    p = healthy.tool_path
+    ref, _ = _reference(system, t)
+    fig = _figure((7.5, 6.5))
+    axes = fig.subplots(3, 1, sharex=True)
+    for k, (ax, label) in enumerate(zip(axes, ("$p_x$", "$p_y$", "$p_z$"), strict=True)):
+        ax.plot(t, p[:, k] * 1e3, color="C3", lw=1.6, label="simulated")
+        ax.plot(t, ref[:, k] * 1e3, "k--", lw=0.9, label="reference")
+        ax.set_ylabel(f"{label} (mm)")
+        ax.yaxis.get_major_formatter().set_useOffset(False)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="best", fontsize=8)
+    axes[-1].set_xlabel("t (s)")
+    _caption(fig, 5, "End effector trajectory positions according to time.",
+             f"Healthy run, {_preset_note(system)}: tool position from the simulated joints, "
+             "the reference dashed.")
+    return fig
+
+
+def fig_joint_positions(system: ScaraSystem, healthy: ScenarioResult) -> Figure:
+    """Fig. 6: the joint positions against time (simulated; reference dashed).
+
+    Parameters
+    ----------
+    system : ScaraSystem
+    healthy : ScenarioResult
+
+    Returns
+    -------
+    Figure
+    """
+    t = healthy.run.t
+    q = _joints(healthy.run)
+    _, qref = _reference(system, t)
+    scale = (1.0, 1.0, 1.0, 1e3)
+    fig = _figure((7.5, 7.5))
+    axes = fig.subplots(4, 1, sharex=True)
+    for k, (ax, label) in enumerate(zip(axes, _JOINT_LABELS, strict=True)):
+        ax.plot(t, q[:, k] * scale[k], color="C3", lw=1.6, label="simulated")
+        ax.plot(t, qref[:, k] * scale[k], "k--", lw=0.9, label="reference")
+        ax.set_ylabel(label)
+        ax.yaxis.get_major_formatter().set_useOffset(False)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="best", fontsize=8)
+    axes[-1].set_xlabel("t (s)")
+    _caption(fig, 6, "Angular positions of the controlled joints.",
+             f"Healthy run, {_preset_note(system)}: simulated joint positions (d4 is the "
+             "quill's stroke, prismatic), the inverse-kinematics references dashed.")
+    return fig
+
+
+def fig_residuals(system: ScaraSystem, result: ScenarioResult, number: int,
+                  caption: str, joint: int = 2) -> Figure:
+    """Figs. 7, 8 and 11: one joint's electrical and mechanical residuals with thresholds.
+
+    Parameters
+    ----------
+    system : ScaraSystem
+    result : ScenarioResult
+    number : int
+        The figure's number.
+    caption : str
+        The paper's caption.
+    joint : int
+        The joint (the paper shows joint 2).
+
+    Returns
+    -------
+    Figure
+    """
+    ev = result.evaluation
+    t = ev.t
+    fault = result.fault
+    fig = _figure((8.0, 6.5))
+    axes = fig.subplots(2, 1, sharex=True)
+    for label, kind, ax in zip(("$r_1$", "$r_2$"), ("electrical", "mechanical"), axes,
+                               strict=True):
+        name = _joint_arr(system, joint, kind)
+        r, lo, hi = ev.residuals[name], ev.lower[name], ev.upper[name]
+        ax.fill_between(t, lo, hi, color="C0", alpha=0.15, lw=0, label="healthy interval")
+        ax.plot(t, hi, color="C0", lw=0.9, label=r"thresholds $\pm a$")
+        ax.plot(t, lo, color="C0", lw=0.9)
+        ax.plot(t, r, color="C3", lw=1.0, label=f"{label} ({name})")
+        ax.set_ylabel(f"{label} = {name}, {kind} ({_RESIDUAL_UNITS[kind]})")
+        ax.grid(True, alpha=0.3)
+        if fault is not None:
+            ax.axvline(fault.at, color="k", ls="--", lw=0.9, label=f"fault at t = {fault.at:g} s")
+            first = ev.first_alarm(name, after=fault.at)
+            if first is not None:
+                ax.axvline(first, color="C1", ls=":", lw=1.4,
+                           label=f"first alarm t = {first:.3f} s")
+            # the healthy part sets the scale: the faulty part can be far outside it
+            pre = ev.window(end=fault.at) & (t > 0.5)
+            span = max(np.max(np.abs(r[pre])), np.max(hi[pre]), np.max(-lo[pre]))
+            post = ev.window(start=fault.at)
+            top = max(span, np.max(np.abs(r[post])), np.max(hi[post]))
+            ax.set_ylim(-1.15 * top, 1.6 * top)  # headroom for the legend
+        else:
+            steady = t > 0.5
+            span = max(np.max(np.abs(r[steady])), np.max(hi[steady]), np.max(-lo[steady]))
+            ax.set_ylim(-1.3 * span, 1.6 * span)
+        ax.legend(loc="upper left", fontsize=7, ncol=3)
+    axes[-1].set_xlabel("t (s)")
+    what = "healthy run" if fault is None else (
+        f"{fault.kind} fault on {fault.target} ({fault.magnitude:+g} {_unit(fault.target)}) "
+        f"at t = {fault.at:g} s")
+    _caption(fig, number, caption,
+             f"Joint {joint}, {_preset_note(system)}, {what}. r1: the electrical ARR (paper's "
+             "ARR2), r2: the mechanical ARR with the arm's coupling and gravity (paper's ARR7); "
+             "thresholds from the BG-LFT bounds, derivatives by the derivative-free filter "
+             "(the wide start is the filters' start-up bound).")
+    return fig
+
+
+@dataclass(frozen=True)
+class RunningEstimate:
+    """A fault's least-squares estimate over the growing windows ``[start, T)``.
+
+    Attributes
+    ----------
+    fault : str
+    start : float
+        Where the windows open (the first alarm plus the settling delay).
+    t : ndarray
+        The window ends T.
+    value, bound, std_error : ndarray
+        The estimate, its guaranteed error bound and its standard error at each T.
+    sliding : ndarray
+        The estimate on the sliding window ``[T - window, T)`` alone: it follows a fault
+        that changes, and is poorly conditioned where the fault leaves little trace (e.g. a
+        resistance fault while little current flows).
+    window : float
+        The sliding window's length (s).
+    """
+
+    fault: str
+    start: float
+    t: np.ndarray
+    value: np.ndarray
+    bound: np.ndarray
+    std_error: np.ndarray
+    sliding: np.ndarray
+    window: float
+
+
+def running_estimate(system: ScaraSystem, result: ScenarioResult,
+                     window: float = 0.5) -> RunningEstimate:
+    """The isolated fault's estimate on every growing window after the alarm.
+
+    Parameters
+    ----------
+    system : ScaraSystem
+    result : ScenarioResult
+        A faulty scenario with an estimate.
+    window : float
+        Length of the sliding window (s).
+
+    Returns
+    -------
+    RunningEstimate
+        At the last sample it equals ``result.estimate`` (the batch estimate).
+
+    Raises
+    ------
+    ValueError
+        When the scenario has no estimate.
+    """
+    est = result.estimate
+    if est is None or result.fault is None:
+        raise ValueError(f"scenario {result.scenario!r} has no fault estimate")
+    ev = result.evaluation
+    run = result.run
+    data = {"t": run.t, **run.signals("measured")}
+    moved = dict(data)
+    params = None
+    if est.kind == "sensor":
+        moved[est.fault] = data[est.fault] - 1.0  # the sensor reads y + b: y - b undoes it
+    elif est.kind == "actuator":
+        moved[est.fault] = data[est.fault] + 1.0
+    else:
+        params = {est.fault: float(est.nominal) + 1.0}
+    base = system.arrs.evaluate(data, method="filter")
+    unit = system.arrs.evaluate(moved, method="filter", params=params)
+    t_fault = result.fault.at
+    first = [ev.first_alarm(n, after=t_fault) for n, f in ev.fired(start=t_fault).items() if f]
+    start = (min(first) if first else t_fault) + ESTIMATION_DELAY  # as run_scenario does
+    m = ev.t >= start
+    gr = np.zeros(int(m.sum()))
+    gg = np.zeros_like(gr)
+    ga = np.zeros_like(gr)
+    rr = np.zeros_like(gr)
+    for name in est.arrs:
+        r0 = base.residuals[name][m]
+        g = unit.residuals[name][m] - r0
+        gr += g * r0
+        gg += g * g
+        ga += np.abs(g) * base.thresholds[name][m]
+        rr += r0 * r0
+    c_gr, c_gg, c_ga, c_rr = (np.cumsum(x) for x in (gr, gg, ga, rr))
+    n = np.arange(1, gr.size + 1) * len(est.arrs)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        value = -c_gr / c_gg
+        bound = c_ga / c_gg
+        sse = np.maximum(c_rr - value**2 * c_gg, 0.0)
+        std = np.sqrt(sse / np.maximum(n - 1, 1) / c_gg)
+        w = max(1, round(window * system.rate))
+        s_gr = c_gr - np.concatenate([np.zeros(w), c_gr[:-w]])[: c_gr.size]
+        s_gg = c_gg - np.concatenate([np.zeros(w), c_gg[:-w]])[: c_gg.size]
+        sliding = np.where(s_gg > 0, -s_gr / s_gg, np.nan)
+    sliding[: w - 1] = np.nan  # not a full window yet
+    return RunningEstimate(est.fault, start, ev.t[m], value, bound, std, sliding, window)
+
+
+def fig_estimate(system: ScaraSystem, result: ScenarioResult, number: int,
+                 caption: str) -> Figure:
+    """Figs. 9 and 12: the running estimate of the isolated fault with its bound band.
+
+    Parameters
+    ----------
+    system : ScaraSystem
+    result : ScenarioResult
+    number : int
+    caption : str
+
+    Returns
+    -------
+    Figure
+    """
+    run_est = running_estimate(system, result)
+    est, fault = result.estimate, result.fault
+    unit = _unit(est.fault)
+    t, v, b = run_est.t, run_est.value, run_est.bound
+    fig = _figure((8.0, 5.0))
+    ax = fig.add_subplot()
+    ax.fill_between(t, v - b, v + b, color="C0", alpha=0.18, lw=0,
+                    label="guaranteed bound (from the thresholds)")
+    ax.plot(t, run_est.sliding, color="C2", lw=0.9,
+            label=f"estimate on a sliding {run_est.window:g} s window")
+    ax.plot(t, v, color="C0", lw=2.2, zorder=3,
+            label=f"estimate on the growing window [{run_est.start:.2f} s, t)")
+    ax.axhline(fault.magnitude, color="k", ls="--", lw=1.0, zorder=4,
+               label=f"injected {fault.magnitude:g} {unit}")
+    ax.axhline(est.value, color="C3", ls=":", lw=1.4, zorder=5,
+               label=f"batch estimate {est.value:.4f} ± {est.std_error:.1g} (1σ) {unit}")
+    ax.axvline(fault.at, color="0.4", ls="--", lw=0.8)
+    ax.text(fault.at, 0.02, f" fault at {fault.at:g} s", transform=ax.get_xaxis_transform(),
+            fontsize=8, color="0.3")
+    ax.set_xlim(fault.at - 0.5, t[-1])
+    # the first samples of the window are ill-conditioned: scale on the converged part
+    late = t >= run_est.start + 1.0
+    if not late.any():
+        late = np.ones_like(t, dtype=bool)
+    lo = min(0.0, np.min((v - b)[late]), fault.magnitude)
+    hi = max(np.max((v + b)[late]), fault.magnitude)
+    pad = 0.15 * (hi - lo)
+    ax.set_ylim(lo - 3.5 * pad, hi + pad)  # room for the legend below the curves
+    ax.set_xlabel("end of the estimation window t (s)")
+    ax.set_ylabel(f"estimated {est.fault} fault ({unit})")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="lower center", fontsize=8, ncol=2)
+    _caption(fig, number, caption,
+             f"{_preset_note(system)}: least squares on {', '.join(est.arrs)} over the growing "
+             f"window after the first alarm (+{ESTIMATION_DELAY:g} s settling); the band is the "
+             "guaranteed error bound sum|g|a / sum g² that follows from |r| <= a when healthy.")
+    return fig
+
+
+def fig_tool_path_fault(system: ScaraSystem, healthy: ScenarioResult,
+                        faulty: ScenarioResult) -> Figure:
+    """Fig. 10: the tool path healthy against faulty, and the deviation against time.
+
+    Parameters
+    ----------
+    system : ScaraSystem
+    healthy, faulty : ScenarioResult
+
+    Returns
+    -------
+    Figure
+    """
+    ph, pf = healthy.tool_path, faulty.tool_path
+    t = faulty.run.t
+    dev = np.linalg.norm(pf - ph, axis=1)
+    fig = _figure((11.0, 5.2))
+    ax3 = fig.add_subplot(1, 2, 1, projection="3d")
+    ax3.plot(ph[:, 0] * 1e3, ph[:, 1] * 1e3, ph[:, 2] * 1e3, color="C3", lw=1.8,
+             label="fault-free")
+    ax3.plot(pf[:, 0] * 1e3, pf[:, 1] * 1e3, pf[:, 2] * 1e3, color="C0", ls="--", lw=1.4,
+             label=f"{faulty.fault.target} fault")
+    for axis in (ax3.xaxis, ax3.yaxis, ax3.zaxis):
+        axis.get_major_formatter().set_useOffset(False)
+    ax3.set_xlabel("x (mm)", labelpad=8)
+    ax3.set_ylabel("y (mm)", labelpad=8)
+    ax3.set_zlabel("z (mm)", labelpad=8)
+    ax3.legend(loc="upper left", fontsize=8)
+    ax = fig.add_subplot(1, 2, 2)
+    scale, unit = _length_scale(float(dev.max()) if dev.size else 0.0)
+    ax.plot(t, dev * scale, color="C0")
+    ax.axvline(faulty.fault.at, color="k", ls="--", lw=0.9,
+               label=f"fault at t = {faulty.fault.at:g} s")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(f"tool-path deviation |p_fault - p_healthy| ({unit})")
+    ax.set_title(f"max deviation {dev.max() * scale:.3g} {unit}", fontsize=10)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper left", fontsize=8)
+    _caption(fig, 10, "SCARA robot end effector Cartesian trajectory when operating under "
+             "normal and faulty conditions.",
+             f"{_preset_note(system)}: {faulty.fault.target} {faulty.fault.magnitude:+g} "
+             f"{_unit(faulty.fault.target)} at t = {faulty.fault.at:g} s, same sensor noise "
+             "as the healthy run. The position loop compensates most of the fault, so the "
+             "deviation is shown on its own scale at the right.")
+    return fig
+
+
+def fig_normalised_residuals(system: ScaraSystem, healthy: ScenarioResult) -> Figure:
+    """Fig. 13 (beyond the paper): every ARR's r/a on the healthy run, and the paper's.
+
+    The first three columns are this tool's ARRs per joint (electrical, kinematic from
+    the encoder, mechanical with coupling and gravity); the last is the paper's decoupled
+    mechanical ARR of each joint (eqs. 24-27) on the same data.  |r/a| > 1 is an alarm.
+
+    Parameters
+    ----------
+    system : ScaraSystem
+    healthy : ScenarioResult
+
+    Returns
+    -------
+    Figure
+    """
+    ev = healthy.evaluation
+    dec = healthy.decoupled
+    kinds = ("electrical", "kinematic", "mechanical")
+    ncols = 4 if dec is not None else 3
+    fig = _figure((13.0, 8.5))
+    axes = fig.subplots(4, ncols, sharex=True, squeeze=False)
+    by_label = {v: k for k, v in healthy.decoupled_names.items()}
+
+    headers = ("electrical", "kinematic (encoder)", "mechanical (coupled, gravity)",
+               "paper's decoupled mechanical")
+
+    def panel(ax, t, r, a, title, color):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(a > 0, r / a, 0.0)
+        ax.axhspan(-1, 1, color="C2", alpha=0.12, lw=0)
+        ax.axhline(1, color="C2", lw=0.8)
+        ax.axhline(-1, color="C2", lw=0.8)
+        ax.plot(t, ratio, color=color, lw=0.8)
+        peak = float(np.max(np.abs(ratio))) if ratio.size else 0.0
+        lim = max(1.5, 1.1 * peak)
+        ax.set_ylim(-lim, lim)
+        verdict = "  FALSE ALARM" if peak > 1 else ""
+        ax.set_title(f"{title}: max |r/a| {peak:.2f}{verdict}", fontsize=8,
+                     color="C3" if peak > 1 else "k")
+        ax.grid(True, alpha=0.3)
+
+    for row, joint in enumerate((1, 2, 3, 4)):
+        for col, kind in enumerate(kinds):
+            name = _joint_arr(system, joint, kind)
+            panel(axes[row, col], ev.t, ev.residuals[name], ev.thresholds[name],
+                  name, "C0")
+        if dec is not None:
+            dname = by_label.get(f"mech {joint}")
+            ax = axes[row, 3]
+            if dname is None:
+                ax.set_axis_off()
+            else:
+                panel(ax, dec.t, dec.residuals[dname], dec.thresholds[dname],
+                      f"mech {joint}", "C1")
+        axes[row, 0].set_ylabel(f"joint {joint}: r / a")
+    for col in range(ncols):
+        title = axes[0, col].get_title()
+        axes[0, col].set_title(f"{headers[col]}\n{title}", fontsize=8,
+                               color=axes[0, col].title.get_color())
+    for col in range(ncols):
+        axes[-1, col].set_xlabel("t (s)")
+    _caption(fig, 13, "All residuals normalised by their thresholds, healthy run "
+             "(beyond the paper).",
+             f"{_preset_note(system)}: the band |r/a| <= 1 is healthy. Right column: the paper's "
+             "decoupled mechanical ARRs (constant inertia, no coupling, no gravity) on the same "
+             "data: joint 4 ignores the quill's weight, and with a lighter motor (catalog) the "
+             "arm's coupling dominates joints 1-2.")
+    return fig
+
+
+def write_figures(results: Mapping[str, ScenarioResult], system: ScaraSystem,
+                  out_dir: str | Path) -> list[Path]:
+    """Write Figs. 4-13 as PNG files into ``out_dir`` (created if needed).
+
+    Parameters
+    ----------
+    results : mapping of str to ScenarioResult
+        The scenarios ``"healthy"``, ``"current-sensor"`` and ``"resistance"`` (the faulty
+        ones with their estimates).
+    system : ScaraSystem
+    out_dir : str or Path
+
+    Returns
+    -------
+    list of Path
+        The files written, in figure order.
+
+    Raises
+    ------
+    KeyError
+        When a scenario is missing.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    missing = [s for s in ("healthy", "current-sensor", "resistance") if s not in results]
+    if missing:
+        raise KeyError(f"write_figures needs the scenarios {', '.join(missing)}")
+    h, cs, ra = results["healthy"], results["current-sensor"], results["resistance"]
+    builders = {
+        4: lambda: fig_cartesian_path(system, h),
+        5: lambda: fig_tool_position(system, h),
+        6: lambda: fig_joint_positions(system, h),
+        7: lambda: fig_residuals(system, h, 7, "r1 and r2 in nominal conditions."),
+        8: lambda: fig_residuals(system, cs, 8, "r1 and r2 in case of current sensor fault."),
+        9: lambda: fig_estimate(system, cs, 9, "Estimated current sensor fault magnitude."),
+        10: lambda: fig_tool_path_fault(system, h, ra),
+        11: lambda: fig_residuals(system, ra, 11, "r1 and r2 in case of Ra parameter fault."),
+        12: lambda: fig_estimate(system, ra, 12, "Estimated parameter fault magnitude."),
+        13: lambda: fig_normalised_residuals(system, h),
+    }
+    paths = []
+    for number, build in builders.items():
+        path = out / FIGURES[number]
+        build().savefig(path, dpi=_DPI)
+        paths.append(path)
+    return paths
