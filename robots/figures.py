@@ -350,6 +350,8 @@ def running_estimate(system: ScaraSystem, result: ScenarioResult,
     run = result.run
     data = {"t": run.t, **run.signals("measured")}
     moved = dict(data)
+    if ev.method != "filter":
+        raise ValueError(f"scenario {result.scenario!r} was not evaluated with the filter")
     params = None
     if est.kind == "sensor":
         moved[est.fault] = data[est.fault] - 1.0  # the sensor reads y + b: y - b undoes it
@@ -357,7 +359,7 @@ def running_estimate(system: ScaraSystem, result: ScenarioResult,
         moved[est.fault] = data[est.fault] + 1.0
     else:
         params = {est.fault: float(est.nominal) + 1.0}
-    base = system.arrs.evaluate(data, method="filter")
+    # the residuals at b = 0 are the scenario's own; those at b = 1 give g = dr/db
     unit = system.arrs.evaluate(moved, method="filter", params=params)
     t_fault = result.fault.at
     first = [ev.first_alarm(n, after=t_fault) for n, f in ev.fired(start=t_fault).items() if f]
@@ -368,11 +370,11 @@ def running_estimate(system: ScaraSystem, result: ScenarioResult,
     ga = np.zeros_like(gr)
     rr = np.zeros_like(gr)
     for name in est.arrs:
-        r0 = base.residuals[name][m]
+        r0 = ev.residuals[name][m]
         g = unit.residuals[name][m] - r0
         gr += g * r0
         gg += g * g
-        ga += np.abs(g) * base.thresholds[name][m]
+        ga += np.abs(g) * ev.thresholds[name][m]
         rr += r0 * r0
     c_gr, c_gg, c_ga, c_rr = (np.cumsum(x) for x in (gr, gg, ga, rr))
     n = np.arange(1, gr.size + 1) * len(est.arrs)

@@ -1,0 +1,504 @@
+"""The ``scara-fdi`` command: the SCARA drilling robot's fault diagnosis, end to end.
+
+``scara-fdi`` alone is the main job of DESIGN.md: derive the ARRs of the SCARA's bond graph
+and print them, run the paper's three scenarios (healthy; a 0.6 A bias on joint 2's current
+sensor at t = 6 s; Ra2 + 2 ohm at t = 6 s), print the detection and isolation table, the
+fault estimates against the injected magnitudes and the comparison with the paper's
+decoupled ARRs, and write Figs. 4-13 as PNG files into ``./scara-fdi-out/``.
+
+``scara-fdi --scenario NAME --json`` prints one scenario as one JSON object on stdout (the
+schema of DESIGN.md, plus the keys ``kind``, ``std_error``, ``bound``, ``candidates`` and
+``path_deviation``); without ``--json`` it prints that scenario's table.
+
+Progress goes to stderr (``-q`` silences it), never to stdout.  Errors print one line
+``scara-fdi: error: ...`` and exit with status 2.
+
+Examples
+--------
+>>> main(["--scenario", "flood", "--json"])
+2
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import re
+import sys
+import textwrap
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, NoReturn, TextIO, TypeVar
+
+import sympy as sp
+
+from bondgraph.errors import BondGraphError
+from robots.scenarios import FAULT_TIME, SCENARIOS, ScenarioResult, run_scenario
+
+__all__ = ["DEFAULT_OUT", "format_expression", "main", "scenario_json"]
+
+#: Where the main job writes its figures.
+DEFAULT_OUT = "scara-fdi-out"
+
+_PROG = "scara-fdi"
+_WIDTH = 100
+_UNITS = {"i": "A", "omega": "rad/s", "q": "rad", "Ra": "ohm", "La": "H", "K": "N m/A",
+          "Jm": "kg m^2", "fm": "N m s/rad", "U": "V"}
+_KIND_NAMES = {"sensor": "sensor bias", "parameter": "parameter change", "actuator": "actuator"}
+T = TypeVar("T")
+
+
+class _UsageError(Exception):
+    """A bad command line (reported like a library error: one line, status 2)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        raise _UsageError(message)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog=_PROG,
+        description="Model-based fault diagnosis of the SCARA drilling robot with bond graphs: "
+        "ARRs, BG-LFT thresholds, the paper's fault scenarios, estimates and figures.",
+        epilog="Without --scenario: the main job (all scenarios, tables, figures in --out).",
+    )
+    p.add_argument("--scenario", choices=list(SCENARIOS),
+                   help="run one scenario only and print its table (or JSON with --json)")
+    p.add_argument("--preset", choices=["paper", "catalog"], default="paper",
+                   help="parameter set: 'paper' (Table 2 as printed) or 'catalog' (fm, Jm "
+                   "/ 1000, a full-size task); default: paper")
+    p.add_argument("--json", action="store_true",
+                   help="with --scenario: print one JSON object on stdout")
+    p.add_argument("--out", metavar="DIR", default=None,
+                   help=f"main job: where to write the figures (default ./{DEFAULT_OUT}/)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
+    return p
+
+
+class _Progress:
+    """``[k/n] what ... 1.2 s`` lines on stderr; the timings are kept."""
+
+    def __init__(self, total: int, stream: TextIO | None) -> None:
+        self.total = total
+        self.stream = stream
+        self.count = 0
+        self.timings: list[tuple[str, float]] = []
+
+    def __call__(self, label: str, work: Callable[[], T]) -> T:
+        self.count += 1
+        if self.stream is not None:
+            self.stream.write(f"[{self.count}/{self.total}] {label} ... ")
+            self.stream.flush()
+        start = time.perf_counter()
+        try:
+            value = work()
+        except BaseException:
+            if self.stream is not None:
+                self.stream.write("failed\n")
+                self.stream.flush()
+            raise
+        elapsed = time.perf_counter() - start
+        self.timings.append((label, elapsed))
+        if self.stream is not None:
+            self.stream.write(f"{elapsed:.1f} s\n")
+            self.stream.flush()
+        return value
+
+    def done(self) -> None:
+        if self.stream is not None and self.timings:
+            total = sum(t for _, t in self.timings)
+            self.stream.write(f"[done] {total:.1f} s in all\n")
+            self.stream.flush()
+
+
+# -- formatting ----------------------------------------------------------------------------
+
+_DERIV = re.compile(r"Derivative\((\w+)\(t\), t\)")
+_DERIV2 = re.compile(r"Derivative\((\w+)\(t\), \(t, (\d+)\)\)")
+_SIGNAL = re.compile(r"\b(\w+)\(t\)")
+
+
+def format_expression(expr: sp.Expr, indent: str = "    ", width: int = _WIDTH) -> str:
+    """An ARR expression in plain text, wrapped to ``width`` between its additive terms.
+
+    Signals are written without their ``(t)`` and derivatives as ``d(x)/dt``; ``sympy.sympify``
+    does not read this form back (use ``bondgraph arrs --json`` for that).
+
+    Parameters
+    ----------
+    expr : sympy.Expr
+    indent : str
+        Prefix of every line.
+    width : int
+        Line width.
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> t = sp.Symbol("t")
+    >>> i, U = sp.Function("i")(t), sp.Function("U")(t)
+    >>> print(format_expression(U - sp.Symbol("Ra") * i - sp.Symbol("La") * i.diff(t), ""))
+    -La*d(i)/dt - Ra*i + U
+    >>> print(format_expression(U - sp.Symbol("Ra") * i - sp.Symbol("La") * i.diff(t), "",
+    ...                         width=20))
+    -La*d(i)/dt - Ra*i
+    + U
+    """
+    room = max(20, width - len(indent))
+    lines: list[str] = []
+    line = ""
+    for k, term in enumerate(sp.Add.make_args(sp.sympify(expr))):
+        negative = term.could_extract_minus_sign()
+        text = _plain(-term if negative else term)
+        piece = ("-" if negative else "") + text if k == 0 else (
+            ("- " if negative else "+ ") + text)
+        if line and len(line) + 1 + len(piece) > room:
+            lines.append(line)
+            line = ""
+        if not line and len(piece) > room:  # a term longer than a line: break inside it
+            cut = textwrap.wrap(piece, width=room, subsequent_indent="    ",
+                                break_on_hyphens=False)
+            lines.extend(cut[:-1])
+            line = cut[-1]
+            continue
+        line = f"{line} {piece}" if line else piece
+    if line:
+        lines.append(line)
+    return "\n".join(indent + ln for ln in lines)
+
+
+def _plain(expr: sp.Expr) -> str:
+    s = sp.sstr(expr)
+    s = _DERIV2.sub(lambda m: f"d{m.group(2)}({m.group(1)})/dt{m.group(2)}", s)
+    s = _DERIV.sub(r"d(\1)/dt", s)
+    return _SIGNAL.sub(r"\1", s)
+
+
+def _unit(name: str) -> str:
+    return _UNITS.get(name.rstrip("0123456789"), "")
+
+
+def _num(x: float | None, fmt: str = ".3g") -> str:
+    return "-" if x is None else format(x, fmt)
+
+
+def _rel_time(t: float | None, t_fault: float | None) -> str:
+    if t is None:
+        return "-"
+    if t_fault is None:
+        return f"{t:.3f} s"
+    return f"{t - t_fault:+.3f} s"
+
+
+def _fault_text(res: ScenarioResult) -> str:
+    f = res.fault
+    if f is None:
+        return "no fault"
+    return (f"{_KIND_NAMES.get(f.kind, f.kind)} on {f.target}: {f.magnitude:+g} "
+            f"{_unit(f.target)} at t = {f.at:g} s")
+
+
+def _length(x: float | None) -> str:
+    if x is None:
+        return "-"
+    if x < 1e-3:
+        return f"{x * 1e6:.3g} um"
+    return f"{x * 1e3:.3g} mm"
+
+
+# -- JSON -----------------------------------------------------------------------------------
+
+
+def _plain_json(value: Any) -> Any:
+    """Python floats, ints, bools, str, None, lists and dicts only; non-finite floats null."""
+    if isinstance(value, dict):
+        return {str(k): _plain_json(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain_json(v) for v in value]
+    if isinstance(value, bool) or value is None or isinstance(value, str):
+        return value
+    if hasattr(value, "item") and not isinstance(value, int | float):
+        value = value.item()  # numpy scalars
+        if isinstance(value, bool):
+            return value
+    if isinstance(value, int) and not isinstance(value, bool):
+        return value
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    raise TypeError(f"not a JSON value: {value!r} ({type(value).__name__})")
+
+
+def scenario_json(result: ScenarioResult) -> dict[str, Any]:
+    """The scenario as the JSON object of DESIGN.md, with plain JSON values only.
+
+    Parameters
+    ----------
+    result : ScenarioResult
+
+    Returns
+    -------
+    dict
+        ``scenario``, ``preset``, ``fault``, ``residuals``, ``isolated``, ``estimate`` (and
+        the extra keys of :meth:`ScenarioResult.to_json`).  A ratio that is infinite (a
+        residual above a zero threshold) becomes ``null``.
+    """
+    return _plain_json(result.to_json())
+
+
+# -- the reports ---------------------------------------------------------------------------
+
+
+def _print_arrs(system, out: TextIO) -> None:
+    arrs = system.arrs
+    print(f"Derived ARRs ({len(arrs)}): r = 0 and |r| <= a when healthy\n"
+          "(signals are functions of t, d(x)/dt is a derivative; Delta_p: the bound on "
+          "parameter p,\nzeta_s: sensor s's error bound, zeta_s_d1 its derivative's)", file=out)
+    for a in arrs:
+        print(f"\n{a.name}  joint {system.joint_of[a.name]}  {system.kind_of[a.name]}  "
+              f"(junction {a.junction}; signals {', '.join(a.signals)})", file=out)
+        print("  r =", file=out)
+        print(format_expression(a.residual), file=out)
+        lo, hi = a.threshold_low, a.threshold_high
+        if sp.simplify(lo + hi) == 0:
+            print("  a =", file=out)
+            print(format_expression(a.threshold), file=out)
+        else:
+            print("  lower bound =", file=out)
+            print(format_expression(lo), file=out)
+            print("  upper bound =", file=out)
+            print(format_expression(hi), file=out)
+
+
+def _detection_table(system, results: dict[str, ScenarioResult], out: TextIO) -> None:
+    names = list(results)
+    print(f"Detection (faults at t = {FAULT_TIME:g} s; alarm times relative to the fault;\n"
+          "max|r|/a: over the healthy part of each run, above 1 is an alarm)", file=out)
+    head = f"{'ARR':<6}{'joint':>5}  {'kind':<11}"
+    sub = " " * len(head)
+    for n in names:
+        head += f"  {n:<20}"
+        sub += f"  {'max|r|/a':>8} {'1st alarm':>11}"
+    print(head.rstrip(), file=out)
+    print(sub.rstrip(), file=out)
+    first = next(iter(results.values()))
+    for k, row in enumerate(first.residuals):
+        line = f"{row.name:<6}{row.joint:>5}  {row.kind:<11}"
+        for n in names:
+            r = results[n].residuals[k]
+            t_f = results[n].fault.at if results[n].fault is not None else None
+            alarm = _rel_time(r.first_alarm_time, t_f) if r.alarm else "-"
+            line += f"  {r.max_ratio_before_fault:>8.3f} {alarm:>11}"
+        print(line, file=out)
+
+
+def _isolation_lines(res: ScenarioResult, out: TextIO) -> None:
+    fired = [r.name for r in res.residuals if r.alarm]
+    print(f"{res.scenario}: {_fault_text(res)}", file=out)
+    print(f"  fired:      {', '.join(fired) or 'none'}", file=out)
+    if res.fault is None:
+        worst = max(res.residuals, key=lambda r: r.max_ratio_before_fault)
+        print(f"  margin:     largest max|r|/a {worst.max_ratio_before_fault:.3f} ({worst.name})",
+              file=out)
+        return
+    cands = []
+    for c in res.candidates:
+        e = res.estimates.get(c)
+        cands.append(f"{c} (fit {e.fit:.3g})" if e is not None else f"{c} (not estimated)")
+    print(f"  candidates: {', '.join(cands) or 'none'}", file=out)
+    print(f"  isolated:   {', '.join(res.isolated) or 'none'}", file=out)
+    e = res.estimate
+    if e is not None:
+        u = _unit(e.fault)
+        print(f"  estimate:   {e.fault} = {e.value:.6g} {u} +- {e.std_error:.2g} (1 sigma), "
+              f"guaranteed within +-{e.bound:.3g} {u}", file=out)
+        print(f"              from {', '.join(e.arrs)} over {e.n_samples} samples", file=out)
+    print(f"  tool path:  max deviation from the healthy run {_length(res.path_deviation)}",
+          file=out)
+
+
+def _estimates_table(results: dict[str, ScenarioResult], out: TextIO) -> None:
+    print("Fault estimates against the injected magnitudes", file=out)
+    print(f"{'scenario':<16}{'fault':<7}{'injected':>10}{'estimated':>12}{'rel. error':>12}"
+          f"{'std error':>11}{'guaranteed':>12}  within bound", file=out)
+    for res in results.values():
+        f, e = res.fault, res.estimate
+        if f is None:
+            continue
+        if e is None:
+            print(f"{res.scenario:<16}{f.target:<7}{f.magnitude:>10g}{'-':>12}", file=out)
+            continue
+        rel = (e.value - f.magnitude) / f.magnitude if f.magnitude else float("nan")
+        ok = "yes" if e.fault == f.target and abs(e.value - f.magnitude) <= e.bound else "no"
+        u = _unit(f.target)
+        print(f"{res.scenario:<16}{e.fault:<7}{f'{f.magnitude:g} {u}':>10}{e.value:>12.6g}"
+              f"{rel:>+12.2e}{e.std_error:>11.2g}{f'+-{e.bound:.3g}':>12}  {ok}", file=out)
+
+
+def _decoupled_table(system, healthy: ScenarioResult, out: TextIO) -> None:
+    dec = healthy.decoupled
+    if dec is None:
+        return
+    ev = healthy.evaluation
+    print("The paper's decoupled mechanical ARRs (eqs. 24-27: constant inertia M_kk at the "
+          "first pose,\nno coupling, no gravity) against this tool's, on the same healthy run",
+          file=out)
+    print(f"{'joint':<7}{'this tool':<11}{'max|r|/a':>9}   {'paper (decoupled)':>17}  verdict",
+          file=out)
+    by_joint = {int(lbl.split()[-1]): name for name, lbl in healthy.decoupled_names.items()}
+    for joint in sorted(by_joint):
+        mine = next(n for n in ev.names
+                    if system.joint_of[n] == joint and system.kind_of[n] == "mechanical")
+        ours = ev.max_ratio(mine)
+        theirs = dec.max_ratio(by_joint[joint])
+        if theirs <= 1.0:
+            verdict = "ok"
+        elif joint == 4:
+            verdict = "cries wolf: the quill's weight (gravity) is ignored"
+        elif joint in (1, 2):
+            verdict = "cries wolf: the arm's coupling and varying inertia are ignored"
+        else:
+            verdict = "cries wolf: the arm's coupling is ignored"
+        print(f"{joint:<7}{mine:<11}{ours:>9.3f}   {theirs:>17.3f}  {verdict}", file=out)
+
+
+def _print_scenario(system, res: ScenarioResult, out: TextIO) -> None:
+    print(f"SCARA fault diagnosis, preset '{system.preset.name}': scenario {res.scenario}",
+          file=out)
+    print("", file=out)
+    _detection_table(system, {res.scenario: res}, out)
+    print("", file=out)
+    _isolation_lines(res, out)
+    if res.fault is not None:
+        print("", file=out)
+        _estimates_table({res.scenario: res}, out)
+    if res.decoupled is not None and res.fault is None:
+        print("", file=out)
+        _decoupled_table(system, res, out)
+
+
+# -- the jobs ------------------------------------------------------------------------------
+
+
+def _build_system(preset: str, progress: _Progress):
+    from robots.system import ScaraSystem
+
+    system = progress(f"building the SCARA model (preset {preset})",
+                      lambda: ScaraSystem(preset))
+    progress("deriving the ARRs and their BG-LFT thresholds", lambda: system.arrs)
+    progress("compiling the simulator", lambda: system.simulator)
+    return system
+
+
+def _run_one(args: argparse.Namespace, err: TextIO | None, out: TextIO) -> int:
+    faulty = SCENARIOS[args.scenario] is not None
+    progress = _Progress(4 + faulty, err)
+    system = _build_system(args.preset, progress)
+    healthy = None
+    if faulty:
+        healthy = progress("simulating the healthy run (for the tool-path deviation)",
+                           lambda: system.run([], seed=args.seed))
+    res = progress(
+        f"scenario {args.scenario}: simulating and diagnosing",
+        lambda: run_scenario(system, args.scenario, seed=args.seed, healthy=healthy,
+                             decoupled=not args.json),
+    )
+    progress.done()
+    if args.json:
+        out.write(json.dumps(scenario_json(res), allow_nan=False) + "\n")
+    else:
+        _print_scenario(system, res, out)
+    return 0
+
+
+def _main_job(args: argparse.Namespace, err: TextIO | None, out: TextIO) -> int:
+    from robots.figures import write_figures
+
+    out_dir = Path(args.out if args.out is not None else DEFAULT_OUT)
+    progress = _Progress(4 + len(SCENARIOS), err)
+    system = _build_system(args.preset, progress)
+    healthy = progress("scenario healthy: simulating and diagnosing",
+                       lambda: run_scenario(system, "healthy", seed=args.seed))
+    results: dict[str, ScenarioResult] = {"healthy": healthy}
+    for name in (n for n in SCENARIOS if n != "healthy"):
+        results[name] = progress(
+            f"scenario {name}: simulating and diagnosing",
+            lambda name=name: run_scenario(system, name, seed=args.seed, healthy=healthy.run),
+        )
+    paths = progress(f"writing the figures to {out_dir}/",
+                     lambda: write_figures(results, system, out_dir))
+    progress.done()
+
+    p = system.preset
+    rule = "=" * _WIDTH
+    print(f"scara-fdi: SCARA drilling robot, preset '{p.name}'\n  ({p.note})", file=out)
+    print(f"{len(system.arrs)} ARRs from the bond graph '{system.graph.name}'; scenarios "
+          f"{', '.join(SCENARIOS)}; sensor noise seed {args.seed}", file=out)
+    print(rule, file=out)
+    _print_arrs(system, out)
+    print(rule, file=out)
+    _detection_table(system, results, out)
+    print("", file=out)
+    print("Isolation and estimation (candidates: the faults whose signature matches the fired "
+          "ARRs;\nfit: mean (r/a)^2 left after fitting each candidate's magnitude, the smallest "
+          "isolates)", file=out)
+    for res in results.values():
+        _isolation_lines(res, out)
+    print(rule, file=out)
+    _estimates_table(results, out)
+    print(rule, file=out)
+    _decoupled_table(system, results["healthy"], out)
+    print(rule, file=out)
+    print(f"Figures ({len(paths)} PNG files) written to {out_dir.resolve()}/:", file=out)
+    for path in paths:
+        print(f"  {path.name}", file=out)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``scara-fdi``; returns the exit status.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The arguments (default: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        0 on success, 2 on a bad command line or a library error (one line on stderr).
+    """
+    out, err = sys.stdout, sys.stderr
+    try:
+        args = _parser().parse_args(argv)
+        if args.json and args.scenario is None:
+            raise _UsageError("--json needs --scenario (the main job prints tables)")
+        if args.out is not None and args.scenario is not None:
+            raise _UsageError("--out applies to the main job only (without --scenario)")
+        stream = None if args.quiet else err
+        if args.scenario is not None:
+            return _run_one(args, stream, out)
+        return _main_job(args, stream, out)
+    except _UsageError as exc:
+        _error(f"{exc} (see {_PROG} --help)", err)
+    except (BondGraphError, ValueError, OSError) as exc:
+        _error(str(exc).splitlines()[0] if str(exc) else type(exc).__name__, err)
+    except KeyboardInterrupt:
+        _error("interrupted", err)
+    return 2
+
+
+def _error(message: str, err: TextIO) -> None:
+    err.write(f"{_PROG}: error: {message}\n")
+    err.flush()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
