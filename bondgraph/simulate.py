@@ -312,7 +312,7 @@ class Simulator:
                 atol=atol,
                 dense_output=True,
                 args=(pvals, bias, act),
-                **({"max_step": max_step} if max_step else {}),
+                max_step=max_step if max_step else 10.0 / rate,
             )
             if not sol.success:
                 raise SimulationError(f"{name}: integration failed on [{a}, {b}]: {sol.message}")
@@ -457,7 +457,8 @@ def simulate(
         Seed of the sensor noise (uniform inside each sensor's bound).
     **options
         ``x0``, ``noise``, ``method`` (a scipy ``solve_ivp`` method, default LSODA),
-        ``rtol``, ``atol``, ``max_step``.
+        ``rtol``, ``atol``, ``max_step`` (default ten sample periods, so that the solver
+        cannot step over an input that only starts moving later while the state rests).
 
     Returns
     -------

@@ -574,12 +574,18 @@ def _presets() -> dict[str, ScaraPreset]:
     )
     return {
         "paper": ScaraPreset(
+            # the quill: N = 30 and a 0.2 m lead (942 rad/m): holding it takes 0.29 A; the
+            # motor's 0.013 rad/s per volt allows 0.3 mm/s, hence the 0.05 mm plunge
             name="paper", motor=paper_motor, gear=30.0, lead=0.2, gear4=30.0, supply=24.0,
             current_bound=0.005, speed_bound=0.001, angle_resolution=2 * math.pi / 2**20,
             stroke_resolution=1e-7, controller="PI", bandwidth=6.0, descent=5e-5,
             note="Table 2 as printed: joints below 0.01 rad/s, a 0.05 mm plunge",
         ),
         "catalog": ScaraPreset(
+            # the quill: a 25 mm lead screw behind a 2:1 gear (503 rad/m at the motor), so
+            # that the 0.19 m/s plunge needs 94 rad/s, holding 9.8 N takes 0.45 A, and the
+            # plunge's friction, inertia, gravity and back-EMF stay inside 24 V (with the
+            # paper's N = 30 the motor would need 2800 rad/s)
             name="catalog", motor=catalog_motor, gear=30.0, lead=0.025, gear4=2.0, supply=24.0,
             current_bound=0.01, speed_bound=0.05, angle_resolution=2 * math.pi / 2**18,
             stroke_resolution=1e-6, controller="PIV", bandwidth=25.0,

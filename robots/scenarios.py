@@ -136,7 +136,11 @@ def decoupled_arrs(system: ScaraSystem):
             p.motor,
             p.gear4 if k == 4 else p.gear,
             screw_lead=p.lead if k == 4 else None,
-            sensors=SensorSpec(current=p.current_bound, speed=p.speed_bound),
+            sensors=SensorSpec(
+                current=p.current_bound,
+                speed=p.speed_bound,
+                resolution=p.stroke_resolution if k == 4 else p.angle_resolution,
+            ),
         )
         sub.add(I("Jz", float(M[k - 1, k - 1])))
         sub.connect("jl", "Jz")

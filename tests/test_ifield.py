@@ -7,7 +7,7 @@ import pytest
 import sympy as sp
 from scipy.integrate import solve_ivp
 
-from bondgraph import GY, TF, BondGraph, Df, I, MSe, ModelError, One, R, simulate, t
+from bondgraph import GY, TF, BondGraph, Df, I, ModelError, MSe, One, R, simulate, t
 from bondgraph.elements import IField
 
 # two-link planar arm, horizontal (no gravity): M(q2) = [[a + 2 b cos q2, c + b cos q2], [., c]]
@@ -75,7 +75,7 @@ def test_integral_causality_matches_the_hand_written_lagrangian():
     run = simulate(bg, 3.0, {"T1": T1, "T2": T2}, 100.0, x0={"x_j2": 0.5})
 
     def rhs(tt, x):
-        q1, q2, w1, w2 = x
+        _q1, q2, w1, w2 = x
         tau = np.array([T1(tt), T2(tt)]) - 0.05 * np.array([w1, w2])
         acc = np.linalg.solve(hand_mass(q2), tau - hand_bias(q2, w1, w2))
         return [w1, w2, *acc]
@@ -180,7 +180,7 @@ def test_dependent_arm_behind_gears_reflects_the_inertia():
     run = simulate(bg, 2.0, {"U1": U1, "U2": U2}, 100.0)
 
     def rhs(tt, x):
-        i1, i2, q1, q2, w1, w2 = x  # joint-side speeds w = motor speed / N
+        i1, i2, _q1, q2, w1, w2 = x  # joint-side speeds w = motor speed / N
         U = np.array([U1(tt), U2(tt)])
         i = np.array([i1, i2])
         w = np.array([w1, w2])
