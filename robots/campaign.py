@@ -1,0 +1,403 @@
+"""Monte-Carlo campaigns on the SCARA: the worker, the default campaign, its report and CLI.
+
+One run (:class:`ScaraWorker`) is the SCARA's drilling task simulated with a parameter draw
+as the *true* plant (the ARRs keep the nominal values: that is what the thresholds must
+cover), sensor noise inside the bounds, and at most one fault; then every ARR evaluated
+with the derivative-free filter, the alarm columns of :func:`bondgraph.campaign.alarm_summary`
+(an alarm before the onset is a false alarm), isolation as in :mod:`robots.scenarios` (the
+signature matrix, then among its candidates the one whose estimate fits best) and the
+estimate.  The paper's decoupled ARRs are not evaluated.
+
+The default campaign (:func:`default_specs`) mixes healthy runs (at least 200 when the
+total allows) with the paper's two faults of :data:`robots.scenarios.SCENARIOS`
+(current-sensor bias on i2, 0.6 A; Ra2 + 2 ohm) at :data:`MAGNITUDES` times the paper's
+magnitude, onsets drawn in :data:`ONSET`.  ``scara-fdi campaign`` is
+:func:`add_campaign_arguments` and :func:`campaign_main`.
+
+Examples
+--------
+>>> specs = default_specs(6, seed=0)
+>>> [s.fault.family if s.fault else "healthy" for s in specs]
+['healthy', 'healthy', 'healthy', 'current-sensor', 'resistance', 'current-sensor']
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from bondgraph.campaign import (
+    CampaignTable,
+    FaultFamily,
+    RunSpec,
+    alarm_summary,
+    draw_runs,
+    run_campaign,
+    save_figures,
+)
+from bondgraph.errors import BondGraphError
+from bondgraph.estimation import estimate
+from bondgraph.uncertainty import Uncertain, nominal_value
+from robots.scara import scara_bond_graph
+from robots.scenarios import ESTIMATION_DELAY, SCENARIOS
+from robots.system import ScaraSystem
+
+__all__ = [
+    "FAMILIES",
+    "MAGNITUDES",
+    "ONSET",
+    "POSITIVE_FLOOR",
+    "ScaraWorker",
+    "add_campaign_arguments",
+    "campaign_main",
+    "campaign_report",
+    "default_specs",
+    "diagnose",
+    "positive_limits",
+    "scara_system",
+]
+
+#: The paper's two faults as families, from the scenarios (reference = the paper's size).
+FAMILIES: tuple[FaultFamily, ...] = tuple(
+    FaultFamily(name, f.kind, f.target, f.magnitude)
+    for name, f in SCENARIOS.items()
+    if f is not None
+)
+
+#: Swept magnitudes, relative to the paper's.
+MAGNITUDES: tuple[float, ...] = (0.1, 0.2, 0.3, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0)
+
+#: Window of the drawn onset times (s): joint 2 moves (transfer 1-2) from 3.5 s to 6.5 s;
+#: after that it holds still and its current drops below 0.2 A (ERRATA 11).
+ONSET: tuple[float, float] = (4.0, 8.0)
+
+#: A parameter whose bound reaches 0 (the paper's Jm = 0.03 +- 0.03: a plant without motor
+#: inertia, which cannot be simulated since its state is p / Jm) is drawn from this fraction
+#: of its nominal value up.
+POSITIVE_FLOOR = 0.1
+
+#: End of joint 2's motion inside the onset window (s), splitting the onset statistics.
+MOTION_END = 6.5
+
+_SYSTEMS: dict[str, ScaraSystem] = {}
+
+
+def scara_system(preset: str = "paper") -> ScaraSystem:
+    """The process's compiled :class:`ScaraSystem` for ``preset`` (built once, ~5 s).
+
+    Examples
+    --------
+    >>> scara_system("paper") is scara_system("paper")
+    True
+    """
+    if preset not in _SYSTEMS:
+        system = ScaraSystem(preset)
+        system.simulator  # noqa: B018 - compile now, once per process
+        system.arrs.signature  # noqa: B018
+        _SYSTEMS[preset] = system
+    return _SYSTEMS[preset]
+
+
+def diagnose(system: ScaraSystem, run, evaluation, onset: float) -> dict[str, Any]:
+    """Isolation and estimate of one faulty run, as :func:`robots.scenarios.run_scenario`.
+
+    The signature matrix narrows the alarms after ``onset`` to candidates; each candidate
+    that is not an actuator offset is estimated from ``ESTIMATION_DELAY`` after the first
+    alarm on, and the one with the smallest fit (mean square of r/a) is isolated.
+
+    Returns
+    -------
+    dict
+        ``candidates`` (``;``-joined), ``isolated`` (a fault name or None),
+        ``estimate_fault``, ``estimate_value``, ``estimate_bound``.
+    """
+    sig = system.arrs.signature
+    fired = evaluation.fired(start=onset)
+    candidates = sig.isolate(fired)
+    first = [evaluation.first_alarm(n, after=onset) for n, f in fired.items() if f]
+    start = (min(first) if first else onset) + ESTIMATION_DELAY
+    kinds = {f.name: f.kind for f in sig.faults}
+    estimates = {}
+    for cand in candidates:
+        if kinds[cand] == "actuator":
+            continue  # an input offset: the estimate would be of the controller's output
+        try:
+            estimates[cand] = estimate(system.arrs, run, cand, start=start, method="filter")
+        except BondGraphError:
+            continue
+    best = min(estimates.values(), key=lambda e: e.fit) if estimates else None
+    return {
+        "candidates": ";".join(candidates),
+        "isolated": best.fault if best else None,
+        "estimate_fault": best.fault if best else None,
+        "estimate_value": best.value if best else None,
+        "estimate_bound": best.bound if best else None,
+    }
+
+
+@dataclass(frozen=True)
+class ScaraWorker:
+    """One SCARA run of a campaign: ``ScaraWorker(preset)(spec) -> row``.
+
+    Parameters
+    ----------
+    preset : {"paper", "catalog"}
+
+    Notes
+    -----
+    Columns: those of :func:`~bondgraph.campaign.alarm_summary`, of :func:`diagnose`,
+    ``estimate_error`` (estimate minus injected magnitude, over the injected magnitude,
+    when the injected fault is the one isolated), ``estimate_deviation_error`` (for a
+    parameter fault: the estimate is the deviation from *nominal*, so against the true one,
+    drawn value + fault - nominal), and ``t_simulate``, ``t_evaluate``, ``t_diagnose`` (s).
+    """
+
+    preset: str = "paper"
+
+    def __call__(self, spec: RunSpec) -> dict[str, Any]:
+        system = scara_system(self.preset)
+        t0 = time.perf_counter()
+        run = system.run(spec.faults, seed=spec.seed, params=spec.params)
+        t1 = time.perf_counter()
+        ev = system.evaluate(run)
+        t2 = time.perf_counter()
+        f = spec.fault
+        row = alarm_summary(ev, None if f is None else f.at)
+        diag = {"candidates": "", "isolated": None, "estimate_fault": None,
+                "estimate_value": None, "estimate_bound": None}
+        if f is not None and row["detected"]:
+            diag = diagnose(system, run, ev, f.at)
+        row.update(diag)
+        err = dev_err = None
+        if f is not None and diag["estimate_fault"] == f.target:
+            err = (diag["estimate_value"] - f.magnitude) / f.magnitude
+            if f.kind == "parameter":
+                nominal = _nominal(system, f.target)
+                true_dev = spec.params.get(f.target, nominal) + f.magnitude - nominal
+                dev_err = (diag["estimate_value"] - true_dev) / f.magnitude
+        row.update(estimate_error=err, estimate_deviation_error=dev_err,
+                   t_simulate=t1 - t0, t_evaluate=t2 - t1,
+                   t_diagnose=time.perf_counter() - t2)
+        return row
+
+
+def _nominal(system: ScaraSystem, name: str) -> float:
+    return float(next(nominal_value(v) for k, v in system.graph.parameters().items()
+                      if str(k) == name))
+
+
+def _healthy_count(runs: int) -> int:
+    """A fifth of the runs, but at least 200 (or half, for small campaigns)."""
+    return min(runs, max(math.ceil(runs / 5), min(200, runs // 2)))
+
+
+def positive_limits(graph, floor: float = POSITIVE_FLOOR) -> dict[str, tuple[float, float]]:
+    """Narrower boxes for the positive parameters whose uncertainty interval reaches 0.
+
+    Examples
+    --------
+    >>> positive_limits(scara_bond_graph(preset="paper"))["Jm2"]
+    (0.003, 0.06)
+    >>> positive_limits(scara_bond_graph(preset="catalog"))
+    {}
+    """
+    out = {}
+    for sym, v in graph.parameters().items():
+        if isinstance(v, Uncertain) and v.nominal > 0 and v.lower <= 0:
+            out[str(sym)] = (floor * v.nominal, v.upper)
+    return out
+
+
+def default_specs(runs: int, seed: int = 0, preset: str = "paper",
+                  healthy: int | None = None) -> list[RunSpec]:
+    """The default SCARA campaign of ``runs`` runs.
+
+    Parameters
+    ----------
+    runs : int
+        Total number of runs.
+    seed : int
+    preset : {"paper", "catalog"}
+    healthy : int, optional
+        Healthy runs; default a fifth of ``runs``, at least ``min(200, runs // 2)``
+        (200 healthy and 800 faulty for 1000 runs).
+
+    Returns
+    -------
+    list of RunSpec
+        Healthy runs first, then the two faults dealt round-robin over
+        :data:`MAGNITUDES`; parameters drawn uniformly or at a corner (one run in two),
+        onsets uniform in :data:`ONSET`, parameters reaching 0 limited by :func:`positive_limits`.
+    """
+    h = _healthy_count(runs) if healthy is None else min(healthy, runs)
+    graph = scara_bond_graph(preset=preset)
+    return draw_runs(
+        graph, healthy=h, faulty=runs - h, families=FAMILIES, magnitudes=MAGNITUDES,
+        onset=ONSET, draw="mixed", limits=positive_limits(graph), seed=seed,
+    )
+
+
+def _onset_split(table: CampaignTable) -> dict[str, Any]:
+    out = {}
+    for fam in FAMILIES:
+        rows = [r for r in table.rows if r.get("family") == fam.name and not r.get("error")]
+        parts = {}
+        for label, keep in ((f"onset < {MOTION_END} s", lambda r: r["onset"] < MOTION_END),
+                            (f"onset >= {MOTION_END} s", lambda r: r["onset"] >= MOTION_END)):
+            sub = [r for r in rows if keep(r)]
+            ref = [r for r in sub if r["relative"] == 1.0]
+            delays = sorted(r["detection_delay"] for r in sub if r.get("detected"))
+            parts[label] = {
+                "runs": len(sub),
+                "detection_rate": (sum(bool(r["detected"]) for r in sub) / len(sub))
+                if sub else None,
+                "reference_runs": len(ref),
+                "reference_detection_rate": (sum(bool(r["detected"]) for r in ref) / len(ref))
+                if ref else None,
+                "median_delay": delays[len(delays) // 2] if delays else None,
+            }
+        out[fam.name] = parts
+    return out
+
+
+def campaign_report(table: CampaignTable, *, preset: str = "paper", seed: int = 0,
+                    table_path: str | None = None, figures: list[str] | None = None,
+                    stats: dict | None = None) -> dict[str, Any]:
+    """The JSON object of ``scara-fdi campaign --json``.
+
+    Keys: ``runs``, ``preset``, ``seed``, ``wall_time`` (s), ``errors``,
+    ``healthy_runs``, ``false_alarm_rate`` and ``false_alarm_ci95`` (healthy runs),
+    per fault family over the whole sweep ``missed_detection_rate``,
+    ``median_detection_delay``, ``p90_detection_delay``, ``minimum_detectable`` (relative
+    and absolute magnitude, or None) and ``isolation_accuracy``; ``at_reference``: per family
+    the same at the paper's magnitude (relative 1); ``onset_split``: detection before and
+    after joint 2 stops (:data:`MOTION_END`); ``table``, ``figures`` and the full
+    ``statistics`` of :meth:`~bondgraph.campaign.CampaignTable.statistics`.
+    """
+    stats = stats if stats is not None else table.statistics()
+    fams = stats["families"]
+    ref = {}
+    for name, fam in fams.items():
+        g = next((e for e in fam["by_magnitude"] if e["relative"] == 1.0), None)
+        ref[name] = None if g is None else {
+            k: g[k] for k in ("runs", "detected", "detection_rate", "detection_ci95",
+                              "missed_detection_rate", "median_delay", "p90_delay",
+                              "isolation_accuracy", "estimation_error_median")
+        }
+    return {
+        "runs": stats["runs"],
+        "preset": preset,
+        "seed": seed,
+        "wall_time": table.wall_time,
+        "errors": stats["errors"],
+        "healthy_runs": stats["healthy"]["runs"],
+        "false_alarm_rate": stats["healthy"]["false_alarm_rate"],
+        "false_alarm_ci95": stats["healthy"]["ci95"],
+        "missed_detection_rate": {n: f["missed_detection_rate"] for n, f in fams.items()},
+        "median_detection_delay": {n: f["median_delay"] for n, f in fams.items()},
+        "p90_detection_delay": {n: f["p90_delay"] for n, f in fams.items()},
+        "minimum_detectable": {n: f["minimum_detectable"] for n, f in fams.items()},
+        "isolation_accuracy": {n: f["isolation_accuracy"] for n, f in fams.items()},
+        "at_reference": ref,
+        "onset_split": _onset_split(table),
+        "table": table_path,
+        "figures": list(figures or []),
+        "statistics": stats,
+    }
+
+
+def _fmt(x, spec: str = ".3g") -> str:
+    return "-" if x is None else format(x, spec)
+
+
+def _text(report: dict[str, Any]) -> str:
+    lines = [
+        f"SCARA campaign ({report['preset']}): {report['runs']} runs, seed {report['seed']}, "
+        f"{_fmt(report['wall_time'], '.1f')} s, {report['errors']} failed",
+        f"false alarms: {report['statistics']['healthy']['false_alarms']} in "
+        f"{report['healthy_runs']} healthy runs (rate {_fmt(report['false_alarm_rate'])}, "
+        f"95 % upper bound {_fmt((report['false_alarm_ci95'] or [None, None])[1])})",
+    ]
+    for name in report["missed_detection_rate"]:
+        r = report["at_reference"][name] or {}
+        mdm = report["minimum_detectable"][name]
+        lines.append(
+            f"{name}: at the paper's magnitude {r.get('detected')}/{r.get('runs')} detected, "
+            f"median delay {_fmt(r.get('median_delay'))} s; over the sweep missed "
+            f"{_fmt(report['missed_detection_rate'][name])}, median delay "
+            f"{_fmt(report['median_detection_delay'][name])} s, minimum detectable "
+            f"{_fmt(mdm['relative'] if mdm else None)} x, isolation "
+            f"{_fmt(report['isolation_accuracy'][name])}"
+        )
+    lines.append(f"table: {report['table']}")
+    lines += [f"figure: {p}" for p in report["figures"]]
+    return "\n".join(lines)
+
+
+def add_campaign_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add the options of ``scara-fdi campaign`` to ``parser``.
+
+    ``--runs N --seed S [--scheduler ADDR] [--out DIR] [--json] [--preset P]
+    [--workers W] [--healthy H] [--format {csv,parquet}] [--quiet]``.
+
+    Examples
+    --------
+    >>> p = add_campaign_arguments(argparse.ArgumentParser())
+    >>> a = p.parse_args(["--runs", "4", "--json"])
+    >>> a.runs, a.seed, a.json, a.out
+    (4, 0, True, 'scara-fdi-campaign')
+    """
+    parser.add_argument("--runs", type=int, default=1000, help="number of runs (1000)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of every draw (0)")
+    parser.add_argument("--scheduler", default=None,
+                        help="Dask scheduler address (tcp://host:8786); local processes if not")
+    parser.add_argument("--out", default="scara-fdi-campaign",
+                        help="directory of the table and figures (./scara-fdi-campaign)")
+    parser.add_argument("--json", action="store_true", help="the report as JSON on stdout")
+    parser.add_argument("--preset", choices=("paper", "catalog"), default="paper")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="local worker processes (all cores)")
+    parser.add_argument("--healthy", type=int, default=None,
+                        help="healthy runs (a fifth of --runs, at least 200 if it allows)")
+    parser.add_argument("--format", choices=("csv", "parquet"), default="csv",
+                        help="table format (parquet needs pyarrow)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    return parser
+
+
+def campaign_main(args: argparse.Namespace) -> int:
+    """Run ``scara-fdi campaign`` with parsed ``args``; returns the exit status.
+
+    Writes ``campaign.csv`` (or ``.parquet``) and the figures to ``--out``, then prints the
+    report (:func:`campaign_report`) as text or, with ``--json``, as JSON on stdout.
+    Errors (bad counts, a missing optional dependency) print one line on stderr and give 2.
+    """
+    try:
+        if args.runs < 1:
+            raise ValueError(f"--runs must be >= 1, got {args.runs}")
+        if args.workers is not None and args.workers < 1:
+            raise ValueError(f"--workers must be >= 1, got {args.workers}")
+        specs = default_specs(args.runs, args.seed, args.preset, args.healthy)
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        table = run_campaign(specs, ScaraWorker(args.preset), workers=args.workers,
+                             scheduler=args.scheduler, progress=not args.quiet)
+        path = table.save(out / f"campaign.{args.format}")
+        stats = table.statistics()
+        figures = [str(p) for p in save_figures(table, out, stats=stats)]
+    except (ValueError, ImportError, OSError, BondGraphError) as exc:
+        print(f"scara-fdi campaign: {exc}", file=sys.stderr)
+        return 2
+    report = campaign_report(table, preset=args.preset, seed=args.seed, table_path=str(path),
+                             figures=figures, stats=stats)
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(_text(report))
+    return 0
