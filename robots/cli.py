@@ -422,6 +422,7 @@ def _main_job(args: argparse.Namespace, err: TextIO | None, out: TextIO) -> int:
     from robots.figures import write_figures
 
     out_dir = Path(args.out if args.out is not None else DEFAULT_OUT)
+    out_dir.mkdir(parents=True, exist_ok=True)  # fail before the work, not after it
     progress = _Progress(4 + len(SCENARIOS), err)
     system = _build_system(args.preset, progress)
     healthy = progress("scenario healthy: simulating and diagnosing",
