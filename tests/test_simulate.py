@@ -199,3 +199,50 @@ def test_piv_position_control_tracks_a_ramp(dc_motor):
     run = simulate(dc_motor, 6.0, {"U": ctrl}, 50.0)
     assert abs(run.true["theta"][-1] - 0.012) < 1e-5
     assert np.max(np.abs(run.inputs["U"])) <= 24.0
+
+
+def test_cubic_spring_conserves_energy():
+    """Mass on a cubic spring, no damping: p^2 / 2m + k q^4 / 4 stays constant."""
+    import sympy as sp
+
+    from bondgraph import Df, displacement
+
+    k = sp.Symbol("k")
+    bg = BondGraph("duffing")
+    for el in (
+        One("j"),
+        I("m", 2.0),
+        C("spring", effort_law=k * displacement**3, params={"k": 50.0}),
+        Df("v"),
+    ):
+        bg.add(el)
+    for a, b in [("j", "m"), ("j", "spring"), ("j", "v")]:
+        bg.connect(a, b)
+    run = simulate(bg, 3.0, {}, 200.0, x0={"q_spring": 0.3}, rtol=1e-10, atol=1e-12)
+    p, q = run.states["p_m"], run.states["q_spring"]
+    energy = p**2 / (2 * 2.0) + 50.0 * q**4 / 4
+    assert np.allclose(energy, 50.0 * 0.3**4 / 4, rtol=1e-7)
+    assert q.min() < -0.29  # it oscillates through the other side
+
+
+def test_coulomb_plus_viscous_friction_decelerates_as_by_hand():
+    """A sliding block: m dv/dt = -Fc sign(v) - b v, so v(t) = (v0 + Fc/b) e^(-bt/m) - Fc/b."""
+    import sympy as sp
+
+    from bondgraph import Df, flow
+
+    Fc, b = sp.symbols("Fc b")
+    bg = BondGraph("slide")
+    for el in (
+        One("j"),
+        I("m", 1.0),
+        R("friction", effort_law=Fc * sp.sign(flow) + b * flow, params={"Fc": 0.5, "b": 0.2}),
+        Df("v"),
+    ):
+        bg.add(el)
+    for a, b_ in [("j", "m"), ("j", "friction"), ("j", "v")]:
+        bg.connect(a, b_)
+    run = simulate(bg, 1.5, {}, 100.0, x0={"p_m": 1.0}, rtol=1e-10, atol=1e-12)
+    t = run.t
+    hand = (1.0 + 0.5 / 0.2) * np.exp(-0.2 * t) - 0.5 / 0.2
+    assert np.allclose(run.true["v"], hand, atol=1e-7)  # still sliding at 1.5 s
