@@ -599,8 +599,27 @@ class GY(_TwoPort):
     kind: ClassVar[str] = "GY"
 
 
-@dataclass(frozen=True, repr=False)
-class MTF(_TwoPort):
+class _Modulated(_TwoPort):
+    """An MTF or MGY: no value of its own, a modulus law of parameters and signals."""
+
+    modulated: ClassVar[bool] = True
+
+    def __init__(self, name: str, modulus_law: sp.Expr | None = None, *, params=()) -> None:
+        object.__setattr__(self, "name", name)
+        object.__setattr__(self, "value", None)
+        object.__setattr__(self, "params", params)
+        object.__setattr__(self, "modulus_law", modulus_law)
+        self.__post_init__()
+
+    def renamed(self, names: Mapping[str, str]) -> _Modulated:
+        fields = self._renamed_fields(names)
+        return type(self)(
+            fields["name"], self._rename_expr(self.modulus_law, names), params=fields["params"]
+        )
+
+
+@dataclass(frozen=True, repr=False, init=False)
+class MTF(_Modulated):
     """Modulated transformer: the ratio is an expression of parameters and signals.
 
     Examples
@@ -611,18 +630,10 @@ class MTF(_TwoPort):
     """
 
     kind: ClassVar[str] = "MTF"
-    modulated: ClassVar[bool] = True
-
-    def __init__(self, name: str, modulus_law: sp.Expr | None = None, *, params=()) -> None:
-        object.__setattr__(self, "name", name)
-        object.__setattr__(self, "value", None)
-        object.__setattr__(self, "params", params)
-        object.__setattr__(self, "modulus_law", modulus_law)
-        self.__post_init__()
 
 
-@dataclass(frozen=True, repr=False)
-class MGY(_TwoPort):
+@dataclass(frozen=True, repr=False, init=False)
+class MGY(_Modulated):
     """Modulated gyrator: the ratio is an expression of parameters and signals.
 
     Examples
@@ -633,14 +644,6 @@ class MGY(_TwoPort):
     """
 
     kind: ClassVar[str] = "MGY"
-    modulated: ClassVar[bool] = True
-
-    def __init__(self, name: str, modulus_law: sp.Expr | None = None, *, params=()) -> None:
-        object.__setattr__(self, "name", name)
-        object.__setattr__(self, "value", None)
-        object.__setattr__(self, "params", params)
-        object.__setattr__(self, "modulus_law", modulus_law)
-        self.__post_init__()
 
 
 @dataclass(frozen=True, repr=False)

@@ -157,3 +157,18 @@ def test_composition_renames_parameters_and_signals():
     with pytest.raises(ModelError, match="duplicate element name 'U1'"):
         big.include(sub, suffix="1")
     assert len(big) == 8  # nothing half-added
+
+
+def test_modulated_elements_rename_their_law():
+    import sympy as sp
+
+    from bondgraph import MGY, MTF, signal
+
+    r = sp.Symbol("r")
+    m = MTF("crank", modulus_law=r * sp.cos(signal("theta")), params={"r": 0.05})
+    assert m == MTF("crank", modulus_law=r * sp.cos(signal("theta")), params={"r": 0.05})
+    m2 = m.renamed({"crank": "crank2", "theta": "theta2", "r": "r2"})
+    assert m2.name == "crank2" and m2.parameters == {sp.Symbol("r2"): 0.05}
+    assert m2.modulus == sp.Symbol("r2") * sp.cos(signal("theta2"))
+    g = MGY("g", modulus_law=sp.Symbol("k0") * signal("x"), params={"k0": 2.0})
+    assert g.renamed({"g": "g1", "x": "x1", "k0": "k01"}).modulus == sp.Symbol("k01") * signal("x1")
