@@ -363,9 +363,9 @@ def alarm_summary(evaluation, onset: float | None, skip: Iterable[str] = ()) -> 
     names = [n for n in evaluation.names if n not in skip]
     before = evaluation.fired(end=onset)
     false = [n for n in names if before[n]]
-    row: dict[str, Any] = {"false_alarm": bool(false), "false_alarm_arrs": ";".join(false)}
+    row: dict[str, Any] = {"false_alarm": bool(false), "false_alarm_arrs": _join(false)}
     if onset is None:
-        row.update(detected=None, fired="", first_alarm_time=None, detection_delay=None)
+        row.update(detected=None, fired=None, first_alarm_time=None, detection_delay=None)
         return row
     after = evaluation.fired(start=onset)
     fired = [n for n in names if after[n]]
@@ -373,11 +373,15 @@ def alarm_summary(evaluation, onset: float | None, skip: Iterable[str] = ()) -> 
     first = min(times) if times else None
     row.update(
         detected=bool(fired),
-        fired=";".join(fired),
+        fired=_join(fired),
         first_alarm_time=first,
         detection_delay=None if first is None else first - onset,
     )
     return row
+
+
+def _join(names: Sequence[str]) -> str | None:
+    return ";".join(names) or None
 
 
 # -- running ------------------------------------------------------------------------------
@@ -444,7 +448,7 @@ class Progress:
 
 def _execute(worker: Callable[[RunSpec], Mapping[str, Any]], spec: RunSpec) -> dict[str, Any]:
     """One run: the spec's columns, the worker's, its wall time, or the error it raised."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     row = spec.to_row()
     try:
         row.update(worker(spec))
@@ -452,6 +456,7 @@ def _execute(worker: Callable[[RunSpec], Mapping[str, Any]], spec: RunSpec) -> d
     except Exception as exc:  # a failed run is a row of the table, not the end of it
         row["error"] = f"{type(exc).__name__}: {exc}"
     row["elapsed"] = time.perf_counter() - t0
+    row["cpu_time"] = time.process_time() - c0
     return row
 
 
@@ -485,8 +490,9 @@ def run_campaign(
     Returns
     -------
     CampaignTable
-        With columns ``elapsed`` (the run's wall time in its worker, s) and ``error``; the
-        table's ``wall_time`` is the campaign's.
+        With columns ``elapsed`` and ``cpu_time`` (the run's wall and CPU time in its
+        worker, s; the CPU time of a Dask thread worker counts the whole process) and
+        ``error``; the table's ``wall_time`` is the campaign's.
     """
     specs = list(specs)
     bar = Progress(len(specs), stream=stream, enabled=progress)
@@ -639,7 +645,7 @@ class CampaignTable:
         return [r.get(name) for r in self.rows]
 
     def without(self, *columns: str) -> CampaignTable:
-        """A copy without the given columns (e.g. ``"elapsed"`` to compare two tables)."""
+        """A copy without the given columns (the timings, to compare two tables)."""
         drop = set(columns)
         return CampaignTable([{k: v for k, v in r.items() if k not in drop} for r in self.rows],
                              self.wall_time)

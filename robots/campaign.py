@@ -114,7 +114,7 @@ def diagnose(system: ScaraSystem, run, evaluation, onset: float) -> dict[str, An
     Returns
     -------
     dict
-        ``candidates`` (``;``-joined), ``isolated`` (a fault name or None),
+        ``candidates`` (``;``-joined, None if none), ``isolated`` (a fault name or None),
         ``estimate_fault``, ``estimate_value``, ``estimate_bound``.
     """
     sig = system.arrs.signature
@@ -133,7 +133,7 @@ def diagnose(system: ScaraSystem, run, evaluation, onset: float) -> dict[str, An
             continue
     best = min(estimates.values(), key=lambda e: e.fit) if estimates else None
     return {
-        "candidates": ";".join(candidates),
+        "candidates": ";".join(candidates) or None,
         "isolated": best.fault if best else None,
         "estimate_fault": best.fault if best else None,
         "estimate_value": best.value if best else None,
@@ -169,7 +169,7 @@ class ScaraWorker:
         t2 = time.perf_counter()
         f = spec.fault
         row = alarm_summary(ev, None if f is None else f.at)
-        diag = {"candidates": "", "isolated": None, "estimate_fault": None,
+        diag = {"candidates": None, "isolated": None, "estimate_fault": None,
                 "estimate_value": None, "estimate_bound": None}
         if f is not None and row["detected"]:
             diag = diagnose(system, run, ev, f.at)
