@@ -17,6 +17,7 @@ Examples
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass, field
 
@@ -69,7 +70,10 @@ class ResidualSummary:
             "name": self.name,
             "joint": self.joint,
             "kind": self.kind,
-            "max_ratio_before_fault": round(self.max_ratio_before_fault, 6),
+            # a residual above a zero threshold has an infinite ratio: JSON has no inf
+            "max_ratio_before_fault": round(self.max_ratio_before_fault, 6)
+            if math.isfinite(self.max_ratio_before_fault)
+            else None,
             "alarm": self.alarm,
             "first_alarm_time": self.first_alarm_time,
         }
@@ -227,7 +231,7 @@ def run_scenario(
         deviation = float(np.max(np.linalg.norm(path - system.tool_path(healthy), axis=1)))
     dec_ev, labels = None, {}
     if decoupled:
-        darrs, labels = decoupled_arrs(system)
+        darrs, labels = system.decoupled
         dec_ev = darrs.evaluate(run, method="filter")
     return ScenarioResult(
         scenario=scenario,

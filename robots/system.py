@@ -97,8 +97,9 @@ class ScaraSystem:
         Sensor sampling rate (Hz).
     """
 
-    def __init__(self, preset: str = "paper", robot: Scara | None = None,
-                 rate: float = 1000.0) -> None:
+    def __init__(
+        self, preset: str = "paper", robot: Scara | None = None, rate: float = 1000.0
+    ) -> None:
         self.robot = robot or Scara()
         self.preset = scara_preset(preset)
         self.rate = rate
@@ -125,6 +126,13 @@ class ScaraSystem:
     def arrs(self):
         """The ARRs derived from the robot's diagnostic bond graph."""
         return self.graph.arrs()
+
+    @cached_property
+    def decoupled(self):
+        """The paper's decoupled ARRs and their labels (:func:`robots.scenarios.decoupled_arrs`)."""
+        from robots.scenarios import decoupled_arrs
+
+        return decoupled_arrs(self)
 
     @cached_property
     def joint_of(self) -> dict[str, int]:
@@ -171,8 +179,15 @@ class ScaraSystem:
                 out[f"U{k}"] = PI(f"q{k}", ref, g.kp, g.ki, limit=self.preset.supply)
             else:
                 out[f"U{k}"] = PIV(
-                    f"q{k}", ref, g.kp, g.ki, limit=self.preset.supply, kv=g.kv,
-                    rate_measure=f"omega{k}", rate_setpoint=dref, rate_scale=1 / g.ratio,
+                    f"q{k}",
+                    ref,
+                    g.kp,
+                    g.ki,
+                    limit=self.preset.supply,
+                    kv=g.kv,
+                    rate_measure=f"omega{k}",
+                    rate_setpoint=dref,
+                    rate_scale=1 / g.ratio,
                 )
         return out
 
@@ -187,13 +202,25 @@ class ScaraSystem:
         x0["z_U4_0"] = Ra * i_hold / self.gains[4].ki
         return x0
 
-    def run(self, faults: Sequence[Fault] = (), seed: int | None = 0,
-            t_end: float | None = None, params=None) -> Trajectory:
+    def run(
+        self,
+        faults: Sequence[Fault] = (),
+        seed: int | None = 0,
+        t_end: float | None = None,
+        params=None,
+    ) -> Trajectory:
         """Simulate the task (with faults) and sample the sensors."""
         t_end = t_end or self.trajectory.duration
         return self.simulator.run(
-            t_end, self.controllers(), self.rate, faults=faults, params=params, seed=seed,
-            x0=self.initial_state(), rtol=1e-7, atol=1e-9,
+            t_end,
+            self.controllers(),
+            self.rate,
+            faults=faults,
+            params=params,
+            seed=seed,
+            x0=self.initial_state(),
+            rtol=1e-7,
+            atol=1e-9,
         )
 
     def evaluate(self, run: Trajectory, **options):
