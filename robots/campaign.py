@@ -386,6 +386,8 @@ def campaign_main(args: argparse.Namespace) -> int:
         specs = default_specs(args.runs, args.seed, args.preset, args.healthy)
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
+        if args.scheduler is None:
+            scara_system(args.preset)  # compiled once here: forked workers inherit it
         table = run_campaign(specs, ScaraWorker(args.preset), workers=args.workers,
                              scheduler=args.scheduler, progress=not args.quiet)
         path = table.save(out / f"campaign.{args.format}")

@@ -1,0 +1,217 @@
+"""Campaign benchmarks: one SCARA run in the worker, and campaign throughput on 1 and 2 workers.
+
+Three measurements, all in one invocation so that the ratios compare like with like on a
+machine whose load varies (the load average is printed with them):
+
+- the compile cost of the SCARA (``ScaraSystem`` simulator, ARRs, signature) paid once per
+  process, and the time of one run split into simulate / evaluate / diagnose (isolation by
+  signature and estimation fit), healthy and faulty, from the worker's own columns;
+- the throughput (runs per second) of the same default-campaign specs on 1 worker (in this
+  process) and on 2 worker processes (forked after the warm-up, so they inherit the compiled
+  model), and their ratio; the ideal is the number of cores;
+- optionally, the figures of a full campaign already run (``--table`` with its CSV and
+  ``--report`` with its ``scara-fdi campaign --json`` output).
+
+Usage::
+
+    python benchmarks/bench_campaign.py                      # print the figures
+    python benchmarks/bench_campaign.py --runs 24 --write-docs \\
+        --table /tmp/camp/campaign.csv --report /tmp/camp/report.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import statistics
+import sys
+import time
+from pathlib import Path
+
+_ROOT = Path(__file__).resolve().parent.parent
+if str(_ROOT) not in sys.path:
+    sys.path.insert(0, str(_ROOT))
+
+from bondgraph.campaign import CampaignTable, run_campaign  # noqa: E402
+from robots.campaign import ScaraWorker, default_specs, scara_system  # noqa: E402
+
+SECTION = "## Monte-Carlo campaigns"
+DOC = _ROOT / "docs" / "benchmarks.md"
+TARGET_RUNS, TARGET_SECONDS = 1000, 15 * 60
+
+
+def _load() -> str:
+    return "/".join(f"{x:.1f}" for x in os.getloadavg())
+
+
+def _median(xs):
+    xs = [x for x in xs if x is not None]
+    return statistics.median(xs) if xs else float("nan")
+
+
+def measure(runs: int, seed: int = 1) -> dict:
+    """Compile cost, per-run timings and the 1- and 2-worker throughput."""
+    out = {"cpus": os.cpu_count(), "load_before": _load(), "runs": runs}
+    t0 = time.perf_counter()
+    scara_system("paper")
+    out["compile"] = time.perf_counter() - t0
+    specs = default_specs(runs, seed=seed, healthy=max(1, runs // 4))
+    worker = ScaraWorker("paper")
+    one = run_campaign(specs, worker, workers=1, progress=False)
+    two = run_campaign(specs, worker, workers=2, progress=False)
+    timings = [c for c in one.columns if c in ("elapsed", "cpu_time") or c.startswith("t_")]
+    assert one.without(*timings).rows == two.without(*timings).rows, "1 and 2 workers differ"
+    out["load_after"] = _load()
+    out["wall_1"], out["wall_2"] = one.wall_time, two.wall_time
+    rows = one.rows
+    for label, keep in (("healthy", lambda r: r["family"] is None),
+                        ("faulty", lambda r: r["family"] is not None)):
+        sub = [r for r in rows if keep(r)]
+        out[label] = {
+            "runs": len(sub),
+            **{k: _median([r.get(k) for r in sub])
+               for k in ("t_simulate", "t_evaluate", "t_diagnose", "elapsed", "cpu_time")},
+        }
+    out["healthy_share"] = out["healthy"]["runs"] / runs
+    return out
+
+
+def projection(m: dict, healthy: int = 200, total: int = TARGET_RUNS) -> tuple[float, float]:
+    """Projected wall time of the default 1000-run campaign on 2 workers (s).
+
+    From the measured wall times and 2-worker ratio (under the load of the moment), and from
+    the CPU times on two otherwise idle cores (perfect scaling).
+    """
+    def total_of(key):
+        return healthy * m["healthy"][key] + (total - healthy) * m["faulty"][key]
+
+    return total_of("elapsed") / (m["wall_1"] / m["wall_2"]), total_of("cpu_time") / 2
+
+
+def _f(x, spec=".3g"):
+    return "-" if x is None else format(x, spec)
+
+
+def section(m: dict, table: CampaignTable | None, report: dict | None) -> list[str]:
+    """The markdown of this section."""
+    L = [
+        SECTION,
+        "",
+        "Measured by `python benchmarks/bench_campaign.py` on this machine "
+        f"({m['cpus']} cores, shared with other work: load average "
+        f"{m['load_before']} before, {m['load_after']} after, over 1, 5, 15 min). "
+        "One run is the 12 s drilling task of the `paper` preset at 1 kHz: simulation "
+        "(LSODA), the 12 ARRs with the derivative-free filter, and for a detected fault "
+        "isolation (signature, then the estimation fit of every candidate) and the estimate.",
+        "",
+        "### One SCARA run in the worker (median, s)",
+        "",
+        "| | runs | simulate | evaluate | diagnose | whole run (wall) | CPU |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for label in ("healthy", "faulty"):
+        h = m[label]
+        L.append(f"| {label} | {h['runs']} | {h['t_simulate']:.2f} | {h['t_evaluate']:.2f} | "
+                 f"{h['t_diagnose']:.2f} | {h['elapsed']:.2f} | {h['cpu_time']:.2f} |")
+    L += [
+        "",
+        f"Compiling the SCARA once per process (simulator, ARRs, signature): "
+        f"{m['compile']:.1f} s. Worker processes are forked after the parent compiled it, "
+        "so they inherit the compiled model and do not pay it again.",
+        "",
+        f"### Throughput: the same {m['runs']} specs",
+        "",
+        "| workers | wall (s) | runs/s | ratio to 1 worker |",
+        "|---:|---:|---:|---:|",
+        f"| 1 | {m['wall_1']:.1f} | {m['runs'] / m['wall_1']:.2f} | 1.00 |",
+        f"| 2 | {m['wall_2']:.1f} | {m['runs'] / m['wall_2']:.2f} | "
+        f"{m['wall_1'] / m['wall_2']:.2f} |",
+        "",
+        "The two tables are identical (timing columns aside). Projected from these figures, "
+        f"the default campaign of {TARGET_RUNS} runs (200 healthy, 800 faulty) on 2 workers "
+        f"takes {projection(m)[0] / 60:.1f} min at the measured wall times and ratio (this "
+        f"load), {projection(m)[1] / 60:.1f} min from the CPU times on two idle cores, "
+        f"against the {TARGET_SECONDS // 60}-minute target.",
+    ]
+    if report is not None:
+        L += _full_campaign(table, report)
+    return L
+
+
+def _full_campaign(table: CampaignTable | None, report: dict) -> list[str]:
+    s = report["statistics"]
+    h = s["healthy"]
+    cpu = ""
+    if table is not None and table.rows and "cpu_time" in table.rows[0]:
+        total = sum(r["cpu_time"] for r in table.rows)
+        cpu = (f", {total / 60:.1f} CPU-minutes in the workers ({total / 120:.1f} min on two "
+               "otherwise idle cores)")
+    L = [
+        "",
+        f"### A full campaign: `scara-fdi campaign --runs {report['runs']} "
+        f"--seed {report['seed']}`",
+        "",
+        f"Wall time {report['wall_time'] / 60:.1f} min on 2 workers{cpu}; "
+        f"{report['errors']} failed runs. Target: {TARGET_RUNS} runs in "
+        f"< {TARGET_SECONDS // 60} min.",
+        "",
+        f"- False alarms: {h['false_alarms']} in {h['runs']} healthy runs (rate "
+        f"{_f(h['false_alarm_rate'])}, Clopper-Pearson 95 % upper bound {h['ci95'][1]:.4f}); "
+        f"before the onset in faulty runs: {s['pre_fault']['false_alarms']} in "
+        f"{s['pre_fault']['runs']}.",
+        "",
+        "| fault | at the paper's magnitude: detected | median delay (s) | p90 (s) | "
+        "missed over the sweep | minimum detectable (x paper) | isolation | "
+        "median estimate error |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for name, fam in s["families"].items():
+        ref = report["at_reference"][name] or {}
+        mdm = fam["minimum_detectable"]
+        mtxt = "-" if mdm is None else (
+            f"<= {mdm['relative']:.2g}" if mdm["below_sweep"] else f"{mdm['relative']:.2g}")
+        L.append(
+            f"| {name} ({fam['target']}) | {ref.get('detected')}/{ref.get('runs')} | "
+            f"{_f(ref.get('median_delay'))} | {_f(ref.get('p90_delay'))} | "
+            f"{_f(fam['missed_detection_rate'])} | {mtxt} | {_f(fam['isolation_accuracy'])} | "
+            f"{_f(fam['estimation_error_median'])} |"
+        )
+    L += ["", "Details, method and figures: [campaign.md](campaign.md)."]
+    return L
+
+
+def write_docs(lines: list[str], path: Path = DOC) -> None:
+    """Replace (or append at the end) this section of ``path``, keeping the others intact."""
+    text = path.read_text() if path.exists() else "# Benchmarks\n"
+    block = "\n".join(lines).rstrip() + "\n"
+    pattern = re.compile(rf"^{re.escape(SECTION)}\n.*?(?=^## |\Z)", re.S | re.M)
+    if pattern.search(text):
+        text = pattern.sub(lambda _: block + "\n", text).rstrip() + "\n"
+    else:
+        text = text.rstrip() + "\n\n" + block
+    path.write_text(text)
+    print(f"wrote {SECTION!r} to {path}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the measurements; with ``--write-docs`` write the section to docs/benchmarks.md."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=16, help="runs per throughput campaign")
+    parser.add_argument("--table", help="CSV table of a full campaign to summarise")
+    parser.add_argument("--report", help="its scara-fdi campaign --json report")
+    parser.add_argument("--write-docs", action="store_true", help=f"write {DOC}")
+    args = parser.parse_args(argv)
+    m = measure(args.runs)
+    table = CampaignTable.from_csv(args.table) if args.table else None
+    report = json.loads(Path(args.report).read_text()) if args.report else None
+    lines = section(m, table, report)
+    print("\n".join(lines))
+    if args.write_docs:
+        write_docs(lines)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
