@@ -40,7 +40,7 @@ from functools import cached_property
 import sympy as sp
 
 from bondgraph.causality import Causality, assign_causality
-from bondgraph.elements import Junction, Sensor, Source, t
+from bondgraph.elements import Sensor, t
 from bondgraph.errors import DerivationError
 from bondgraph.model import BondGraph
 from bondgraph.uncertainty import Uncertain
@@ -372,7 +372,6 @@ def derive_arrs(bg: BondGraph) -> ARRSet:
     for i, a in enumerate(result.arrs):
         object.__setattr__(a, "sensitive_to", result.signature.sensitive_to(a.name))
         result.arrs[i] = a
-    _ = Junction
     return result
 
 
@@ -464,5 +463,3 @@ def _robust(
         uncertain_part=uncertain,
     )
 
-
-_ = Source

@@ -13,6 +13,7 @@ Examples
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
@@ -40,21 +41,23 @@ def _limits(limit, who: str):
     return (float(lo), float(hi))
 
 
-class Controller:
+class Controller(ABC):
     """Base class: states, their derivatives and the output, from reported sensor values."""
 
     n_states: int = 0
 
     @property
+    @abstractmethod
     def measures(self) -> tuple[str, ...]:
         """The sensors the controller reads."""
-        raise NotImplementedError  # pragma: no cover
 
-    def derivative(self, t, z, reported: Mapping[str, float]):  # pragma: no cover
-        raise NotImplementedError
+    @abstractmethod
+    def derivative(self, t, z, reported: Mapping[str, float]):
+        """The derivative of the controller's states."""
 
-    def control(self, t, z, reported: Mapping[str, float]):  # pragma: no cover
-        raise NotImplementedError
+    @abstractmethod
+    def control(self, t, z, reported: Mapping[str, float]):
+        """The output driving the plant's input."""
 
 
 @dataclass(frozen=True)

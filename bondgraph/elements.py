@@ -22,6 +22,7 @@ Fc*sign(w) + b*w
 from __future__ import annotations
 
 import re
+from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -104,7 +105,7 @@ def _solve_unique(expr: sp.Expr, unknown: sp.Symbol, owner: str, what: str) -> s
 
 
 @dataclass(frozen=True)
-class Element:
+class Element(ABC):
     """Base class of every element: a name and the parameters of its law.
 
     Examples
@@ -137,9 +138,9 @@ class Element:
         """The element's parameters: symbol to value (None when symbolic)."""
         return {}
 
+    @abstractmethod
     def renamed(self, names: Mapping[str, str]) -> Element:
         """A copy with element, parameter and signal names mapped through ``names``."""
-        raise NotImplementedError  # pragma: no cover - every concrete class overrides it
 
     def _rename_expr(self, expr: sp.Expr | None, names: Mapping[str, str]) -> sp.Expr | None:
         if expr is None:

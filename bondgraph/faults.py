@@ -14,6 +14,7 @@ SensorBias(sensor='i', bias=0.6, at=6.0)
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 from bondgraph.errors import SimulationError
@@ -29,23 +30,27 @@ def _check_time(at: float, what: str) -> float:
 
 
 @dataclass(frozen=True)
-class Fault:
-    """Base class: a fault that starts at time ``at``."""
+class Fault(ABC):
+    """Base class: a fault that starts at time ``at``.
+
+    Subclasses say what it acts on (``target``), its ``kind`` (``"sensor"``,
+    ``"parameter"`` or ``"actuator"``) and its ``magnitude`` in the target's own unit.
+    """
 
     @property
+    @abstractmethod
     def target(self) -> str:
         """The name of the sensor, parameter or input the fault acts on."""
-        raise NotImplementedError  # pragma: no cover
 
     @property
+    @abstractmethod
     def kind(self) -> str:
         """``"sensor"``, ``"parameter"`` or ``"actuator"``."""
-        raise NotImplementedError  # pragma: no cover
 
     @property
+    @abstractmethod
     def magnitude(self) -> float:
         """The size of the fault in the target's own unit."""
-        raise NotImplementedError  # pragma: no cover
 
 
 @dataclass(frozen=True)
