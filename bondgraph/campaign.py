@@ -722,14 +722,15 @@ class CampaignTable:
             ``healthy``: the false-alarm rate on the healthy runs (``false_alarms``,
             ``false_alarm_rate``, ``ci95``, the ARRs that fired); ``pre_fault``: false
             alarms of the faulty runs before their onset; ``families``: per fault family,
-            ``runs``, ``detection_rate`` and ``missed_detection_rate`` with ``ci95``,
+            ``runs``, ``detection_rate`` and ``missed_detection_rate`` with their ``_ci95``,
             ``median_delay``, ``p90_delay``, ``minimum_detectable`` (relative and absolute
             magnitude with detection probability >= ``level``, interpolated linearly
             between swept magnitudes; ``below_sweep`` when the smallest magnitude already
             reaches it; None when none does), ``isolation_accuracy`` (isolated ==
-            injected, over the detected runs), estimation error relative to the injected
-            magnitude (median and p90 of its absolute value), and ``by_magnitude``, the
-            same per relative magnitude.  Rates come with Clopper-Pearson 95 % intervals.
+            injected, over the detected runs, an unisolated one counting as wrong),
+            estimation error relative to the injected magnitude (median and p90 of its
+            absolute value), and ``by_magnitude``, the same per relative magnitude.
+            Rates come with Clopper-Pearson 95 % intervals.
 
         Examples
         --------
@@ -794,7 +795,7 @@ class CampaignTable:
                                if r.get("detection_delay") is not None])
         iso = [r for r in det if r.get("isolated") is not None]
         iso_ok = [r for r in iso if r.get("isolated") == r.get("fault_target")]
-        i = _rate(len(iso_ok), len(iso))
+        i = _rate(len(iso_ok), len(det))  # a detection left unisolated counts as a miss
         errs = [abs(float(r["estimate_error"])) for r in det
                 if r.get("estimate_error") is not None]
         e_med, e_p90 = _quantiles(errs)
