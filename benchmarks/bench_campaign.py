@@ -16,7 +16,8 @@ Usage::
 
     python benchmarks/bench_campaign.py                      # print the figures
     python benchmarks/bench_campaign.py --runs 24 --write-docs \\
-        --table /tmp/camp/campaign.csv --report /tmp/camp/report.json
+        --table /tmp/camp/campaign.csv --report /tmp/camp/report.json \\
+        --figures docs/figures/campaign
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ _ROOT = Path(__file__).resolve().parent.parent
 if str(_ROOT) not in sys.path:
     sys.path.insert(0, str(_ROOT))
 
-from bondgraph.campaign import CampaignTable, run_campaign  # noqa: E402
+from bondgraph.campaign import CampaignTable, run_campaign, save_figures  # noqa: E402
 from robots.campaign import ScaraWorker, default_specs, scara_system  # noqa: E402
 
 SECTION = "## Monte-Carlo campaigns"
@@ -65,14 +66,21 @@ def measure(runs: int, seed: int = 1) -> dict:
     assert one.without(*timings).rows == two.without(*timings).rows, "1 and 2 workers differ"
     out["load_after"] = _load()
     out["wall_1"], out["wall_2"] = one.wall_time, two.wall_time
+    # the share of the machine the runs got: their CPU time over wall time x workers
+    out["share_1"] = sum(one.column("cpu_time")) / one.wall_time
+    out["share_2"] = sum(two.column("cpu_time")) / (2 * two.wall_time)
     rows = one.rows
-    for label, keep in (("healthy", lambda r: r["family"] is None),
-                        ("faulty", lambda r: r["family"] is not None)):
+    for label, keep in (
+        ("healthy", lambda r: r["family"] is None),
+        ("faulty", lambda r: r["family"] is not None),
+    ):
         sub = [r for r in rows if keep(r)]
         out[label] = {
             "runs": len(sub),
-            **{k: _median([r.get(k) for r in sub])
-               for k in ("t_simulate", "t_evaluate", "t_diagnose", "elapsed", "cpu_time")},
+            **{
+                k: _median([r.get(k) for r in sub])
+                for k in ("t_simulate", "t_evaluate", "t_diagnose", "elapsed", "cpu_time")
+            },
         }
     out["healthy_share"] = out["healthy"]["runs"] / runs
     return out
@@ -84,6 +92,7 @@ def projection(m: dict, healthy: int = 200, total: int = TARGET_RUNS) -> tuple[f
     From the measured wall times and 2-worker ratio (under the load of the moment), and from
     the CPU times on two otherwise idle cores (perfect scaling).
     """
+
     def total_of(key):
         return healthy * m["healthy"][key] + (total - healthy) * m["faulty"][key]
 
@@ -113,8 +122,10 @@ def section(m: dict, table: CampaignTable | None, report: dict | None) -> list[s
     ]
     for label in ("healthy", "faulty"):
         h = m[label]
-        L.append(f"| {label} | {h['runs']} | {h['t_simulate']:.2f} | {h['t_evaluate']:.2f} | "
-                 f"{h['t_diagnose']:.2f} | {h['elapsed']:.2f} | {h['cpu_time']:.2f} |")
+        L.append(
+            f"| {label} | {h['runs']} | {h['t_simulate']:.2f} | {h['t_evaluate']:.2f} | "
+            f"{h['t_diagnose']:.2f} | {h['elapsed']:.2f} | {h['cpu_time']:.2f} |"
+        )
     L += [
         "",
         f"Compiling the SCARA once per process (simulator, ARRs, signature): "
@@ -123,11 +134,14 @@ def section(m: dict, table: CampaignTable | None, report: dict | None) -> list[s
         "",
         f"### Throughput: the same {m['runs']} specs",
         "",
-        "| workers | wall (s) | runs/s | ratio to 1 worker |",
-        "|---:|---:|---:|---:|",
-        f"| 1 | {m['wall_1']:.1f} | {m['runs'] / m['wall_1']:.2f} | 1.00 |",
+        "| workers | wall (s) | runs/s | ratio to 1 worker | CPU per worker / wall |",
+        "|---:|---:|---:|---:|---:|",
+        f"| 1 | {m['wall_1']:.1f} | {m['runs'] / m['wall_1']:.2f} | 1.00 | {m['share_1']:.2f} |",
         f"| 2 | {m['wall_2']:.1f} | {m['runs'] / m['wall_2']:.2f} | "
-        f"{m['wall_1'] / m['wall_2']:.2f} |",
+        f"{m['wall_1'] / m['wall_2']:.2f} | {m['share_2']:.2f} |",
+        "",
+        "The last column is the share of a core each worker got (1 on an idle machine): "
+        "the ratio to 1 worker can only reach 2 when both workers get a whole core.",
         "",
         "The two tables are identical (timing columns aside). Projected from these figures, "
         f"the default campaign of {TARGET_RUNS} runs (200 healthy, 800 faulty) on 2 workers "
@@ -146,8 +160,10 @@ def _full_campaign(table: CampaignTable | None, report: dict) -> list[str]:
     cpu = ""
     if table is not None and table.rows and "cpu_time" in table.rows[0]:
         total = sum(r["cpu_time"] for r in table.rows)
-        cpu = (f", {total / 60:.1f} CPU-minutes in the workers ({total / 120:.1f} min on two "
-               "otherwise idle cores)")
+        cpu = (
+            f", {total / 60:.1f} CPU-minutes in the workers ({total / 120:.1f} min on two "
+            "otherwise idle cores)"
+        )
     L = [
         "",
         f"### A full campaign: `scara-fdi campaign --runs {report['runs']} "
@@ -170,8 +186,11 @@ def _full_campaign(table: CampaignTable | None, report: dict) -> list[str]:
     for name, fam in s["families"].items():
         ref = report["at_reference"][name] or {}
         mdm = fam["minimum_detectable"]
-        mtxt = "-" if mdm is None else (
-            f"<= {mdm['relative']:.2g}" if mdm["below_sweep"] else f"{mdm['relative']:.2g}")
+        mtxt = (
+            "-"
+            if mdm is None
+            else (f"<= {mdm['relative']:.2g}" if mdm["below_sweep"] else f"{mdm['relative']:.2g}")
+        )
         L.append(
             f"| {name} ({fam['target']}) | {ref.get('detected')}/{ref.get('runs')} | "
             f"{_f(ref.get('median_delay'))} | {_f(ref.get('p90_delay'))} | "
@@ -201,11 +220,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs", type=int, default=16, help="runs per throughput campaign")
     parser.add_argument("--table", help="CSV table of a full campaign to summarise")
     parser.add_argument("--report", help="its scara-fdi campaign --json report")
+    parser.add_argument("--figures", help="write the full campaign's figures here (dpi 90)")
     parser.add_argument("--write-docs", action="store_true", help=f"write {DOC}")
     args = parser.parse_args(argv)
     m = measure(args.runs)
     table = CampaignTable.from_csv(args.table) if args.table else None
     report = json.loads(Path(args.report).read_text()) if args.report else None
+    if table is not None and args.figures:
+        for p in save_figures(table, args.figures, dpi=90):
+            print(f"wrote {p}")
     lines = section(m, table, report)
     print("\n".join(lines))
     if args.write_docs:

@@ -115,8 +115,9 @@ class FaultFamily:
 
     def fault(self, relative: float, at: float) -> Fault:
         """The fault of ``relative`` times the reference magnitude, from time ``at``."""
-        return FaultSpec(self.name, self.kind, self.target, relative * self.reference,
-                         relative, at).to_fault()
+        return FaultSpec(
+            self.name, self.kind, self.target, relative * self.reference, relative, at
+        ).to_fault()
 
 
 @dataclass(frozen=True)
@@ -647,8 +648,9 @@ class CampaignTable:
     def without(self, *columns: str) -> CampaignTable:
         """A copy without the given columns (the timings, to compare two tables)."""
         drop = set(columns)
-        return CampaignTable([{k: v for k, v in r.items() if k not in drop} for r in self.rows],
-                             self.wall_time)
+        return CampaignTable(
+            [{k: v for k, v in r.items() if k not in drop} for r in self.rows], self.wall_time
+        )
 
     def __repr__(self) -> str:
         return f"CampaignTable({len(self.rows)} runs, {len(self.columns)} columns)"
@@ -761,8 +763,12 @@ class CampaignTable:
             },
         }
         pre = _rate(sum(bool(r.get("false_alarm")) for r in faulty), len(faulty))
-        out["pre_fault"] = {"runs": len(faulty), "false_alarms": pre["count"],
-                            "rate": pre["rate"], "ci95": pre["ci95"]}
+        out["pre_fault"] = {
+            "runs": len(faulty),
+            "false_alarms": pre["count"],
+            "rate": pre["rate"],
+            "ci95": pre["ci95"],
+        }
         families: dict[str, Any] = {}
         for name in dict.fromkeys(r["family"] for r in faulty):
             rows = [r for r in faulty if r["family"] == name]
@@ -776,9 +782,16 @@ class CampaignTable:
             curve = [(g["relative"], g["detection_rate"]) for g in by_mag]
             mdm, below = _minimum_detectable(curve, level)
             ref = by_mag[0]["magnitude"] / by_mag[0]["relative"] if by_mag else None
-            fam["minimum_detectable"] = None if mdm is None else {
-                "relative": mdm, "magnitude": mdm * ref, "below_sweep": below, "level": level,
-            }
+            fam["minimum_detectable"] = (
+                None
+                if mdm is None
+                else {
+                    "relative": mdm,
+                    "magnitude": mdm * ref,
+                    "below_sweep": below,
+                    "level": level,
+                }
+            )
             fam["target"] = rows[0].get("fault_target")
             fam["by_magnitude"] = by_mag
             families[name] = fam
@@ -791,13 +804,13 @@ class CampaignTable:
         det = [r for r in rows if r.get("detected")]
         d = _rate(len(det), n)
         lo, hi = d["ci95"] or (None, None)
-        med, p90 = _quantiles([float(r["detection_delay"]) for r in det
-                               if r.get("detection_delay") is not None])
+        med, p90 = _quantiles(
+            [float(r["detection_delay"]) for r in det if r.get("detection_delay") is not None]
+        )
         iso = [r for r in det if r.get("isolated") is not None]
         iso_ok = [r for r in iso if r.get("isolated") == r.get("fault_target")]
         i = _rate(len(iso_ok), len(det))  # a detection left unisolated counts as a miss
-        errs = [abs(float(r["estimate_error"])) for r in det
-                if r.get("estimate_error") is not None]
+        errs = [abs(float(r["estimate_error"])) for r in det if r.get("estimate_error") is not None]
         e_med, e_p90 = _quantiles(errs)
         return {
             "runs": n,
@@ -869,8 +882,14 @@ def plot_detection_probability(stats: Mapping[str, Any], level: float = DETECTIO
         x = [e["relative"] for e in g]
         p = np.array([e["detection_rate"] for e in g])
         ci = np.array([e["detection_ci95"] for e in g])
-        line = ax.errorbar(x, p, yerr=[p - ci[:, 0], ci[:, 1] - p], marker="o", capsize=3,
-                           label=f"{name} ({fam['target']})")
+        line = ax.errorbar(
+            x,
+            p,
+            yerr=[p - ci[:, 0], ci[:, 1] - p],
+            marker="o",
+            capsize=3,
+            label=f"{name} ({fam['target']})",
+        )
         mdm = fam.get("minimum_detectable")
         if mdm:
             ax.plot([mdm["relative"]], [level], "v", color=line[0].get_color(), ms=8)
@@ -900,12 +919,23 @@ def plot_delay_histograms(table: CampaignTable, bins: int = 30):
     fams = [f for f in dict.fromkeys(table.column("family")) if f is not None]
     fig, axes = _figure(len(fams))
     for ax, name in zip(axes, fams, strict=False):
-        d = [float(r["detection_delay"]) for r in table.rows
-             if r.get("family") == name and r.get("detection_delay") is not None
-             and not r.get("error")]
+        d = [
+            float(r["detection_delay"])
+            for r in table.rows
+            if r.get("family") == name
+            and r.get("detection_delay") is not None
+            and not r.get("error")
+        ]
         if d and max(d) > 0:
-            edges = np.logspace(np.log10(max(min(x for x in d if x > 0), 1e-4)),
-                                np.log10(max(d)) + 1e-9, bins + 1) if min(d) > 0 else bins
+            edges = (
+                np.logspace(
+                    np.log10(max(min(x for x in d if x > 0), 1e-4)),
+                    np.log10(max(d)) + 1e-9,
+                    bins + 1,
+                )
+                if min(d) > 0
+                else bins
+            )
             ax.hist(d, bins=edges)
             if min(d) > 0:
                 ax.set_xscale("log")
@@ -933,8 +963,11 @@ def plot_estimation_error(table: CampaignTable):
     fams = [f for f in dict.fromkeys(table.column("family")) if f is not None]
     fig, axes = _figure(len(fams))
     for ax, name in zip(axes, fams, strict=False):
-        pts = [(float(r["relative"]), float(r["estimate_error"])) for r in table.rows
-               if r.get("family") == name and r.get("estimate_error") is not None]
+        pts = [
+            (float(r["relative"]), float(r["estimate_error"]))
+            for r in table.rows
+            if r.get("family") == name and r.get("estimate_error") is not None
+        ]
         if pts:
             x, y = np.array(pts).T
             jitter = np.exp(np.random.default_rng(0).uniform(-0.04, 0.04, x.size))
@@ -947,8 +980,13 @@ def plot_estimation_error(table: CampaignTable):
     return fig
 
 
-def save_figures(table: CampaignTable, out: str | os.PathLike, *, dpi: int = 90,
-                 stats: Mapping[str, Any] | None = None) -> list[Path]:
+def save_figures(
+    table: CampaignTable,
+    out: str | os.PathLike,
+    *,
+    dpi: int = 90,
+    stats: Mapping[str, Any] | None = None,
+) -> list[Path]:
     """Write ``detection_probability.png``, ``delays.png`` and ``estimation_error.png``.
 
     Returns

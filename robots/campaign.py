@@ -169,8 +169,13 @@ class ScaraWorker:
         t2 = time.perf_counter()
         f = spec.fault
         row = alarm_summary(ev, None if f is None else f.at)
-        diag = {"candidates": None, "isolated": None, "estimate_fault": None,
-                "estimate_value": None, "estimate_bound": None}
+        diag = {
+            "candidates": None,
+            "isolated": None,
+            "estimate_fault": None,
+            "estimate_value": None,
+            "estimate_bound": None,
+        }
         if f is not None and row["detected"]:
             diag = diagnose(system, run, ev, f.at)
         row.update(diag)
@@ -181,15 +186,20 @@ class ScaraWorker:
                 nominal = _nominal(system, f.target)
                 true_dev = spec.params.get(f.target, nominal) + f.magnitude - nominal
                 dev_err = (diag["estimate_value"] - true_dev) / f.magnitude
-        row.update(estimate_error=err, estimate_deviation_error=dev_err,
-                   t_simulate=t1 - t0, t_evaluate=t2 - t1,
-                   t_diagnose=time.perf_counter() - t2)
+        row.update(
+            estimate_error=err,
+            estimate_deviation_error=dev_err,
+            t_simulate=t1 - t0,
+            t_evaluate=t2 - t1,
+            t_diagnose=time.perf_counter() - t2,
+        )
         return row
 
 
 def _nominal(system: ScaraSystem, name: str) -> float:
-    return float(next(nominal_value(v) for k, v in system.graph.parameters().items()
-                      if str(k) == name))
+    return float(
+        next(nominal_value(v) for k, v in system.graph.parameters().items() if str(k) == name)
+    )
 
 
 def _healthy_count(runs: int) -> int:
@@ -214,8 +224,9 @@ def positive_limits(graph, floor: float = POSITIVE_FLOOR) -> dict[str, tuple[flo
     return out
 
 
-def default_specs(runs: int, seed: int = 0, preset: str = "paper",
-                  healthy: int | None = None) -> list[RunSpec]:
+def default_specs(
+    runs: int, seed: int = 0, preset: str = "paper", healthy: int | None = None
+) -> list[RunSpec]:
     """The default SCARA campaign of ``runs`` runs.
 
     Parameters
@@ -238,8 +249,15 @@ def default_specs(runs: int, seed: int = 0, preset: str = "paper",
     h = _healthy_count(runs) if healthy is None else min(healthy, runs)
     graph = scara_bond_graph(preset=preset)
     return draw_runs(
-        graph, healthy=h, faulty=runs - h, families=FAMILIES, magnitudes=MAGNITUDES,
-        onset=ONSET, draw="mixed", limits=positive_limits(graph), seed=seed,
+        graph,
+        healthy=h,
+        faulty=runs - h,
+        families=FAMILIES,
+        magnitudes=MAGNITUDES,
+        onset=ONSET,
+        draw="mixed",
+        limits=positive_limits(graph),
+        seed=seed,
     )
 
 
@@ -248,27 +266,37 @@ def _onset_split(table: CampaignTable) -> dict[str, Any]:
     for fam in FAMILIES:
         rows = [r for r in table.rows if r.get("family") == fam.name and not r.get("error")]
         parts = {}
-        for label, keep in ((f"onset < {MOTION_END} s", lambda r: r["onset"] < MOTION_END),
-                            (f"onset >= {MOTION_END} s", lambda r: r["onset"] >= MOTION_END)):
+        for label, keep in (
+            (f"onset < {MOTION_END} s", lambda r: r["onset"] < MOTION_END),
+            (f"onset >= {MOTION_END} s", lambda r: r["onset"] >= MOTION_END),
+        ):
             sub = [r for r in rows if keep(r)]
             ref = [r for r in sub if r["relative"] == 1.0]
             delays = sorted(r["detection_delay"] for r in sub if r.get("detected"))
             parts[label] = {
                 "runs": len(sub),
                 "detection_rate": (sum(bool(r["detected"]) for r in sub) / len(sub))
-                if sub else None,
+                if sub
+                else None,
                 "reference_runs": len(ref),
                 "reference_detection_rate": (sum(bool(r["detected"]) for r in ref) / len(ref))
-                if ref else None,
+                if ref
+                else None,
                 "median_delay": delays[len(delays) // 2] if delays else None,
             }
         out[fam.name] = parts
     return out
 
 
-def campaign_report(table: CampaignTable, *, preset: str = "paper", seed: int = 0,
-                    table_path: str | None = None, figures: list[str] | None = None,
-                    stats: dict | None = None) -> dict[str, Any]:
+def campaign_report(
+    table: CampaignTable,
+    *,
+    preset: str = "paper",
+    seed: int = 0,
+    table_path: str | None = None,
+    figures: list[str] | None = None,
+    stats: dict | None = None,
+) -> dict[str, Any]:
     """The JSON object of ``scara-fdi campaign --json``.
 
     Keys: ``runs``, ``preset``, ``seed``, ``wall_time`` (s), ``errors``,
@@ -285,11 +313,24 @@ def campaign_report(table: CampaignTable, *, preset: str = "paper", seed: int = 
     ref = {}
     for name, fam in fams.items():
         g = next((e for e in fam["by_magnitude"] if e["relative"] == 1.0), None)
-        ref[name] = None if g is None else {
-            k: g[k] for k in ("runs", "detected", "detection_rate", "detection_ci95",
-                              "missed_detection_rate", "median_delay", "p90_delay",
-                              "isolation_accuracy", "estimation_error_median")
-        }
+        ref[name] = (
+            None
+            if g is None
+            else {
+                k: g[k]
+                for k in (
+                    "runs",
+                    "detected",
+                    "detection_rate",
+                    "detection_ci95",
+                    "missed_detection_rate",
+                    "median_delay",
+                    "p90_delay",
+                    "isolation_accuracy",
+                    "estimation_error_median",
+                )
+            }
+        )
     return {
         "runs": stats["runs"],
         "preset": preset,
@@ -355,18 +396,33 @@ def add_campaign_arguments(parser: argparse.ArgumentParser) -> argparse.Argument
     """
     parser.add_argument("--runs", type=int, default=1000, help="number of runs (1000)")
     parser.add_argument("--seed", type=int, default=0, help="seed of every draw (0)")
-    parser.add_argument("--scheduler", default=None,
-                        help="Dask scheduler address (tcp://host:8786); local processes if not")
-    parser.add_argument("--out", default="scara-fdi-campaign",
-                        help="directory of the table and figures (./scara-fdi-campaign)")
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        help="Dask scheduler address (tcp://host:8786); local processes if not",
+    )
+    parser.add_argument(
+        "--out",
+        default="scara-fdi-campaign",
+        help="directory of the table and figures (./scara-fdi-campaign)",
+    )
     parser.add_argument("--json", action="store_true", help="the report as JSON on stdout")
     parser.add_argument("--preset", choices=("paper", "catalog"), default="paper")
-    parser.add_argument("--workers", type=int, default=None,
-                        help="local worker processes (all cores)")
-    parser.add_argument("--healthy", type=int, default=None,
-                        help="healthy runs (a fifth of --runs, at least 200 if it allows)")
-    parser.add_argument("--format", choices=("csv", "parquet"), default="csv",
-                        help="table format (parquet needs pyarrow)")
+    parser.add_argument(
+        "--workers", type=int, default=None, help="local worker processes (all cores)"
+    )
+    parser.add_argument(
+        "--healthy",
+        type=int,
+        default=None,
+        help="healthy runs (a fifth of --runs, at least 200 if it allows)",
+    )
+    parser.add_argument(
+        "--format",
+        choices=("csv", "parquet"),
+        default="csv",
+        help="table format (parquet needs pyarrow)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
 
@@ -388,16 +444,27 @@ def campaign_main(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
         if args.scheduler is None:
             scara_system(args.preset)  # compiled once here: forked workers inherit it
-        table = run_campaign(specs, ScaraWorker(args.preset), workers=args.workers,
-                             scheduler=args.scheduler, progress=not args.quiet)
+        table = run_campaign(
+            specs,
+            ScaraWorker(args.preset),
+            workers=args.workers,
+            scheduler=args.scheduler,
+            progress=not args.quiet,
+        )
         path = table.save(out / f"campaign.{args.format}")
         stats = table.statistics()
         figures = [str(p) for p in save_figures(table, out, stats=stats)]
     except (ValueError, ImportError, OSError, BondGraphError) as exc:
         print(f"scara-fdi campaign: {exc}", file=sys.stderr)
         return 2
-    report = campaign_report(table, preset=args.preset, seed=args.seed, table_path=str(path),
-                             figures=figures, stats=stats)
+    report = campaign_report(
+        table,
+        preset=args.preset,
+        seed=args.seed,
+        table_path=str(path),
+        figures=figures,
+        stats=stats,
+    )
     if args.json:
         print(json.dumps(report, indent=2))
     else:

@@ -49,8 +49,7 @@ def _model():
 def dc_worker(spec: RunSpec) -> dict:
     """One DC-motor run: 24 V from rest for 3 s, alarms, best-fit isolation and estimate."""
     _bg, sim, arrs = _model()
-    run = sim.run(3.0, {"U": 24.0}, 500.0, faults=spec.faults, params=spec.params,
-                  seed=spec.seed)
+    run = sim.run(3.0, {"U": 24.0}, 500.0, faults=spec.faults, params=spec.params, seed=spec.seed)
     ev = arrs.evaluate(run)
     f = spec.fault
     row = alarm_summary(ev, None if f is None else f.at)
@@ -83,8 +82,16 @@ def graph():
 
 @pytest.fixture(scope="module")
 def specs(graph):
-    return draw_runs(graph, healthy=3, faulty=4, families=FAMILIES, magnitudes=[0.5, 1.0],
-                     onset=(1.0, 2.0), limits=LIMITS, seed=11)
+    return draw_runs(
+        graph,
+        healthy=3,
+        faulty=4,
+        families=FAMILIES,
+        magnitudes=[0.5, 1.0],
+        onset=(1.0, 2.0),
+        limits=LIMITS,
+        seed=11,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -119,13 +126,28 @@ def test_corner_draws_exactly_on_the_bounds(graph):
 
 
 def test_mixed_draws_and_the_fault_sweep(graph):
-    specs = draw_runs(graph, healthy=2, faulty=9, families=FAMILIES, magnitudes=[0.1, 1, 3],
-                      onset=(1.0, 2.0), limits=LIMITS, seed=0, corner_fraction=0.5)
+    specs = draw_runs(
+        graph,
+        healthy=2,
+        faulty=9,
+        families=FAMILIES,
+        magnitudes=[0.1, 1, 3],
+        onset=(1.0, 2.0),
+        limits=LIMITS,
+        seed=0,
+        corner_fraction=0.5,
+    )
     assert [s.index for s in specs] == list(range(11))
     assert [s.fault for s in specs[:2]] == [None, None]
     cells = [(s.fault.family, s.fault.relative) for s in specs[2:]]
-    assert cells[:6] == [("current-bias", 0.1), ("resistance", 0.1), ("current-bias", 1.0),
-                         ("resistance", 1.0), ("current-bias", 3.0), ("resistance", 3.0)]
+    assert cells[:6] == [
+        ("current-bias", 0.1),
+        ("resistance", 0.1),
+        ("current-bias", 1.0),
+        ("resistance", 1.0),
+        ("current-bias", 3.0),
+        ("resistance", 3.0),
+    ]
     for s in specs[2:]:
         assert 1.0 <= s.fault.at <= 2.0
         ref = 0.6 if s.fault.family == "current-bias" else 2.0
@@ -136,12 +158,15 @@ def test_mixed_draws_and_the_fault_sweep(graph):
 
 
 def test_same_seed_same_specs_other_seed_other_draws(graph):
-    a = draw_runs(graph, healthy=3, faulty=3, families=FAMILIES, onset=(1, 2), seed=7,
-                  limits=LIMITS)
-    b = draw_runs(graph, healthy=3, faulty=3, families=FAMILIES, onset=(1, 2), seed=7,
-                  limits=LIMITS)
-    c = draw_runs(graph, healthy=3, faulty=3, families=FAMILIES, onset=(1, 2), seed=8,
-                  limits=LIMITS)
+    a = draw_runs(
+        graph, healthy=3, faulty=3, families=FAMILIES, onset=(1, 2), seed=7, limits=LIMITS
+    )
+    b = draw_runs(
+        graph, healthy=3, faulty=3, families=FAMILIES, onset=(1, 2), seed=7, limits=LIMITS
+    )
+    c = draw_runs(
+        graph, healthy=3, faulty=3, families=FAMILIES, onset=(1, 2), seed=8, limits=LIMITS
+    )
     assert a == b
     assert [s.seed for s in a] != [s.seed for s in c]
 
@@ -210,22 +235,53 @@ def test_a_failing_run_is_a_row_with_its_error(specs):
 def _row(i, family=None, **kw):
     base = {"index": i, "family": family, "false_alarm": False, "error": None}
     if family:
-        base.update(fault_target="x", detected=False, detection_delay=None, isolated=None,
-                    estimate_error=None)
+        base.update(
+            fault_target="x",
+            detected=False,
+            detection_delay=None,
+            isolated=None,
+            estimate_error=None,
+        )
     base.update(kw)
     return base
 
 
 def test_statistics_of_a_hand_made_table():
     rows = [
-        _row(0), _row(1, false_alarm=True, false_alarm_arrs="ARR2"), _row(2),
-        _row(3, "f", relative=0.5, magnitude=1.0, detected=True, detection_delay=0.4,
-             isolated="x", estimate_error=-0.1),
+        _row(0),
+        _row(1, false_alarm=True, false_alarm_arrs="ARR2"),
+        _row(2),
+        _row(
+            3,
+            "f",
+            relative=0.5,
+            magnitude=1.0,
+            detected=True,
+            detection_delay=0.4,
+            isolated="x",
+            estimate_error=-0.1,
+        ),
         _row(4, "f", relative=0.5, magnitude=1.0),
-        _row(5, "f", relative=1.0, magnitude=2.0, detected=True, detection_delay=0.1,
-             isolated="x", estimate_error=0.02),
-        _row(6, "f", relative=1.0, magnitude=2.0, detected=True, detection_delay=0.3,
-             isolated="y", false_alarm=True),
+        _row(
+            5,
+            "f",
+            relative=1.0,
+            magnitude=2.0,
+            detected=True,
+            detection_delay=0.1,
+            isolated="x",
+            estimate_error=0.02,
+        ),
+        _row(
+            6,
+            "f",
+            relative=1.0,
+            magnitude=2.0,
+            detected=True,
+            detection_delay=0.3,
+            isolated="y",
+            false_alarm=True,
+        ),
     ]
     s = CampaignTable(rows).statistics()
     h = s["healthy"]
@@ -266,8 +322,11 @@ def test_clopper_pearson_edges():
 
 def test_figures_are_written(table, tmp_path):
     paths = save_figures(table, tmp_path / "fig", dpi=60)
-    assert [p.name for p in paths] == ["detection_probability.png", "delays.png",
-                                       "estimation_error.png"]
+    assert [p.name for p in paths] == [
+        "detection_probability.png",
+        "delays.png",
+        "estimation_error.png",
+    ]
     assert all(p.stat().st_size > 1000 for p in paths)
 
 
@@ -278,12 +337,33 @@ def test_scara_campaign_cli_json(tmp_path, capsys):
     from robots.campaign import add_campaign_arguments, campaign_main
 
     parser = add_campaign_arguments(argparse.ArgumentParser())
-    args = parser.parse_args(["--runs", "2", "--seed", "3", "--out", str(tmp_path), "--json",
-                              "--workers", "1", "--quiet"])
+    args = parser.parse_args(
+        [
+            "--runs",
+            "2",
+            "--seed",
+            "3",
+            "--out",
+            str(tmp_path),
+            "--json",
+            "--workers",
+            "1",
+            "--quiet",
+        ]
+    )
     assert campaign_main(args) == 0
     report = json.loads(capsys.readouterr().out)
-    for key in ("runs", "false_alarm_rate", "missed_detection_rate", "median_detection_delay",
-                "table", "figures", "minimum_detectable", "at_reference", "statistics"):
+    for key in (
+        "runs",
+        "false_alarm_rate",
+        "missed_detection_rate",
+        "median_detection_delay",
+        "table",
+        "figures",
+        "minimum_detectable",
+        "at_reference",
+        "statistics",
+    ):
         assert key in report
     assert report["runs"] == 2 and report["healthy_runs"] == 1 and report["errors"] == 0
     assert report["false_alarm_rate"] == 0.0
