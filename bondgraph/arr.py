@@ -345,6 +345,12 @@ def derive_arrs(bg: BondGraph) -> ARRSet:
             continue  # the loop closed through this relation but it was not needed
         if r == 0:
             continue
+        if not _signal_atoms(r):
+            raise DerivationError(
+                f"{bg.name}: the {eq.role} equation of {eq.owner!r} reduces to {r} = 0, a "
+                "relation between parameters and constant sources that no measurement "
+                "enters: the model is inconsistent there (a source or a sensor is missing)"
+            )
         name = f"ARR{len(arrs) + 1}"
         supports.append(_support(caus, k))
         owner = eq.owner
@@ -405,7 +411,8 @@ def _robust(
         if isinstance(params.get(s), Uncertain) and sp.diff(r, s) != 0
     ]
     for k, s in enumerate(uncertain_syms):
-        if any(sp.diff(r, s, o) != 0 for o in uncertain_syms[k + 1 :]):
+        ds = sp.diff(r, s)
+        if any(ds.has(o) for o in uncertain_syms[k + 1 :]):
             first_order = True  # products of deviations are left out of the bound
     for s in uncertain_syms:
         v = params[s]
@@ -413,13 +420,14 @@ def _robust(
         B, L, U = _bound_symbols(s.name)
         lo, hi, bound = v.minus, v.plus, v.bound
         symmetric = v.symmetric
-        if sp.diff(h, s) != 0:
-            phi = sp.Dummy("phi", positive=True)
-            r_phi = r.xreplace({s: 1 / phi})
-            if v.nominal > 0 and v.lower > 0 and sp.simplify(sp.diff(r_phi, phi, 2)) == 0:
-                # affine in 1/theta (a conductance): exact in the deviation of 1/theta,
-                # which lies in [1/(th+U) - 1/th, 1/(th+L) - 1/th]
-                h = sp.diff(r_phi, phi).xreplace({phi: 1 / s})
+        if h.has(s):
+            # affine in 1/theta (a conductance), tested structurally, not by simplify (which
+            # can take minutes on trigonometric and sign terms): r = r0 + g / theta
+            _, dep = sp.expand(r).as_independent(s, as_Add=True)
+            g = sp.expand(dep * s)
+            if v.nominal > 0 and v.lower > 0 and not g.has(s):
+                # exact in the deviation of 1/theta, in [1/(th+U) - 1/th, 1/(th+L) - 1/th]
+                h = g
                 B, L, U = _bound_symbols(f"inv_{s.name}")
                 th = v.nominal
                 lo, hi = 1 / (th + v.plus) - 1 / th, 1 / (th + v.minus) - 1 / th
@@ -462,4 +470,3 @@ def _robust(
         first_order=first_order,
         uncertain_part=uncertain,
     )
-

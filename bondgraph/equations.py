@@ -28,8 +28,8 @@ import networkx as nx
 import sympy as sp
 
 from bondgraph.causality import Causality, assign_causality
-from bondgraph.elements import Source, t
-from bondgraph.errors import DerivationError
+from bondgraph.elements import Source, _TwoPort, t
+from bondgraph.errors import CausalityError, DerivationError
 from bondgraph.model import BondGraph
 
 __all__ = ["StateEquations", "state_equations"]
@@ -205,20 +205,48 @@ def state_equations(bg: BondGraph) -> StateEquations:
     order = sorted(owner, key=lambda x: (position[owner[x]], x))
     dx = {sp.Function(x)(t): values[f"dx:{x}"] for x in order}
     outputs = {var[2:]: expr for var, expr in values.items() if var.startswith("y:")}
-    # modulated laws may read sensor signals: replace them by the true outputs
-    sensor_fns = {sp.Function(n)(t): h for n, h in outputs.items()}
-    for _ in range(5):
-        changed = False
-        for mapping in (dx, outputs):
-            for k, v in mapping.items():
-                nv = v.xreplace(sensor_fns)
-                if nv != v:
-                    mapping[k], changed = nv, True
-        sensor_fns = {sp.Function(n)(t): h for n, h in outputs.items()}
-        if not changed:
-            break
+    # modulated laws may read sensor signals: replace them by the true outputs, in the order
+    # of their dependencies; a sensor whose value depends on its own signal is a loop
+    sensor_fns = {sp.Function(n)(t): n for n in outputs}
+    deps = nx.DiGraph()
+    deps.add_nodes_from(outputs)
+    for n, h in outputs.items():
+        for f in h.atoms(sp.core.function.AppliedUndef):
+            if f in sensor_fns:
+                deps.add_edge(sensor_fns[f], n)
+    try:
+        sensor_order = list(nx.topological_sort(deps))
+    except nx.NetworkXUnfeasible:
+        cycle = [a for a, _ in nx.find_cycle(deps)]
+        loop = {sp.Function(c)(t) for c in cycle}
+        readers = sorted(
+            el.name
+            for el in bg.of_type(_TwoPort, Source)
+            if any(
+                law is not None and law.atoms(sp.core.function.AppliedUndef) & loop
+                for law in (getattr(el, "modulus_law", None), getattr(el, "law", None))
+            )
+        )
+        raise CausalityError(
+            f"{bg.name}: the measured signal(s) {', '.join(cycle)} feed a modulated law "
+            f"({', '.join(readers) or 'a modulus'}) that sets their own value: an algebraic "
+            "loop through the modulation; measure the modulating signal elsewhere"
+        ) from None
+    resolved: dict[sp.Expr, sp.Expr] = {}
+    for n in sensor_order:
+        outputs[n] = outputs[n].xreplace(resolved)
+        resolved[sp.Function(n)(t)] = outputs[n]
+    dx = {k: v.xreplace(resolved) for k, v in dx.items()}
     solved = _solve_state_derivatives(dx, bg.name)
     inputs = [el.input_signal for el in bg.of_type(Source) if el.input_signal]
+    for expr in [*solved.values(), *outputs.values()]:
+        ders = sorted({str(d.expr) for d in expr.atoms(sp.Derivative)})
+        if ders:
+            raise DerivationError(
+                f"{bg.name}: the state equations need the time derivative of {', '.join(ders)}: "
+                "a storage element in derivative causality is driven directly by a source "
+                "(give it a resistance in series, or make the source a state)"
+            )
     plain = {x: sp.Symbol(x.func.__name__) for x in dx}
     plain.update({sp.Function(u)(t): sp.Symbol(u) for u in inputs})
     states = [plain[x] for x in dx]

@@ -197,12 +197,34 @@ def _sensor_type():
     return Sensor
 
 
+def _as_samples(model: str, name: str, value, n: int | None, what: str | None = None) -> np.ndarray:
+    """``value`` as a 1-D float array of real, finite numbers (``n`` long), or DataError."""
+    what = what or ("time stamps 't'" if name == "t" else f"signal {name!r}")
+    if value is None:
+        raise DataError(f"{model}: {what} is None")
+    arr = np.asarray(value)
+    if arr.dtype == bool or not (
+        np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)
+    ):
+        raise DataError(f"{model}: {what} must be real numbers, got dtype {arr.dtype}")
+    arr = arr.astype(float)
+    if arr.ndim != 1:
+        raise DataError(f"{model}: {what} must be 1-D, got shape {arr.shape}")
+    if n is not None and arr.shape[0] != n:
+        raise DataError(f"{model}: {what} has {arr.shape[0]} samples, 't' has {n}")
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise DataError(f"{model}: {what} is not finite ({arr[k]}) at sample {k}")
+    return arr
+
+
 def _split_data(arrs: ARRSet, data):
+    """(t, signals, exact derivatives or None, the Trajectory or None), every array checked."""
     from bondgraph.simulate import Trajectory
 
     if isinstance(data, Trajectory):
-        signals = data.signals("measured")
-        return data.t, signals, data.true_derivatives, data
+        return data.t, data.signals("measured"), data.true_derivatives, data
     if not isinstance(data, Mapping):
         raise DataError(
             f"{arrs.model}: evaluate() takes a Trajectory or a mapping of signal arrays "
@@ -210,8 +232,27 @@ def _split_data(arrs: ARRSet, data):
         )
     if "t" not in data:
         raise DataError(f"{arrs.model}: the data has no time stamps 't'")
-    t = np.asarray(data["t"], dtype=float)
-    return t, {k: v for k, v in data.items() if k != "t"}, None, None
+    t = _as_samples(arrs.model, "t", data["t"], None)
+    if t.shape[0] == 0:
+        raise DataError(f"{arrs.model}: the data holds no sample (time stamps 't' is empty)")
+    d = np.diff(t)
+    if (d <= 0).any():
+        k = int(np.flatnonzero(d <= 0)[0]) + 1
+        raise DataError(
+            f"{arrs.model}: time stamps 't' are not strictly increasing at sample {k} "
+            f"(t = {t[k]!r})"
+        )
+    signals = {}
+    for k, v in data.items():
+        if k == "t":
+            continue
+        # a scalar is a constant signal; anything else must have one value per time stamp
+        signals[k] = (
+            np.full(t.shape, float(_as_samples(arrs.model, k, [v], 1)[0]))
+            if np.ndim(v) == 0 and v is not None and not isinstance(v, str)
+            else _as_samples(arrs.model, k, v, t.shape[0])
+        )
+    return t, signals, None, None
 
 
 def _add_startup_bound(arrs, es, est, t, raw, out) -> None:
@@ -271,9 +312,6 @@ def evaluate_expressions(
     max_order = max((k for e in exprs_all for (_, k) in _orders(e)), default=0)
     try:
         if method == "exact":
-            if len(t) > 1 and np.any(np.diff(t) <= 0):
-                k = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
-                raise DataError(f"time stamps are not strictly increasing at sample {k}")
             es = compile_arrs(arrs, {k: 0.0 for k in range(1, max_order + 1)}, params, extra)
             feed = {}
             for sname, syms in es.signals.items():
@@ -286,7 +324,13 @@ def evaluate_expressions(
                             f"{arrs.model}: method 'exact' needs derivative {k} of {sname!r}; "
                             "pass derivatives= or use method='filter'"
                         )
-                    feed[s.name] = exact_d[sname]
+                    feed[s.name] = _as_samples(
+                        arrs.model,
+                        sname,
+                        exact_d[sname],
+                        len(t),
+                        what=f"the derivative of signal {sname!r}",
+                    )
         else:
             est = _estimator(method, tau, window, max_order)
             dt = check_time(t)

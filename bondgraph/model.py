@@ -181,6 +181,7 @@ class BondGraph:
         """
         if not self._elements:
             raise ModelError(f"{self.name}: the graph has no elements")
+        self._check_parameter_names()
         for el in self._elements.values():
             bonds = self.bonds_of(el.name)
             n = len(bonds)
@@ -234,6 +235,24 @@ class BondGraph:
                         f"(it measures the common {'flow' if want == '1' else 'effort'}); "
                         f"{other.name!r} is a {other.kind}-junction"
                     )
+
+    def _check_parameter_names(self) -> None:
+        """A parameter symbol must mean one thing: one value, and not another element's name."""
+        owner: dict[str, tuple[str, object]] = {}
+        for el in self._elements.values():
+            for sym, value in el.parameters.items():
+                name = sym.name
+                if name in self._elements and name != el.name:
+                    raise ModelError(
+                        f"{self.name}: parameter {name!r} of {el.kind} {el.name!r} has the name "
+                        f"of element {name!r}: rename one of them"
+                    )
+                if name in owner and owner[name][1] != value:
+                    raise ModelError(
+                        f"{self.name}: parameter {name!r} is given {owner[name][1]!r} by "
+                        f"{owner[name][0]!r} and {value!r} by {el.name!r}: one symbol, one value"
+                    )
+                owner.setdefault(name, (el.name, value))
 
     # -- derived views (implemented in their own modules) ----------------------------------------
 

@@ -43,12 +43,57 @@ __all__ = ["ExpressionSet", "check_identifier"]
 # Names that would clash in one of the generated languages (C99, Octave, Python).
 _RESERVED = frozenset(
     {
-        "auto", "break", "case", "char", "const", "continue", "default", "do", "double",
-        "else", "enum", "extern", "float", "for", "goto", "if", "inline", "int", "long",
-        "register", "restrict", "return", "short", "signed", "sizeof", "static", "struct",
-        "switch", "typedef", "union", "unsigned", "void", "volatile", "while", "end",
-        "endif", "endfor", "endwhile", "endfunction", "function", "global", "persistent",
-        "otherwise", "until", "unwind_protect", "dt", "size_t", "ans", "pi", "Inf", "NaN",
+        "auto",
+        "break",
+        "case",
+        "char",
+        "const",
+        "continue",
+        "default",
+        "do",
+        "double",
+        "else",
+        "enum",
+        "extern",
+        "float",
+        "for",
+        "goto",
+        "if",
+        "inline",
+        "int",
+        "long",
+        "register",
+        "restrict",
+        "return",
+        "short",
+        "signed",
+        "sizeof",
+        "static",
+        "struct",
+        "switch",
+        "typedef",
+        "union",
+        "unsigned",
+        "void",
+        "volatile",
+        "while",
+        "end",
+        "endif",
+        "endfor",
+        "endwhile",
+        "endfunction",
+        "function",
+        "global",
+        "persistent",
+        "otherwise",
+        "until",
+        "unwind_protect",
+        "dt",
+        "size_t",
+        "ans",
+        "pi",
+        "Inf",
+        "NaN",
     }
 ) | frozenset(keyword.kwlist)
 
@@ -295,7 +340,7 @@ class ExpressionSet:
         >>> ExpressionSet("s", {"r": 2 * x}, {"x": [x]}).max_order
         0
         """
-        return max(len(s) for s in self.signals.values()) - 1
+        return max((len(s) for s in self.signals.values()), default=1) - 1
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -425,9 +470,12 @@ class ExpressionSet:
         desc = f": {self.description}" if self.description else ""
         lines = [f"ExpressionSet {self.name}{desc}"]
         lines += [f"  {n} = {e}" for n, e in self.expressions.items()]
-        lines.append("  signals: " + ", ".join(
-            f"{s} -> ({', '.join(str(x) for x in syms)})" for s, syms in self.signals.items()
-        ))
+        lines.append(
+            "  signals: "
+            + ", ".join(
+                f"{s} -> ({', '.join(str(x) for x in syms)})" for s, syms in self.signals.items()
+            )
+        )
         if self.params:
             lines.append("  params: " + ", ".join(f"{p} = {v:g}" for p, v in self.params.items()))
         return "\n".join(lines)
@@ -454,4 +502,3 @@ class ExpressionSet:
 
     def _repr_latex_(self) -> str:
         return f"$\\displaystyle {self.to_latex()}$"
-

@@ -137,9 +137,14 @@ def params(draw: st.DrawFn) -> float | Uncertain:
 _a, _b = sp.Symbol("a"), sp.Symbol("b")
 
 
-def _law_params(draw: st.DrawFn) -> dict[str, float | Uncertain]:
-    """Values for the law parameters ``a`` and ``b`` of the nonlinear laws below."""
-    return {"a": draw(params()), "b": draw(params())}
+def _own(name: str, law: sp.Expr, draw: st.DrawFn) -> tuple[sp.Expr, dict]:
+    """The law with its parameters ``a``, ``b`` renamed after the element, and their values.
+
+    A parameter symbol means one value in a graph (the model rejects a shared name with two
+    values), so each element's law gets its own ``a_<name>``, ``b_<name>``.
+    """
+    a, b = sp.Symbol(f"a_{name}"), sp.Symbol(f"b_{name}")
+    return law.xreplace({_a: a, _b: b}), {a.name: draw(params()), b.name: draw(params())}
 
 
 # Nonlinear laws: some invertible, some not (several or no closed-form inverse).
@@ -178,14 +183,17 @@ def one_port(draw: st.DrawFn, name: str) -> Element:
     if kind == "R":
         if nonlinear:
             which, law = draw(st.sampled_from(_R_LAWS))
-            return R(name, **{which: law}, params=_law_params(draw))
+            law, values = _own(name, law, draw)
+            return R(name, **{which: law}, params=values)
         return R(name, draw(params()))
     if kind == "C":
         if nonlinear:
-            return C(name, effort_law=draw(st.sampled_from(_C_LAWS)), params=_law_params(draw))
+            law, values = _own(name, draw(st.sampled_from(_C_LAWS)), draw)
+            return C(name, effort_law=law, params=values)
         return C(name, draw(params()))
     if nonlinear:
-        return I(name, flow_law=draw(st.sampled_from(_I_LAWS)), params=_law_params(draw))
+        law, values = _own(name, draw(st.sampled_from(_I_LAWS)), draw)
+        return I(name, flow_law=law, params=values)
     return I(name, draw(params()))
 
 

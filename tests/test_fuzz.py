@@ -19,7 +19,6 @@ import signal as _signal
 import subprocess
 import sys
 import tempfile
-import traceback
 import warnings
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager, suppress
@@ -30,7 +29,7 @@ from typing import Any, TypeVar
 import numpy as np
 import pytest
 import sympy as sp
-from hypothesis import HealthCheck, assume, currently_in_test_context, event, given, settings
+from hypothesis import HealthCheck, assume, currently_in_test_context, given, settings
 from hypothesis import note as hypothesis_note
 from hypothesis import strategies as st
 
@@ -128,27 +127,9 @@ def case_timeout(seconds: int = CASE_TIMEOUT) -> Iterator[None]:
 
 
 def note(value: str) -> None:
-    """``hypothesis.note`` inside a property, nothing outside one (the xfail tests)."""
+    """``hypothesis.note`` inside a property, nothing outside one (the plain tests)."""
     if currently_in_test_context():
         hypothesis_note(value)
-
-
-def known_bug(exc: BaseException, plan: GraphPlan | None = None) -> str | None:
-    """The id of the reported library bug that ``exc`` is, or None (see the xfail tests).
-
-    F1/F2: a hang (stage timeout) on a graph with a nonlinear or modulus law (F1: a
-    sensor loop through a modulus in state_equations; F2: sympy.simplify in arr._robust,
-    unbounded on trigonometric residuals with Uncertain parameters);
-    F3: ``ValueError`` from ``ExpressionSet.max_order`` on an ARR without signals.
-    Remove an entry when its xfail test starts passing.
-    """
-    if isinstance(exc, CaseTimeoutError) and plan is not None and plan.nonlinear:
-        return "F1/F2 (hang with a nonlinear or modulus law)"
-    if isinstance(exc, ValueError) and any(
-        f.name == "max_order" for f in traceback.extract_tb(exc.__traceback__)
-    ):
-        return "F3 (ARR without signals breaks codegen)"
-    return None
 
 
 def attempt(
@@ -156,8 +137,8 @@ def attempt(
 ) -> tuple[Any, BaseException | None]:
     """Run ``fn`` under :data:`STAGE_TIMEOUT`; return ``(result, None)`` or ``(None, error)``.
 
-    Project errors and known, reported bugs (:func:`known_bug`, tallied with ``event``)
-    are returned; any other exception propagates and fails the property.
+    Project errors are returned; any other exception, or a stage over the time limit,
+    propagates and fails the property.
     """
     note(f"step: {step}")
     try:
@@ -166,12 +147,6 @@ def attempt(
     except PROJECT_ERRORS as exc:
         assert str(exc).strip(), f"{step}: {type(exc).__name__} with an empty message"
         note(f"{step}: {type(exc).__name__}: {exc}")
-        return None, exc
-    except (CaseTimeoutError, ValueError) as exc:
-        bug = known_bug(exc, plan)
-        if bug is None:
-            raise
-        event(f"known bug {bug}")
         return None, exc
 
 
@@ -400,7 +375,6 @@ def test_non_finite_sample_is_named(
     data: st.DataObject,
 ) -> None:
     """NaN or inf in t or a signal: DataError naming the signal and the first bad sample."""
-    assume(not (method == "exact" and name == "t"))  # known bug D3, see the xfail tests
     d, derivs = case
     n = len(d["t"])
     k = data.draw(st.integers(0, n - 1), label="k")
@@ -511,7 +485,6 @@ def test_wrong_shape_is_named(
     case: tuple[dict[str, Any], dict[str, Any]], method: str, name: str, how: str
 ) -> None:
     """2-D or empty arrays: DataError naming the signal (or t)."""
-    assume(not (method == "exact" and (name == "t" or how == "empty")))  # known bugs D4, D6
     d, derivs = case
     v = np.asarray(d[name], dtype=float)
     d[name] = {
@@ -529,7 +502,6 @@ def test_wrong_shape_is_named(
 @given(st.sampled_from(METHODS), st.sampled_from(["empty", "single"]))
 def test_empty_or_single_sample(method: str, how: str) -> None:
     """No samples, or one: DataError naming t (exact may evaluate one sample finitely)."""
-    assume(not (method == "exact" and how == "empty"))  # known bug D5
     n = 0 if how == "empty" else 1
     d = {"t": np.arange(n) * 1e-3, **{s: np.ones(n) for s in SIGNALS}}
     derivs = {s: np.zeros(n) for s in DERIVED}
@@ -558,7 +530,6 @@ def _graph(elements: list[Any], bonds: list[tuple[str, str]]) -> BondGraph:
     return GraphPlan(elements=elements, bonds=bonds).build()
 
 
-@pytest.mark.xfail(strict=True, reason="F1: state_equations hangs on a sensor loop via MTF/MGY")
 def test_bug_f1_state_equations_hang_on_modulus_loop() -> None:
     """F1: two modulated two-ports read ``y0`` that their own junction sets; the sensor
     substitution loop in ``equations.state_equations`` grows the expressions exponentially
@@ -578,7 +549,6 @@ def test_bug_f1_state_equations_hang_on_modulus_loop() -> None:
         bg.state_equations()
 
 
-@pytest.mark.xfail(strict=True, reason="F2: arr._robust hangs in sympy.simplify (trig + sign)")
 def test_bug_f2_arrs_hang_in_robust_simplify() -> None:
     """F2: Uncertain modulus parameters of MGYs reading ``y0`` and a sign-law R: the
     affine-in-1/theta test ``sp.simplify(sp.diff(r_phi, phi, 2)) == 0`` in ``arr._robust``
@@ -600,7 +570,6 @@ def test_bug_f2_arrs_hang_in_robust_simplify() -> None:
         bg.arrs()
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError, reason="F3: ARR without signals: max() error")
 def test_bug_f3_arr_without_signals_breaks_codegen(tmp_path: Path) -> None:
     """F3: Sf -> 0 -> GY -> 1 -> Df: the ARR is ``r = Q*w`` (no signal at all);
     ``ExpressionSet.max_order`` calls ``max()`` on no signals (ValueError)."""
@@ -615,7 +584,6 @@ def test_bug_f3_arr_without_signals_breaks_codegen(tmp_path: Path) -> None:
         pass
 
 
-@pytest.mark.xfail(strict=True, reason="F4: a law parameter shared with other values is merged")
 def test_bug_f4_conflicting_law_parameters_are_merged_silently() -> None:
     """F4: two elements declare law parameter ``k`` with different values; the graph keeps
     the last (``bg.parameters()[k] == 5.0``) and derives with it, silently."""
@@ -639,7 +607,6 @@ def _motor_case(n: int = 100) -> tuple[dict[str, Any], dict[str, Any]]:
     return d, {s: rng.standard_normal(n) for s in DERIVED}
 
 
-@pytest.mark.xfail(strict=True, reason="D1: numeric strings are parsed silently")
 @pytest.mark.parametrize("method", METHODS)
 def test_bug_d1_numeric_strings_accepted(method: str) -> None:
     """D1: ``data["i"] = np.array(["0.123", ...])`` evaluates (np.asarray(float) parses
@@ -650,7 +617,6 @@ def test_bug_d1_numeric_strings_accepted(method: str) -> None:
     expect_data_error(d, method, derivs, "i")
 
 
-@pytest.mark.xfail(strict=True, raises=TypeError, reason="D1: objects give a bare TypeError")
 @pytest.mark.parametrize("name", ["t", "i"])
 def test_bug_d1_objects_give_type_error(name: str) -> None:
     """D1: a list of dicts as a signal: TypeError from float() in the evaluator."""
@@ -659,7 +625,6 @@ def test_bug_d1_objects_give_type_error(name: str) -> None:
     expect_data_error(d, "filter", derivs, name)
 
 
-@pytest.mark.xfail(strict=True, reason="D2: complex samples lose their imaginary part silently")
 @pytest.mark.parametrize("method", METHODS)
 def test_bug_d2_complex_discarded(method: str) -> None:
     """D2: complex samples are cast to float (only a ComplexWarning)."""
@@ -670,7 +635,6 @@ def test_bug_d2_complex_discarded(method: str) -> None:
         expect_data_error(d, method, derivs, "omega")
 
 
-@pytest.mark.xfail(strict=True, reason="D3: exact method: NaN time stamps pass silently")
 @pytest.mark.parametrize("k", [0, 50, 99])
 def test_bug_d3_exact_nan_time_passes(k: int) -> None:
     """D3: ``method="exact"`` only checks ``np.diff(t) <= 0``, false for NaN; an inf at k
@@ -681,7 +645,6 @@ def test_bug_d3_exact_nan_time_passes(k: int) -> None:
     expect_data_error(d, "exact", derivs, "t", k)
 
 
-@pytest.mark.xfail(strict=True, raises=(ValueError, TypeError), reason="D4: exact: bare error")
 @pytest.mark.parametrize("how", ["short", "2d", "scalar"])
 def test_bug_d4_exact_time_shape(how: str) -> None:
     """D4: ``method="exact"`` never checks t against the signals: a numpy broadcast
@@ -691,7 +654,6 @@ def test_bug_d4_exact_time_shape(how: str) -> None:
     expect_data_error(d, "exact", derivs, "t")
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError, reason="D5: exact on empty data: kernel error")
 def test_bug_d5_exact_empty() -> None:
     """D5: all arrays empty with ``method="exact"``: ValueError 'range() arg 3 must not be
     zero' from the generated codegen.numeric kernel."""
@@ -699,7 +661,6 @@ def test_bug_d5_exact_empty() -> None:
     expect_data_error(d, "exact", {s: np.array([]) for s in DERIVED}, "t")
 
 
-@pytest.mark.xfail(strict=True, reason="D6: exact: length mismatch blames the wrong signal")
 def test_bug_d6_exact_length_blames_other_signal() -> None:
     """D6: U shortened by 3: the message is "signal 'i' has 100 samples, expected 97 (the
     length of the signals before it)"; lengths are compared to the first signal, not t."""
@@ -708,7 +669,6 @@ def test_bug_d6_exact_length_blames_other_signal() -> None:
     expect_data_error(d, "exact", derivs, "U")
 
 
-@pytest.mark.xfail(strict=True, raises=TypeError, reason="D7: None as a signal: bare TypeError")
 def test_bug_d7_none_signal() -> None:
     """D7: ``data["U"] = None`` with the filter methods: TypeError in filtered_signals
     (with exact it becomes 'not finite (nan) at sample 0')."""
