@@ -110,7 +110,12 @@ class PI(Controller):
         return self.kp * (self.reference(t) - reported[self.measure]) + self.ki * z[0]
 
     def _saturate(self, v):
-        return v if self.limit is None else np.clip(v, *self.limit)
+        if self.limit is None:
+            return v
+        lo, hi = self.limit
+        if np.ndim(v) == 0:  # the ODE's scalar calls: plain floats are ten times faster
+            return min(max(float(v), lo), hi)
+        return np.clip(v, lo, hi)
 
     def output(self, error: float, integral: float) -> float:
         """The saturated output for a control error and an integrator state."""

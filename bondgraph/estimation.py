@@ -173,6 +173,7 @@ def estimate(
     """
     kind, faulty, nominal = _with_fault(arrs, fault)
     b = 0.0
+    linear = all(sp.diff(r, _B, 2) == 0 for r in faulty.values())
     for _ in range(max(1, iterations)):
         extra = {}
         for name, r in faulty.items():
@@ -199,9 +200,9 @@ def estimate(
             )
         step = -float(g_all @ r_all) / gg
         b += step
-        if abs(step) <= 1e-12 * max(1.0, abs(b)):
-            break
-    resid = r_all + g_all * step
+        if linear or abs(step) <= 1e-12 * max(1.0, abs(b)):
+            break  # one least-squares step is exact for ARRs linear in the fault
+    resid = r_all + g_all * step  # the residuals at the estimate, to first order
     dof = max(1, resid.size - 1)
     std = math.sqrt(float(resid @ resid) / dof / gg)
     bound = float(np.abs(g_all) @ a_all) / gg

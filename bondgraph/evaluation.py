@@ -185,10 +185,18 @@ def compile_arrs(
     )
     if missing:
         raise DataError(f"{arrs.model}: parameter(s) {', '.join(missing)} have no value")
-    try:
-        return ExpressionSet.from_time_functions(arrs.model, exprs, values)
-    except CodegenError as exc:
-        raise DataError(f"{arrs.model}: {exc}") from exc
+    # the same set compiles once: evaluations and estimations of one ARR set repeat it
+    key = (tuple(sorted(values.items(), key=lambda kv: str(kv[0]))),
+           tuple((n, sp.srepr(e)) for n, e in (extra or {}).items()))
+    cache = arrs.__dict__.setdefault("_exprsets", {})
+    if key not in cache:
+        try:
+            cache[key] = ExpressionSet.from_time_functions(arrs.model, exprs, values)
+        except CodegenError as exc:
+            raise DataError(f"{arrs.model}: {exc}") from exc
+        if len(cache) > 32:  # keep the cache small (estimations vary their extras)
+            cache.pop(next(iter(cache)))
+    return cache[key]
 
 
 def _sensor_type():

@@ -42,10 +42,10 @@ from bondgraph.campaign import (
     save_figures,
 )
 from bondgraph.errors import BondGraphError
-from bondgraph.estimation import estimate
 from bondgraph.uncertainty import Uncertain, nominal_value
 from robots.scara import scara_bond_graph
-from robots.scenarios import ESTIMATION_DELAY, SCENARIOS
+from robots.scenarios import SCENARIOS
+from robots.scenarios import diagnose as diagnose_run
 from robots.system import ScaraSystem
 
 __all__ = [
@@ -117,21 +117,8 @@ def diagnose(system: ScaraSystem, run, evaluation, onset: float) -> dict[str, An
         ``candidates`` (``;``-joined, None if none), ``isolated`` (a fault name or None),
         ``estimate_fault``, ``estimate_value``, ``estimate_bound``.
     """
-    sig = system.arrs.signature
-    fired = evaluation.fired(start=onset)
-    candidates = sig.isolate(fired)
-    first = [evaluation.first_alarm(n, after=onset) for n, f in fired.items() if f]
-    start = (min(first) if first else onset) + ESTIMATION_DELAY
-    kinds = {f.name: f.kind for f in sig.faults}
-    estimates = {}
-    for cand in candidates:
-        if kinds[cand] == "actuator":
-            continue  # an input offset: the estimate would be of the controller's output
-        try:
-            estimates[cand] = estimate(system.arrs, run, cand, start=start, method="filter")
-        except BondGraphError:
-            continue
-    best = min(estimates.values(), key=lambda e: e.fit) if estimates else None
+    found = diagnose_run(system, run, evaluation, onset)
+    candidates, best = found.candidates, found.best
     return {
         "candidates": ";".join(candidates) or None,
         "isolated": best.fault if best else None,

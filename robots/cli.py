@@ -44,8 +44,17 @@ DEFAULT_OUT = "scara-fdi-out"
 
 _PROG = "scara-fdi"
 _WIDTH = 100
-_UNITS = {"i": "A", "omega": "rad/s", "q": "rad", "Ra": "ohm", "La": "H", "K": "N m/A",
-          "Jm": "kg m^2", "fm": "N m s/rad", "U": "V"}
+_UNITS = {
+    "i": "A",
+    "omega": "rad/s",
+    "q": "rad",
+    "Ra": "ohm",
+    "La": "H",
+    "K": "N m/A",
+    "Jm": "kg m^2",
+    "fm": "N m s/rad",
+    "U": "V",
+}
 _KIND_NAMES = {"sensor": "sensor bias", "parameter": "parameter change", "actuator": "actuator"}
 T = TypeVar("T")
 
@@ -64,17 +73,30 @@ def _parser() -> argparse.ArgumentParser:
         prog=_PROG,
         description="Model-based fault diagnosis of the SCARA drilling robot with bond graphs: "
         "ARRs, BG-LFT thresholds, the paper's fault scenarios, estimates and figures.",
-        epilog="Without --scenario: the main job (all scenarios, tables, figures in --out).",
+        epilog="Without --scenario: the main job (all scenarios, tables, figures in --out). "
+        f"'{_PROG} campaign --help': Monte-Carlo campaigns.",
     )
-    p.add_argument("--scenario", choices=list(SCENARIOS),
-                   help="run one scenario only and print its table (or JSON with --json)")
-    p.add_argument("--preset", choices=["paper", "catalog"], default="paper",
-                   help="parameter set: 'paper' (Table 2 as printed) or 'catalog' (fm, Jm "
-                   "/ 1000, a full-size task); default: paper")
-    p.add_argument("--json", action="store_true",
-                   help="with --scenario: print one JSON object on stdout")
-    p.add_argument("--out", metavar="DIR", default=None,
-                   help=f"main job: where to write the figures (default ./{DEFAULT_OUT}/)")
+    p.add_argument(
+        "--scenario",
+        choices=list(SCENARIOS),
+        help="run one scenario only and print its table (or JSON with --json)",
+    )
+    p.add_argument(
+        "--preset",
+        choices=["paper", "catalog"],
+        default="paper",
+        help="parameter set: 'paper' (Table 2 as printed) or 'catalog' (fm, Jm "
+        "/ 1000, a full-size task); default: paper",
+    )
+    p.add_argument(
+        "--json", action="store_true", help="with --scenario: print one JSON object on stdout"
+    )
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        default=None,
+        help=f"main job: where to write the figures (default ./{DEFAULT_OUT}/)",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     return p
@@ -158,14 +180,14 @@ def format_expression(expr: sp.Expr, indent: str = "    ", width: int = _WIDTH) 
     for k, term in enumerate(sp.Add.make_args(sp.sympify(expr))):
         negative = term.could_extract_minus_sign()
         text = _plain(-term if negative else term)
-        piece = ("-" if negative else "") + text if k == 0 else (
-            ("- " if negative else "+ ") + text)
+        piece = (
+            ("-" if negative else "") + text if k == 0 else (("- " if negative else "+ ") + text)
+        )
         if line and len(line) + 1 + len(piece) > room:
             lines.append(line)
             line = ""
         if not line and len(piece) > room:  # a term longer than a line: break inside it
-            cut = textwrap.wrap(piece, width=room, subsequent_indent="    ",
-                                break_on_hyphens=False)
+            cut = textwrap.wrap(piece, width=room, subsequent_indent="    ", break_on_hyphens=False)
             lines.extend(cut[:-1])
             line = cut[-1]
             continue
@@ -202,8 +224,10 @@ def _fault_text(res: ScenarioResult) -> str:
     f = res.fault
     if f is None:
         return "no fault"
-    return (f"{_KIND_NAMES.get(f.kind, f.kind)} on {f.target}: {f.magnitude:+g} "
-            f"{_unit(f.target)} at t = {f.at:g} s")
+    return (
+        f"{_KIND_NAMES.get(f.kind, f.kind)} on {f.target}: {f.magnitude:+g} "
+        f"{_unit(f.target)} at t = {f.at:g} s"
+    )
 
 
 def _length(x: float | None) -> str:
@@ -258,12 +282,18 @@ def scenario_json(result: ScenarioResult) -> dict[str, Any]:
 
 def _print_arrs(system, out: TextIO) -> None:
     arrs = system.arrs
-    print(f"Derived ARRs ({len(arrs)}): r = 0 and |r| <= a when healthy\n"
-          "(signals are functions of t, d(x)/dt is a derivative; Delta_p: the bound on "
-          "parameter p,\nzeta_s: sensor s's error bound, zeta_s_d1 its derivative's)", file=out)
+    print(
+        f"Derived ARRs ({len(arrs)}): r = 0 and |r| <= a when healthy\n"
+        "(signals are functions of t, d(x)/dt is a derivative; Delta_p: the bound on "
+        "parameter p,\nzeta_s: sensor s's error bound, zeta_s_d1 its derivative's)",
+        file=out,
+    )
     for a in arrs:
-        print(f"\n{a.name}  joint {system.joint_of[a.name]}  {system.kind_of[a.name]}  "
-              f"(junction {a.junction}; signals {', '.join(a.signals)})", file=out)
+        print(
+            f"\n{a.name}  joint {system.joint_of[a.name]}  {system.kind_of[a.name]}  "
+            f"(junction {a.junction}; signals {', '.join(a.signals)})",
+            file=out,
+        )
         print("  r =", file=out)
         print(format_expression(a.residual), file=out)
         lo, hi = a.threshold_low, a.threshold_high
@@ -279,8 +309,11 @@ def _print_arrs(system, out: TextIO) -> None:
 
 def _detection_table(system, results: dict[str, ScenarioResult], out: TextIO) -> None:
     names = list(results)
-    print(f"Detection (faults at t = {FAULT_TIME:g} s; alarm times relative to the fault;\n"
-          "max|r|/a: over the healthy part of each run, above 1 is an alarm)", file=out)
+    print(
+        f"Detection (faults at t = {FAULT_TIME:g} s; alarm times relative to the fault;\n"
+        "max|r|/a: over the healthy part of each run, above 1 is an alarm)",
+        file=out,
+    )
     head = f"{'ARR':<6}{'joint':>5}  {'kind':<11}"
     sub = " " * len(head)
     for n in names:
@@ -305,8 +338,10 @@ def _isolation_lines(res: ScenarioResult, out: TextIO) -> None:
     print(f"  fired:      {', '.join(fired) or 'none'}", file=out)
     if res.fault is None:
         worst = max(res.residuals, key=lambda r: r.max_ratio_before_fault)
-        print(f"  margin:     largest max|r|/a {worst.max_ratio_before_fault:.3f} ({worst.name})",
-              file=out)
+        print(
+            f"  margin:     largest max|r|/a {worst.max_ratio_before_fault:.3f} ({worst.name})",
+            file=out,
+        )
         return
     cands = []
     for c in res.candidates:
@@ -317,17 +352,24 @@ def _isolation_lines(res: ScenarioResult, out: TextIO) -> None:
     e = res.estimate
     if e is not None:
         u = _unit(e.fault)
-        print(f"  estimate:   {e.fault} = {e.value:.6g} {u} +- {e.std_error:.2g} (1 sigma), "
-              f"guaranteed within +-{e.bound:.3g} {u}", file=out)
+        print(
+            f"  estimate:   {e.fault} = {e.value:.6g} {u} +- {e.std_error:.2g} (1 sigma), "
+            f"guaranteed within +-{e.bound:.3g} {u}",
+            file=out,
+        )
         print(f"              from {', '.join(e.arrs)} over {e.n_samples} samples", file=out)
-    print(f"  tool path:  max deviation from the healthy run {_length(res.path_deviation)}",
-          file=out)
+    print(
+        f"  tool path:  max deviation from the healthy run {_length(res.path_deviation)}", file=out
+    )
 
 
 def _estimates_table(results: dict[str, ScenarioResult], out: TextIO) -> None:
     print("Fault estimates against the injected magnitudes", file=out)
-    print(f"{'scenario':<16}{'fault':<7}{'injected':>10}{'estimated':>12}{'rel. error':>12}"
-          f"{'std error':>11}{'guaranteed':>12}  within bound", file=out)
+    print(
+        f"{'scenario':<16}{'fault':<7}{'injected':>10}{'estimated':>12}{'rel. error':>12}"
+        f"{'std error':>11}{'guaranteed':>12}  within bound",
+        file=out,
+    )
     for res in results.values():
         f, e = res.fault, res.estimate
         if f is None:
@@ -338,8 +380,11 @@ def _estimates_table(results: dict[str, ScenarioResult], out: TextIO) -> None:
         rel = (e.value - f.magnitude) / f.magnitude if f.magnitude else float("nan")
         ok = "yes" if e.fault == f.target and abs(e.value - f.magnitude) <= e.bound else "no"
         u = _unit(f.target)
-        print(f"{res.scenario:<16}{e.fault:<7}{f'{f.magnitude:g} {u}':>10}{e.value:>12.6g}"
-              f"{rel:>+12.2e}{e.std_error:>11.2g}{f'+-{e.bound:.3g}':>12}  {ok}", file=out)
+        print(
+            f"{res.scenario:<16}{e.fault:<7}{f'{f.magnitude:g} {u}':>10}{e.value:>12.6g}"
+            f"{rel:>+12.2e}{e.std_error:>11.2g}{f'+-{e.bound:.3g}':>12}  {ok}",
+            file=out,
+        )
 
 
 def _decoupled_table(system, healthy: ScenarioResult, out: TextIO) -> None:
@@ -347,15 +392,20 @@ def _decoupled_table(system, healthy: ScenarioResult, out: TextIO) -> None:
     if dec is None:
         return
     ev = healthy.evaluation
-    print("The paper's decoupled mechanical ARRs (eqs. 24-27: constant inertia M_kk at the "
-          "first pose,\nno coupling, no gravity) against this tool's, on the same healthy run",
-          file=out)
-    print(f"{'joint':<7}{'this tool':<11}{'max|r|/a':>9}   {'paper (decoupled)':>17}  verdict",
-          file=out)
+    print(
+        "The paper's decoupled mechanical ARRs (eqs. 24-27: constant inertia M_kk at the "
+        "first pose,\nno coupling, no gravity) against this tool's, on the same healthy run",
+        file=out,
+    )
+    print(
+        f"{'joint':<7}{'this tool':<11}{'max|r|/a':>9}   {'paper (decoupled)':>17}  verdict",
+        file=out,
+    )
     by_joint = {int(lbl.split()[-1]): name for name, lbl in healthy.decoupled_names.items()}
     for joint in sorted(by_joint):
-        mine = next(n for n in ev.names
-                    if system.joint_of[n] == joint and system.kind_of[n] == "mechanical")
+        mine = next(
+            n for n in ev.names if system.joint_of[n] == joint and system.kind_of[n] == "mechanical"
+        )
         ours = ev.max_ratio(mine)
         theirs = dec.max_ratio(by_joint[joint])
         if theirs <= 1.0:
@@ -370,8 +420,9 @@ def _decoupled_table(system, healthy: ScenarioResult, out: TextIO) -> None:
 
 
 def _print_scenario(system, res: ScenarioResult, out: TextIO) -> None:
-    print(f"SCARA fault diagnosis, preset '{system.preset.name}': scenario {res.scenario}",
-          file=out)
+    print(
+        f"SCARA fault diagnosis, preset '{system.preset.name}': scenario {res.scenario}", file=out
+    )
     print("", file=out)
     _detection_table(system, {res.scenario: res}, out)
     print("", file=out)
@@ -390,8 +441,7 @@ def _print_scenario(system, res: ScenarioResult, out: TextIO) -> None:
 def _build_system(preset: str, progress: _Progress):
     from robots.system import ScaraSystem
 
-    system = progress(f"building the SCARA model (preset {preset})",
-                      lambda: ScaraSystem(preset))
+    system = progress(f"building the SCARA model (preset {preset})", lambda: ScaraSystem(preset))
     progress("deriving the ARRs and their BG-LFT thresholds", lambda: system.arrs)
     progress("compiling the simulator", lambda: system.simulator)
     return system
@@ -403,12 +453,15 @@ def _run_one(args: argparse.Namespace, err: TextIO | None, out: TextIO) -> int:
     system = _build_system(args.preset, progress)
     healthy = None
     if faulty:
-        healthy = progress("simulating the healthy run (for the tool-path deviation)",
-                           lambda: system.run([], seed=args.seed))
+        healthy = progress(
+            "simulating the healthy run (for the tool-path deviation)",
+            lambda: system.run([], seed=args.seed),
+        )
     res = progress(
         f"scenario {args.scenario}: simulating and diagnosing",
-        lambda: run_scenario(system, args.scenario, seed=args.seed, healthy=healthy,
-                             decoupled=not args.json),
+        lambda: run_scenario(
+            system, args.scenario, seed=args.seed, healthy=healthy, decoupled=not args.json
+        ),
     )
     progress.done()
     if args.json:
@@ -425,31 +478,40 @@ def _main_job(args: argparse.Namespace, err: TextIO | None, out: TextIO) -> int:
     out_dir.mkdir(parents=True, exist_ok=True)  # fail before the work, not after it
     progress = _Progress(4 + len(SCENARIOS), err)
     system = _build_system(args.preset, progress)
-    healthy = progress("scenario healthy: simulating and diagnosing",
-                       lambda: run_scenario(system, "healthy", seed=args.seed))
+    healthy = progress(
+        "scenario healthy: simulating and diagnosing",
+        lambda: run_scenario(system, "healthy", seed=args.seed),
+    )
     results: dict[str, ScenarioResult] = {"healthy": healthy}
     for name in (n for n in SCENARIOS if n != "healthy"):
         results[name] = progress(
             f"scenario {name}: simulating and diagnosing",
             lambda name=name: run_scenario(system, name, seed=args.seed, healthy=healthy.run),
         )
-    paths = progress(f"writing the figures to {out_dir}/",
-                     lambda: write_figures(results, system, out_dir))
+    paths = progress(
+        f"writing the figures to {out_dir}/", lambda: write_figures(results, system, out_dir)
+    )
     progress.done()
 
     p = system.preset
     rule = "=" * _WIDTH
     print(f"scara-fdi: SCARA drilling robot, preset '{p.name}'\n  ({p.note})", file=out)
-    print(f"{len(system.arrs)} ARRs from the bond graph '{system.graph.name}'; scenarios "
-          f"{', '.join(SCENARIOS)}; sensor noise seed {args.seed}", file=out)
+    print(
+        f"{len(system.arrs)} ARRs from the bond graph '{system.graph.name}'; scenarios "
+        f"{', '.join(SCENARIOS)}; sensor noise seed {args.seed}",
+        file=out,
+    )
     print(rule, file=out)
     _print_arrs(system, out)
     print(rule, file=out)
     _detection_table(system, results, out)
     print("", file=out)
-    print("Isolation and estimation (candidates: the faults whose signature matches the fired "
-          "ARRs;\nfit: mean (r/a)^2 left after fitting each candidate's magnitude, the smallest "
-          "isolates)", file=out)
+    print(
+        "Isolation and estimation (candidates: the faults whose signature matches the fired "
+        "ARRs;\nfit: mean (r/a)^2 left after fitting each candidate's magnitude, the smallest "
+        "isolates)",
+        file=out,
+    )
     for res in results.values():
         _isolation_lines(res, out)
     print(rule, file=out)
@@ -477,6 +539,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         0 on success, 2 on a bad command line or a library error (one line on stderr).
     """
     out, err = sys.stdout, sys.stderr
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["campaign"]:
+        return _campaign(argv[1:], err)
     try:
         args = _parser().parse_args(argv)
         if args.json and args.scenario is None:
@@ -494,6 +559,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         _error("interrupted", err)
     return 2
+
+
+def _campaign(argv: list[str], err: TextIO) -> int:
+    """``scara-fdi campaign ...``: a Monte-Carlo campaign (see :mod:`robots.campaign`)."""
+    from robots.campaign import add_campaign_arguments, campaign_main
+
+    parser = add_campaign_arguments(
+        _Parser(
+            prog=f"{_PROG} campaign",
+            description="Monte-Carlo campaign of the SCARA diagnosis: healthy runs with "
+            "parameters drawn inside their bounds, and the paper's faults over swept "
+            "magnitudes and drawn onsets; rates, delays, minimum detectable faults.",
+        )
+    )
+    try:
+        args = parser.parse_args(argv)
+    except _UsageError as exc:
+        _error(f"{exc} (see {_PROG} campaign --help)", err)
+        return 2
+    return campaign_main(args)
 
 
 def _error(message: str, err: TextIO) -> None:

@@ -71,8 +71,17 @@ FIGURES: dict[int, str] = {
 
 _DPI = 120
 _JOINT_LABELS = (r"$\theta_1$ (rad)", r"$\theta_2$ (rad)", r"$\theta_3$ (rad)", r"$d_4$ (mm)")
-_FAULT_UNITS = {"i": "A", "omega": "rad/s", "q": "rad", "Ra": "Ω", "La": "H", "K": "N m/A",
-                "Jm": "kg m²", "fm": "N m s/rad", "U": "V"}
+_FAULT_UNITS = {
+    "i": "A",
+    "omega": "rad/s",
+    "q": "rad",
+    "Ra": "Ω",
+    "La": "H",
+    "K": "N m/A",
+    "Jm": "kg m²",
+    "fm": "N m s/rad",
+    "U": "V",
+}
 _RESIDUAL_UNITS = {"electrical": "V", "mechanical": "N m", "kinematic": "rad/s"}
 
 
@@ -141,14 +150,21 @@ def fig_cartesian_path(system: ScaraSystem, healthy: ScenarioResult) -> Figure:
     ref, _ = _reference(system, healthy.run.t)
     fig = _figure((7.0, 6.0))
     ax = fig.add_subplot(projection="3d")
-    ax.plot(p[:, 0] * 1e3, p[:, 1] * 1e3, p[:, 2] * 1e3, lw=1.8, color="C3",
-            label="simulated tool path")
-    ax.plot(ref[:, 0] * 1e3, ref[:, 1] * 1e3, ref[:, 2] * 1e3, "k--", lw=0.9,
-            label="reference")
+    ax.plot(
+        p[:, 0] * 1e3, p[:, 1] * 1e3, p[:, 2] * 1e3, lw=1.8, color="C3", label="simulated tool path"
+    )
+    ax.plot(ref[:, 0] * 1e3, ref[:, 1] * 1e3, ref[:, 2] * 1e3, "k--", lw=0.9, label="reference")
     holes = np.array([s.p0 for s in system.trajectory.segments if s.is_dwell])
     if holes.size:
-        ax.scatter(holes[:, 0] * 1e3, holes[:, 1] * 1e3, holes[:, 2] * 1e3, color="C0", s=30,
-                   depthshade=False, label="holes (drilling)")
+        ax.scatter(
+            holes[:, 0] * 1e3,
+            holes[:, 1] * 1e3,
+            holes[:, 2] * 1e3,
+            color="C0",
+            s=30,
+            depthshade=False,
+            label="holes (drilling)",
+        )
     ax.scatter(*(p[0] * 1e3), color="k", marker="^", s=30, depthshade=False, label="start")
     for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
         axis.get_major_formatter().set_useOffset(False)
@@ -156,11 +172,14 @@ def fig_cartesian_path(system: ScaraSystem, healthy: ScenarioResult) -> Figure:
     ax.set_ylabel("y (mm)", labelpad=10)
     ax.set_zlabel("z (mm)", labelpad=10)
     ax.legend(loc="upper left", fontsize=8)
-    _caption(fig, 4, "SCARA robot end effector Cartesian trajectory when subjected to healthy "
-             "conditions.",
-             f"Drilling three holes; healthy run, {_preset_note(system)}: true end-effector "
-             "position from the simulated joints (forward kinematics), the task's reference "
-             "dashed.")
+    _caption(
+        fig,
+        4,
+        "SCARA robot end effector Cartesian trajectory when subjected to healthy conditions.",
+        f"Drilling three holes; healthy run, {_preset_note(system)}: true end-effector "
+        "position from the simulated joints (forward kinematics), the task's reference "
+        "dashed.",
+    )
     return fig
 
 
@@ -189,9 +208,13 @@ def fig_tool_position(system: ScaraSystem, healthy: ScenarioResult) -> Figure:
         ax.grid(True, alpha=0.3)
     axes[0].legend(loc="best", fontsize=8)
     axes[-1].set_xlabel("t (s)")
-    _caption(fig, 5, "End effector trajectory positions according to time.",
-             f"Healthy run, {_preset_note(system)}: tool position from the simulated joints, "
-             "the reference dashed.")
+    _caption(
+        fig,
+        5,
+        "End effector trajectory positions according to time.",
+        f"Healthy run, {_preset_note(system)}: tool position from the simulated joints, "
+        "the reference dashed.",
+    )
     return fig
 
 
@@ -221,14 +244,19 @@ def fig_joint_positions(system: ScaraSystem, healthy: ScenarioResult) -> Figure:
         ax.grid(True, alpha=0.3)
     axes[0].legend(loc="best", fontsize=8)
     axes[-1].set_xlabel("t (s)")
-    _caption(fig, 6, "Angular positions of the controlled joints.",
-             f"Healthy run, {_preset_note(system)}: simulated joint positions (d4 is the "
-             "quill's stroke, prismatic), the inverse-kinematics references dashed.")
+    _caption(
+        fig,
+        6,
+        "Angular positions of the controlled joints.",
+        f"Healthy run, {_preset_note(system)}: simulated joint positions (d4 is the "
+        "quill's stroke, prismatic), the inverse-kinematics references dashed.",
+    )
     return fig
 
 
-def fig_residuals(system: ScaraSystem, result: ScenarioResult, number: int,
-                  caption: str, joint: int = 2) -> Figure:
+def fig_residuals(
+    system: ScaraSystem, result: ScenarioResult, number: int, caption: str, joint: int = 2
+) -> Figure:
     """Figs. 7, 8 and 11: one joint's electrical and mechanical residuals with thresholds.
 
     Parameters
@@ -251,8 +279,7 @@ def fig_residuals(system: ScaraSystem, result: ScenarioResult, number: int,
     fault = result.fault
     fig = _figure((8.0, 6.5))
     axes = fig.subplots(2, 1, sharex=True)
-    for label, kind, ax in zip(("$r_1$", "$r_2$"), ("electrical", "mechanical"), axes,
-                               strict=True):
+    for label, kind, ax in zip(("$r_1$", "$r_2$"), ("electrical", "mechanical"), axes, strict=True):
         name = _joint_arr(system, joint, kind)
         r, lo, hi = ev.residuals[name], ev.lower[name], ev.upper[name]
         ax.fill_between(t, lo, hi, color="C0", alpha=0.15, lw=0, label="healthy interval")
@@ -265,8 +292,9 @@ def fig_residuals(system: ScaraSystem, result: ScenarioResult, number: int,
             ax.axvline(fault.at, color="k", ls="--", lw=0.9, label=f"fault at t = {fault.at:g} s")
             first = ev.first_alarm(name, after=fault.at)
             if first is not None:
-                ax.axvline(first, color="C1", ls=":", lw=1.4,
-                           label=f"first alarm t = {first:.3f} s")
+                ax.axvline(
+                    first, color="C1", ls=":", lw=1.4, label=f"first alarm t = {first:.3f} s"
+                )
             # the healthy part sets the scale: the faulty part can be far outside it
             pre = ev.window(end=fault.at) & (t > 0.5)
             span = max(np.max(np.abs(r[pre])), np.max(hi[pre]), np.max(-lo[pre]))
@@ -279,14 +307,23 @@ def fig_residuals(system: ScaraSystem, result: ScenarioResult, number: int,
             ax.set_ylim(-1.3 * span, 1.6 * span)
         ax.legend(loc="upper left", fontsize=7, ncol=3)
     axes[-1].set_xlabel("t (s)")
-    what = "healthy run" if fault is None else (
-        f"{fault.kind} fault on {fault.target} ({fault.magnitude:+g} {_unit(fault.target)}) "
-        f"at t = {fault.at:g} s")
-    _caption(fig, number, caption,
-             f"Joint {joint}, {_preset_note(system)}, {what}. r1: the electrical ARR (paper's "
-             "ARR2), r2: the mechanical ARR with the arm's coupling and gravity (paper's ARR7); "
-             "thresholds from the BG-LFT bounds, derivatives by the derivative-free filter "
-             "(the wide start is the filters' start-up bound).")
+    what = (
+        "healthy run"
+        if fault is None
+        else (
+            f"{fault.kind} fault on {fault.target} ({fault.magnitude:+g} {_unit(fault.target)}) "
+            f"at t = {fault.at:g} s"
+        )
+    )
+    _caption(
+        fig,
+        number,
+        caption,
+        f"Joint {joint}, {_preset_note(system)}, {what}. r1: the electrical ARR (paper's "
+        "ARR2), r2: the mechanical ARR with the arm's coupling and gravity (paper's ARR7); "
+        "thresholds from the BG-LFT bounds, derivatives by the derivative-free filter "
+        "(the wide start is the filters' start-up bound).",
+    )
     return fig
 
 
@@ -321,8 +358,9 @@ class RunningEstimate:
     window: float
 
 
-def running_estimate(system: ScaraSystem, result: ScenarioResult,
-                     window: float = 0.5) -> RunningEstimate:
+def running_estimate(
+    system: ScaraSystem, result: ScenarioResult, window: float = 0.5
+) -> RunningEstimate:
     """The isolated fault's estimate on every growing window after the alarm.
 
     Parameters
@@ -391,8 +429,7 @@ def running_estimate(system: ScaraSystem, result: ScenarioResult,
     return RunningEstimate(est.fault, start, ev.t[m], value, bound, std, sliding, window)
 
 
-def fig_estimate(system: ScaraSystem, result: ScenarioResult, number: int,
-                 caption: str) -> Figure:
+def fig_estimate(system: ScaraSystem, result: ScenarioResult, number: int, caption: str) -> Figure:
     """Figs. 9 and 12: the running estimate of the isolated fault with its bound band.
 
     Parameters
@@ -412,19 +449,55 @@ def fig_estimate(system: ScaraSystem, result: ScenarioResult, number: int,
     t, v, b = run_est.t, run_est.value, run_est.bound
     fig = _figure((8.0, 5.0))
     ax = fig.add_subplot()
-    ax.fill_between(t, v - b, v + b, color="C0", alpha=0.18, lw=0,
-                    label="guaranteed bound (from the thresholds)")
-    ax.plot(t, run_est.sliding, color="C2", lw=0.9,
-            label=f"estimate on a sliding {run_est.window:g} s window")
-    ax.plot(t, v, color="C0", lw=2.2, zorder=3,
-            label=f"estimate on the growing window [{run_est.start:.2f} s, t)")
-    ax.axhline(fault.magnitude, color="k", ls="--", lw=1.0, zorder=4,
-               label=f"injected {fault.magnitude:g} {unit}")
-    ax.axhline(est.value, color="C3", ls=":", lw=1.4, zorder=5,
-               label=f"batch estimate {est.value:.4f} ± {est.std_error:.1g} (1σ) {unit}")
+    ax.fill_between(
+        t,
+        v - b,
+        v + b,
+        color="C0",
+        alpha=0.18,
+        lw=0,
+        label="guaranteed bound (from the thresholds)",
+    )
+    ax.plot(
+        t,
+        run_est.sliding,
+        color="C2",
+        lw=0.9,
+        label=f"estimate on a sliding {run_est.window:g} s window",
+    )
+    ax.plot(
+        t,
+        v,
+        color="C0",
+        lw=2.2,
+        zorder=3,
+        label=f"estimate on the growing window [{run_est.start:.2f} s, t)",
+    )
+    ax.axhline(
+        fault.magnitude,
+        color="k",
+        ls="--",
+        lw=1.0,
+        zorder=4,
+        label=f"injected {fault.magnitude:g} {unit}",
+    )
+    ax.axhline(
+        est.value,
+        color="C3",
+        ls=":",
+        lw=1.4,
+        zorder=5,
+        label=f"batch estimate {est.value:.4f} ± {est.std_error:.1g} (1σ) {unit}",
+    )
     ax.axvline(fault.at, color="0.4", ls="--", lw=0.8)
-    ax.text(fault.at, 0.02, f" fault at {fault.at:g} s", transform=ax.get_xaxis_transform(),
-            fontsize=8, color="0.3")
+    ax.text(
+        fault.at,
+        0.02,
+        f" fault at {fault.at:g} s",
+        transform=ax.get_xaxis_transform(),
+        fontsize=8,
+        color="0.3",
+    )
     ax.set_xlim(fault.at - 0.5, t[-1])
     # the first samples of the window are ill-conditioned: scale on the converged part
     late = t >= run_est.start + 1.0
@@ -438,15 +511,20 @@ def fig_estimate(system: ScaraSystem, result: ScenarioResult, number: int,
     ax.set_ylabel(f"estimated {est.fault} fault ({unit})")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="lower center", fontsize=8, ncol=2)
-    _caption(fig, number, caption,
-             f"{_preset_note(system)}: least squares on {', '.join(est.arrs)} over the growing "
-             f"window after the first alarm (+{ESTIMATION_DELAY:g} s settling); the band is the "
-             "guaranteed error bound sum|g|a / sum g² that follows from |r| <= a when healthy.")
+    _caption(
+        fig,
+        number,
+        caption,
+        f"{_preset_note(system)}: least squares on {', '.join(est.arrs)} over the growing "
+        f"window after the first alarm (+{ESTIMATION_DELAY:g} s settling); the band is the "
+        "guaranteed error bound sum|g|a / sum g² that follows from |r| <= a when healthy.",
+    )
     return fig
 
 
-def fig_tool_path_fault(system: ScaraSystem, healthy: ScenarioResult,
-                        faulty: ScenarioResult) -> Figure:
+def fig_tool_path_fault(
+    system: ScaraSystem, healthy: ScenarioResult, faulty: ScenarioResult
+) -> Figure:
     """Fig. 10: the tool path healthy against faulty, and the deviation against time.
 
     Parameters
@@ -463,10 +541,16 @@ def fig_tool_path_fault(system: ScaraSystem, healthy: ScenarioResult,
     dev = np.linalg.norm(pf - ph, axis=1)
     fig = _figure((11.0, 5.2))
     ax3 = fig.add_subplot(1, 2, 1, projection="3d")
-    ax3.plot(ph[:, 0] * 1e3, ph[:, 1] * 1e3, ph[:, 2] * 1e3, color="C3", lw=1.8,
-             label="fault-free")
-    ax3.plot(pf[:, 0] * 1e3, pf[:, 1] * 1e3, pf[:, 2] * 1e3, color="C0", ls="--", lw=1.4,
-             label=f"{faulty.fault.target} fault")
+    ax3.plot(ph[:, 0] * 1e3, ph[:, 1] * 1e3, ph[:, 2] * 1e3, color="C3", lw=1.8, label="fault-free")
+    ax3.plot(
+        pf[:, 0] * 1e3,
+        pf[:, 1] * 1e3,
+        pf[:, 2] * 1e3,
+        color="C0",
+        ls="--",
+        lw=1.4,
+        label=f"{faulty.fault.target} fault",
+    )
     for axis in (ax3.xaxis, ax3.yaxis, ax3.zaxis):
         axis.get_major_formatter().set_useOffset(False)
     ax3.set_xlabel("x (mm)", labelpad=8)
@@ -476,19 +560,24 @@ def fig_tool_path_fault(system: ScaraSystem, healthy: ScenarioResult,
     ax = fig.add_subplot(1, 2, 2)
     scale, unit = _length_scale(float(dev.max()) if dev.size else 0.0)
     ax.plot(t, dev * scale, color="C0")
-    ax.axvline(faulty.fault.at, color="k", ls="--", lw=0.9,
-               label=f"fault at t = {faulty.fault.at:g} s")
+    ax.axvline(
+        faulty.fault.at, color="k", ls="--", lw=0.9, label=f"fault at t = {faulty.fault.at:g} s"
+    )
     ax.set_xlabel("t (s)")
     ax.set_ylabel(f"tool-path deviation |p_fault - p_healthy| ({unit})")
     ax.set_title(f"max deviation {dev.max() * scale:.3g} {unit}", fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(loc="upper left", fontsize=8)
-    _caption(fig, 10, "SCARA robot end effector Cartesian trajectory when operating under "
-             "normal and faulty conditions.",
-             f"{_preset_note(system)}: {faulty.fault.target} {faulty.fault.magnitude:+g} "
-             f"{_unit(faulty.fault.target)} at t = {faulty.fault.at:g} s, same sensor noise "
-             "as the healthy run. The position loop compensates most of the fault, so the "
-             "deviation is shown on its own scale at the right.")
+    _caption(
+        fig,
+        10,
+        "SCARA robot end effector Cartesian trajectory when operating under "
+        "normal and faulty conditions.",
+        f"{_preset_note(system)}: {faulty.fault.target} {faulty.fault.magnitude:+g} "
+        f"{_unit(faulty.fault.target)} at t = {faulty.fault.at:g} s, same sensor noise "
+        "as the healthy run. The position loop compensates most of the fault, so the "
+        "deviation is shown on its own scale at the right.",
+    )
     return fig
 
 
@@ -516,8 +605,12 @@ def fig_normalised_residuals(system: ScaraSystem, healthy: ScenarioResult) -> Fi
     axes = fig.subplots(4, ncols, sharex=True, squeeze=False)
     by_label = {v: k for k, v in healthy.decoupled_names.items()}
 
-    headers = ("electrical", "kinematic (encoder)", "mechanical (coupled, gravity)",
-               "paper's decoupled mechanical")
+    headers = (
+        "electrical",
+        "kinematic (encoder)",
+        "mechanical (coupled, gravity)",
+        "paper's decoupled mechanical",
+    )
 
     def panel(ax, t, r, a, title, color):
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -530,41 +623,45 @@ def fig_normalised_residuals(system: ScaraSystem, healthy: ScenarioResult) -> Fi
         lim = max(1.5, 1.1 * peak)
         ax.set_ylim(-lim, lim)
         verdict = "  FALSE ALARM" if peak > 1 else ""
-        ax.set_title(f"{title}: max |r/a| {peak:.2f}{verdict}", fontsize=8,
-                     color="C3" if peak > 1 else "k")
+        ax.set_title(
+            f"{title}: max |r/a| {peak:.2f}{verdict}", fontsize=8, color="C3" if peak > 1 else "k"
+        )
         ax.grid(True, alpha=0.3)
 
     for row, joint in enumerate((1, 2, 3, 4)):
         for col, kind in enumerate(kinds):
             name = _joint_arr(system, joint, kind)
-            panel(axes[row, col], ev.t, ev.residuals[name], ev.thresholds[name],
-                  name, "C0")
+            panel(axes[row, col], ev.t, ev.residuals[name], ev.thresholds[name], name, "C0")
         if dec is not None:
             dname = by_label.get(f"mech {joint}")
             ax = axes[row, 3]
             if dname is None:
                 ax.set_axis_off()
             else:
-                panel(ax, dec.t, dec.residuals[dname], dec.thresholds[dname],
-                      f"mech {joint}", "C1")
+                panel(ax, dec.t, dec.residuals[dname], dec.thresholds[dname], f"mech {joint}", "C1")
         axes[row, 0].set_ylabel(f"joint {joint}: r / a")
     for col in range(ncols):
         title = axes[0, col].get_title()
-        axes[0, col].set_title(f"{headers[col]}\n{title}", fontsize=8,
-                               color=axes[0, col].title.get_color())
+        axes[0, col].set_title(
+            f"{headers[col]}\n{title}", fontsize=8, color=axes[0, col].title.get_color()
+        )
     for col in range(ncols):
         axes[-1, col].set_xlabel("t (s)")
-    _caption(fig, 13, "All residuals normalised by their thresholds, healthy run "
-             "(beyond the paper).",
-             f"{_preset_note(system)}: the band |r/a| <= 1 is healthy. Right column: the paper's "
-             "decoupled mechanical ARRs (constant inertia, no coupling, no gravity) on the same "
-             "data: joint 4 ignores the quill's weight, and with a lighter motor (catalog) the "
-             "arm's coupling dominates joints 1-2.")
+    _caption(
+        fig,
+        13,
+        "All residuals normalised by their thresholds, healthy run (beyond the paper).",
+        f"{_preset_note(system)}: the band |r/a| <= 1 is healthy. Right column: the paper's "
+        "decoupled mechanical ARRs (constant inertia, no coupling, no gravity) on the same "
+        "data: joint 4 ignores the quill's weight, and with a lighter motor (catalog) the "
+        "arm's coupling dominates joints 1-2.",
+    )
     return fig
 
 
-def write_figures(results: Mapping[str, ScenarioResult], system: ScaraSystem,
-                  out_dir: str | Path) -> list[Path]:
+def write_figures(
+    results: Mapping[str, ScenarioResult], system: ScaraSystem, out_dir: str | Path
+) -> list[Path]:
     """Write Figs. 4-13 as PNG files into ``out_dir`` (created if needed).
 
     Parameters

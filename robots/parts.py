@@ -59,7 +59,6 @@ class MotorParams:
         return K / (Ra * fm + K**2)
 
 
-
 @dataclass(frozen=True)
 class SensorSpec:
     """Error bounds of a joint's sensors (None: exact) and the encoder's resolution.
@@ -117,13 +116,32 @@ def servo_joint(
     """
     bg = BondGraph("servo_joint")
     parts = [
-        MSe("U"), One("je"), R("Ra", motor.Ra), I("La", motor.La), Df("i", sensors.current),
-        GY("K", motor.K), One("jm"), I("Jm", motor.Jm), R("fm", motor.fm),
-        Df("omega", sensors.speed), TF("N", gear), One("jl"),
+        MSe("U"),
+        One("je"),
+        R("Ra", motor.Ra),
+        I("La", motor.La),
+        Df("i", sensors.current),
+        GY("K", motor.K),
+        One("jm"),
+        I("Jm", motor.Jm),
+        R("fm", motor.fm),
+        Df("omega", sensors.speed),
+        TF("N", gear),
+        One("jl"),
         Df("q", sensors.position, True, resolution=sensors.resolution),
     ]
-    bonds = [("U", "je"), ("je", "Ra"), ("je", "La"), ("je", "i"), ("je", "K"), ("K", "jm"),
-             ("jm", "Jm"), ("jm", "fm"), ("jm", "omega"), ("jm", "N")]
+    bonds = [
+        ("U", "je"),
+        ("je", "Ra"),
+        ("je", "La"),
+        ("je", "i"),
+        ("je", "K"),
+        ("K", "jm"),
+        ("jm", "Jm"),
+        ("jm", "fm"),
+        ("jm", "omega"),
+        ("jm", "N"),
+    ]
     if screw_lead is not None:
         if not screw_lead > 0:
             raise ValueError(f"screw lead must be positive, got {screw_lead}")
@@ -180,8 +198,12 @@ class Link:
 def _dh(theta, d, a, alpha) -> sp.Matrix:
     ct, st, ca, sa = sp.cos(theta), sp.sin(theta), sp.cos(alpha), sp.sin(alpha)
     return sp.Matrix(
-        [[ct, -st * ca, st * sa, a * ct], [st, ct * ca, -ct * sa, a * st], [0, sa, ca, d],
-         [0, 0, 0, 1]]
+        [
+            [ct, -st * ca, st * sa, a * ct],
+            [st, ct * ca, -ct * sa, a * st],
+            [0, sa, ca, d],
+            [0, 0, 0, 1],
+        ]
     )
 
 
@@ -213,8 +235,15 @@ def dh_mass_matrix(
     exact = lambda x: sp.nsimplify(x, rational=True)  # noqa: E731
     frames = [sp.eye(4)]
     for row in rows:
-        frames.append(frames[-1] * _dh(*(sp.sympify(x).xreplace(
-            {f: exact(f) for f in sp.sympify(x).atoms(sp.Float)}) for x in row)))
+        frames.append(
+            frames[-1]
+            * _dh(
+                *(
+                    sp.sympify(x).xreplace({f: exact(f) for f in sp.sympify(x).atoms(sp.Float)})
+                    for x in row
+                )
+            )
+        )
     n = len(q)
     M = sp.zeros(n, n)
     for link in links:

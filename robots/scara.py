@@ -565,20 +565,36 @@ def _presets() -> dict[str, ScaraPreset]:
     from robots.trajectory import DrillTiming
 
     paper_motor = MotorParams(
-        K=Uncertain(0.043, 0.004), Ra=Uncertain(8.13, 0.5), La=Uncertain(0.085, 0.005),
-        Jm=Uncertain(0.03, 0.03), fm=Uncertain(0.4, 0.04),
+        K=Uncertain(0.043, 0.004),
+        Ra=Uncertain(8.13, 0.5),
+        La=Uncertain(0.085, 0.005),
+        Jm=Uncertain(0.03, 0.03),
+        fm=Uncertain(0.4, 0.04),
     )
     catalog_motor = MotorParams(
-        K=Uncertain(0.043, 0.004), Ra=Uncertain(8.13, 0.5), La=Uncertain(0.085, 0.005),
-        Jm=Uncertain(3e-5, 3e-6), fm=Uncertain(4e-4, 4e-5),
+        K=Uncertain(0.043, 0.004),
+        Ra=Uncertain(8.13, 0.5),
+        La=Uncertain(0.085, 0.005),
+        Jm=Uncertain(3e-5, 3e-6),
+        fm=Uncertain(4e-4, 4e-5),
     )
     return {
         "paper": ScaraPreset(
             # the quill: N = 30 and a 0.2 m lead (942 rad/m): holding it takes 0.29 A; the
             # motor's 0.013 rad/s per volt allows 0.3 mm/s, hence the 0.05 mm plunge
-            name="paper", motor=paper_motor, gear=30.0, lead=0.2, gear4=30.0, supply=24.0,
-            current_bound=0.005, speed_bound=0.001, angle_resolution=2 * math.pi / 2**20,
-            stroke_resolution=1e-7, controller="PI", bandwidth=6.0, descent=5e-5,
+            name="paper",
+            motor=paper_motor,
+            gear=30.0,
+            lead=0.2,
+            gear4=30.0,
+            supply=24.0,
+            current_bound=0.005,
+            speed_bound=0.001,
+            angle_resolution=2 * math.pi / 2**20,
+            stroke_resolution=1e-7,
+            controller="PI",
+            bandwidth=6.0,
+            descent=5e-5,
             note="Table 2 as printed: joints below 0.01 rad/s, a 0.05 mm plunge",
         ),
         "catalog": ScaraPreset(
@@ -586,9 +602,18 @@ def _presets() -> dict[str, ScaraPreset]:
             # that the 0.19 m/s plunge needs 94 rad/s, holding 9.8 N takes 0.45 A, and the
             # plunge's friction, inertia, gravity and back-EMF stay inside 24 V (with the
             # paper's N = 30 the motor would need 2800 rad/s)
-            name="catalog", motor=catalog_motor, gear=30.0, lead=0.025, gear4=2.0, supply=24.0,
-            current_bound=0.01, speed_bound=0.05, angle_resolution=2 * math.pi / 2**18,
-            stroke_resolution=1e-6, controller="PIV", bandwidth=25.0,
+            name="catalog",
+            motor=catalog_motor,
+            gear=30.0,
+            lead=0.025,
+            gear4=2.0,
+            supply=24.0,
+            current_bound=0.01,
+            speed_bound=0.05,
+            angle_resolution=2 * math.pi / 2**18,
+            stroke_resolution=1e-6,
+            controller="PIV",
+            bandwidth=25.0,
             # a short first transfer (5 s to 6.5 s): at 6 s joint 2 brakes hard, so that
             # current flows when the faults start (ERRATA 11; this motor's friction is small)
             timing=DrillTiming(approach=3.0, transfers=(1.5, 1.5)),
@@ -604,7 +629,12 @@ SCARA_PRESETS: dict[str, ScaraPreset] = {}
 #: (the paper gives none): aluminium links as rods, a wrist housing at the elbow's end, the
 #: rotating tool and the translating quill with its spindle and drill.
 ARM = {
-    "m1": 3.0, "m2": 2.0, "m_wrist": 0.8, "I_tool": 0.002, "m_quill": 1.0, "I_quill": 0.001,
+    "m1": 3.0,
+    "m2": 2.0,
+    "m_wrist": 0.8,
+    "I_tool": 0.002,
+    "m_quill": 1.0,
+    "I_quill": 0.001,
 }
 GRAVITY = 9.81
 

@@ -34,9 +34,11 @@ from robots.system import ScaraSystem
 __all__ = [
     "FAULT_TIME",
     "SCENARIOS",
+    "Diagnosis",
     "ResidualSummary",
     "ScenarioResult",
     "decoupled_arrs",
+    "diagnose",
     "run_scenario",
 ]
 
@@ -174,6 +176,46 @@ def _summaries(system: ScaraSystem, ev: Evaluation, t_fault: float | None):
     return out
 
 
+@dataclass(frozen=True)
+class Diagnosis:
+    """Isolation of one faulty run: signature candidates, their estimates, the best fit."""
+
+    candidates: list[str]
+    estimates: dict[str, Estimate]
+    best: Estimate | None
+
+    @property
+    def isolated(self) -> list[str]:
+        return [self.best.fault] if self.best is not None else []
+
+
+def diagnose(system: ScaraSystem, run: Trajectory, ev: Evaluation, onset: float) -> Diagnosis:
+    """Isolate and estimate the fault behind the alarms raised after ``onset``.
+
+    The signature matrix narrows the fired ARRs to candidates; each candidate that is not an
+    actuator offset is estimated from :data:`ESTIMATION_DELAY` after the first alarm on, and
+    the one whose estimate leaves the smallest residuals relative to the thresholds (the
+    smallest :attr:`~bondgraph.estimation.Estimate.fit`) explains the alarms best: isolation
+    over time, beyond the signature alone (ERRATA 12).
+    """
+    sig = system.arrs.signature
+    fired = ev.fired(start=onset)
+    candidates = sig.isolate(fired)
+    first = [ev.first_alarm(n, after=onset) for n, f in fired.items() if f]
+    start = (min(first) if first else onset) + ESTIMATION_DELAY
+    kinds = {f.name: f.kind for f in sig.faults}
+    estimates: dict[str, Estimate] = {}
+    for cand in candidates:
+        if kinds[cand] == "actuator":
+            continue  # an input offset: the estimate would be of the controller's output
+        try:
+            estimates[cand] = estimate(system.arrs, run, cand, start=start, method="filter")
+        except BondGraphError:
+            continue
+    best = min(estimates.values(), key=lambda e: e.fit) if estimates else None
+    return Diagnosis(candidates, estimates, best)
+
+
 def run_scenario(
     system: ScaraSystem,
     scenario: str,
@@ -202,29 +244,11 @@ def run_scenario(
     ev = system.evaluate(run)
     t_fault = fault.at if fault is not None else None
     residuals = _summaries(system, ev, t_fault)
-    sig = system.arrs.signature
-    isolated: list[str] = []
-    candidates: list[str] = []
-    estimates: dict[str, Estimate] = {}
-    best = None
-    if fault is not None:
-        fired = ev.fired(start=t_fault)
-        candidates = sig.isolate(fired)
-        first = [ev.first_alarm(n, after=t_fault) for n, f in fired.items() if f]
-        start = (min(first) if first else t_fault) + ESTIMATION_DELAY
-        for cand in candidates:
-            kind = next(f.kind for f in sig.faults if f.name == cand)
-            if kind == "actuator":
-                continue  # an input offset: the estimate would be of the controller's output
-            try:
-                estimates[cand] = estimate(system.arrs, run, cand, start=start, method="filter")
-            except BondGraphError:
-                continue
-        if estimates:
-            # the candidate whose fitted magnitude leaves the smallest residuals, relative
-            # to the thresholds, explains the alarms best (isolation over time, ERRATA 12)
-            best = min(estimates.values(), key=lambda e: e.fit)
-            isolated = [best.fault]
+    diagnosis = diagnose(system, run, ev, t_fault) if fault is not None else None
+    candidates = diagnosis.candidates if diagnosis else []
+    estimates = diagnosis.estimates if diagnosis else {}
+    best = diagnosis.best if diagnosis else None
+    isolated = diagnosis.isolated if diagnosis else []
     path = system.tool_path(run)
     deviation = None
     if healthy is not None:

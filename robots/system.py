@@ -71,19 +71,39 @@ def joint_gains(preset, ratio: float, inertia: float) -> _Gains:
 
 
 class _Reference:
-    """The joint references of the task, with a one-entry cache (the ODE asks repeatedly)."""
+    """The joint references of the task, as cubic splines through samples every ``step``.
 
-    def __init__(self, trajectory) -> None:
+    The ODE asks for the reference thousands of times, at scalar times; the analytic IK
+    costs about 0.2 ms a call, the spline a few microseconds.  Through 1 ms samples of the
+    quintic segments the spline's error is below 1e-9 rad, far inside the encoders'
+    resolution.  Vector calls (sampling the run) use the exact trajectory.
+    """
+
+    def __init__(self, trajectory, step: float = 1e-3) -> None:
+        from scipy.interpolate import CubicSpline
+
         self.trajectory = trajectory
+        n = int(np.ceil(trajectory.duration / step)) + 1
+        ts = np.linspace(0.0, trajectory.duration, n)
+        joints = trajectory.joints(ts)
+        self._q = CubicSpline(ts, joints.q, axis=0)
+        self._qdot = CubicSpline(ts, joints.qdot, axis=0)
+        self._end = trajectory.duration
         self._key = None
         self._value = None
 
     def __call__(self, t):
         if np.ndim(t) == 0:
             if self._key != t:
-                self._key, self._value = t, self.trajectory.joints(t)
+                if 0.0 <= t <= self._end:
+                    self._value = (self._q(t), self._qdot(t))
+                else:
+                    j = self.trajectory.joints(t)
+                    self._value = (j.q, j.qdot)
+                self._key = t
             return self._value
-        return self.trajectory.joints(t)
+        j = self.trajectory.joints(t)
+        return (j.q, j.qdot)
 
 
 class ScaraSystem:
@@ -173,8 +193,8 @@ class ScaraSystem:
         out = {}
         for k in (1, 2, 3, 4):
             g = self.gains[k]
-            ref = lambda t, k=k: self._reference(t).q[..., k - 1]  # noqa: E731
-            dref = lambda t, k=k: self._reference(t).qdot[..., k - 1]  # noqa: E731
+            ref = lambda t, k=k: self._reference(t)[0][..., k - 1]  # noqa: E731
+            dref = lambda t, k=k: self._reference(t)[1][..., k - 1]  # noqa: E731
             if self.preset.controller == "PI":
                 out[f"U{k}"] = PI(f"q{k}", ref, g.kp, g.ki, limit=self.preset.supply)
             else:
