@@ -139,10 +139,11 @@ class ScaraWorker:
     Notes
     -----
     Columns: those of :func:`~bondgraph.campaign.alarm_summary`, of :func:`diagnose`,
-    ``estimate_error`` (estimate minus injected magnitude, over the injected magnitude,
-    when the injected fault is the one isolated), ``estimate_deviation_error`` (for a
-    parameter fault: the estimate is the deviation from *nominal*, so against the true one,
-    drawn value + fault - nominal), and ``t_simulate``, ``t_evaluate``, ``t_diagnose`` (s).
+    ``estimate_error`` (estimate minus the truth it estimates, over the injected magnitude,
+    when the injected fault is the one isolated: for a parameter fault the estimate is the
+    deviation from *nominal*, so the truth is the drawn value + fault - nominal),
+    ``estimate_error_injected`` (against the injected magnitude alone), and
+    ``t_simulate``, ``t_evaluate``, ``t_diagnose`` (s).
     """
 
     preset: str = "paper"
@@ -166,16 +167,19 @@ class ScaraWorker:
         if f is not None and row["detected"]:
             diag = diagnose(system, run, ev, f.at)
         row.update(diag)
-        err = dev_err = None
+        err = injected_err = None
         if f is not None and diag["estimate_fault"] == f.target:
-            err = (diag["estimate_value"] - f.magnitude) / f.magnitude
+            injected_err = (diag["estimate_value"] - f.magnitude) / f.magnitude
+            err = injected_err
             if f.kind == "parameter":
+                # the estimate is the deviation from the *nominal* value: the truth it
+                # estimates is the drawn (healthy) value plus the fault, minus nominal
                 nominal = _nominal(system, f.target)
                 true_dev = spec.params.get(f.target, nominal) + f.magnitude - nominal
-                dev_err = (diag["estimate_value"] - true_dev) / f.magnitude
+                err = (diag["estimate_value"] - true_dev) / f.magnitude
         row.update(
             estimate_error=err,
-            estimate_deviation_error=dev_err,
+            estimate_error_injected=injected_err,
             t_simulate=t1 - t0,
             t_evaluate=t2 - t1,
             t_diagnose=time.perf_counter() - t2,
