@@ -85,7 +85,7 @@ def report() -> str:
             f"Simulating the {dur:g} s task (4 joints, 12 sensors at 1 kHz, 4 position "
             f"controllers) takes {run:.2f} s: {dur / run:.1f} times faster than real time. "
             f"Evaluating the 12 ARRs with the derivative filter on its 12001 samples takes "
-            f"{ev:.2f} s.",
+            f"{ev:.2f} s once the ARR set is compiled (the first evaluation compiles it).",
             "",
         ]
     job = main_job_seconds()
