@@ -129,7 +129,8 @@ def _as_time_function(name: str, spec: InputSpec) -> Callable[[float], float]:
         extra = spec.free_symbols - {t}
         if extra:
             raise SimulationError(f"input {name!r} uses symbols {extra}; only t is allowed")
-        return sp.lambdify(t, spec, modules="math")
+        fn = compile_scalar([spec], [t])
+        return lambda tt: fn(tt)[0]
     if callable(spec):
         return spec
     raise SimulationError(

@@ -66,9 +66,7 @@ def _as_symbol(s: sp.Symbol | str) -> sp.Symbol:
     return sp.Symbol(s) if isinstance(s, str) else s
 
 
-def _check_free_symbols(
-    exprs: Mapping[str, sp.Expr], allowed: set[sp.Symbol], what: str
-) -> None:
+def _check_free_symbols(exprs: Mapping[str, sp.Expr], allowed: set[sp.Symbol], what: str) -> None:
     for name, expr in exprs.items():
         extra = sp.sympify(expr).free_symbols - allowed
         if extra:
@@ -274,8 +272,9 @@ class _NumpyKernel:
         if ex.is_Integer and 1 <= abs(int(ex)) <= 8:
             k = abs(int(ex))
             if k == 1:
-                return self._binary_chain(_Operand("1.0", False), [("divide", self.emit(base))],
-                                          target)
+                return self._binary_chain(
+                    _Operand("1.0", False), [("divide", self.emit(base))], target
+                )
             b = self.emit(base)
             bidx, b.owned = b.owned, None  # the base is read k times: never overwrite it
             acc = b
@@ -501,8 +500,11 @@ class CompiledExpressions:
                         result[name] = dest
             flat = [np.atleast_1d(a) for a in arrays]
             if check and not all(math.isfinite(float(np.sum(a))) for a in flat):
-                self._bad(flat, [np.atleast_1d(v) for v in result.values()],
-                          [(0, max(len(a) for a in flat))])
+                self._bad(
+                    flat,
+                    [np.atleast_1d(v) for v in result.values()],
+                    [(0, max(len(a) for a in flat))],
+                )
             return result
         scalar = length is None
         n = 1 if scalar else length
@@ -526,9 +528,7 @@ class CompiledExpressions:
         for lo, hi in flagged:
             masks = [~np.isfinite(np.broadcast_to(a, (len(outs[0]),))[lo:hi]) for a in arrays]
             if self.nan_policy == "raise":
-                firsts = [
-                    (int(np.flatnonzero(m)[0]), k) for k, m in enumerate(masks) if m.any()
-                ]
+                firsts = [(int(np.flatnonzero(m)[0]), k) for k, m in enumerate(masks) if m.any()]
                 if firsts:
                     pos, k = min(firsts)
                     value = np.broadcast_to(arrays[k], (len(outs[0]),))[lo + pos]
@@ -733,4 +733,23 @@ def compile_scalar(
     """
     exprs = [sp.sympify(e) for e in expressions]
     _check_free_symbols({str(i): e for i, e in enumerate(exprs)}, set(args), "expression #")
-    return sp.lambdify(list(args), exprs, modules=["math"], cse=cse)
+    # our own source and exec, not sympy.lambdify: lambdify registers every function in the
+    # linecache with a finaliser that can delete the entry while linecache.checkcache
+    # iterates (a KeyError seen in doctests), and the simulator compiles many functions
+    local = {a: sp.Symbol(f"_a{i}") for i, a in enumerate(args)}
+    exprs = [e.xreplace(local) for e in exprs]
+    printer = _ScalarPrinter({"fully_qualified_modules": True})
+    steps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_c")) if cse else ([], exprs)
+    lines = [f"def _scalar({', '.join(str(s) for s in local.values())}):"]
+    lines += [f"    {s} = {printer.doprint(e)}" for s, e in steps]
+    lines.append(f"    return [{', '.join(printer.doprint(e) for e in reduced)}]")
+    namespace: dict[str, Any] = {"math": math}
+    exec(compile("\n".join(lines), "<codegen.compile_scalar>", "exec"), namespace)
+    return namespace["_scalar"]
+
+
+class _ScalarPrinter(PythonCodePrinter):
+    """Python source on floats with the ``math`` module; refuses what it cannot print."""
+
+    def _print_Derivative(self, expr):
+        raise ExpressionError(f"cannot compile the derivative {expr} into scalar code")
