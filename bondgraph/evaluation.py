@@ -186,12 +186,23 @@ def compile_arrs(
     if missing:
         raise DataError(f"{arrs.model}: parameter(s) {', '.join(missing)} have no value")
     # the same set compiles once: evaluations and estimations of one ARR set repeat it
-    key = (tuple(sorted(values.items(), key=lambda kv: str(kv[0]))),
-           tuple((n, sp.srepr(e)) for n, e in (extra or {}).items()))
+    key = (
+        tuple(sorted(values.items(), key=lambda kv: str(kv[0]))),
+        tuple((n, sp.srepr(e)) for n, e in (extra or {}).items()),
+    )
     cache = arrs.__dict__.setdefault("_exprsets", {})
     if key not in cache:
         try:
-            cache[key] = ExpressionSet.from_time_functions(arrs.model, exprs, values)
+            # generated code widens the bounds by the same start-up term as evaluate()
+            startup = {}
+            for a in arrs:
+                res, thr = f"r_{a.name}", f"a_{a.name}"
+                startup[f"hi_{a.name}"] = (res, thr, 1)
+                startup[f"lo_{a.name}"] = (res, thr, -1)
+                startup[thr] = (res, thr, 1)
+            cache[key] = ExpressionSet.from_time_functions(
+                arrs.model, exprs, values, startup=startup
+            )
         except CodegenError as exc:
             raise DataError(f"{arrs.model}: {exc}") from exc
         if len(cache) > 32:  # keep the cache small (estimations vary their extras)

@@ -261,6 +261,7 @@ def generate_c(
     used = {s.name for s in exprset.symbols} | set(exprset.names) | {p.name for p in exprset.params}
     # Locals of the generated functions, and the libm functions they call.
     local = set(raws) | {f"x_{s}" for s in exprset.signals} | {"Ad", "b0", "b1", "j_", "k_", "n_"}
+    local |= {f"st_{o}" for o in exprset.names} | {"x_step_", "phi_"}
     local |= {"exp", "fabs", "pow", "sqrt", "sin", "cos", "tan", "log", "fmax", "fmin"}
     clash = used & local
     if clash:
@@ -329,6 +330,34 @@ def generate_c(
                 out.append(fmt.format(sym=sym.name, val=_outputs_of_states(filt, states[s], k)))
         return out
 
+    # the start-up term of eval_raw (see ExpressionSet.startup): the outputs on the first raw
+    # samples with every derivative zero, and phi = 1 - F[step] from one more filter state
+    start_decl: list[str] = []
+    start_step: list[str] = []
+    start_add: list[str] = []
+    if exprset.startup:
+        first = {}
+        for sname, ssyms in exprset.signals.items():
+            first[ssyms[0]] = f"raw_{sname}[0]"
+            for sym in ssyms[1:]:
+                first[sym] = "0.0"
+        used_st = {n for r, a, _ in exprset.startup.values() for n in (r, a)}
+        needed = [(o, e) for o, e in zip(exprset.names, bound, strict=True) if o in used_st]
+        start_decl = [f"    double st_{o};" for o, _ in needed]
+        start_decl += _c_body(
+            [e for _, e in needed], first, [f"st_{o}" for o, _ in needed], taken, "    "
+        )
+        start_decl.append(f"    double x_step_[{P}_FILTER_ORDER] = {{0.0}};")
+        phi = _outputs_of_states(filt, "x_step_", 0)
+        start_step = [
+            f"        if (k_ > 0) {name}_step(Ad, b0, b1, x_step_, k_ == 1 ? 0.0 : 1.0, 1.0);",
+            f"        const double phi_ = k_ == 0 ? 1.0 : 1.0 - ({phi});",
+        ]
+        start_add = [
+            f"        {b}[k_] += {side}.0 * (fabs(st_{r}) + st_{a}) * phi_;"
+            for b, (r, a, side) in exprset.startup.items()
+        ]
+
     c = [
         *comment,
         f'#include "{name}.h"',
@@ -359,10 +388,13 @@ def generate_c(
         "{",
         *coef,
         *init,
+        *start_decl,
         "    for (size_t k_ = 0; k_ < n_; ++k_) {",
         *step,
+        *start_step,
         *outputs("        const double {sym} = {val};"),
         *raw_body,
+        *start_add,
         "    }",
         "    return 0;",
         "}",

@@ -158,6 +158,14 @@ class ExpressionSet:
         The parameter values (all bound: the generated code inlines them).
     description : str, optional
         Free text copied into generated headers.
+    startup : mapping of str to (str, str, int), optional
+        Bounds to widen by the filters' start-up transient when evaluated from raw samples:
+        ``{bound: (residual, threshold, side)}`` adds ``side (|residual_0| + threshold_0)
+        phi(t)`` to output ``bound``, where ``residual_0``, ``threshold_0`` are those outputs
+        on the first raw samples with every derivative zero and ``phi = 1 - F[step]``.  The
+        filters start as if the signals had been constant before the first sample; for a
+        linear time-invariant residual this term is exactly what that fictitious history
+        adds (``bondgraph.evaluation`` derives it), so the bound stays valid from the start.
 
     Raises
     ------
@@ -179,6 +187,7 @@ class ExpressionSet:
     signals: Mapping[str, Sequence[sp.Symbol]]
     params: Mapping[sp.Symbol, float] = field(default_factory=dict)
     description: str = ""
+    startup: Mapping[str, tuple[str, str, int]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         check_identifier(self.name, "expression set name")
@@ -234,6 +243,21 @@ class ExpressionSet:
         object.__setattr__(self, "expressions", _freeze_mapping(exprs))
         object.__setattr__(self, "signals", _freeze_mapping(sigs))
         object.__setattr__(self, "params", _freeze_mapping(params))
+        startup = {}
+        for bound, spec in dict(self.startup).items():
+            try:
+                res, thr, side = spec
+            except (TypeError, ValueError):
+                raise ExpressionError(
+                    f"startup entry {bound!r} must be (residual, threshold, side)"
+                ) from None
+            for n in (bound, res, thr):
+                if n not in exprs:
+                    raise ExpressionError(f"startup entry {bound!r} names unknown output {n!r}")
+            if side not in (1, -1):
+                raise ExpressionError(f"startup entry {bound!r}: side must be 1 or -1")
+            startup[bound] = (res, thr, int(side))
+        object.__setattr__(self, "startup", _freeze_mapping(startup))
         object.__setattr__(self, "_cache", {})
 
     # -- construction from functions of time -------------------------------------------
@@ -246,6 +270,7 @@ class ExpressionSet:
         *,
         t: sp.Symbol | None = None,
         description: str = "",
+        startup: Mapping[str, tuple[str, str, int]] | None = None,
     ) -> ExpressionSet:
         """Build a set from expressions in ``x(t)`` and ``Derivative(x(t), (t, k))``.
 
@@ -264,6 +289,8 @@ class ExpressionSet:
             The time symbol; by default the one found in the expressions (``t``).
         description : str, optional
             Free text for generated headers.
+        startup : mapping, optional
+            As for the class: bounds to widen by the filters' start-up transient.
 
         Returns
         -------
@@ -313,7 +340,7 @@ class ExpressionSet:
         for n, e in exprs.items():
             e = e.xreplace({k: v for k, v in repl.items() if isinstance(k, sp.Derivative)})
             new[n] = e.xreplace({k: v for k, v in repl.items() if not isinstance(k, sp.Derivative)})
-        return cls(name, new, signals, params, description)
+        return cls(name, new, signals, params, description, dict(startup or {}))
 
     # -- views -----------------------------------------------------------------------
     @property

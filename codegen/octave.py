@@ -147,8 +147,11 @@ def generate_octave(
     ev += [f"  {o} = {_print(e)};" for o, e in zip(outs, reduced, strict=True)]
     # Constant outputs and bare inputs still take the shape of the samples.
     shape = syms[0]
-    ev += [f"  {o} = {o} + zeros(size({shape}));" for o, e in zip(outs, reduced, strict=True)
-           if not e.free_symbols]
+    ev += [
+        f"  {o} = {o} + zeros(size({shape}));"
+        for o, e in zip(outs, reduced, strict=True)
+        if not e.free_symbols
+    ]
     ev.append("end")
     fi = [f"function [{', '.join(syms)}] = {name}_filter(dt, {', '.join(raws)})", *head]
     fi += [
@@ -171,8 +174,32 @@ def generate_octave(
         *head,
         f"  [{', '.join(syms)}] = {name}_filter(dt, {', '.join(raws)});",
         f"  [{', '.join(outs)}] = {name}_eval({', '.join(syms)});",
-        "end",
     ]
+    if exprset.startup:
+        # the start-up term (see ExpressionSet.startup): outputs on the first raw samples
+        # with every derivative zero, and phi = 1 - F[step]
+        first = []
+        for sname, ssyms in exprset.signals.items():
+            first.append(f"raw_{sname}(1)")
+            first += ["0"] * (len(ssyms) - 1)
+        st = [f"svf_st_{o}" for o in outs]
+        ref = f"raw_{next(iter(exprset.signals))}"
+        # the filter of a step, through the set's own filter (its helpers are local to the
+        # filter's file): every raw input a step, and the first signal's order-0 output
+        stepped = [f"svf_f{k}" for k in range(len(syms))]
+        er += [
+            f"  [{', '.join(st)}] = {name}_eval({', '.join(first)});",
+            f"  svf_step = ones(size({ref}));",
+            "  svf_step(1) = 0;",
+            f"  [{', '.join(stepped)}] = {name}_filter(dt, {', '.join('svf_step' for _ in raws)});",
+            "  svf_phi = 1 - svf_f0;",
+            "  svf_phi(1) = 1;",
+        ]
+        er += [
+            f"  {b} = {b} + {side} * (abs(svf_st_{r}) + svf_st_{a}) * svf_phi;"
+            for b, (r, a, side) in exprset.startup.items()
+        ]
+    er.append("end")
     return {
         f"{name}_eval.m": "\n".join(ev) + "\n",
         f"{name}_filter.m": "\n".join(fi) + "\n",

@@ -155,7 +155,25 @@ def generate_python(
         f"evaluate_raw(dt, {', '.join(raws)}) -> dict of {', '.join(outs)}",
     ]
     head = header_lines(exprset, filt, calls)
-    reserved = {"dt", "numpy", "math", "shape", "evaluate", "evaluate_raw", "filter_signals"}
+    reserved = {
+        "dt",
+        "numpy",
+        "math",
+        "shape",
+        "evaluate",
+        "evaluate_raw",
+        "filter_signals",
+        "out",
+        "static",
+        "step",
+        "phi",
+        "STARTUP",
+        "bound",
+        "res",
+        "thr",
+        "side",
+        "term",
+    }
     taken = set(syms) | set(outs) | set(raws) | reserved
     clash = (set(syms) | set(outs)) & (reserved | set(raws))
     if clash:
@@ -199,7 +217,33 @@ def generate_python(
     lines += ["", f"def evaluate_raw(dt, {', '.join(raws)}):"]
     lines.append('    """Filter the raw samples, then evaluate the expressions."""')
     lines.append(f"    f = filter_signals(dt, {', '.join(raws)})")
-    lines.append(f"    return evaluate({', '.join(f'f[{s!r}]' for s in syms)})")
+    if not exprset.startup:
+        lines.append(f"    return evaluate({', '.join(f'f[{s!r}]' for s in syms)})")
+        return {f"{name}.py": "\n".join(lines) + "\n"}
+    lines.append(f"    out = evaluate({', '.join(f'f[{s!r}]' for s in syms)})")
+    # the start-up term: the outputs on the first raw samples with every derivative zero
+    first = []
+    for sname, ssyms in exprset.signals.items():
+        first.append(f"_raw({sname!r}, raw_{sname}).ravel()[0]")
+        first += ["0.0"] * (len(ssyms) - 1)
+    terms, _scale = output_weights(filt, 0)
+    comb = " + ".join(f"({w!r}) * x[{j}]" for j, w in terms)
+    lines += [
+        f"    static = evaluate({', '.join(first)})",
+        f"    n = f[{syms[0]!r}].shape[0]",
+        "    step = numpy.ones(n)",
+        "    step[0] = 0.0",
+        "    Ad, b0, b1 = _coefficients(FILTER_ORDER, dt / FILTER_TAU)",
+        "    x = _states(Ad, b0, b1, step)",
+        f"    phi = 1.0 - ({comb})",
+        "    phi[0] = 1.0",
+        "    for bound, (res, thr, side) in STARTUP.items():",
+        "        term = abs(float(static[res])) + float(static[thr])",
+        "        out[bound] = out[bound] + side * term * phi",
+        "    return out",
+    ]
+    startup_line = f"STARTUP = {dict(exprset.startup)!r}"
+    lines.insert(lines.index(f"FILTER_ORDER = {filt.order}") + 1, startup_line)
     return {f"{name}.py": "\n".join(lines) + "\n"}
 
 

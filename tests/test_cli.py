@@ -219,24 +219,26 @@ def noisy_run():
 
 
 def _check_generated(module, arrs, run, tau):
+    """The generated module gives the library's residuals, thresholds and alarms."""
     dt = float(run.t[1] - run.t[0])
     raw = run.signals("measured")
     gen = module.evaluate_raw(dt, **{f"raw_{s}": raw[s] for s in module.SIGNALS})
     ev = arrs.evaluate(run, method="filter", tau=tau)
     _, plain, _ = evaluate_expressions(arrs, run, method="filter", tau=tau, startup_bound=False)
-    after = run.t > 20 * tau  # the start-up bound has decayed below 1e-6 of itself
     for name in arrs.names:
         np.testing.assert_allclose(gen[f"r_{name}"], ev.residuals[name], rtol=1e-9, atol=1e-9)
-        for k in ("a", "lo", "hi"):
-            np.testing.assert_allclose(
-                gen[f"{k}_{name}"], plain[f"{k}_{name}"], rtol=1e-9, atol=1e-9
-            )
+        # thresholds with the filters' start-up term, as the library's
+        np.testing.assert_allclose(gen[f"a_{name}"], ev.thresholds[name], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(gen[f"hi_{name}"], ev.upper[name], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(gen[f"lo_{name}"], ev.lower[name], rtol=1e-9, atol=1e-12)
+        # the start-up term is there (it widens the bound at the start) and decays
+        assert gen[f"a_{name}"][0] > plain[f"a_{name}"][0]
+        late = run.t > 20 * tau
         np.testing.assert_allclose(
-            gen[f"a_{name}"][after], ev.thresholds[name][after], rtol=1e-6, atol=1e-9
+            gen[f"a_{name}"][late], plain[f"a_{name}"][late], rtol=1e-6, atol=1e-9
         )
-        # the library's start-up term only widens the bounds
-        assert np.all(ev.thresholds[name] >= gen[f"a_{name}"] - 1e-12)
-        assert not ev.alarms[name][after].any()
+        r, lo, hi = gen[f"r_{name}"], gen[f"lo_{name}"], gen[f"hi_{name}"]
+        assert not ((r < lo) | (r > hi)).any()  # no false alarm, from the first sample on
 
 
 def test_generated_python_matches_library_api(tmp_path, noisy_run):
