@@ -371,87 +371,6 @@ def _lazy_lambdify(args: list[sp.Symbol], exprs: list[sp.Expr], cse: bool):
     return call
 
 
-def _affine_form(
-    exprs: Sequence[sp.Expr], inputs: Sequence[sp.Symbol]
-) -> tuple[list[sp.Expr], np.ndarray, np.ndarray] | None:
-    """``(features, C, b)`` with ``exprs = C @ features + b``, or None.
-
-    The features are the inputs and their absolute values: a linear time-invariant ARR's
-    residual is affine in its signals, its BG-LFT threshold affine in their magnitudes.
-    """
-    allowed = set(inputs)
-    features: list[sp.Expr] = []
-    index: dict[sp.Expr, int] = {}
-    rows: list[dict[int, float]] = []
-    consts: list[float] = []
-    for e in exprs:
-        row: dict[int, float] = {}
-        const = 0.0
-        for term, coeff in sp.expand(e).as_coefficients_dict().items():
-            if not coeff.is_number:
-                return None
-            if term == 1:
-                const += float(coeff)
-                continue
-            base = term.args[0] if isinstance(term, sp.Abs) else term
-            if base not in allowed:
-                return None
-            if term not in index:
-                index[term] = len(features)
-                features.append(term)
-            row[index[term]] = row.get(index[term], 0.0) + float(coeff)
-        rows.append(row)
-        consts.append(const)
-    if not features:
-        return None
-    C = np.zeros((len(exprs), len(features)))
-    for i, row in enumerate(rows):
-        for j, c in row.items():
-            C[i, j] = c
-    return features, C, np.array(consts)
-
-
-def _affine_source(names: Sequence[str], affine, inputs: Sequence[sp.Symbol]) -> str:
-    """A kernel for outputs affine in the inputs and their magnitudes: one matrix product.
-
-    Per block the features (inputs, |inputs|) are gathered into one buffer and a single
-    ``matmul`` writes every output: about a third of the numpy calls of the general
-    kernel, which is what bounds numpy on long sets of small operations.
-    """
-    features, C, b = affine
-    pos = {s: k for k, s in enumerate(inputs)}
-    lines = ["def kernel(ins, ps, outs, n, chunk, check):", "    flagged = []"]
-    lines.append("    " + "".join(f"X{k}, " for k in range(len(inputs))) + "= ins")
-    lines.append("    " + "".join(f"O{k}, " for k in range(len(names))) + "= outs")
-    lines.append(f"    C = np.array({C.tolist()!r})")
-    lines.append(f"    S = np.empty(({len(features)}, chunk))")
-    lines.append(f"    T = np.empty(({len(names)}, chunk))")
-    lines.append("    for lo in range(0, n, chunk):")
-    lines.append("        hi = min(lo + chunk, n)")
-    lines.append("        m = hi - lo")
-    lines += [f"        x{k} = X{k}[lo:hi]" for k in range(len(inputs))]
-    total = " + ".join(f"x{k}.sum()" for k in range(len(inputs)))
-    lines.append(f"        if check and not isfinite({total}):")
-    lines.append("            flagged.append((lo, hi))")
-    lines.append("        s = S[:, :m] if m < chunk else S")
-    lines.append("        r = T[:, :m] if m < chunk else T")
-    for j, f in enumerate(features):
-        if isinstance(f, sp.Abs):
-            lines.append(f"        np.absolute(x{pos[f.args[0]]}, out=s[{j}])")
-        else:
-            lines.append(f"        s[{j}] = x{pos[f]}")
-    # non-finite inputs are flagged above; the product of a NaN need not warn as well
-    lines.append("        with np.errstate(invalid='ignore', over='ignore'):")
-    lines.append("            np.matmul(C, s, out=r)")
-    for i in range(len(names)):
-        if b[i] != 0.0:
-            lines.append(f"        np.add(r[{i}], {float(b[i])!r}, out=O{i}[lo:hi])")
-        else:
-            lines.append(f"        O{i}[lo:hi] = r[{i}]")
-    lines.append("    return flagged")
-    return "\n".join(lines) + "\n"
-
-
 # --------------------------------------------------------------------------------------
 # The C backend: codegen.c's kernel compiled with gcc, called through ctypes.
 # --------------------------------------------------------------------------------------
@@ -766,12 +685,7 @@ def compile_expressions(
     run = None
     source = ""
     if backend == "numpy":
-        affine = None if free_syms else _affine_form(ordered, input_syms)
-        source = (
-            _affine_source(names, affine, input_syms)
-            if affine is not None
-            else _numpy_source(names, ordered, input_syms, free_syms, cse)
-        )
+        source = _numpy_source(names, ordered, input_syms, free_syms, cse)
         namespace: dict[str, Any] = {"np": np, "math": math, "isfinite": math.isfinite}
         # The source is generated here from sympy trees, never from user text.
         exec(compile(source, "<codegen.numeric kernel>", "exec"), namespace)
