@@ -95,6 +95,7 @@ def _solve_unique(expr: sp.Expr, unknown: sp.Symbol, owner: str, what: str) -> s
     try:
         sols = sp.solve(sp.Eq(expr, 0), unknown, dict=False)
     except (NotImplementedError, ValueError, TypeError) as exc:
+        # sympy.solve signals a law it cannot invert with these (not a stub of ours)
         raise DerivationError(f"cannot invert the law of {owner} for its {what}: {exc}") from exc
     if len(sols) != 1:
         raise DerivationError(
