@@ -9,7 +9,11 @@ Backends (one interface, :class:`CompiledExpressions`):
 ``"numpy"`` (default)
     Generated Python source: CSE across all outputs, then every operation as a numpy
     ufunc writing in place (``out=``) into scratch buffers of ``chunk_size`` samples, so
-    that the intermediate results stay in cache; no compiler needed.
+    that the intermediate results stay in cache; no compiler needed.  An output that is a
+    sum of scaled terms (an LTI residual, a BG-LFT threshold) is a *linear layer*: its
+    terms' array factors are computed into the rows of a feature block and the sums are
+    one BLAS matrix product per group of outputs sharing terms.  Long inputs are split
+    over threads (:func:`default_threads`): ufuncs and BLAS release the GIL.
 ``"c"``
     The same CSE'd expressions printed as a C99 loop (:mod:`codegen.c`), compiled with the
     system ``gcc`` into a shared library and called through :mod:`ctypes`.
@@ -36,6 +40,7 @@ import shutil
 import subprocess
 import tempfile
 from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -52,6 +57,7 @@ __all__ = [
     "available_backends",
     "compile_expressions",
     "compile_scalar",
+    "default_threads",
 ]
 
 #: Backend names accepted by :func:`compile_expressions`.
@@ -59,7 +65,11 @@ BACKENDS = ("numpy", "c", "lambdify")
 
 NanPolicy = Literal["raise", "propagate"]
 
-_DEFAULT_CHUNK = 16384
+# Samples per chunk of the numpy kernel: L2-sized when one thread runs it; longer when
+# threads share the GIL, whose hand-offs per call then cost more than cache misses
+# (measured in benchmarks/bench_codegen.py).
+_SERIAL_CHUNK = 8192
+_PARALLEL_CHUNK = 131072
 
 
 def _as_symbol(s: sp.Symbol | str) -> sp.Symbol:
@@ -299,17 +309,85 @@ class _NumpyKernel:
         return self._binary_chain(b, [("power", self._scalar(ex))], target)
 
 
+def _linear_terms(expr: sp.Expr, is_array: Callable[[sp.Expr], bool]):
+    """``({atom: coefficient}, scalar part)`` of *expr* read as a sum of scaled array atoms.
+
+    An atom is the product of a term's array-valued factors; its coefficient gathers the
+    scalar factors (numbers and per-call parameters) of every term with that atom.
+    """
+    coeffs: dict[sp.Expr, sp.Expr] = {}
+    scalars: list[sp.Expr] = []
+    for term in sp.Add.make_args(expr):
+        if not is_array(term):
+            scalars.append(term)
+            continue
+        factors = sp.Mul.make_args(term)
+        atom = sp.Mul(*[f for f in factors if is_array(f)])
+        coeff = sp.Mul(*[f for f in factors if not is_array(f)])
+        coeffs[atom] = coeffs.get(atom, sp.S.Zero) + coeff
+    return coeffs, sp.Add(*scalars)
+
+
+def _components(supports: Mapping[int, set[sp.Expr]]) -> list[list[int]]:
+    """Groups of outputs that share atoms (connected components), in first-seen order."""
+    groups: list[tuple[list[int], set[sp.Expr]]] = []
+    for k, atoms in supports.items():
+        joined = [g for g in groups if g[1] & atoms]
+        members, union = [k], set(atoms)
+        for g in joined:
+            members = g[0] + members
+            union |= g[1]
+            groups.remove(g)
+        groups.append((sorted(members), union))
+    return [g[0] for g in groups]
+
+
+def _finiteness_witnesses(
+    inputs: Sequence[sp.Symbol], linear: Mapping[int, tuple[dict[sp.Expr, sp.Expr], sp.Expr]]
+) -> list[str]:
+    """Arrays whose chunk sums are finite only if every input's chunk is finite.
+
+    A linear output with a nonzero numeric coefficient on ``x`` or ``|x|`` is not finite
+    where ``x`` is not (IEEE: a non-finite term makes any sum non-finite, whatever the
+    other terms), so summing that output, just computed and still in cache, checks ``x``;
+    the inputs no output covers this way are summed themselves.
+    """
+    covers: dict[int, set[sp.Symbol]] = {}
+    for k, (coeffs, _) in linear.items():
+        for atom, c in coeffs.items():
+            base = atom.args[0] if isinstance(atom, sp.Abs) else atom
+            if base in inputs and c.is_Number and c != 0:
+                covers.setdefault(k, set()).add(base)
+    left = set(inputs)
+    chosen: list[str] = []
+    while covers:  # greedy set cover: the output covering most unchecked inputs first
+        k = max(covers, key=lambda j: (len(covers[j] & left), -j))
+        if not covers[k] & left:
+            break
+        chosen.append(f"o{k}")
+        left -= covers.pop(k)
+    return chosen + [f"x{k}" for k, x in enumerate(inputs) if x in left]
+
+
 def _numpy_source(
     names: Sequence[str],
     exprs: Sequence[sp.Expr],
     inputs: Sequence[sp.Symbol],
     free: Sequence[sp.Symbol],
     cse: bool,
-) -> str:
-    """Source of ``kernel(ins, ps, outs, n, chunk, check)`` evaluating *exprs* by chunks.
+) -> tuple[str, tuple[tuple[int, ...], ...]]:
+    """Source of ``kernel(ins, ps, outs, blocks, start, stop, chunk, check)``, and groups.
 
-    With *check*, it returns the ``(lo, hi)`` chunks whose inputs do not sum to a finite
-    number (summing a chunk still in cache is far cheaper than a separate pass).
+    The kernel walks samples ``start:stop`` by chunks.  An output with two or more array
+    terms is a linear layer: its atoms (inputs, ``|x|``, products, any other array
+    subexpression) are computed into the rows of one feature block by ufuncs, and every
+    group of outputs sharing atoms is one matrix product of its coefficients with its
+    rows.  One BLAS call replaces the two ufunc passes (scale, then add) each term costs
+    otherwise, which is what bounds numpy on the residuals and thresholds of an LTI ARR.
+    Other outputs are chains of in-place ufuncs.  With *check*, the kernel returns the
+    ``(lo, hi)`` chunks whose inputs may not all be finite (see
+    :func:`_finiteness_witnesses`); summing a chunk still in cache is far cheaper than a
+    separate pass.
     """
     array_syms = {s: f"x{k}" for k, s in enumerate(inputs)}
     scalar_syms = {s: f"p{k}" for k, s in enumerate(free)}
@@ -318,24 +396,85 @@ def _numpy_source(
     else:
         repl, reduced = [], list(exprs)
     gen = _NumpyKernel(array_syms, scalar_syms)
+    for lhs, _ in repl:  # CSE temporaries are arrays or scalars as their definitions are
+        gen.env[lhs] = _Operand(str(lhs), False)
+    for lhs, e in repl:
+        gen.env[lhs] = _Operand(str(lhs), gen._is_array(e))
+
+    # The linear layer: which outputs, their atoms (the feature rows) and coefficients.
+    linear: dict[int, tuple[dict[sp.Expr, sp.Expr], sp.Expr]] = {}
+    for k, e in enumerate(reduced):
+        coeffs, const = _linear_terms(e, gen._is_array)
+        if len(coeffs) >= 2:
+            linear[k] = (coeffs, const)
+    groups = _components({k: set(c) for k, (c, _) in linear.items()})
+    # Feature rows, group after group; a row of ones after a group's atoms carries the
+    # constants of its outputs into the product.
+    rows: dict[sp.Expr, int] = {}
+    ones: list[int] = []
+    spans: list[tuple[int, int]] = []
+    for g in groups:
+        first = len(rows) + len(ones)
+        for k in g:
+            for atom in linear[k][0]:
+                if atom not in rows:
+                    rows[atom] = len(rows) + len(ones)
+        if any(linear[k][1] != 0 for k in g):
+            ones.append(len(rows) + len(ones))
+        spans.append((first, len(rows) + len(ones)))
+    row_of_temp = {lhs: rows[lhs] for lhs, _ in repl if lhs in rows}
+
     stmts: list[tuple[sp.Symbol | int, sp.Expr]] = list(repl) + list(enumerate(reduced))
     last_use: dict[sp.Symbol, int] = {}
     for idx, (_, e) in enumerate(stmts):
         for s in e.free_symbols:
             last_use[s] = idx
     held: dict[sp.Symbol, int] = {}  # CSE temporaries and the buffer each one occupies
+    done: set[sp.Expr] = set()  # atoms already in their feature row
     for idx, (lhs, e) in enumerate(stmts):
         if isinstance(lhs, sp.Symbol):
-            op = gen.emit(e)
-            if op.owned is not None:
-                held[lhs] = op.owned
+            if lhs in row_of_temp:  # computed straight into its feature row
+                op = gen.emit(e, target=f"f{row_of_temp[lhs]}")
+                done.add(lhs)
+            else:
+                op = gen.emit(e)
+                if op.owned is not None:
+                    held[lhs] = op.owned
             gen.env[lhs] = _Operand(op.code, op.is_array)  # shared: consumers must not steal it
+        elif lhs in linear:
+            for atom in linear[lhs][0]:
+                if atom not in done:
+                    gen.emit(atom, target=f"f{rows[atom]}")
+                    done.add(atom)
         else:
             gen.emit(e, target=f"o{lhs}")
         for s, last in last_use.items():
             if last == idx and s in held:
                 gen.free.append(held.pop(s))
-    lines = ["def kernel(ins, ps, outs, n, chunk, check):", "    flagged = []"]
+
+    # One matrix product per group.  It goes straight into the group's output rows when
+    # the outputs are rows of one array (``blocks``), else through the scratch T.
+    layer: list[str] = []
+    for gi, (g, (lo, hi)) in enumerate(zip(groups, spans, strict=True)):
+        atoms = sorted({a for k in g for a in linear[k][0]}, key=rows.__getitem__)
+        matrix = [[linear[k][0].get(a, sp.S.Zero) for a in atoms] for k in g]
+        if hi - lo > len(atoms):  # the ones row
+            matrix = [[*row, linear[k][1]] for row, k in zip(matrix, g, strict=True)]
+        codes = [[gen._scalar(c).code for c in row] for row in matrix]
+        gen.pre.append(f"C{gi} = np.array([{', '.join('[' + ', '.join(r) + ']' for r in codes)}])")
+        gen.pre.append(f"Y{gi} = None if blocks is None else blocks[{gi}]")
+        layer.append(f"y = T[:{len(g)}, :m] if Y{gi} is None else Y{gi}[:, lo:hi]")
+        # Column blocks keep each product under OpenBLAS's threading threshold
+        # (m*n*k < 65536*4): its worker threads would fight the evaluator's own.
+        cols = max(1024, (1 << 17) // (len(g) * (hi - lo)) // 1024 * 1024)
+        layer.append(f"for c in range(0, m, {cols}):")
+        layer.append(f"    d = min(c + {cols}, m)")
+        layer.append(f"    np.matmul(C{gi}, S[{lo}:{hi}, c:d], out=y[:, c:d])")
+        layer.append(f"if Y{gi} is None:")
+        layer += [f"    np.copyto(o{k}, y[{j}])" for j, k in enumerate(g)]
+    tmax = max((len(g) for g in groups), default=0)
+
+    lines = ["def kernel(ins, ps, outs, blocks, start, stop, chunk, check):", "    flagged = []"]
     if inputs:
         lines.append("    " + "".join(f"X{k}, " for k in range(len(inputs))) + "= ins")
     if free:
@@ -343,20 +482,28 @@ def _numpy_source(
     lines.append("    " + "".join(f"O{k}, " for k in range(len(names))) + "= outs")
     lines += [f"    {p}" for p in gen.pre]
     lines += [f"    B{k} = np.empty(chunk)" for k in range(gen.nbuf)]
-    lines.append("    for lo in range(0, n, chunk):")
-    lines.append("        hi = min(lo + chunk, n)")
-    if gen.nbuf:
-        lines.append("        m = hi - lo")
+    if groups:
+        lines.append(f"    S = np.empty(({len(rows) + len(ones)}, chunk))")
+        lines += [f"    S[{r}] = 1.0" for r in ones]
+        lines.append(f"    T = np.empty(({tmax}, chunk))")
+    lines.append("    for lo in range(start, stop, chunk):")
+    lines.append("        hi = min(lo + chunk, stop)")
+    lines.append("        m = hi - lo")
     lines += [f"        x{k} = X{k}[lo:hi]" for k in range(len(inputs))]
     lines += [f"        t{k} = B{k}[:m]" for k in range(gen.nbuf)]
+    lines += [f"        f{j} = S[{j}, :m]" for j in sorted(rows.values())]
     lines += [f"        o{k} = O{k}[lo:hi]" for k in range(len(names))]
-    if inputs:
-        total = " + ".join(f"x{k}.sum()" for k in range(len(inputs)))
-        lines.append(f"        if check and not isfinite({total}):")
-        lines.append("            flagged.append((lo, hi))")
     lines += [f"        {b}" for b in gen.body]
+    if layer:
+        # A non-finite input is the check's business: the product need not warn of it.
+        lines.append('        with np.errstate(invalid="ignore"):')
+        lines += [f"            {b}" for b in layer]
+    if inputs:
+        sums = [f"isfinite({v}.sum())" for v in _finiteness_witnesses(inputs, linear)]
+        lines.append(f"        if check and not ({' and '.join(sums)}):")
+        lines.append("            flagged.append((lo, hi))")
     lines.append("    return flagged")
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines) + "\n", tuple(tuple(g) for g in groups)
 
 
 def _lazy_lambdify(args: list[sp.Symbol], exprs: list[sp.Expr], cse: bool):
@@ -417,6 +564,99 @@ def _build_c(source: str, func: str, nin: int, npar: int, nout: int) -> Callable
 
 
 # --------------------------------------------------------------------------------------
+# Threads: chunks are independent, and numpy's ufuncs, BLAS and ctypes calls release the
+# GIL, so the samples are split into one span per thread.
+# --------------------------------------------------------------------------------------
+
+#: Environment variable overriding the default number of evaluation threads.
+THREADS_ENV = "BONDGRAPH_FDI_THREADS"
+_MIN_CHUNKS_PER_THREAD = 4  # below this, thread hand-off costs more than it saves
+_POOL: ThreadPoolExecutor | None = None
+
+
+def default_threads() -> int:
+    """Threads an evaluator uses unless told otherwise.
+
+    The value of the ``BONDGRAPH_FDI_THREADS`` environment variable if set, else the CPUs
+    this process may run on, at most 8 (more rarely pays: the evaluation is memory-bound).
+
+    Returns
+    -------
+    int
+
+    Examples
+    --------
+    >>> default_threads() >= 1
+    True
+    """
+    env = os.environ.get(THREADS_ENV)
+    if env:
+        try:
+            value = int(env)
+        except ValueError:
+            value = 0
+        if value < 1:
+            raise CodegenError(f"{THREADS_ENV}={env!r} is not a positive integer")
+        return value
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cpus = os.cpu_count() or 1
+    return max(1, min(cpus, 8))
+
+
+def _pool(workers: int) -> ThreadPoolExecutor:
+    global _POOL
+    if _POOL is None or _POOL._max_workers < workers:
+        _POOL = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="codegen")
+    return _POOL
+
+
+def _forget_pool() -> None:
+    # A forked child (a process-pool worker) inherits the pool but not its threads.
+    global _POOL
+    _POOL = None
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_pool)
+
+
+Span = Callable[[list, list, list, Any, int, int, int, bool], list[tuple[int, int]]]
+
+
+def _spread(
+    span: Span, threads: int, serial_chunk: int, parallel_chunk: int
+) -> Callable[..., list[tuple[int, int]]]:
+    """``run(ins, ps, outs, blocks, n, check)``: *span* on chunk-aligned parts of ``0:n``.
+
+    ``span(ins, ps, outs, blocks, lo, hi, chunk, check)`` evaluates samples ``lo:hi``
+    and returns its flagged chunks.  The parts are at least four parallel chunks long.
+    """
+
+    def run(
+        ins: list[np.ndarray],
+        ps: list[float],
+        outs: list[np.ndarray],
+        blocks: list[np.ndarray] | None,
+        n: int,
+        check: bool,
+    ) -> list[tuple[int, int]]:
+        parts = min(threads, n // (_MIN_CHUNKS_PER_THREAD * parallel_chunk))
+        if parts <= 1:
+            return span(ins, ps, outs, blocks, 0, n, min(serial_chunk, n), check)
+        step = -(-n // (parts * parallel_chunk)) * parallel_chunk
+        pool = _pool(parts)
+        futures = [
+            pool.submit(span, ins, ps, outs, blocks, lo, min(lo + step, n), parallel_chunk, check)
+            for lo in range(0, n, step)
+        ]
+        return [bad for f in futures for bad in f.result()]
+
+    return run
+
+
+# --------------------------------------------------------------------------------------
 # The evaluator object
 # --------------------------------------------------------------------------------------
 
@@ -461,11 +701,13 @@ class CompiledExpressions:
     function: Callable[..., Sequence[np.ndarray]]
     backend: str = "numpy"
     nan_policy: str = "raise"
-    chunk_size: int = _DEFAULT_CHUNK
+    chunk_size: int | None = None
+    threads: int = 1
     source: str = ""
     _run: Callable[..., list[tuple[int, int]]] | None = field(
         default=None, repr=False, compare=False
     )
+    _groups: tuple[tuple[int, ...], ...] = field(default=(), repr=False, compare=False)
 
     def __call__(
         self,
@@ -524,8 +766,16 @@ class CompiledExpressions:
             full = [a if a.ndim == 1 else np.full(n, float(a)) for a in arrays]
         else:
             full = [a if a.ndim == 1 else np.broadcast_to(a, (n,)) for a in arrays]
-        outs = [self._out_array(out, name, n) for name in self.names]
-        flagged = self._run(full, pvals, outs, n, check)
+        blocks = None
+        if out is None and self._groups:
+            # A group's outputs as rows of one array: its product writes them directly.
+            blocks = [np.empty((len(g), n)) for g in self._groups]
+            pairs = zip(self._groups, blocks, strict=True)
+            row = {k: b[j] for g, b in pairs for j, k in enumerate(g)}
+            outs = [row[k] if k in row else np.empty(n) for k in range(len(self.names))]
+        else:
+            outs = [self._out_array(out, name, n) for name in self.names]
+        flagged = self._run(full, pvals, outs, blocks, n, check)
         if flagged:
             self._bad(full, outs, flagged)
         result = dict(zip(self.names, outs, strict=True))
@@ -622,7 +872,8 @@ def compile_expressions(
     cse: bool = True,
     backend: str = "numpy",
     nan_policy: NanPolicy = "raise",
-    chunk_size: int = _DEFAULT_CHUNK,
+    chunk_size: int | None = None,
+    threads: int | None = None,
 ) -> CompiledExpressions:
     """Compile named expressions into one vectorised evaluator.
 
@@ -643,8 +894,13 @@ def compile_expressions(
     nan_policy : {"raise", "propagate"}
         What a NaN or infinite input does: raise :class:`DataError` naming the signal and
         the first bad sample, or make the outputs NaN at the bad samples.
-    chunk_size : int
-        Samples per block of the ``"numpy"`` and ``"c"`` backends (cache locality).
+    chunk_size : int, optional
+        Samples per block of the ``"numpy"`` and ``"c"`` backends (cache locality);
+        default 8192 on one thread, 131072 when the samples are split over threads.
+    threads : int, optional
+        Threads the ``"numpy"`` and ``"c"`` backends split long inputs over (each takes
+        at least four chunks); default :func:`default_threads`.  The values do not depend
+        on it: every sample is computed by the same operations.
 
     Returns
     -------
@@ -668,8 +924,11 @@ def compile_expressions(
         raise CodegenError(f"unknown backend {backend!r}; choose one of {BACKENDS}")
     if nan_policy not in ("raise", "propagate"):
         raise CodegenError(f"nan_policy must be 'raise' or 'propagate', not {nan_policy!r}")
-    if chunk_size < 1:
-        raise CodegenError(f"chunk_size must be positive, not {chunk_size}")
+    if chunk_size is not None and (not isinstance(chunk_size, int) or chunk_size < 1):
+        raise CodegenError(f"chunk_size must be a positive integer, not {chunk_size!r}")
+    nthreads = default_threads() if threads is None else threads
+    if not isinstance(nthreads, int) or nthreads < 1:
+        raise CodegenError(f"threads must be a positive integer, not {threads!r}")
     input_syms = [_as_symbol(s) for s in inputs]
     free_syms = [_as_symbol(s) for s in free_params]
     bound = {_as_symbol(k): sp.Float(float(v)) for k, v in (params or {}).items()}
@@ -684,17 +943,20 @@ def compile_expressions(
     )
     run = None
     source = ""
+    groups: tuple[tuple[int, ...], ...] = ()
     if backend == "numpy":
-        source = _numpy_source(names, ordered, input_syms, free_syms, cse)
+        source, groups = _numpy_source(names, ordered, input_syms, free_syms, cse)
         namespace: dict[str, Any] = {"np": np, "math": math, "isfinite": math.isfinite}
         # The source is generated here from sympy trees, never from user text.
         exec(compile(source, "<codegen.numeric kernel>", "exec"), namespace)
         kernel = namespace["kernel"]
 
-        def run(
-            ins: list[np.ndarray], ps: list[float], outs: list[np.ndarray], n: int, check: bool
-        ) -> list[tuple[int, int]]:
-            return kernel(ins, ps, outs, n, min(chunk_size, n), check)
+        def span(ins, ps, outs, blocks, lo, hi, chunk, check):
+            return kernel(ins, ps, outs, blocks, lo, hi, chunk, check)
+
+        run = _spread(
+            span, nthreads, chunk_size or _SERIAL_CHUNK, chunk_size or _PARALLEL_CHUNK
+        )
 
     elif backend == "c":
         from codegen.c import c_kernel_source
@@ -703,21 +965,22 @@ def compile_expressions(
         source = c_kernel_source(cname, names, ordered, input_syms, free_syms, cse=cse)
         cfunc = _build_c(source, cname, len(input_syms), len(free_syms), len(names))
 
-        def run(
-            ins: list[np.ndarray], ps: list[float], outs: list[np.ndarray], n: int, check: bool
-        ) -> list[tuple[int, int]]:
+        # The kernel flags non-finite inputs itself; blocks of 64k samples keep the ctypes
+        # call overhead (a few microseconds) negligible.  ctypes releases the GIL.
+        step = max(chunk_size or 0, 1 << 16)
+
+        def span(ins, ps, outs, blocks, lo, hi, chunk, check):
             iptr = [a.ctypes.data for a in ins]
             optr = [o.ctypes.data for o in outs]
             flagged = []
-            # The kernel flags non-finite inputs itself; blocks of 64k samples keep the
-            # ctypes call overhead (a few microseconds) negligible.
-            step = max(chunk_size, 1 << 16)
-            for lo in range(0, n, step):
-                m = min(step, n - lo)
-                off = 8 * lo
+            for b in range(lo, hi, step):
+                m = min(step, hi - b)
+                off = 8 * b
                 if cfunc(m, *[p + off for p in iptr], *ps, *[p + off for p in optr]) and check:
-                    flagged.append((lo, lo + m))
+                    flagged.append((b, b + m))
             return flagged
+
+        run = _spread(span, nthreads, step, step)
 
     return CompiledExpressions(
         names=names,
@@ -728,8 +991,10 @@ def compile_expressions(
         backend=backend,
         nan_policy=nan_policy,
         chunk_size=chunk_size,
+        threads=nthreads,
         source=source,
         _run=run,
+        _groups=groups,
     )
 
 
