@@ -431,6 +431,11 @@ def _numpy_source(
             last_use[s] = idx
     held: dict[sp.Symbol, int] = {}  # CSE temporaries and the buffer each one occupies
     done: set[sp.Expr] = set()  # atoms already in their feature row
+    for atom, r in sorted(rows.items(), key=lambda item: item[1]):
+        if atom in array_syms:  # an input: copied first, then read from the cached copy
+            gen.body.append(f"np.copyto(f{r}, {gen.env[atom].code})")
+            gen.env[atom] = _Operand(f"f{r}", True)
+            done.add(atom)
     for idx, (lhs, e) in enumerate(stmts):
         if isinstance(lhs, sp.Symbol):
             if lhs in row_of_temp:  # computed straight into its feature row
@@ -455,6 +460,9 @@ def _numpy_source(
     # One matrix product per group.  It goes straight into the group's output rows when
     # the outputs are rows of one array (``blocks``), else through the scratch T.
     layer: list[str] = []
+    # Views of the scratch buffers, made once per call and again for a last short chunk.
+    views = [f"t{k} = B{k}[:m]" for k in range(gen.nbuf)]
+    views += [f"f{j} = S[{j}, :m]" for j in sorted(rows.values())]
     for gi, (g, (lo, hi)) in enumerate(zip(groups, spans, strict=True)):
         atoms = sorted({a for k in g for a in linear[k][0]}, key=rows.__getitem__)
         matrix = [[linear[k][0].get(a, sp.S.Zero) for a in atoms] for k in g]
@@ -463,13 +471,17 @@ def _numpy_source(
         codes = [[gen._scalar(c).code for c in row] for row in matrix]
         gen.pre.append(f"C{gi} = np.array([{', '.join('[' + ', '.join(r) + ']' for r in codes)}])")
         gen.pre.append(f"Y{gi} = None if blocks is None else blocks[{gi}]")
-        layer.append(f"y = T[:{len(g)}, :m] if Y{gi} is None else Y{gi}[:, lo:hi]")
+        views += [f"g{gi} = S[{lo}:{hi}, :m]", f"u{gi} = T[:{len(g)}, :m]"]
+        layer.append(f"y = u{gi} if Y{gi} is None else Y{gi}[:, lo:hi]")
         # Column blocks keep each product under OpenBLAS's threading threshold
         # (m*n*k < 65536*4): its worker threads would fight the evaluator's own.
         cols = max(1024, (1 << 17) // (len(g) * (hi - lo)) // 1024 * 1024)
-        layer.append(f"for c in range(0, m, {cols}):")
-        layer.append(f"    d = min(c + {cols}, m)")
-        layer.append(f"    np.matmul(C{gi}, S[{lo}:{hi}, c:d], out=y[:, c:d])")
+        layer.append(f"if m <= {cols}:")
+        layer.append(f"    np.matmul(C{gi}, g{gi}, out=y)")
+        layer.append("else:")
+        layer.append(f"    for c in range(0, m, {cols}):")
+        layer.append(f"        d = min(c + {cols}, m)")
+        layer.append(f"        np.matmul(C{gi}, g{gi}[:, c:d], out=y[:, c:d])")
         layer.append(f"if Y{gi} is None:")
         layer += [f"    np.copyto(o{k}, y[{j}])" for j, k in enumerate(g)]
     tmax = max((len(g) for g in groups), default=0)
@@ -486,12 +498,15 @@ def _numpy_source(
         lines.append(f"    S = np.empty(({len(rows) + len(ones)}, chunk))")
         lines += [f"    S[{r}] = 1.0" for r in ones]
         lines.append(f"    T = np.empty(({tmax}, chunk))")
+    lines.append("    m = chunk")
+    lines += [f"    {v}" for v in views]
     lines.append("    for lo in range(start, stop, chunk):")
-    lines.append("        hi = min(lo + chunk, stop)")
-    lines.append("        m = hi - lo")
+    lines.append("        hi = lo + chunk")
+    lines.append("        if hi > stop:")
+    lines.append("            hi = stop")
+    lines.append("            m = hi - lo")
+    lines += [f"            {v}" for v in views]
     lines += [f"        x{k} = X{k}[lo:hi]" for k in range(len(inputs))]
-    lines += [f"        t{k} = B{k}[:m]" for k in range(gen.nbuf)]
-    lines += [f"        f{j} = S[{j}, :m]" for j in sorted(rows.values())]
     lines += [f"        o{k} = O{k}[lo:hi]" for k in range(len(names))]
     lines += [f"        {b}" for b in gen.body]
     if layer:

@@ -52,8 +52,11 @@ def compile_set(**options):
 
 def test_sums_of_terms_become_matrix_products():
     src = compile_set().source
-    assert src.count("np.matmul(") == 2  # {r1, r2, c1, c2} and {a}
-    assert "np.multiply(x0, 5.0, out=o5)" in src  # the one-term output stays a ufunc
+    assert src.count(" = np.array([[") == 2  # coefficients of {r1, r2, c1, c2} and of {a}
+    assert any(  # the one-term output stays a ufunc
+        line.strip().startswith("np.multiply(") and line.strip().endswith(", 5.0, out=o5)")
+        for line in src.splitlines()
+    )
 
 
 @pytest.mark.parametrize("threads", [1, 2])
