@@ -39,6 +39,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import threading
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -586,7 +587,8 @@ def _build_c(source: str, func: str, nin: int, npar: int, nout: int) -> Callable
 #: Environment variable overriding the default number of evaluation threads.
 THREADS_ENV = "BONDGRAPH_FDI_THREADS"
 _MIN_CHUNKS_PER_THREAD = 4  # below this, thread hand-off costs more than it saves
-_POOL: ThreadPoolExecutor | None = None
+_POOL: tuple[ThreadPoolExecutor, int] | None = None  # the shared pool and its size
+_POOL_LOCK = threading.Lock()
 
 
 def default_threads() -> int:
@@ -622,15 +624,18 @@ def default_threads() -> int:
 
 def _pool(workers: int) -> ThreadPoolExecutor:
     global _POOL
-    if _POOL is None or _POOL._max_workers < workers:
-        _POOL = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="codegen")
-    return _POOL
+    with _POOL_LOCK:
+        if _POOL is None or _POOL[1] < workers:
+            _POOL = (ThreadPoolExecutor(workers, thread_name_prefix="codegen"), workers)
+        return _POOL[0]
 
 
 def _forget_pool() -> None:
-    # A forked child (a process-pool worker) inherits the pool but not its threads.
-    global _POOL
+    # A forked child (a process-pool worker) inherits the pool but not its threads, and
+    # perhaps the lock held.
+    global _POOL, _POOL_LOCK
     _POOL = None
+    _POOL_LOCK = threading.Lock()
 
 
 if hasattr(os, "register_at_fork"):
