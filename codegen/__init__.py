@@ -41,6 +41,7 @@ from codegen.numeric import (
     available_backends,
     compile_expressions,
     compile_scalar,
+    default_threads,
 )
 from codegen.octave import generate_octave
 from codegen.python import generate_python
@@ -61,6 +62,7 @@ __all__ = [
     "available_backends",
     "compile_expressions",
     "compile_scalar",
+    "default_threads",
     "evaluate_filtered",
     "filtered_signals",
     "generate_target",
