@@ -475,8 +475,8 @@ def _numpy_source(
         views += [f"g{gi} = S[{lo}:{hi}, :m]", f"u{gi} = T[:{len(g)}, :m]"]
         layer.append(f"y = u{gi} if Y{gi} is None else Y{gi}[:, lo:hi]")
         # Column blocks keep each product under OpenBLAS's threading threshold
-        # (m*n*k < 65536*4): its worker threads would fight the evaluator's own.
-        cols = max(1024, (1 << 17) // (len(g) * (hi - lo)) // 1024 * 1024)
+        # (m*n*k <= 65536*4): its worker threads would fight the evaluator's own.
+        cols = max(1024, (1 << 18) // (len(g) * (hi - lo)) // 1024 * 1024)
         layer.append(f"if m <= {cols}:")
         layer.append(f"    np.matmul(C{gi}, g{gi}, out=y)")
         layer.append("else:")
