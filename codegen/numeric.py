@@ -702,6 +702,10 @@ class CompiledExpressions:
     nan_policy : str
         ``"raise"``: a non-finite input raises :class:`DataError`; ``"propagate"``: the
         outputs are NaN at the samples where any input is NaN or infinite.
+    chunk_size : int or None
+        Samples per block as given to :func:`compile_expressions` (None: its defaults).
+    threads : int
+        Threads the ``"numpy"`` and ``"c"`` backends split long inputs over.
     source : str
         The generated source (Python or C); empty for ``"lambdify"``.
 
