@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import shutil
 import sys
 from pathlib import Path
 
@@ -9,6 +11,16 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "examples"))
+
+
+def requires_tool(name: str) -> pytest.MarkDecorator:
+    """Skip when the external tool ``name`` is missing, except in CI (``CI=true``), where
+    it is required: there the test runs and fails if the tool is absent."""
+    missing = shutil.which(name) is None and os.environ.get("CI") != "true"
+    return pytest.mark.skipif(missing, reason=f"{name} is not installed (CI installs it)")
+
+
+requires_octave = requires_tool("octave")
 
 
 @pytest.fixture

@@ -8,12 +8,12 @@ from __future__ import annotations
 
 import ctypes
 import importlib.util
-import shutil
 import subprocess
 
 import numpy as np
 import pytest
 import sympy as sp
+from conftest import requires_octave
 
 import codegen
 from bondgraph import simulate
@@ -105,10 +105,7 @@ def test_c_target(case, tmp_path):
     _compare(outs, _expected(arrs, run), es.names)
 
 
-@pytest.mark.skipif(
-    shutil.which("octave") is None and __import__("os").environ.get("CI") != "true",
-    reason="GNU Octave is not installed (CI installs it)",
-)
+@requires_octave
 def test_octave_target(case, tmp_path):
     arrs, run, est, es, ins = case
     codegen.write_target("octave", es, tmp_path, estimator=est)

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import sympy as sp
+from conftest import requires_octave
 
 import codegen
 from codegen import (
@@ -156,6 +157,7 @@ def run_octave(script: str, cwd: Path) -> None:
     assert res.returncode == 0, res.stdout + res.stderr
 
 
+@requires_octave
 @pytest.mark.parametrize("make", SETS)
 def test_octave_target_agrees_with_numpy(make, tmp_path):
     es = make()
