@@ -54,7 +54,8 @@ class Trajectory:
     states : dict of str to ndarray
         Every state (the plant's and the controllers').
     inputs : dict of str to ndarray
-        The inputs as the plant received them (actuator faults included).
+        The inputs as commanded: what the controller or the user sent, which is what a
+        diagnosis reads (as on a real robot, where the drive's output is not measured).
     measured : dict of str to ndarray
         What the sensors report: true value + bias faults + bounded noise.
     true : dict of str to ndarray
@@ -66,6 +67,9 @@ class Trajectory:
         The healthy parameter values of the run.
     sensor_bounds : dict of str to float
         Each sensor's error bound (0 when exact).
+    applied : dict of str to ndarray
+        The inputs as the plant received them: ``inputs`` with the actuator faults applied
+        (empty when given by hand: then the same as ``inputs``).
 
     Examples
     --------
@@ -84,9 +88,20 @@ class Trajectory:
     params: dict[str, float] = field(default_factory=dict)
     sensor_bounds: dict[str, float] = field(default_factory=dict)
     model: str = ""
+    applied: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not self.applied:
+            self.applied = dict(self.inputs)
+
+    @property
+    def commanded(self) -> dict[str, np.ndarray]:
+        """The inputs as commanded (the same arrays as :attr:`inputs`)."""
+        return self.inputs
 
     def signals(self, which: str = "measured") -> dict[str, np.ndarray]:
-        """The known signals of the run: inputs plus sensors (``"measured"`` or ``"true"``)."""
+        """The known signals of the run: the commanded inputs plus the sensors (their
+        ``"measured"`` or ``"true"`` values)."""
         if which not in ("measured", "true"):
             raise SimulationError(f"signals(): which must be 'measured' or 'true', not {which!r}")
         out = dict(self.inputs)
@@ -388,6 +403,7 @@ class Simulator:
                         )
                         for j, tk in enumerate(ts)
                     ]
+        commanded = {u: U[k].copy() for k, u in enumerate(self.input_names)}
         for mask, _p, _b, act in seg_params:
             for k, f in act.items():
                 U[k, mask] = f.applied_to(U[k, mask])
@@ -417,7 +433,7 @@ class Simulator:
         return Trajectory(
             t=ts,
             states=states,
-            inputs=udata,
+            inputs=commanded,
             measured=measured,
             true=true,
             true_derivatives=dtrue,
@@ -425,6 +441,7 @@ class Simulator:
             params=dict(healthy),
             sensor_bounds=bounds,
             model=self.graph.name,
+            applied=udata,
         )
 
 

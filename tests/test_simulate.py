@@ -103,7 +103,23 @@ def test_actuator_fault(dc_motor):
     )
     w_ss = PAPER["K"] * 12.0 / (PAPER["Ra"] * PAPER["fm"] + PAPER["K"] ** 2)
     assert run.true["omega"][-1] == pytest.approx(w_ss, rel=1e-6)
-    assert run.inputs["U"][-1] == 12.0 and run.inputs["U"][0] == 24.0
+    # the plant received 24 - 12 V from 0.5 s on; the user commanded 24 V throughout
+    assert run.applied["U"][-1] == 12.0 and run.applied["U"][0] == 24.0
+    assert np.all(run.inputs["U"] == 24.0) and run.commanded is run.inputs
+    assert np.all(run.signals()["U"] == 24.0)
+
+
+def test_actuator_fault_is_seen_by_the_arrs(dc_motor):
+    # the ARRs read the commanded voltage: a -12 V drive fault leaves ARR1 off by 12 V,
+    # far outside its threshold (a few volts at most at these currents and speeds)
+    run = simulate(
+        dc_motor, 3.0, {"U": 24.0}, 1000.0, faults=[ActuatorFault("U", offset=-12.0, at=1.5)]
+    )
+    ev = dc_motor.arrs().evaluate(run)
+    assert not ev.fired(end=1.5)["ARR1"]
+    late = ev.window(start=2.0)
+    assert np.allclose(ev.residuals["ARR1"][late], 12.0, atol=1e-6)
+    assert ev.first_alarm("ARR1") == pytest.approx(1.5)
 
 
 def test_pi_speed_control_with_saturation(dc_motor):
