@@ -1,0 +1,947 @@
+"""Diagnosis from the data alone: detection, onset, consistency-based isolation, estimation.
+
+Nothing here is told when a fault started.  On a run (or any sampled data) the ARRs are
+evaluated once; then:
+
+1. **Detection**: the first sample at which some ARR leaves its band, ``t_alarm``.
+2. **Onset estimate**: going back from ``t_alarm``, the last sample at which every ARR that
+   fired was still well inside its band (``|r| / a <= 1/2``).  It is a lower bound of the
+   alarm time and, when the residuals rise steadily, close to the true onset.
+3. **Window**: isolation and estimation use the samples from ``t_alarm + settle`` on, where
+   ``settle`` is the time the derivative filter needs to forget a step (its step response
+   within 1e-3 of its final value).  Every sample of the window is then after the true onset,
+   and a fault that steps at the onset looks constant to the filtered residuals there.
+4. **Hypotheses**: every single fault of the signature matrix: a bias ``b`` on each sensor
+   (``y -> y - b``), a change ``b`` of each parameter (``theta -> theta + b``), an offset
+   ``b`` on each known input (``u -> u + b``: the plant received ``u + b``) and a gain
+   (``u -> (1 + b) u``).  With the magnitude ``b`` in it, ARR k becomes ``r_k(b)``; the
+   sensitivities ``g_k = dr_k/db`` (and ``dr_k^2/db^2`` where ``r_k`` is not affine in
+   ``b``) are compiled with the ARRs, so one evaluation serves every hypothesis.
+5. **Consistency** (set membership): hypothesis j is consistent when one magnitude ``b``
+   puts *every* ARR inside its band on the window, ``lo_k <= r_k(b) <= hi_k`` on each
+   sample, ARRs that did not fire included, and keeps the parameter physical.  Each sample
+   of each ARR bounds ``b`` to an interval; the magnitude satisfying the most of them is
+   found by a sweep over the sorted interval ends, and the hypothesis is consistent when the
+   samples it leaves outside are at most a fraction ``max_violation`` of the window.  An ARR
+   that is not sensitive to j and leaves its band on the window excludes j.
+6. **Verdict**: no alarm: ``healthy``; one consistent hypothesis: ``isolated``; several:
+   ``ambiguous``, ranked by their fit (mean ``(r/a)^2`` at the estimate); none: pairs of
+   hypotheses whose ARRs cover the fired ones are fitted jointly (least squares) and kept
+   when consistent; if still none, ``unexplained`` (a multiple or unmodelled fault).
+7. **Estimate and bound**: the weighted least-squares magnitude (weights ``1/a``), moved
+   into the consistent interval when it falls outside.  The interval of magnitudes that
+   keep every sample of the window in its band is a guaranteed enclosure of the true
+   magnitude *if* the hypothesis is the true fault and the model holds: it is reported as
+   ``bound`` only when the verdict is ``isolated``, the window was settled, no sample was
+   left outside and the hypothesis is affine in its magnitude; otherwise ``bound`` is None.
+
+Examples
+--------
+>>> import sys; sys.path.insert(0, "examples")
+>>> from dc_motor import dc_motor_joint
+>>> from bondgraph import ActuatorFault, simulate
+>>> bg = dc_motor_joint()
+>>> run = simulate(bg, 3.0, {"U": 24.0}, 1000.0, faults=[ActuatorFault("U", offset=-6.0, at=1.5)],
+...                seed=1)
+>>> d = diagnose(bg.arrs(), run)
+>>> d.status, sorted(c.fault for c in d.consistent)   # at constant speed, all three fit
+('ambiguous', ['Ra', 'U', 'U:gain'])
+>>> next(c for c in d.consistent if c.fault == "U").estimate   # doctest: +ELLIPSIS
+-6.0...
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from itertools import combinations
+from typing import Any
+
+import numpy as np
+import sympy as sp
+
+from bondgraph.arr import ARRSet
+from bondgraph.elements import GY, TF, C, I, R, Source, signal
+from bondgraph.errors import DataError, DerivationError
+from bondgraph.evaluation import Evaluation, evaluate_expressions
+
+__all__ = [
+    "Candidate",
+    "Diagnoser",
+    "Diagnosis",
+    "Hypothesis",
+    "diagnose",
+    "hypotheses",
+]
+
+#: The magnitude symbol of a hypothesis inside the faulty residuals.
+MAGNITUDE = sp.Symbol("fault_magnitude__")
+
+#: Relative tolerance of the band test at r = a (floating-point rounding, not a margin).
+BAND_TOLERANCE = 1e-9
+
+#: How far inside its band an ARR must be for the onset estimate (|r|/a).
+ONSET_RATIO = 0.5
+
+#: The filters' step response must be this close to its final value for the window.
+SETTLE_EPSILON = 1e-3
+
+#: Fewest samples of a window that isolation works on.
+MIN_WINDOW = 20
+
+
+@dataclass(frozen=True)
+class Hypothesis:
+    """One single-fault hypothesis: what changes, and how its magnitude enters.
+
+    Attributes
+    ----------
+    name : str
+        ``"i2"`` (sensor bias), ``"Ra2"`` (parameter change), ``"U2"`` (input offset),
+        ``"U2:gain"`` (input gain).
+    kind : {"sensor", "parameter", "actuator"}
+    target : str
+        The sensor, parameter or input acted on.
+    mode : {"bias", "change", "offset", "gain"}
+    nominal : float or None
+        The parameter's nominal value (parameter changes, constant sources).
+    physical : (float, float)
+        The magnitudes that keep the target physical (``(-inf, inf)`` if unrestricted).
+
+    Examples
+    --------
+    >>> Hypothesis("Ra", "parameter", "Ra", "change", 8.13, (-8.13, math.inf)).label
+    'Ra change'
+    """
+
+    name: str
+    kind: str
+    target: str
+    mode: str
+    nominal: float | None = None
+    physical: tuple[float, float] = (-math.inf, math.inf)
+
+    @property
+    def label(self) -> str:
+        """A short readable form: ``"i2 bias"``, ``"Ra2 change"``, ``"U2 gain"``."""
+        return f"{self.target} {self.mode}"
+
+    def faulty(self, expr: sp.Expr) -> sp.Expr:
+        """``expr`` with this fault of magnitude :data:`MAGNITUDE` compensated in it."""
+        b = MAGNITUDE
+        if self.nominal is not None:  # a parameter, or the value of a constant source
+            syms = [s for s in expr.free_symbols if s.name == self.target]
+            return expr.xreplace({s: s + b for s in syms})
+        y = signal(self.target)
+        if self.mode == "bias":  # a constant bias: the derivatives are unchanged
+            return _offset_signal(expr, y, -b)
+        if self.mode == "offset":
+            return _offset_signal(expr, y, b)
+        return _scale_signal(expr, y, 1 + b)
+
+
+def _offset_signal(expr: sp.Expr, y: sp.Expr, offset: sp.Expr) -> sp.Expr:
+    """``y(t)`` replaced by ``y(t) + offset`` outside its derivatives (a constant offset)."""
+    ders = {d: sp.Dummy() for d in expr.atoms(sp.Derivative) if d.expr == y}
+    out = expr.xreplace(ders).xreplace({y: y + offset})
+    return out.xreplace({v: d for d, v in ders.items()})
+
+
+def _scale_signal(expr: sp.Expr, y: sp.Expr, gain: sp.Expr) -> sp.Expr:
+    """``y(t)`` and its derivatives multiplied by ``gain``."""
+    ders = {d: sp.Dummy() for d in expr.atoms(sp.Derivative) if d.expr == y}
+    out = expr.xreplace(ders).xreplace({y: gain * y})
+    return out.xreplace({v: gain * d for d, v in ders.items()})
+
+
+def _physical_range(el: object, nominal: float) -> tuple[float, float]:
+    """Magnitudes of a change that keep a parameter of ``el`` on its nominal's side of 0.
+
+    Resistances, capacitances, inertias and the moduli of transformers and gyrators are
+    positive quantities in a physical model: a change that makes one of them zero or of the
+    other sign is not a fault of that component, it is a different model.
+    """
+    if isinstance(el, R | C | I | TF | GY) and nominal != 0.0:
+        return (-nominal, math.inf) if nominal > 0 else (-math.inf, -nominal)
+    return (-math.inf, math.inf)
+
+
+def hypotheses(arrs: ARRSet, ranges: Mapping[str, tuple[float, float]] | None = None):
+    """Every single-fault hypothesis of an ARR set's signature matrix.
+
+    Parameters
+    ----------
+    arrs : ARRSet
+    ranges : mapping of str to (float, float), optional
+        Physical ranges of parameter values (the value itself, not the change), e.g.
+        ``{"Ra2": (1.0, 50.0)}``; they tighten the default (positive where the element's
+        quantity is positive).
+
+    Returns
+    -------
+    list of Hypothesis
+
+    Examples
+    --------
+    >>> import sys; sys.path.insert(0, "examples")
+    >>> from dc_motor import dc_motor_joint
+    >>> [h.name for h in hypotheses(dc_motor_joint().arrs())][:4]
+    ['U', 'U:gain', 'Ra', 'La']
+    """
+    bg = arrs.graph
+    values = {}
+    for a in arrs:
+        values.update({s.name: v for s, v in a.values.items()})
+    used = {s.name for a in arrs for s in a.residual.free_symbols}
+    out: list[Hypothesis] = []
+    for f in arrs.signature.faults:
+        el = bg[f.element]
+        if f.kind == "sensor":
+            out.append(Hypothesis(f.name, "sensor", f.name, "bias"))
+        elif f.kind == "actuator" and isinstance(el, Source) and el.input_signal is not None:
+            u = el.input_signal
+            out.append(Hypothesis(f.name, "actuator", u, "offset"))
+            out.append(Hypothesis(f"{f.name}:gain", "actuator", u, "gain"))
+        elif f.name in used:  # a parameter, or the value of a constant source
+            if f.name not in values:
+                continue
+            nominal = float(values[f.name])
+            phys = _physical_range(el, nominal)
+            if ranges and f.name in ranges:
+                lo, hi = (float(x) - nominal for x in ranges[f.name])
+                phys = (max(phys[0], lo), min(phys[1], hi))
+            kind = "actuator" if f.kind == "actuator" else "parameter"
+            mode = "offset" if kind == "actuator" else "change"
+            out.append(Hypothesis(f.name, kind, f.name, mode, nominal, phys))
+    if ranges:
+        unknown = set(ranges) - {h.name for h in out}
+        if unknown:
+            raise DerivationError(
+                f"{arrs.model}: ranges name unknown parameter(s) {', '.join(sorted(unknown))}"
+            )
+    return out
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One hypothesis tested on the window.
+
+    Attributes
+    ----------
+    fault : str
+        The hypothesis name (``"i2"``, ``"Ra2"``, ``"U2"``, ``"U2:gain"``; a pair
+        ``"i2+Ra2"``).
+    kind : str
+        ``"sensor"``, ``"parameter"``, ``"actuator"`` (``"pair"`` for two faults).
+    estimate : float
+        The magnitude (bias, change of the parameter in its unit, offset, gain - 1).
+    bound : (float, float) or None
+        A guaranteed enclosure of the true magnitude, only where its assumptions were
+        checked (see the module docstring).
+    consistent : bool
+    fit : float
+        Mean of (r/a)^2 over every ARR and sample of the window, at the estimate.
+    violation : float
+        Fraction of the window's samples (all ARRs) left outside their bands.
+    interval : (float, float) or None
+        The magnitudes that keep every sample in its band (None when no magnitude does).
+    arrs : tuple of str
+        The ARRs sensitive to the hypothesis.
+    reason : str
+        Why an inconsistent hypothesis was ruled out.
+    nominal : float or None
+    estimates : tuple of float
+        For a pair: both magnitudes.
+    """
+
+    fault: str
+    kind: str
+    estimate: float
+    bound: tuple[float, float] | None
+    consistent: bool
+    fit: float
+    violation: float
+    interval: tuple[float, float] | None
+    arrs: tuple[str, ...]
+    reason: str = ""
+    nominal: float | None = None
+    estimates: tuple[float, ...] = ()
+
+    @property
+    def relative(self) -> float | None:
+        """The change relative to the nominal value (parameter changes only)."""
+        return None if not self.nominal else self.estimate / self.nominal
+
+    def to_json(self) -> dict[str, Any]:
+        """``{"fault", "kind", "estimate", "bound", "consistent", "fit"}`` plus details."""
+        return {
+            "fault": self.fault,
+            "kind": self.kind,
+            "estimate": _finite(self.estimate),
+            "bound": None if self.bound is None else [float(x) for x in self.bound],
+            "consistent": self.consistent,
+            "fit": _finite(self.fit),
+            "violation": _finite(self.violation),
+            "reason": self.reason,
+        }
+
+    def __str__(self) -> str:
+        state = "consistent" if self.consistent else f"ruled out ({self.reason})"
+        bound = "" if self.bound is None else f", guaranteed in [{self.bound[0]:.4g}, "
+        bound += "" if self.bound is None else f"{self.bound[1]:.4g}]"
+        head = f"{self.fault} ({self.kind}): {self.estimate:.4g}{bound}"
+        return f"{head}, fit {self.fit:.3g}, {state}"
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+@dataclass
+class Diagnosis:
+    """The verdict on one run, from its data alone.
+
+    Attributes
+    ----------
+    status : {"healthy", "isolated", "ambiguous", "unexplained"}
+    first_alarm_time : float or None
+    onset_estimate : float or None
+    window : (float, float) or None
+        The samples isolation used.
+    settled : bool
+        Whether the window starts after the filters forgot the onset.
+    candidates : list of Candidate
+        Consistent ones first, each group best (smallest fit) first.
+    fired : tuple of str
+        The ARRs that left their band on the window.
+    evaluation : Evaluation
+    """
+
+    status: str
+    first_alarm_time: float | None
+    onset_estimate: float | None
+    window: tuple[float, float] | None
+    settled: bool
+    candidates: list[Candidate]
+    fired: tuple[str, ...]
+    evaluation: Evaluation = field(repr=False)
+
+    @property
+    def consistent(self) -> list[Candidate]:
+        """The consistent candidates, best first."""
+        return [c for c in self.candidates if c.consistent]
+
+    @property
+    def isolated(self) -> list[str]:
+        """The fault's name when the verdict is ``isolated``, else an empty list."""
+        return [self.consistent[0].fault] if self.status == "isolated" else []
+
+    @property
+    def best(self) -> Candidate | None:
+        """The best consistent candidate (None when there is none)."""
+        return self.consistent[0] if self.consistent else None
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``"diagnosis"`` object of the command line's JSON."""
+        return {
+            "status": self.status,
+            "first_alarm_time": self.first_alarm_time,
+            "onset_estimate": self.onset_estimate,
+            "window": None if self.window is None else list(self.window),
+            "candidates": [c.to_json() for c in self.candidates],
+        }
+
+    def __str__(self) -> str:
+        if self.status == "healthy":
+            return "healthy: no alarm"
+        head = (
+            f"{self.status}: first alarm at t = {self.first_alarm_time:.4g} s, onset "
+            f"estimated at {self.onset_estimate:.4g} s"
+        )
+        lines = [head] + [f"  {c}" for c in self.candidates if c.consistent]
+        return "\n".join(lines)
+
+
+class Diagnoser:
+    """The diagnosis of an ARR set, compiled once, applied to many runs.
+
+    Parameters
+    ----------
+    arrs : ARRSet
+    method : str
+        How derivatives are obtained (as for :meth:`ARRSet.evaluate`; default ``"auto"``).
+    tau : float, optional
+        The derivative filter's time constant.
+    params : mapping, optional
+        Parameter values overriding the nominal ones.
+    ranges : mapping, optional
+        Physical ranges of parameter values (see :func:`hypotheses`).
+    max_violation : float
+        Fraction of window samples a consistent hypothesis may leave outside the bands
+        (default 0: every sample of every ARR inside its band, as the bounds promise).
+    pairs : bool
+        Try pairs of hypotheses when no single one is consistent.
+
+    Examples
+    --------
+    >>> import sys; sys.path.insert(0, "examples")
+    >>> from dc_motor import dc_motor_joint
+    >>> dg = Diagnoser(dc_motor_joint().arrs())
+    >>> len(dg.hypotheses)     # U offset and gain, 7 parameters, 2 sensor biases
+    11
+    """
+
+    def __init__(
+        self,
+        arrs: ARRSet,
+        *,
+        method: str = "auto",
+        tau: float | None = None,
+        params: Mapping[str, float] | None = None,
+        ranges: Mapping[str, tuple[float, float]] | None = None,
+        max_violation: float = 0.0,
+        pairs: bool = True,
+    ) -> None:
+        if not 0.0 <= max_violation < 1.0:
+            raise DataError(f"max_violation must be in [0, 1), got {max_violation}")
+        self.arrs = arrs
+        self.method = method
+        self.tau = tau
+        self.params = dict(params or {})
+        self.max_violation = float(max_violation)
+        self.pairs = pairs
+        self.hypotheses = hypotheses(arrs, ranges)
+        self._extra: dict[str, sp.Expr] = {}
+        self._terms: dict[str, dict[str, tuple[str, str | None]]] = {}
+        self._affine: dict[str, bool] = {}
+        # signal faults (a sensor bias, an input offset): dr/dy^(k) per derivative order,
+        # so that a step of the signal at a trial onset can be put through the filter
+        self._partials: dict[str, dict[str, dict[int, str]]] = {}
+        self._input_keys: dict[str, dict[str, str]] = {}
+        for index, h in enumerate(self.hypotheses):
+            if h.mode in ("bias", "offset") and h.nominal is None:
+                sign = -1 if h.mode == "bias" else 1
+                per_arr = {}
+                for a in arrs:
+                    parts = _partials(a.residual, h.target)
+                    keys = {}
+                    for k, expr in parts.items():
+                        if expr != 0:
+                            keys[k] = f"p{index}_{a.name}_{k}"
+                            self._extra[keys[k]] = sign * expr
+                    if keys:
+                        per_arr[a.name] = keys
+                self._partials[h.name] = per_arr
+                if h.mode == "offset":
+                    self._input_keys[h.target] = {a: k[0] for a, k in per_arr.items() if 0 in k}
+            terms = {}
+            affine = True
+            for a in arrs:
+                r = h.faulty(a.residual)
+                if r == a.residual:
+                    continue
+                g = sp.diff(r, MAGNITUDE)
+                gg = sp.diff(g, MAGNITUDE)
+                g0 = g.xreplace({MAGNITUDE: 0})
+                if g0 == 0:
+                    continue
+                key = f"g{index}_{a.name}"
+                self._extra[key] = g0
+                curv = None
+                if gg != 0:
+                    affine = False
+                    curv = f"h{index}_{a.name}"
+                    self._extra[curv] = gg.xreplace({MAGNITUDE: 0})
+                terms[a.name] = (key, curv)
+            if terms:
+                self._terms[h.name] = terms
+                self._affine[h.name] = affine
+        # a hypothesis no ARR sees is not testable (a sensor seen only through its
+        # derivative is: its step shows in the filtered derivative)
+        self.hypotheses = [
+            h for h in self.hypotheses if h.name in self._terms or self._partials.get(h.name)
+        ]
+        for h in self.hypotheses:
+            self._terms.setdefault(h.name, {})
+            self._affine.setdefault(h.name, True)
+
+    # --------------------------------------------------------------------- evaluation
+    def _evaluate(self, data) -> tuple[Evaluation, dict[str, np.ndarray], float]:
+        from bondgraph.evaluation import _estimator, _orders
+
+        t, out, method = evaluate_expressions(
+            self.arrs, data, method=self.method, tau=self.tau, params=self.params,
+            extra=self._extra,
+        )
+        names = self.arrs.names
+        ev = Evaluation(
+            t=t,
+            residuals={a: out[f"r_{a}"] for a in names},
+            thresholds={a: out[f"a_{a}"] for a in names},
+            lower={a: out[f"lo_{a}"] for a in names},
+            upper={a: out[f"hi_{a}"] for a in names},
+            method=method,
+        )
+        est = None
+        max_order = max((k for a in self.arrs for (_, k) in _orders(a.residual)), default=0)
+        if method != "exact":
+            est = _estimator(method, self.tau, None, max_order)
+        steps = _step_responses(est, t, max_order)
+        settle = float(t[min(len(t) - 1, len(steps[0]))] - t[0]) if est is not None else 0.0
+        # the commanded inputs as sampled, for the jumps a controller makes at an onset
+        signals = data.signals() if hasattr(data, "signals") else data
+        raw = {u: np.asarray(signals[u], dtype=float) for u in self._input_keys if u in signals}
+        jump = _jump_response(est, t) if est is not None else None
+        return ev, out, settle, (steps, jump, raw)
+
+    # ---------------------------------------------------------------------- diagnosis
+    def __call__(self, data, *, start: float | None = None) -> Diagnosis:
+        """Diagnose ``data`` (a Trajectory or a mapping of signals with ``"t"``).
+
+        ``start``: ignore alarms before this time (e.g. a run-in the user trusts).
+        """
+        ev, out, settle, steps = self._evaluate(data)
+        t = ev.t
+        names = ev.names
+        tol = {a: BAND_TOLERANCE * (np.abs(ev.lower[a]) + np.abs(ev.upper[a]) + 1e-300)
+               for a in names}
+        outside = {
+            a: (ev.residuals[a] < ev.lower[a] - tol[a]) | (ev.residuals[a] > ev.upper[a] + tol[a])
+            for a in names
+        }
+        live = np.ones(t.shape, dtype=bool) if start is None else t >= start
+        firsts = [int(np.flatnonzero(m & live)[0]) for m in outside.values() if (m & live).any()]
+        if not firsts:
+            return Diagnosis("healthy", None, None, None, True, [], (), ev)
+        k_alarm = min(firsts)
+        t_alarm = float(t[k_alarm])
+        onset = self._onset(ev, outside, k_alarm, settle)
+        w0 = t_alarm + settle
+        window = t >= w0
+        settled = int(window.sum()) >= MIN_WINDOW
+        if not settled:
+            window = t >= t_alarm
+        span = (float(t[window][0]), float(t[-1])) if window.any() else (t_alarm, t_alarm)
+        fired = tuple(a for a in names if (outside[a] & window).any())
+        if not fired:
+            # the alarm did not last into the settled window: look from the onset on
+            window = t >= onset
+            settled = False
+            span = (onset, float(t[-1]))
+            fired = tuple(a for a in names if (outside[a] & window).any())
+        v0 = sum(int(np.count_nonzero(outside[a] & window)) for a in names)
+        if v0 <= self.max_violation * int(window.sum()) * len(names):
+            # no fault is needed to explain the window: a transient the models do not hold
+            return Diagnosis("unexplained", t_alarm, onset, span, settled, [], fired, ev)
+        k0 = int(np.searchsorted(t, onset))
+        cands = []
+        for h in self.hypotheses:
+            if h.name in self._partials:
+                cands.append(self._stepped(h, ev, out, k0, k_alarm, tol, steps))
+            else:
+                cands.append(self._single(h, ev, out, window, tol, settled))
+        consistent = sorted((c for c in cands if c.consistent), key=lambda c: c.fit)
+        if not consistent and self.pairs:
+            consistent = self._pairs(cands, ev, out, window, fired)
+        others = sorted((c for c in cands if not c.consistent), key=lambda c: c.fit)
+        if len(consistent) == 1:
+            status = "isolated"
+        elif consistent:
+            status = "ambiguous"
+        else:
+            status = "unexplained"
+        if status != "isolated":  # a bound is guaranteed only for an isolated fault
+            consistent = [replace(c, bound=None) for c in consistent]
+        return Diagnosis(
+            status, t_alarm, onset, span, settled, consistent + others, fired, ev
+        )
+
+    def _onset(self, ev: Evaluation, outside, k_alarm: int, settle: float) -> float:
+        """The last sample before the alarm at which the ARRs firing then were well inside."""
+        t = ev.t
+        horizon = t <= t[k_alarm] + settle
+        firing = [a for a, m in outside.items() if (m[k_alarm:] & horizon[k_alarm:]).any()]
+        ratio = np.zeros(k_alarm + 1)
+        for a in firing:
+            r, lo, hi = (x[: k_alarm + 1] for x in (ev.residuals[a], ev.lower[a], ev.upper[a]))
+            half = np.where(r >= 0, hi, -lo)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                q = np.where(half > 0, np.abs(r) / half, np.where(r != 0, np.inf, 0.0))
+            ratio = np.maximum(ratio, q)
+        calm = np.flatnonzero(ratio <= ONSET_RATIO)
+        return float(t[calm[-1]]) if calm.size else float(t[0])
+
+    def _stepped(self, h: Hypothesis, ev, out, k0: int, k_alarm: int, tol, steps) -> Candidate:
+        """A signal fault stepping at a trial onset between ``k0`` and the alarm.
+
+        The step goes through the same filter as the data, so the window can start at the
+        onset estimate: the filter's transient is part of the model, not skipped.
+        """
+        steps, jump, raw = steps
+        parts = self._partials[h.name]
+        t = ev.t
+        names = ev.names
+        n_all = len(t)
+        window = np.zeros(n_all, dtype=bool)
+        window[k0:] = True
+        trials = np.unique(np.linspace(k0, k_alarm, min(25, k_alarm - k0 + 1)).astype(int))
+        scale = {a: np.maximum(ev.thresholds[a][k0:], 1e-300) for a in names}
+        best = None
+        for m in trials:
+            g = {a: _stepped_sensitivity(keys, out, steps, m, k0) for a, keys in parts.items()}
+            shifts = [None]
+            if h.mode == "bias" and jump is not None and m >= 2:
+                shifts.append(self._input_jumps(out, raw, jump, m, k0))
+            for shift in shifts:
+                r = {a: ev.residuals[a][k0:] for a in names}
+                if shift is not None:
+                    r = {a: r[a] + shift.get(a, 0.0) for a in names}
+                num = sum(float(np.sum(g[a] * r[a] / scale[a] ** 2)) for a in g)
+                den = sum(float(np.sum(g[a] ** 2 / scale[a] ** 2)) for a in g)
+                if den <= 0.0 or not math.isfinite(den):
+                    continue
+                b = -num / den
+                cost = sum(
+                    float(np.sum(((r[a] + (b * g[a] if a in g else 0.0)) / scale[a]) ** 2))
+                    for a in names
+                )
+                if best is None or cost < best[0]:
+                    best = (cost, m, g, shift)
+        if best is None:
+            return Candidate(h.name, h.kind, 0.0, None, False, math.inf, 1.0, None,
+                             tuple(parts), "no trace on the window", h.nominal)
+        _, m, g, shift = best
+        cand = self._single(h, ev, out, window, tol, True, given=g, shift=shift)
+        note = f"step at t = {t[m]:.4g} s" + (", inputs stepped with it" if shift else "")
+        return replace(cand, reason=cand.reason or note)
+
+    def _input_jumps(self, out, raw, jump, m: int, k0: int) -> dict[str, np.ndarray]:
+        """How the residuals move if every commanded input's jump at sample m was a step
+        at t_m (a controller reacting to the sensor's step) rather than the ramp between
+        samples that the filter assumes."""
+        shift: dict[str, np.ndarray] = {}
+        n = len(next(iter(out.values()))) - k0
+        start = m - 1 - k0
+        for u, keys in self._input_keys.items():
+            y = raw.get(u)
+            if y is None:
+                continue
+            step = (y[m] - y[m - 1]) - (y[m - 1] - y[m - 2])  # beyond the local trend
+            if step == 0.0:
+                continue
+            resp = np.zeros(n)
+            lo = max(0, start)
+            seg = min(len(jump) - (lo - start), n - lo)
+            if seg <= 0:
+                continue
+            resp[lo : lo + seg] = jump[lo - start : lo - start + seg]
+            for a, key in keys.items():
+                shift[a] = shift.get(a, 0.0) + out[key][k0:] * step * resp
+        return shift
+
+    def _single(
+        self, h: Hypothesis, ev, out, window, tol, settled: bool, given=None, shift=None
+    ) -> Candidate:
+        names = ev.names
+        w = window
+        n = int(w.sum())
+        r = {a: ev.residuals[a][w] for a in names}
+        if shift:
+            r = {a: r[a] + shift.get(a, 0.0) for a in names}
+        lo = {a: ev.lower[a][w] - tol[a][w] for a in names}
+        hi = {a: ev.upper[a][w] + tol[a][w] for a in names}
+        scale = {a: np.maximum(ev.thresholds[a][w], 1e-300) for a in names}
+        if given is not None:
+            terms = {a: (None, None) for a in given}
+            g = given
+            c2 = {a: None for a in given}
+        else:
+            terms = self._terms[h.name]
+            g = {a: out[k][w] for a, (k, _) in terms.items()}
+            c2 = {a: (0.5 * out[c][w] if c else None) for a, (_, c) in terms.items()}
+        # weighted least squares, refined by Newton steps where r is not affine in b
+        b = 0.0
+        affine = given is not None or self._affine[h.name]
+        for _ in range(1 if affine else 6):
+            num = den = 0.0
+            for a in terms:
+                ga = g[a] + (2 * c2[a] * b if c2[a] is not None else 0.0)
+                ra = r[a] + g[a] * b + (c2[a] * b * b if c2[a] is not None else 0.0)
+                num += float(np.sum(ga * ra / scale[a] ** 2))
+                den += float(np.sum(ga * ga / scale[a] ** 2))
+            if den == 0.0 or not math.isfinite(den):
+                break
+            step = -num / den
+            b += step
+            if abs(step) <= 1e-12 * max(1.0, abs(b)):
+                break
+        # set membership: each sample bounds b (linearised at b where not affine)
+        fixed_out = 0  # samples outside their band whatever b is
+        lows, highs = [], []
+        for a in names:
+            if a not in terms:
+                fixed_out += int(np.count_nonzero((r[a] < lo[a]) | (r[a] > hi[a])))
+                continue
+            ga = g[a] + (2 * c2[a] * b if c2[a] is not None else 0.0)
+            ra = r[a] + g[a] * b + (c2[a] * b * b if c2[a] is not None else 0.0)
+            # lo <= ra + ga (x - b) <= hi
+            with np.errstate(divide="ignore", invalid="ignore"):
+                e1 = b + (lo[a] - ra) / ga
+                e2 = b + (hi[a] - ra) / ga
+            zero = ga == 0
+            inside0 = (ra >= lo[a]) & (ra <= hi[a])
+            fixed_out += int(np.count_nonzero(zero & ~inside0))
+            nz = ~zero
+            lows.append(np.minimum(e1, e2)[nz])
+            highs.append(np.maximum(e1, e2)[nz])
+        lows_a = np.concatenate(lows) if lows else np.zeros(0)
+        highs_a = np.concatenate(highs) if highs else np.zeros(0)
+        total = n * len(names)
+        lo_p, hi_p = h.physical
+        best_b, best_in, feas = _max_consensus(lows_a, highs_a, lo_p, hi_p)
+        # outside: the sample intervals the best magnitude misses, and the samples no
+        # magnitude brings inside (insensitive ARRs outside their band, g = 0 outside)
+        violation = max(0.0, (lows_a.size - best_in + fixed_out) / total)
+        estimate = b
+        interval = feas
+        if interval is not None:
+            estimate = min(max(b, interval[0]), interval[1])
+        elif best_b is not None and violation <= self.max_violation:
+            estimate = best_b
+        reason = ""
+        physical_ok = lo_p < estimate < hi_p or (lo_p == -math.inf and hi_p == math.inf)
+        if not (lo_p < estimate < hi_p):
+            physical_ok = False
+        consistent = violation <= self.max_violation and physical_ok
+        if not physical_ok:
+            value = (h.nominal or 0.0) + estimate
+            reason = f"{h.target} would be {value:.4g}: not physical"
+        elif not consistent:
+            worst = _worst_arr(names, terms, r, lo, hi, g, c2, estimate)
+            reason = f"{100 * violation:.2g} % of the samples outside, most in {worst}"
+        fit = _fit(names, terms, r, scale, g, c2, estimate)
+        bound = None
+        if consistent and settled and interval is not None and affine and (
+            fixed_out == 0 and violation == 0.0
+        ):
+            bound = interval
+        return Candidate(
+            h.name, h.kind, float(estimate), bound, bool(consistent), fit, float(violation),
+            interval, tuple(terms), reason, h.nominal,
+        )
+
+    def _pairs(self, cands, ev, out, window, fired) -> list[Candidate]:
+        """Pairs of hypotheses fitted jointly, kept when consistent (least-squares test)."""
+        names = ev.names
+        w = window
+        n = int(w.sum())
+        by_name = {h.name: h for h in self.hypotheses}
+        fired_set = set(fired)
+        # a pair must cover the ARRs that fired; each member must touch one of them
+        useful = [c for c in cands if set(c.arrs) & fired_set]
+        useful.sort(key=lambda c: c.fit)
+        useful = useful[:16]
+        out_c = []
+        r = {a: ev.residuals[a][w] for a in names}
+        scale = {a: np.maximum(ev.thresholds[a][w], 1e-300) for a in names}
+        for c1, c2 in combinations(useful, 2):
+            if by_name[c1.fault].target == by_name[c2.fault].target:
+                continue
+            if not fired_set <= set(c1.arrs) | set(c2.arrs):
+                continue
+            t1, t2 = self._terms[c1.fault], self._terms[c2.fault]
+            A = np.zeros((2, 2))
+            y = np.zeros(2)
+            for a in set(t1) | set(t2):
+                g1 = out[t1[a][0]][w] if a in t1 else np.zeros(n)
+                g2 = out[t2[a][0]][w] if a in t2 else np.zeros(n)
+                s2 = scale[a] ** 2
+                A += [[np.sum(g1 * g1 / s2), np.sum(g1 * g2 / s2)],
+                      [np.sum(g1 * g2 / s2), np.sum(g2 * g2 / s2)]]
+                y -= [np.sum(g1 * r[a] / s2), np.sum(g2 * r[a] / s2)]
+            try:
+                b1, b2 = np.linalg.solve(A, y)
+            except np.linalg.LinAlgError:
+                continue
+            h1, h2 = by_name[c1.fault], by_name[c2.fault]
+            if not (h1.physical[0] < b1 < h1.physical[1] and h2.physical[0] < b2 < h2.physical[1]):
+                continue
+            bad = 0
+            fit = 0.0
+            for a in names:
+                ra = r[a].copy()
+                if a in t1:
+                    ra += b1 * out[t1[a][0]][w]
+                if a in t2:
+                    ra += b2 * out[t2[a][0]][w]
+                lo, hi = ev.lower[a][w], ev.upper[a][w]
+                bad += int(np.count_nonzero((ra < lo) | (ra > hi)))
+                fit += float(np.sum((ra / scale[a]) ** 2))
+            violation = bad / (n * len(names))
+            if violation <= self.max_violation:
+                out_c.append(
+                    Candidate(
+                        f"{c1.fault}+{c2.fault}", "pair", float(b1), None, True,
+                        fit / (n * len(names)), violation, None,
+                        tuple(sorted(set(t1) | set(t2))), "", None, (float(b1), float(b2)),
+                    )
+                )
+        return sorted(out_c, key=lambda c: c.fit)
+
+
+def _partials(expr: sp.Expr, name: str) -> dict[int, sp.Expr]:
+    """``dr/dy^(k)`` of signal ``name`` for every derivative order k it appears with."""
+    y = signal(name)
+    atoms = {0: y}
+    for d in expr.atoms(sp.Derivative):
+        if d.expr == y:
+            atoms[int(d.derivative_count)] = d
+    dummies = {k: sp.Dummy(f"y{k}") for k in atoms}
+    # derivatives first, so that y(t) inside Derivative(y(t), t) is not replaced alone
+    e = expr.xreplace({atoms[k]: dummies[k] for k in atoms if k > 0})
+    e = e.xreplace({y: dummies[0]})
+    back = {dummies[k]: atoms[k] for k in atoms}
+    return {k: sp.diff(e, dummies[k]).xreplace(back) for k in atoms if e.has(dummies[k])}
+
+
+def _step_responses(estimator, t: np.ndarray, max_order: int) -> list[np.ndarray]:
+    """The estimator's outputs (orders 0..max_order) for a unit step at sample 1, as long
+    as they take to settle; past that, order 0 is 1 and the others 0."""
+    if estimator is None or len(t) < 3:
+        return [np.ones(1)] + [np.zeros(1) for _ in range(max_order)]
+    dt = float(t[1] - t[0])
+    n = min(len(t), 200_000)
+    tt = t[0] + np.arange(n) * dt
+    step = np.ones(n)
+    step[0] = 0.0
+    ys = estimator.derivatives(tt, step, max_order, name="step")
+    off = np.abs(ys[0] - 1.0) > SETTLE_EPSILON
+    for y in ys[1:]:
+        off |= np.abs(y) * dt > SETTLE_EPSILON * 1e-3
+    last = int(np.flatnonzero(off)[-1]) + 1 if off.any() else 1
+    return [y[1 : last + 1] for y in ys]
+
+
+def _jump_response(estimator, t: np.ndarray) -> np.ndarray | None:
+    """Order-0 output for a unit step exactly at a sample instant t_m, minus the output for
+    the same samples read as a ramp over the interval before t_m (what the filter assumes);
+    from the sample at t_(m-1) on.  The step is resolved on a grid 64 times finer."""
+    if len(t) < 3 or not hasattr(estimator, "tau"):
+        return None
+    dt = float(t[1] - t[0])
+    fine = 64
+    n = 4000
+    ramp = np.ones(n)
+    ramp[0] = 0.0  # samples t_(m-1), t_m, ...: the filter ramps over the first interval
+    coarse = estimator.derivatives(np.arange(n) * dt, ramp, 0, name="step")[0]
+    steps = np.ones(n * fine)
+    steps[:fine + 1] = 0.0  # zero up to t_m itself, one after it
+    resolved = estimator.derivatives(np.arange(n * fine) * dt / fine, steps, 0, name="step")[0]
+    diff = resolved[::fine] - coarse
+    big = np.flatnonzero(np.abs(diff) > 1e-9 * np.max(np.abs(diff)))
+    return diff[: int(big[-1]) + 1] if big.size else None
+
+
+def _stepped_sensitivity(keys: dict[int, str], out, steps, m: int, k0: int) -> np.ndarray:
+    """sum_k dr/dy^(k) S_k(t - t_m) on the samples from k0, S_k the step responses."""
+    n = len(next(iter(out.values()))) - k0
+    g = np.zeros(n)
+    start = m - k0  # the step's first sample inside the window
+    for k, key in keys.items():
+        resp = steps[k] if k < len(steps) else np.zeros(1)
+        s = np.zeros(n)
+        seg = min(len(resp), n - start)
+        s[start : start + seg] = resp[:seg]
+        if k == 0:
+            s[start + seg :] = 1.0
+        g += out[key][k0:] * s
+    return g
+
+
+def _max_consensus(lows, highs, lo_p, hi_p):
+    """The magnitude inside (lo_p, hi_p) that most sample intervals contain.
+
+    Returns (that magnitude, how many intervals contain it, the interval of magnitudes
+    contained in all of them (within the physical range) or None).
+    """
+    if lows.size == 0:
+        mid = 0.0 if lo_p < 0.0 < hi_p else (lo_p + hi_p) / 2
+        return mid, 0, (max(lo_p, -math.inf), min(hi_p, math.inf))
+    a, b = float(np.max(lows)), float(np.min(highs))
+    lo_all, hi_all = max(a, lo_p), min(b, hi_p)
+    feas = (lo_all, hi_all) if lo_all <= hi_all else None
+    if feas is not None:
+        return (lo_all + hi_all) / 2, lows.size, feas
+    # sweep: +1 at each low end, -1 after each high end; clip to the physical range
+    ends = np.concatenate([lows, highs])
+    kinds = np.concatenate([np.ones(lows.size), -np.ones(highs.size)])
+    order = np.lexsort((-kinds, ends))  # at a tie, open before close
+    counts = np.cumsum(kinds[order])
+    xs = ends[order]
+    ok = (xs >= lo_p) & (xs <= hi_p)
+    if not ok.any():
+        return None, 0, None
+    k = int(np.argmax(np.where(ok, counts, -1)))
+    return float(xs[k]), int(counts[k]), None
+
+
+def _compensated(a, terms, r, g, c2, b):
+    if a not in terms:
+        return r[a]
+    out = r[a] + g[a] * b
+    if c2[a] is not None:
+        out = out + c2[a] * b * b
+    return out
+
+
+def _fit(names, terms, r, scale, g, c2, b) -> float:
+    total = 0.0
+    count = 0
+    for a in names:
+        ra = _compensated(a, terms, r, g, c2, b)
+        total += float(np.sum((ra / scale[a]) ** 2))
+        count += ra.size
+    return total / max(1, count)
+
+
+def _worst_arr(names, terms, r, lo, hi, g, c2, b) -> str:
+    worst, most = names[0], -1
+    for a in names:
+        ra = _compensated(a, terms, r, g, c2, b)
+        k = int(np.count_nonzero((ra < lo[a]) | (ra > hi[a])))
+        if k > most:
+            worst, most = a, k
+    return worst
+
+
+def diagnose(arrs: ARRSet, data, **options) -> Diagnosis:
+    """Detect, date, isolate and estimate a fault from ``data`` alone.
+
+    Parameters
+    ----------
+    arrs : ARRSet
+    data : Trajectory or mapping
+        As for :meth:`ARRSet.evaluate`; a run's true fault is never read.
+    **options
+        Those of :class:`Diagnoser` (``method``, ``tau``, ``params``, ``ranges``,
+        ``max_violation``, ``pairs``) and ``start``.
+
+    Returns
+    -------
+    Diagnosis
+
+    Examples
+    --------
+    >>> import sys; sys.path.insert(0, "examples")
+    >>> from dc_motor import dc_motor_joint
+    >>> from bondgraph import SensorBias, simulate
+    >>> bg = dc_motor_joint()
+    >>> run = simulate(bg, 3.0, {"U": 24.0}, 1000.0, faults=[SensorBias("i", 0.5, at=1.0)])
+    >>> d = diagnose(bg.arrs(), run)
+    >>> d.status, d.first_alarm_time >= 1.0, d.best.fault, round(d.best.estimate, 3)
+    ('ambiguous', True, 'i', 0.5)
+    """
+    start = options.pop("start", None)
+    return Diagnoser(arrs, **options)(data, start=start)
+
