@@ -4,9 +4,9 @@ One run (:class:`ScaraWorker`) is the SCARA's drilling task simulated with a par
 as the *true* plant (the ARRs keep the nominal values: that is what the thresholds must
 cover), sensor noise inside the bounds, and at most one fault; then every ARR evaluated
 with the derivative-free filter, the alarm columns of :func:`bondgraph.campaign.alarm_summary`
-(an alarm before the onset is a false alarm), isolation as in :mod:`robots.scenarios` (the
-signature matrix, then among its candidates the one whose estimate fits best) and the
-estimate.  The paper's decoupled ARRs are not evaluated.
+(an alarm before the onset is a false alarm), the diagnosis from the data alone of
+:mod:`bondgraph.diagnosis` (the onset is read only to score the run) and the estimate.
+The paper's decoupled ARRs are not evaluated.
 
 The default campaign (:func:`default_specs`) mixes healthy runs (at least 200 when the
 total allows) with the paper's two faults of :data:`robots.scenarios.SCENARIOS`
@@ -45,7 +45,6 @@ from bondgraph.errors import BondGraphError
 from bondgraph.uncertainty import Uncertain, nominal_value
 from robots.scara import scara_bond_graph
 from robots.scenarios import SCENARIOS
-from robots.scenarios import diagnose as diagnose_run
 from robots.system import ScaraSystem
 
 __all__ = [
@@ -104,27 +103,32 @@ def scara_system(preset: str = "paper") -> ScaraSystem:
     return _SYSTEMS[preset]
 
 
-def diagnose(system: ScaraSystem, run, evaluation, onset: float) -> dict[str, Any]:
-    """Isolation and estimate of one faulty run, as :func:`robots.scenarios.run_scenario`.
-
-    The signature matrix narrows the alarms after ``onset`` to candidates; each candidate
-    that is not an actuator offset is estimated from ``ESTIMATION_DELAY`` after the first
-    alarm on, and the one with the smallest fit (mean square of r/a) is isolated.
+def diagnose(system: ScaraSystem, run) -> dict[str, Any]:
+    """The diagnosis of one run from its data alone, as :func:`robots.scenarios.diagnose`.
 
     Returns
     -------
     dict
-        ``candidates`` (``;``-joined, None if none), ``isolated`` (a fault name or None),
-        ``estimate_fault``, ``estimate_value``, ``estimate_bound``.
+        ``status`` (healthy, isolated, ambiguous, unexplained), ``onset_estimate``,
+        ``candidates`` (the consistent hypotheses, ``;``-joined, None if none),
+        ``isolated`` (the fault when the verdict is isolated, else None),
+        ``estimate_fault``, ``estimate_value`` (the best consistent hypothesis) and
+        ``estimate_bound`` (half the width of its guaranteed interval, None when the bound
+        is not guaranteed), ``bound_lo``, ``bound_hi``.
     """
-    found = diagnose_run(system, run, evaluation, onset)
-    candidates, best = found.candidates, found.best
+    verdict = system.diagnoser(run)
+    best = verdict.best
+    bound = best.bound if best is not None else None
     return {
-        "candidates": ";".join(candidates) or None,
-        "isolated": best.fault if best else None,
+        "status": verdict.status,
+        "onset_estimate": verdict.onset_estimate,
+        "candidates": ";".join(c.fault for c in verdict.consistent) or None,
+        "isolated": verdict.isolated[0] if verdict.isolated else None,
         "estimate_fault": best.fault if best else None,
-        "estimate_value": best.value if best else None,
-        "estimate_bound": best.bound if best else None,
+        "estimate_value": best.estimate if best else None,
+        "estimate_bound": None if bound is None else (bound[1] - bound[0]) / 2,
+        "bound_lo": None if bound is None else bound[0],
+        "bound_hi": None if bound is None else bound[1],
     }
 
 
@@ -157,15 +161,7 @@ class ScaraWorker:
         t2 = time.perf_counter()
         f = spec.fault
         row = alarm_summary(ev, None if f is None else f.at)
-        diag = {
-            "candidates": None,
-            "isolated": None,
-            "estimate_fault": None,
-            "estimate_value": None,
-            "estimate_bound": None,
-        }
-        if f is not None and row["detected"]:
-            diag = diagnose(system, run, ev, f.at)
+        diag = diagnose(system, run)  # the data alone: the onset is only for scoring
         row.update(diag)
         err = injected_err = None
         if f is not None and diag["estimate_fault"] == f.target:

@@ -35,9 +35,10 @@ from typing import Any, NoReturn, TextIO, TypeVar
 import sympy as sp
 
 from bondgraph.errors import BondGraphError
-from robots.scenarios import FAULT_TIME, SCENARIOS, ScenarioResult, run_scenario
+from bondgraph.faults import ActuatorFault, Fault, ParameterChange, SensorBias
+from robots.scenarios import FAULT_TIME, SCENARIOS, ScenarioResult, run_faults, run_scenario
 
-__all__ = ["DEFAULT_OUT", "format_expression", "main", "scenario_json"]
+__all__ = ["DEFAULT_OUT", "format_expression", "main", "parse_fault", "scenario_json"]
 
 #: Where the main job writes its figures.
 DEFAULT_OUT = "scara-fdi-out"
@@ -97,9 +98,72 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help=f"main job: where to write the figures (default ./{DEFAULT_OUT}/)",
     )
+    p.add_argument(
+        "--fault",
+        metavar="SPEC",
+        action="append",
+        type=parse_fault,
+        help="inject a fault and diagnose the run (repeatable): bias:SENSOR:VALUE@T, "
+        "change:PARAM:DELTA@T, factor:PARAM:FACTOR@T, actuator:INPUT:OFFSET@T or "
+        "actuator-gain:INPUT:GAIN@T, e.g. bias:q2:0.001@6, factor:K1:0.8@3, actuator:U2:-3@6",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     return p
+
+
+_SPEC = re.compile(
+    r"^(?P<kind>bias|change|factor|actuator|actuator-gain):(?P<target>[A-Za-z_][A-Za-z0-9_]*)"
+    r":(?P<value>[^@:]+)@(?P<time>[^@:]+)$"
+)
+
+
+def parse_fault(spec: str) -> Fault:
+    """A fault from its command-line SPEC.
+
+    ``bias:SENSOR:VALUE@T`` (a sensor bias), ``change:PARAM:DELTA@T`` and
+    ``factor:PARAM:FACTOR@T`` (a parameter change), ``actuator:INPUT:OFFSET@T`` and
+    ``actuator-gain:INPUT:GAIN@T`` (the plant receives ``GAIN * u`` or ``u + OFFSET``).
+
+    Examples
+    --------
+    >>> parse_fault("bias:q2:0.001@6")
+    SensorBias(sensor='q2', bias=0.001, at=6.0)
+    >>> parse_fault("actuator-gain:U2:0.8@6")
+    ActuatorFault(input='U2', offset=0.0, gain=0.8, at=6.0)
+    >>> parse_fault("bias:q2@6")
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: bad fault SPEC 'bias:q2@6': use KIND:TARGET:VALUE@TIME ...
+    """
+    m = _SPEC.match(spec.strip())
+    usage = (
+        f"bad fault SPEC {spec!r}: use KIND:TARGET:VALUE@TIME with KIND one of bias, change, "
+        "factor, actuator, actuator-gain (e.g. bias:q2:0.001@6)"
+    )
+    if m is None:
+        raise argparse.ArgumentTypeError(usage)
+    try:
+        value, at = float(m["value"]), float(m["time"])
+    except ValueError:
+        raise argparse.ArgumentTypeError(usage) from None
+    if not (math.isfinite(value) and math.isfinite(at)) or at < 0:
+        raise argparse.ArgumentTypeError(
+            f"bad fault SPEC {spec!r}: the value and the time must be finite, the time >= 0"
+        )
+    kind, target = m["kind"], m["target"]
+    try:
+        if kind == "bias":
+            return SensorBias(target, value, at=at)
+        if kind == "change":
+            return ParameterChange(target, delta=value, at=at)
+        if kind == "factor":
+            return ParameterChange(target, factor=value, at=at)
+        if kind == "actuator":
+            return ActuatorFault(target, offset=value, at=at)
+        return ActuatorFault(target, gain=value, at=at)
+    except BondGraphError as exc:
+        raise argparse.ArgumentTypeError(f"bad fault SPEC {spec!r}: {exc}") from None
 
 
 class _Progress:
@@ -221,13 +285,19 @@ def _rel_time(t: float | None, t_fault: float | None) -> str:
 
 
 def _fault_text(res: ScenarioResult) -> str:
-    f = res.fault
-    if f is None:
+    faults = res.faults or ((res.fault,) if res.fault is not None else ())
+    if not faults:
         return "no fault"
-    return (
+    return "; ".join(
         f"{_KIND_NAMES.get(f.kind, f.kind)} on {f.target}: {f.magnitude:+g} "
-        f"{_unit(f.target)} at t = {f.at:g} s"
+        f"{_unit(f.target) if f.kind != 'actuator' or f.gain == 1.0 else '(gain - 1)'} "
+        f"at t = {f.at:g} s"
+        for f in faults
     )
+
+
+def _spec_text(f: Fault) -> str:
+    return f"{f.target} {f.magnitude:+g} at {f.at:g} s"
 
 
 def _length(x: float | None) -> str:
@@ -343,46 +413,56 @@ def _isolation_lines(res: ScenarioResult, out: TextIO) -> None:
             file=out,
         )
         return
-    cands = []
-    for c in res.candidates:
-        e = res.estimates.get(c)
-        cands.append(f"{c} (fit {e.fit:.3g})" if e is not None else f"{c} (not estimated)")
-    print(f"  candidates: {', '.join(cands) or 'none'}", file=out)
+    d = res.diagnosis
+    if d is not None:
+        onset = "-" if d.onset_estimate is None else f"{d.onset_estimate:.3f} s"
+        first = "-" if d.first_alarm_time is None else f"{d.first_alarm_time:.3f} s"
+        print(f"  verdict:    {d.status} (first alarm {first}, onset estimated {onset}; "
+              "from the data alone)", file=out)
+        for c in d.consistent:
+            bound = (
+                f", guaranteed in [{c.bound[0]:.4g}, {c.bound[1]:.4g}]"
+                if c.bound is not None else ""
+            )
+            print(f"  consistent: {c.fault} ({c.kind}) = {c.estimate:.4g} "
+                  f"{_unit(c.fault.split(':')[0])}{bound}, fit {c.fit:.3g}", file=out)
+        ruled = [c for c in d.candidates if not c.consistent][:3]
+        for c in ruled:
+            print(f"  ruled out:  {c.fault}: {c.reason}", file=out)
     print(f"  isolated:   {', '.join(res.isolated) or 'none'}", file=out)
-    e = res.estimate
-    if e is not None:
-        u = _unit(e.fault)
-        print(
-            f"  estimate:   {e.fault} = {e.value:.6g} {u} +- {e.std_error:.2g} (1 sigma), "
-            f"guaranteed within +-{e.bound:.3g} {u}",
-            file=out,
-        )
-        print(f"              from {', '.join(e.arrs)} over {e.n_samples} samples", file=out)
     print(
         f"  tool path:  max deviation from the healthy run {_length(res.path_deviation)}", file=out
     )
 
 
 def _estimates_table(results: dict[str, ScenarioResult], out: TextIO) -> None:
-    print("Fault estimates against the injected magnitudes", file=out)
+    print("Fault estimates (best consistent hypothesis) against the injected magnitudes", file=out)
     print(
-        f"{'scenario':<16}{'fault':<7}{'injected':>10}{'estimated':>12}{'rel. error':>12}"
-        f"{'std error':>11}{'guaranteed':>12}  within bound",
+        f"{'scenario':<16}{'fault':<9}{'injected':>12}{'estimated':>12}{'rel. error':>12}"
+        f"  {'guaranteed interval':<24}holds the truth",
         file=out,
     )
     for res in results.values():
-        f, e = res.fault, res.estimate
+        f = res.fault
+        best = res.diagnosis.best if res.diagnosis is not None else None
         if f is None:
             continue
-        if e is None:
-            print(f"{res.scenario:<16}{f.target:<7}{f.magnitude:>10g}{'-':>12}", file=out)
+        u = _unit(f.target) if f.kind != "actuator" or f.gain == 1.0 else ""
+        if best is None:
+            print(f"{res.scenario:<16}{f.target:<9}{f'{f.magnitude:g} {u}':>12}{'-':>12}",
+                  file=out)
             continue
-        rel = (e.value - f.magnitude) / f.magnitude if f.magnitude else float("nan")
-        ok = "yes" if e.fault == f.target and abs(e.value - f.magnitude) <= e.bound else "no"
-        u = _unit(f.target)
+        same = best.fault.split(":")[0] == f.target
+        rel = (best.estimate - f.magnitude) / f.magnitude if same and f.magnitude else None
+        if best.bound is None:
+            interval, ok = "not guaranteed", "-"
+        else:
+            interval = f"[{best.bound[0]:.4g}, {best.bound[1]:.4g}]"
+            ok = "yes" if same and best.bound[0] <= f.magnitude <= best.bound[1] else "no"
         print(
-            f"{res.scenario:<16}{e.fault:<7}{f'{f.magnitude:g} {u}':>10}{e.value:>12.6g}"
-            f"{rel:>+12.2e}{e.std_error:>11.2g}{f'+-{e.bound:.3g}':>12}  {ok}",
+            f"{res.scenario:<16}{best.fault:<9}{f'{f.magnitude:g} {u}':>12}"
+            f"{best.estimate:>12.6g}{_num(rel, '+12.2e') if rel is not None else '-':>12}"
+            f"  {interval:<24}{ok}",
             file=out,
         )
 
@@ -448,7 +528,8 @@ def _build_system(preset: str, progress: _Progress):
 
 
 def _run_one(args: argparse.Namespace, err: TextIO | None, out: TextIO) -> int:
-    faulty = SCENARIOS[args.scenario] is not None
+    faults = list(args.fault or [])
+    faulty = bool(faults) or SCENARIOS[args.scenario] is not None
     progress = _Progress(4 + faulty, err)
     system = _build_system(args.preset, progress)
     healthy = None
@@ -457,12 +538,21 @@ def _run_one(args: argparse.Namespace, err: TextIO | None, out: TextIO) -> int:
             "simulating the healthy run (for the tool-path deviation)",
             lambda: system.run([], seed=args.seed),
         )
-    res = progress(
-        f"scenario {args.scenario}: simulating and diagnosing",
-        lambda: run_scenario(
-            system, args.scenario, seed=args.seed, healthy=healthy, decoupled=not args.json
-        ),
-    )
+    if faults:
+        what = ", ".join(map(_spec_text, faults))
+        res = progress(
+            f"faults {what}: simulating and diagnosing",
+            lambda: run_faults(
+                system, faults, seed=args.seed, healthy=healthy, decoupled=not args.json
+            ),
+        )
+    else:
+        res = progress(
+            f"scenario {args.scenario}: simulating and diagnosing",
+            lambda: run_scenario(
+                system, args.scenario, seed=args.seed, healthy=healthy, decoupled=not args.json
+            ),
+        )
     progress.done()
     if args.json:
         out.write(json.dumps(scenario_json(res), allow_nan=False) + "\n")
@@ -544,12 +634,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _campaign(argv[1:], err)
     try:
         args = _parser().parse_args(argv)
-        if args.json and args.scenario is None:
-            raise _UsageError("--json needs --scenario (the main job prints tables)")
-        if args.out is not None and args.scenario is not None:
-            raise _UsageError("--out applies to the main job only (without --scenario)")
+        if args.fault and args.scenario is not None:
+            raise _UsageError("--fault and --scenario exclude each other")
+        one = args.scenario is not None or bool(args.fault)
+        if args.json and not one:
+            raise _UsageError("--json needs --scenario or --fault (the main job prints tables)")
+        if args.out is not None and one:
+            raise _UsageError("--out applies to the main job only (without --scenario/--fault)")
         stream = None if args.quiet else err
-        if args.scenario is not None:
+        if one:
             return _run_one(args, stream, out)
         return _main_job(args, stream, out)
     except _UsageError as exc:

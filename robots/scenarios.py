@@ -3,9 +3,9 @@
 Three scenarios, faults in joint 2 at t = 6 s as in the paper: ``healthy``;
 ``current-sensor`` (a 0.6 A bias on joint 2's current sensor); ``resistance`` (Ra2 + 2 ohm).
 For each: the run, the evaluation of all ARRs with the derivative-free filter, the
-detection table, isolation (the signature matrix, then, among the candidates it leaves,
-the one whose estimated magnitude explains the residuals best), the estimate, and the
-paper's decoupled ARRs evaluated on the same data.
+detection table, the diagnosis from the data alone (:mod:`bondgraph.diagnosis`: first
+alarm, onset estimate, every single-fault hypothesis tested for consistency with every ARR),
+the estimates, and the paper's decoupled ARRs evaluated on the same data.
 
 Examples
 --------
@@ -19,11 +19,13 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from bondgraph import BondGraph, I, ParameterChange, SensorBias, Trajectory
+from bondgraph.diagnosis import Diagnosis as FaultDiagnosis
 from bondgraph.errors import BondGraphError
 from bondgraph.estimation import Estimate, estimate
 from bondgraph.evaluation import Evaluation
@@ -39,6 +41,7 @@ __all__ = [
     "ScenarioResult",
     "decoupled_arrs",
     "diagnose",
+    "run_faults",
     "run_scenario",
 ]
 
@@ -99,6 +102,8 @@ class ScenarioResult:
     path_deviation: float | None = None
     decoupled: Evaluation | None = None
     decoupled_names: dict[str, str] = field(default_factory=dict)
+    diagnosis: FaultDiagnosis | None = None
+    faults: tuple[Fault, ...] = ()
 
     def to_json(self) -> dict:
         """The JSON object of DESIGN.md (plus a few extra keys)."""
@@ -107,22 +112,27 @@ class ScenarioResult:
         if f is not None:
             fault = {"kind": f.kind, "target": f.target, "magnitude": f.magnitude, "time": f.at}
         est = None
-        if self.estimate is not None:
+        best = self.diagnosis.best if self.diagnosis is not None else None
+        if best is not None:  # the best consistent hypothesis, from the diagnosis window
             est = {
-                "fault": self.estimate.fault,
-                "value": self.estimate.value,
-                "std_error": self.estimate.std_error,
-                "bound": self.estimate.bound,
+                "fault": best.fault,
+                "value": best.estimate,
+                "guaranteed": None if best.bound is None else list(best.bound),
             }
         return {
             "scenario": self.scenario,
             "preset": self.preset,
             "fault": fault,
+            "faults": [
+                {"kind": g.kind, "target": g.target, "magnitude": g.magnitude, "time": g.at}
+                for g in self.faults
+            ],
             "residuals": [r.to_json() for r in self.residuals],
             "isolated": list(self.isolated),
             "estimate": est,
             "candidates": list(self.candidates),
             "path_deviation": self.path_deviation,
+            "diagnosis": None if self.diagnosis is None else self.diagnosis.to_json(),
         }
 
 
@@ -178,42 +188,57 @@ def _summaries(system: ScaraSystem, ev: Evaluation, t_fault: float | None):
 
 @dataclass(frozen=True)
 class Diagnosis:
-    """Isolation of one faulty run: signature candidates, their estimates, the best fit."""
+    """The diagnosis of one run: the verdict from the data alone, and the estimates.
 
+    Attributes
+    ----------
+    verdict : bondgraph.diagnosis.Diagnosis
+        Status, first alarm, onset estimate, every hypothesis tested.
+    candidates : list of str
+        The consistent hypotheses, best first.
+    estimates : dict of str to Estimate
+        The least-squares estimate of each consistent sensor, parameter or input-offset
+        hypothesis on the diagnosis window (with its statistical and worst-case figures).
+    best : Estimate or None
+        The best consistent hypothesis' estimate.
+    """
+
+    verdict: FaultDiagnosis
     candidates: list[str]
     estimates: dict[str, Estimate]
     best: Estimate | None
 
     @property
     def isolated(self) -> list[str]:
-        return [self.best.fault] if self.best is not None else []
+        """The fault's name when the verdict is ``isolated`` (else empty)."""
+        return self.verdict.isolated
 
 
-def diagnose(system: ScaraSystem, run: Trajectory, ev: Evaluation, onset: float) -> Diagnosis:
-    """Isolate and estimate the fault behind the alarms raised after ``onset``.
+def diagnose(system: ScaraSystem, run: Trajectory) -> Diagnosis:
+    """Detect, date, isolate and estimate a fault from the run's data alone.
 
-    The signature matrix narrows the fired ARRs to candidates; each candidate that is not an
-    actuator offset is estimated from :data:`ESTIMATION_DELAY` after the first alarm on, and
-    the one whose estimate leaves the smallest residuals relative to the thresholds (the
-    smallest :attr:`~bondgraph.estimation.Estimate.fit`) explains the alarms best: isolation
-    over time, beyond the signature alone (ERRATA 12).
+    The true onset is never read: :class:`bondgraph.diagnosis.Diagnoser` finds the first
+    alarm, estimates the onset and tests every single-fault hypothesis (sensor biases,
+    parameter changes, input offsets and gains) for consistency with every ARR.  The
+    consistent ones are also estimated by :func:`~bondgraph.estimation.estimate` on the
+    diagnosis window, for the tables and the running-estimate figures.
     """
-    sig = system.arrs.signature
-    fired = ev.fired(start=onset)
-    candidates = sig.isolate(fired)
-    first = [ev.first_alarm(n, after=onset) for n, f in fired.items() if f]
-    start = (min(first) if first else onset) + ESTIMATION_DELAY
-    kinds = {f.name: f.kind for f in sig.faults}
+    verdict = system.diagnoser(run)
+    names = [c.fault for c in verdict.consistent]
     estimates: dict[str, Estimate] = {}
-    for cand in candidates:
-        if kinds[cand] == "actuator":
-            continue  # an input offset: the estimate would be of the controller's output
-        try:
-            estimates[cand] = estimate(system.arrs, run, cand, start=start, method="filter")
-        except BondGraphError:
-            continue
-    best = min(estimates.values(), key=lambda e: e.fit) if estimates else None
-    return Diagnosis(candidates, estimates, best)
+    if verdict.window is not None:
+        start = verdict.window[0] + ESTIMATION_DELAY * (not verdict.settled)
+        for c in verdict.consistent:
+            if c.kind == "pair" or c.fault.endswith(":gain"):
+                continue
+            try:
+                estimates[c.fault] = estimate(
+                    system.arrs, run, c.fault, start=start, method="filter"
+                )
+            except BondGraphError:
+                continue
+    best = estimates.get(names[0]) if names else None
+    return Diagnosis(verdict, names, estimates, best)
 
 
 def run_scenario(
@@ -224,7 +249,7 @@ def run_scenario(
     healthy: Trajectory | None = None,
     decoupled: bool = True,
 ) -> ScenarioResult:
-    """Run one scenario and diagnose it.
+    """Run one of the paper's scenarios and diagnose it.
 
     Parameters
     ----------
@@ -240,15 +265,34 @@ def run_scenario(
     if scenario not in SCENARIOS:
         raise ValueError(f"unknown scenario {scenario!r}: use one of {', '.join(SCENARIOS)}")
     fault = SCENARIOS[scenario]
-    run = system.run([] if fault is None else [fault], seed=seed)
+    faults = [] if fault is None else [fault]
+    return run_faults(
+        system, faults, seed=seed, healthy=healthy, decoupled=decoupled, name=scenario
+    )
+
+
+def run_faults(
+    system: ScaraSystem,
+    faults: Sequence[Fault],
+    *,
+    seed: int = 0,
+    healthy: Trajectory | None = None,
+    decoupled: bool = True,
+    name: str = "custom",
+    params: Mapping[str, float] | None = None,
+) -> ScenarioResult:
+    """Run the task with any faults (none: healthy) and diagnose it from the data alone.
+
+    Parameters as :func:`run_scenario`; ``faults`` are injected into the plant (their
+    times are used only to report the healthy part of the run), ``params`` are the true
+    plant's parameter values (the diagnosis keeps the nominal ones).
+    """
+    faults = list(faults)
+    run = system.run(faults, seed=seed, params=params)
     ev = system.evaluate(run)
-    t_fault = fault.at if fault is not None else None
+    t_fault = min((f.at for f in faults), default=None)
     residuals = _summaries(system, ev, t_fault)
-    diagnosis = diagnose(system, run, ev, t_fault) if fault is not None else None
-    candidates = diagnosis.candidates if diagnosis else []
-    estimates = diagnosis.estimates if diagnosis else {}
-    best = diagnosis.best if diagnosis else None
-    isolated = diagnosis.isolated if diagnosis else []
+    diagnosis = diagnose(system, run)  # from the data alone: the onset is not passed
     path = system.tool_path(run)
     deviation = None
     if healthy is not None:
@@ -258,18 +302,20 @@ def run_scenario(
         darrs, labels = system.decoupled
         dec_ev = darrs.evaluate(run, method="filter")
     return ScenarioResult(
-        scenario=scenario,
+        scenario=name,
         preset=system.preset.name,
-        fault=fault,
+        fault=faults[0] if faults else None,
         run=run,
         evaluation=ev,
         residuals=residuals,
-        isolated=isolated,
-        candidates=candidates,
-        estimate=best,
-        estimates=estimates,
+        isolated=diagnosis.isolated,
+        candidates=diagnosis.candidates,
+        estimate=diagnosis.best,
+        estimates=diagnosis.estimates,
         tool_path=path,
         path_deviation=deviation,
         decoupled=dec_ev,
         decoupled_names=labels,
+        diagnosis=diagnosis.verdict,
+        faults=tuple(faults),
     )

@@ -25,6 +25,7 @@ import numpy as np
 
 from bondgraph import Simulator, Trajectory
 from bondgraph.controllers import PI, PIV
+from bondgraph.diagnosis import Diagnoser
 from bondgraph.faults import Fault
 from bondgraph.uncertainty import nominal_value
 from robots.scara import ARM, GRAVITY, Scara, scara_bond_graph, scara_preset
@@ -146,6 +147,11 @@ class ScaraSystem:
     def arrs(self):
         """The ARRs derived from the robot's diagnostic bond graph."""
         return self.graph.arrs()
+
+    @cached_property
+    def diagnoser(self):
+        """The diagnosis of the ARRs (:class:`bondgraph.diagnosis.Diagnoser`, filter method)."""
+        return Diagnoser(self.arrs, method="filter")
 
     @cached_property
     def decoupled(self):

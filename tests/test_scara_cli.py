@@ -16,7 +16,9 @@ from robots.cli import main
 from robots.figures import FIGURES
 
 TOP_KEYS = {"scenario", "preset", "fault", "residuals", "isolated", "estimate"}
-EXTRA_TOP = {"candidates", "path_deviation"}
+EXTRA_TOP = {"candidates", "path_deviation", "faults", "diagnosis"}
+DIAGNOSIS_KEYS = {"status", "first_alarm_time", "onset_estimate", "candidates"}
+CANDIDATE_KEYS = {"fault", "kind", "estimate", "bound", "consistent", "fit"}
 FAULT_KEYS = {"kind", "target", "magnitude", "time"}
 RESIDUAL_KEYS = {"name", "joint", "max_ratio_before_fault", "alarm", "first_alarm_time"}
 ESTIMATE_KEYS = {"fault", "value"}
@@ -43,9 +45,20 @@ def _check_schema(doc: dict, scenario: str) -> None:
         assert isinstance(doc["fault"]["target"], str)
         assert isinstance(doc["fault"]["magnitude"], float)
         assert isinstance(doc["fault"]["time"], float)
-        assert ESTIMATE_KEYS <= set(doc["estimate"]) <= ESTIMATE_KEYS | {"std_error", "bound"}
+        assert ESTIMATE_KEYS <= set(doc["estimate"]) <= ESTIMATE_KEYS | {"guaranteed"}
         assert isinstance(doc["estimate"]["fault"], str)
-        assert all(isinstance(v, float) for k, v in doc["estimate"].items() if k != "fault")
+        assert isinstance(doc["estimate"]["value"], float)
+    d = doc["diagnosis"]
+    assert DIAGNOSIS_KEYS <= set(d) <= DIAGNOSIS_KEYS | {"window"}
+    assert d["status"] in ("healthy", "isolated", "ambiguous", "unexplained")
+    flags = [c["consistent"] for c in d["candidates"]]
+    assert flags == sorted(flags, reverse=True)  # consistent candidates first
+    for c in d["candidates"]:
+        assert set(c) >= CANDIDATE_KEYS
+        assert c["kind"] in ("sensor", "parameter", "actuator", "pair")
+        assert c["bound"] is None or (len(c["bound"]) == 2 and c["bound"][0] <= c["bound"][1])
+    if d["status"] == "isolated":
+        assert doc["isolated"] == [d["candidates"][0]["fault"]]
     assert isinstance(doc["isolated"], list)
     assert all(isinstance(x, str) for x in doc["isolated"])
     assert len(doc["residuals"]) == 12
@@ -96,8 +109,9 @@ def test_resistance_json(capsys):
     assert 6.0 <= j2["electrical"]["first_alarm_time"] <= 6.5
     assert not j2["mechanical"]["alarm"]
     assert not any(r["alarm"] for r in doc["residuals"] if r["joint"] != 2)
-    assert doc["isolated"] == ["Ra2"]
-    assert doc["estimate"]["fault"] == "Ra2"
+    # Ra2 and a gain on U2 both fit (U2 is nearly proportional to i2 on this task)
+    assert doc["diagnosis"]["status"] == "ambiguous" and doc["isolated"] == []
+    assert doc["estimate"]["fault"] == "Ra2" and doc["estimate"]["guaranteed"] is None
     assert doc["estimate"]["value"] == pytest.approx(2.0, rel=0.10)
 
 
@@ -135,7 +149,7 @@ def test_main_job_writes_the_figures(tmp_path, monkeypatch, capsys):
     captured = capsys.readouterr()
     text = captured.out
     for piece in ("ARR10", "current-sensor", "resistance", "isolated:   i2",
-                  "isolated:   Ra2", "cries wolf", str(out.resolve())):
+                  "consistent: Ra2", "verdict:    ambiguous", "cries wolf", str(out.resolve())):
         assert piece in text, piece
     assert "[7/7]" in captured.err and "[7/7]" not in text
     for number in range(4, 14):
@@ -176,3 +190,41 @@ def test_library_error_is_one_line(tmp_path, capsys):
     captured = capsys.readouterr()
     lines = captured.err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("scara-fdi: error: ")
+
+
+def test_fault_spec_encoder_bias_json(capsys):
+    # a 1 mrad bias on joint 2's encoder: only the kinematic ARR6 fires (through the
+    # filtered derivative of the step); the diagnosis isolates q2 from the data alone
+    assert main(["--fault", "bias:q2:0.001@6", "--json", "-q"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    _check_schema(doc, "custom")
+    assert doc["fault"] == {"kind": "sensor", "target": "q2", "magnitude": 0.001, "time": 6.0}
+    d = doc["diagnosis"]
+    assert d["status"] == "isolated" and doc["isolated"] == ["q2"]
+    lo, hi = d["candidates"][0]["bound"]
+    assert lo <= 0.001 <= hi
+    assert abs(d["onset_estimate"] - 6.0) <= 0.02
+
+
+def test_fault_spec_actuator_offset_json(capsys):
+    # the drive of joint 2 delivers 3 V less than commanded: ARR2 (which reads the
+    # commanded U2) is off by -3 V; the offset is isolated and estimated from the data
+    assert main(["--fault", "actuator:U2:-3@6", "--json", "-q"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    _check_schema(doc, "custom")
+    assert doc["isolated"] == ["U2"]
+    assert doc["estimate"]["value"] == pytest.approx(-3.0, abs=0.05)
+    lo, hi = doc["estimate"]["guaranteed"]
+    assert lo <= -3.0 <= hi
+
+
+@pytest.mark.parametrize(
+    "spec",
+    ["bias:q2@6", "bias:q2:x@6", "gain:U2:0.8@6", "bias:q2:0.001@-1", "bias:q2:nan@6",
+     "factor:K1:0.8", "bias:nosuch:1@6"],
+)
+def test_bad_fault_spec_is_one_line_and_status_2(capsys, spec):
+    assert main(["--fault", spec, "-q"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("scara-fdi: error:")
+    assert spec.split(":")[1].split("@")[0] in err[0] or spec in err[0]

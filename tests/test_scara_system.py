@@ -112,8 +112,14 @@ def test_current_sensor_fault(outcome):
         assert r.alarm and FAULT_TIME <= r.first_alarm_time < FAULT_TIME + 0.5, r
     assert not any(r.alarm for r in others)
     assert res.path_deviation < 1e-5  # a sensor fault leaves the motion alone
-    assert res.candidates == ["K2", "i2"] and res.isolated == ["i2"]
+    # K2 sees both ARRs too, but no single change of K2 fits both: i2 alone is consistent
+    assert res.candidates == ["i2"] and res.isolated == ["i2"]
+    assert res.diagnosis.status == "isolated"
     assert res.estimate.value == pytest.approx(0.6, rel=0.1)
+    lo, hi = res.diagnosis.best.bound  # a guaranteed interval: it holds the injected 0.6
+    assert lo <= 0.6 <= hi and hi - lo < 0.1
+    # the onset comes from the data: within the filter's delay of the true 6 s
+    assert FAULT_TIME - 0.02 <= res.diagnosis.onset_estimate <= FAULT_TIME + 0.02
 
 
 def test_resistance_fault(outcome):
@@ -124,8 +130,14 @@ def test_resistance_fault(outcome):
     assert not by[(2, "mechanical")].alarm
     assert not any(r.alarm for r in others)
     assert res.path_deviation > 5e-6  # the tool leaves its healthy path
-    assert res.isolated == ["Ra2"]
+    # Ra2 + 2 ohm moves ARR2 by -2 i2; a drive gain g on U2 moves it by g U2, and U2 is
+    # nearly proportional to i2 (U = Ra i + La di/dt + K omega, the last two small): the
+    # two hypotheses cannot be told apart on this task, so the verdict is ambiguous, with
+    # Ra2 the better fit
+    assert res.diagnosis.status == "ambiguous"
+    assert res.candidates[0] == "Ra2" and set(res.candidates) <= {"Ra2", "U2:gain"}
     assert res.estimate.value == pytest.approx(2.0, rel=0.1)
+    assert res.isolated == [] and res.diagnosis.best.bound is None  # not called guaranteed
 
 
 def test_the_papers_decoupled_arrs_cry_wolf(outcome):
