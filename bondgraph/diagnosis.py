@@ -253,6 +253,8 @@ class Candidate:
     nominal : float or None
     estimates : tuple of float
         For a pair: both magnitudes.
+    onset : float or None
+        For a sensor bias or an input offset: the sample time its step fits best.
     """
 
     fault: str
@@ -267,6 +269,7 @@ class Candidate:
     reason: str = ""
     nominal: float | None = None
     estimates: tuple[float, ...] = ()
+    onset: float | None = None
 
     @property
     def relative(self) -> float | None:
@@ -488,12 +491,12 @@ class Diagnoser:
         if method != "exact":
             est = _estimator(method, self.tau, None, max_order)
         steps = _step_responses(est, t, max_order)
-        settle = float(t[min(len(t) - 1, len(steps[0]))] - t[0]) if est is not None else 0.0
+        length = len(steps["data"][0])
+        settle = float(t[min(len(t) - 1, length)] - t[0]) if est is not None else 0.0
         # the commanded inputs as sampled, for the jumps a controller makes at an onset
         signals = data.signals() if hasattr(data, "signals") else data
         raw = {u: np.asarray(signals[u], dtype=float) for u in self._input_keys if u in signals}
-        jump = _jump_response(est, t) if est is not None else None
-        return ev, out, settle, (steps, jump, raw)
+        return ev, out, settle, (steps, raw)
 
     # ---------------------------------------------------------------------- diagnosis
     def __call__(self, data, *, start: float | None = None) -> Diagnosis:
@@ -516,7 +519,14 @@ class Diagnoser:
             return Diagnosis("healthy", None, None, None, True, [], (), ev)
         k_alarm = min(firsts)
         t_alarm = float(t[k_alarm])
-        onset = self._onset(ev, outside, k_alarm, settle)
+        steps_data = steps[0]["data"][0]
+        half_rise = int(np.argmax(steps_data >= 0.5)) if steps_data[-1] >= 0.5 else 0
+        rise = int(np.argmax(steps_data >= 0.9)) if steps_data[-1] >= 0.9 else 0
+        k_half = int(np.searchsorted(t, self._onset(ev, outside, k_alarm, settle)))
+        # the residuals cross half their band about the filter's half-rise time after a
+        # step: the onset estimate moves back by it; steps are tried back to the 90 % rise
+        onset = float(t[max(0, k_half - half_rise)])
+        k0 = max(0, k_half - rise)
         w0 = t_alarm + settle
         window = t >= w0
         settled = int(window.sum()) >= MIN_WINDOW
@@ -534,7 +544,6 @@ class Diagnoser:
         if v0 <= self.max_violation * int(window.sum()) * len(names):
             # no fault is needed to explain the window: a transient the models do not hold
             return Diagnosis("unexplained", t_alarm, onset, span, settled, [], fired, ev)
-        k0 = int(np.searchsorted(t, onset))
         cands = []
         for h in self.hypotheses:
             if h.name in self._partials:
@@ -553,6 +562,8 @@ class Diagnoser:
             status = "unexplained"
         if status != "isolated":  # a bound is guaranteed only for an isolated fault
             consistent = [replace(c, bound=None) for c in consistent]
+        if consistent and consistent[0].onset is not None:
+            onset = consistent[0].onset  # the best hypothesis' own step time
         return Diagnosis(
             status, t_alarm, onset, span, settled, consistent + others, fired, ev
         )
@@ -578,25 +589,35 @@ class Diagnoser:
         The step goes through the same filter as the data, so the window can start at the
         onset estimate: the filter's transient is part of the model, not skipped.
         """
-        steps, jump, raw = steps
+        steps, raw = steps
         parts = self._partials[h.name]
+        # a bias is in the samples; an input offset is a step the plant itself undergoes
+        shapes = ["data"] if h.mode == "bias" else list(SUBSAMPLE)
+        jump = [a - b for a, b in zip(steps[0.0][0], steps["data"][0], strict=True)]
         t = ev.t
         names = ev.names
         n_all = len(t)
         window = np.zeros(n_all, dtype=bool)
         window[k0:] = True
-        trials = np.unique(np.linspace(k0, k_alarm, min(25, k_alarm - k0 + 1)).astype(int))
-        scale = {a: np.maximum(ev.thresholds[a][k0:], 1e-300) for a in names}
-        best = None
-        for m in trials:
-            g = {a: _stepped_sensitivity(keys, out, steps, m, k0) for a, keys in parts.items()}
+        # the step time and shape are chosen on the samples around the onset (the rest of
+        # the window is the same for every trial), coarse first, then every sample near
+        # the best coarse one
+        span = len(steps["data"][0])
+        local = slice(k0, min(n_all, k_alarm + 2 * span))
+        scale = {a: np.maximum(ev.thresholds[a][local], 1e-300) for a in names}
+        res = {a: ev.residuals[a][local] for a in names}
+
+        def trial(m: int, shape):
+            g = {
+                a: _stepped_sensitivity(keys, out, steps[shape], m, k0, local.stop)
+                for a, keys in parts.items()
+            }
             shifts = [None]
-            if h.mode == "bias" and jump is not None and m >= 2:
-                shifts.append(self._input_jumps(out, raw, jump, m, k0))
+            if h.mode == "bias" and m >= 2 and self._input_keys:
+                shifts.append(self._input_jumps(out, raw, np.asarray(jump), m, k0, local.stop))
+            found = None
             for shift in shifts:
-                r = {a: ev.residuals[a][k0:] for a in names}
-                if shift is not None:
-                    r = {a: r[a] + shift.get(a, 0.0) for a in names}
+                r = res if shift is None else {a: res[a] + shift.get(a, 0.0) for a in names}
                 num = sum(float(np.sum(g[a] * r[a] / scale[a] ** 2)) for a in g)
                 den = sum(float(np.sum(g[a] ** 2 / scale[a] ** 2)) for a in g)
                 if den <= 0.0 or not math.isfinite(den):
@@ -606,22 +627,50 @@ class Diagnoser:
                     float(np.sum(((r[a] + (b * g[a] if a in g else 0.0)) / scale[a]) ** 2))
                     for a in names
                 )
-                if best is None or cost < best[0]:
-                    best = (cost, m, g, shift)
+                if found is None or cost < found[0]:
+                    found = (cost, m, shape, shift)
+            return found
+
+        step = max(1, (k_alarm - k0) // 12)
+        coarse = range(k0, k_alarm + 1, step)
+        best = None
+        for m in coarse:
+            for shape in shapes:
+                found = trial(m, shape)
+                if found is not None and (best is None or found[0] < best[0]):
+                    best = found
+        if best is not None and step > 1:
+            for m in range(max(k0, best[1] - step), min(k_alarm, best[1] + step) + 1):
+                for shape in shapes:
+                    found = trial(m, shape)
+                    if found is not None and found[0] < best[0]:
+                        best = found
+        if best is not None:  # the whole window for the chosen step
+            _, m, shape, shift = best
+            g = {
+                a: _stepped_sensitivity(keys, out, steps[shape], m, k0)
+                for a, keys in parts.items()
+            }
+            if shift is not None:
+                shift = self._input_jumps(out, raw, np.asarray(jump), m, k0)
+            best = (best[0], m, g, shift)
         if best is None:
             return Candidate(h.name, h.kind, 0.0, None, False, math.inf, 1.0, None,
                              tuple(parts), "no trace on the window", h.nominal)
         _, m, g, shift = best
         cand = self._single(h, ev, out, window, tol, True, given=g, shift=shift)
         note = f"step at t = {t[m]:.4g} s" + (", inputs stepped with it" if shift else "")
-        return replace(cand, reason=cand.reason or note)
+        return replace(cand, reason=cand.reason or note, onset=float(t[m]))
 
-    def _input_jumps(self, out, raw, jump, m: int, k0: int) -> dict[str, np.ndarray]:
+    def _input_jumps(
+        self, out, raw, jump, m: int, k0: int, stop: int | None = None
+    ) -> dict[str, np.ndarray]:
         """How the residuals move if every commanded input's jump at sample m was a step
         at t_m (a controller reacting to the sensor's step) rather than the ramp between
         samples that the filter assumes."""
         shift: dict[str, np.ndarray] = {}
-        n = len(next(iter(out.values()))) - k0
+        stop = len(next(iter(out.values()))) if stop is None else stop
+        n = stop - k0
         start = m - 1 - k0
         for u, keys in self._input_keys.items():
             y = raw.get(u)
@@ -637,7 +686,7 @@ class Diagnoser:
                 continue
             resp[lo : lo + seg] = jump[lo - start : lo - start + seg]
             for a, key in keys.items():
-                shift[a] = shift.get(a, 0.0) + out[key][k0:] * step * resp
+                shift[a] = shift.get(a, 0.0) + out[key][k0:stop] * step * resp
         return shift
 
     def _single(
@@ -805,57 +854,63 @@ def _partials(expr: sp.Expr, name: str) -> dict[int, sp.Expr]:
     return {k: sp.diff(e, dummies[k]).xreplace(back) for k in atoms if e.has(dummies[k])}
 
 
-def _step_responses(estimator, t: np.ndarray, max_order: int) -> list[np.ndarray]:
-    """The estimator's outputs (orders 0..max_order) for a unit step at sample 1, as long
-    as they take to settle; past that, order 0 is 1 and the others 0."""
+#: Where inside the sample interval before t_m a physical step may fall (fractions of dt
+#: before t_m), for faults the plant itself undergoes (input offsets).
+SUBSAMPLE = (0.0, 0.25, 0.5, 0.75)
+
+
+def _step_responses(estimator, t: np.ndarray, max_order: int) -> dict:
+    """The estimator's outputs (orders 0..max_order) for unit steps, from sample t_(m-1) on.
+
+    ``"data"``: the step is in the samples (0 up to t_(m-1), 1 from t_m: a sensor's bias),
+    which the filter reads as a ramp over the interval; ``theta``: a step of a physical
+    signal at ``t_m - theta dt`` (the plant's input), resolved on a grid 64 times finer.
+    Each response runs until every output is settled (order 0 within 1e-3 of 1, the
+    derivatives within 1e-6 / dt); past that, order 0 is 1 and the others 0.
+    """
     if estimator is None or len(t) < 3:
-        return [np.ones(1)] + [np.zeros(1) for _ in range(max_order)]
+        unit = [np.array([0.0, 1.0])] + [np.zeros(2) for _ in range(max_order)]
+        return {"data": unit, **{th: unit for th in SUBSAMPLE}}
     dt = float(t[1] - t[0])
-    n = min(len(t), 200_000)
-    tt = t[0] + np.arange(n) * dt
+    n = 4000
     step = np.ones(n)
     step[0] = 0.0
-    ys = estimator.derivatives(tt, step, max_order, name="step")
-    off = np.abs(ys[0] - 1.0) > SETTLE_EPSILON
-    for y in ys[1:]:
-        off |= np.abs(y) * dt > SETTLE_EPSILON * 1e-3
-    last = int(np.flatnonzero(off)[-1]) + 1 if off.any() else 1
-    return [y[1 : last + 1] for y in ys]
-
-
-def _jump_response(estimator, t: np.ndarray) -> np.ndarray | None:
-    """Order-0 output for a unit step exactly at a sample instant t_m, minus the output for
-    the same samples read as a ramp over the interval before t_m (what the filter assumes);
-    from the sample at t_(m-1) on.  The step is resolved on a grid 64 times finer."""
-    if len(t) < 3 or not hasattr(estimator, "tau"):
-        return None
-    dt = float(t[1] - t[0])
+    out = {"data": estimator.derivatives(np.arange(n) * dt, step, max_order, name="step")}
     fine = 64
-    n = 4000
-    ramp = np.ones(n)
-    ramp[0] = 0.0  # samples t_(m-1), t_m, ...: the filter ramps over the first interval
-    coarse = estimator.derivatives(np.arange(n) * dt, ramp, 0, name="step")[0]
-    steps = np.ones(n * fine)
-    steps[:fine + 1] = 0.0  # zero up to t_m itself, one after it
-    resolved = estimator.derivatives(np.arange(n * fine) * dt / fine, steps, 0, name="step")[0]
-    diff = resolved[::fine] - coarse
-    big = np.flatnonzero(np.abs(diff) > 1e-9 * np.max(np.abs(diff)))
-    return diff[: int(big[-1]) + 1] if big.size else None
+    tf = np.arange(n * fine) * dt / fine
+    for th in SUBSAMPLE:
+        y = (tf > dt - th * dt - 1e-12 * dt).astype(float)
+        ys = estimator.derivatives(tf, y, max_order, name="step")
+        out[th] = [v[::fine] for v in ys]
+    last = 1
+    for ys in out.values():
+        off = np.abs(ys[0] - 1.0) > SETTLE_EPSILON
+        for y in ys[1:]:
+            off |= np.abs(y) * dt > SETTLE_EPSILON * 1e-3
+        if off.any():
+            last = max(last, int(np.flatnonzero(off)[-1]) + 1)
+    return {key: [y[: last + 1] for y in ys] for key, ys in out.items()}
 
 
-def _stepped_sensitivity(keys: dict[int, str], out, steps, m: int, k0: int) -> np.ndarray:
-    """sum_k dr/dy^(k) S_k(t - t_m) on the samples from k0, S_k the step responses."""
-    n = len(next(iter(out.values()))) - k0
+def _stepped_sensitivity(
+    keys: dict[int, str], out, resp, m: int, k0: int, stop: int | None = None
+) -> np.ndarray:
+    """sum_k dr/dy^(k) S_k on the samples from k0 (to ``stop``), S_k the step responses
+    ``resp`` (which start at sample m - 1)."""
+    stop = len(next(iter(out.values()))) if stop is None else stop
+    n = stop - k0
     g = np.zeros(n)
-    start = m - k0  # the step's first sample inside the window
+    start = m - 1 - k0
     for k, key in keys.items():
-        resp = steps[k] if k < len(steps) else np.zeros(1)
+        r = resp[k] if k < len(resp) else np.zeros(1)
         s = np.zeros(n)
-        seg = min(len(resp), n - start)
-        s[start : start + seg] = resp[:seg]
-        if k == 0:
-            s[start + seg :] = 1.0
-        g += out[key][k0:] * s
+        lo = max(0, start)
+        seg = min(len(r) - (lo - start), n - lo)
+        if seg > 0:
+            s[lo : lo + seg] = r[lo - start : lo - start + seg]
+        if k == 0 and lo + max(seg, 0) < n:
+            s[lo + max(seg, 0) :] = 1.0
+        g += out[key][k0:stop] * s
     return g
 
 
