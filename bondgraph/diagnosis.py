@@ -5,8 +5,9 @@ evaluated once; then:
 
 1. **Detection**: the first sample at which some ARR leaves its band, ``t_alarm``.
 2. **Onset estimate**: going back from ``t_alarm``, the last sample at which every ARR that
-   fired was still well inside its band (``|r| / a <= 1/2``).  It is a lower bound of the
-   alarm time and, when the residuals rise steadily, close to the true onset.
+   fired was still well inside its band (``|r| / a <= 1/2``), then further back while that
+   ratio keeps falling (the start of the rise, at most the filter's 90 % rise time).  For a
+   sensor bias or an input offset the best hypothesis' own step time replaces it.
 3. **Window**: isolation and estimation use the samples from ``t_alarm + settle`` on, where
    ``settle`` is the time the derivative filter needs to forget a step (its step response
    within 1e-3 of its final value).  Every sample of the window is then after the true onset,
@@ -522,11 +523,9 @@ class Diagnoser:
         steps_data = steps[0]["data"][0]
         half_rise = int(np.argmax(steps_data >= 0.5)) if steps_data[-1] >= 0.5 else 0
         rise = int(np.argmax(steps_data >= 0.9)) if steps_data[-1] >= 0.9 else 0
-        k_half = int(np.searchsorted(t, self._onset(ev, outside, k_alarm, settle)))
-        # the residuals cross half their band about the filter's half-rise time after a
-        # step: the onset estimate moves back by it; steps are tried back to the 90 % rise
-        onset = float(t[max(0, k_half - half_rise)])
-        k0 = max(0, k_half - rise)
+        k_on = self._onset(ev, outside, k_alarm, settle, rise)
+        onset = float(t[k_on])
+        k0 = max(0, k_on - half_rise)  # steps are tried from a little before it
         w0 = t_alarm + settle
         window = t >= w0
         settled = int(window.sum()) >= MIN_WINDOW
@@ -568,8 +567,10 @@ class Diagnoser:
             status, t_alarm, onset, span, settled, consistent + others, fired, ev
         )
 
-    def _onset(self, ev: Evaluation, outside, k_alarm: int, settle: float) -> float:
-        """The last sample before the alarm at which the ARRs firing then were well inside."""
+    def _onset(self, ev: Evaluation, outside, k_alarm: int, settle: float, back: int) -> int:
+        """The sample where the rise to the alarm began: the last one before the alarm at
+        which the ARRs firing then were inside half their band, then back along the rise
+        while their ratio to the band keeps falling."""
         t = ev.t
         horizon = t <= t[k_alarm] + settle
         firing = [a for a, m in outside.items() if (m[k_alarm:] & horizon[k_alarm:]).any()]
@@ -581,7 +582,12 @@ class Diagnoser:
                 q = np.where(half > 0, np.abs(r) / half, np.where(r != 0, np.inf, 0.0))
             ratio = np.maximum(ratio, q)
         calm = np.flatnonzero(ratio <= ONSET_RATIO)
-        return float(t[calm[-1]]) if calm.size else float(t[0])
+        k = int(calm[-1]) if calm.size else 0
+        # then back along the rise: while the ratio keeps falling (at most `back` samples)
+        stop = max(0, k - back)
+        while k > stop and ratio[k - 1] < ratio[k]:
+            k -= 1
+        return k
 
     def _stepped(self, h: Hypothesis, ev, out, k0: int, k_alarm: int, tol, steps) -> Candidate:
         """A signal fault stepping at a trial onset between ``k0`` and the alarm.
@@ -604,7 +610,7 @@ class Diagnoser:
         # the best coarse one
         span = len(steps["data"][0])
         local = slice(k0, min(n_all, k_alarm + 2 * span))
-        scale = {a: np.maximum(ev.thresholds[a][local], 1e-300) for a in names}
+        scale = {a: _weights_scale(ev.thresholds[a][local]) for a in names}
         res = {a: ev.residuals[a][local] for a in names}
 
         def trial(m: int, shape):
@@ -700,7 +706,7 @@ class Diagnoser:
             r = {a: r[a] + shift.get(a, 0.0) for a in names}
         lo = {a: ev.lower[a][w] - tol[a][w] for a in names}
         hi = {a: ev.upper[a][w] + tol[a][w] for a in names}
-        scale = {a: np.maximum(ev.thresholds[a][w], 1e-300) for a in names}
+        scale = {a: _weights_scale(ev.thresholds[a][w]) for a in names}
         if given is not None:
             terms = {a: (None, None) for a in given}
             g = given
@@ -793,7 +799,7 @@ class Diagnoser:
         useful = useful[:16]
         out_c = []
         r = {a: ev.residuals[a][w] for a in names}
-        scale = {a: np.maximum(ev.thresholds[a][w], 1e-300) for a in names}
+        scale = {a: _weights_scale(ev.thresholds[a][w]) for a in names}
         for c1, c2 in combinations(useful, 2):
             if by_name[c1.fault].target == by_name[c2.fault].target:
                 continue
@@ -837,6 +843,13 @@ class Diagnoser:
                     )
                 )
         return sorted(out_c, key=lambda c: c.fit)
+
+
+def _weights_scale(a: np.ndarray) -> np.ndarray:
+    """The thresholds as least-squares scales, floored at 1e-6 of their largest value so
+    that a zero threshold (exact sensors, signals at rest) does not divide by zero."""
+    top = float(np.max(a)) if a.size else 0.0
+    return np.maximum(a, max(1e-6 * top, 1e-150))
 
 
 def _partials(expr: sp.Expr, name: str) -> dict[int, sp.Expr]:
