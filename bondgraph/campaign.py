@@ -730,6 +730,9 @@ class CampaignTable:
             between swept magnitudes; ``below_sweep`` when the smallest magnitude already
             reaches it; None when none does), ``isolation_accuracy`` (isolated ==
             injected, over the detected runs, an unisolated one counting as wrong),
+            ``wrong_isolated`` (runs where another fault was isolated),
+            ``truth_consistent_rate`` (the injected fault among the ``candidates``, the
+            consistent hypotheses, over the detected runs),
             estimation error relative to the injected magnitude (median and p90 of its
             absolute value), and ``by_magnitude``, the same per relative magnitude.
             Rates come with Clopper-Pearson 95 % intervals.
@@ -810,6 +813,12 @@ class CampaignTable:
         iso = [r for r in det if r.get("isolated") is not None]
         iso_ok = [r for r in iso if r.get("isolated") == r.get("fault_target")]
         i = _rate(len(iso_ok), len(det))  # a detection left unisolated counts as a miss
+        wrong = [r for r in iso if r.get("isolated") != r.get("fault_target")]
+        among = [
+            r for r in det
+            if r.get("fault_target") in str(r.get("candidates") or "").split(";")
+        ]
+        c = _rate(len(among), len(det))
         errs = [abs(float(r["estimate_error"])) for r in det if r.get("estimate_error") is not None]
         e_med, e_p90 = _quantiles(errs)
         return {
@@ -824,6 +833,9 @@ class CampaignTable:
             "isolated_runs": len(iso),
             "isolation_accuracy": i["rate"],
             "isolation_ci95": i["ci95"],
+            "wrong_isolated": len(wrong),
+            "truth_consistent_rate": c["rate"],
+            "truth_consistent_ci95": c["ci95"],
             "estimated_runs": len(errs),
             "estimation_error_median": e_med,
             "estimation_error_p90": e_p90,

@@ -1,0 +1,75 @@
+"""The SCARA's faults beyond the paper's two, diagnosed from the data alone.
+
+Each expected verdict follows from the ARRs' structure (docs/scara.md, "The 12 ARRs"):
+an encoder bias enters only the kinematic ARR of its joint through the derivative of a
+step (and the arm's mass matrix, weakly); a speed-sensor bias enters the kinematic and the
+mechanical ARR of its joint; a drive offset enters only the electrical ARR, as a constant
+once its transient has passed.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from bondgraph import ActuatorFault, ParameterChange, SensorBias
+from robots.system import ScaraSystem
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return ScaraSystem("paper")
+
+
+def _diagnose(system, fault):
+    run = system.run([fault], seed=3)
+    return system.diagnoser(run)
+
+
+@pytest.mark.parametrize(
+    ("fault", "name"),
+    [
+        # only ARR6 = dq2/dt - omega2/N2 reads q2's derivative: the step's filtered
+        # derivative is its signature, and no other hypothesis makes it
+        (SensorBias("q2", 1e-3, at=6.0), "q2"),
+        (SensorBias("q2", 1e-4, at=6.0), "q2"),
+        # the controller of joint 1 jumps with the biased encoder: ARR1 fires for a few
+        # samples though it does not read q1 (the filter reads the jump as a ramp)
+        (SensorBias("q1", 1e-3, at=3.0), "q1"),
+        # omega2 enters ARR6 (-b/N2) and ARR10 (through fm2 and the Coriolis terms)
+        (SensorBias("omega2", 0.05, at=6.0), "omega2"),
+        # the drive delivers 3 V less than commanded: ARR2 moves by +3 V, nothing else
+        (ActuatorFault("U2", offset=-3.0, at=6.0), "U2"),
+    ],
+)
+def test_isolated_with_a_guaranteed_interval(paper, fault, name):
+    d = _diagnose(paper, fault)
+    assert d.status == "isolated" and d.isolated == [name]
+    lo, hi = d.best.bound
+    assert lo <= fault.magnitude <= hi
+    assert d.best.estimate == pytest.approx(fault.magnitude, rel=0.02)
+    assert abs(d.onset_estimate - fault.at) <= 0.01
+    assert d.first_alarm_time >= fault.at
+
+
+def test_a_small_current_bias_is_ambiguous_not_wrong(paper):
+    # 0.02 A on i2: ARR2 moves by Ra2 * 0.02 = 0.16 V, ARR10 by K2 * 0.02, inside its band;
+    # an offset of 0.16 V on U2 explains ARR2 as well: two candidates, i2 the better fit
+    d = _diagnose(paper, SensorBias("i2", 0.02, at=6.0))
+    assert d.status == "ambiguous"
+    names = [c.fault for c in d.consistent]
+    assert names[0] == "i2" and "U2" in names
+    assert all(c.bound is None for c in d.consistent)
+    assert d.best.estimate == pytest.approx(0.02, rel=0.05)
+
+
+def test_a_weaker_motor_constant_is_not_misnamed(paper):
+    # K1 -20 % at 3 s, joint 1 at rest: it shows when joint 1 moves (onset estimated then);
+    # K1 i1 in ARR9 and fm1 omega1 are close to proportional there: ambiguous, K1 first
+    d = _diagnose(paper, ParameterChange("K1", factor=0.8, at=3.0))
+    names = [c.fault for c in d.consistent]
+    assert d.status in ("isolated", "ambiguous") and "K1" in names
+    if d.status == "isolated":
+        assert d.isolated == ["K1"]
+    best = next(c for c in d.consistent if c.fault == "K1")
+    assert best.estimate == pytest.approx(-0.2 * 0.043, rel=0.05)
+    assert d.onset_estimate >= 3.0  # dated when visible, never before the fault
