@@ -33,10 +33,14 @@ Delta_K*Abs(omega(t)) + Delta_La*Abs(Derivative(i(t), t)) + Delta_Ra*Abs(i(t))
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
+import math
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 
+import numpy as np
 import sympy as sp
 
 from bondgraph.causality import Causality, assign_causality
@@ -45,7 +49,17 @@ from bondgraph.errors import DerivationError
 from bondgraph.model import BondGraph
 from bondgraph.uncertainty import Uncertain
 
-__all__ = ["ARR", "ARRSet", "derive_arrs", "signal_symbol"]
+__all__ = [
+    "ARR",
+    "BOUNDS",
+    "ARRSet",
+    "ParameterBound",
+    "ParameterGroup",
+    "SensorBound",
+    "derive_arrs",
+    "graph_namer",
+    "signal_symbol",
+]
 
 
 def signal_symbol(name: str, order: int = 0) -> sp.Symbol:
@@ -115,8 +129,13 @@ class ARR:
     support : tuple of str
         The elements whose equations the ARR was built from (its structural support).
     first_order : bool
-        True when the bound is first order: an uncertain parameter enters r nonlinearly
-        (other than as 1/theta) or two of them multiply each other.
+        True when the bound is first order (only with ``bounds="first-order"``): an
+        uncertain parameter enters r nonlinearly (other than as 1/theta) or two of them
+        multiply each other, and the threshold may then be exceeded inside the box.
+    bounds : dict of sympy.Symbol to ParameterBound or SensorBound
+        What each bound symbol of the thresholds stands for (names are only for display).
+    groups : tuple of ParameterGroup
+        The parameter groups of the threshold and how each is bounded.
 
     Examples
     --------
@@ -140,6 +159,47 @@ class ARR:
     sensitive_to: tuple[str, ...] = ()
     first_order: bool = False
     uncertain_part: sp.Expr = sp.S.Zero
+    bounds: dict = field(default_factory=dict)
+    groups: tuple = ()
+
+    @property
+    def bound_method(self) -> str:
+        """``"exact"``, ``"enclosure"`` or ``"first-order"``: the weakest of the groups'.
+
+        Examples
+        --------
+        >>> import sys; sys.path.insert(0, "examples")
+        >>> from dc_motor import dc_motor_joint
+        >>> dc_motor_joint().arrs()[1].bound_method
+        'exact'
+        """
+        methods = {g.method for g in self.groups}
+        for m in ("first-order", "enclosure"):
+            if m in methods:
+                return m
+        return "exact"
+
+    @cached_property
+    def conservativeness(self) -> float:
+        """Ratio of the threshold's parameter part to the worst case found on a grid.
+
+        Measured at 64 random signal points (uniform in [-2, 2], fixed seed) on a grid of
+        the box (up to 4096 points, vertices included); the largest ratio over the points
+        and the groups.  1.0 for exact groups by construction; for an enclosure, how much
+        it gives away; below 1 only for a first-order bound that is exceeded.  See
+        :func:`measure_conservativeness` for other points.
+
+        Examples
+        --------
+        >>> import sys; sys.path.insert(0, "examples")
+        >>> from dc_motor import dc_motor_joint
+        >>> dc_motor_joint().arrs()[0].conservativeness
+        1.0
+        """
+        return max(
+            (measure_conservativeness(self, g) for g in self.groups if g.method != "exact"),
+            default=1.0,
+        )
 
     @property
     def signals(self) -> tuple[str, ...]:
@@ -273,16 +333,142 @@ class ARRSet(Sequence):
     __repr__ = __str__
 
 
-def _bound_symbols(name: str) -> tuple[sp.Symbol, sp.Symbol, sp.Symbol]:
-    return (
-        sp.Symbol(f"Delta_{name}"),
-        sp.Symbol(f"Delta_{name}_lo"),
-        sp.Symbol(f"Delta_{name}_hi"),
-    )
+@dataclass(frozen=True)
+class ParameterBound:
+    """What a ``Delta_*`` symbol stands for, as data (its name is only for display).
+
+    For the function ``g`` of the uncertain ``parameters`` and the box of their intervals:
+    ``side="magnitude"`` is ``max |g(theta) - g(theta_n)|``, ``"low"`` and ``"high"`` are
+    ``min`` and ``max`` of ``g(theta) - g(theta_n)``.  For ``g = theta`` these are the
+    declared bound and the interval's ends as deviations (``Uncertain.minus``, ``.plus``).
+
+    Examples
+    --------
+    >>> import sys; sys.path.insert(0, "examples")
+    >>> from dc_motor import dc_motor_joint
+    >>> arr = dc_motor_joint().arrs()[0]
+    >>> arr.bounds[sp.Symbol("Delta_Ra")]
+    ParameterBound(parameters=('Ra',), function=Ra, side='magnitude')
+    """
+
+    parameters: tuple[str, ...]
+    function: sp.Expr
+    side: str = "magnitude"
 
 
-def _zeta(name: str, order: int) -> sp.Symbol:
-    return sp.Symbol(f"zeta_{name}" if order == 0 else f"zeta_{name}_d{order}")
+@dataclass(frozen=True)
+class SensorBound:
+    """What a ``zeta_*`` symbol stands for: the error bound of a sensor's signal.
+
+    ``order`` 0 is the sensor's declared bound; ``order`` k the bound on the error of its
+    k-th derivative, which depends on how derivatives are estimated (set at evaluation).
+
+    Examples
+    --------
+    >>> import sys; sys.path.insert(0, "examples")
+    >>> from dc_motor import dc_motor_joint
+    >>> arr = dc_motor_joint(current_bound=0.005).arrs()[0]
+    >>> sorted((b.sensor, b.order) for b in arr.bounds.values() if isinstance(b, SensorBound))
+    [('i', 0), ('i', 1)]
+    """
+
+    sensor: str
+    order: int = 0
+
+
+@dataclass(frozen=True)
+class ParameterGroup:
+    """Uncertain parameters bounded together, and how.
+
+    Attributes
+    ----------
+    parameters : tuple of str
+        Parameters that share terms of the residual (a connected group).
+    method : str
+        ``"exact"`` (the bound is the worst case over the box), ``"enclosure"`` (a verified
+        bound, never below the worst case, possibly above it) or ``"first-order"``.
+    part : sympy.Expr
+        ``S(theta, y)``, the terms of the residual that hold these parameters.
+    threshold : sympy.Expr
+        The group's share of ``a`` (its bound on ``|S(theta_n, y) - S(theta, y)|``).
+    box : tuple of (str, float, float, float)
+        ``(name, nominal, lower, upper)`` per parameter.
+
+    Examples
+    --------
+    >>> import sys; sys.path.insert(0, "examples")
+    >>> from dc_motor import dc_motor_joint
+    >>> [(g.parameters, g.method) for g in dc_motor_joint().arrs()[0].groups]
+    [(('K',), 'exact'), (('La',), 'exact'), (('Ra',), 'exact')]
+    """
+
+    parameters: tuple[str, ...]
+    method: str
+    part: sp.Expr
+    threshold: sp.Expr
+    box: tuple[tuple[str, float, float, float], ...] = ()
+
+
+class _Namer:
+    """Bound symbols by meaning: one symbol per meaning, names unique among all names."""
+
+    def __init__(self, taken: set[str]) -> None:
+        self.taken = set(taken)
+        self.by_meaning: dict[object, sp.Symbol] = {}
+        self.meaning: dict[sp.Symbol, object] = {}
+
+    def __call__(self, meaning: object, name: str) -> sp.Symbol:
+        if meaning in self.by_meaning:
+            return self.by_meaning[meaning]
+        base, k = name, 2
+        while name in self.taken:
+            name, k = f"{base}_{k}", k + 1
+        self.taken.add(name)
+        sym = sp.Symbol(name)
+        self.by_meaning[meaning] = sym
+        self.meaning[sym] = meaning
+        return sym
+
+    def zeta(self, sensor: str, order: int) -> sp.Symbol:
+        return self(
+            SensorBound(sensor, order), f"zeta_{sensor}" + (f"_d{order}" if order else "")
+        )
+
+    def delta(self, params: tuple[str, ...], g: sp.Expr, side: str = "magnitude") -> sp.Symbol:
+        suffix = {"magnitude": "", "low": "_lo", "high": "_hi"}[side]
+        return self(ParameterBound(params, g, side), f"Delta_{_function_name(g)}{suffix}")
+
+
+def _function_name(g: sp.Expr) -> str:
+    """A readable name for g: ``Ra``, ``inv_Rl``, ``inv_Cd2_pow2``, ``Jz_inv_N_pow2``."""
+    parts = []
+    for b, e in sorted(g.as_powers_dict().items(), key=lambda kv: str(kv[0])):
+        if not (isinstance(b, sp.Symbol) and e.is_Integer):
+            names = "_".join(sorted(s.name for s in g.free_symbols))
+            return f"f_{names}"
+        k = int(e)
+        name = b.name if k > 0 else f"inv_{b.name}"
+        parts.append(name if abs(k) == 1 else f"{name}_pow{abs(k)}")
+    return "_".join(parts)
+
+
+def graph_namer(bg: BondGraph) -> _Namer:
+    """The namer of one graph's bound symbols, order-0 sensor and parameter names first.
+
+    Reserving ``zeta_<sensor>`` for every bounded sensor and ``Delta_<param>`` for every
+    uncertain parameter first keeps those names whatever other sensor or parameter names
+    exist (a sensor ``i_d1`` keeps ``zeta_i_d1``; the derivative bound of ``i`` then gets
+    another name).
+    """
+    taken = set(bg.elements) | {s.name for s in bg.parameters()}
+    namer = _Namer(taken)
+    for s in sorted(bg.of_type(Sensor), key=lambda s: s.name):
+        if s.bound:
+            namer.zeta(s.name, 0)
+    for s, v in sorted(bg.parameters().items(), key=lambda kv: kv[0].name):
+        if isinstance(v, Uncertain):
+            namer.delta((s.name,), s)
+    return namer
 
 
 def _support(caus: Causality, eq_index: int) -> set[str]:
@@ -304,12 +490,26 @@ def _support(caus: Causality, eq_index: int) -> set[str]:
     return owners
 
 
-def derive_arrs(bg: BondGraph) -> ARRSet:
+#: The ways a threshold can bound the parameter deviations (``derive_arrs(bounds=...)``).
+BOUNDS = ("exact", "first-order")
+
+#: Most corners of a parameter group's box evaluated for an exact bound (2**6).
+MAX_CORNERS = 64
+
+
+def derive_arrs(bg: BondGraph, *, bounds: str = "exact") -> ARRSet:
     """Derive the ARRs of ``bg`` with their BG-LFT thresholds.
 
     Parameters
     ----------
     bg : BondGraph
+    bounds : {"exact", "first-order"}
+        ``"exact"`` (the default): every threshold is at least the worst case of
+        ``|r(theta_n, y) - r(theta, y)|`` over the parameter box, exactly that worst case
+        where the dependency is monotone (see :class:`ParameterGroup` for each group's
+        method).  ``"first-order"``: ``sum |dr/dtheta| Delta_theta``, the linearised bound
+        of the BG-LFT literature, which a nonlinear dependency can exceed at the box's
+        corners (:attr:`ARR.first_order` says where).
 
     Returns
     -------
@@ -318,9 +518,20 @@ def derive_arrs(bg: BondGraph) -> ARRSet:
     Raises
     ------
     DerivationError
-        The graph has no sensor, or its sensors add no redundancy (naming them), or a law
-        that the diagnosis must invert cannot be inverted (naming the element).
+        The graph has no sensor, or its sensors add no redundancy (naming them), a law
+        that the diagnosis must invert cannot be inverted (naming the element), a relation
+        holds between inputs alone (naming them), or a parameter dependency cannot be
+        bounded over its box (naming the ARR and the parameters).
+
+    Examples
+    --------
+    >>> import sys; sys.path.insert(0, "examples")
+    >>> from dc_motor import dc_motor_joint
+    >>> derive_arrs(dc_motor_joint(), bounds="first-order")[0].first_order
+    False
     """
+    if bounds not in BOUNDS:
+        raise DerivationError(f"{bg.name}: bounds must be one of {BOUNDS}, got {bounds!r}")
     sensors = bg.of_type(Sensor)
     if not sensors:
         raise DerivationError(f"{bg.name}: the model has no sensor, so it has no ARR")
@@ -333,6 +544,8 @@ def derive_arrs(bg: BondGraph) -> ARRSet:
         if isinstance(v, Uncertain | float | int) and float(getattr(v, "nominal", v)) > 0
     }
     bounded = {s.name: s.bound for s in sensors if s.bound}
+    sensor_names = {s.name for s in sensors}
+    namer = graph_namer(bg)
     tears = list(caus.tears)
     arrs: list[ARR] = []
     supports: list[set[str]] = []
@@ -345,18 +558,28 @@ def derive_arrs(bg: BondGraph) -> ARRSet:
             continue  # the loop closed through this relation but it was not needed
         if r == 0:
             continue
-        if not _signal_atoms(r):
+        atoms = _signal_atoms(r)
+        if not atoms:
             raise DerivationError(
                 f"{bg.name}: the {eq.role} equation of {eq.owner!r} reduces to {r} = 0, a "
                 "relation between parameters and constant sources that no measurement "
                 "enters: the model is inconsistent there (a source or a sensor is missing)"
+            )
+        if not {n for n, _ in atoms} & sensor_names:
+            inputs = ", ".join(sorted({n for n, _ in atoms}))
+            raise DerivationError(
+                f"{bg.name}: the {eq.role} equation of {eq.owner!r} reduces to {r} = 0, a "
+                f"relation between the inputs {inputs} alone that no measurement enters: "
+                "the sources impose one variable twice (a causal conflict), so the model "
+                "constrains its inputs instead of being diagnosable there"
             )
         name = f"ARR{len(arrs) + 1}"
         supports.append(_support(caus, k))
         owner = eq.owner
         if isinstance(bg[owner], Sensor):  # a redundant measurement: report its junction
             owner = bg.bonds_of(owner)[0].other(owner)
-        arrs.append(_robust(name, owner, r, params, positive, bounded, supports[-1]))
+        robust = _robust if bounds == "exact" else _robust_first_order
+        arrs.append(robust(name, owner, r, params, positive, bounded, supports[-1], namer, bg))
     if not arrs:
         raise DerivationError(
             f"{bg.name}: the sensors {', '.join(s.name for s in sensors)} add no redundancy "
@@ -381,15 +604,7 @@ def derive_arrs(bg: BondGraph) -> ARRSet:
     return result
 
 
-def _robust(
-    name: str,
-    junction: str,
-    r: sp.Expr,
-    params: Mapping[sp.Symbol, object],
-    positive: Mapping[sp.Symbol, sp.Symbol],
-    bounded: Mapping[str, float],
-    support: set[str],
-) -> ARR:
+def _nominal_values(r: sp.Expr, params: Mapping[sp.Symbol, object]) -> dict[sp.Symbol, float]:
     values: dict[sp.Symbol, float] = {}
     own = r.free_symbols
     for s, v in params.items():
@@ -399,49 +614,17 @@ def _robust(
             values[s] = v.nominal
         elif isinstance(v, float | int):
             values[s] = float(v)
-    sym_terms = []
-    low_terms = []
-    high_terms = []
-    h_terms: dict[sp.Symbol, sp.Expr] = {}
-    uncertain = sp.S.Zero
-    first_order = False
-    uncertain_syms = [
-        s
-        for s in sorted(r.free_symbols, key=str)
-        if isinstance(params.get(s), Uncertain) and sp.diff(r, s) != 0
-    ]
-    for k, s in enumerate(uncertain_syms):
-        ds = sp.diff(r, s)
-        if any(ds.has(o) for o in uncertain_syms[k + 1 :]):
-            first_order = True  # products of deviations are left out of the bound
-    for s in uncertain_syms:
-        v = params[s]
-        h = sp.diff(r, s)
-        B, L, U = _bound_symbols(s.name)
-        lo, hi, bound = v.minus, v.plus, v.bound
-        symmetric = v.symmetric
-        if h.has(s):
-            # affine in 1/theta (a conductance), tested structurally, not by simplify (which
-            # can take minutes on trigonometric and sign terms): r = r0 + g / theta
-            _, dep = sp.expand(r).as_independent(s, as_Add=True)
-            g = sp.expand(dep * s)
-            if v.nominal > 0 and v.lower > 0 and not g.has(s):
-                # exact in the deviation of 1/theta, in [1/(th+U) - 1/th, 1/(th+L) - 1/th]
-                h = g
-                B, L, U = _bound_symbols(f"inv_{s.name}")
-                th = v.nominal
-                lo, hi = 1 / (th + v.plus) - 1 / th, 1 / (th + v.minus) - 1 / th
-                bound, symmetric = max(-lo, hi), False
-            else:
-                first_order = True
-        h_terms[s] = h
-        values[B], values[L], values[U] = bound, lo, hi
-        absh = _positive(h, positive)
-        sym_terms.append(B * absh)
-        # r_n = -h d with d in [L, U]
-        low_terms.append(-((U + L) * h + (U - L) * absh) / 2 if not symmetric else -B * absh)
-        high_terms.append(-((U + L) * h - (U - L) * absh) / 2 if not symmetric else B * absh)
-        uncertain += sp.Symbol(f"delta_{s.name}") * s * sp.diff(r, s)
+    return values
+
+
+def _measurement_bound(
+    r: sp.Expr,
+    positive: Mapping[sp.Symbol, sp.Symbol],
+    bounded: Mapping[str, float],
+    namer: _Namer,
+    values: dict[sp.Symbol, float],
+) -> tuple[sp.Expr, dict[tuple[str, int], sp.Expr]]:
+    """``sum_y zeta_y |dr/dy|`` (first order in the sensor errors, METHOD.md section 4)."""
     meas_terms: dict[tuple[str, int], sp.Expr] = {}
     meas = sp.S.Zero
     for (sig, order), atom in sorted(_signal_atoms(r).items()):
@@ -451,11 +634,80 @@ def _robust(
         if g == 0:
             continue
         meas_terms[(sig, order)] = g
-        z = _zeta(sig, order)
+        z = namer.zeta(sig, order)
         if order == 0:  # derivative bounds depend on how derivatives are estimated
             values[z] = bounded[sig]
         meas += z * _positive(g, positive)
+    return meas, meas_terms
+
+
+def _uncertain_symbols(r: sp.Expr, params: Mapping[sp.Symbol, object]) -> list[sp.Symbol]:
+    return [
+        s
+        for s in sorted(r.free_symbols, key=str)
+        if isinstance(params.get(s), Uncertain) and sp.diff(r, s) != 0
+    ]
+
+
+def _robust_first_order(
+    name: str,
+    junction: str,
+    r: sp.Expr,
+    params: Mapping[sp.Symbol, object],
+    positive: Mapping[sp.Symbol, sp.Symbol],
+    bounded: Mapping[str, float],
+    support: set[str],
+    namer: _Namer,
+    bg: BondGraph,
+) -> ARR:
+    """The linearised bound ``sum_theta Delta_theta |dr/dtheta|`` (exact in 1/theta)."""
+    values = _nominal_values(r, params)
+    sym_terms = []
+    low_terms = []
+    high_terms = []
+    h_terms: dict[sp.Symbol, sp.Expr] = {}
+    groups = []
+    uncertain = sp.S.Zero
+    first_order = False
+    uncertain_syms = _uncertain_symbols(r, params)
+    for k, s in enumerate(uncertain_syms):
+        ds = sp.diff(r, s)
+        if any(ds.has(o) for o in uncertain_syms[k + 1 :]):
+            first_order = True  # products of deviations are left out of the bound
+    for s in uncertain_syms:
+        v = params[s]
+        h = sp.diff(r, s)
+        g = s
+        lo, hi, bound = v.minus, v.plus, v.bound
+        symmetric = v.symmetric
+        if h.has(s):
+            # affine in 1/theta (a conductance), tested structurally, not by simplify (which
+            # can take minutes on trigonometric and sign terms): r = r0 + g / theta
+            _, dep = sp.expand(r).as_independent(s, as_Add=True)
+            gg = sp.expand(dep * s)
+            if v.nominal > 0 and v.lower > 0 and not gg.has(s):
+                # exact in the deviation of 1/theta, in [1/(th+U) - 1/th, 1/(th+L) - 1/th]
+                h, g = gg, 1 / s
+                th = v.nominal
+                lo, hi = 1 / (th + v.plus) - 1 / th, 1 / (th + v.minus) - 1 / th
+                bound, symmetric = max(-lo, hi), False
+            else:
+                first_order = True
+        B, L, U = (namer.delta((s.name,), g, side) for side in ("magnitude", "low", "high"))
+        h_terms[s] = h
+        values[B], values[L], values[U] = bound, lo, hi
+        absh = _positive(h, positive)
+        sym_terms.append(B * absh)
+        # r_n = -h d with d in [L, U]
+        low_terms.append(-((U + L) * h + (U - L) * absh) / 2 if not symmetric else -B * absh)
+        high_terms.append(-((U + L) * h - (U - L) * absh) / 2 if not symmetric else B * absh)
+        uncertain += sp.Symbol(f"delta_{s.name}") * s * sp.diff(r, s)
+        method = "first-order" if first_order or h.has(s) else "exact"
+        groups.append(ParameterGroup((s.name,), method, g * h, B * absh, _box([s], params)))
+    meas, meas_terms = _measurement_bound(r, positive, bounded, namer, values)
     a = sp.Add(*sym_terms) + meas
+    if first_order:
+        groups = [dataclasses.replace(gr, method="first-order") for gr in groups]
     return ARR(
         name=name,
         junction=junction,
@@ -469,4 +721,328 @@ def _robust(
         support=tuple(sorted(support)),
         first_order=first_order,
         uncertain_part=uncertain,
+        bounds=_meanings(namer, values, a),
+        groups=tuple(groups),
     )
+
+
+def _meanings(namer: _Namer, values: Mapping[sp.Symbol, float], *exprs: sp.Expr) -> dict:
+    used = set(values).union(*(e.free_symbols for e in exprs))
+    return {s: m for s, m in namer.meaning.items() if s in used}
+
+
+def _box(syms, params) -> tuple[tuple[str, float, float, float], ...]:
+    return tuple((s.name, params[s].nominal, params[s].lower, params[s].upper) for s in syms)
+
+
+# --- exact and enclosing bounds over the parameter box (METHOD section 9) -------------------
+
+_MONOTONE_FUNCTIONS = (sp.exp, sp.log, sp.atan, sp.tanh, sp.sinh, sp.asinh, sp.erf)
+
+
+def _monotone_factor(g: sp.Expr, p: sp.Symbol, lo: float, hi: float) -> bool:
+    """True when g is monotone in p on [lo, hi] for every value of everything else.
+
+    A sufficient, structural test: g affine in p, a power of p that does not cross zero,
+    an odd power or a monotone function of something monotone in p.
+    """
+    if not g.has(p) or g == p or sp.diff(g, p, 2) == 0:
+        return True
+    if isinstance(g, sp.Pow):
+        base, e = g.args
+        if e.has(p):
+            return bool(base.is_number and base.is_positive) and _monotone_factor(e, p, lo, hi)
+        if not e.is_number:
+            return False
+        if base == p:
+            if lo > 0 or hi < 0:
+                return True
+            return bool(e.is_Integer and e > 0 and (e % 2 == 1 or lo >= 0 or hi <= 0))
+        return bool(e.is_Integer and e > 0 and e % 2 == 1) and _monotone_factor(base, p, lo, hi)
+    if isinstance(g, _MONOTONE_FUNCTIONS):
+        return _monotone_factor(g.args[0], p, lo, hi)
+    return False
+
+
+def _monotone_in(part: sp.Expr, p: sp.Symbol, lo: float, hi: float) -> bool:
+    """True when ``part = A + B g(p)`` with A, B free of p and g monotone in p."""
+    deps = set()
+    for term in sp.Add.make_args(part):
+        if term.has(p):
+            deps.add(term.as_independent(p, as_Add=False)[1])
+    if len(deps) <= 1:
+        return all(_monotone_factor(g, p, lo, hi) for g in deps)
+    return sp.diff(part, p, 2) == 0
+
+
+def _corners(syms, corner_values):
+    """Every vertex of the box as a substitution."""
+    return [dict(zip(syms, c, strict=True)) for c in itertools.product(*corner_values)]
+
+
+_IV_NAMES = ("sin", "cos", "tan", "exp", "log", "sqrt", "atan", "tanh", "sinh", "cosh")
+
+
+def _range_of(
+    g: sp.Expr, syms: list[sp.Symbol], box: Mapping[sp.Symbol, tuple[float, float]], where: str
+) -> tuple[float, float]:
+    """A verified enclosure of the range of the parameter-only function g over the box.
+
+    Vertices when g is monotone in each parameter (then it is the range itself); interval
+    arithmetic on a subdivided box otherwise.
+    """
+    if all(_monotone_factor(g, p, *box[p]) for p in syms):
+        vals = []
+        for c in _corners(syms, [box[p] for p in syms]):
+            try:
+                vals.append(float(g.xreplace({k: sp.Float(v) for k, v in c.items()})))
+            except (TypeError, ZeroDivisionError):
+                vals.append(math.inf)
+        lo, hi = min(vals), max(vals)
+    else:
+        from mpmath import iv
+
+        funcs = {n: getattr(iv, n) for n in _IV_NAMES if hasattr(iv, n)}
+        mods = [funcs | {"Abs": abs, "pi": iv.pi}, "mpmath"]
+        f = sp.lambdify(syms, g, modules=mods)
+        pieces = max(1, int(4096 ** (1 / len(syms))))
+        edges = [np.linspace(*box[p], pieces + 1) for p in syms]
+        lo, hi = math.inf, -math.inf
+        try:
+            for idx in itertools.product(range(pieces), repeat=len(syms)):
+                args = [iv.mpf([e[k], e[k + 1]]) for e, k in zip(edges, idx, strict=True)]
+                y = iv.mpf(f(*args))
+                lo, hi = min(lo, float(y.a)), max(hi, float(y.b))
+        except (TypeError, ValueError, ZeroDivisionError, AttributeError) as exc:
+            raise DerivationError(
+                f"{where}: cannot enclose {g} over the box of {', '.join(map(str, syms))} "
+                f"({exc}); use bounds='first-order'"
+            ) from exc
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        ranges = ", ".join(f"{p} in {list(box[p])}" for p in syms)
+        raise DerivationError(
+            f"{where}: {g} is unbounded over the parameter box ({ranges}): an interval that "
+            "reaches a pole (zero) of the law cannot be bounded"
+        )
+    return lo, hi
+
+
+def _robust(
+    name: str,
+    junction: str,
+    r: sp.Expr,
+    params: Mapping[sp.Symbol, object],
+    positive: Mapping[sp.Symbol, sp.Symbol],
+    bounded: Mapping[str, float],
+    support: set[str],
+    namer: _Namer,
+    bg: BondGraph,
+) -> ARR:
+    """Bounds that hold over the whole parameter box (METHOD.md section 9).
+
+    With the true parameters theta in the box, the healthy nominal residual is
+    ``r_n = r(theta_n, y) - r(theta, y)``.  Write ``r = r0 + sum_j g_j(theta) Z_j(y)`` and
+    group the terms by shared parameters.  A group whose part is monotone in each of its
+    parameters for every y (affine, a power, a monotone function of something monotone)
+    has its extremes at the vertices of its box: its bound is exact (one symbol times
+    ``|Z|`` for a single function of one parameter; Max/Min over the vertices otherwise).
+    Any other group is enclosed term by term: the sum of each term's exact range.
+    """
+    where = f"{bg.name}: {name} (on {junction})"
+    values = _nominal_values(r, params)
+    usyms = _uncertain_symbols(r, params)
+    box = {s: (params[s].lower, params[s].upper) for s in usyms}
+    # r = r0 + sum_j dep_j Z_j, each dep_j the product of the factors holding parameters
+    parts: dict[sp.Expr, sp.Expr] = {}
+    if usyms:
+        for term in sp.Add.make_args(sp.expand(r)):
+            indep, dep = term.as_independent(*usyms, as_Add=False)
+            if dep != 1:
+                parts[dep] = parts.get(dep, sp.S.Zero) + indep
+    parts = {d: z for d, z in parts.items() if z != 0}
+    # connected groups of parameters (union-find over the terms' parameter sets)
+    root = {s: s for s in usyms}
+
+    def find(s):
+        while root[s] != s:
+            s = root[s]
+        return s
+
+    for dep in parts:
+        ps = sorted(dep.free_symbols & set(usyms), key=str)
+        for q in ps[1:]:
+            root[find(q)] = find(ps[0])
+    by_root: dict[sp.Symbol, list[sp.Expr]] = {}
+    for dep in parts:
+        ps = dep.free_symbols & set(usyms)
+        by_root.setdefault(find(next(iter(ps))), []).append(dep)
+    sym_terms, low_terms, high_terms, groups = [], [], [], []
+
+    def add_pure(ps, g, Z):
+        """r_n gains -(g(theta) - g(theta_n)) Z, the deviation of g over its box."""
+        names = tuple(p.name for p in ps)
+        lo, hi = _range_of(g, ps, box, where)
+        gn = float(g.xreplace({p: sp.Float(params[p].nominal) for p in ps}))
+        dlo, dhi = min(lo - gn, 0.0), max(hi - gn, 0.0)
+        if g in usyms:  # the declared deviations themselves, free of rounding
+            dlo, dhi = params[g].minus, params[g].plus
+        B = namer.delta(names, g)
+        values[B] = max(-dlo, dhi)
+        absz = _positive(Z, positive)
+        if (g in usyms and params[g].symmetric) or math.isclose(-dlo, dhi, rel_tol=1e-12):
+            sym = B * absz
+            low_terms.append(-sym)
+            high_terms.append(sym)
+        else:
+            L, U = namer.delta(names, g, "low"), namer.delta(names, g, "high")
+            values[L], values[U] = dlo, dhi
+            low_terms.append(-((U + L) * Z + (U - L) * absz) / 2)
+            high_terms.append(-((U + L) * Z - (U - L) * absz) / 2)
+            sym = B * absz
+        sym_terms.append(sym)
+        return sym
+
+    def corner_values(p):
+        if params[p].symmetric:
+            B = namer.delta((p.name,), p)
+            values[B] = params[p].bound
+            return (p - B, p + B)
+        L, U = namer.delta((p.name,), p, "low"), namer.delta((p.name,), p, "high")
+        values[L], values[U] = params[p].minus, params[p].plus
+        return (p + L, p + U)
+
+    def add_corners(ps, part):
+        """Exact range of part over the vertices: r_n = part(theta_n) - part(theta)."""
+        devs = [part - part.xreplace(c) for c in _corners(ps, [corner_values(p) for p in ps])]
+        sym = sp.Max(*[sp.Abs(d) for d in devs])
+        sym_terms.append(sym)
+        low_terms.append(sp.Min(*devs))
+        high_terms.append(sp.Max(*devs))
+        return sym
+
+    for rt in sorted(by_root, key=str):
+        deps = by_root[rt]
+        ps = sorted({s for d in deps for s in d.free_symbols & set(usyms)}, key=str)
+        part = sp.Add(*[d * parts[d] for d in deps])
+        pure = all(not _signal_atoms(d) for d in deps)
+        monotone = all(_monotone_in(part, p, *box[p]) for p in ps)
+        if len(deps) == 1 and pure and monotone:
+            thr, method = add_pure(ps, deps[0], parts[deps[0]]), "exact"
+        elif monotone and 2 ** len(ps) <= MAX_CORNERS:
+            thr, method = add_corners(ps, part), "exact"
+        else:
+            method, shares = "enclosure", []
+            for d in deps:
+                dps = sorted(d.free_symbols & set(usyms), key=str)
+                if not _signal_atoms(d):
+                    shares.append(add_pure(dps, d, parts[d]))
+                elif all(_monotone_factor(d, p, *box[p]) for p in dps) and 2 ** len(dps) <= (
+                    MAX_CORNERS
+                ):
+                    shares.append(add_corners(dps, d * parts[d]))
+                else:
+                    raise DerivationError(
+                        f"{where}: the term {d * parts[d]} is not monotone in "
+                        f"{', '.join(map(str, dps))} and no enclosure of it is known; "
+                        "use bounds='first-order' (and check the bound on data)"
+                    )
+            thr = sp.Add(*shares)
+        names = tuple(p.name for p in ps)
+        groups.append(ParameterGroup(names, method, part, thr, _box(ps, params)))
+    meas, meas_terms = _measurement_bound(r, positive, bounded, namer, values)
+    a = sp.Add(*sym_terms) + meas
+    low, high = sp.Add(*low_terms) - meas, sp.Add(*high_terms) + meas
+    return ARR(
+        name=name,
+        junction=junction,
+        residual=r,
+        threshold=a,
+        threshold_low=low,
+        threshold_high=high,
+        parameter_terms={s: sp.diff(r, s) for s in usyms},
+        measurement_terms=meas_terms,
+        values=values,
+        support=tuple(sorted(support)),
+        first_order=False,
+        uncertain_part=sp.Add(*[sp.Symbol(f"delta_{s.name}") * s * sp.diff(r, s) for s in usyms]),
+        bounds=_meanings(namer, values, a, low, high),
+        groups=tuple(groups),
+    )
+
+
+def measure_conservativeness(
+    arr: ARR,
+    group: ParameterGroup,
+    points: Mapping[sp.Expr, np.ndarray] | None = None,
+    *,
+    grid: int = 4096,
+    seed: int = 0,
+) -> float:
+    """How far one group's bound lies above the worst case found on a grid of its box.
+
+    Returns ``max over the signal points of a_group / max over the grid of
+    |S(theta_n, y) - S(theta, y)|``: at least 1 for a valid bound (the grid's worst case is
+    at most the true one), 1 when the bound is exact.
+
+    Parameters
+    ----------
+    arr : ARR
+    group : ParameterGroup
+        One of ``arr.groups``.
+    points : mapping of signal atom to array, optional
+        Values of the group's signals (``i(t)``, ``Derivative(i(t), t)``...); by default 64
+        random points, uniform in [-2, 2].
+    grid : int
+        About how many points of the box to try (vertices and the nominal point included).
+    seed : int
+        Seed of the random signal points.
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> import sys; sys.path.insert(0, "examples")
+    >>> from dc_motor import dc_motor_joint
+    >>> arr = dc_motor_joint().arrs()[0]
+    >>> round(measure_conservativeness(arr, arr.groups[0]), 9)
+    1.0
+    """
+    atoms = {**_signal_atoms(group.part), **_signal_atoms(group.threshold)}
+    # derivatives first, so that i(t) inside Derivative(i(t), t) is not replaced alone
+    order = sorted(atoms.values(), key=lambda a: not isinstance(a, sp.Derivative))
+    dummies = {a: sp.Dummy(f"y{k}") for k, a in enumerate(order)}
+    syms = [sp.Symbol(n) for n in group.parameters]
+    own = set(syms)
+    nums = {k: sp.Float(v) for k, v in arr.values.items()}
+    part = group.part
+    for a in order:
+        part = part.xreplace({a: dummies[a]})
+    thr = group.threshold
+    for a in order:
+        thr = thr.xreplace({a: dummies[a]})
+    part = part.xreplace({k: v for k, v in nums.items() if k not in own})
+    thr = thr.xreplace(nums)
+    ys = list(dummies.values())
+    f_part = sp.lambdify([*syms, *ys], part, "numpy")
+    f_thr = sp.lambdify(ys, thr, "numpy")
+    rng = np.random.default_rng(seed)
+    if points is None:
+        vals = [rng.uniform(-2.0, 2.0, 64) for _ in ys]
+    else:
+        vals = [np.asarray(points[a], dtype=float) for a in order]
+    n = len(vals[0]) if vals else 1
+    ys_vals = [v.reshape(1, -1) for v in vals]
+    k = max(2, round(grid ** (1 / max(1, len(syms)))))
+    axes = [np.union1d(np.linspace(lo, hi, k), [nom]) for _, nom, lo, hi in group.box]
+    mesh = [m.reshape(-1, 1) for m in np.meshgrid(*axes, indexing="ij")]
+    nominal = [np.full((1, 1), nom) for _, nom, _, _ in group.box]
+    with np.errstate(all="ignore"):
+        s_n = np.broadcast_to(f_part(*nominal, *ys_vals), (1, n))
+        s_g = np.broadcast_to(f_part(*mesh, *ys_vals), (mesh[0].shape[0], n))
+        worst = np.nanmax(np.abs(s_g - s_n), axis=0)
+        a = np.broadcast_to(np.asarray(f_thr(*ys_vals), dtype=float).reshape(-1), (n,))
+        ok = np.isfinite(worst) & np.isfinite(a) & (worst > 1e-12 * np.nanmax(worst))
+        ratio = a[ok] / worst[ok]
+    return float(ratio.max()) if ratio.size else 1.0

@@ -35,7 +35,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import sympy as sp
 
-from bondgraph.arr import ARRSet, _zeta
+from bondgraph.arr import ARRSet, SensorBound, _signal_atoms
+from bondgraph.elements import t as t_sym
 from bondgraph.errors import DataError
 from codegen.errors import CodegenError
 from codegen.expressions import ExpressionSet
@@ -167,9 +168,11 @@ def compile_arrs(
     bounds = {s.name: s.bound for s in arrs.graph.of_type(_sensor_type()) if s.bound}
     for a in arrs:
         values.update(a.values)
-        for sig, order in a.measurement_terms:
-            if order > 0:
-                values[_zeta(sig, order)] = gains.get(order, 0.0) * bounds[sig]
+        # the sensor bounds by what each symbol stands for, never by its name
+        for sym, meaning in a.bounds.items():
+            if isinstance(meaning, SensorBound):
+                gain = gains.get(meaning.order, 1.0 if meaning.order == 0 else 0.0)
+                values[sym] = gain * bounds[meaning.sensor]
         exprs[f"r_{a.name}"] = a.residual
         exprs[f"lo_{a.name}"] = a.threshold_low
         exprs[f"hi_{a.name}"] = a.threshold_high
@@ -200,14 +203,45 @@ def compile_arrs(
                 startup[f"hi_{a.name}"] = (res, thr, 1)
                 startup[f"lo_{a.name}"] = (res, thr, -1)
                 startup[thr] = (res, thr, 1)
-            cache[key] = ExpressionSet.from_time_functions(
-                arrs.model, exprs, values, startup=startup
-            )
+            plain, signals = _sampled_symbols(exprs, {s.name for s in values})
+            cache[key] = ExpressionSet(arrs.model, plain, signals, values, startup=startup)
         except CodegenError as exc:
             raise DataError(f"{arrs.model}: {exc}") from exc
         if len(cache) > 32:  # keep the cache small (estimations vary their extras)
             cache.pop(next(iter(cache)))
     return cache[key]
+
+
+def _sampled_symbols(
+    exprs: Mapping[str, sp.Expr], taken: set[str]
+) -> tuple[dict[str, sp.Expr], dict[str, list[sp.Symbol]]]:
+    """Each signal ``x(t)`` as the symbol ``x``, its derivatives as ``x_d1``, ``x_d2``...
+
+    A derivative symbol whose name is another signal's or a parameter's (sensors ``i`` and
+    ``i_d1``) gets a numeric suffix instead, so that any sensor name works.
+    """
+    orders: dict[str, int] = {}
+    for e in exprs.values():
+        for name, k in _signal_atoms(e):
+            orders[name] = max(orders.get(name, 0), k)
+    taken = set(taken) | set(orders)
+    repl: dict[sp.Expr, sp.Symbol] = {}
+    signals: dict[str, list[sp.Symbol]] = {}
+    for name in sorted(orders):
+        f = sp.Function(name)(t_sym)
+        syms = [sp.Symbol(name)]
+        for k in range(1, orders[name] + 1):
+            cand, n = f"{name}_d{k}", 2
+            while cand in taken:
+                cand, n = f"{name}_d{k}_{n}", n + 1
+            taken.add(cand)
+            syms.append(sp.Symbol(cand))
+            repl[sp.Derivative(f, (t_sym, k))] = syms[-1]
+        signals[name] = syms
+    funcs = {sp.Function(n)(t_sym): syms[0] for n, syms in signals.items()}
+    # derivatives first, so that x(t) inside Derivative(x(t), t) is not replaced alone
+    plain = {n: e.xreplace(repl).xreplace(funcs) for n, e in exprs.items()}
+    return plain, signals
 
 
 def _sensor_type():
@@ -354,15 +388,8 @@ def evaluate_expressions(
             est = _estimator(method, tau, window, max_order)
             dt = check_time(t)
             gains = {k: est.noise_gain(k, dt) for k in range(0, max_order + 1)}
+            # the order-0 noise bounds scale by the estimator's own gain too (gains[0])
             es = compile_arrs(arrs, gains, params, extra)
-            g0 = gains[0]
-            if g0 != 1.0:  # the order-0 noise bounds scale by the estimator's own gain too
-                es = ExpressionSet(
-                    es.name,
-                    es.expressions,
-                    es.signals,
-                    {k: v * g0 if _is_order0_zeta(k) else v for k, v in es.params.items()},
-                )
             for sname in es.signals:
                 if sname not in signals:
                     raise DataError(f"{arrs.model}: signal {sname!r} is missing from the data")
@@ -387,13 +414,6 @@ def _orders(expr: sp.Expr):
     from bondgraph.arr import _signal_atoms
 
     return _signal_atoms(expr)
-
-
-def _is_order0_zeta(sym: sp.Symbol) -> bool:
-    name = str(sym)
-    return name.startswith("zeta_") and not any(
-        part.startswith("d") and part[1:].isdigit() for part in name.split("_")[2:]
-    )
 
 
 def evaluate(

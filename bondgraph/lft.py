@@ -57,7 +57,7 @@ from dataclasses import dataclass, field
 
 import sympy as sp
 
-from bondgraph.arr import _bound_symbols, _signal_atoms, _zeta, derive_arrs
+from bondgraph.arr import _Namer, _signal_atoms, derive_arrs, graph_namer
 from bondgraph.causality import assign_causality
 from bondgraph.elements import (
     MGY,
@@ -571,10 +571,10 @@ def _abs(expr: sp.Expr, signs: Mapping[sp.Symbol, sp.Symbol]) -> sp.Expr:
 
 
 def _relative_bounds(
-    sym: sp.Symbol, unc: Uncertain, parametrisation: str, conductance: str
+    sym: sp.Symbol, unc: Uncertain, parametrisation: str, conductance: str, namer: _Namer
 ) -> tuple[sp.Expr, sp.Expr, sp.Expr, dict[sp.Symbol, float]]:
     """(largest |delta|, delta_low, delta_high) over the bound symbols, and their values."""
-    B, L, U = _bound_symbols(sym.name)
+    B, L, U = (namer.delta((sym.name,), sym, side) for side in ("magnitude", "low", "high"))
     values = {B: unc.bound, L: unc.minus, U: unc.plus}
     if unc.symmetric:
         d = B / sp.Abs(sym) if unc.nominal < 0 else B / sym
@@ -641,6 +641,7 @@ def lft_arrs(bg: BondGraph, *, conductance: str = "exact") -> list[LFTARR]:
     ws = {w.name: w for w in g.inputs}
     w_fns = {w.signal: w for w in g.inputs}
     bounded = {s.name: s.bound for s in bg.of_type(Sensor) if s.bound}
+    namer = graph_namer(bg)  # the same bound symbols as bondgraph.arr's, by meaning
     base_values: dict[sp.Symbol, float] = {}
     for s, v in params.items():
         if isinstance(v, Uncertain):
@@ -708,7 +709,7 @@ def lft_arrs(bg: BondGraph, *, conductance: str = "exact") -> list[LFTARR]:
             par = {w.parametrisation for w in g.inputs_of(sym)}
             par = "1/theta" if "1/theta" in par else "theta"
             unc = g.inputs_of(sym)[0].uncertain
-            mag, lo, hi, vals = _relative_bounds(sym, unc, par, conductance)
+            mag, lo, hi, vals = _relative_bounds(sym, unc, par, conductance, namer)
             values.update(vals)
             absg = _abs(gsum, signs)
             sym_terms.append(_simplify(mag * absg, signs))
@@ -722,7 +723,7 @@ def lft_arrs(bg: BondGraph, *, conductance: str = "exact") -> list[LFTARR]:
             dr = sp.diff(rn, atom)
             if dr == 0:
                 continue
-            zeta = _zeta(sig, order)
+            zeta = namer.zeta(sig, order)
             if order == 0:
                 values[zeta] = bounded[sig]
             meas += zeta * _abs(dr, signs)

@@ -272,10 +272,14 @@ def test_two_tank_benchmark_by_hand():
     for arr in arrs:
         assert same_up_to_sign(arr.residual, hand[arr.junction]), (arr.junction, arr.residual)
     out = next(a for a in arrs if a.junction == "out")
-    assert out.first_order  # Cd2 enters nonlinearly: the bound is first order
-    # a_out = Delta_Cd2 |d r / d Cd2| = Delta_Cd2 * 2 Qo^2 / Cd2^3
+    # Cd2 enters as 1/Cd2^2, monotone: the exact bound sits at the low end Cd2 = 0.9 Cd2_n,
+    # a_out = (1/(0.9 Cd2)^2 - 1/Cd2^2) Qo^2 (2.35 Delta/Cd2, not the first-order 2)
+    assert not out.first_order and out.bound_method == "exact"
     got = numeric(out.threshold, out.values)
-    assert close(got, 8e-6 * 2 * Qo**2 / sp.Float(8e-5) ** 3)
+    assert close(got, (1 / 0.81 - 1) * Qo**2 / sp.Float(8e-5) ** 2)
+    (fo,) = [a for a in bg.arrs(bounds="first-order") if a.junction == "out"]
+    assert fo.first_order  # the linearised bound: Delta_Cd2 |d r / d Cd2| = 2 Delta Qo^2/Cd2^3
+    assert close(numeric(fo.threshold, fo.values), 8e-6 * 2 * Qo**2 / sp.Float(8e-5) ** 3)
     # numerically on a healthy simulation: residuals vanish with exact derivatives
     run = simulate(bg, 200.0, {"Qp": 1e-4}, 5.0, x0={"q_C1": 0.05 * 2.0, "q_C2": 0.05 * 1.0})
     ev = arrs.evaluate(run, method="exact")

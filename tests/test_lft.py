@@ -1,4 +1,4 @@
-"""BG-LFT: the expanded graph, and its ARRs against arr.py's differentiation and by hand."""
+"""BG-LFT: the expanded graph, and its ARRs against arr.py (bounds="first-order") and by hand."""
 
 from __future__ import annotations
 
@@ -169,7 +169,7 @@ def test_uncertain_gear_ratio_groups_both_relations():
     assert isinstance(g["lft_N_flow"], Zero) and isinstance(g["w_N_flow"], MSf)
     assert isinstance(g["lft_N_effort"], One)
     lf = by_junction(lft_arrs(bg))["jm"]
-    ar = by_junction(bg.arrs())["jm"]
+    ar = by_junction(bg.arrs(bounds="first-order"))["jm"]
     assert lf.coefficients["w_N_flow"] == {1: -Jz / N**2}
     assert lf.coefficients["w_N_effort"] == {0: 1 / N}
     # by hand: r2 = ... - Jz domega/dt / N^2, dr/dN * N = 2 Jz domega/dt / N^2
@@ -182,7 +182,7 @@ def test_gyrator_deviation_grouped_in_one_arr():
     """Speed sensor only: K enters the one ARR through both ports; group before |.|."""
     bg = motor(sensors=("omega",))
     (lf,) = lft_arrs(bg)
-    (ar,) = bg.arrs()
+    (ar,) = bg.arrs(bounds="first-order")
     assert sp.simplify(lf.residual - ar.residual) == 0
     torque = Jm * dom + Jz * dom / N**2 + fm * om  # K i, from the mechanical side
     hand_gK = -K * om + (Ra * torque + La * sp.diff(torque, t)) / K
@@ -243,7 +243,7 @@ def test_rlc_with_capacitor_and_voltage_sensor():
     assert isinstance(g["lft_C1"], Zero) and isinstance(g["w_C1"], MSf)
     assert isinstance(g["lft_V"], One) and isinstance(g["w_V"], MSe)
     (lf,) = lft_arrs(bg)
-    (ar,) = bg.arrs()
+    (ar,) = bg.arrs(bounds="first-order")
     R1, L1, C1, V = sp.symbols("R1 L1 C1 V")
     ddv = sp.diff(v, t, 2)
     hand_r = V - v - R1 * C1 * dv - L1 * C1 * ddv
@@ -368,7 +368,7 @@ def test_sensor_bounds_as_in_arr_py():
 def test_numeric_agreement_at_random_points():
     bg = motor(Jz_value=Uncertain(1.0, 0.1), sensors=("omega",))
     (lf,) = lft_arrs(bg)
-    (ar,) = bg.arrs()
+    (ar,) = bg.arrs(bounds="first-order")
     rng = random.Random(0)
     syms = [om, dom, sp.diff(om, t, 2), U]
     for _ in range(5):
