@@ -29,7 +29,7 @@ Examples
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -48,9 +48,66 @@ from codegen.filters import (
     filtered_signals,
 )
 
-__all__ = ["Evaluation", "compile_arrs", "evaluate", "evaluate_expressions"]
+__all__ = [
+    "ALARM_RTOL",
+    "MIN_TAU_SAMPLES",
+    "TAU_SAMPLES",
+    "Evaluation",
+    "compile_arrs",
+    "default_tau",
+    "evaluate",
+    "evaluate_expressions",
+    "exceeds",
+    "sampling_bounds",
+]
 
 METHODS = ("exact", "filter", "savgol", "diff")
+
+#: Relative tolerance of the alarm rule at r = a.  The residual and its bounds are sums of
+#: terms computed in double precision; where a bound is attained (exact data at a vertex of
+#: the parameter box) they agree to about 1e-14 of the bound (measured: at most 2e-14 on
+#: the test models).  1e-9 leaves five orders of margin for rounding and hides no excess a
+#: parameter can cause: a deviation 1e-9 beyond its bound is no physical fault.
+ALARM_RTOL = 1e-9
+
+#: The default filter time constant is this many sample periods (0.01 s at 1 kHz).
+TAU_SAMPLES = 10
+
+#: A filter time constant below this many sample periods is refused (a DataError): such a
+#: filter does not filter, and its derivative-noise gain 2/(e tau) swamps the thresholds.
+MIN_TAU_SAMPLES = 3
+
+#: Safety factor on the interpolation error estimated from second differences.
+SAMPLING_SAFETY = 2.0
+
+
+def exceeds(
+    r: np.ndarray, lower: np.ndarray, upper: np.ndarray, rtol: float = ALARM_RTOL
+) -> np.ndarray:
+    """The alarm rule: ``r`` outside ``[lower, upper]`` by more than rounding.
+
+    ``r < lower - tol`` or ``r > upper + tol`` with ``tol = rtol * max(|lower|, |upper|)``
+    (see :data:`ALARM_RTOL`).  A bound of zero (no uncertainty, exact sensors) has no
+    tolerance: any nonzero residual alarms.
+
+    Examples
+    --------
+    >>> exceeds(np.array([1.0, 1.0 + 1e-12, 1.001]), -np.ones(3), np.ones(3))
+    array([False, False,  True])
+    """
+    tol = rtol * np.maximum(np.abs(lower), np.abs(upper))
+    return (r < lower - tol) | (r > upper + tol)
+
+
+def default_tau(dt: float) -> float:
+    """The derivative filter's default time constant: :data:`TAU_SAMPLES` sample periods.
+
+    Examples
+    --------
+    >>> default_tau(1e-3), default_tau(0.1)
+    (0.01, 1.0)
+    """
+    return TAU_SAMPLES * dt
 
 
 @dataclass
@@ -66,7 +123,7 @@ class Evaluation:
     lower, upper : dict of str to ndarray
         The interval ``lower <= r <= upper`` that holds when healthy.
     alarms : dict of str to ndarray of bool
-        ``r`` outside its interval.
+        ``r`` outside its interval by more than rounding (:func:`exceeds`).
     method : str
         How derivatives were obtained.
 
@@ -89,7 +146,7 @@ class Evaluation:
     def __post_init__(self) -> None:
         if not self.alarms:
             self.alarms = {
-                n: (r < self.lower[n]) | (r > self.upper[n]) for n, r in self.residuals.items()
+                n: exceeds(r, self.lower[n], self.upper[n]) for n, r in self.residuals.items()
             }
 
     @property
@@ -116,7 +173,7 @@ class Evaluation:
         return {n: bool(a[m].any()) for n, a in self.alarms.items()}
 
     def max_ratio(self, name: str, start: float | None = None, end: float | None = None) -> float:
-        """max |r| / a over the window (a ratio above 1 is an alarm)."""
+        """max |r| / a over the window (above ``1 + ALARM_RTOL``: an alarm)."""
         m = self.window(start, end)
         r, a = np.abs(self.residuals[name][m]), self.thresholds[name][m]
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -131,11 +188,21 @@ class Evaluation:
         )
 
 
-def _estimator(method: str, tau: float | None, window: int | None, max_order: int):
+def _estimator(
+    method: str, tau: float | None, window: int | None, max_order: int, dt: float, model: str
+):
     if method == "filter":
-        return StateVariableFilter(
-            tau=tau if tau is not None else StateVariableFilter().tau, order=max(2, max_order + 1)
-        )
+        if tau is None:
+            tau = default_tau(dt)
+        elif tau < MIN_TAU_SAMPLES * dt:
+            raise DataError(
+                f"{model}: filter time constant tau = {tau:g} s is {tau / dt:.3g} sample "
+                f"periods (dt = {dt:g} s, {1 / dt:g} Hz); below {MIN_TAU_SAMPLES} the filter "
+                f"does not filter and derivative noise swamps the thresholds: use tau >= "
+                f"{MIN_TAU_SAMPLES * dt:g} s (the default is {TAU_SAMPLES} dt = "
+                f"{default_tau(dt):g} s)"
+            )
+        return StateVariableFilter(tau=tau, order=max(2, max_order + 1))
     if method == "savgol":
         w = window or 51
         return SavitzkyGolay(w, max(3, max_order + 1))
@@ -147,12 +214,18 @@ def compile_arrs(
     zeta_gains: Mapping[int, float] | None = None,
     params: Mapping[str, float] | None = None,
     extra: Mapping[str, sp.Expr] | None = None,
+    sampling: Sequence[str] | None = None,
 ) -> ExpressionSet:
     """The ARR set as one :class:`codegen.expressions.ExpressionSet`.
 
     Outputs are ``r_<name>``, ``lo_<name>``, ``hi_<name>`` and ``a_<name>`` for each ARR, then
-    the ``extra`` expressions; the derivative noise bounds are ``zeta_gains[k]`` times the
-    sensor bound.
+    the ``extra`` expressions; the noise bounds of derivative order k are ``zeta_gains[k]``
+    times the sensor bound (order 0: ``zeta_gains.get(0, 1)``).
+
+    ``sampling`` names signals whose interpolation error bound enters the thresholds: each
+    adds a raw input ``eps_<signal>`` (see :func:`sampling_bounds`, named by
+    :func:`sampling_inputs`) and the term ``eps sum_k zeta_gains[k] max|dr/dy^(k)|`` to every
+    ARR that reads the signal.
 
     Examples
     --------
@@ -177,6 +250,14 @@ def compile_arrs(
         exprs[f"lo_{a.name}"] = a.threshold_low
         exprs[f"hi_{a.name}"] = a.threshold_high
         exprs[f"a_{a.name}"] = a.threshold
+    samp = sampling_inputs(arrs, sampling or ())
+    if samp:
+        for a in arrs:
+            term = _sampling_term(arrs, a, samp, gains)
+            if term != 0:
+                exprs[f"lo_{a.name}"] -= term
+                exprs[f"hi_{a.name}"] += term
+                exprs[f"a_{a.name}"] += term
     exprs.update(extra or {})
     for name, v in (params or {}).items():
         sym = sp.Symbol(name)
@@ -192,6 +273,8 @@ def compile_arrs(
     key = (
         tuple(sorted(values.items(), key=lambda kv: str(kv[0]))),
         tuple((n, sp.srepr(e)) for n, e in (extra or {}).items()),
+        tuple(samp.items()),
+        tuple(sorted(gains.items())) if samp else (),
     )
     cache = arrs.__dict__.setdefault("_exprsets", {})
     if key not in cache:
@@ -210,6 +293,100 @@ def compile_arrs(
         if len(cache) > 32:  # keep the cache small (estimations vary their extras)
             cache.pop(next(iter(cache)))
     return cache[key]
+
+
+def sampling_inputs(arrs: ARRSet, signals: Sequence[str]) -> dict[str, str]:
+    """The raw input carrying each signal's interpolation error bound: ``eps_<signal>``.
+
+    A name already taken by an element, a parameter or a signal gets a numeric suffix.
+
+    Examples
+    --------
+    >>> import sys; sys.path.insert(0, "examples")
+    >>> from dc_motor import dc_motor_joint
+    >>> sampling_inputs(dc_motor_joint().arrs(), ["U"])
+    {'U': 'eps_U'}
+    """
+    taken = set(arrs.graph.elements) | {s.name for s in arrs.graph.parameters()}
+    taken |= {n for a in arrs for n in a.signals}
+    out = {}
+    for sig in sorted(set(signals)):
+        name, k = f"eps_{sig}", 2
+        while name in taken:
+            name, k = f"eps_{sig}_{k}", k + 1
+        taken.add(name)
+        out[sig] = name
+    return out
+
+
+def _sampling_term(arrs: ARRSet, arr, samp: Mapping[str, str], gains: Mapping[int, float]):
+    """``sum_y eps_y(t) sum_k gain_k max|dr/dy^(k)|`` for the sampled signals arr reads.
+
+    The coefficient is bounded over the parameter box when it is free of signals (the
+    true system's coefficients are what multiply the interpolation error), and taken at
+    the nominal parameters otherwise.
+    """
+    from bondgraph.arr import _range_of
+    from bondgraph.uncertainty import Uncertain
+
+    params = arrs.graph.parameters()
+    term = sp.S.Zero
+    for (sig, k), atom in sorted(_signal_atoms(arr.residual).items()):
+        if sig not in samp:
+            continue
+        g = sp.diff(arr.residual, atom)
+        gain = gains.get(k, 1.0 if k == 0 else 0.0)
+        if g == 0 or gain == 0:
+            continue
+        if _signal_atoms(g):
+            coeff = sp.Abs(g)
+        else:
+            unc = [s for s in g.free_symbols if isinstance(params.get(s), Uncertain)]
+            unc.sort(key=str)
+            fixed = {s: sp.Float(arr.values[s]) for s in g.free_symbols - set(unc)}
+            box = {s: params[s].interval for s in unc}
+            lo, hi = _range_of(g.xreplace(fixed), unc, box, f"{arrs.model}: {arr.name}")
+            coeff = sp.Float(max(abs(lo), abs(hi)))
+        term += sp.Function(samp[sig])(t_sym) * sp.Float(gain) * coeff
+    return term
+
+
+def sampling_bounds(arrs: ARRSet, t: np.ndarray, signals: Mapping[str, np.ndarray]) -> dict:
+    """Interpolation error bounds of the exact signals' samples, from their second differences.
+
+    The derivative filter acts on the piecewise-linear interpolation of the samples; a
+    signal y differs from it by at most ``dt**2 / 8 max|y''|`` between samples.  With exact
+    sensors nothing else covers that error, and where a run starts from rest it is as
+    large as the thresholds themselves.  ``max|y''| dt**2`` is estimated by the largest
+    second difference of the samples, times :data:`SAMPLING_SAFETY`: an estimate from the
+    data (y'' assumed not to grow more than that factor between samples), not a guarantee.
+    Sensors with an error bound get none: their declared bound must cover it.
+
+    Returns
+    -------
+    dict of str to float
+        The bound per signal (inputs and exact sensors that the ARRs read), zeros left out.
+
+    Examples
+    --------
+    >>> import sys; sys.path.insert(0, "examples")
+    >>> from dc_motor import dc_motor_joint
+    >>> tt = np.arange(5) * 0.1
+    >>> b = sampling_bounds(dc_motor_joint().arrs(), tt, {"U": tt**2, "i": 0 * tt, "omega": tt})
+    >>> {k: round(v, 6) for k, v in b.items()}
+    {'U': 0.005}
+    """
+    bounded = {s.name for s in arrs.graph.of_type(_sensor_type()) if s.bound}
+    read = sorted({n for a in arrs for n in a.signals} - bounded)
+    out = {}
+    for name in read:
+        y = np.asarray(signals.get(name, 0.0), dtype=float)
+        if y.ndim == 0 or y.shape[0] < 3:
+            continue
+        eps = SAMPLING_SAFETY * float(np.max(np.abs(np.diff(y, 2)))) / 8.0
+        if eps > 64 * np.finfo(float).eps * float(np.max(np.abs(y))):  # above rounding
+            out[name] = eps
+    return out
 
 
 def _sampled_symbols(
@@ -347,11 +524,15 @@ def evaluate_expressions(
     params: Mapping[str, float] | None = None,
     extra: Mapping[str, sp.Expr] | None = None,
     startup_bound: bool = True,
+    sampling_bound: bool = True,
 ) -> tuple[np.ndarray, dict[str, np.ndarray], str]:
     """The compiled ARR set (and ``extra`` expressions of the same signals) on data.
 
     Returns the time stamps, every output by name (see :func:`compile_arrs`) as an array of
-    the samples' length, and the method used.  Parameters as :func:`evaluate`.
+    the samples' length, and the method used.  Parameters as :func:`evaluate`;
+    ``startup_bound`` and ``sampling_bound`` (method ``"filter"``) switch off the filters'
+    start-up term and the exact signals' interpolation bound (:func:`sampling_bounds`), to
+    see what they add.
     """
     if method not in (*METHODS, "auto"):
         raise DataError(f"unknown evaluation method {method!r}: use one of {METHODS}")
@@ -385,15 +566,20 @@ def evaluate_expressions(
                         what=f"the derivative of signal {sname!r}",
                     )
         else:
-            est = _estimator(method, tau, window, max_order)
             dt = check_time(t)
+            est = _estimator(method, tau, window, max_order, dt, arrs.model)
             gains = {k: est.noise_gain(k, dt) for k in range(0, max_order + 1)}
+            samp = {}
+            if method == "filter" and sampling_bound:
+                samp = sampling_bounds(arrs, t, signals)
+            eps = sampling_inputs(arrs, list(samp))
             # the order-0 noise bounds scale by the estimator's own gain too (gains[0])
-            es = compile_arrs(arrs, gains, params, extra)
+            es = compile_arrs(arrs, gains, params, extra, sampling=list(samp))
+            raw = {eps[s]: np.full(t.shape, v) for s, v in samp.items()}
             for sname in es.signals:
-                if sname not in signals:
+                if sname not in signals and sname not in raw:
                     raise DataError(f"{arrs.model}: signal {sname!r} is missing from the data")
-            raw = {s: signals[s] for s in es.signals}
+                raw.setdefault(sname, signals.get(sname))
             feed = filtered_signals(es, t, raw, est)
         out = dict(es.compile()(feed))
         if method == "filter" and startup_bound:
@@ -440,7 +626,9 @@ def evaluate(
     derivatives : mapping, optional
         First derivatives of the signals, for ``"exact"`` on a mapping.
     tau : float, optional
-        Time constant of the derivative filter (``"filter"``).
+        Time constant of the derivative filter (``"filter"``); default
+        :data:`TAU_SAMPLES` sample periods (:func:`default_tau`), at least
+        :data:`MIN_TAU_SAMPLES`.
     window : int, optional
         Window length of the Savitzky-Golay smoother (``"savgol"``).
     params : mapping, optional
