@@ -51,6 +51,7 @@ from codegen.filters import (
 __all__ = [
     "ALARM_RTOL",
     "MIN_TAU_SAMPLES",
+    "ROUNDING_RTOL",
     "TAU_SAMPLES",
     "Evaluation",
     "compile_arrs",
@@ -70,6 +71,13 @@ METHODS = ("exact", "filter", "savgol", "diff")
 #: parameter can cause: a deviation 1e-9 beyond its bound is no physical fault.
 ALARM_RTOL = 1e-9
 
+#: The compiled bounds carry ``ROUNDING_RTOL * sum |terms of r|``, a bound on the rounding
+#: of the residual itself (n u for a sum of n double terms, u = 1.1e-16: up to ~9000
+#: terms).  It is what keeps a relation without uncertainty (a = 0: exact sensors, known
+#: parameters) from alarming on rounding, and where signals start from rest it is larger
+#: than ``ALARM_RTOL * a``.
+ROUNDING_RTOL = 1e-12
+
 #: The default filter time constant is this many sample periods (0.01 s at 1 kHz).
 TAU_SAMPLES = 10
 
@@ -87,8 +95,8 @@ def exceeds(
     """The alarm rule: ``r`` outside ``[lower, upper]`` by more than rounding.
 
     ``r < lower - tol`` or ``r > upper + tol`` with ``tol = rtol * max(|lower|, |upper|)``
-    (see :data:`ALARM_RTOL`).  A bound of zero (no uncertainty, exact sensors) has no
-    tolerance: any nonzero residual alarms.
+    (see :data:`ALARM_RTOL`), for the rounding in evaluating the bounds; the compiled
+    bounds carry the residual's own rounding bound (:data:`ROUNDING_RTOL`).
 
     Examples
     --------
@@ -220,7 +228,8 @@ def compile_arrs(
 
     Outputs are ``r_<name>``, ``lo_<name>``, ``hi_<name>`` and ``a_<name>`` for each ARR, then
     the ``extra`` expressions; the noise bounds of derivative order k are ``zeta_gains[k]``
-    times the sensor bound (order 0: ``zeta_gains.get(0, 1)``).
+    times the sensor bound (order 0: ``zeta_gains.get(0, 1)``).  Every bound is widened by
+    the rounding bound of its residual, ``ROUNDING_RTOL * sum |terms of r|``.
 
     ``sampling`` names signals whose interpolation error bound enters the thresholds: each
     adds a raw input ``eps_<signal>`` (see :func:`sampling_bounds`, named by
@@ -250,6 +259,12 @@ def compile_arrs(
         exprs[f"lo_{a.name}"] = a.threshold_low
         exprs[f"hi_{a.name}"] = a.threshold_high
         exprs[f"a_{a.name}"] = a.threshold
+    for a in arrs:
+        # the rounding of r itself: a sum of double terms is exact to n u sum |terms|
+        rho = sp.Float(ROUNDING_RTOL) * sp.Add(*[sp.Abs(x) for x in sp.Add.make_args(_expanded(a))])
+        exprs[f"lo_{a.name}"] -= rho
+        exprs[f"hi_{a.name}"] += rho
+        exprs[f"a_{a.name}"] += rho
     samp = sampling_inputs(arrs, sampling or ())
     if samp:
         for a in arrs:
@@ -293,6 +308,14 @@ def compile_arrs(
         if len(cache) > 32:  # keep the cache small (estimations vary their extras)
             cache.pop(next(iter(cache)))
     return cache[key]
+
+
+def _expanded(arr) -> sp.Expr:
+    """The residual expanded into its terms (cached on the ARR: expand is not free)."""
+    cache = arr.__dict__.setdefault("_expanded", {})
+    if "r" not in cache:
+        cache["r"] = sp.expand(arr.residual)
+    return cache["r"]
 
 
 def sampling_inputs(arrs: ARRSet, signals: Sequence[str]) -> dict[str, str]:
