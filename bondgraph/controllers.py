@@ -41,6 +41,19 @@ def _limits(limit, who: str):
     return (float(lo), float(hi))
 
 
+def _finite(value, who: str, label: str) -> float:
+    """A gain as a float, or a SimulationError naming the controller and the gain."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise SimulationError(
+            f"controller on {who!r}: {label} must be a number, got {value!r}"
+        ) from None
+    if not np.isfinite(x):
+        raise SimulationError(f"controller on {who!r}: {label} must be finite, got {x}")
+    return x
+
+
 class Controller(ABC):
     """Base class: states, their derivatives and the output, from reported sensor values."""
 
@@ -96,6 +109,10 @@ class PI(Controller):
     n_states: int = 1
 
     def __post_init__(self) -> None:
+        for label in ("kp", "ki", "kaw"):
+            object.__setattr__(self, label, _finite(getattr(self, label), self.measure, label))
+        if not callable(self.setpoint):
+            object.__setattr__(self, "setpoint", _finite(self.setpoint, self.measure, "setpoint"))
         object.__setattr__(self, "limit", _limits(self.limit, self.measure))
 
     @property
@@ -154,6 +171,8 @@ class PIV(PI):
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        for label in ("kv", "rate_scale"):
+            object.__setattr__(self, label, _finite(getattr(self, label), self.measure, label))
         if not self.rate_measure:
             raise SimulationError(f"PIV on {self.measure!r} needs a rate_measure sensor")
 

@@ -21,6 +21,7 @@ Fc*sign(w) + b*w
 
 from __future__ import annotations
 
+import math
 import re
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
@@ -31,7 +32,7 @@ from typing import ClassVar
 import sympy as sp
 
 from bondgraph.errors import DerivationError, ModelError
-from bondgraph.uncertainty import ParamLike, _check_value
+from bondgraph.uncertainty import ParamLike, Uncertain, _check_value
 
 __all__ = [
     "GY",
@@ -174,13 +175,78 @@ class _Lawful(Element):
 
     value: ParamLike | None = None
     params: tuple = field(default=(), kw_only=True)
+    #: what the element's own value is, for messages (e.g. "resistance")
+    quantity: ClassVar[str] = "value"
+    #: True when a negative value would make the element generate energy
+    nonnegative: ClassVar[bool] = False
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.value is not None:
             object.__setattr__(self, "value", _check_value(self.value, self.name))
+            number = self.value.nominal if isinstance(self.value, Uncertain) else self.value
+            if self._uses_value and isinstance(number, float):
+                self.check_value(number)
         if not isinstance(self.params, tuple):
             object.__setattr__(self, "params", _params_tuple(self.name, self.params))
+
+    def value_problem(self, value: float) -> str | None:
+        """Why ``value`` is not admissible as the element's own value, or None if it is.
+
+        A value must be finite; a resistance, an inertia and a compliance must also be
+        ``>= 0`` (a negative one would generate energy, which a passive element cannot).
+        Zero is admissible here (an ideal frictionless bearing, a massless link); the
+        simulator rejects it only where its equations divide by it (an I in integral
+        causality, f = p / I).  Of an :class:`~bondgraph.uncertainty.Uncertain` value the
+        nominal is checked, not its interval (a BG-LFT bound may reach 0, as
+        ``Uncertain(0.03, 0.03)`` does).
+
+        Parameters
+        ----------
+        value : float
+
+        Returns
+        -------
+        str or None
+
+        Examples
+        --------
+        >>> I("Jm", 0.03).value_problem(-1.0)
+        'an inertia must be >= 0, got -1 (a negative one would generate energy)'
+        >>> TF("N", 30).value_problem(-30.0) is None   # a reversing gear
+        True
+        """
+        if not math.isfinite(value):
+            return f"its {self.quantity} must be finite, got {value}"
+        if self.nonnegative and value < 0:
+            article = "an" if self.quantity[0] in "aeiou" else "a"
+            return (
+                f"{article} {self.quantity} must be >= 0, got {value:.6g} "
+                "(a negative one would generate energy)"
+            )
+        return None
+
+    def check_value(self, value: float) -> None:
+        """Raise :class:`ModelError` naming the element unless ``value`` is admissible.
+
+        See :meth:`value_problem` for the rules.
+
+        Parameters
+        ----------
+        value : float
+
+        Examples
+        --------
+        >>> R("fm", 0.4).check_value(0.0)
+        >>> R("fm", 0.4).check_value(-0.1)
+        Traceback (most recent call last):
+        ...
+        bondgraph.errors.ModelError: R 'fm': a resistance must be >= 0, got -0.1 (a negative \
+one would generate energy)
+        """
+        problem = self.value_problem(value)
+        if problem:
+            raise ModelError(f"{self.kind} {self.name!r}: {problem}")
 
     @property
     def law_symbols(self) -> dict[sp.Symbol, ParamLike]:
@@ -358,6 +424,8 @@ class R(_Lawful):
     effort_law: sp.Expr | None = field(default=None, kw_only=True)
     flow_law: sp.Expr | None = field(default=None, kw_only=True)
     kind: ClassVar[str] = "R"
+    quantity: ClassVar[str] = "resistance"
+    nonnegative: ClassVar[bool] = True
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -432,6 +500,8 @@ class C(_Lawful):
 
     effort_law: sp.Expr | None = field(default=None, kw_only=True)
     kind: ClassVar[str] = "C"
+    quantity: ClassVar[str] = "compliance"
+    nonnegative: ClassVar[bool] = True
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -485,6 +555,8 @@ class I(_Lawful):
 
     flow_law: sp.Expr | None = field(default=None, kw_only=True)
     kind: ClassVar[str] = "I"
+    quantity: ClassVar[str] = "inertia"
+    nonnegative: ClassVar[bool] = True
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -586,6 +658,7 @@ class TF(_TwoPort):
     """
 
     kind: ClassVar[str] = "TF"
+    quantity: ClassVar[str] = "ratio"
 
 
 @dataclass(frozen=True, repr=False)
@@ -599,6 +672,7 @@ class GY(_TwoPort):
     """
 
     kind: ClassVar[str] = "GY"
+    quantity: ClassVar[str] = "ratio"
 
 
 class _Modulated(_TwoPort):

@@ -1,7 +1,10 @@
 """Faults to inject into a simulation: sensor bias, parameter change, actuator fault.
 
 Each fault acts from its time ``at`` on; the simulator restarts integration there so that
-no discontinuity is stepped over.
+no discontinuity is stepped over.  Every number of a fault must be finite and its time
+``>= 0`` (a :class:`~bondgraph.errors.SimulationError` naming the fault otherwise); whether
+a parameter change leaves the element physical (a resistance >= 0, ...) depends on the
+parameter's value, so the simulator checks it before integrating.
 
 Examples
 --------
@@ -23,10 +26,23 @@ __all__ = ["ActuatorFault", "Fault", "ParameterChange", "SensorBias"]
 
 
 def _check_time(at: float, what: str) -> float:
-    at = float(at)
-    if not math.isfinite(at):
-        raise SimulationError(f"{what}: the fault time must be finite, got {at}")
+    at = _check_number(at, what, "the fault time")
+    if at < 0:
+        raise SimulationError(f"{what}: the fault time must be >= 0 (runs start at 0), got {at}")
     return at
+
+
+def _check_number(value: float, what: str, label: str) -> float:
+    """``value`` as a float, or a SimulationError naming the fault and the field."""
+    if isinstance(value, bool):
+        raise SimulationError(f"{what}: {label} must be a number, got {value!r}")
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise SimulationError(f"{what}: {label} must be a number, got {value!r}") from None
+    if not math.isfinite(x):
+        raise SimulationError(f"{what}: {label} must be finite, got {x}")
+    return x
 
 
 @dataclass(frozen=True)
@@ -71,8 +87,9 @@ class SensorBias(Fault):
     at: float = 0.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "at", _check_time(self.at, f"bias on {self.sensor!r}"))
-        object.__setattr__(self, "bias", float(self.bias))
+        what = f"bias on {self.sensor!r}"
+        object.__setattr__(self, "at", _check_time(self.at, what))
+        object.__setattr__(self, "bias", _check_number(self.bias, what, "the bias"))
 
     target = property(lambda self: self.sensor)
     kind = property(lambda self: "sensor")
@@ -95,7 +112,10 @@ class ParameterChange(Fault):
     factor: float = 1.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "at", _check_time(self.at, f"change of {self.parameter!r}"))
+        what = f"change of {self.parameter!r}"
+        object.__setattr__(self, "at", _check_time(self.at, what))
+        object.__setattr__(self, "delta", _check_number(self.delta, what, "delta"))
+        object.__setattr__(self, "factor", _check_number(self.factor, what, "factor"))
         if self.delta == 0.0 and self.factor == 1.0:
             raise SimulationError(f"change of {self.parameter!r} changes nothing")
 
@@ -124,7 +144,10 @@ class ActuatorFault(Fault):
     at: float = 0.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "at", _check_time(self.at, f"fault on input {self.input!r}"))
+        what = f"fault on input {self.input!r}"
+        object.__setattr__(self, "at", _check_time(self.at, what))
+        object.__setattr__(self, "offset", _check_number(self.offset, what, "offset"))
+        object.__setattr__(self, "gain", _check_number(self.gain, what, "gain"))
 
     def applied_to(self, u: float) -> float:
         """What the plant receives when the controller or user sends ``u``."""

@@ -5,6 +5,13 @@ the integral-causality state equations with a stiff-capable method (LSODA by def
 restarting at every fault time so that no discontinuity is stepped over, then samples the
 sensors at ``rate`` with bounded uniform noise inside each sensor's stated error bound.
 
+A run always returns or raises :class:`~bondgraph.errors.SimulationError` within its
+budget: non-physical parameter values are rejected before integrating, and each segment
+between fault times may spend at most ``max_evaluations`` evaluations of the right-hand
+side (ten per sample by default); a run that diverges, blows up or chatters ends there,
+the message naming the fault active in the segment, the parameters it changed, and any
+non-finite input or discontinuous law.
+
 Examples
 --------
 >>> from bondgraph import BondGraph, Se, One, R, I, Df
@@ -20,17 +27,19 @@ Examples
 
 from __future__ import annotations
 
+import bisect
 import itertools
 import math
+import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 import sympy as sp
-from scipy.integrate import solve_ivp
+from scipy.integrate import BDF, DOP853, LSODA, RK23, RK45, OdeSolver, Radau
 
 from bondgraph.controllers import Controller
-from bondgraph.elements import Sensor, t
+from bondgraph.elements import Element, Sensor, Source, _Lawful, t
 from bondgraph.equations import StateEquations, state_equations
 from bondgraph.errors import DerivationError, SimulationError
 from bondgraph.faults import ActuatorFault, Fault, ParameterChange, SensorBias
@@ -38,9 +47,27 @@ from bondgraph.model import BondGraph
 from bondgraph.uncertainty import Uncertain
 from codegen.numeric import compile_expressions, compile_scalar
 
-__all__ = ["Simulator", "Trajectory", "simulate"]
+__all__ = ["EVALUATIONS_PER_SAMPLE", "MIN_EVALUATIONS", "Simulator", "Trajectory", "simulate"]
 
 InputSpec = float | Callable[[float], float] | sp.Expr | Controller
+
+#: Default budget of right-hand-side evaluations per sample of an integration segment
+#: (``max_evaluations``): about ten times what the test suite's heaviest run needs (SCARA,
+#: catalog preset, parameters at corners: 0.6-0.95 per sample at 1 kHz).
+EVALUATIONS_PER_SAMPLE = 10
+#: The default budget of a segment with few samples is never below this.
+MIN_EVALUATIONS = 20_000
+
+_METHODS: dict[str, type[OdeSolver]] = {
+    "RK23": RK23,
+    "RK45": RK45,
+    "DOP853": DOP853,
+    "Radau": Radau,
+    "BDF": BDF,
+    "LSODA": LSODA,
+}
+# functions whose laws jump or kink: where a run stalls, they are the usual suspects
+_DISCONTINUOUS = (sp.sign, sp.Abs, sp.Heaviside, sp.Piecewise, sp.Min, sp.Max, sp.floor, sp.ceiling)
 
 
 @dataclass
@@ -139,8 +166,12 @@ def _param_values(se: StateEquations, overrides: Mapping[str, float] | None) -> 
 def _as_time_function(name: str, spec: InputSpec) -> Callable[[float], float]:
     if isinstance(spec, int | float):
         val = float(spec)
+        if not math.isfinite(val):
+            raise SimulationError(f"input {name!r} is not finite ({val})")
         return lambda _t: val
     if isinstance(spec, sp.Expr):
+        if spec.is_number and not spec.is_finite:
+            raise SimulationError(f"input {name!r} is not finite ({spec})")
         extra = spec.free_symbols - {t}
         if extra:
             raise SimulationError(f"input {name!r} uses symbols {extra}; only t is allowed")
@@ -208,6 +239,22 @@ class Simulator:
         exprs.update({f"dy:{n}": d for n, d in derivs.items()})
         self._sample = compile_expressions(exprs, args[: len(args)]) if exprs else None
         self.sensors = {s.name: s for s in bg.of_type(Sensor)}
+        # the element each parameter belongs to: its own value (checked against the
+        # element's rule, e.g. a resistance >= 0) or a parameter of its law
+        self._owner: dict[str, Element] = {}
+        self._own_value: set[str] = set()
+        for el in bg.elements.values():
+            for sym in el.parameters:
+                self._owner.setdefault(sym.name, el)
+            if isinstance(el, _Lawful) and el._uses_value:
+                self._own_value.add(el.name)
+        self._discontinuous = sorted(
+            el.name
+            for el in bg.elements.values()
+            if any(
+                isinstance(law, sp.Expr) and law.has(*_DISCONTINUOUS) for law in vars(el).values()
+            )
+        )
 
     def run(
         self,
@@ -224,6 +271,8 @@ class Simulator:
         rtol: float = 1e-8,
         atol: float = 1e-10,
         max_step: float | None = None,
+        max_evaluations: int | None = None,
+        timeout: float | None = None,
     ) -> Trajectory:
         """Simulate from t = 0 to ``t_end``; see :func:`simulate` for the parameters."""
         se, name = self.equations, self.graph.name
@@ -299,7 +348,10 @@ class Simulator:
                 u[k] = f.applied_to(u[k])
             return u
 
+        calls = [0]  # right-hand-side evaluations, against the run's budget
+
         def rhs(tt, X, pvals, bias, act):
+            calls[0] += 1
             u = input_values(tt, X, pvals, bias, act)
             dx = self._rhs(tt, *X[:n_x], *u, *pvals)
             if not controllers:
@@ -314,35 +366,112 @@ class Simulator:
         cuts = sorted({0.0, float(t_end), *[f.at for f in faults if 0.0 < f.at < t_end]})
         n_samples = math.floor(t_end * rate + 1e-9) + 1
         ts = np.arange(n_samples) / rate
+        segments = [(a, b, *self._active(faults, a, healthy)) for a, b in itertools.pairwise(cuts)]
+        for a, _b, pvals, _bias, _act in segments:  # before integrating anything
+            self._check_physical(pvals, faults, a, params)
+        solver_cls = _solver_class(method, name)
+        deadline = None
+        if timeout is not None:
+            if not (timeout > 0 and math.isfinite(timeout)):
+                raise SimulationError(f"{name}: timeout must be a positive number, got {timeout}")
+            deadline = time.perf_counter() + timeout
+        options = {
+            "rtol": rtol,
+            "atol": atol,
+            "max_step": max_step if max_step else 10.0 / rate,
+        }
+        names = [*self.states, *[None] * (offset - n_x)]
+        for key, i in slots.items():
+            names[i] = key
+
         Xs = np.empty((offset, n_samples))
         seg_params = []
         X = X0
-        for a, b in itertools.pairwise(cuts):
-            pvals, bias, act = self._active(faults, a, healthy)
-            sol = solve_ivp(
-                rhs,
+        for a, b, pvals, bias, act in segments:
+            last = b == cuts[-1]
+            lo = int(np.searchsorted(ts, a, "left"))
+            hi = int(np.searchsorted(ts, b, "right" if last else "left"))
+            budget = _budget(max_evaluations, hi - lo, name)
+            culprit = _Culprit(
+                self, faults, (a, b), pvals, params, input_values, (pvals, bias, act), names, X
+            )
+            culprit.check_start(rhs)
+            calls[0] = 0
+            X = self._integrate(
+                lambda tt, x, args=(pvals, bias, act): rhs(tt, x, *args),
+                solver_cls,
                 (a, b),
                 X,
-                method=method,
-                rtol=rtol,
-                atol=atol,
-                dense_output=True,
-                args=(pvals, bias, act),
-                max_step=max_step if max_step else 10.0 / rate,
+                ts[lo:hi],
+                Xs[:, lo:hi],
+                options,
+                calls,
+                budget,
+                deadline,
+                culprit,
             )
-            if not sol.success:
-                raise SimulationError(f"{name}: integration failed on [{a}, {b}]: {sol.message}")
-            last = b == cuts[-1]
-            mask = (ts >= a) & ((ts <= b) if last else (ts < b))
-            if mask.any():
-                Xs[:, mask] = sol.sol(ts[mask])
+            mask = np.zeros(n_samples, dtype=bool)
+            mask[lo:hi] = True
             seg_params.append((mask, pvals, bias, act))
-            X = sol.y[:, -1]
-            if not np.all(np.isfinite(X)):
-                raise SimulationError(f"{name}: the state became non-finite at t = {b}")
         return self._sample_run(
             ts, Xs, seg_params, controllers, open_loop, healthy, faults, noise, seed
         )
+
+    def _integrate(
+        self, fun, solver_cls, span, X, ts, out, options, calls, budget, deadline, culprit
+    ) -> np.ndarray:
+        """Step from span[0] to span[1], filling ``out`` at ``ts``; the end state.
+
+        The step loop of ``solve_ivp``, sampled as it goes (memory stays bounded) and
+        watched: a run that exhausts its budget of evaluations or its time, whose state
+        stops being finite, or whose solver gives up, ends with the likely culprit named.
+        """
+        a, b = span
+        solver = solver_cls(fun, a, X, b, **options)
+        step, times, j, n = solver.step, ts.tolist(), 0, len(ts)
+        isfinite = math.isfinite
+        try:
+            while solver.status == "running":
+                message = step()
+                tt = solver.t
+                if solver.status == "failed":
+                    culprit.fail(f"the solver gave up at t = {tt:.6g} s ({message})", solver)
+                if j < n and times[j] <= tt:
+                    k = bisect.bisect_right(times, tt, j)
+                    out[:, j:k] = solver.dense_output()(ts[j:k])
+                    j = k
+                # the sum is finite iff every state is (short of a 1e308 overflow: divergence)
+                if not isfinite(solver.y.sum()):
+                    culprit.fail(f"the state became non-finite at t = {tt:.6g} s", solver)
+                if calls[0] > budget:
+                    culprit.fail(
+                        f"{calls[0]} evaluations of the right-hand side (the segment's budget, "
+                        f"max_evaluations={budget}) reached only t = {tt:.6g} s",
+                        solver,
+                        hint="raise max_evaluations= if the run really needs that many",
+                    )
+                if deadline is not None and time.perf_counter() > deadline:
+                    culprit.fail(f"the timeout ran out at t = {tt:.6g} s", solver)
+        except (ArithmeticError, ValueError) as exc:
+            # generated code divides by a parameter that is zero, or a law leaves its domain
+            culprit.fail(f"evaluating the model raised {type(exc).__name__}: {exc}", solver)
+        return solver.y
+
+    def _check_physical(self, pvals, faults, at, overrides) -> None:
+        """Reject parameter values that make an element non-physical, naming who set them."""
+        for sym, v in zip(self.param_symbols, pvals, strict=True):
+            el = self._owner.get(sym.name)
+            if sym.name in self._own_value:
+                problem = el.value_problem(v)
+                what = f"{el.kind} {el.name!r}"
+            else:
+                problem = None if math.isfinite(v) else f"it must be finite, got {v}"
+                what = f"parameter {sym.name!r}" + (f" of {el.kind} {el.name!r}" if el else "")
+            if problem:
+                raise SimulationError(
+                    f"{self.graph.name}: {_set_by(sym.name, faults, at, overrides)} makes "
+                    f"{what} non-physical from t = {at:g} s: {problem}"
+                )
 
     def _check_fault(self, f: Fault) -> None:
         name = self.graph.name
@@ -445,6 +574,133 @@ class Simulator:
         )
 
 
+def _solver_class(method: str | type[OdeSolver], graph: str) -> type[OdeSolver]:
+    if isinstance(method, type) and issubclass(method, OdeSolver):
+        return method
+    try:
+        return _METHODS[method]
+    except (KeyError, TypeError):
+        raise SimulationError(
+            f"{graph}: unknown integration method {method!r} (one of {', '.join(_METHODS)})"
+        ) from None
+
+
+def _budget(max_evaluations: int | None, n_samples: int, graph: str) -> int:
+    """The budget of right-hand-side evaluations of a segment with ``n_samples`` samples."""
+    if max_evaluations is None:
+        return max(MIN_EVALUATIONS, EVALUATIONS_PER_SAMPLE * n_samples)
+    if isinstance(max_evaluations, bool) or not isinstance(max_evaluations, int | float):
+        raise SimulationError(f"{graph}: max_evaluations must be a number, got {max_evaluations!r}")
+    if not max_evaluations >= 1:
+        raise SimulationError(f"{graph}: max_evaluations must be >= 1, got {max_evaluations}")
+    return int(min(max_evaluations, 2**62))
+
+
+def _set_by(param: str, faults: Sequence[Fault], at: float, overrides) -> str:
+    """Who set a parameter's value in the segment starting at ``at``."""
+    who = [
+        repr(f)
+        for f in faults
+        if isinstance(f, ParameterChange) and f.parameter == param and f.at <= at
+    ]
+    if overrides and param in overrides:
+        who.insert(0, f"params={{{param!r}: {overrides[param]!r}}}")
+    return " with ".join(who) if who else "its declared value"
+
+
+class _Culprit:
+    """The suspects of one segment of a run, named when its integration goes wrong."""
+
+    def __init__(self, sim, faults, span, pvals, overrides, input_values, args, names, X0):
+        self.sim, self.faults, self.span = sim, faults, span
+        self.pvals, self.overrides = pvals, overrides or {}
+        self.input_values, self.args, self.names = input_values, args, names
+        self.X0 = np.array(X0, dtype=float)
+
+    def check_start(self, rhs) -> None:
+        """One evaluation at the segment's start: a zero divisor or a NaN shows at once."""
+        a = self.span[0]
+        hint = (
+            "the state equations divide by an inertia or a compliance in integral causality "
+            "(f = p/I, e = q/C) and by a resistance in conductance causality (f = e/R)"
+        )
+        try:
+            with np.errstate(all="ignore"):  # a division by zero is reported below
+                dx = np.asarray(rhs(a, self.X0, *self.args), dtype=float)
+        except (ArithmeticError, ValueError) as exc:
+            self.fail(
+                f"evaluating the model at t = {a:g} s raised {type(exc).__name__}: {exc}",
+                hint=hint,
+            )
+        if not np.isfinite(dx).all():
+            bad = [self.names[i] for i in np.flatnonzero(~np.isfinite(dx))]
+            self.fail(f"the derivative of {', '.join(bad)} is not finite at t = {a:g} s", hint=hint)
+
+    def fail(self, what: str, solver=None, hint: str | None = None):
+        a, b = self.span
+        sim = self.sim
+        tt, X = (solver.t, solver.y) if solver is not None else (a, self.X0)
+        where = ""
+        if solver is not None:
+            if solver.step_size:
+                where = f"; the last step was {solver.step_size:.3g} s"
+            growth = np.abs(X) / np.maximum(np.abs(self.X0), 1.0)
+            k = int(np.nanargmax(np.where(np.isfinite(growth), growth, np.inf)))
+            if not np.isfinite(X[k]) or growth[k] > 100.0:
+                where += f"; state {self.names[k]} went from {self.X0[k]:.4g} to {X[k]:.4g}"
+        suspects = self._suspects(tt, X, solver is not None)
+        text = f"{sim.graph.name}: on [{a:g}, {b:g}] s {what}{where}. Likely culprit: {suspects}."
+        if hint:
+            text += f" ({hint})"
+        raise SimulationError(text)
+
+    def _role(self, param: str) -> str:
+        el = self.sim._owner.get(param)
+        if el is None:
+            return ""
+        if param in self.sim._own_value:
+            return f" (the {el.quantity} of {el.kind} {el.name!r})"
+        return f" (in the law of {el.kind} {el.name!r})"
+
+    def _suspects(self, tt, X, stalled: bool) -> str:
+        sim, a = self.sim, self.span[0]
+        out = []
+        try:
+            with np.errstate(all="ignore"):
+                u = self.input_values(tt, X, *self.args)
+        except (ArithmeticError, ValueError):
+            u = None
+        for k, v in enumerate(u or ()):
+            if not math.isfinite(v):
+                out.append(f"input {sim.input_names[k]!r} is {v} at t = {tt:.6g} s")
+        healthy = {s.name: v for s, v in zip(sim.param_symbols, self.pvals, strict=True)}
+        active = [f for f in self.faults if f.at <= a]
+        active.sort(key=lambda f: f.at != a)  # the fault that starts here first
+        for f in active:
+            text = f"the fault {f!r}" + (f" (from t = {f.at:g} s)" if f.at != a else "")
+            if isinstance(f, ParameterChange):
+                text += f", which sets {f.parameter} = {healthy[f.parameter]:.6g}"
+                text += self._role(f.parameter)
+            out.append(text)
+        for p, v in self.overrides.items():
+            out.append(f"params= sets {p} = {v!r}{self._role(p)}")
+        named = {f.parameter for f in active if isinstance(f, ParameterChange)}
+        for p, v in healthy.items():
+            el = sim._owner.get(p)
+            own = p in sim._own_value and not isinstance(el, Source)  # a divisor, maybe
+            if v == 0.0 and own and p not in self.overrides and p not in named:
+                out.append(f"{p} = 0{self._role(p)}")
+        if stalled and sim._discontinuous:
+            laws = ", ".join(f"{sim.graph[n].kind} {n!r}" for n in sim._discontinuous)
+            out.append(f"the discontinuous law(s) of {laws} (a solver chatters where a law jumps)")
+        if not out:
+            return (
+                "no fault is active, no parameter was overridden and every input is finite: "
+                "look at the model's laws, its initial state and the tolerances"
+            )
+        return "; ".join(out)
+
+
 def simulate(
     bg: BondGraph,
     t_end: float,
@@ -476,11 +732,27 @@ def simulate(
     **options
         ``x0``, ``noise``, ``method`` (a scipy ``solve_ivp`` method, default LSODA),
         ``rtol``, ``atol``, ``max_step`` (default ten sample periods, so that the solver
-        cannot step over an input that only starts moving later while the state rests).
+        cannot step over an input that only starts moving later while the state rests),
+        ``max_evaluations`` (the budget of right-hand-side evaluations of each segment
+        between fault times: by default :data:`EVALUATIONS_PER_SAMPLE` per sample, at
+        least :data:`MIN_EVALUATIONS`) and ``timeout`` (seconds of wall clock for the whole
+        integration; none by default, so that a run is reproducible).
 
     Returns
     -------
     Trajectory
+
+    Raises
+    ------
+    SimulationError
+        Before integrating: unknown names, a non-finite input, parameter or fault, a
+        parameter value that makes an element non-physical (a negative resistance,
+        inertia or compliance, from ``params=`` or a :class:`ParameterChange`).  While
+        integrating: a zero divisor, a state that stops being finite, a solver that gives
+        up, a budget or timeout exhausted (divergence, chattering at a discontinuous law,
+        a stiff blow-up); the message names the segment, the time reached and the likely
+        culprit: the fault active in the segment and what it changed, ``params=``, a
+        non-finite input, a discontinuous law.
 
     Examples
     --------
