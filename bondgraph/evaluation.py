@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import sympy as sp
 
-from bondgraph.arr import ARRSet, SensorBound, _signal_atoms
+from bondgraph.arr import ARRSet, SensorBound, _positive, _signal_atoms
 from bondgraph.elements import t as t_sym
 from bondgraph.errors import DataError
 from codegen.errors import CodegenError
@@ -261,7 +261,8 @@ def compile_arrs(
         exprs[f"a_{a.name}"] = a.threshold
     for a in arrs:
         # the rounding of r itself: a sum of double terms is exact to n u sum |terms|
-        rho = sp.Float(ROUNDING_RTOL) * sp.Add(*[sp.Abs(x) for x in sp.Add.make_args(_expanded(a))])
+        terms = sp.Add.make_args(_expanded(a))
+        rho = sp.Float(ROUNDING_RTOL) * sp.Add(*[_positive(x, _POSITIVE) for x in terms])
         exprs[f"lo_{a.name}"] -= rho
         exprs[f"hi_{a.name}"] += rho
         exprs[f"a_{a.name}"] += rho
@@ -308,6 +309,9 @@ def compile_arrs(
         if len(cache) > 32:  # keep the cache small (estimations vary their extras)
             cache.pop(next(iter(cache)))
     return cache[key]
+
+
+_POSITIVE: dict = {}  # |term| with real signals; the parameters' signs are in the numbers
 
 
 def _expanded(arr) -> sp.Expr:
@@ -357,12 +361,12 @@ def _sampling_term(arrs: ARRSet, arr, samp: Mapping[str, str], gains: Mapping[in
     for (sig, k), atom in sorted(_signal_atoms(arr.residual).items()):
         if sig not in samp:
             continue
-        g = sp.diff(arr.residual, atom)
+        g = _real_diff(arr.residual, atom)
         gain = gains.get(k, 1.0 if k == 0 else 0.0)
         if g == 0 or gain == 0:
             continue
         if _signal_atoms(g):
-            coeff = sp.Abs(g)
+            coeff = _positive(g, _POSITIVE)
         else:
             unc = [s for s in g.free_symbols if isinstance(params.get(s), Uncertain)]
             unc.sort(key=str)
@@ -372,6 +376,17 @@ def _sampling_term(arrs: ARRSet, arr, samp: Mapping[str, str], gains: Mapping[in
             coeff = sp.Float(max(abs(lo), abs(hi)))
         term += sp.Function(samp[sig])(t_sym) * sp.Float(gain) * coeff
     return term
+
+
+def _real_diff(r: sp.Expr, atom: sp.Expr) -> sp.Expr:
+    """dr/d(atom) with the signals real (sign(y) differentiates to 0 almost everywhere)."""
+    atoms = _signal_atoms(r)
+    real = {a: sp.Dummy(f"y{k}", real=True) for k, a in enumerate(atoms.values())}
+    ders = {a: d for a, d in real.items() if isinstance(a, sp.Derivative)}
+    plain = {a: d for a, d in real.items() if not isinstance(a, sp.Derivative)}
+    e = r.xreplace(ders).xreplace(plain)
+    g = sp.diff(e, real[atom]).replace(sp.DiracDelta, lambda *args: sp.S.Zero)
+    return g.xreplace({d: a for a, d in real.items()})
 
 
 def sampling_bounds(arrs: ARRSet, t: np.ndarray, signals: Mapping[str, np.ndarray]) -> dict:
