@@ -29,13 +29,14 @@ Examples
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 import sympy as sp
 
-from bondgraph.arr import ARRSet, _zeta
+from bondgraph.arr import ARRSet, SensorBound, _positive, _signal_atoms
+from bondgraph.elements import t as t_sym
 from bondgraph.errors import DataError
 from codegen.errors import CodegenError
 from codegen.expressions import ExpressionSet
@@ -47,9 +48,74 @@ from codegen.filters import (
     filtered_signals,
 )
 
-__all__ = ["Evaluation", "compile_arrs", "evaluate", "evaluate_expressions"]
+__all__ = [
+    "ALARM_RTOL",
+    "MIN_TAU_SAMPLES",
+    "ROUNDING_RTOL",
+    "TAU_SAMPLES",
+    "Evaluation",
+    "compile_arrs",
+    "default_tau",
+    "evaluate",
+    "evaluate_expressions",
+    "exceeds",
+    "sampling_bounds",
+]
 
 METHODS = ("exact", "filter", "savgol", "diff")
+
+#: Relative tolerance of the alarm rule at r = a.  The residual and its bounds are sums of
+#: terms computed in double precision; where a bound is attained (exact data at a vertex of
+#: the parameter box) they agree to about 1e-14 of the bound (measured: at most 2e-14 on
+#: the test models).  1e-9 leaves five orders of margin for rounding and hides no excess a
+#: parameter can cause: a deviation 1e-9 beyond its bound is no physical fault.
+ALARM_RTOL = 1e-9
+
+#: The compiled bounds carry ``ROUNDING_RTOL * sum |terms of r|``, a bound on the rounding
+#: of the residual itself (n u for a sum of n double terms, u = 1.1e-16: up to ~9000
+#: terms).  It is what keeps a relation without uncertainty (a = 0: exact sensors, known
+#: parameters) from alarming on rounding, and where signals start from rest it is larger
+#: than ``ALARM_RTOL * a``.
+ROUNDING_RTOL = 1e-12
+
+#: The default filter time constant is this many sample periods (0.01 s at 1 kHz).
+TAU_SAMPLES = 10
+
+#: A filter time constant below this many sample periods is refused (a DataError): such a
+#: filter does not filter, and its derivative-noise gain 2/(e tau) swamps the thresholds.
+MIN_TAU_SAMPLES = 3
+
+#: Safety factor on the interpolation error estimated from second differences.
+SAMPLING_SAFETY = 2.0
+
+
+def exceeds(
+    r: np.ndarray, lower: np.ndarray, upper: np.ndarray, rtol: float = ALARM_RTOL
+) -> np.ndarray:
+    """The alarm rule: ``r`` outside ``[lower, upper]`` by more than rounding.
+
+    ``r < lower - tol`` or ``r > upper + tol`` with ``tol = rtol * max(|lower|, |upper|)``
+    (see :data:`ALARM_RTOL`), for the rounding in evaluating the bounds; the compiled
+    bounds carry the residual's own rounding bound (:data:`ROUNDING_RTOL`).
+
+    Examples
+    --------
+    >>> exceeds(np.array([1.0, 1.0 + 1e-12, 1.001]), -np.ones(3), np.ones(3))
+    array([False, False,  True])
+    """
+    tol = rtol * np.maximum(np.abs(lower), np.abs(upper))
+    return (r < lower - tol) | (r > upper + tol)
+
+
+def default_tau(dt: float) -> float:
+    """The derivative filter's default time constant: :data:`TAU_SAMPLES` sample periods.
+
+    Examples
+    --------
+    >>> default_tau(1e-3), default_tau(0.1)
+    (0.01, 1.0)
+    """
+    return TAU_SAMPLES * dt
 
 
 @dataclass
@@ -65,7 +131,7 @@ class Evaluation:
     lower, upper : dict of str to ndarray
         The interval ``lower <= r <= upper`` that holds when healthy.
     alarms : dict of str to ndarray of bool
-        ``r`` outside its interval.
+        ``r`` outside its interval by more than rounding (:func:`exceeds`).
     method : str
         How derivatives were obtained.
 
@@ -88,7 +154,7 @@ class Evaluation:
     def __post_init__(self) -> None:
         if not self.alarms:
             self.alarms = {
-                n: (r < self.lower[n]) | (r > self.upper[n]) for n, r in self.residuals.items()
+                n: exceeds(r, self.lower[n], self.upper[n]) for n, r in self.residuals.items()
             }
 
     @property
@@ -115,7 +181,7 @@ class Evaluation:
         return {n: bool(a[m].any()) for n, a in self.alarms.items()}
 
     def max_ratio(self, name: str, start: float | None = None, end: float | None = None) -> float:
-        """max |r| / a over the window (a ratio above 1 is an alarm)."""
+        """max |r| / a over the window (above ``1 + ALARM_RTOL``: an alarm)."""
         m = self.window(start, end)
         r, a = np.abs(self.residuals[name][m]), self.thresholds[name][m]
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -130,11 +196,21 @@ class Evaluation:
         )
 
 
-def _estimator(method: str, tau: float | None, window: int | None, max_order: int):
+def _estimator(
+    method: str, tau: float | None, window: int | None, max_order: int, dt: float, model: str
+):
     if method == "filter":
-        return StateVariableFilter(
-            tau=tau if tau is not None else StateVariableFilter().tau, order=max(2, max_order + 1)
-        )
+        if tau is None:
+            tau = default_tau(dt)
+        elif tau < MIN_TAU_SAMPLES * dt:
+            raise DataError(
+                f"{model}: filter time constant tau = {tau:g} s is {tau / dt:.3g} sample "
+                f"periods (dt = {dt:g} s, {1 / dt:g} Hz); below {MIN_TAU_SAMPLES} the filter "
+                f"does not filter and derivative noise swamps the thresholds: use tau >= "
+                f"{MIN_TAU_SAMPLES * dt:g} s (the default is {TAU_SAMPLES} dt = "
+                f"{default_tau(dt):g} s)"
+            )
+        return StateVariableFilter(tau=tau, order=max(2, max_order + 1))
     if method == "savgol":
         w = window or 51
         return SavitzkyGolay(w, max(3, max_order + 1))
@@ -146,12 +222,19 @@ def compile_arrs(
     zeta_gains: Mapping[int, float] | None = None,
     params: Mapping[str, float] | None = None,
     extra: Mapping[str, sp.Expr] | None = None,
+    sampling: Sequence[str] | None = None,
 ) -> ExpressionSet:
     """The ARR set as one :class:`codegen.expressions.ExpressionSet`.
 
     Outputs are ``r_<name>``, ``lo_<name>``, ``hi_<name>`` and ``a_<name>`` for each ARR, then
-    the ``extra`` expressions; the derivative noise bounds are ``zeta_gains[k]`` times the
-    sensor bound.
+    the ``extra`` expressions; the noise bounds of derivative order k are ``zeta_gains[k]``
+    times the sensor bound (order 0: ``zeta_gains.get(0, 1)``).  Every bound is widened by
+    the rounding bound of its residual, ``ROUNDING_RTOL * sum |terms of r|``.
+
+    ``sampling`` names signals whose interpolation error bound enters the thresholds: each
+    adds a raw input ``eps_<signal>`` (see :func:`sampling_bounds`, named by
+    :func:`sampling_inputs`) and the term ``eps sum_k zeta_gains[k] max|dr/dy^(k)|`` to every
+    ARR that reads the signal.
 
     Examples
     --------
@@ -167,13 +250,30 @@ def compile_arrs(
     bounds = {s.name: s.bound for s in arrs.graph.of_type(_sensor_type()) if s.bound}
     for a in arrs:
         values.update(a.values)
-        for sig, order in a.measurement_terms:
-            if order > 0:
-                values[_zeta(sig, order)] = gains.get(order, 0.0) * bounds[sig]
+        # the sensor bounds by what each symbol stands for, never by its name
+        for sym, meaning in a.bounds.items():
+            if isinstance(meaning, SensorBound):
+                gain = gains.get(meaning.order, 1.0 if meaning.order == 0 else 0.0)
+                values[sym] = gain * bounds[meaning.sensor]
         exprs[f"r_{a.name}"] = a.residual
         exprs[f"lo_{a.name}"] = a.threshold_low
         exprs[f"hi_{a.name}"] = a.threshold_high
         exprs[f"a_{a.name}"] = a.threshold
+    for a in arrs:
+        # the rounding of r itself: a sum of double terms is exact to n u sum |terms|
+        terms = sp.Add.make_args(_expanded(a))
+        rho = sp.Float(ROUNDING_RTOL) * sp.Add(*[_positive(x, _POSITIVE) for x in terms])
+        exprs[f"lo_{a.name}"] -= rho
+        exprs[f"hi_{a.name}"] += rho
+        exprs[f"a_{a.name}"] += rho
+    samp = sampling_inputs(arrs, sampling or ())
+    if samp:
+        for a in arrs:
+            term = _sampling_term(arrs, a, samp, gains)
+            if term != 0:
+                exprs[f"lo_{a.name}"] -= term
+                exprs[f"hi_{a.name}"] += term
+                exprs[f"a_{a.name}"] += term
     exprs.update(extra or {})
     for name, v in (params or {}).items():
         sym = sp.Symbol(name)
@@ -189,6 +289,8 @@ def compile_arrs(
     key = (
         tuple(sorted(values.items(), key=lambda kv: str(kv[0]))),
         tuple((n, sp.srepr(e)) for n, e in (extra or {}).items()),
+        tuple(samp.items()),
+        tuple(sorted(gains.items())) if samp else (),
     )
     cache = arrs.__dict__.setdefault("_exprsets", {})
     if key not in cache:
@@ -200,14 +302,161 @@ def compile_arrs(
                 startup[f"hi_{a.name}"] = (res, thr, 1)
                 startup[f"lo_{a.name}"] = (res, thr, -1)
                 startup[thr] = (res, thr, 1)
-            cache[key] = ExpressionSet.from_time_functions(
-                arrs.model, exprs, values, startup=startup
-            )
+            plain, signals = _sampled_symbols(exprs, {s.name for s in values})
+            cache[key] = ExpressionSet(arrs.model, plain, signals, values, startup=startup)
         except CodegenError as exc:
             raise DataError(f"{arrs.model}: {exc}") from exc
         if len(cache) > 32:  # keep the cache small (estimations vary their extras)
             cache.pop(next(iter(cache)))
     return cache[key]
+
+
+_POSITIVE: dict = {}  # |term| with real signals; the parameters' signs are in the numbers
+
+
+def _expanded(arr) -> sp.Expr:
+    """The residual expanded into its terms (cached on the ARR: expand is not free)."""
+    cache = arr.__dict__.setdefault("_expanded", {})
+    if "r" not in cache:
+        cache["r"] = sp.expand(arr.residual)
+    return cache["r"]
+
+
+def sampling_inputs(arrs: ARRSet, signals: Sequence[str]) -> dict[str, str]:
+    """The raw input carrying each signal's interpolation error bound: ``eps_<signal>``.
+
+    A name already taken by an element, a parameter or a signal gets a numeric suffix.
+
+    Examples
+    --------
+    >>> import sys; sys.path.insert(0, "examples")
+    >>> from dc_motor import dc_motor_joint
+    >>> sampling_inputs(dc_motor_joint().arrs(), ["U"])
+    {'U': 'eps_U'}
+    """
+    taken = set(arrs.graph.elements) | {s.name for s in arrs.graph.parameters()}
+    taken |= {n for a in arrs for n in a.signals}
+    out = {}
+    for sig in sorted(set(signals)):
+        name, k = f"eps_{sig}", 2
+        while name in taken:
+            name, k = f"eps_{sig}_{k}", k + 1
+        taken.add(name)
+        out[sig] = name
+    return out
+
+
+def _sampling_term(arrs: ARRSet, arr, samp: Mapping[str, str], gains: Mapping[int, float]):
+    """``sum_y eps_y(t) sum_k gain_k max|dr/dy^(k)|`` for the sampled signals arr reads.
+
+    The coefficient is bounded over the parameter box when it is free of signals (the
+    true system's coefficients are what multiply the interpolation error), and taken at
+    the nominal parameters otherwise.
+    """
+    from bondgraph.arr import _range_of
+    from bondgraph.uncertainty import Uncertain
+
+    params = arrs.graph.parameters()
+    term = sp.S.Zero
+    for (sig, k), atom in sorted(_signal_atoms(arr.residual).items()):
+        if sig not in samp:
+            continue
+        g = _real_diff(arr.residual, atom)
+        gain = gains.get(k, 1.0 if k == 0 else 0.0)
+        if g == 0 or gain == 0:
+            continue
+        if _signal_atoms(g):
+            coeff = _positive(g, _POSITIVE)
+        else:
+            unc = [s for s in g.free_symbols if isinstance(params.get(s), Uncertain)]
+            unc.sort(key=str)
+            fixed = {s: sp.Float(arr.values[s]) for s in g.free_symbols - set(unc)}
+            box = {s: params[s].interval for s in unc}
+            lo, hi = _range_of(g.xreplace(fixed), unc, box, f"{arrs.model}: {arr.name}")
+            coeff = sp.Float(max(abs(lo), abs(hi)))
+        term += sp.Function(samp[sig])(t_sym) * sp.Float(gain) * coeff
+    return term
+
+
+def _real_diff(r: sp.Expr, atom: sp.Expr) -> sp.Expr:
+    """dr/d(atom) with the signals real (sign(y) differentiates to 0 almost everywhere)."""
+    atoms = _signal_atoms(r)
+    real = {a: sp.Dummy(f"y{k}", real=True) for k, a in enumerate(atoms.values())}
+    ders = {a: d for a, d in real.items() if isinstance(a, sp.Derivative)}
+    plain = {a: d for a, d in real.items() if not isinstance(a, sp.Derivative)}
+    e = r.xreplace(ders).xreplace(plain)
+    g = sp.diff(e, real[atom]).replace(sp.DiracDelta, lambda *args: sp.S.Zero)
+    return g.xreplace({d: a for a, d in real.items()})
+
+
+def sampling_bounds(arrs: ARRSet, t: np.ndarray, signals: Mapping[str, np.ndarray]) -> dict:
+    """Interpolation error bounds of the exact signals' samples, from their second differences.
+
+    The derivative filter acts on the piecewise-linear interpolation of the samples; a
+    signal y differs from it by at most ``dt**2 / 8 max|y''|`` between samples.  With exact
+    sensors nothing else covers that error, and where a run starts from rest it is as
+    large as the thresholds themselves.  ``max|y''| dt**2`` is estimated by the largest
+    second difference of the samples, times :data:`SAMPLING_SAFETY`: an estimate from the
+    data (y'' assumed not to grow more than that factor between samples), not a guarantee.
+    Sensors with an error bound get none: their declared bound must cover it.
+
+    Returns
+    -------
+    dict of str to float
+        The bound per signal (inputs and exact sensors that the ARRs read), zeros left out.
+
+    Examples
+    --------
+    >>> import sys; sys.path.insert(0, "examples")
+    >>> from dc_motor import dc_motor_joint
+    >>> tt = np.arange(5) * 0.1
+    >>> b = sampling_bounds(dc_motor_joint().arrs(), tt, {"U": tt**2, "i": 0 * tt, "omega": tt})
+    >>> {k: round(v, 6) for k, v in b.items()}
+    {'U': 0.005}
+    """
+    bounded = {s.name for s in arrs.graph.of_type(_sensor_type()) if s.bound}
+    read = sorted({n for a in arrs for n in a.signals} - bounded)
+    out = {}
+    for name in read:
+        y = np.asarray(signals.get(name, 0.0), dtype=float)
+        if y.ndim == 0 or y.shape[0] < 3:
+            continue
+        eps = SAMPLING_SAFETY * float(np.max(np.abs(np.diff(y, 2)))) / 8.0
+        if eps > 64 * np.finfo(float).eps * float(np.max(np.abs(y))):  # above rounding
+            out[name] = eps
+    return out
+
+
+def _sampled_symbols(
+    exprs: Mapping[str, sp.Expr], taken: set[str]
+) -> tuple[dict[str, sp.Expr], dict[str, list[sp.Symbol]]]:
+    """Each signal ``x(t)`` as the symbol ``x``, its derivatives as ``x_d1``, ``x_d2``...
+
+    A derivative symbol whose name is another signal's or a parameter's (sensors ``i`` and
+    ``i_d1``) gets a numeric suffix instead, so that any sensor name works.
+    """
+    orders: dict[str, int] = {}
+    for e in exprs.values():
+        for name, k in _signal_atoms(e):
+            orders[name] = max(orders.get(name, 0), k)
+    taken = set(taken) | set(orders)
+    repl: dict[sp.Expr, sp.Symbol] = {}
+    signals: dict[str, list[sp.Symbol]] = {}
+    for name in sorted(orders):
+        f = sp.Function(name)(t_sym)
+        syms = [sp.Symbol(name)]
+        for k in range(1, orders[name] + 1):
+            cand, n = f"{name}_d{k}", 2
+            while cand in taken:
+                cand, n = f"{name}_d{k}_{n}", n + 1
+            taken.add(cand)
+            syms.append(sp.Symbol(cand))
+            repl[sp.Derivative(f, (t_sym, k))] = syms[-1]
+        signals[name] = syms
+    funcs = {sp.Function(n)(t_sym): syms[0] for n, syms in signals.items()}
+    # derivatives first, so that x(t) inside Derivative(x(t), t) is not replaced alone
+    plain = {n: e.xreplace(repl).xreplace(funcs) for n, e in exprs.items()}
+    return plain, signals
 
 
 def _sensor_type():
@@ -313,11 +562,15 @@ def evaluate_expressions(
     params: Mapping[str, float] | None = None,
     extra: Mapping[str, sp.Expr] | None = None,
     startup_bound: bool = True,
+    sampling_bound: bool = True,
 ) -> tuple[np.ndarray, dict[str, np.ndarray], str]:
     """The compiled ARR set (and ``extra`` expressions of the same signals) on data.
 
     Returns the time stamps, every output by name (see :func:`compile_arrs`) as an array of
-    the samples' length, and the method used.  Parameters as :func:`evaluate`.
+    the samples' length, and the method used.  Parameters as :func:`evaluate`;
+    ``startup_bound`` and ``sampling_bound`` (method ``"filter"``) switch off the filters'
+    start-up term and the exact signals' interpolation bound (:func:`sampling_bounds`), to
+    see what they add.
     """
     if method not in (*METHODS, "auto"):
         raise DataError(f"unknown evaluation method {method!r}: use one of {METHODS}")
@@ -351,22 +604,20 @@ def evaluate_expressions(
                         what=f"the derivative of signal {sname!r}",
                     )
         else:
-            est = _estimator(method, tau, window, max_order)
             dt = check_time(t)
+            est = _estimator(method, tau, window, max_order, dt, arrs.model)
             gains = {k: est.noise_gain(k, dt) for k in range(0, max_order + 1)}
-            es = compile_arrs(arrs, gains, params, extra)
-            g0 = gains[0]
-            if g0 != 1.0:  # the order-0 noise bounds scale by the estimator's own gain too
-                es = ExpressionSet(
-                    es.name,
-                    es.expressions,
-                    es.signals,
-                    {k: v * g0 if _is_order0_zeta(k) else v for k, v in es.params.items()},
-                )
+            samp = {}
+            if method == "filter" and sampling_bound:
+                samp = sampling_bounds(arrs, t, signals)
+            eps = sampling_inputs(arrs, list(samp))
+            # the order-0 noise bounds scale by the estimator's own gain too (gains[0])
+            es = compile_arrs(arrs, gains, params, extra, sampling=list(samp))
+            raw = {eps[s]: np.full(t.shape, v) for s, v in samp.items()}
             for sname in es.signals:
-                if sname not in signals:
+                if sname not in signals and sname not in raw:
                     raise DataError(f"{arrs.model}: signal {sname!r} is missing from the data")
-            raw = {s: signals[s] for s in es.signals}
+                raw.setdefault(sname, signals.get(sname))
             feed = filtered_signals(es, t, raw, est)
         out = dict(es.compile()(feed))
         if method == "filter" and startup_bound:
@@ -387,13 +638,6 @@ def _orders(expr: sp.Expr):
     from bondgraph.arr import _signal_atoms
 
     return _signal_atoms(expr)
-
-
-def _is_order0_zeta(sym: sp.Symbol) -> bool:
-    name = str(sym)
-    return name.startswith("zeta_") and not any(
-        part.startswith("d") and part[1:].isdigit() for part in name.split("_")[2:]
-    )
 
 
 def evaluate(
@@ -420,7 +664,9 @@ def evaluate(
     derivatives : mapping, optional
         First derivatives of the signals, for ``"exact"`` on a mapping.
     tau : float, optional
-        Time constant of the derivative filter (``"filter"``).
+        Time constant of the derivative filter (``"filter"``); default
+        :data:`TAU_SAMPLES` sample periods (:func:`default_tau`), at least
+        :data:`MIN_TAU_SAMPLES`.
     window : int, optional
         Window length of the Savitzky-Golay smoother (``"savgol"``).
     params : mapping, optional
