@@ -490,7 +490,8 @@ class Diagnoser:
         est = None
         max_order = max((k for a in self.arrs for (_, k) in _orders(a.residual)), default=0)
         if method != "exact":
-            est = _estimator(method, self.tau, None, max_order)
+            dt = float(t[1] - t[0]) if len(t) > 1 else 1.0
+            est = _estimator(method, self.tau, None, max_order, dt, self.arrs.model)
         steps = _step_responses(est, t, max_order)
         length = len(steps["data"][0])
         settle = float(t[min(len(t) - 1, length)] - t[0]) if est is not None else 0.0
