@@ -423,6 +423,7 @@ class Diagnoser:
         # so that a step of the signal at a trial onset can be put through the filter
         self._partials: dict[str, dict[str, dict[int, str]]] = {}
         self._input_keys: dict[str, dict[str, str]] = {}
+        self._estimator = None
         for index, h in enumerate(self.hypotheses):
             if h.mode in ("bias", "offset") and h.nominal is None:
                 sign = -1 if h.mode == "bias" else 1
@@ -461,6 +462,27 @@ class Diagnoser:
             if terms:
                 self._terms[h.name] = terms
                 self._affine[h.name] = affine
+        self._by_name = {h.name: h for h in self.hypotheses}
+        # parameter changes whose sensitivity is a sum of constant multiples of signals and
+        # their derivatives: for a transient alarm their step goes through the filter too
+        self._gated: dict[str, dict[str, list[tuple[str | None, int, float]]]] = {}
+        values = {}
+        for a in arrs:
+            values.update(a.values)
+        for h in self.hypotheses:
+            if h.nominal is None or h.name not in self._terms or not self._affine.get(h.name):
+                continue
+            per_arr = {}
+            for a in arrs:
+                if a.name not in self._terms[h.name]:
+                    continue
+                terms = _linear_in_signals(self._extra[self._terms[h.name][a.name][0]], values)
+                if terms is None:
+                    per_arr = None
+                    break
+                per_arr[a.name] = terms
+            if per_arr:
+                self._gated[h.name] = per_arr
         # a hypothesis no ARR sees is not testable (a sensor seen only through its
         # derivative is: its step shows in the filtered derivative)
         self.hypotheses = [
@@ -497,7 +519,13 @@ class Diagnoser:
         settle = float(t[min(len(t) - 1, length)] - t[0]) if est is not None else 0.0
         # the commanded inputs as sampled, for the jumps a controller makes at an onset
         signals = data.signals() if hasattr(data, "signals") else data
-        raw = {u: np.asarray(signals[u], dtype=float) for u in self._input_keys if u in signals}
+        wanted = set(self._input_keys) | {
+            self._by_name[n].target for n in self._partials if self._by_name[n].mode == "bias"
+        } | {
+            y for per in self._gated.values() for terms in per.values() for y, _, _ in terms if y
+        }
+        raw = {u: np.asarray(signals[u], dtype=float) for u in wanted if u in signals}
+        self._estimator = est
         return ev, out, settle, (steps, raw)
 
     # ---------------------------------------------------------------------- diagnosis
@@ -527,6 +555,7 @@ class Diagnoser:
         k_on = self._onset(ev, outside, k_alarm, settle, rise)
         onset = float(t[k_on])
         k0 = max(0, k_on - half_rise)  # steps are tried from a little before it
+        k0_scan = max(0, k_on - rise)  # and for the bound, back to the 90 % rise
         w0 = t_alarm + settle
         window = t >= w0
         settled = int(window.sum()) >= MIN_WINDOW
@@ -544,10 +573,13 @@ class Diagnoser:
         if v0 <= self.max_violation * int(window.sum()) * len(names):
             # no fault is needed to explain the window: a transient the models do not hold
             return Diagnosis("unexplained", t_alarm, onset, span, settled, [], fired, ev)
+        transient = not settled
         cands = []
         for h in self.hypotheses:
             if h.name in self._partials:
                 cands.append(self._stepped(h, ev, out, k0, k_alarm, tol, steps))
+            elif transient and h.name in self._gated and self._estimator is not None:
+                cands.append(self._gated_step(h, ev, out, k0, k_alarm, tol, steps))
             else:
                 cands.append(self._single(h, ev, out, window, tol, settled))
         consistent = sorted((c for c in cands if c.consistent), key=lambda c: c.fit)
@@ -562,6 +594,15 @@ class Diagnoser:
             status = "unexplained"
         if status != "isolated":  # a bound is guaranteed only for an isolated fault
             consistent = [replace(c, bound=None) for c in consistent]
+        elif consistent[0].bound is not None and consistent[0].fault in self._partials:
+            # the step time is not known either: the bound is the hull over every trial
+            # onset at which the step is consistent
+            h = self._by_name[consistent[0].fault]
+            consistent[0] = replace(
+                consistent[0],
+                bound=self._step_hull(h, ev, out, k0_scan, k_alarm, tol, steps,
+                                      consistent[0].bound),
+            )
         if consistent and consistent[0].onset is not None:
             onset = consistent[0].onset  # the best hypothesis' own step time
         return Diagnosis(
@@ -589,6 +630,29 @@ class Diagnoser:
         while k > stop and ratio[k - 1] < ratio[k]:
             k -= 1
         return k
+
+    def _step_hull(self, h, ev, out, k0, k_alarm, tol, steps, found):
+        """The hull of the consistent magnitudes over every trial step time and shape."""
+        steps_, raw = steps
+        parts = self._partials[h.name]
+        shapes = ["data"] if h.mode == "bias" else list(SUBSAMPLE)
+        jump = np.asarray(steps_[0.0][0]) - np.asarray(steps_["data"][0])
+        n_all = len(ev.t)
+        window = np.zeros(n_all, dtype=bool)
+        window[k0:] = True
+        lo, hi = found
+        for m in range(max(k0, 1), k_alarm + 1):
+            for shape in shapes:
+                g = {a: _stepped_sensitivity(keys, out, steps_[shape], m, k0)
+                     for a, keys in parts.items()}
+                shifts = [None]
+                if h.mode == "bias" and m >= 2 and self._input_keys:
+                    shifts.append(self._input_jumps(out, raw, jump, m, k0))
+                for shift in shifts:
+                    c = self._single(h, ev, out, window, tol, True, given=g, shift=shift)
+                    if c.interval is not None and c.violation == 0.0:
+                        lo, hi = min(lo, c.interval[0]), max(hi, c.interval[1])
+        return (lo, hi)
 
     def _stepped(self, h: Hypothesis, ev, out, k0: int, k_alarm: int, tol, steps) -> Candidate:
         """A signal fault stepping at a trial onset between ``k0`` and the alarm.
@@ -669,6 +733,96 @@ class Diagnoser:
         note = f"step at t = {t[m]:.4g} s" + (", inputs stepped with it" if shift else "")
         return replace(cand, reason=cand.reason or note, onset=float(t[m]))
 
+    def _gated_step(
+        self, h: Hypothesis, ev, out, k0: int, k_alarm: int, tol, steps
+    ) -> Candidate:
+        """A parameter that steps at a trial onset, for an alarm that is only a transient.
+
+        With ``theta -> theta_n + b H(t - t_s)`` in an ARR whose theta-part is
+        ``theta sum c_jm y_j^(m)``, the filtered residual moves by
+        ``b sum c_jm s^m F[H y_j]``: each signal gated at the trial onset goes through the
+        filter (``s^m`` of the gated signal reads a storage element's law as
+        d(theta y)/dt, its state continuous across the change, as the plant's is).
+        """
+        _, raw = steps
+        t = ev.t
+        n_all = len(t)
+        est = self._estimator
+        per_arr = self._gated[h.name]
+        order = max(m for terms in per_arr.values() for _, m, _ in terms)
+        near = {y for a in self.arrs if a.name in per_arr for y in a.signals}
+        names = ev.names
+
+        def sensitivity(m: int, stop: int) -> dict[str, np.ndarray]:
+            lo = max(0, m - 1)
+            cache: dict[str | None, list[np.ndarray]] = {}
+            g = {}
+            for a, terms in per_arr.items():
+                out = np.zeros(stop - k0)
+                for y, k, c in terms:
+                    if y not in cache:
+                        base = np.ones(stop - lo) if y is None else raw[y][lo:stop].copy()
+                        base[: m - lo] = 0.0
+                        cache[y] = est.derivatives(t[lo:stop], base, order, name=str(y))
+                    seg = cache[y][k][max(0, k0 - lo) :]
+                    out[max(0, lo - k0) :] += c * seg
+                g[a] = out
+            return g
+
+        span = len(steps[0]["data"][0])
+        stop = min(n_all, k_alarm + 2 * span)
+        scale = {a: _weights_scale(ev.thresholds[a][k0:stop]) for a in names}
+        res = {a: ev.residuals[a][k0:stop] for a in names}
+        best = None
+        step = max(1, (k_alarm - k0) // 12)
+        tried: set[int] = set()
+
+        def consider(m: int):
+            nonlocal best
+            if m in tried or m < 1:
+                return
+            tried.add(m)
+            g = sensitivity(m, stop)
+            for theta in (None, *SUBSAMPLE):
+                shift = (
+                    None if theta is None
+                    else self._signal_jumps(out, raw, steps[0], theta, m, k0, stop, near)
+                )
+                r = res if not shift else {a: res[a] + shift.get(a, 0.0) for a in names}
+                num = sum(float(np.sum(g[a] * r[a] / scale[a] ** 2)) for a in g)
+                den = sum(float(np.sum(g[a] ** 2 / scale[a] ** 2)) for a in g)
+                if den <= 0.0 or not math.isfinite(den):
+                    continue
+                b = -num / den
+                cost = sum(
+                    float(np.sum(((r[a] + (b * g[a] if a in g else 0.0)) / scale[a]) ** 2))
+                    for a in names
+                )
+                if best is None or cost < best[0]:
+                    best = (cost, m, theta)
+
+        for m in range(k0, k_alarm + 1, step):
+            consider(m)
+        if best is not None and step > 1:
+            for m in range(max(k0, best[1] - step), min(k_alarm, best[1] + step) + 1):
+                consider(m)
+        if best is None:
+            return Candidate(h.name, h.kind, 0.0, None, False, math.inf, 1.0, None,
+                             tuple(per_arr), "no trace on the window", h.nominal)
+        _, m, theta = best
+        g = sensitivity(m, n_all)
+        shift = (
+            None if theta is None
+            else self._signal_jumps(out, raw, steps[0], theta, m, k0, n_all, near)
+        )
+        window = np.zeros(n_all, dtype=bool)
+        window[k0:] = True
+        cand = self._single(h, ev, None, window, tol, False, given=g, shift=shift)
+        note = f"step at t = {t[m]:.4g} s through the filter" + (
+            ", signals jumping with it" if shift else ""
+        )
+        return replace(cand, reason=cand.reason or note, onset=float(t[m]))
+
     def _input_jumps(
         self, out, raw, jump, m: int, k0: int, stop: int | None = None
     ) -> dict[str, np.ndarray]:
@@ -694,6 +848,39 @@ class Diagnoser:
             resp[lo : lo + seg] = jump[lo - start : lo - start + seg]
             for a, key in keys.items():
                 shift[a] = shift.get(a, 0.0) + out[key][k0:stop] * step * resp
+        return shift
+
+    def _signal_jumps(
+        self, out, raw, steps, theta: float, m: int, k0: int, stop: int, only: set[str]
+    ) -> dict[str, np.ndarray]:
+        """How the residuals move if the measured signals (and the commanded inputs) that
+        jump at sample m jumped physically at ``t_m - theta dt`` rather than along the ramp
+        between samples that the filter assumes: a storage element's flow or effort jumps
+        when its parameter steps with its state continuous.  Only the signals in ``only``
+        (those of the ARRs the parameter is in) may jump: a change elsewhere cannot make
+        them jump."""
+        jumps = [np.asarray(a - b) for a, b in zip(steps[theta], steps["data"], strict=True)]
+        shift = self._input_jumps(out, raw, jumps[0], m, k0, stop)
+        n = stop - k0
+        start = m - 1 - k0
+        for name, per_arr in self._partials.items():
+            h = self._by_name[name]
+            y = raw.get(h.target) if h.mode == "bias" and h.target in only else None
+            if y is None or m < 2:
+                continue
+            step = (y[m] - y[m - 1]) - (y[m - 1] - y[m - 2])
+            if step == 0.0:
+                continue
+            for a, keys in per_arr.items():
+                for k, key in keys.items():
+                    resp = np.zeros(n)
+                    lo = max(0, start)
+                    seg = min(len(jumps[k]) - (lo - start), n - lo)
+                    if seg <= 0:
+                        continue
+                    resp[lo : lo + seg] = jumps[k][lo - start : lo - start + seg]
+                    # the bias keys hold -dr/dy^(k)
+                    shift[a] = shift.get(a, 0.0) - out[key][k0:stop] * step * resp
         return shift
 
     def _single(
@@ -844,6 +1031,44 @@ class Diagnoser:
                     )
                 )
         return sorted(out_c, key=lambda c: c.fit)
+
+
+def _linear_in_signals(expr: sp.Expr, values) -> list[tuple[str | None, int, float]] | None:
+    """``expr`` as ``sum c_jm y_j^(m)`` (+ a constant, signal None) with numeric c, or None
+    when it is not linear in the signals with constant coefficients."""
+    e = expr.xreplace({k: sp.Float(v) for k, v in values.items()})
+    atoms = []
+    for d in e.atoms(sp.Derivative):
+        f = d.expr
+        if isinstance(f, sp.core.function.AppliedUndef):
+            atoms.append((f.func.__name__, int(d.derivative_count), d))
+    for f in e.atoms(sp.core.function.AppliedUndef):
+        atoms.append((f.func.__name__, 0, f))
+    dummies = {atom: sp.Dummy() for _, _, atom in atoms}
+    # derivatives first, so that y(t) inside Derivative(y(t), t) is not replaced alone
+    ders = {a: d for a, d in dummies.items() if isinstance(a, sp.Derivative)}
+    plain = {a: d for a, d in dummies.items() if not isinstance(a, sp.Derivative)}
+    e = e.xreplace(ders).xreplace(plain)
+    out: list[tuple[str | None, int, float]] = []
+    rest = e
+    for name, m, atom in atoms:
+        c = sp.diff(e, dummies[atom])
+        if c.free_symbols:
+            return None
+        try:
+            out.append((name, m, float(c)))
+        except TypeError:
+            return None
+        rest = rest - c * dummies[atom]
+    rest = sp.expand(rest)
+    if rest.free_symbols:
+        return None
+    if rest != 0:
+        try:
+            out.append((None, 0, float(rest)))
+        except TypeError:
+            return None
+    return out
 
 
 def _weights_scale(a: np.ndarray) -> np.ndarray:
