@@ -7,16 +7,19 @@ measured signals and their derivatives), using the balance of a sensed junction 
 nothing else can go on.  Every equation whose variables are then all known without having
 been used is an ARR: ``r(u, y, dy/dt, ..., theta) = 0`` when the system behaves as its model.
 
-Uncertain parameters (BG-LFT, METHOD.md section 4): with ``theta = theta_n + d`` and the
-deviation ``d`` in ``[L, U]`` (``[-B, B]`` when symmetric), the healthy nominal residual
-obeys ``r_n = -sum_theta h_theta d_theta`` with ``h_theta = dr/dtheta`` at the nominal
-values, so ``|r_n| <= a = sum_theta B_theta |h_theta| + sum_y zeta_y |dr/dy|``.  The same
-``h_theta z`` terms are what the expanded LFT graph of :mod:`bondgraph.lft` produces as the
-coefficients of its fictitious inputs ``w``; :func:`bondgraph.lft.lft_arrs` derives them
-that way and the tests check that both agree.  A parameter that enters as ``1/theta`` (an R
-in conductance causality) is bounded exactly through the deviation of ``1/theta``, whose
-interval is asymmetric (METHOD.md section 4).  Other nonlinear parameters, or products of
-two uncertain ones, make the bound first order; such ARRs say so (:attr:`ARR.first_order`).
+Uncertain parameters: with the true parameters theta anywhere in the box of their
+intervals, the healthy nominal residual is ``r_n = r(theta_n, y) - r(theta, y)``, and the
+threshold bounds it over the whole box (``bounds="exact"``, the default): the residual is
+split into groups of parameters that share terms, a group monotone in each of its
+parameters (powers, ``1/theta^k``, products of parameters, monotone functions inside a law)
+is bounded exactly at the vertices of its box, any other by the sum of its terms' exact
+ranges, an enclosure (:attr:`ARR.groups`, :attr:`ARR.conservativeness`).  For an ARR linear
+in each parameter this is the classical BG-LFT bound ``sum_theta Delta_theta |dr/dtheta|``,
+the same terms that the expanded LFT graph of :mod:`bondgraph.lft` produces as the
+coefficients of its fictitious inputs ``w``.  ``bounds="first-order"`` keeps that
+linearised form for every ARR, flagged :attr:`ARR.first_order` where a healthy system can
+exceed it.  Sensor errors add ``sum_y zeta_y |dr/dy|``.  What each bound symbol stands for is
+data (:attr:`ARR.bounds`), never parsed from its name.  See ``docs/thresholds.md``.
 
 Examples
 --------

@@ -15,6 +15,12 @@ Every ARR's residual r and its bounds are compiled together (CSE across the whol
 ``"savgol"`` and ``"diff"``
     an offline Savitzky-Golay smoother, or plain differences (noise-free data only).
 
+With the filter, the bounds also carry the filters' start-up transient and, for signals
+without an error bound, their interpolation error between samples (:func:`sampling_bounds`);
+the filter's time constant defaults to :data:`TAU_SAMPLES` sample periods.  Every compiled
+bound carries the rounding bound of its residual (:data:`ROUNDING_RTOL`), and an alarm is a
+residual outside its bounds by more than :data:`ALARM_RTOL` of them (:func:`exceeds`).
+
 Examples
 --------
 >>> import sys; sys.path.insert(0, "examples")

@@ -25,7 +25,9 @@ junction), taken with the sign that makes ``w = delta z`` exact for a relation l
 theta.  Uncertain parameters of nonlinear laws (``effort_law=``, ``flow_law=``, the modulus
 of an MTF or MGY, the law of a modulated source) get one ``w`` each with
 ``z = theta_n dF/dtheta``, the first-order term of the law F; such ARRs say so
-(:attr:`LFTARR.first_order`).
+(:attr:`LFTARR.first_order`).  These are the first-order bounds of the literature, equal to
+``bg.arrs(bounds="first-order")``; the default thresholds of ``bg.arrs()`` hold over the
+whole parameter box instead (:mod:`bondgraph.arr`).
 
 :func:`lft_arrs` derives the ARRs of the expanded graph, in which each ``w_*`` is a known
 input: ``r = r_n + sum_i sum_k c_ik d^k w_i/dt^k``.  With ``w_i = delta_i z_i`` the nominal
