@@ -39,6 +39,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+import warnings
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -132,9 +133,10 @@ class ARR:
     support : tuple of str
         The elements whose equations the ARR was built from (its structural support).
     first_order : bool
-        True when the bound is first order (only with ``bounds="first-order"``): an
-        uncertain parameter enters r nonlinearly (other than as 1/theta) or two of them
-        multiply each other, and the threshold may then be exceeded inside the box.
+        True when the bound of some parameter group is first order, so that it may be
+        exceeded inside the box: with ``bounds="first-order"``, a parameter entering r
+        nonlinearly (other than as 1/theta) or two multiplying each other; by default, only
+        a group with no known enclosure (a warning says which).
     bounds : dict of sympy.Symbol to ParameterBound or SensorBound
         What each bound symbol of the thresholds stands for (names are only for display).
     groups : tuple of ParameterGroup
@@ -523,8 +525,14 @@ def derive_arrs(bg: BondGraph, *, bounds: str = "exact") -> ARRSet:
     DerivationError
         The graph has no sensor, or its sensors add no redundancy (naming them), a law
         that the diagnosis must invert cannot be inverted (naming the element), a relation
-        holds between inputs alone (naming them), or a parameter dependency cannot be
-        bounded over its box (naming the ARR and the parameters).
+        holds between inputs alone (naming them), or a parameter-only function of a law is
+        unbounded over its box (a pole inside it, naming the ARR and the parameters).
+
+    Warns
+    -----
+    UserWarning
+        A group's part is not monotone in a parameter and holds signals, so that no
+        enclosure of it is known: its bound is first order (``ARR.first_order``).
 
     Examples
     --------
@@ -923,6 +931,26 @@ def _robust(
         high_terms.append(sp.Max(*devs))
         return sym
 
+    def add_first_order(ps, part):
+        """sum_p Delta_p |d part/dp| at the nominal values: the linearised bound."""
+        total = sp.S.Zero
+        for p in ps:
+            h = sp.diff(part, p)
+            absh = _positive(h, positive)
+            B = namer.delta((p.name,), p)
+            values[B] = params[p].bound
+            if params[p].symmetric:
+                low_terms.append(-B * absh)
+                high_terms.append(B * absh)
+            else:
+                L, U = namer.delta((p.name,), p, "low"), namer.delta((p.name,), p, "high")
+                values[L], values[U] = params[p].minus, params[p].plus
+                low_terms.append(-((U + L) * h + (U - L) * absh) / 2)
+                high_terms.append(-((U + L) * h - (U - L) * absh) / 2)
+            sym_terms.append(B * absh)
+            total += B * absh
+        return total
+
     for rt in sorted(by_root, key=str):
         deps = by_root[rt]
         ps = sorted({s for d in deps for s in d.free_symbols & set(usyms)}, key=str)
@@ -934,21 +962,32 @@ def _robust(
         elif monotone and 2 ** len(ps) <= MAX_CORNERS:
             thr, method = add_corners(ps, part), "exact"
         else:
-            method, shares = "enclosure", []
-            for d in deps:
+            def enclosable(d):
                 dps = sorted(d.free_symbols & set(usyms), key=str)
-                if not _signal_atoms(d):
-                    shares.append(add_pure(dps, d, parts[d]))
-                elif all(_monotone_factor(d, p, *box[p]) for p in dps) and 2 ** len(dps) <= (
-                    MAX_CORNERS
-                ):
-                    shares.append(add_corners(dps, d * parts[d]))
-                else:
-                    raise DerivationError(
-                        f"{where}: the term {d * parts[d]} is not monotone in "
-                        f"{', '.join(map(str, dps))} and no enclosure of it is known; "
-                        "use bounds='first-order' (and check the bound on data)"
-                    )
+                return not _signal_atoms(d) or (
+                    all(_monotone_factor(d, p, *box[p]) for p in dps)
+                    and 2 ** len(dps) <= MAX_CORNERS
+                )
+
+            bad = [d for d in deps if not enclosable(d)]
+            if bad:
+                # no enclosure known for a term non-monotone in a parameter and holding
+                # signals (a pole of the law may sit inside the box): first order, flagged
+                warnings.warn(
+                    f"{where}: the term {bad[0] * parts[bad[0]]} is not monotone in its "
+                    "parameters and no enclosure of it is known: the bound of "
+                    f"{', '.join(map(str, ps))} is first order (ARR.first_order)",
+                    stacklevel=4,
+                )
+                method, shares = "first-order", [add_first_order(ps, part)]
+            else:
+                method, shares = "enclosure", []
+                for d in deps:
+                    dps = sorted(d.free_symbols & set(usyms), key=str)
+                    if not _signal_atoms(d):
+                        shares.append(add_pure(dps, d, parts[d]))
+                    else:
+                        shares.append(add_corners(dps, d * parts[d]))
             thr = sp.Add(*shares)
         names = tuple(p.name for p in ps)
         groups.append(ParameterGroup(names, method, part, thr, _box(ps, params)))
@@ -966,7 +1005,7 @@ def _robust(
         measurement_terms=meas_terms,
         values=values,
         support=tuple(sorted(support)),
-        first_order=False,
+        first_order=any(g.method == "first-order" for g in groups),
         uncertain_part=sp.Add(*[sp.Symbol(f"delta_{s.name}") * s * sp.diff(r, s) for s in usyms]),
         bounds=_meanings(namer, values, a, low, high),
         groups=tuple(groups),
