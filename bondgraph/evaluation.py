@@ -252,7 +252,6 @@ def compile_arrs(
     """
     gains = dict(zeta_gains or {})
     values: dict[sp.Symbol, float] = {}
-    exprs: dict[str, sp.Expr] = {}
     bounds = {s.name: s.bound for s in arrs.graph.of_type(_sensor_type()) if s.bound}
     for a in arrs:
         values.update(a.values)
@@ -261,25 +260,8 @@ def compile_arrs(
             if isinstance(meaning, SensorBound):
                 gain = gains.get(meaning.order, 1.0 if meaning.order == 0 else 0.0)
                 values[sym] = gain * bounds[meaning.sensor]
-        exprs[f"r_{a.name}"] = a.residual
-        exprs[f"lo_{a.name}"] = a.threshold_low
-        exprs[f"hi_{a.name}"] = a.threshold_high
-        exprs[f"a_{a.name}"] = a.threshold
-    for a in arrs:
-        # the rounding of r itself: a sum of double terms is exact to n u sum |terms|
-        terms = sp.Add.make_args(_expanded(a))
-        rho = sp.Float(ROUNDING_RTOL) * sp.Add(*[_positive(x, _POSITIVE) for x in terms])
-        exprs[f"lo_{a.name}"] -= rho
-        exprs[f"hi_{a.name}"] += rho
-        exprs[f"a_{a.name}"] += rho
     samp = sampling_inputs(arrs, sampling or ())
-    if samp:
-        for a in arrs:
-            term = _sampling_term(arrs, a, samp, gains)
-            if term != 0:
-                exprs[f"lo_{a.name}"] -= term
-                exprs[f"hi_{a.name}"] += term
-                exprs[f"a_{a.name}"] += term
+    exprs = dict(_bound_expressions(arrs, samp, gains))
     exprs.update(extra or {})
     for name, v in (params or {}).items():
         sym = sp.Symbol(name)
@@ -318,6 +300,29 @@ def compile_arrs(
 
 
 _POSITIVE: dict = {}  # |term| with real signals; the parameters' signs are in the numbers
+
+
+def _bound_expressions(arrs: ARRSet, samp: Mapping[str, str], gains: Mapping[int, float]):
+    """r, lo, hi and a of every ARR with the rounding and sampling terms (cached per set)."""
+    key = (tuple(samp.items()), tuple(sorted(gains.items())) if samp else ())
+    cache = arrs.__dict__.setdefault("_bound_exprs", {})
+    if key in cache:
+        return cache[key]
+    exprs: dict[str, sp.Expr] = {}
+    for a in arrs:
+        # the rounding of r itself: a sum of double terms is exact to n u sum |terms|
+        terms = sp.Add.make_args(_expanded(a))
+        extra = sp.Float(ROUNDING_RTOL) * sp.Add(*[_positive(x, _POSITIVE) for x in terms])
+        if samp:
+            extra += _sampling_term(arrs, a, samp, gains)
+        exprs[f"r_{a.name}"] = a.residual
+        exprs[f"lo_{a.name}"] = a.threshold_low - extra
+        exprs[f"hi_{a.name}"] = a.threshold_high + extra
+        exprs[f"a_{a.name}"] = a.threshold + extra
+    if len(cache) > 32:
+        cache.pop(next(iter(cache)))
+    cache[key] = exprs
+    return exprs
 
 
 def _expanded(arr) -> sp.Expr:
