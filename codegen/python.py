@@ -219,7 +219,7 @@ def generate_python(
     lines.append(f"    f = filter_signals(dt, {', '.join(raws)})")
     if not exprset.startup:
         lines.append(f"    return evaluate({', '.join(f'f[{s!r}]' for s in syms)})")
-        return {f"{name}.py": "\n".join(lines) + "\n"}
+        return {f"{name}.py": _with_imports(lines)}
     lines.append(f"    out = evaluate({', '.join(f'f[{s!r}]' for s in syms)})")
     # the start-up term: the outputs on the first raw samples with every derivative zero
     first = []
@@ -244,7 +244,14 @@ def generate_python(
     ]
     startup_line = f"STARTUP = {dict(exprset.startup)!r}"
     lines.insert(lines.index(f"FILTER_ORDER = {filt.order}") + 1, startup_line)
-    return {f"{name}.py": "\n".join(lines) + "\n"}
+    return {f"{name}.py": _with_imports(lines)}
+
+
+def _with_imports(lines: list[str]) -> str:
+    """The module's text, importing functools where the printer used it (Max/Min of 3+)."""
+    if any("functools." in line for line in lines):
+        lines.insert(lines.index("import math"), "import functools")
+    return "\n".join(lines) + "\n"
 
 
 def write_python(

@@ -10,13 +10,18 @@ that it is exact.  One parameter moved 1 % of its bound beyond the worst vertex 
 
 from __future__ import annotations
 
+import ctypes
+import importlib.util
 import itertools
+import shutil
+import subprocess
 
 import numpy as np
 import pytest
 import sympy as sp
 from box_models import MODELS, BoxModel, box_check, two_tanks
 
+import codegen
 from bondgraph import (
     GY,
     TF,
@@ -34,7 +39,12 @@ from bondgraph import (
     t,
 )
 from bondgraph.arr import ParameterBound, SensorBound, measure_conservativeness
-from bondgraph.evaluation import evaluate_expressions
+from bondgraph.evaluation import (
+    compile_arrs,
+    evaluate_expressions,
+    sampling_bounds,
+    sampling_inputs,
+)
 from codegen.filters import StateVariableFilter
 
 #: random draws per model (fewer for the crank, whose simulation is the slowest)
@@ -308,3 +318,53 @@ def test_a_relation_between_inputs_alone_is_an_error_naming_them():
         bg.connect(a, b)
     with pytest.raises(DerivationError, match=r"inputs E1, E2 alone"):
         bg.arrs()
+
+
+# --- the new threshold forms (Max/Min over vertices) in generated code -----------------------
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is needed for the C target")
+def test_vertex_thresholds_in_generated_c_and_python(tmp_path):
+    """The crank's torque ARR is a Max/Min over 8 vertices; with exact sensors its signals
+    carry interpolation bounds: the C and Python targets give evaluate()'s bounds."""
+    model = MODELS["crank"]
+    arrs = model.arrs
+    assert any(a.threshold.has(sp.Max) and a.threshold_low.has(sp.Min) for a in arrs)
+    run = model.simulator.run(model.t_end, model.inputs, model.rate, seed=0)
+    est = StateVariableFilter(0.025, 2)  # 10 sample periods at 400 Hz, the default
+    samp = sampling_bounds(arrs, run.t, run.signals())
+    es = compile_arrs(arrs, {k: est.noise_gain(k) for k in range(2)}, sampling=list(samp))
+    eps = sampling_inputs(arrs, list(samp))
+    raw = {**run.signals(), **{eps[s]: np.full(run.t.shape, v) for s, v in samp.items()}}
+    ins = [np.ascontiguousarray(raw[s], dtype=float) for s in es.signals]
+    ev = arrs.evaluate(run, method="filter")
+    dt = 1.0 / model.rate
+
+    (path,) = codegen.write_target("python", es, tmp_path, estimator=est)
+    spec = importlib.util.spec_from_file_location("crank_py", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    got_py = module.evaluate_raw(dt, *ins)
+
+    paths = codegen.write_target("c", es, tmp_path, estimator=est)
+    (cfile,) = [p for p in paths if p.suffix == ".c"]
+    lib = tmp_path / "libcrank.so"
+    cmd = ["gcc", "-std=c99", "-Wall", "-Werror", "-O2", "-shared", "-fPIC", str(cfile)]
+    subprocess.run([*cmd, "-o", str(lib), "-lm"], check=True)
+    fn = getattr(ctypes.CDLL(str(lib)), f"{es.name}_eval_raw")
+    fn.restype = ctypes.c_int
+    n = len(run.t)
+    got_c = {o: np.zeros(n) for o in es.names}
+    ptr = ctypes.POINTER(ctypes.c_double)
+    rc = fn(
+        ctypes.c_size_t(n),
+        ctypes.c_double(dt),
+        *[a.ctypes.data_as(ptr) for a in ins],
+        *[got_c[o].ctypes.data_as(ptr) for o in es.names],
+    )
+    assert rc == 0
+    for got in (got_py, got_c):
+        for a in arrs.names:
+            np.testing.assert_allclose(got[f"hi_{a}"], ev.upper[a], rtol=1e-9, atol=1e-12)
+            np.testing.assert_allclose(got[f"lo_{a}"], ev.lower[a], rtol=1e-9, atol=1e-12)
+            np.testing.assert_allclose(got[f"r_{a}"], ev.residuals[a], rtol=1e-9, atol=1e-12)
