@@ -54,6 +54,7 @@ from bondgraph.elements import (
     Sensor,
     Source,
     _TwoPort,
+    diff_real,
     t,
 )
 from bondgraph.errors import CausalityError
@@ -206,7 +207,7 @@ def build_equations(bg: BondGraph, mode: str) -> tuple[list[Equation], dict[str,
                 x = state_function("p", el.name)
 
                 def deriv(v, el=el, fv=fv, s=s):
-                    return sp.diff(el.momentum_of_flow(s * v[fv]), t)
+                    return diff_real(el.momentum_of_flow(s * v[fv]), t)
 
                 derivative = _assign(el.name, "storage", ev, deriv, (fv,))
                 integral = [
@@ -224,7 +225,7 @@ def build_equations(bg: BondGraph, mode: str) -> tuple[list[Equation], dict[str,
                 x = state_function("q", el.name)
 
                 def deriv(v, el=el, ev=ev, s=s):
-                    return s * sp.diff(el.displacement_of_effort(v[ev]), t)
+                    return s * diff_real(el.displacement_of_effort(v[ev]), t)
 
                 derivative = _assign(el.name, "storage", fv, deriv, (ev,))
                 integral = [

@@ -28,7 +28,7 @@ import networkx as nx
 import sympy as sp
 
 from bondgraph.causality import Causality, assign_causality
-from bondgraph.elements import Source, _TwoPort, t
+from bondgraph.elements import Source, _TwoPort, diff_real, t
 from bondgraph.errors import CausalityError, DerivationError
 from bondgraph.model import BondGraph
 
@@ -81,8 +81,8 @@ class StateEquations:
         Raises :class:`DerivationError` if it needs the derivative of an input.
         """
         y = self.outputs[name]
-        d = sp.Add(*[sp.diff(y, x) * f for x, f in zip(self.states, self.rhs, strict=True)])
-        d += sp.diff(y, t)
+        d = sp.Add(*[diff_real(y, x) * f for x, f in zip(self.states, self.rhs, strict=True)])
+        d += diff_real(y, t)
         for u, sym in self.input_symbols.items():
             if y.has(sym):
                 raise DerivationError(
