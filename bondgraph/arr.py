@@ -444,6 +444,39 @@ class _Namer:
         return self(ParameterBound(params, g, side), f"Delta_{_function_name(g)}{suffix}")
 
 
+class Max(sp.Max):
+    """sympy's Max, left unevaluated when rebuilt (``xreplace``, ``subs``, CSE).
+
+    sympy's own simplification of a Max compares every pair of its arguments; over the
+    vertex expressions of a threshold that takes seconds at each substitution.
+
+    Examples
+    --------
+    >>> x, y = sp.symbols("x y")
+    >>> Max(x, y).xreplace({y: 2 * x}).func is Max
+    True
+    """
+
+    def __new__(cls, *args, **assumptions):
+        assumptions["evaluate"] = False
+        return super().__new__(cls, *args, **assumptions)
+
+
+class Min(sp.Min):
+    """sympy's Min, left unevaluated when rebuilt (see :class:`Max`).
+
+    Examples
+    --------
+    >>> x = sp.Symbol("x")
+    >>> Min(x, 1).func is Min
+    True
+    """
+
+    def __new__(cls, *args, **assumptions):
+        assumptions["evaluate"] = False
+        return super().__new__(cls, *args, **assumptions)
+
+
 def _function_name(g: sp.Expr) -> str:
     """A readable name for g: ``Ra``, ``inv_Rl``, ``inv_Cd2_pow2``, ``Jz_inv_N_pow2``."""
     parts = []
@@ -925,10 +958,10 @@ def _robust(
     def add_corners(ps, part):
         """Exact range of part over the vertices: r_n = part(theta_n) - part(theta)."""
         devs = [part - part.xreplace(c) for c in _corners(ps, [corner_values(p) for p in ps])]
-        sym = sp.Max(*[sp.Abs(d) for d in devs])
+        sym = Max(*[sp.Abs(d) for d in devs])
         sym_terms.append(sym)
-        low_terms.append(sp.Min(*devs))
-        high_terms.append(sp.Max(*devs))
+        low_terms.append(Min(*devs))
+        high_terms.append(Max(*devs))
         return sym
 
     def add_first_order(ps, part):

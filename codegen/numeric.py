@@ -201,7 +201,8 @@ class _NumpyKernel:
             return self._mul(expr, target)
         if isinstance(expr, sp.Pow):
             return self._pow(expr, target)
-        func = type(expr)
+        # by the class or a base of it (an unevaluated subclass of Max is still Max)
+        func = next((c for c in type(expr).__mro__ if c in _UFUNCS or c in _BINARY), type(expr))
         if func in _UFUNCS and len(expr.args) == 1:
             a = self.emit(expr.args[0])
             dst = self._dest(target, [a])
