@@ -13,15 +13,16 @@ Examples
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from bondgraph.errors import SimulationError
 
-__all__ = ["PI", "PIV", "Controller"]
+__all__ = ["PI", "PIV", "Controller", "Discrete"]
 
 Signal = float | Callable[[float], float]
 
@@ -183,3 +184,120 @@ class PIV(PI):
     def _unsaturated(self, t, z, reported):
         rate_error = _value(self.rate_setpoint, t) - self.rate_scale * reported[self.rate_measure]
         return super()._unsaturated(t, z, reported) + self.kv * rate_error
+
+
+@dataclass(frozen=True)
+class Discrete(Controller):
+    """Any controller run by a computer: sampled, delayed, quantised, its output held.
+
+    Every ``period`` seconds (from t = 0) the ADC samples the reported sensor values
+    (true value plus any sensor-bias fault), rounds each to its ``adc`` step, and the inner
+    ``controller`` computes its output from them; its states advance by one forward-Euler
+    step of ``period``.  The output reaches the plant ``delay`` samples later and is held
+    constant until the next one arrives (zero-order hold); before the first one, the plant
+    receives ``initial``.  The simulator restarts integration at every sample instant, so
+    that no change of the held output is stepped over.
+
+    Parameters
+    ----------
+    controller : Controller
+        The control law (a :class:`PI`, :class:`PIV`, ...).
+    period : float
+        The sampling period (s).
+    delay : int
+        Whole sample periods between a measurement and the output it produces (1: the
+        output computed at t_k is applied on [t_{k+1}, t_{k+2})).
+    adc : float or mapping of str to float, optional
+        The ADC's quantisation step, for every measured sensor or per sensor name.
+    initial : float
+        The held output before the first computed one arrives.
+
+    Examples
+    --------
+    >>> c = Discrete(PI("omega", setpoint=10.0, kp=2.0), period=0.01, adc=0.5)
+    >>> c.quantised({"omega": 3.3})
+    {'omega': 3.5}
+    >>> c.sample(0.0, [0.0], {"omega": 3.3})   # output 2 (10 - 3.5), integrator + 0.065
+    (13.0, [0.065])
+    """
+
+    controller: Controller
+    period: float
+    delay: int = 1
+    adc: float | Mapping[str, float] | None = None
+    initial: float = 0.0
+    n_states: int = field(default=0, init=False)
+
+    def __post_init__(self) -> None:
+        who = ",".join(self.controller.measures) if isinstance(self.controller, Controller) else ""
+        if not isinstance(self.controller, Controller) or isinstance(self.controller, Discrete):
+            raise SimulationError(
+                f"Discrete needs a continuous Controller, got {self.controller!r}"
+            )
+        period = _finite(self.period, who, "period")
+        if period <= 0:
+            raise SimulationError(f"controller on {who!r}: period must be > 0, got {period}")
+        object.__setattr__(self, "period", period)
+        if isinstance(self.delay, bool) or not isinstance(self.delay, int) or self.delay < 0:
+            raise SimulationError(
+                f"controller on {who!r}: delay must be a whole number of samples >= 0, "
+                f"got {self.delay!r}"
+            )
+        object.__setattr__(self, "initial", _finite(self.initial, who, "initial"))
+        steps = (
+            self.adc
+            if isinstance(self.adc, Mapping)
+            else dict.fromkeys(self.controller.measures, self.adc)
+        )
+        unknown = set(steps) - set(self.controller.measures)
+        if unknown:
+            raise SimulationError(
+                f"controller on {who!r}: adc names {sorted(unknown)}, which it does not read"
+            )
+        checked = {}
+        for m, q in steps.items():
+            if q is None:
+                continue
+            q = _finite(q, who, f"adc step of {m!r}")
+            if q <= 0:
+                raise SimulationError(f"controller on {who!r}: adc step of {m!r} must be > 0")
+            checked[m] = q
+        object.__setattr__(self, "adc", checked)
+
+    @property
+    def measures(self) -> tuple[str, ...]:
+        return self.controller.measures
+
+    @property
+    def inner_states(self) -> int:
+        """The number of states of the inner controller (advanced once per sample)."""
+        return self.controller.n_states
+
+    def quantised(self, reported: Mapping[str, float]) -> dict[str, float]:
+        """What the ADC reads: each reported value rounded to its step."""
+        out = {}
+        for m, v in reported.items():
+            q = self.adc.get(m)
+            out[m] = float(round(v / q) * q) if q else float(v)
+        return out
+
+    def sample(self, t: float, z, reported: Mapping[str, float]) -> tuple[float, list[float]]:
+        """One sample at time ``t``: the output computed, and the inner states after it."""
+        y = self.quantised(reported)
+        u = float(self.controller.control(t, z, y))
+        dz = self.controller.derivative(t, z, y)
+        return u, [float(zi + self.period * d) for zi, d in zip(z, dz, strict=True)]
+
+    def derivative(self, t, z, reported):
+        """No continuous states: the inner states advance at the sample instants."""
+        return []
+
+    def control(self, t, z, reported):
+        raise SimulationError(
+            "a Discrete controller has no continuous output: the simulator samples it"
+        )
+
+    def instants(self, t_end: float) -> list[float]:
+        """The sample instants ``k * period`` in ``[0, t_end)``."""
+        n = math.ceil(t_end / self.period - 1e-9)
+        return [k * self.period for k in range(n)]

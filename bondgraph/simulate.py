@@ -38,7 +38,7 @@ import numpy as np
 import sympy as sp
 from scipy.integrate import BDF, DOP853, LSODA, RK23, RK45, OdeSolver, Radau
 
-from bondgraph.controllers import Controller
+from bondgraph.controllers import Controller, Discrete
 from bondgraph.elements import Element, Sensor, Source, _Lawful, t
 from bondgraph.equations import StateEquations, state_equations
 from bondgraph.errors import DerivationError, SimulationError
@@ -47,7 +47,15 @@ from bondgraph.model import BondGraph
 from bondgraph.uncertainty import Uncertain
 from codegen.numeric import compile_expressions, compile_scalar
 
-__all__ = ["EVALUATIONS_PER_SAMPLE", "MIN_EVALUATIONS", "Simulator", "Trajectory", "simulate"]
+__all__ = [
+    "EVALUATIONS_PER_SAMPLE",
+    "MIN_EVALUATIONS",
+    "NOISE_MODELS",
+    "RESTART_EVALUATIONS",
+    "Simulator",
+    "Trajectory",
+    "simulate",
+]
 
 InputSpec = float | Callable[[float], float] | sp.Expr | Controller
 
@@ -57,6 +65,9 @@ InputSpec = float | Callable[[float], float] | sp.Expr | Controller
 EVALUATIONS_PER_SAMPLE = 10
 #: The default budget of a segment with few samples is never below this.
 MIN_EVALUATIONS = 20_000
+#: Added to the default budget for each restart at a discrete controller's sample instant
+#: (LSODA restarts at order 1: the SCARA under 500 Hz controllers needs 25-27 a restart).
+RESTART_EVALUATIONS = 100
 
 _METHODS: dict[str, type[OdeSolver]] = {
     "RK23": RK23,
@@ -266,7 +277,7 @@ class Simulator:
         seed: int | None = None,
         *,
         x0: Mapping[str, float] | None = None,
-        noise: bool = True,
+        noise: bool | str = True,
         method: str = "LSODA",
         rtol: float = 1e-8,
         atol: float = 1e-10,
@@ -297,8 +308,11 @@ class Simulator:
         faults = tuple(faults)
         for f in faults:
             self._check_fault(f)
+        noise = _noise_model(noise, name)
 
         controllers: list[tuple[int, Controller, int]] = []
+        discrete: dict[int, Discrete] = {}
+        held: dict[int, float] = {}  # the discrete outputs held on the current segment
         open_loop: dict[int, Callable[[float], float]] = {}
         n_x = len(self.states)
         offset = n_x
@@ -310,11 +324,19 @@ class Simulator:
                         raise SimulationError(
                             f"{name}: controller of {u!r} measures {m!r}, not a sensor"
                         )
-                controllers.append((k, spec, offset))
-                offset += spec.n_states
+                if isinstance(spec, Discrete):
+                    discrete[k] = spec
+                    held[k] = spec.initial
+                    open_loop[k] = lambda _t, k=k: held[k]
+                else:
+                    controllers.append((k, spec, offset))
+                    offset += spec.n_states
             else:
                 open_loop[k] = _as_time_function(u, spec)
-        ctrl_inputs = {se.input_symbols[self.input_names[k]] for k, _, _ in controllers}
+        ctrl_inputs = {
+            se.input_symbols[self.input_names[k]]
+            for k in [*[k for k, _, _ in controllers], *discrete]
+        }
         for out_name, h in se.outputs.items():
             if h.free_symbols & ctrl_inputs:
                 raise SimulationError(
@@ -326,10 +348,19 @@ class Simulator:
         for k, ctrl, off in controllers:
             for j in range(ctrl.n_states):
                 slots[f"z_{self.input_names[k]}_{j}"] = off + j
+        # a discrete controller's inner states live outside the ODE, advanced per sample
+        zd = {k: [0.0] * ctrl.inner_states for k, ctrl in discrete.items()}
+        dslots = {
+            f"z_{self.input_names[k]}_{j}": (k, j) for k, z in zd.items() for j in range(len(z))
+        }
         for key, v in (x0 or {}).items():
+            if key in dslots:
+                zd[dslots[key][0]][dslots[key][1]] = float(v)
+                continue
             if key not in slots:
                 raise SimulationError(
-                    f"{name}: x0 names unknown state {key!r} (states: {', '.join(slots)})"
+                    f"{name}: x0 names unknown state {key!r} "
+                    f"(states: {', '.join([*slots, *dslots])})"
                 )
             X0[slots[key]] = float(v)
         out_index = {n: i for i, n in enumerate(self.output_names)}
@@ -384,37 +415,96 @@ class Simulator:
         for key, i in slots.items():
             names[i] = key
 
+        # the discrete controllers' sample instants, snapped onto fault times they meet
+        instants: dict[float, list[int]] = {}
+        for k, ctrl in discrete.items():
+            for tk in ctrl.instants(t_end):
+                # on the sensors' grid when it falls there (0.01 * 57 != 57 / 1000 in
+                # floating point): a sensor sample at t_k then sees the new held value
+                j = round(tk * rate)
+                tk = j / rate if abs(tk * rate - j) <= 1e-9 * max(1.0, j) else tk
+                near = [c for c in cuts if abs(c - tk) <= 1e-9 * ctrl.period]
+                instants.setdefault(near[0] if near else tk, []).append(k)
+        pipeline = {k: [ctrl.initial] * ctrl.delay for k, ctrl in discrete.items()}
+
+        def sample_discrete(tk, X, pvals, bias, act):
+            # what each ADC reads at t_k (outputs of the plant as it is at t_k), then ZOH
+            u = input_values(tk, X, pvals, bias, act)
+            y = self._out(tk, *X[:n_x], *u, *pvals)
+            for k in instants[tk]:
+                ctrl = discrete[k]
+                reported = {m: y[out_index[m]] + bias.get(m, 0.0) for m in ctrl.measures}
+                out, zd[k] = ctrl.sample(tk, zd[k], reported)
+                pipeline[k].append(out)
+                held[k] = pipeline[k].pop(0)
+
         Xs = np.empty((offset, n_samples))
+        Zs = {k: np.zeros((len(z), n_samples)) for k, z in zd.items()}
+        last_step = None
         seg_params = []
         X = X0
         for a, b, pvals, bias, act in segments:
             last = b == cuts[-1]
             lo = int(np.searchsorted(ts, a, "left"))
             hi = int(np.searchsorted(ts, b, "right" if last else "left"))
+            pieces = sorted({a, b, *[tk for tk in instants if a < tk < b]})
             budget = _budget(max_evaluations, hi - lo, name)
-            culprit = _Culprit(
-                self, faults, (a, b), pvals, params, input_values, (pvals, bias, act), names, X
-            )
-            culprit.check_start(rhs)
+            if max_evaluations is None:
+                budget += RESTART_EVALUATIONS * (len(pieces) - 2)
             calls[0] = 0
-            X = self._integrate(
-                lambda tt, x, args=(pvals, bias, act): rhs(tt, x, *args),
-                solver_cls,
-                (a, b),
-                X,
-                ts[lo:hi],
-                Xs[:, lo:hi],
-                options,
-                calls,
-                budget,
-                deadline,
-                culprit,
-            )
-            mask = np.zeros(n_samples, dtype=bool)
-            mask[lo:hi] = True
-            seg_params.append((mask, pvals, bias, act))
+            for a2, b2 in itertools.pairwise(pieces):
+                if a2 in instants:
+                    sample_discrete(a2, X, pvals, bias, act)
+                lo2 = int(np.searchsorted(ts, a2, "left"))
+                hi2 = hi if b2 == b else int(np.searchsorted(ts, b2, "left"))
+                culprit = _Culprit(
+                    self,
+                    faults,
+                    (a2, b2),
+                    pvals,
+                    params,
+                    input_values,
+                    (pvals, bias, act),
+                    names,
+                    X,
+                )
+                culprit.check_start(rhs)
+                piece_options = options
+                if a2 != a and last_step:
+                    # a restart at a sample instant (the plant's laws unchanged): start
+                    # from the step the solver had reached, not from a cautious guess
+                    piece_options = {**options, "first_step": min(last_step, b2 - a2)}
+                X = self._integrate(
+                    lambda tt, x, args=(pvals, bias, act): rhs(tt, x, *args),
+                    solver_cls,
+                    (a2, b2),
+                    X,
+                    ts[lo2:hi2],
+                    Xs[:, lo2:hi2],
+                    piece_options,
+                    calls,
+                    budget,
+                    deadline,
+                    culprit,
+                )
+                last_step = self._last_step
+                mask = np.zeros(n_samples, dtype=bool)
+                mask[lo2:hi2] = True
+                for k, z in zd.items():
+                    Zs[k][:, lo2:hi2] = np.asarray(z, dtype=float)[:, None]
+                seg_params.append((mask, pvals, bias, act, dict(held)))
         return self._sample_run(
-            ts, Xs, seg_params, controllers, open_loop, healthy, faults, noise, seed
+            ts,
+            Xs,
+            seg_params,
+            controllers,
+            open_loop,
+            healthy,
+            faults,
+            noise,
+            seed,
+            discrete,
+            Zs,
         )
 
     def _integrate(
@@ -428,6 +518,7 @@ class Simulator:
         """
         a, b = span
         solver = solver_cls(fun, a, X, b, **options)
+        self._last_step = None
         step, times, j, n = solver.step, ts.tolist(), 0, len(ts)
         isfinite = math.isfinite
         try:
@@ -455,6 +546,7 @@ class Simulator:
         except (ArithmeticError, ValueError) as exc:
             # generated code divides by a parameter that is zero, or a law leaves its domain
             culprit.fail(f"evaluating the model raised {type(exc).__name__}: {exc}", solver)
+        self._last_step = solver.step_size
         return solver.y
 
     def _check_physical(self, pvals, faults, at, overrides) -> None:
@@ -500,19 +592,34 @@ class Simulator:
         return [values[s.name] for s in self.param_symbols], bias, act
 
     def _sample_run(
-        self, ts, Xs, seg_params, controllers, open_loop, healthy, faults, noise, seed
+        self,
+        ts,
+        Xs,
+        seg_params,
+        controllers,
+        open_loop,
+        healthy,
+        faults,
+        noise,
+        seed,
+        discrete=None,
+        Zs=None,
     ) -> Trajectory:
         n = len(ts)
         n_x = len(self.states)
+        discrete = discrete or {}
         U = np.zeros((len(self.input_names), n))
         for k, fn in open_loop.items():
-            U[k] = _vectorised(fn, ts)
+            if k not in discrete:
+                U[k] = _vectorised(fn, ts)
         P = np.zeros((len(self.param_symbols), n))
         B = {s: np.zeros(n) for s in self.output_names}
-        for mask, pvals, bias, _act in seg_params:
+        for mask, pvals, bias, _act, held in seg_params:
             P[:, mask] = np.asarray(pvals, dtype=float)[:, None]
             for s, b in bias.items():
                 B[s][mask] = b
+            for k, v in held.items():  # what the discrete controllers held on the piece
+                U[k, mask] = v
         data = {str(s): Xs[i] for i, s in enumerate(self._args[1 : 1 + n_x])}
         data["t"] = ts
         pdata = {s.name: P[i] for i, s in enumerate(self.param_symbols)}
@@ -533,7 +640,7 @@ class Simulator:
                         for j, tk in enumerate(ts)
                     ]
         commanded = {u: U[k].copy() for k, u in enumerate(self.input_names)}
-        for mask, _p, _b, act in seg_params:
+        for mask, _p, _b, act, _h in seg_params:
             for k, f in act.items():
                 U[k, mask] = f.applied_to(U[k, mask])
         udata = {u: U[k] for k, u in enumerate(self.input_names)}
@@ -549,16 +656,17 @@ class Simulator:
             bounds[s] = bound
             q = sensor.resolution
             if q:  # an encoder: quantised, with the rest of the bound as noise
-                rest = bound - q / 2
-                noise_s = rng.uniform(-rest, rest, n) if (noise and rest > 0) else 0.0
+                noise_s = _noise(rng, noise, bound - q / 2, n)
                 measured[s] = np.round((true[s] + noise_s) / q) * q + B[s]
             else:
-                noise_s = rng.uniform(-bound, bound, n) if (noise and bound > 0) else 0.0
-                measured[s] = true[s] + B[s] + noise_s
+                measured[s] = true[s] + B[s] + _noise(rng, noise, bound, n)
         states = {s: Xs[i] for i, s in enumerate(self.states)}
         for k, ctrl, off in controllers:
             for j in range(ctrl.n_states):
                 states[f"z_{self.input_names[k]}_{j}"] = Xs[off + j]
+        for k, Z in (Zs or {}).items():
+            for j, row in enumerate(Z):
+                states[f"z_{self.input_names[k]}_{j}"] = row
         return Trajectory(
             t=ts,
             states=states,
@@ -572,6 +680,38 @@ class Simulator:
             model=self.graph.name,
             applied=udata,
         )
+
+
+#: The sensor-noise models of ``simulate(noise=...)``: the spread of each relative to the
+#: sensor's error bound b, and the share of samples beyond the bound.
+NOISE_MODELS = {
+    "uniform": "uniform on [-b, b]: never beyond the bound (the default, noise=True)",
+    "gaussian": "normal with standard deviation b/2: 4.55 % of samples beyond the bound",
+    "laplace": "Laplace with scale b/3: exp(-3) = 4.98 % of samples beyond the bound",
+}
+
+
+def _noise_model(noise, graph: str) -> str | None:
+    if noise is False or noise is None:
+        return None
+    if noise is True:
+        return "uniform"
+    if isinstance(noise, str) and noise in NOISE_MODELS:
+        return noise
+    raise SimulationError(
+        f"{graph}: noise must be True, False or one of {', '.join(NOISE_MODELS)}, got {noise!r}"
+    )
+
+
+def _noise(rng: np.random.Generator, model: str | None, bound: float, n: int):
+    """``n`` noise samples of a sensor with error bound ``bound`` (0.0 when exact)."""
+    if model is None or not bound > 0:
+        return 0.0
+    if model == "uniform":
+        return rng.uniform(-bound, bound, n)
+    if model == "gaussian":
+        return rng.normal(0.0, bound / 2, n)
+    return rng.laplace(0.0, bound / 3, n)
 
 
 def _solver_class(method: str | type[OdeSolver], graph: str) -> type[OdeSolver]:
@@ -720,7 +860,9 @@ def simulate(
         End time (s); the run starts at 0 from ``x0`` (zero by default).
     inputs : mapping
         A value for each known input: a number, a function of time, a sympy expression of
-        ``t``, or a :class:`~bondgraph.controllers.Controller` (e.g. a PI).
+        ``t``, or a :class:`~bondgraph.controllers.Controller` (e.g. a PI; wrapped in
+        :class:`~bondgraph.controllers.Discrete`, sampled with a zero-order hold, a delay
+        and a quantised ADC, integration restarting at every sample instant).
     rate : float
         Sensor sampling rate (Hz).
     faults : sequence of Fault
@@ -730,12 +872,16 @@ def simulate(
     seed : int, optional
         Seed of the sensor noise (uniform inside each sensor's bound).
     **options
-        ``x0``, ``noise``, ``method`` (a scipy ``solve_ivp`` method, default LSODA),
+        ``x0``, ``noise`` (True: uniform inside each sensor's bound; False: none;
+        ``"gaussian"`` or ``"laplace"``: tails beyond the declared bound, for robustness
+        studies outside the assumptions, see :data:`NOISE_MODELS`), ``method`` (a scipy
+        ``solve_ivp`` method, default LSODA),
         ``rtol``, ``atol``, ``max_step`` (default ten sample periods, so that the solver
         cannot step over an input that only starts moving later while the state rests),
         ``max_evaluations`` (the budget of right-hand-side evaluations of each segment
         between fault times: by default :data:`EVALUATIONS_PER_SAMPLE` per sample, at
-        least :data:`MIN_EVALUATIONS`) and ``timeout`` (seconds of wall clock for the whole
+        least :data:`MIN_EVALUATIONS`, plus :data:`RESTART_EVALUATIONS` per restart at a
+        discrete controller's sample instant) and ``timeout`` (seconds of wall clock for the whole
         integration; none by default, so that a run is reproducible).
 
     Returns
