@@ -781,7 +781,7 @@ def _box(syms, params) -> tuple[tuple[str, float, float, float], ...]:
 
 # --- exact and enclosing bounds over the parameter box (METHOD section 9) -------------------
 
-_MONOTONE_FUNCTIONS = (sp.exp, sp.log, sp.atan, sp.tanh, sp.sinh, sp.asinh, sp.erf)
+_MONOTONE_FUNCTIONS = (sp.exp, sp.log, sp.atan, sp.tanh, sp.sinh, sp.asinh, sp.erf, sp.sign)
 
 
 def _monotone_factor(g: sp.Expr, p: sp.Symbol, lo: float, hi: float) -> bool:
@@ -792,6 +792,9 @@ def _monotone_factor(g: sp.Expr, p: sp.Symbol, lo: float, hi: float) -> bool:
     """
     if not g.has(p) or g == p or sp.diff(g, p, 2) == 0:
         return True
+    if isinstance(g, sp.Mul):  # a factor free of p does not change monotonicity
+        dep = g.as_independent(p, as_Add=False)[1]
+        return dep != g and _monotone_factor(dep, p, lo, hi)
     if isinstance(g, sp.Pow):
         base, e = g.args
         if e.has(p):
@@ -829,13 +832,14 @@ _IV_NAMES = ("sin", "cos", "tan", "exp", "log", "sqrt", "atan", "tanh", "sinh", 
 
 def _range_of(
     g: sp.Expr, syms: list[sp.Symbol], box: Mapping[sp.Symbol, tuple[float, float]], where: str
-) -> tuple[float, float]:
+) -> tuple[float, float, bool]:
     """A verified enclosure of the range of the parameter-only function g over the box.
 
-    Vertices when g is monotone in each parameter (then it is the range itself); interval
-    arithmetic on a subdivided box otherwise.
+    Vertices when g is monotone in each parameter (then it is the range itself, and the
+    flag is True); interval arithmetic on a subdivided box otherwise.
     """
-    if all(_monotone_factor(g, p, *box[p]) for p in syms):
+    exact = all(_monotone_factor(g, p, *box[p]) for p in syms)
+    if exact:
         vals = []
         for c in _corners(syms, [box[p] for p in syms]):
             try:
@@ -847,7 +851,12 @@ def _range_of(
         from mpmath import iv
 
         funcs = {n: getattr(iv, n) for n in _IV_NAMES if hasattr(iv, n)}
-        mods = [funcs | {"Abs": abs, "pi": iv.pi}, "mpmath"]
+        import mpmath
+
+        def const(x):  # constants as intervals: an mpf divided by an interval is an error
+            return iv.mpf(mpmath.mpf(x))
+
+        mods = [funcs | {"Abs": abs, "pi": iv.pi, "mpf": const}, "mpmath"]
         f = sp.lambdify(syms, g, modules=mods)
         pieces = max(1, int(4096 ** (1 / len(syms))))
         edges = [np.linspace(*box[p], pieces + 1) for p in syms]
@@ -868,7 +877,7 @@ def _range_of(
             f"{where}: {g} is unbounded over the parameter box ({ranges}): an interval that "
             "reaches a pole (zero) of the law cannot be bounded"
         )
-    return lo, hi
+    return lo, hi, exact
 
 
 def _robust(
@@ -925,8 +934,10 @@ def _robust(
     def add_pure(ps, g, Z):
         """r_n gains -(g(theta) - g(theta_n)) Z, the deviation of g over its box."""
         names = tuple(p.name for p in ps)
-        lo, hi = _range_of(g, ps, box, where)
-        gn = float(g.xreplace({p: sp.Float(params[p].nominal) for p in ps}))
+        # known parameters inside g (sqrt(Cd N) with N exact) take their values
+        gv = g.xreplace({s: sp.Float(values[s]) for s in g.free_symbols - set(ps) if s in values})
+        lo, hi, exact = _range_of(gv, ps, box, where)
+        gn = float(gv.xreplace({p: sp.Float(params[p].nominal) for p in ps}))
         dlo, dhi = min(lo - gn, 0.0), max(hi - gn, 0.0)
         if g in usyms:  # the declared deviations themselves, free of rounding
             dlo, dhi = params[g].minus, params[g].plus
@@ -944,7 +955,7 @@ def _robust(
             high_terms.append(-((U + L) * Z - (U - L) * absz) / 2)
             sym = B * absz
         sym_terms.append(sym)
-        return sym
+        return sym, exact
 
     def corner_values(p):
         if params[p].symmetric:
@@ -990,8 +1001,9 @@ def _robust(
         part = sp.Add(*[d * parts[d] for d in deps])
         pure = all(not _signal_atoms(d) for d in deps)
         monotone = all(_monotone_in(part, p, *box[p]) for p in ps)
-        if len(deps) == 1 and pure and monotone:
-            thr, method = add_pure(ps, deps[0], parts[deps[0]]), "exact"
+        if len(deps) == 1 and pure:  # one function: exact where its range is
+            thr, exact = add_pure(ps, deps[0], parts[deps[0]])
+            method = "exact" if exact else "enclosure"
         elif monotone and 2 ** len(ps) <= MAX_CORNERS:
             thr, method = add_corners(ps, part), "exact"
         else:
@@ -1018,7 +1030,7 @@ def _robust(
                 for d in deps:
                     dps = sorted(d.free_symbols & set(usyms), key=str)
                     if not _signal_atoms(d):
-                        shares.append(add_pure(dps, d, parts[d]))
+                        shares.append(add_pure(dps, d, parts[d])[0])
                     else:
                         shares.append(add_corners(dps, d * parts[d]))
             thr = sp.Add(*shares)

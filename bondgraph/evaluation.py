@@ -383,7 +383,7 @@ def _sampling_term(arrs: ARRSet, arr, samp: Mapping[str, str], gains: Mapping[in
             unc.sort(key=str)
             fixed = {s: sp.Float(arr.values[s]) for s in g.free_symbols - set(unc)}
             box = {s: params[s].interval for s in unc}
-            lo, hi = _range_of(g.xreplace(fixed), unc, box, f"{arrs.model}: {arr.name}")
+            lo, hi, _ = _range_of(g.xreplace(fixed), unc, box, f"{arrs.model}: {arr.name}")
             coeff = sp.Float(max(abs(lo), abs(hi)))
         term += sp.Function(samp[sig])(t_sym) * sp.Float(gain) * coeff
     return term

@@ -35,6 +35,8 @@ from bondgraph import (
     R,
     Uncertain,
     Zero,
+    effort,
+    flow,
     simulate,
     t,
 )
@@ -368,3 +370,51 @@ def test_vertex_thresholds_in_generated_c_and_python(tmp_path):
             np.testing.assert_allclose(got[f"hi_{a}"], ev.upper[a], rtol=1e-9, atol=1e-12)
             np.testing.assert_allclose(got[f"lo_{a}"], ev.lower[a], rtol=1e-9, atol=1e-12)
             np.testing.assert_allclose(got[f"r_{a}"], ev.residuals[a], rtol=1e-9, atol=1e-12)
+
+
+# --- parameters inside functions of a law -------------------------------------------------
+
+
+def _one_valve(name, **law):
+    bg = BondGraph(name)
+    for el in (MSe("U"), One("j"), R("V", **law), Df("q")):
+        bg.add(el)
+    for a, b in [("U", "j"), ("j", "V"), ("j", "q")]:
+        bg.connect(a, b)
+    return bg
+
+
+K, N = sp.symbols("k N")
+LAWS = {
+    "exp": ({"effort_law": sp.exp(K * flow) - 1}, Uncertain(0.5, 0.4), "exact"),
+    "sqrt": ({"flow_law": sp.sqrt(K * N) * effort}, Uncertain(0.5, 0.4), "exact"),  # N known
+    "cos": ({"effort_law": sp.cos(K) * flow}, Uncertain(0.5, 0.4), "enclosure"),
+    "square": (
+        {"effort_law": flow / (1 + K**2)},
+        Uncertain(0.1, lower=-0.3, upper=0.5),
+        "enclosure",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(LAWS))
+def test_law_parameters_against_a_grid(case):
+    """A parameter k inside a law (monotone: exact at the ends; cos k, and k^2 over an
+    interval across 0: interval arithmetic): the threshold against the worst of 2001 values
+    of k at random flows, by brute force."""
+    law, box, method = LAWS[case]
+    params = {"k": box, "N": 3.0} if case == "sqrt" else {"k": box}
+    (arr,) = _one_valve("valve", **law, params=params).arrs()
+    assert arr.bound_method == method
+    q, U = sp.Function("q")(t), sp.Function("U")(t)
+    f = sp.lambdify((K, q, U), arr.residual.xreplace({N: 3.0}))
+    a = sp.lambdify((q, U), arr.numeric())
+    grid = np.linspace(box.lower, box.upper, 2001)
+    for qv in np.random.default_rng(2).uniform(0.05, 3.0, 20):
+        worst = np.max(np.abs(f(box.nominal, qv, 1.0) - f(grid, qv, 1.0)))
+        bound = float(a(qv, 1.0))
+        assert bound >= worst * (1 - 1e-12)
+        if method == "exact":
+            assert bound == pytest.approx(worst, rel=1e-9)
+        else:
+            assert bound <= 1.01 * worst  # the subdivided interval enclosure is tight
