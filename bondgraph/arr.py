@@ -453,11 +453,14 @@ class Max(sp.Max):
     Examples
     --------
     >>> x, y = sp.symbols("x y")
-    >>> Max(x, y).xreplace({y: 2 * x}).func is Max
-    True
+    >>> Max(x, y).xreplace({y: 2 * x}).func is Max, Max(x, y).subs({x: 1, y: 2})
+    (True, 2)
     """
 
     def __new__(cls, *args, **assumptions):
+        args = [sp.sympify(a) for a in args]
+        if all(a.is_number for a in args):  # numbers: the plain value
+            return sp.Max(*args)
         assumptions["evaluate"] = False
         return super().__new__(cls, *args, **assumptions)
 
@@ -473,6 +476,9 @@ class Min(sp.Min):
     """
 
     def __new__(cls, *args, **assumptions):
+        args = [sp.sympify(a) for a in args]
+        if all(a.is_number for a in args):  # numbers: the plain value
+            return sp.Min(*args)
         assumptions["evaluate"] = False
         return super().__new__(cls, *args, **assumptions)
 
@@ -931,31 +937,30 @@ def _robust(
         by_root.setdefault(find(next(iter(ps))), []).append(dep)
     sym_terms, low_terms, high_terms, groups = [], [], [], []
 
-    def add_pure(ps, g, Z):
-        """r_n gains -(g(theta) - g(theta_n)) Z, the deviation of g over its box."""
-        names = tuple(p.name for p in ps)
+    def deviation(ps, g):
+        """(dlo, dhi, exact): the range of g(theta) - g(theta_n) over the box of ps."""
         # known parameters inside g (sqrt(Cd N) with N exact) take their values
         gv = g.xreplace({s: sp.Float(values[s]) for s in g.free_symbols - set(ps) if s in values})
         lo, hi, exact = _range_of(gv, ps, box, where)
         gn = float(gv.xreplace({p: sp.Float(params[p].nominal) for p in ps}))
-        dlo, dhi = min(lo - gn, 0.0), max(hi - gn, 0.0)
         if g in usyms:  # the declared deviations themselves, free of rounding
-            dlo, dhi = params[g].minus, params[g].plus
+            return params[g].minus, params[g].plus, True
+        return min(lo - gn, 0.0), max(hi - gn, 0.0), exact
+
+    def add_pure(ps, g, Z):
+        """r_n gains -(g(theta) - g(theta_n)) Z: (a, low, high, exact) of that term."""
+        names = tuple(p.name for p in ps)
+        dlo, dhi, exact = deviation(ps, g)
         B = namer.delta(names, g)
         values[B] = max(-dlo, dhi)
         absz = _positive(Z, positive)
+        sym = B * absz
         if (g in usyms and params[g].symmetric) or math.isclose(-dlo, dhi, rel_tol=1e-12):
-            sym = B * absz
-            low_terms.append(-sym)
-            high_terms.append(sym)
-        else:
-            L, U = namer.delta(names, g, "low"), namer.delta(names, g, "high")
-            values[L], values[U] = dlo, dhi
-            low_terms.append(-((U + L) * Z + (U - L) * absz) / 2)
-            high_terms.append(-((U + L) * Z - (U - L) * absz) / 2)
-            sym = B * absz
-        sym_terms.append(sym)
-        return sym, exact
+            return sym, -sym, sym, exact
+        L, U = namer.delta(names, g, "low"), namer.delta(names, g, "high")
+        values[L], values[U] = dlo, dhi
+        low = -((U + L) * Z + (U - L) * absz) / 2
+        return sym, low, -((U + L) * Z - (U - L) * absz) / 2, exact
 
     def corner_values(p):
         if params[p].symmetric:
@@ -969,31 +974,65 @@ def _robust(
     def add_corners(ps, part):
         """Exact range of part over the vertices: r_n = part(theta_n) - part(theta)."""
         devs = [part - part.xreplace(c) for c in _corners(ps, [corner_values(p) for p in ps])]
-        sym = Max(*[sp.Abs(d) for d in devs])
-        sym_terms.append(sym)
-        low_terms.append(Min(*devs))
-        high_terms.append(Max(*devs))
-        return sym
+        return Max(*[sp.Abs(d) for d in devs]), Min(*devs), Max(*devs)
+
+    def add_mixed(ps, part):
+        """Vertices of the parameters part is monotone in, intervals for the others.
+
+        The worst case over the box sits at a vertex of the monotone parameters M (for any
+        value of the others O); at each such vertex, part is a sum of functions of O times
+        signals, each with its exact range over O: ``part_c in [mid - rad, mid + rad]``.
+        None when no parameter is monotone, or a function of O holds signals.
+        """
+        mono = [p for p in ps if _monotone_in(part, p, *box[p])]
+        other = [p for p in ps if p not in mono]
+        if not mono or not other or 2 ** len(mono) > MAX_CORNERS:
+            return None
+        centres, radii = [], []
+        for c in _corners(mono, [corner_values(p) for p in mono]):
+            terms: dict[sp.Expr, sp.Expr] = {}
+            for term in sp.Add.make_args(sp.expand(part.xreplace(c))):
+                indep, dep = term.as_independent(*other, as_Add=False)
+                terms[dep] = terms.get(dep, sp.S.Zero) + indep
+            mid, rad = sp.S.Zero, sp.S.Zero
+            for dep, z in terms.items():
+                if dep == 1:
+                    mid += z
+                    continue
+                if _signal_atoms(dep):
+                    return None
+                dps = sorted(dep.free_symbols & set(other), key=str)
+                names = tuple(p.name for p in dps)
+                dlo, dhi, _ = deviation(dps, dep)
+                L, U = namer.delta(names, dep, "low"), namer.delta(names, dep, "high")
+                values[L], values[U] = dlo, dhi
+                mid += (dep + (L + U) / 2) * z
+                rad += (U - L) / 2 * _positive(z, positive)
+            centres.append(part - mid)
+            radii.append(rad)
+        a = Max(*[sp.Abs(d) + q for d, q in zip(centres, radii, strict=True)])
+        low = Min(*[d - q for d, q in zip(centres, radii, strict=True)])
+        high = Max(*[d + q for d, q in zip(centres, radii, strict=True)])
+        return a, low, high
 
     def add_first_order(ps, part):
         """sum_p Delta_p |d part/dp| at the nominal values: the linearised bound."""
-        total = sp.S.Zero
+        a, lows, highs = sp.S.Zero, [], []
         for p in ps:
             h = sp.diff(part, p)
             absh = _positive(h, positive)
             B = namer.delta((p.name,), p)
             values[B] = params[p].bound
             if params[p].symmetric:
-                low_terms.append(-B * absh)
-                high_terms.append(B * absh)
+                lows.append(-B * absh)
+                highs.append(B * absh)
             else:
                 L, U = namer.delta((p.name,), p, "low"), namer.delta((p.name,), p, "high")
                 values[L], values[U] = params[p].minus, params[p].plus
-                low_terms.append(-((U + L) * h + (U - L) * absh) / 2)
-                high_terms.append(-((U + L) * h - (U - L) * absh) / 2)
-            sym_terms.append(B * absh)
-            total += B * absh
-        return total
+                lows.append(-((U + L) * h + (U - L) * absh) / 2)
+                highs.append(-((U + L) * h - (U - L) * absh) / 2)
+            a += B * absh
+        return a, sp.Add(*lows), sp.Add(*highs)
 
     for rt in sorted(by_root, key=str):
         deps = by_root[rt]
@@ -1002,11 +1041,12 @@ def _robust(
         pure = all(not _signal_atoms(d) for d in deps)
         monotone = all(_monotone_in(part, p, *box[p]) for p in ps)
         if len(deps) == 1 and pure:  # one function: exact where its range is
-            thr, exact = add_pure(ps, deps[0], parts[deps[0]])
+            *bound, exact = add_pure(ps, deps[0], parts[deps[0]])
             method = "exact" if exact else "enclosure"
         elif monotone and 2 ** len(ps) <= MAX_CORNERS:
-            thr, method = add_corners(ps, part), "exact"
+            bound, method = add_corners(ps, part), "exact"
         else:
+
             def enclosable(d):
                 dps = sorted(d.free_symbols & set(usyms), key=str)
                 return not _signal_atoms(d) or (
@@ -1024,16 +1064,28 @@ def _robust(
                     f"{', '.join(map(str, ps))} is first order (ARR.first_order)",
                     stacklevel=4,
                 )
-                method, shares = "first-order", [add_first_order(ps, part)]
+                bound, method = add_first_order(ps, part), "first-order"
             else:
-                method, shares = "enclosure", []
+                shares = []
                 for d in deps:
                     dps = sorted(d.free_symbols & set(usyms), key=str)
                     if not _signal_atoms(d):
-                        shares.append(add_pure(dps, d, parts[d])[0])
+                        shares.append(add_pure(dps, d, parts[d])[:3])
                     else:
                         shares.append(add_corners(dps, d * parts[d]))
-            thr = sp.Add(*shares)
+                bound = tuple(sp.Add(*x) for x in zip(*shares, strict=True))
+                mixed = add_mixed(ps, part)
+                if mixed is not None:  # both enclose the range: take the tighter
+                    bound = (
+                        Min(bound[0], mixed[0]),
+                        Max(bound[1], mixed[1]),
+                        Min(bound[2], mixed[2]),
+                    )
+                method = "enclosure"
+        thr, low_g, high_g = bound
+        sym_terms.append(thr)
+        low_terms.append(low_g)
+        high_terms.append(high_g)
         names = tuple(p.name for p in ps)
         groups.append(ParameterGroup(names, method, part, thr, _box(ps, params)))
     meas, meas_terms = _measurement_bound(r, positive, bounded, namer, values)
