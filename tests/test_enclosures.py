@@ -249,7 +249,7 @@ def test_enclosure_is_never_below_the_worst_case_and_its_ratio_is_reported():
         ratios.append(a / worst)
     measured = arr.conservativeness
     assert measured >= 1.0
-    assert max(ratios) == pytest.approx(measured, rel=0.5)  # same order, other points
+    assert max(ratios) < 1.01 and measured < 1.01  # tight: K alone loses its correlation
     assert measure_conservativeness(arr, group) == measured
 
 
