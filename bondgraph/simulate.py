@@ -580,7 +580,7 @@ class Simulator:
         values = dict(healthy)
         bias: dict[str, float] = {}
         act: dict[int, ActuatorFault] = {}
-        for f in faults:
+        for f in sorted(faults, key=lambda f: f.at):  # stable: equal times keep their order
             if f.at > at:
                 continue
             if isinstance(f, ParameterChange):
@@ -588,7 +588,9 @@ class Simulator:
             elif isinstance(f, SensorBias):
                 bias[f.sensor] = bias.get(f.sensor, 0.0) + f.bias
             else:
-                act[self.input_names.index(f.input)] = f
+                k = self.input_names.index(f.input)
+                # several faults on one input act one after the other, in time order
+                act[k] = _Chained(act[k], f) if k in act else f
         return [values[s.name] for s in self.param_symbols], bias, act
 
     def _sample_run(
@@ -712,6 +714,17 @@ def _noise(rng: np.random.Generator, model: str | None, bound: float, n: int):
     if model == "gaussian":
         return rng.normal(0.0, bound / 2, n)
     return rng.laplace(0.0, bound / 3, n)
+
+
+@dataclass(frozen=True)
+class _Chained:
+    """Two actuator faults on one input: the second acts on what the first lets through."""
+
+    first: object
+    second: ActuatorFault
+
+    def applied_to(self, u):
+        return self.second.applied_to(self.first.applied_to(u))
 
 
 def _solver_class(method: str | type[OdeSolver], graph: str) -> type[OdeSolver]:

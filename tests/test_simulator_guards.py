@@ -281,3 +281,14 @@ def _motor(p):
     J = p["Jm"] + p["Jz"] / p["N"] ** 2
     A = np.array([[-p["Ra"] / p["La"], -p["K"] / p["La"]], [p["K"] / J, -p["fm"] / J]])
     return A, np.array([24.0 / p["La"], 0.0])
+
+
+def test_two_actuator_faults_on_one_input_compose_in_time_order(dc_motor):
+    """Offset -4 V from 0.2 s, then gain 0.5 from 0.4 s: the plant gets 0.5 (24 - 4) = 10 V."""
+    faults = [ActuatorFault("U", gain=0.5, at=0.4), ActuatorFault("U", offset=-4.0, at=0.2)]
+    run = simulate(dc_motor, 0.6, {"U": 24.0}, rate=100.0, faults=faults, noise=False)
+    applied = run.applied["U"]
+    assert np.all(applied[run.t < 0.2 - 1e-9] == 24.0)
+    assert np.all(applied[(run.t >= 0.2) & (run.t < 0.4 - 1e-9)] == 20.0)
+    assert np.all(applied[run.t >= 0.4] == 10.0)
+    assert np.all(run.inputs["U"] == 24.0)  # what was commanded
