@@ -474,7 +474,7 @@ class Simulator:
                     # a restart at a sample instant (the plant's laws unchanged): start
                     # from the step the solver had reached, not from a cautious guess
                     piece_options = {**options, "first_step": min(last_step, b2 - a2)}
-                X = self._integrate(
+                X, last_step = self._integrate(
                     lambda tt, x, args=(pvals, bias, act): rhs(tt, x, *args),
                     solver_cls,
                     (a2, b2),
@@ -487,12 +487,10 @@ class Simulator:
                     deadline,
                     culprit,
                 )
-                last_step = self._last_step
-                mask = np.zeros(n_samples, dtype=bool)
-                mask[lo2:hi2] = True
                 for k, z in zd.items():
                     Zs[k][:, lo2:hi2] = np.asarray(z, dtype=float)[:, None]
-                seg_params.append((mask, pvals, bias, act, dict(held)))
+                # a slice, not a mask: a run may have thousands of pieces
+                seg_params.append((slice(lo2, hi2), pvals, bias, act, dict(held)))
         return self._sample_run(
             ts,
             Xs,
@@ -509,8 +507,9 @@ class Simulator:
 
     def _integrate(
         self, fun, solver_cls, span, X, ts, out, options, calls, budget, deadline, culprit
-    ) -> np.ndarray:
-        """Step from span[0] to span[1], filling ``out`` at ``ts``; the end state.
+    ) -> tuple[np.ndarray, float | None]:
+        """Step from span[0] to span[1], filling ``out`` at ``ts``; the end state and the
+        last step size.
 
         The step loop of ``solve_ivp``, sampled as it goes (memory stays bounded) and
         watched: a run that exhausts its budget of evaluations or its time, whose state
@@ -518,7 +517,6 @@ class Simulator:
         """
         a, b = span
         solver = solver_cls(fun, a, X, b, **options)
-        self._last_step = None
         step, times, j, n = solver.step, ts.tolist(), 0, len(ts)
         isfinite = math.isfinite
         try:
@@ -546,8 +544,7 @@ class Simulator:
         except (ArithmeticError, ValueError) as exc:
             # generated code divides by a parameter that is zero, or a law leaves its domain
             culprit.fail(f"evaluating the model raised {type(exc).__name__}: {exc}", solver)
-        self._last_step = solver.step_size
-        return solver.y
+        return solver.y, solver.step_size
 
     def _check_physical(self, pvals, faults, at, overrides) -> None:
         """Reject parameter values that make an element non-physical, naming who set them."""
