@@ -468,7 +468,8 @@ class Simulator:
                     names,
                     X,
                 )
-                culprit.check_start(rhs)
+                if a2 == a:  # the parameters change only here
+                    culprit.check_start(rhs)
                 piece_options = options
                 if a2 != a and last_step:
                     # a restart at a sample instant (the plant's laws unchanged): start

@@ -90,8 +90,14 @@ def test_the_adc_reads_the_biased_sensor(dc_motor):
     """A bias on the sensor in the loop moves the plant: the ADC reads omega + 1."""
     n = 40
     ctrl = Discrete(PI("omega", setpoint=5.0, kp=3.0, ki=20.0), period=T, adc=0.05)
-    run = simulate(dc_motor, n * T, {"U": ctrl}, rate=RATE, noise=False,
-                   faults=[SensorBias("omega", 1.0, at=0.0)])
+    run = simulate(
+        dc_motor,
+        n * T,
+        {"U": ctrl},
+        rate=RATE,
+        noise=False,
+        faults=[SensorBias("omega", 1.0, at=0.0)],
+    )
     omegas, _ = _by_hand(n, 3.0, 20.0, 5.0, 0.05, 1, bias=1.0)
     at = np.rint(np.arange(n) * T * RATE).astype(int)
     assert np.allclose(run.true["omega"][at], omegas, rtol=1e-6, atol=1e-9)
@@ -113,7 +119,7 @@ def test_discrete_controller_arguments_are_checked():
         Discrete(Discrete(pi, period=T), period=T)
 
 
-# --- noise with tails beyond the bound -------------------------------------------------------------
+# --- noise with tails beyond the bound ---------------------------------------------------
 
 
 @pytest.mark.parametrize(
@@ -128,8 +134,9 @@ def test_noise_models_exceed_the_bound_as_often_as_derived(model, beyond):
     from dc_motor import dc_motor_joint
 
     bound = 0.01
-    run = simulate(dc_motor_joint(current_bound=bound), 4.0, {"U": 24.0}, rate=10_000.0,
-                   seed=1, noise=model)
+    run = simulate(
+        dc_motor_joint(current_bound=bound), 4.0, {"U": 24.0}, rate=10_000.0, seed=1, noise=model
+    )
     err = run.measured["i"] - run.true["i"]
     n = err.size
     share = np.mean(np.abs(err) > bound)
