@@ -136,12 +136,10 @@ def diff_real(expr: sp.Expr, var: sp.Expr) -> sp.Expr:
         for f in expr.atoms(sp.core.function.AppliedUndef):
             rep[f] = sp.Dummy(f.func.__name__, real=True)
         rep.setdefault(var, sp.Dummy("v", real=True))
-        body = expr.xreplace(rep)
-    else:
+    else:  # through time: real signals, differentiable in t
         for f in expr.atoms(sp.core.function.AppliedUndef):
             rep[f] = sp.Function(f.func.__name__, real=True)(*f.args)
-        body = expr.xreplace(rep)
-    for sym in {*body.free_symbols, *var.xreplace(rep).free_symbols}:
+    for sym in {*expr.xreplace(rep).free_symbols, *var.xreplace(rep).free_symbols}:
         if sym.is_real is None:
             rep[sym] = sp.Dummy(sym.name, real=True)
     body = expr.xreplace(rep)
