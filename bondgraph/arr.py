@@ -107,6 +107,21 @@ def _positive(expr: sp.Expr, positive: Mapping[sp.Symbol, sp.Symbol]) -> sp.Expr
     return sp.Abs(e).xreplace(back)
 
 
+def _real_diff(r: sp.Expr, atom: sp.Expr) -> sp.Expr:
+    """dr/d(atom) with the signals real (sign(y) differentiates to 0 almost everywhere).
+
+    ``sympy.diff`` by a function of time leaves ``Derivative(sign(y(t)), y(t))`` unevaluated;
+    with real symbols in its place it gives DiracDelta, which is 0 but at one point.
+    """
+    atoms = _signal_atoms(r)
+    real = {a: sp.Dummy(f"y{k}", real=True) for k, a in enumerate(atoms.values())}
+    ders = {a: d for a, d in real.items() if isinstance(a, sp.Derivative)}
+    plain = {a: d for a, d in real.items() if not isinstance(a, sp.Derivative)}
+    e = r.xreplace(ders).xreplace(plain)
+    g = sp.diff(e, real[atom]).replace(sp.DiracDelta, lambda *args: sp.S.Zero)
+    return g.xreplace({d: a for a, d in real.items()})
+
+
 @dataclass(frozen=True)
 class ARR:
     """One analytical redundancy relation: the nominal residual and its robust bounds.
@@ -680,7 +695,7 @@ def _measurement_bound(
     for (sig, order), atom in sorted(_signal_atoms(r).items()):
         if sig not in bounded:
             continue
-        g = sp.diff(r, atom)
+        g = _real_diff(r, atom)
         if g == 0:
             continue
         meas_terms[(sig, order)] = g

@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import sympy as sp
 
-from bondgraph.arr import ARRSet, SensorBound, _positive, _signal_atoms
+from bondgraph.arr import ARRSet, SensorBound, _positive, _real_diff, _signal_atoms
 from bondgraph.elements import t as t_sym
 from bondgraph.errors import DataError
 from codegen.errors import CodegenError
@@ -389,17 +389,6 @@ def _sampling_term(arrs: ARRSet, arr, samp: Mapping[str, str], gains: Mapping[in
     return term
 
 
-def _real_diff(r: sp.Expr, atom: sp.Expr) -> sp.Expr:
-    """dr/d(atom) with the signals real (sign(y) differentiates to 0 almost everywhere)."""
-    atoms = _signal_atoms(r)
-    real = {a: sp.Dummy(f"y{k}", real=True) for k, a in enumerate(atoms.values())}
-    ders = {a: d for a, d in real.items() if isinstance(a, sp.Derivative)}
-    plain = {a: d for a, d in real.items() if not isinstance(a, sp.Derivative)}
-    e = r.xreplace(ders).xreplace(plain)
-    g = sp.diff(e, real[atom]).replace(sp.DiracDelta, lambda *args: sp.S.Zero)
-    return g.xreplace({d: a for a, d in real.items()})
-
-
 def sampling_bounds(arrs: ARRSet, t: np.ndarray, signals: Mapping[str, np.ndarray]) -> dict:
     """Interpolation error bounds of the exact signals' samples, from their second differences.
 
@@ -467,6 +456,10 @@ def _sampled_symbols(
     funcs = {sp.Function(n)(t_sym): syms[0] for n, syms in signals.items()}
     # derivatives first, so that x(t) inside Derivative(x(t), t) is not replaced alone
     plain = {n: e.xreplace(repl).xreplace(funcs) for n, e in exprs.items()}
+    for n, e in plain.items():
+        left = e.atoms(sp.Derivative)
+        if left:
+            raise DataError(f"{n}: {next(iter(left))} is not a derivative of a sampled signal")
     return plain, signals
 
 
