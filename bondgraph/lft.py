@@ -59,7 +59,7 @@ from dataclasses import dataclass, field
 
 import sympy as sp
 
-from bondgraph.arr import _Namer, _signal_atoms, derive_arrs, graph_namer
+from bondgraph.arr import _Namer, _real_diff, _signal_atoms, derive_arrs, graph_namer
 from bondgraph.causality import assign_causality
 from bondgraph.elements import (
     MGY,
@@ -722,7 +722,7 @@ def lft_arrs(bg: BondGraph, *, conductance: str = "exact") -> list[LFTARR]:
         for (sig, order), atom in sorted(_signal_atoms(rn).items()):
             if sig not in bounded:
                 continue
-            dr = sp.diff(rn, atom)
+            dr = _real_diff(rn, atom)
             if dr == 0:
                 continue
             zeta = namer.zeta(sig, order)
