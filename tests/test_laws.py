@@ -165,8 +165,9 @@ CD1, CD2 = 1e-3, 8e-4  # valve coefficients, m^2.5/s
 QIN = 1e-3
 
 
-def two_tanks(way: str) -> object:
-    """Sf -> tank C1 -> valve V1 -> tank C2 -> outlet valve V2; levels and outlet flow sensed."""
+def two_tanks(way: str, bounds: tuple = (None, None, None)) -> object:
+    """Sf -> tank C1 -> valve V1 -> tank C2 -> outlet valve V2; levels and outlet flow sensed
+    (exact, or with the error bounds of h1, h2, Q2)."""
     from bondgraph import BondGraph
 
     cd1, cd2 = sp.symbols("Cd1 Cd2")
@@ -184,15 +185,15 @@ def two_tanks(way: str) -> object:
         Sf("Qin", QIN),
         Zero("t1"),
         C("C1", C1),
-        De("h1"),
+        De("h1", bounds[0]),
         One("v1"),
         valve("V1", cd1, CD1),
         Zero("t2"),
         C("C2", C2),
-        De("h2"),
+        De("h2", bounds[1]),
         One("out"),
         valve("V2", cd2, CD2),
-        Df("Q2"),
+        Df("Q2", bounds[2]),
     ]
     for el in elements:
         bg.add(el)
@@ -259,3 +260,19 @@ def test_the_two_tanks_arrs_agree_whichever_way_the_valves_are_written(runs):
     # and they hold on the healthy exact data: each residual is 0 up to integration error
     for j, r in evals["flow"].items():
         assert np.max(np.abs(r)) < 1e-6, j
+
+
+def test_with_bounded_sensors_residuals_and_thresholds_agree_on_noisy_data():
+    """The derivative-free filter on noisy levels and outflow: the same r and a either way."""
+    bounds = (1e-3, 1e-3, 1e-6)
+    x0 = {"q_C1": C1 * 0.2, "q_C2": C2 * 3.0}
+    run = Simulator(two_tanks("flow", bounds)).run(300.0, rate=10.0, x0=x0, seed=0)
+    out = {}
+    for w in WAYS:
+        arrs = two_tanks(w, bounds).arrs()
+        ev = arrs.evaluate(run, method="filter", tau=0.5)
+        out[w] = {a.junction: (ev.residuals[a.name], ev.thresholds[a.name]) for a in arrs}
+    for w in WAYS[1:]:
+        for j, (r, a) in out["flow"].items():
+            assert np.allclose(out[w][j][0], r, rtol=0, atol=1e-9)
+            assert np.allclose(out[w][j][1], a, rtol=1e-9, atol=1e-12)
