@@ -312,11 +312,11 @@ MODELS: dict[str, BoxModel] = {
             "dc_motor",
             dc_motor_joint,
             {"U": _chirp(24.0)},
-            0.3,
+            0.15,
             500.0,
             floor={"Jm": 1e-4},  # the interval reaches Jm = 0, which the plant cannot take
         ),
-        BoxModel("flexible_shaft", flexible_shaft_motor, {"U": _chirp(24.0)}, 0.3, 500.0),
+        BoxModel("flexible_shaft", flexible_shaft_motor, {"U": _chirp(24.0)}, 0.15, 500.0),
         BoxModel(
             "two_tanks",
             two_tanks,
@@ -333,7 +333,7 @@ MODELS: dict[str, BoxModel] = {
             5.0,
             x0={"q_C1": 0.05 * 2.0, "q_C2": 0.05 * 1.0},
         ),
-        BoxModel("rlc", rlc, {}, 0.1, 2000.0),
+        BoxModel("rlc", rlc, {}, 0.05, 2000.0),
         BoxModel("crank", crank, {"T": _chirp(0.5)}, 0.25, 400.0),
     )
 }

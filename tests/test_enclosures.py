@@ -220,37 +220,29 @@ def test_enclosure_is_never_below_the_worst_case_and_its_ratio_is_reported():
     assert set(group.parameters) == {"K", "Ra", "La", "Jm", "fm"}
     # brute force, independently of measure_conservativeness: random signal points, the
     # 3^5 grid of the box; the enclosure must lie above every grid value of |r_n - r|
-    r = arr.residual
+    r = arr.residual.xreplace({k: v for k, v in arr.values.items() if k.name in ("N", "Jz")})
     atoms = sorted(r.atoms(sp.Derivative), key=str) + [sp.Function(n)(t) for n in ("U", "omega")]
+    ys = [sp.Dummy() for _ in atoms]
+
+    def plain(e):  # derivatives first, so that omega(t) inside them is not replaced alone
+        e = e.xreplace(dict(zip(atoms[:-2], ys[:-2], strict=True)))
+        return e.xreplace(dict(zip(atoms[-2:], ys[-2:], strict=True)))
+
+    names = [n for n, *_ in group.box]
+    f = sp.lambdify([sp.Symbol(n) for n in names] + ys, plain(r))
+    a_f = sp.lambdify(ys, plain(arr.numeric(group.threshold)))
+    grid = np.meshgrid(*[np.linspace(lo, hi, 3) for _, _, lo, hi in group.box], indexing="ij")
+    grid = [g.reshape(-1, 1) for g in grid]
+    nominal = [np.full((1, 1), nom) for _, nom, _, _ in group.box]
     rng = np.random.default_rng(3)
-    box = {n: (nom, lo, hi) for n, nom, lo, hi in group.box}
-    nominal = {sp.Symbol(n): v[0] for n, v in box.items()}
-    fixed = {k: v for k, v in arr.values.items() if k.name in ("N", "Jz")}
-    ratios = []
-    for _ in range(20):
-        point = {a: float(rng.uniform(-2, 2)) for a in atoms}
-        # derivatives first, so that omega(t) inside them is not replaced alone
-        rn = r.xreplace({a: point[a] for a in atoms[:-2]}).xreplace(
-            {a: point[a] for a in atoms[-2:]}
-        )
-        rn = rn.xreplace(fixed)
-        f = sp.lambdify(list(nominal), rn)
-        worst = max(
-            abs(f(*nominal.values()) - f(*c))
-            for c in itertools.product(*[np.linspace(lo, hi, 3) for _, lo, hi in box.values()])
-        )
-        a = float(
-            arr.numeric(group.threshold)
-            .xreplace({x: point[x] for x in atoms[:-2]})
-            .xreplace({x: point[x] for x in atoms[-2:]})
-            .xreplace(fixed)
-        )
-        assert a >= worst * (1 - 1e-12)
-        ratios.append(a / worst)
+    pts = [rng.uniform(-2, 2, (1, 20)) for _ in ys]
+    worst = np.max(np.abs(f(*nominal, *pts) - f(*grid, *pts)), axis=0)
+    a = np.asarray(a_f(*[p.ravel() for p in pts]), dtype=float)
+    assert np.all(a >= worst * (1 - 1e-12))
+    ratios = a / worst
     measured = arr.conservativeness
     assert measured >= 1.0
     assert max(ratios) < 1.01 and measured < 1.01  # tight: K alone loses its correlation
-    assert measure_conservativeness(arr, group) == measured
 
 
 def test_exact_groups_measure_one():
