@@ -7,16 +7,19 @@ measured signals and their derivatives), using the balance of a sensed junction 
 nothing else can go on.  Every equation whose variables are then all known without having
 been used is an ARR: ``r(u, y, dy/dt, ..., theta) = 0`` when the system behaves as its model.
 
-Uncertain parameters (BG-LFT, METHOD.md section 4): with ``theta = theta_n + d`` and the
-deviation ``d`` in ``[L, U]`` (``[-B, B]`` when symmetric), the healthy nominal residual
-obeys ``r_n = -sum_theta h_theta d_theta`` with ``h_theta = dr/dtheta`` at the nominal
-values, so ``|r_n| <= a = sum_theta B_theta |h_theta| + sum_y zeta_y |dr/dy|``.  The same
-``h_theta z`` terms are what the expanded LFT graph of :mod:`bondgraph.lft` produces as the
-coefficients of its fictitious inputs ``w``; :func:`bondgraph.lft.lft_arrs` derives them
-that way and the tests check that both agree.  A parameter that enters as ``1/theta`` (an R
-in conductance causality) is bounded exactly through the deviation of ``1/theta``, whose
-interval is asymmetric (METHOD.md section 4).  Other nonlinear parameters, or products of
-two uncertain ones, make the bound first order; such ARRs say so (:attr:`ARR.first_order`).
+Uncertain parameters: with the true parameters theta anywhere in the box of their
+intervals, the healthy nominal residual is ``r_n = r(theta_n, y) - r(theta, y)``, and the
+threshold bounds it over the whole box (``bounds="exact"``, the default): the residual is
+split into groups of parameters that share terms, a group monotone in each of its
+parameters (powers, ``1/theta^k``, products of parameters, monotone functions inside a law)
+is bounded exactly at the vertices of its box, any other by the sum of its terms' exact
+ranges, an enclosure (:attr:`ARR.groups`, :attr:`ARR.conservativeness`).  For an ARR linear
+in each parameter this is the classical BG-LFT bound ``sum_theta Delta_theta |dr/dtheta|``,
+the same terms that the expanded LFT graph of :mod:`bondgraph.lft` produces as the
+coefficients of its fictitious inputs ``w``.  ``bounds="first-order"`` keeps that
+linearised form for every ARR, flagged :attr:`ARR.first_order` where a healthy system can
+exceed it.  Sensor errors add ``sum_y zeta_y |dr/dy|``.  What each bound symbol stands for is
+data (:attr:`ARR.bounds`), never parsed from its name.  See ``docs/thresholds.md``.
 
 Examples
 --------
@@ -36,6 +39,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+import warnings
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -103,6 +107,21 @@ def _positive(expr: sp.Expr, positive: Mapping[sp.Symbol, sp.Symbol]) -> sp.Expr
     return sp.Abs(e).xreplace(back)
 
 
+def _real_diff(r: sp.Expr, atom: sp.Expr) -> sp.Expr:
+    """dr/d(atom) with the signals real (sign(y) differentiates to 0 almost everywhere).
+
+    ``sympy.diff`` by a function of time leaves ``Derivative(sign(y(t)), y(t))`` unevaluated;
+    with real symbols in its place it gives DiracDelta, which is 0 but at one point.
+    """
+    atoms = _signal_atoms(r)
+    real = {a: sp.Dummy(f"y{k}", real=True) for k, a in enumerate(atoms.values())}
+    ders = {a: d for a, d in real.items() if isinstance(a, sp.Derivative)}
+    plain = {a: d for a, d in real.items() if not isinstance(a, sp.Derivative)}
+    e = r.xreplace(ders).xreplace(plain)
+    g = sp.diff(e, real[atom]).replace(sp.DiracDelta, lambda *args: sp.S.Zero)
+    return g.xreplace({d: a for a, d in real.items()})
+
+
 @dataclass(frozen=True)
 class ARR:
     """One analytical redundancy relation: the nominal residual and its robust bounds.
@@ -129,9 +148,10 @@ class ARR:
     support : tuple of str
         The elements whose equations the ARR was built from (its structural support).
     first_order : bool
-        True when the bound is first order (only with ``bounds="first-order"``): an
-        uncertain parameter enters r nonlinearly (other than as 1/theta) or two of them
-        multiply each other, and the threshold may then be exceeded inside the box.
+        True when the bound of some parameter group is first order, so that it may be
+        exceeded inside the box: with ``bounds="first-order"``, a parameter entering r
+        nonlinearly (other than as 1/theta) or two multiplying each other; by default, only
+        a group with no known enclosure (a warning says which).
     bounds : dict of sympy.Symbol to ParameterBound or SensorBound
         What each bound symbol of the thresholds stands for (names are only for display).
     groups : tuple of ParameterGroup
@@ -439,6 +459,45 @@ class _Namer:
         return self(ParameterBound(params, g, side), f"Delta_{_function_name(g)}{suffix}")
 
 
+class Max(sp.Max):
+    """sympy's Max, left unevaluated when rebuilt (``xreplace``, ``subs``, CSE).
+
+    sympy's own simplification of a Max compares every pair of its arguments; over the
+    vertex expressions of a threshold that takes seconds at each substitution.
+
+    Examples
+    --------
+    >>> x, y = sp.symbols("x y")
+    >>> Max(x, y).xreplace({y: 2 * x}).func is Max, Max(x, y).subs({x: 1, y: 2})
+    (True, 2)
+    """
+
+    def __new__(cls, *args, **assumptions):
+        args = [sp.sympify(a) for a in args]
+        if all(a.is_number for a in args):  # numbers: the plain value
+            return sp.Max(*args)
+        assumptions["evaluate"] = False
+        return super().__new__(cls, *args, **assumptions)
+
+
+class Min(sp.Min):
+    """sympy's Min, left unevaluated when rebuilt (see :class:`Max`).
+
+    Examples
+    --------
+    >>> x = sp.Symbol("x")
+    >>> Min(x, 1).func is Min
+    True
+    """
+
+    def __new__(cls, *args, **assumptions):
+        args = [sp.sympify(a) for a in args]
+        if all(a.is_number for a in args):  # numbers: the plain value
+            return sp.Min(*args)
+        assumptions["evaluate"] = False
+        return super().__new__(cls, *args, **assumptions)
+
+
 def _function_name(g: sp.Expr) -> str:
     """A readable name for g: ``Ra``, ``inv_Rl``, ``inv_Cd2_pow2``, ``Jz_inv_N_pow2``."""
     parts = []
@@ -520,8 +579,14 @@ def derive_arrs(bg: BondGraph, *, bounds: str = "exact") -> ARRSet:
     DerivationError
         The graph has no sensor, or its sensors add no redundancy (naming them), a law
         that the diagnosis must invert cannot be inverted (naming the element), a relation
-        holds between inputs alone (naming them), or a parameter dependency cannot be
-        bounded over its box (naming the ARR and the parameters).
+        holds between inputs alone (naming them), or a parameter-only function of a law is
+        unbounded over its box (a pole inside it, naming the ARR and the parameters).
+
+    Warns
+    -----
+    UserWarning
+        A group's part is not monotone in a parameter and holds signals, so that no
+        enclosure of it is known: its bound is first order (``ARR.first_order``).
 
     Examples
     --------
@@ -630,7 +695,7 @@ def _measurement_bound(
     for (sig, order), atom in sorted(_signal_atoms(r).items()):
         if sig not in bounded:
             continue
-        g = sp.diff(r, atom)
+        g = _real_diff(r, atom)
         if g == 0:
             continue
         meas_terms[(sig, order)] = g
@@ -737,7 +802,7 @@ def _box(syms, params) -> tuple[tuple[str, float, float, float], ...]:
 
 # --- exact and enclosing bounds over the parameter box (METHOD section 9) -------------------
 
-_MONOTONE_FUNCTIONS = (sp.exp, sp.log, sp.atan, sp.tanh, sp.sinh, sp.asinh, sp.erf)
+_MONOTONE_FUNCTIONS = (sp.exp, sp.log, sp.atan, sp.tanh, sp.sinh, sp.asinh, sp.erf, sp.sign)
 
 
 def _monotone_factor(g: sp.Expr, p: sp.Symbol, lo: float, hi: float) -> bool:
@@ -748,6 +813,9 @@ def _monotone_factor(g: sp.Expr, p: sp.Symbol, lo: float, hi: float) -> bool:
     """
     if not g.has(p) or g == p or sp.diff(g, p, 2) == 0:
         return True
+    if isinstance(g, sp.Mul):  # a factor free of p does not change monotonicity
+        dep = g.as_independent(p, as_Add=False)[1]
+        return dep != g and _monotone_factor(dep, p, lo, hi)
     if isinstance(g, sp.Pow):
         base, e = g.args
         if e.has(p):
@@ -785,13 +853,14 @@ _IV_NAMES = ("sin", "cos", "tan", "exp", "log", "sqrt", "atan", "tanh", "sinh", 
 
 def _range_of(
     g: sp.Expr, syms: list[sp.Symbol], box: Mapping[sp.Symbol, tuple[float, float]], where: str
-) -> tuple[float, float]:
+) -> tuple[float, float, bool]:
     """A verified enclosure of the range of the parameter-only function g over the box.
 
-    Vertices when g is monotone in each parameter (then it is the range itself); interval
-    arithmetic on a subdivided box otherwise.
+    Vertices when g is monotone in each parameter (then it is the range itself, and the
+    flag is True); interval arithmetic on a subdivided box otherwise.
     """
-    if all(_monotone_factor(g, p, *box[p]) for p in syms):
+    exact = all(_monotone_factor(g, p, *box[p]) for p in syms)
+    if exact:
         vals = []
         for c in _corners(syms, [box[p] for p in syms]):
             try:
@@ -803,7 +872,12 @@ def _range_of(
         from mpmath import iv
 
         funcs = {n: getattr(iv, n) for n in _IV_NAMES if hasattr(iv, n)}
-        mods = [funcs | {"Abs": abs, "pi": iv.pi}, "mpmath"]
+        import mpmath
+
+        def const(x):  # constants as intervals: an mpf divided by an interval is an error
+            return iv.mpf(mpmath.mpf(x))
+
+        mods = [funcs | {"Abs": abs, "pi": iv.pi, "mpf": const}, "mpmath"]
         f = sp.lambdify(syms, g, modules=mods)
         pieces = max(1, int(4096 ** (1 / len(syms))))
         edges = [np.linspace(*box[p], pieces + 1) for p in syms]
@@ -824,7 +898,7 @@ def _range_of(
             f"{where}: {g} is unbounded over the parameter box ({ranges}): an interval that "
             "reaches a pole (zero) of the law cannot be bounded"
         )
-    return lo, hi
+    return lo, hi, exact
 
 
 def _robust(
@@ -878,29 +952,30 @@ def _robust(
         by_root.setdefault(find(next(iter(ps))), []).append(dep)
     sym_terms, low_terms, high_terms, groups = [], [], [], []
 
-    def add_pure(ps, g, Z):
-        """r_n gains -(g(theta) - g(theta_n)) Z, the deviation of g over its box."""
-        names = tuple(p.name for p in ps)
-        lo, hi = _range_of(g, ps, box, where)
-        gn = float(g.xreplace({p: sp.Float(params[p].nominal) for p in ps}))
-        dlo, dhi = min(lo - gn, 0.0), max(hi - gn, 0.0)
+    def deviation(ps, g):
+        """(dlo, dhi, exact): the range of g(theta) - g(theta_n) over the box of ps."""
+        # known parameters inside g (sqrt(Cd N) with N exact) take their values
+        gv = g.xreplace({s: sp.Float(values[s]) for s in g.free_symbols - set(ps) if s in values})
+        lo, hi, exact = _range_of(gv, ps, box, where)
+        gn = float(gv.xreplace({p: sp.Float(params[p].nominal) for p in ps}))
         if g in usyms:  # the declared deviations themselves, free of rounding
-            dlo, dhi = params[g].minus, params[g].plus
+            return params[g].minus, params[g].plus, True
+        return min(lo - gn, 0.0), max(hi - gn, 0.0), exact
+
+    def add_pure(ps, g, Z):
+        """r_n gains -(g(theta) - g(theta_n)) Z: (a, low, high, exact) of that term."""
+        names = tuple(p.name for p in ps)
+        dlo, dhi, exact = deviation(ps, g)
         B = namer.delta(names, g)
         values[B] = max(-dlo, dhi)
         absz = _positive(Z, positive)
+        sym = B * absz
         if (g in usyms and params[g].symmetric) or math.isclose(-dlo, dhi, rel_tol=1e-12):
-            sym = B * absz
-            low_terms.append(-sym)
-            high_terms.append(sym)
-        else:
-            L, U = namer.delta(names, g, "low"), namer.delta(names, g, "high")
-            values[L], values[U] = dlo, dhi
-            low_terms.append(-((U + L) * Z + (U - L) * absz) / 2)
-            high_terms.append(-((U + L) * Z - (U - L) * absz) / 2)
-            sym = B * absz
-        sym_terms.append(sym)
-        return sym
+            return sym, -sym, sym, exact
+        L, U = namer.delta(names, g, "low"), namer.delta(names, g, "high")
+        values[L], values[U] = dlo, dhi
+        low = -((U + L) * Z + (U - L) * absz) / 2
+        return sym, low, -((U + L) * Z - (U - L) * absz) / 2, exact
 
     def corner_values(p):
         if params[p].symmetric:
@@ -914,11 +989,65 @@ def _robust(
     def add_corners(ps, part):
         """Exact range of part over the vertices: r_n = part(theta_n) - part(theta)."""
         devs = [part - part.xreplace(c) for c in _corners(ps, [corner_values(p) for p in ps])]
-        sym = sp.Max(*[sp.Abs(d) for d in devs])
-        sym_terms.append(sym)
-        low_terms.append(sp.Min(*devs))
-        high_terms.append(sp.Max(*devs))
-        return sym
+        return Max(*[sp.Abs(d) for d in devs]), Min(*devs), Max(*devs)
+
+    def add_mixed(ps, part):
+        """Vertices of the parameters part is monotone in, intervals for the others.
+
+        The worst case over the box sits at a vertex of the monotone parameters M (for any
+        value of the others O); at each such vertex, part is a sum of functions of O times
+        signals, each with its exact range over O: ``part_c in [mid - rad, mid + rad]``.
+        None when no parameter is monotone, or a function of O holds signals.
+        """
+        mono = [p for p in ps if _monotone_in(part, p, *box[p])]
+        other = [p for p in ps if p not in mono]
+        if not mono or not other or 2 ** len(mono) > MAX_CORNERS:
+            return None
+        centres, radii = [], []
+        for c in _corners(mono, [corner_values(p) for p in mono]):
+            terms: dict[sp.Expr, sp.Expr] = {}
+            for term in sp.Add.make_args(sp.expand(part.xreplace(c))):
+                indep, dep = term.as_independent(*other, as_Add=False)
+                terms[dep] = terms.get(dep, sp.S.Zero) + indep
+            mid, rad = sp.S.Zero, sp.S.Zero
+            for dep, z in terms.items():
+                if dep == 1:
+                    mid += z
+                    continue
+                if _signal_atoms(dep):
+                    return None
+                dps = sorted(dep.free_symbols & set(other), key=str)
+                names = tuple(p.name for p in dps)
+                dlo, dhi, _ = deviation(dps, dep)
+                L, U = namer.delta(names, dep, "low"), namer.delta(names, dep, "high")
+                values[L], values[U] = dlo, dhi
+                mid += (dep + (L + U) / 2) * z
+                rad += (U - L) / 2 * _positive(z, positive)
+            centres.append(part - mid)
+            radii.append(rad)
+        a = Max(*[sp.Abs(d) + q for d, q in zip(centres, radii, strict=True)])
+        low = Min(*[d - q for d, q in zip(centres, radii, strict=True)])
+        high = Max(*[d + q for d, q in zip(centres, radii, strict=True)])
+        return a, low, high
+
+    def add_first_order(ps, part):
+        """sum_p Delta_p |d part/dp| at the nominal values: the linearised bound."""
+        a, lows, highs = sp.S.Zero, [], []
+        for p in ps:
+            h = sp.diff(part, p)
+            absh = _positive(h, positive)
+            B = namer.delta((p.name,), p)
+            values[B] = params[p].bound
+            if params[p].symmetric:
+                lows.append(-B * absh)
+                highs.append(B * absh)
+            else:
+                L, U = namer.delta((p.name,), p, "low"), namer.delta((p.name,), p, "high")
+                values[L], values[U] = params[p].minus, params[p].plus
+                lows.append(-((U + L) * h + (U - L) * absh) / 2)
+                highs.append(-((U + L) * h - (U - L) * absh) / 2)
+            a += B * absh
+        return a, sp.Add(*lows), sp.Add(*highs)
 
     for rt in sorted(by_root, key=str):
         deps = by_root[rt]
@@ -926,27 +1055,52 @@ def _robust(
         part = sp.Add(*[d * parts[d] for d in deps])
         pure = all(not _signal_atoms(d) for d in deps)
         monotone = all(_monotone_in(part, p, *box[p]) for p in ps)
-        if len(deps) == 1 and pure and monotone:
-            thr, method = add_pure(ps, deps[0], parts[deps[0]]), "exact"
+        if len(deps) == 1 and pure:  # one function: exact where its range is
+            *bound, exact = add_pure(ps, deps[0], parts[deps[0]])
+            method = "exact" if exact else "enclosure"
         elif monotone and 2 ** len(ps) <= MAX_CORNERS:
-            thr, method = add_corners(ps, part), "exact"
+            bound, method = add_corners(ps, part), "exact"
         else:
-            method, shares = "enclosure", []
-            for d in deps:
+
+            def enclosable(d):
                 dps = sorted(d.free_symbols & set(usyms), key=str)
-                if not _signal_atoms(d):
-                    shares.append(add_pure(dps, d, parts[d]))
-                elif all(_monotone_factor(d, p, *box[p]) for p in dps) and 2 ** len(dps) <= (
-                    MAX_CORNERS
-                ):
-                    shares.append(add_corners(dps, d * parts[d]))
-                else:
-                    raise DerivationError(
-                        f"{where}: the term {d * parts[d]} is not monotone in "
-                        f"{', '.join(map(str, dps))} and no enclosure of it is known; "
-                        "use bounds='first-order' (and check the bound on data)"
+                return not _signal_atoms(d) or (
+                    all(_monotone_factor(d, p, *box[p]) for p in dps)
+                    and 2 ** len(dps) <= MAX_CORNERS
+                )
+
+            bad = [d for d in deps if not enclosable(d)]
+            if bad:
+                # no enclosure known for a term non-monotone in a parameter and holding
+                # signals (a pole of the law may sit inside the box): first order, flagged
+                warnings.warn(
+                    f"{where}: the term {bad[0] * parts[bad[0]]} is not monotone in its "
+                    "parameters and no enclosure of it is known: the bound of "
+                    f"{', '.join(map(str, ps))} is first order (ARR.first_order)",
+                    stacklevel=4,
+                )
+                bound, method = add_first_order(ps, part), "first-order"
+            else:
+                shares = []
+                for d in deps:
+                    dps = sorted(d.free_symbols & set(usyms), key=str)
+                    if not _signal_atoms(d):
+                        shares.append(add_pure(dps, d, parts[d])[:3])
+                    else:
+                        shares.append(add_corners(dps, d * parts[d]))
+                bound = tuple(sp.Add(*x) for x in zip(*shares, strict=True))
+                mixed = add_mixed(ps, part)
+                if mixed is not None:  # both enclose the range: take the tighter
+                    bound = (
+                        Min(bound[0], mixed[0]),
+                        Max(bound[1], mixed[1]),
+                        Min(bound[2], mixed[2]),
                     )
-            thr = sp.Add(*shares)
+                method = "enclosure"
+        thr, low_g, high_g = bound
+        sym_terms.append(thr)
+        low_terms.append(low_g)
+        high_terms.append(high_g)
         names = tuple(p.name for p in ps)
         groups.append(ParameterGroup(names, method, part, thr, _box(ps, params)))
     meas, meas_terms = _measurement_bound(r, positive, bounded, namer, values)
@@ -963,7 +1117,7 @@ def _robust(
         measurement_terms=meas_terms,
         values=values,
         support=tuple(sorted(support)),
-        first_order=False,
+        first_order=any(g.method == "first-order" for g in groups),
         uncertain_part=sp.Add(*[sp.Symbol(f"delta_{s.name}") * s * sp.diff(r, s) for s in usyms]),
         bounds=_meanings(namer, values, a, low, high),
         groups=tuple(groups),

@@ -15,6 +15,12 @@ Every ARR's residual r and its bounds are compiled together (CSE across the whol
 ``"savgol"`` and ``"diff"``
     an offline Savitzky-Golay smoother, or plain differences (noise-free data only).
 
+With the filter, the bounds also carry the filters' start-up transient and, for signals
+without an error bound, their interpolation error between samples (:func:`sampling_bounds`);
+the filter's time constant defaults to :data:`TAU_SAMPLES` sample periods.  Every compiled
+bound carries the rounding bound of its residual (:data:`ROUNDING_RTOL`), and an alarm is a
+residual outside its bounds by more than :data:`ALARM_RTOL` of them (:func:`exceeds`).
+
 Examples
 --------
 >>> import sys; sys.path.insert(0, "examples")
@@ -35,7 +41,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import sympy as sp
 
-from bondgraph.arr import ARRSet, SensorBound, _positive, _signal_atoms
+from bondgraph.arr import ARRSet, SensorBound, _positive, _real_diff, _signal_atoms
 from bondgraph.elements import t as t_sym
 from bondgraph.errors import DataError
 from codegen.errors import CodegenError
@@ -246,7 +252,6 @@ def compile_arrs(
     """
     gains = dict(zeta_gains or {})
     values: dict[sp.Symbol, float] = {}
-    exprs: dict[str, sp.Expr] = {}
     bounds = {s.name: s.bound for s in arrs.graph.of_type(_sensor_type()) if s.bound}
     for a in arrs:
         values.update(a.values)
@@ -255,25 +260,8 @@ def compile_arrs(
             if isinstance(meaning, SensorBound):
                 gain = gains.get(meaning.order, 1.0 if meaning.order == 0 else 0.0)
                 values[sym] = gain * bounds[meaning.sensor]
-        exprs[f"r_{a.name}"] = a.residual
-        exprs[f"lo_{a.name}"] = a.threshold_low
-        exprs[f"hi_{a.name}"] = a.threshold_high
-        exprs[f"a_{a.name}"] = a.threshold
-    for a in arrs:
-        # the rounding of r itself: a sum of double terms is exact to n u sum |terms|
-        terms = sp.Add.make_args(_expanded(a))
-        rho = sp.Float(ROUNDING_RTOL) * sp.Add(*[_positive(x, _POSITIVE) for x in terms])
-        exprs[f"lo_{a.name}"] -= rho
-        exprs[f"hi_{a.name}"] += rho
-        exprs[f"a_{a.name}"] += rho
     samp = sampling_inputs(arrs, sampling or ())
-    if samp:
-        for a in arrs:
-            term = _sampling_term(arrs, a, samp, gains)
-            if term != 0:
-                exprs[f"lo_{a.name}"] -= term
-                exprs[f"hi_{a.name}"] += term
-                exprs[f"a_{a.name}"] += term
+    exprs = dict(_bound_expressions(arrs, samp, gains))
     exprs.update(extra or {})
     for name, v in (params or {}).items():
         sym = sp.Symbol(name)
@@ -312,6 +300,29 @@ def compile_arrs(
 
 
 _POSITIVE: dict = {}  # |term| with real signals; the parameters' signs are in the numbers
+
+
+def _bound_expressions(arrs: ARRSet, samp: Mapping[str, str], gains: Mapping[int, float]):
+    """r, lo, hi and a of every ARR with the rounding and sampling terms (cached per set)."""
+    key = (tuple(samp.items()), tuple(sorted(gains.items())) if samp else ())
+    cache = arrs.__dict__.setdefault("_bound_exprs", {})
+    if key in cache:
+        return cache[key]
+    exprs: dict[str, sp.Expr] = {}
+    for a in arrs:
+        # the rounding of r itself: a sum of double terms is exact to n u sum |terms|
+        terms = sp.Add.make_args(_expanded(a))
+        extra = sp.Float(ROUNDING_RTOL) * sp.Add(*[_positive(x, _POSITIVE) for x in terms])
+        if samp:
+            extra += _sampling_term(arrs, a, samp, gains)
+        exprs[f"r_{a.name}"] = a.residual
+        exprs[f"lo_{a.name}"] = a.threshold_low - extra
+        exprs[f"hi_{a.name}"] = a.threshold_high + extra
+        exprs[f"a_{a.name}"] = a.threshold + extra
+    if len(cache) > 32:
+        cache.pop(next(iter(cache)))
+    cache[key] = exprs
+    return exprs
 
 
 def _expanded(arr) -> sp.Expr:
@@ -372,21 +383,10 @@ def _sampling_term(arrs: ARRSet, arr, samp: Mapping[str, str], gains: Mapping[in
             unc.sort(key=str)
             fixed = {s: sp.Float(arr.values[s]) for s in g.free_symbols - set(unc)}
             box = {s: params[s].interval for s in unc}
-            lo, hi = _range_of(g.xreplace(fixed), unc, box, f"{arrs.model}: {arr.name}")
+            lo, hi, _ = _range_of(g.xreplace(fixed), unc, box, f"{arrs.model}: {arr.name}")
             coeff = sp.Float(max(abs(lo), abs(hi)))
         term += sp.Function(samp[sig])(t_sym) * sp.Float(gain) * coeff
     return term
-
-
-def _real_diff(r: sp.Expr, atom: sp.Expr) -> sp.Expr:
-    """dr/d(atom) with the signals real (sign(y) differentiates to 0 almost everywhere)."""
-    atoms = _signal_atoms(r)
-    real = {a: sp.Dummy(f"y{k}", real=True) for k, a in enumerate(atoms.values())}
-    ders = {a: d for a, d in real.items() if isinstance(a, sp.Derivative)}
-    plain = {a: d for a, d in real.items() if not isinstance(a, sp.Derivative)}
-    e = r.xreplace(ders).xreplace(plain)
-    g = sp.diff(e, real[atom]).replace(sp.DiracDelta, lambda *args: sp.S.Zero)
-    return g.xreplace({d: a for a, d in real.items()})
 
 
 def sampling_bounds(arrs: ARRSet, t: np.ndarray, signals: Mapping[str, np.ndarray]) -> dict:
@@ -456,6 +456,10 @@ def _sampled_symbols(
     funcs = {sp.Function(n)(t_sym): syms[0] for n, syms in signals.items()}
     # derivatives first, so that x(t) inside Derivative(x(t), t) is not replaced alone
     plain = {n: e.xreplace(repl).xreplace(funcs) for n, e in exprs.items()}
+    for n, e in plain.items():
+        left = e.atoms(sp.Derivative)
+        if left:
+            raise DataError(f"{n}: {next(iter(left))} is not a derivative of a sampled signal")
     return plain, signals
 
 

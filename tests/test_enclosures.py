@@ -10,13 +10,18 @@ that it is exact.  One parameter moved 1 % of its bound beyond the worst vertex 
 
 from __future__ import annotations
 
+import ctypes
+import importlib.util
 import itertools
+import shutil
+import subprocess
 
 import numpy as np
 import pytest
 import sympy as sp
 from box_models import MODELS, BoxModel, box_check, two_tanks
 
+import codegen
 from bondgraph import (
     GY,
     TF,
@@ -30,11 +35,18 @@ from bondgraph import (
     R,
     Uncertain,
     Zero,
+    effort,
+    flow,
     simulate,
     t,
 )
 from bondgraph.arr import ParameterBound, SensorBound, measure_conservativeness
-from bondgraph.evaluation import evaluate_expressions
+from bondgraph.evaluation import (
+    compile_arrs,
+    evaluate_expressions,
+    sampling_bounds,
+    sampling_inputs,
+)
 from codegen.filters import StateVariableFilter
 
 #: random draws per model (fewer for the crank, whose simulation is the slowest)
@@ -208,37 +220,29 @@ def test_enclosure_is_never_below_the_worst_case_and_its_ratio_is_reported():
     assert set(group.parameters) == {"K", "Ra", "La", "Jm", "fm"}
     # brute force, independently of measure_conservativeness: random signal points, the
     # 3^5 grid of the box; the enclosure must lie above every grid value of |r_n - r|
-    r = arr.residual
+    r = arr.residual.xreplace({k: v for k, v in arr.values.items() if k.name in ("N", "Jz")})
     atoms = sorted(r.atoms(sp.Derivative), key=str) + [sp.Function(n)(t) for n in ("U", "omega")]
+    ys = [sp.Dummy() for _ in atoms]
+
+    def plain(e):  # derivatives first, so that omega(t) inside them is not replaced alone
+        e = e.xreplace(dict(zip(atoms[:-2], ys[:-2], strict=True)))
+        return e.xreplace(dict(zip(atoms[-2:], ys[-2:], strict=True)))
+
+    names = [n for n, *_ in group.box]
+    f = sp.lambdify([sp.Symbol(n) for n in names] + ys, plain(r))
+    a_f = sp.lambdify(ys, plain(arr.numeric(group.threshold)))
+    grid = np.meshgrid(*[np.linspace(lo, hi, 3) for _, _, lo, hi in group.box], indexing="ij")
+    grid = [g.reshape(-1, 1) for g in grid]
+    nominal = [np.full((1, 1), nom) for _, nom, _, _ in group.box]
     rng = np.random.default_rng(3)
-    box = {n: (nom, lo, hi) for n, nom, lo, hi in group.box}
-    nominal = {sp.Symbol(n): v[0] for n, v in box.items()}
-    fixed = {k: v for k, v in arr.values.items() if k.name in ("N", "Jz")}
-    ratios = []
-    for _ in range(20):
-        point = {a: float(rng.uniform(-2, 2)) for a in atoms}
-        # derivatives first, so that omega(t) inside them is not replaced alone
-        rn = r.xreplace({a: point[a] for a in atoms[:-2]}).xreplace(
-            {a: point[a] for a in atoms[-2:]}
-        )
-        rn = rn.xreplace(fixed)
-        f = sp.lambdify(list(nominal), rn)
-        worst = max(
-            abs(f(*nominal.values()) - f(*c))
-            for c in itertools.product(*[np.linspace(lo, hi, 3) for _, lo, hi in box.values()])
-        )
-        a = float(
-            arr.numeric(group.threshold)
-            .xreplace({x: point[x] for x in atoms[:-2]})
-            .xreplace({x: point[x] for x in atoms[-2:]})
-            .xreplace(fixed)
-        )
-        assert a >= worst * (1 - 1e-12)
-        ratios.append(a / worst)
+    pts = [rng.uniform(-2, 2, (1, 20)) for _ in ys]
+    worst = np.max(np.abs(f(*nominal, *pts) - f(*grid, *pts)), axis=0)
+    a = np.asarray(a_f(*[p.ravel() for p in pts]), dtype=float)
+    assert np.all(a >= worst * (1 - 1e-12))
+    ratios = a / worst
     measured = arr.conservativeness
     assert measured >= 1.0
-    assert max(ratios) == pytest.approx(measured, rel=0.5)  # same order, other points
-    assert measure_conservativeness(arr, group) == measured
+    assert max(ratios) < 1.01 and measured < 1.01  # tight: K alone loses its correlation
 
 
 def test_exact_groups_measure_one():
@@ -308,3 +312,101 @@ def test_a_relation_between_inputs_alone_is_an_error_naming_them():
         bg.connect(a, b)
     with pytest.raises(DerivationError, match=r"inputs E1, E2 alone"):
         bg.arrs()
+
+
+# --- the new threshold forms (Max/Min over vertices) in generated code -----------------------
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is needed for the C target")
+def test_vertex_thresholds_in_generated_c_and_python(tmp_path):
+    """The crank's torque ARR is a Max/Min over 8 vertices; with exact sensors its signals
+    carry interpolation bounds: the C and Python targets give evaluate()'s bounds."""
+    model = MODELS["crank"]
+    arrs = model.arrs
+    assert any(a.threshold.has(sp.Max) and a.threshold_low.has(sp.Min) for a in arrs)
+    run = model.simulator.run(model.t_end, model.inputs, model.rate, seed=0)
+    est = StateVariableFilter(0.025, 2)  # 10 sample periods at 400 Hz, the default
+    samp = sampling_bounds(arrs, run.t, run.signals())
+    es = compile_arrs(arrs, {k: est.noise_gain(k) for k in range(2)}, sampling=list(samp))
+    eps = sampling_inputs(arrs, list(samp))
+    raw = {**run.signals(), **{eps[s]: np.full(run.t.shape, v) for s, v in samp.items()}}
+    ins = [np.ascontiguousarray(raw[s], dtype=float) for s in es.signals]
+    ev = arrs.evaluate(run, method="filter")
+    dt = 1.0 / model.rate
+
+    (path,) = codegen.write_target("python", es, tmp_path, estimator=est)
+    spec = importlib.util.spec_from_file_location("crank_py", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    got_py = module.evaluate_raw(dt, *ins)
+
+    paths = codegen.write_target("c", es, tmp_path, estimator=est)
+    (cfile,) = [p for p in paths if p.suffix == ".c"]
+    lib = tmp_path / "libcrank.so"
+    cmd = ["gcc", "-std=c99", "-Wall", "-Werror", "-O2", "-shared", "-fPIC", str(cfile)]
+    subprocess.run([*cmd, "-o", str(lib), "-lm"], check=True)
+    fn = getattr(ctypes.CDLL(str(lib)), f"{es.name}_eval_raw")
+    fn.restype = ctypes.c_int
+    n = len(run.t)
+    got_c = {o: np.zeros(n) for o in es.names}
+    ptr = ctypes.POINTER(ctypes.c_double)
+    rc = fn(
+        ctypes.c_size_t(n),
+        ctypes.c_double(dt),
+        *[a.ctypes.data_as(ptr) for a in ins],
+        *[got_c[o].ctypes.data_as(ptr) for o in es.names],
+    )
+    assert rc == 0
+    for got in (got_py, got_c):
+        for a in arrs.names:
+            np.testing.assert_allclose(got[f"hi_{a}"], ev.upper[a], rtol=1e-9, atol=1e-12)
+            np.testing.assert_allclose(got[f"lo_{a}"], ev.lower[a], rtol=1e-9, atol=1e-12)
+            np.testing.assert_allclose(got[f"r_{a}"], ev.residuals[a], rtol=1e-9, atol=1e-12)
+
+
+# --- parameters inside functions of a law -------------------------------------------------
+
+
+def _one_valve(name, **law):
+    bg = BondGraph(name)
+    for el in (MSe("U"), One("j"), R("V", **law), Df("q")):
+        bg.add(el)
+    for a, b in [("U", "j"), ("j", "V"), ("j", "q")]:
+        bg.connect(a, b)
+    return bg
+
+
+K, N = sp.symbols("k N")
+LAWS = {
+    "exp": ({"effort_law": sp.exp(K * flow) - 1}, Uncertain(0.5, 0.4), "exact"),
+    "sqrt": ({"flow_law": sp.sqrt(K * N) * effort}, Uncertain(0.5, 0.4), "exact"),  # N known
+    "cos": ({"effort_law": sp.cos(K) * flow}, Uncertain(0.5, 0.4), "enclosure"),
+    "square": (
+        {"effort_law": flow / (1 + K**2)},
+        Uncertain(0.1, lower=-0.3, upper=0.5),
+        "enclosure",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(LAWS))
+def test_law_parameters_against_a_grid(case):
+    """A parameter k inside a law (monotone: exact at the ends; cos k, and k^2 over an
+    interval across 0: interval arithmetic): the threshold against the worst of 2001 values
+    of k at random flows, by brute force."""
+    law, box, method = LAWS[case]
+    params = {"k": box, "N": 3.0} if case == "sqrt" else {"k": box}
+    (arr,) = _one_valve("valve", **law, params=params).arrs()
+    assert arr.bound_method == method
+    q, U = sp.Function("q")(t), sp.Function("U")(t)
+    f = sp.lambdify((K, q, U), arr.residual.xreplace({N: 3.0}))
+    a = sp.lambdify((q, U), arr.numeric())
+    grid = np.linspace(box.lower, box.upper, 2001)
+    for qv in np.random.default_rng(2).uniform(0.05, 3.0, 20):
+        worst = np.max(np.abs(f(box.nominal, qv, 1.0) - f(grid, qv, 1.0)))
+        bound = float(a(qv, 1.0))
+        assert bound >= worst * (1 - 1e-12)
+        if method == "exact":
+            assert bound == pytest.approx(worst, rel=1e-9)
+        else:
+            assert bound <= 1.01 * worst  # the subdivided interval enclosure is tight
