@@ -167,7 +167,11 @@ def _nominals(system: ScaraSystem) -> dict[str, float]:
 
 
 def _detected(job: Job) -> bool:
-    return bool(run_job(job)["detected"])
+    """Whether some ARR fires after the onset (detection only: no diagnosis needed)."""
+    system = _system(job.preset)
+    f = make_fault(job.family, job.joint, job.magnitude, job.onset)
+    ev = system.evaluate(system.run([f], seed=job.seed))
+    return any(ev.fired(start=f.at).values())
 
 
 def minimum_detectable(

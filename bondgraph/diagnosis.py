@@ -632,26 +632,45 @@ class Diagnoser:
         return k
 
     def _step_hull(self, h, ev, out, k0, k_alarm, tol, steps, found):
-        """The hull of the consistent magnitudes over every trial step time and shape."""
+        """The hull of the consistent magnitudes over every trial step time and shape.
+
+        Past the samples around the onset every trial's model is the same: the interval
+        there is computed once and intersected with each trial's interval near the onset.
+        """
         steps_, raw = steps
         parts = self._partials[h.name]
         shapes = ["data"] if h.mode == "bias" else list(SUBSAMPLE)
         jump = np.asarray(steps_[0.0][0]) - np.asarray(steps_["data"][0])
         n_all = len(ev.t)
-        window = np.zeros(n_all, dtype=bool)
-        window[k0:] = True
+        span = len(steps_["data"][0])
+        stop = min(n_all, k_alarm + 2 * span + 2)
         lo, hi = found
+        far_iv = (-math.inf, math.inf)
+        if stop < n_all:
+            far = np.zeros(n_all, dtype=bool)
+            far[stop:] = True
+            g = {a: _stepped_sensitivity(keys, out, steps_[shapes[0]], k_alarm, stop)
+                 for a, keys in parts.items()}
+            c = self._single(h, ev, out, far, tol, True, given=g)
+            if c.interval is None or c.violation > 0.0:
+                return found
+            far_iv = c.interval
+        near = np.zeros(n_all, dtype=bool)
+        near[k0:stop] = True
         for m in range(max(k0, 1), k_alarm + 1):
             for shape in shapes:
-                g = {a: _stepped_sensitivity(keys, out, steps_[shape], m, k0)
+                g = {a: _stepped_sensitivity(keys, out, steps_[shape], m, k0, stop)
                      for a, keys in parts.items()}
                 shifts = [None]
                 if h.mode == "bias" and m >= 2 and self._input_keys:
-                    shifts.append(self._input_jumps(out, raw, jump, m, k0))
+                    shifts.append(self._input_jumps(out, raw, jump, m, k0, stop))
                 for shift in shifts:
-                    c = self._single(h, ev, out, window, tol, True, given=g, shift=shift)
-                    if c.interval is not None and c.violation == 0.0:
-                        lo, hi = min(lo, c.interval[0]), max(hi, c.interval[1])
+                    c = self._single(h, ev, out, near, tol, True, given=g, shift=shift)
+                    if c.interval is None or c.violation > 0.0:
+                        continue
+                    iv = (max(c.interval[0], far_iv[0]), min(c.interval[1], far_iv[1]))
+                    if iv[0] <= iv[1]:
+                        lo, hi = min(lo, iv[0]), max(hi, iv[1])
         return (lo, hi)
 
     def _stepped(self, h: Hypothesis, ev, out, k0: int, k_alarm: int, tol, steps) -> Candidate:
