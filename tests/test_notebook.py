@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -68,8 +69,10 @@ def test_runs_without_errors(executed):
 
 def test_current_sensor_fault_isolated_as_i2(executed):
     text = _text(executed)
-    assert "current-sensor: signature candidates ['K2', 'i2']; isolated: ['i2']" in text
-    assert "resistance: signature candidates ['La2', 'Ra2', 'U2']; isolated: ['Ra2']" in text
+    assert "current-sensor: isolated; consistent ['i2']" in text
+    assert "resistance: ambiguous; consistent ['Ra2', 'U2:gain']" in text
+    est = re.search(r"-> i2 = ([0-9.]+), guaranteed in \[([0-9.]+), ([0-9.]+)\]", text)
+    assert est and abs(float(est[1]) - 0.6) < 0.01 and float(est[2]) <= 0.6 <= float(est[3])
     assert "healthy: max |r|/a before the fault" in text and "fired: none" in text
 
 
