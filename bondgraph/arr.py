@@ -689,7 +689,7 @@ def _measurement_bound(
     namer: _Namer,
     values: dict[sp.Symbol, float],
 ) -> tuple[sp.Expr, dict[tuple[str, int], sp.Expr]]:
-    """``sum_y zeta_y |dr/dy|`` (first order in the sensor errors, METHOD.md section 4)."""
+    """``sum_y zeta_y |dr/dy|`` (first order in the sensor errors)."""
     meas_terms: dict[tuple[str, int], sp.Expr] = {}
     meas = sp.S.Zero
     for (sig, order), atom in sorted(_signal_atoms(r).items()):
@@ -800,7 +800,7 @@ def _box(syms, params) -> tuple[tuple[str, float, float, float], ...]:
     return tuple((s.name, params[s].nominal, params[s].lower, params[s].upper) for s in syms)
 
 
-# --- exact and enclosing bounds over the parameter box (METHOD section 9) -------------------
+# --- exact and enclosing bounds over the parameter box (docs/thresholds.md, section 2) ------
 
 _MONOTONE_FUNCTIONS = (sp.exp, sp.log, sp.atan, sp.tanh, sp.sinh, sp.asinh, sp.erf, sp.sign)
 
@@ -912,7 +912,7 @@ def _robust(
     namer: _Namer,
     bg: BondGraph,
 ) -> ARR:
-    """Bounds that hold over the whole parameter box (METHOD.md section 9).
+    """Bounds that hold over the whole parameter box (docs/thresholds.md, section 2).
 
     With the true parameters theta in the box, the healthy nominal residual is
     ``r_n = r(theta_n, y) - r(theta, y)``.  Write ``r = r0 + sum_j g_j(theta) Z_j(y)`` and

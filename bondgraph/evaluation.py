@@ -7,7 +7,7 @@ Every ARR's residual r and its bounds are compiled together (CSE across the whol
     derivatives given with the data (a simulation's exact ones); the sensor noise bounds
     apply to the signals, the derivatives carry none.
 ``"filter"`` (default for noisy data)
-    the derivative-free evaluation of METHOD.md section 5: every signal passes through the
+    the derivative-free evaluation of docs/thresholds.md: every signal passes through the
     same causal filter F(s) = 1/(tau s + 1)^n and derivatives are s^k F(s) of the raw
     samples, so the filtered residual is exact for an LTI ARR and the thresholds, evaluated
     on the filtered signals, stay valid bounds; noise bounds are multiplied by the L1 norm

@@ -1,4 +1,4 @@
-"""The BG-LFT expanded graph and the ARRs derived on it (METHOD.md section 4).
+"""The BG-LFT expanded graph and the ARRs derived on it (docs/bg-lft.md).
 
 Every uncertain parameter ``theta = theta_n (1 + delta)`` of an element is pulled out of
 the element as a fictitious modulated source ``w = delta z``: the element keeps its name,
