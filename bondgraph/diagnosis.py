@@ -708,15 +708,9 @@ class Diagnoser:
             found = None
             for shift in shifts:
                 r = res if shift is None else {a: res[a] + shift.get(a, 0.0) for a in names}
-                num = sum(float(np.sum(g[a] * r[a] / scale[a] ** 2)) for a in g)
-                den = sum(float(np.sum(g[a] ** 2 / scale[a] ** 2)) for a in g)
-                if den <= 0.0 or not math.isfinite(den):
+                cost = _least_squares_cost(g, r, scale)
+                if cost is None:
                     continue
-                b = -num / den
-                cost = sum(
-                    float(np.sum(((r[a] + (b * g[a] if a in g else 0.0)) / scale[a]) ** 2))
-                    for a in names
-                )
                 if found is None or cost < found[0]:
                     found = (cost, m, shape, shift)
             return found
@@ -808,15 +802,9 @@ class Diagnoser:
                     else self._signal_jumps(out, raw, steps[0], theta, m, k0, stop, near)
                 )
                 r = res if not shift else {a: res[a] + shift.get(a, 0.0) for a in names}
-                num = sum(float(np.sum(g[a] * r[a] / scale[a] ** 2)) for a in g)
-                den = sum(float(np.sum(g[a] ** 2 / scale[a] ** 2)) for a in g)
-                if den <= 0.0 or not math.isfinite(den):
+                cost = _least_squares_cost(g, r, scale)
+                if cost is None:
                     continue
-                b = -num / den
-                cost = sum(
-                    float(np.sum(((r[a] + (b * g[a] if a in g else 0.0)) / scale[a]) ** 2))
-                    for a in names
-                )
                 if best is None or cost < best[0]:
                     best = (cost, m, theta)
 
@@ -1088,6 +1076,19 @@ def _linear_in_signals(expr: sp.Expr, values) -> list[tuple[str | None, int, flo
         except TypeError:
             return None
     return out
+
+
+def _least_squares_cost(g, r, scale) -> float | None:
+    """sum over every ARR of ((r + b g) / scale)^2 at the weighted least-squares b (ARRs
+    without g keep r); None when g leaves no trace."""
+    num = sum(float(np.sum(g[a] * r[a] / scale[a] ** 2)) for a in g)
+    den = sum(float(np.sum(g[a] ** 2 / scale[a] ** 2)) for a in g)
+    if den <= 0.0 or not math.isfinite(den):
+        return None
+    b = -num / den
+    return sum(
+        float(np.sum(((r[a] + (b * g[a] if a in g else 0.0)) / scale[a]) ** 2)) for a in r
+    )
 
 
 def _weights_scale(a: np.ndarray) -> np.ndarray:
