@@ -210,7 +210,14 @@ def main(argv=None) -> int:
     p.add_argument("--families", nargs="+", default=[f for _, f, _ in FAMILIES])
     p.add_argument("--joints", nargs="+", type=int, default=[1, 2, 3, 4])
     p.add_argument("--figures", action="store_true")
+    p.add_argument("--report", metavar="JSON", help="only report (and draw) a saved run")
     args = p.parse_args(argv)
+    if args.report:
+        doc = json.loads(Path(args.report).read_text())
+        print(report(doc))
+        if args.figures:
+            figures(doc, ROOT / "docs" / "figures")
+        return 0
     t_start = time.perf_counter()
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -398,7 +405,8 @@ def figures(doc, where: Path) -> None:
             j = 3
         m[i, j] += 1
     fig, ax = plt.subplots(figsize=(8.5, 5.5))
-    ax.imshow(m / np.maximum(1, m.sum(axis=1, keepdims=True)), cmap="Blues", vmin=0, vmax=1)
+    ax.imshow(m / np.maximum(1, m.sum(axis=1, keepdims=True)), cmap="Blues", vmin=0, vmax=1,
+              aspect="auto")
     for i in range(m.shape[0]):
         for j in range(m.shape[1]):
             ax.text(j, i, f"{int(m[i, j])}", ha="center", va="center", fontsize=9)
