@@ -73,3 +73,22 @@ def test_a_weaker_motor_constant_is_not_misnamed(paper):
     best = next(c for c in d.consistent if c.fault == "K1")
     assert best.estimate == pytest.approx(-0.2 * 0.043, rel=0.05)
     assert d.onset_estimate >= 3.0  # dated when visible, never before the fault
+
+
+def test_a_digital_controller_plant(paper):
+    # data the ARRs were not derived for: each joint under a 1 kHz computer (zero-order
+    # hold, one sample of delay); the commanded voltage is piecewise constant between the
+    # samples. Healthy: no alarm. An encoder bias: still isolated, its interval holding it.
+    from bondgraph.controllers import Discrete
+
+    ctrl = {k: Discrete(c, period=1e-3, delay=1) for k, c in paper.controllers().items()}
+
+    def run(faults):
+        return paper.simulator.run(
+            paper.trajectory.duration, ctrl, paper.rate, faults=faults, seed=0,
+            x0=paper.initial_state(), rtol=1e-7, atol=1e-9,
+        )
+
+    assert paper.diagnoser(run([])).status == "healthy"
+    d = paper.diagnoser(run([SensorBias("q2", 1e-3, at=6.0)]))
+    assert d.isolated == ["q2"] and d.best.bound[0] <= 1e-3 <= d.best.bound[1]
