@@ -424,8 +424,9 @@ def _isolation_lines(res: ScenarioResult, out: TextIO) -> None:
                 f", guaranteed in [{c.bound[0]:.4g}, {c.bound[1]:.4g}]"
                 if c.bound is not None else ""
             )
+            unit = "(gain - 1)" if c.fault.endswith(":gain") else _unit(c.fault)
             print(f"  consistent: {c.fault} ({c.kind}) = {c.estimate:.4g} "
-                  f"{_unit(c.fault.split(':')[0])}{bound}, fit {c.fit:.3g}", file=out)
+                  f"{unit}{bound}, fit {c.fit:.3g}", file=out)
         ruled = [c for c in d.candidates if not c.consistent][:3]
         for c in ruled:
             print(f"  ruled out:  {c.fault}: {c.reason}", file=out)
