@@ -17,7 +17,7 @@ Examples
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import sympy as sp
@@ -266,17 +266,38 @@ def arm_ifield(
     rows: Sequence[tuple],
     kinds: Sequence[str],
     links: Sequence[Link],
+    params: Mapping[str, ParamLike] | None = None,
 ) -> IField:
     """An I-field for a rigid serial arm from its DH rows and links.
 
-    ``rows`` may use the coordinate names as sympy symbols.
+    ``rows`` may use the coordinate names as sympy symbols.  A link's mass may be a symbol
+    (a payload, an uncertain mass) declared in ``params`` with its value, possibly
+    :class:`~bondgraph.uncertainty.Uncertain`: the mass matrix is affine in every mass,
+    and the ARRs' thresholds then cover the whole declared range.
+
+    Parameters
+    ----------
+    name : str
+    coordinates : sequence of str
+    rows : sequence of (theta, d, a, alpha)
+    kinds : sequence of {"revolute", "prismatic"}
+    links : sequence of Link
+    params : mapping of str to float or Uncertain, optional
+        The symbols used by the links' masses (and inertias), with their values.
+
+    Returns
+    -------
+    IField
 
     Examples
     --------
-    >>> q1 = sp.Symbol("q1")
-    >>> arm_ifield("arm", ["q1"], [(q1, 0, 0.5, 0)], ["revolute"], [Link.point(1, 2.0)])
-    IField('arm', coordinates=('q1',))
+    >>> from bondgraph import Uncertain
+    >>> q1, mp = sp.symbols("q1 mp")
+    >>> arm = arm_ifield("arm", ["q1"], [(q1, 0, 0.5, 0)], ["revolute"],
+    ...                  [Link.point(1, 2.0), Link.point(1, mp)], {"mp": Uncertain(0.5, 0.5)})
+    >>> arm.mass_matrix
+    Matrix([[mp/4 + 1/2]])
     """
     q = [sp.Symbol(c) for c in coordinates]
     M = dh_mass_matrix(rows, kinds, q, links)
-    return IField(name, tuple(coordinates), M)
+    return IField(name, tuple(coordinates), M, params=dict(params or {}))

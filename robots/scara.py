@@ -638,8 +638,54 @@ ARM = {
 }
 GRAVITY = 9.81
 
+#: The declared payload range (kg) at the quill's tip: a point mass moving with the quill,
+#: anywhere in [0, 1] kg.  The ARRs use the middle of the range and their thresholds cover
+#: all of it (``m_payload`` in the arm's mass matrix and in the payload's weight ``Gp4``).
+PAYLOAD_RANGE = (0.0, 1.0)
+#: The symbol of the payload mass, a parameter of the arm's I-field.
+PAYLOAD = "m_payload"
 
-def _arm(robot: Scara):
+
+def payload_parameter(payload_range: tuple[float, float] = PAYLOAD_RANGE):
+    """The payload as an uncertain parameter: the middle of the range, half its width.
+
+    Parameters
+    ----------
+    payload_range : (float, float)
+        Lowest and highest payload (kg), ``0 <= low < high``.
+
+    Returns
+    -------
+    Uncertain
+
+    Raises
+    ------
+    ModelError
+        The range is empty, reversed, negative or not finite (naming ``m_payload``).
+
+    Examples
+    --------
+    >>> payload_parameter((0.0, 1.0))
+    Uncertain(0.5, 0.5)
+    """
+    from bondgraph import Uncertain
+    from bondgraph.errors import ModelError
+
+    try:
+        lo, hi = (float(x) for x in payload_range)
+    except (TypeError, ValueError):
+        raise ModelError(
+            f"payload range of {PAYLOAD!r} must be two numbers (low, high) in kg, "
+            f"got {payload_range!r}"
+        ) from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo < hi):
+        raise ModelError(
+            f"payload range of {PAYLOAD!r} must satisfy 0 <= low < high (kg), got [{lo}, {hi}]"
+        )
+    return Uncertain((lo + hi) / 2, (hi - lo) / 2)
+
+
+def _arm(robot: Scara, payload=None):
     import sympy as sp
 
     from robots.parts import Link, arm_ifield
@@ -653,31 +699,59 @@ def _arm(robot: Scara):
         Link.point(3, 0.0, ARM["I_tool"]),
         Link.point(4, ARM["m_quill"], ARM["I_quill"]),
     ]
+    params = {}
+    if payload is not None:  # a point mass at the quill's tip (frame 4's origin)
+        links.append(Link.point(4, sp.Symbol(PAYLOAD)))
+        params[PAYLOAD] = payload
     kinds = ["revolute", "revolute", "revolute", "prismatic"]
-    return arm_ifield("arm", ["q1", "q2", "q3", "q4"], rows, kinds, links)
+    return arm_ifield("arm", ["q1", "q2", "q3", "q4"], rows, kinds, links, params)
 
 
-def scara_bond_graph(robot: Scara | None = None, preset: str = "paper"):
+def scara_bond_graph(
+    robot: Scara | None = None,
+    preset: str = "paper",
+    payload_range: tuple[float, float] | None = PAYLOAD_RANGE,
+):
     """The SCARA as one bond graph: four servo joints and the arm's I-field.
 
     Joint k has the input ``Uk``, the current sensor ``ik``, the motor speed sensor
     ``omegak`` and the encoder ``qk`` (joint angle, or the quill's stroke d4 for k = 4);
     the arm ``arm`` couples the four load junctions ``jl1..jl4`` with its configuration-
-    dependent mass matrix; gravity ``G4`` acts on the vertical axis.
+    dependent mass matrix; gravity acts on the vertical axis: the quill's own weight ``G4``
+    (a constant effort source) and the payload's weight ``Gp4 = m_payload g`` (a source
+    whose law shares the arm's parameter ``m_payload``).
+
+    Parameters
+    ----------
+    robot : Scara, optional
+    preset : {"paper", "catalog"}
+    payload_range : (float, float) or None
+        The declared payload range in kg (:data:`PAYLOAD_RANGE`, 0 to 1 kg): the payload is
+        the arm's uncertain parameter ``m_payload`` (:func:`payload_parameter`).  None
+        builds the arm without a payload (the model before the payload was declared).
+
+    Returns
+    -------
+    BondGraph
 
     Examples
     --------
     >>> bg = scara_bond_graph(preset="catalog")
     >>> len(bg.of_type(__import__("bondgraph").Df))
     12
+    >>> bg["arm"].parameters
+    {m_payload: Uncertain(0.5, 0.5)}
     """
-    from bondgraph import BondGraph
+    import sympy as sp
+
+    from bondgraph import BondGraph, MSe
     from robots.parts import SensorSpec, servo_joint
 
     robot = robot or Scara()
     p = scara_preset(preset)
+    payload = None if payload_range is None else payload_parameter(payload_range)
     bg = BondGraph(f"scara_{p.name}")
-    bg.add(_arm(robot))
+    bg.add(_arm(robot, payload))
     for k in (1, 2, 3, 4):
         linear = k == 4
         sensors = SensorSpec(
@@ -694,6 +768,10 @@ def scara_bond_graph(robot: Scara | None = None, preset: str = "paper"):
         )
         bg.include(sub, suffix=str(k))
         bg.connect(f"jl{k}", "arm")
+    if payload is not None:
+        m = sp.Symbol(PAYLOAD)
+        bg.add(MSe("Gp4", law=m * sp.Float(GRAVITY), params={PAYLOAD: payload}))
+        bg.connect("Gp4", "jl4")
     return bg
 
 

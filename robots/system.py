@@ -26,9 +26,19 @@ import numpy as np
 from bondgraph import Simulator, Trajectory
 from bondgraph.controllers import PI, PIV
 from bondgraph.diagnosis import Diagnoser
+from bondgraph.errors import ModelError
 from bondgraph.faults import Fault
 from bondgraph.uncertainty import nominal_value
-from robots.scara import ARM, GRAVITY, Scara, scara_bond_graph, scara_preset
+from robots.scara import (
+    ARM,
+    GRAVITY,
+    PAYLOAD,
+    PAYLOAD_RANGE,
+    Scara,
+    payload_parameter,
+    scara_bond_graph,
+    scara_preset,
+)
 from robots.trajectory import drilling_task
 
 __all__ = ["ScaraSystem", "joint_gains"]
@@ -69,6 +79,17 @@ def joint_gains(preset, ratio: float, inertia: float) -> _Gains:
     kp = w**2 / g
     kv = max(0.0, (2 * preset.damping * w - b / J) / g)
     return _Gains(kp, kp * w / 10, kv, ratio)
+
+
+def _check_payload(payload: object) -> float:
+    """A true payload (kg): a finite number >= 0, else a ModelError naming m_payload."""
+    try:
+        value = float(payload)
+    except (TypeError, ValueError):
+        raise ModelError(f"payload {PAYLOAD!r} must be a number of kg, got {payload!r}") from None
+    if not (math.isfinite(value) and value >= 0.0):
+        raise ModelError(f"payload {PAYLOAD!r} must be finite and >= 0 kg, got {value}")
+    return value
 
 
 class _Reference:
@@ -116,15 +137,40 @@ class ScaraSystem:
     robot : Scara, optional
     rate : float
         Sensor sampling rate (Hz).
+    payload : float, optional
+        The true payload at the quill's tip in the plant (kg); by default the middle of the
+        declared range (the diagnosis model's nominal value).  A payload outside
+        ``payload_range`` breaks the diagnosis' assumptions on purpose.
+    payload_range : (float, float)
+        The payload range declared to the diagnosis (kg), :data:`robots.scara.PAYLOAD_RANGE`.
+
+    Raises
+    ------
+    ModelError
+        The payload is negative or not finite, or the range is not valid (naming
+        ``m_payload``).
+
+    Examples
+    --------
+    >>> ScaraSystem("catalog", payload=1.5).payload
+    1.5
     """
 
     def __init__(
-        self, preset: str = "paper", robot: Scara | None = None, rate: float = 1000.0
+        self,
+        preset: str = "paper",
+        robot: Scara | None = None,
+        rate: float = 1000.0,
+        payload: float | None = None,
+        payload_range: tuple[float, float] = PAYLOAD_RANGE,
     ) -> None:
         self.robot = robot or Scara()
         self.preset = scara_preset(preset)
         self.rate = rate
-        self.graph = scara_bond_graph(self.robot, preset)
+        self.payload_range = tuple(float(x) for x in payload_range)
+        nominal_payload = payload_parameter(self.payload_range).nominal
+        self.payload = nominal_payload if payload is None else _check_payload(payload)
+        self.graph = scara_bond_graph(self.robot, preset, self.payload_range)
         p = self.preset
         layout_home = None
         if p.descent is not None:
@@ -184,9 +230,12 @@ class ScaraSystem:
         return p.gear4 * 2 * math.pi / p.lead if k == 4 else p.gear
 
     def _inertia(self, k: int) -> float:
+        """M_kk at the first pose with the nominal payload: the controllers' design model."""
         arm = self.graph["arm"]
         q0 = self.trajectory.joints(0.0).q
-        M = arm.mass(list(q0))
+        M = arm.mass(list(q0)).xreplace(
+            {s: float(nominal_value(v)) for s, v in arm.parameters.items()}
+        )
         return float(M[k - 1, k - 1])
 
     @cached_property
@@ -217,13 +266,17 @@ class ScaraSystem:
                 )
         return out
 
-    def initial_state(self) -> dict[str, float]:
-        """At rest on the task's first pose, the quill held against gravity."""
+    def initial_state(self, payload: float | None = None) -> dict[str, float]:
+        """At rest on the task's first pose, the quill and its payload held against gravity.
+
+        ``payload`` (kg) defaults to the plant's (:attr:`payload`).
+        """
+        payload = self.payload if payload is None else payload
         q0 = self.trajectory.joints(0.0).q
         x0 = {f"x_jl{k}": float(q0[k - 1]) for k in (1, 2, 3, 4)}
         m = self.preset.motor
         K, Ra, La = (float(nominal_value(x)) for x in (m.K, m.Ra, m.La))
-        i_hold = -ARM["m_quill"] * GRAVITY / self.ratio(4) / K
+        i_hold = -(ARM["m_quill"] + payload) * GRAVITY / self.ratio(4) / K
         x0["p_La4"] = La * i_hold
         x0["z_U4_0"] = Ra * i_hold / self.gains[4].ki
         return x0
@@ -235,8 +288,12 @@ class ScaraSystem:
         t_end: float | None = None,
         params=None,
     ) -> Trajectory:
-        """Simulate the task (with faults) and sample the sensors."""
+        """Simulate the task (with faults) and sample the sensors.
+
+        The plant carries :attr:`payload` unless ``params`` gives ``m_payload``.
+        """
         t_end = t_end or self.trajectory.duration
+        params = {PAYLOAD: self.payload, **dict(params or {})}
         return self.simulator.run(
             t_end,
             self.controllers(),
@@ -244,7 +301,7 @@ class ScaraSystem:
             faults=faults,
             params=params,
             seed=seed,
-            x0=self.initial_state(),
+            x0=self.initial_state(_check_payload(params[PAYLOAD])),
             rtol=1e-7,
             atol=1e-9,
         )
