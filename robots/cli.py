@@ -107,6 +107,14 @@ def _parser() -> argparse.ArgumentParser:
         "change:PARAM:DELTA@T, factor:PARAM:FACTOR@T, actuator:INPUT:OFFSET@T or "
         "actuator-gain:INPUT:GAIN@T, e.g. bias:q2:0.001@6, factor:K1:0.8@3, actuator:U2:-3@6",
     )
+    p.add_argument(
+        "--payload",
+        metavar="KG",
+        type=float,
+        default=None,
+        help="the true payload at the quill's tip in the plant, in kg (default: the middle "
+        "of the declared range 0..1 kg); outside the range the diagnosis' assumptions break",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     return p
@@ -518,10 +526,13 @@ def _print_scenario(system, res: ScenarioResult, out: TextIO) -> None:
 # -- the jobs ------------------------------------------------------------------------------
 
 
-def _build_system(preset: str, progress: _Progress):
+def _build_system(preset: str, progress: _Progress, payload: float | None = None):
     from robots.system import ScaraSystem
 
-    system = progress(f"building the SCARA model (preset {preset})", lambda: ScaraSystem(preset))
+    system = progress(
+        f"building the SCARA model (preset {preset})",
+        lambda: ScaraSystem(preset, payload=payload),
+    )
     progress("deriving the ARRs and their BG-LFT thresholds", lambda: system.arrs)
     progress("compiling the simulator", lambda: system.simulator)
     return system
@@ -531,7 +542,7 @@ def _run_one(args: argparse.Namespace, err: TextIO | None, out: TextIO) -> int:
     faults = list(args.fault or [])
     faulty = bool(faults) or SCENARIOS[args.scenario] is not None
     progress = _Progress(4 + faulty, err)
-    system = _build_system(args.preset, progress)
+    system = _build_system(args.preset, progress, args.payload)
     healthy = None
     if faulty:
         healthy = progress(
@@ -555,10 +566,28 @@ def _run_one(args: argparse.Namespace, err: TextIO | None, out: TextIO) -> int:
         )
     progress.done()
     if args.json:
-        out.write(json.dumps(scenario_json(res), allow_nan=False) + "\n")
+        doc = scenario_json(res)
+        doc["payload"] = _payload_json(system)
+        out.write(json.dumps(doc, allow_nan=False) + "\n")
     else:
         _print_scenario(system, res, out)
+        print(_payload_line(system), file=out)
     return 0
+
+
+def _payload_json(system) -> dict:
+    """The plant's true payload against the declared range (what the run assumed)."""
+    lo, hi = system.payload_range
+    return {"kg": system.payload, "declared": [lo, hi], "inside": lo <= system.payload <= hi}
+
+
+def _payload_line(system) -> str:
+    lo, hi = system.payload_range
+    where = "inside" if lo <= system.payload <= hi else "OUTSIDE"
+    line = f"Payload in the plant: {system.payload:g} kg, {where} the declared {lo:g}..{hi:g} kg"
+    if where == "OUTSIDE":
+        line += " (the diagnosis' assumptions do not hold: alarms are expected)"
+    return line
 
 
 def _main_job(args: argparse.Namespace, err: TextIO | None, out: TextIO) -> int:
@@ -567,7 +596,7 @@ def _main_job(args: argparse.Namespace, err: TextIO | None, out: TextIO) -> int:
     out_dir = Path(args.out if args.out is not None else DEFAULT_OUT)
     out_dir.mkdir(parents=True, exist_ok=True)  # fail before the work, not after it
     progress = _Progress(4 + len(SCENARIOS), err)
-    system = _build_system(args.preset, progress)
+    system = _build_system(args.preset, progress, args.payload)
     healthy = progress(
         "scenario healthy: simulating and diagnosing",
         lambda: run_scenario(system, "healthy", seed=args.seed),
@@ -591,6 +620,7 @@ def _main_job(args: argparse.Namespace, err: TextIO | None, out: TextIO) -> int:
         f"{', '.join(SCENARIOS)}; sensor noise seed {args.seed}",
         file=out,
     )
+    print(_payload_line(system), file=out)
     print(rule, file=out)
     _print_arrs(system, out)
     print(rule, file=out)
