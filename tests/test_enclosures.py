@@ -100,8 +100,9 @@ def test_one_parameter_one_percent_beyond_its_bound_alarms(corner_sweep):
 
 
 def test_the_scara_over_its_motor_parameter_box():
-    """SCARA: the 32 vertices of the five motor parameters, taken by all four joints at once
-    (each ARR reads one joint's), and 16 random draws; 0.2 s of the task."""
+    """SCARA: the 64 vertices of the five motor parameters, taken by all four joints at once
+    (each ARR reads one joint's), and of the payload, and 16 random draws; 0.2 s of the
+    task."""
     from robots.system import ScaraSystem
 
     system = ScaraSystem("paper")
@@ -125,8 +126,9 @@ def test_the_scara_over_its_motor_parameter_box():
 
     names = ("Jm", "K", "La", "Ra", "fm")
     corners = []
-    for c in itertools.product((0, 1), repeat=len(names)):
-        point = {}
+    for *c, heavy in itertools.product((0, 1), repeat=len(names) + 1):
+        # the arm's declared payload range is a sixth side of the box (0 or 1 kg)
+        point = {"m_payload": box["m_payload"].upper if heavy else box["m_payload"].lower}
         for k in (1, 2, 3, 4):
             for n, side in zip(names, c, strict=True):
                 u = box[f"{n}{k}"]
