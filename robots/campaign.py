@@ -37,27 +37,34 @@ from bondgraph.campaign import (
     FaultFamily,
     RunSpec,
     alarm_summary,
+    clopper_pearson,
     draw_runs,
     run_campaign,
     save_figures,
 )
 from bondgraph.errors import BondGraphError
 from bondgraph.uncertainty import Uncertain, nominal_value
-from robots.scara import scara_bond_graph
+from robots.scara import PAYLOAD, scara_bond_graph
 from robots.scenarios import SCENARIOS
 from robots.system import ScaraSystem
 
 __all__ = [
+    "COULOMB_JOINT",
+    "EFFECTS",
     "FAMILIES",
     "MAGNITUDES",
     "ONSET",
     "POSITIVE_FLOOR",
+    "HonestSpec",
+    "HonestWorker",
     "ScaraWorker",
     "add_campaign_arguments",
     "campaign_main",
     "campaign_report",
     "default_specs",
     "diagnose",
+    "honest_report",
+    "honest_specs",
     "positive_limits",
     "scara_system",
 ]
@@ -84,7 +91,26 @@ POSITIVE_FLOOR = 0.1
 #: End of joint 2's motion inside the onset window (s), splitting the onset statistics.
 MOTION_END = 6.5
 
+#: Unmodelled effects of the honest-plant study (healthy runs) and the levels swept:
+#: ``payload``, kg beyond the top of the declared range; ``coulomb``, the Coulomb friction
+#: torque (N m) on joint :data:`COULOMB_JOINT`, which the model does not have;
+#: ``noise-gaussian`` and ``noise-laplace``, sensor noise with tails beyond the declared
+#: bounds (``simulate(noise=...)``: normal with sd b/2, Laplace with scale b/3; one level,
+#: 1); ``discrete``, the controllers run by a computer every ``level`` s, one sample of
+#: delay, the encoders read through the ADC at their resolution, the output held.
+EFFECTS: dict[str, tuple[float, ...]] = {
+    "payload": (0.05, 0.1, 0.2, 0.3, 0.5, 1.0),
+    "coulomb": (0.01, 0.02, 0.05, 0.1, 0.2, 0.5),
+    "noise-gaussian": (1.0,),
+    "noise-laplace": (1.0,),
+    "discrete": (0.001, 0.002, 0.005, 0.01),
+}
+
+#: The joint that gets the unmodelled Coulomb friction.
+COULOMB_JOINT = 2
+
 _SYSTEMS: dict[str, ScaraSystem] = {}
+_PLANTS: dict[tuple[str, str], Any] = {}
 
 
 def scara_system(preset: str = "paper") -> ScaraSystem:
@@ -197,6 +223,9 @@ def _healthy_count(runs: int) -> int:
 def positive_limits(graph, floor: float = POSITIVE_FLOOR) -> dict[str, tuple[float, float]]:
     """Narrower boxes for the positive parameters whose uncertainty interval reaches 0.
 
+    The payload (``m_payload``, 0 to 1 kg) is not one of them: an empty quill is a plant
+    the simulator takes, and the campaigns draw the payload over its whole range.
+
     Examples
     --------
     >>> positive_limits(scara_bond_graph(preset="paper"))["Jm2"]
@@ -206,6 +235,8 @@ def positive_limits(graph, floor: float = POSITIVE_FLOOR) -> dict[str, tuple[flo
     """
     out = {}
     for sym, v in graph.parameters().items():
+        if str(sym) == PAYLOAD:  # no payload at all is a plant like any other
+            continue
         if isinstance(v, Uncertain) and v.nominal > 0 and v.lower <= 0:
             out[str(sym)] = (floor * v.nominal, v.upper)
     return out
@@ -246,6 +277,257 @@ def default_specs(
         limits=positive_limits(graph),
         seed=seed,
     )
+
+
+# -- honest plants: false alarms inside and outside the assumptions -------------------------
+
+
+@dataclass(frozen=True)
+class HonestSpec(RunSpec):
+    """A healthy run of the honest-plant study: a :class:`RunSpec` and an unmodelled effect.
+
+    ``effect`` is ``"none"`` (every assumption of the diagnosis holds: parameters and the
+    payload inside their declared ranges, noise inside the sensors' bounds, a continuous
+    controller) or a key of :data:`EFFECTS`, at ``level``.
+
+    Examples
+    --------
+    >>> HonestSpec(0, 7, {}, "nominal", effect="coulomb", level=0.1).to_row()["effect"]
+    'coulomb'
+    """
+
+    effect: str = "none"
+    level: float | None = None
+
+    def to_row(self) -> dict[str, Any]:
+        """The spec's columns, with ``effect``, ``level`` and ``inside``."""
+        row = super().to_row()
+        row.update(effect=self.effect, level=self.level, inside=self.effect == "none")
+        return row
+
+
+def honest_specs(
+    runs: int,
+    seed: int = 0,
+    preset: str = "paper",
+    effects: dict[str, tuple[float, ...]] | None = None,
+) -> list[HonestSpec]:
+    """The honest-plant study: ``runs`` healthy runs inside the assumptions and per level.
+
+    Parameters
+    ----------
+    runs : int
+        Runs per cell: inside the assumptions, and each effect at each level.
+    seed : int
+    preset : {"paper", "catalog"}
+    effects : mapping of str to levels, optional
+        :data:`EFFECTS` by default (a subset of its keys, with any levels).
+
+    Returns
+    -------
+    list of HonestSpec
+        Every run draws its parameters (motors and payload) inside the box, uniformly or at
+        a corner, as :func:`default_specs`; the ``payload`` effect then replaces the drawn
+        payload.
+
+    Raises
+    ------
+    ValueError
+        ``runs`` below 1, or an unknown effect (naming it).
+
+    Examples
+    --------
+    >>> specs = honest_specs(2, effects={"coulomb": (0.1, 0.2)})
+    >>> [(s.effect, s.level) for s in specs]
+    [('none', None), ('none', None), ('coulomb', 0.1), ('coulomb', 0.1), ('coulomb', 0.2), \
+('coulomb', 0.2)]
+    """
+    effects = dict(EFFECTS if effects is None else effects)
+    unknown = sorted(set(effects) - set(EFFECTS))
+    if unknown:
+        raise ValueError(f"unknown effect(s) {', '.join(unknown)}: use {', '.join(EFFECTS)}")
+    if runs < 1:
+        raise ValueError(f"runs per cell must be >= 1, got {runs}")
+    cells: list[tuple[str, float | None]] = [("none", None)]
+    cells += [(e, float(x)) for e, levels in effects.items() for x in levels]
+    graph = scara_bond_graph(preset=preset)
+    base = draw_runs(
+        graph,
+        healthy=runs * len(cells),
+        faulty=0,
+        draw="mixed",
+        limits=positive_limits(graph),
+        seed=seed,
+    )
+    out = []
+    for k, spec in enumerate(base):
+        effect, level = cells[k // runs]
+        out.append(
+            HonestSpec(spec.index, spec.seed, spec.params, spec.draw, effect=effect, level=level)
+        )
+    return out
+
+
+def _coulomb_plant(system: ScaraSystem):
+    """The SCARA with Coulomb friction ``Fc sign(v)`` (tanh-smoothed) on one joint."""
+    key = (system.preset.name, "coulomb")
+    if key not in _PLANTS:
+        import sympy as sp
+
+        from bondgraph import R, Simulator, flow
+
+        k = COULOMB_JOINT
+        ts = [i / 100 for i in range(int(system.trajectory.duration * 100) + 1)]
+        peak = max(abs(x) for x in system.trajectory.joints(ts).qdot[:, k - 1])
+        width = peak / 100  # sign(v) smoothed over 1 % of the joint's peak speed
+        graph = scara_bond_graph(system.robot, system.preset.name, system.payload_range)
+        fc = sp.Symbol(f"Fc{k}")
+        graph.add(R(f"Fc{k}", effort_law=fc * sp.tanh(flow / width), params={f"Fc{k}": 0.0}))
+        graph.connect(f"jl{k}", f"Fc{k}")
+        _PLANTS[key] = Simulator(graph)
+    return _PLANTS[key]
+
+
+def _discrete_controllers(system: ScaraSystem, period: float, payload: float) -> dict:
+    from bondgraph.controllers import Discrete
+
+    p = system.preset
+    out = {}
+    for name, c in system.controllers().items():
+        k = int(name[1:])
+        adc = {f"q{k}": p.stroke_resolution if k == 4 else p.angle_resolution}
+        initial = system.hold_voltage(payload) if k == 4 else 0.0
+        out[name] = Discrete(c, period, delay=1, adc=adc, initial=initial)
+    return out
+
+
+@dataclass(frozen=True)
+class HonestWorker:
+    """One healthy run of the honest-plant study: ``HonestWorker(preset)(spec) -> row``.
+
+    The plant gets the spec's unmodelled effect; the diagnosis is the usual one (nominal
+    model, declared bounds, the filter).  Columns: :func:`~bondgraph.campaign.alarm_summary`
+    (every alarm of a healthy run is false), ``max_ratio`` and ``max_ratio_arr`` (the largest
+    |r|/a over the run and its ARR), ``payload`` (the plant's, kg), ``t_simulate``.
+
+    Parameters
+    ----------
+    preset : {"paper", "catalog"}
+    """
+
+    preset: str = "paper"
+
+    def __call__(self, spec: RunSpec) -> dict[str, Any]:
+        system = scara_system(self.preset)
+        effect = getattr(spec, "effect", "none")
+        level = getattr(spec, "level", None)
+        params = dict(spec.params)
+        params.setdefault(PAYLOAD, system.payload)
+        options: dict[str, Any] = {}
+        if effect == "payload":
+            params[PAYLOAD] = system.payload_range[1] + level
+        elif effect == "coulomb":
+            options["plant"] = _coulomb_plant(system)
+            params[f"Fc{COULOMB_JOINT}"] = level
+        elif effect.startswith("noise-"):
+            options["noise"] = effect.removeprefix("noise-")
+        elif effect == "discrete":
+            options["controllers"] = _discrete_controllers(system, level, params[PAYLOAD])
+        elif effect != "none":
+            raise ValueError(f"unknown effect {effect!r}: use none or {', '.join(EFFECTS)}")
+        t0 = time.perf_counter()
+        run = system.run(spec.faults, seed=spec.seed, params=params, **options)
+        t1 = time.perf_counter()
+        ev = system.evaluate(run)
+        row = alarm_summary(ev, None)
+        ratios = {n: ev.max_ratio(n) for n in ev.names}
+        worst = max(ratios, key=ratios.get)
+        row.update(
+            max_ratio=ratios[worst],
+            max_ratio_arr=worst,
+            payload=params[PAYLOAD],
+            t_simulate=t1 - t0,
+        )
+        return row
+
+
+def _rate_entry(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    ok = [r for r in rows if not r.get("error")]
+    k = sum(bool(r["false_alarm"]) for r in ok)
+    arrs = sorted({a for r in ok for a in (r.get("false_alarm_arrs") or "").split(";") if a})
+    ratios = [r["max_ratio"] for r in ok if r.get("max_ratio") is not None]
+    return {
+        "runs": len(ok),
+        "false_alarms": k,
+        "false_alarm_rate": k / len(ok) if ok else None,
+        "ci95": list(clopper_pearson(k, len(ok))) if ok else None,
+        "arrs": arrs,
+        "max_ratio": max(ratios) if ratios else None,
+        "errors": len(rows) - len(ok),
+    }
+
+
+def honest_report(table: CampaignTable) -> dict[str, Any]:
+    """False alarms inside the assumptions and outside them, as separate figures.
+
+    Returns
+    -------
+    dict
+        ``inside``: runs, false alarms, rate and its Clopper-Pearson 95 % interval, the
+        ARRs that fired, the largest |r|/a (the rate must be 0); ``outside``: per effect,
+        ``levels`` (the same figures per level, in increasing order), ``alarms_start`` (the
+        smallest level with a false alarm, None if none), ``last_silent`` (the largest level
+        below it without one: the margin lies between the two), ``max_ratio_by_level``.
+
+    Examples
+    --------
+    >>> rows = [{"effect": "none", "level": None, "false_alarm": False, "max_ratio": 0.5},
+    ...         {"effect": "payload", "level": 0.1, "false_alarm": False, "max_ratio": 0.9},
+    ...         {"effect": "payload", "level": 0.3, "false_alarm": True, "max_ratio": 1.2}]
+    >>> rep = honest_report(CampaignTable(rows))
+    >>> rep["inside"]["false_alarm_rate"], rep["outside"]["payload"]["alarms_start"]
+    (0.0, 0.3)
+    """
+    inside = [r for r in table.rows if r.get("effect", "none") == "none"]
+    outside: dict[str, Any] = {}
+    for effect in dict.fromkeys(r["effect"] for r in table.rows if r.get("effect") != "none"):
+        rows = [r for r in table.rows if r.get("effect") == effect]
+        levels = sorted({r["level"] for r in rows})
+        entries = [{"level": x, **_rate_entry([r for r in rows if r["level"] == x])}
+                   for x in levels]  # fmt: skip
+        start = next((e["level"] for e in entries if e["false_alarms"]), None)
+        silent = [e["level"] for e in entries if start is None or e["level"] < start]
+        outside[effect] = {
+            "levels": entries,
+            "alarms_start": start,
+            "last_silent": silent[-1] if silent and start is not None else None,
+            "max_ratio_by_level": {str(e["level"]): e["max_ratio"] for e in entries},
+        }
+    return {"inside": _rate_entry(inside), "outside": outside}
+
+
+def _honest_text(report: dict[str, Any], preset: str, wall: float | None) -> str:
+    ins = report["inside"]
+    lines = [
+        f"SCARA honest-plant study ({preset}), {_fmt(wall, '.1f')} s",
+        f"inside the assumptions: {ins['false_alarms']} false alarms in {ins['runs']} runs "
+        f"(95 % upper bound {_fmt((ins['ci95'] or [None, None])[1])}), max |r|/a "
+        f"{_fmt(ins['max_ratio'])}",
+        "outside them:",
+    ]
+    for effect, e in report["outside"].items():
+        cells = ", ".join(
+            f"{x['level']:g}: {x['false_alarms']}/{x['runs']} (max {_fmt(x['max_ratio'])})"
+            for x in e["levels"]
+        )
+        start = e["alarms_start"]
+        where = (
+            "no alarm at any level"
+            if start is None
+            else f"alarms start at {start:g} (none at {_fmt(e['last_silent'], 'g')})"
+        )
+        lines.append(f"  {effect}: {cells}; {where}")
+    return "\n".join(lines)
 
 
 def _onset_split(table: CampaignTable) -> dict[str, Any]:
@@ -410,6 +692,13 @@ def add_campaign_arguments(parser: argparse.ArgumentParser) -> argparse.Argument
         default="csv",
         help="table format (parquet needs pyarrow)",
     )
+    parser.add_argument(
+        "--honest",
+        action="store_true",
+        help="the honest-plant study instead: healthy runs inside the assumptions and with "
+        "unmodelled effects (payload beyond its range, Coulomb friction, noise beyond the "
+        "bounds, a discrete controller); --runs is then the number of runs per cell",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
 
@@ -426,6 +715,8 @@ def campaign_main(args: argparse.Namespace) -> int:
             raise ValueError(f"--runs must be >= 1, got {args.runs}")
         if args.workers is not None and args.workers < 1:
             raise ValueError(f"--workers must be >= 1, got {args.workers}")
+        if getattr(args, "honest", False):
+            return _honest_main(args)
         specs = default_specs(args.runs, args.seed, args.preset, args.healthy)
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
@@ -456,4 +747,33 @@ def campaign_main(args: argparse.Namespace) -> int:
         print(json.dumps(report, indent=2))
     else:
         print(_text(report))
+    return 0
+
+
+def _honest_main(args: argparse.Namespace) -> int:
+    specs = honest_specs(args.runs, args.seed, args.preset)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if args.scheduler is None:
+        scara_system(args.preset)
+    table = run_campaign(
+        specs,
+        HonestWorker(args.preset),
+        workers=args.workers,
+        scheduler=args.scheduler,
+        progress=not args.quiet,
+    )
+    path = table.save(out / f"honest.{args.format}")
+    report = {
+        "preset": args.preset,
+        "seed": args.seed,
+        "runs_per_cell": args.runs,
+        "wall_time": table.wall_time,
+        **honest_report(table),
+        "table": str(path),
+    }
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(_honest_text(report, args.preset, table.wall_time))
     return 0

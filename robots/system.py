@@ -281,29 +281,56 @@ class ScaraSystem:
         x0["z_U4_0"] = Ra * i_hold / self.gains[4].ki
         return x0
 
+    def hold_voltage(self, payload: float | None = None) -> float:
+        """The quill motor's voltage that holds the quill and ``payload`` at rest (V).
+
+        Examples
+        --------
+        >>> s = ScaraSystem("catalog", payload=0.0)
+        >>> round(s.hold_voltage(), 3)   # Ra (m_quill g) / (ratio K): 8.13 x 9.81 / 503 / 0.043
+        -3.69
+        """
+        payload = self.payload if payload is None else payload
+        m = self.preset.motor
+        K, Ra = (float(nominal_value(x)) for x in (m.K, m.Ra))
+        return -Ra * (ARM["m_quill"] + payload) * GRAVITY / self.ratio(4) / K
+
     def run(
         self,
         faults: Sequence[Fault] = (),
         seed: int | None = 0,
         t_end: float | None = None,
         params=None,
+        *,
+        noise: bool | str = True,
+        controllers: dict[str, object] | None = None,
+        plant: Simulator | None = None,
     ) -> Trajectory:
         """Simulate the task (with faults) and sample the sensors.
 
-        The plant carries :attr:`payload` unless ``params`` gives ``m_payload``.
+        The plant carries :attr:`payload` unless ``params`` gives ``m_payload``.  For
+        robustness studies (:mod:`robots.campaign`): ``noise`` is the sensor-noise model
+        of :func:`bondgraph.simulate` (``"gaussian"`` and ``"laplace"`` go beyond the
+        bounds), ``controllers`` replaces :meth:`controllers` (a discrete one, say) and
+        ``plant`` the compiled :attr:`simulator` (a plant with unmodelled effects whose
+        state names include the SCARA's).
         """
         t_end = t_end or self.trajectory.duration
         params = {PAYLOAD: self.payload, **dict(params or {})}
-        return self.simulator.run(
+        x0 = self.initial_state(_check_payload(params[PAYLOAD]))
+        if controllers is not None:  # their states are theirs: only the plant's start here
+            x0 = {k: v for k, v in x0.items() if not k.startswith("z_")}
+        return (plant or self.simulator).run(
             t_end,
-            self.controllers(),
+            self.controllers() if controllers is None else controllers,
             self.rate,
             faults=faults,
             params=params,
             seed=seed,
-            x0=self.initial_state(_check_payload(params[PAYLOAD])),
+            x0=x0,
             rtol=1e-7,
             atol=1e-9,
+            noise=noise,
         )
 
     def evaluate(self, run: Trajectory, **options):
