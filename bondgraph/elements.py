@@ -1069,6 +1069,10 @@ class IField(Element):
     mass_matrix : sympy Matrix
         Symmetric, positive definite, a function of the coordinates and of ``params``.
     params : mapping of str to value
+        The parameters of the mass matrix (masses, inertias, a payload), each a number or
+        an :class:`~bondgraph.uncertainty.Uncertain`: an uncertain one enters the ARRs'
+        thresholds (the mass matrix is affine in masses, so its bound is exact), and each
+        is a fault candidate of the signature matrix.
 
     Examples
     --------
@@ -1129,21 +1133,52 @@ class IField(Element):
     def parameters(self) -> dict[sp.Symbol, ParamLike | None]:
         return {sp.Symbol(k): v for k, v in self.params}
 
-    def mass(self, q) -> sp.Matrix:
-        """M(q) with the coordinates replaced by ``q``."""
-        return sp.Matrix(
-            self.mass_matrix.xreplace(dict(zip(self.coordinate_symbols, q, strict=True)))
-        )
+    def mass(self, q, nominal: bool = True) -> sp.Matrix:
+        """M(q) with the coordinates replaced by ``q``.
+
+        Parameters
+        ----------
+        q : sequence
+            Values (or expressions) of the coordinates, in port order.
+        nominal : bool
+            True (the default): the parameters with a value take it (the nominal value of
+            an :class:`~bondgraph.uncertainty.Uncertain` one), so that numbers give a
+            number; False: they stay symbols (as in the ARRs, whose thresholds cover an
+            uncertain mass or payload over its whole range).
+
+        Returns
+        -------
+        sympy.Matrix
+
+        Examples
+        --------
+        >>> import sympy as sp
+        >>> from bondgraph import Uncertain
+        >>> m = sp.Symbol("m")
+        >>> arm = IField("arm", ("q1",), sp.Matrix([[1 + m]]), params={"m": Uncertain(0.5, 0.5)})
+        >>> arm.mass([0.0]), arm.mass([0.0], nominal=False)
+        (Matrix([[1.5]]), Matrix([[m + 1]]))
+        """
+        M = self.mass_matrix.xreplace(dict(zip(self.coordinate_symbols, q, strict=True)))
+        if nominal:
+            M = M.xreplace(
+                {
+                    sp.Symbol(k): sp.Float(getattr(v, "nominal", v))
+                    for k, v in self.params
+                    if v is not None
+                }
+            )
+        return sp.Matrix(M)
 
     def coenergy(self, v, q) -> sp.Expr:
-        """T*(q, v) = v^T M(q) v / 2."""
+        """T*(q, v) = v^T M(q) v / 2 (the parameters as symbols)."""
         v = sp.Matrix(v)
-        return (v.T * self.mass(q) * v)[0, 0] / 2
+        return (v.T * self.mass(q, nominal=False) * v)[0, 0] / 2
 
     def lagrange_forces(self, v, q, time: sp.Symbol = t) -> list[sp.Expr]:
         """``d/dt (M(q) v)_k - dT*/dq_k`` for velocities and coordinates given in time."""
         v = sp.Matrix(v)
-        p = self.mass(q) * v
+        p = self.mass(q, nominal=False) * v
         out = []
         for k, qk in enumerate(self.coordinate_symbols):
             dM = sp.Matrix(sp.diff(self.mass_matrix, qk)).xreplace(

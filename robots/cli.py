@@ -566,19 +566,11 @@ def _run_one(args: argparse.Namespace, err: TextIO | None, out: TextIO) -> int:
         )
     progress.done()
     if args.json:
-        doc = scenario_json(res)
-        doc["payload"] = _payload_json(system)
-        out.write(json.dumps(doc, allow_nan=False) + "\n")
+        out.write(json.dumps(scenario_json(res), allow_nan=False) + "\n")
     else:
         _print_scenario(system, res, out)
         print(_payload_line(system), file=out)
     return 0
-
-
-def _payload_json(system) -> dict:
-    """The plant's true payload against the declared range (what the run assumed)."""
-    lo, hi = system.payload_range
-    return {"kg": system.payload, "declared": [lo, hi], "inside": lo <= system.payload <= hi}
 
 
 def _payload_line(system) -> str:

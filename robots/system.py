@@ -233,10 +233,7 @@ class ScaraSystem:
         """M_kk at the first pose with the nominal payload: the controllers' design model."""
         arm = self.graph["arm"]
         q0 = self.trajectory.joints(0.0).q
-        M = arm.mass(list(q0)).xreplace(
-            {s: float(nominal_value(v)) for s, v in arm.parameters.items()}
-        )
-        return float(M[k - 1, k - 1])
+        return float(arm.mass(list(q0))[k - 1, k - 1])
 
     @cached_property
     def gains(self) -> dict[int, _Gains]:

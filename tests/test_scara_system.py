@@ -32,7 +32,7 @@ def test_mass_matrix_of_the_arm_by_hand():
     r1, r2 = robot.r1, robot.r2
     m1, m2, mw, mq = ARM["m1"], ARM["m2"], ARM["m_wrist"], ARM["m_quill"]
     It, Iq = ARM["I_tool"], ARM["I_quill"]
-    arm = scara_bond_graph(robot)["arm"]
+    arm = scara_bond_graph(robot, payload_range=None)["arm"]  # the payload: test_payload.py
     for q2 in (0.0, 0.7, -2.1):
         c2 = np.cos(q2)
         # rods about their ends: m L^2 / 3; link 2's centre at r2/2 from the elbow
