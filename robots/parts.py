@@ -24,7 +24,8 @@ import sympy as sp
 
 from bondgraph import GY, TF, BondGraph, Df, I, MSe, One, R, Se
 from bondgraph.elements import IField
-from bondgraph.uncertainty import ParamLike, nominal_value
+from bondgraph.errors import ModelError
+from bondgraph.uncertainty import ParamLike, Uncertain, nominal_value
 
 __all__ = [
     "Link",
@@ -79,7 +80,7 @@ def servo_joint(
     motor: MotorParams,
     gear: ParamLike,
     *,
-    screw_lead: float | None = None,
+    screw_lead: float | Uncertain | None = None,
     sensors: SensorSpec = SensorSpec(),
     gravity: float | None = None,
 ) -> BondGraph:
@@ -97,8 +98,10 @@ def servo_joint(
     ----------
     motor : MotorParams
     gear : float or Uncertain
-    screw_lead : float, optional
-        Lead of the screw in m per revolution (a prismatic joint).
+    screw_lead : float or Uncertain, optional
+        Lead of the screw in m per revolution (a prismatic joint).  An uncertain lead
+        in [L, U] gives the screw's ratio the interval [2 pi / U, 2 pi / L] around
+        2 pi / lead (an asymmetric ``Uncertain``), which the thresholds then cover.
     sensors : SensorSpec
     gravity : float, optional
         The generalised gravity force on the joint (N for a prismatic joint), positive
@@ -143,10 +146,17 @@ def servo_joint(
         ("jm", "N"),
     ]
     if screw_lead is not None:
-        if not screw_lead > 0:
-            raise ValueError(f"screw lead must be positive, got {screw_lead}")
+        lead = screw_lead
+        lo = hi = nominal_value(lead)
+        if isinstance(lead, Uncertain):
+            lo, hi = lead.lower, lead.upper
+        if not (math.isfinite(float(lo)) and float(lo) > 0 and math.isfinite(float(hi))):
+            raise ModelError(f"screw lead of 'S' must be positive, got {screw_lead}")
+        ratio = 2 * math.pi / float(nominal_value(lead))
+        if isinstance(lead, Uncertain):
+            ratio = Uncertain(ratio, lower=2 * math.pi / hi, upper=2 * math.pi / lo)
         parts.append(One("js"))
-        parts.append(TF("S", 2 * math.pi / screw_lead))
+        parts.append(TF("S", ratio))
         bonds += [("N", "js"), ("js", "S"), ("S", "jl")]
     else:
         bonds.append(("N", "jl"))
