@@ -17,14 +17,15 @@ Examples
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import sympy as sp
 
 from bondgraph import GY, TF, BondGraph, Df, I, MSe, One, R, Se
 from bondgraph.elements import IField
-from bondgraph.uncertainty import ParamLike, nominal_value
+from bondgraph.errors import ModelError
+from bondgraph.uncertainty import ParamLike, Uncertain, nominal_value
 
 __all__ = [
     "Link",
@@ -79,7 +80,7 @@ def servo_joint(
     motor: MotorParams,
     gear: ParamLike,
     *,
-    screw_lead: float | None = None,
+    screw_lead: float | Uncertain | None = None,
     sensors: SensorSpec = SensorSpec(),
     gravity: float | None = None,
 ) -> BondGraph:
@@ -97,8 +98,10 @@ def servo_joint(
     ----------
     motor : MotorParams
     gear : float or Uncertain
-    screw_lead : float, optional
-        Lead of the screw in m per revolution (a prismatic joint).
+    screw_lead : float or Uncertain, optional
+        Lead of the screw in m per revolution (a prismatic joint).  An uncertain lead
+        in [L, U] gives the screw's ratio the interval [2 pi / U, 2 pi / L] around
+        2 pi / lead (an asymmetric ``Uncertain``), which the thresholds then cover.
     sensors : SensorSpec
     gravity : float, optional
         The generalised gravity force on the joint (N for a prismatic joint), positive
@@ -143,10 +146,17 @@ def servo_joint(
         ("jm", "N"),
     ]
     if screw_lead is not None:
-        if not screw_lead > 0:
-            raise ValueError(f"screw lead must be positive, got {screw_lead}")
+        lead = screw_lead
+        lo = hi = nominal_value(lead)
+        if isinstance(lead, Uncertain):
+            lo, hi = lead.lower, lead.upper
+        if not (math.isfinite(float(lo)) and float(lo) > 0 and math.isfinite(float(hi))):
+            raise ModelError(f"screw lead of 'S' must be positive, got {screw_lead}")
+        ratio = 2 * math.pi / float(nominal_value(lead))
+        if isinstance(lead, Uncertain):
+            ratio = Uncertain(ratio, lower=2 * math.pi / hi, upper=2 * math.pi / lo)
         parts.append(One("js"))
-        parts.append(TF("S", 2 * math.pi / screw_lead))
+        parts.append(TF("S", ratio))
         bonds += [("N", "js"), ("js", "S"), ("S", "jl")]
     else:
         bonds.append(("N", "jl"))
@@ -266,17 +276,38 @@ def arm_ifield(
     rows: Sequence[tuple],
     kinds: Sequence[str],
     links: Sequence[Link],
+    params: Mapping[str, ParamLike] | None = None,
 ) -> IField:
     """An I-field for a rigid serial arm from its DH rows and links.
 
-    ``rows`` may use the coordinate names as sympy symbols.
+    ``rows`` may use the coordinate names as sympy symbols.  A link's mass may be a symbol
+    (a payload, an uncertain mass) declared in ``params`` with its value, possibly
+    :class:`~bondgraph.uncertainty.Uncertain`: the mass matrix is affine in every mass,
+    and the ARRs' thresholds then cover the whole declared range.
+
+    Parameters
+    ----------
+    name : str
+    coordinates : sequence of str
+    rows : sequence of (theta, d, a, alpha)
+    kinds : sequence of {"revolute", "prismatic"}
+    links : sequence of Link
+    params : mapping of str to float or Uncertain, optional
+        The symbols used by the links' masses (and inertias), with their values.
+
+    Returns
+    -------
+    IField
 
     Examples
     --------
-    >>> q1 = sp.Symbol("q1")
-    >>> arm_ifield("arm", ["q1"], [(q1, 0, 0.5, 0)], ["revolute"], [Link.point(1, 2.0)])
-    IField('arm', coordinates=('q1',))
+    >>> from bondgraph import Uncertain
+    >>> q1, mp = sp.symbols("q1 mp")
+    >>> arm = arm_ifield("arm", ["q1"], [(q1, 0, 0.5, 0)], ["revolute"],
+    ...                  [Link.point(1, 2.0), Link.point(1, mp)], {"mp": Uncertain(0.5, 0.5)})
+    >>> arm.mass_matrix
+    Matrix([[mp/4 + 1/2]])
     """
     q = [sp.Symbol(c) for c in coordinates]
     M = dh_mass_matrix(rows, kinds, q, links)
-    return IField(name, tuple(coordinates), M)
+    return IField(name, tuple(coordinates), M, params=dict(params or {}))
