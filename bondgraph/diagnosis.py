@@ -424,6 +424,7 @@ class Diagnoser:
         self._partials: dict[str, dict[str, dict[int, str]]] = {}
         self._input_keys: dict[str, dict[str, str]] = {}
         self._estimator = None
+        self._data = None
         for index, h in enumerate(self.hypotheses):
             if h.mode in ("bias", "offset") and h.nominal is None:
                 sign = -1 if h.mode == "bias" else 1
@@ -526,7 +527,35 @@ class Diagnoser:
         }
         raw = {u: np.asarray(signals[u], dtype=float) for u in wanted if u in signals}
         self._estimator = est
+        self._data = (t, signals, getattr(data, "true_derivatives", None))
         return ev, out, settle, (steps, raw)
+
+    def _rebanded(self, h: Hypothesis, cand: Candidate, ev: Evaluation) -> Evaluation:
+        """The bands of every ARR evaluated on the data with the bias taken out.
+
+        A threshold depends on the signals (``Delta_Ra |i|``): for the true bias, the bands
+        that hold are those of the true signal, ``y - b``, not of the biased one.  The
+        residuals stay those of the data (the bias' effect on them is in the hypothesis).
+        """
+        t, signals, derivatives = self._data
+        data = {"t": t}
+        data.update({k: np.asarray(v, dtype=float) for k, v in signals.items()})
+        m = int(np.searchsorted(t, cand.onset))
+        y = data[h.target].copy()
+        y[m:] -= cand.estimate
+        data[h.target] = y
+        _, out, method = evaluate_expressions(
+            self.arrs, data, method=ev.method, tau=self.tau, params=self.params,
+            derivatives=derivatives if ev.method == "exact" else None,
+        )
+        names = ev.names
+        return Evaluation(
+            t=ev.t, residuals=ev.residuals,
+            thresholds={a: out[f"a_{a}"] for a in names},
+            lower={a: out[f"lo_{a}"] for a in names},
+            upper={a: out[f"hi_{a}"] for a in names},
+            method=method,
+        )
 
     # ---------------------------------------------------------------------- diagnosis
     def __call__(self, data, *, start: float | None = None) -> Diagnosis:
@@ -582,6 +611,15 @@ class Diagnoser:
                 cands.append(self._gated_step(h, ev, out, k0, k_alarm, tol, steps))
             else:
                 cands.append(self._single(h, ev, out, window, tol, settled))
+        # a sensor bias' own bands: those of the signal with the bias taken out
+        for i, (h, c) in enumerate(zip(self.hypotheses, cands, strict=True)):
+            if h.mode == "bias" and c.onset is not None and (c.consistent or c.violation < 0.05):
+                ev_b = self._rebanded(h, c, ev)
+                tol_b = {
+                    a: BAND_TOLERANCE * (np.abs(ev_b.lower[a]) + np.abs(ev_b.upper[a]) + 1e-300)
+                    for a in names
+                }
+                cands[i] = self._stepped(h, ev_b, out, k0, k_alarm, tol_b, steps)
         consistent = sorted((c for c in cands if c.consistent), key=lambda c: c.fit)
         if not consistent and self.pairs:
             consistent = self._pairs(cands, ev, out, window, fired)
