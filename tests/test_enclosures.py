@@ -119,7 +119,12 @@ def test_the_scara_over_its_motor_parameter_box():
                 0.2, system.controllers(), system.rate, params=p, seed=0,
                 x0=system.initial_state(), rtol=1e-7, atol=1e-9, noise=False,
             )  # fmt: skip
-            ev = arrs.evaluate(run, method="exact", params=zeros)
+            # exact data means the true signals: the encoders quantise even without noise
+            # (3e-6 rad), which the zeroed sensor terms would not cover
+            data = {"t": run.t, **run.inputs, **run.true}
+            ev = arrs.evaluate(
+                data, method="exact", params=zeros, derivatives=run.true_derivatives
+            )
             ratios[k] = [ev.max_ratio(n) for n in arrs.names]
             fired[k] = [ev.fired()[n] for n in arrs.names]
         return ratios, fired
@@ -134,18 +139,15 @@ def test_the_scara_over_its_motor_parameter_box():
                 u = box[f"{n}{k}"]
                 point[f"{n}{k}"] = u.upper if side else max(u.lower, 1e-4)  # Jm > 0
         corners.append(point)
-    # The SCARA's simulated data do not satisfy its mechanical ARRs exactly even at the
-    # nominal parameters: |r|/a up to 3.3e-6 (ARR10) and 3.5e-8 (ARR9), whatever the solver
-    # tolerance (1e-7 to 1e-11): a plant/ARR mismatch of that relative size, outside the
-    # bounds.  At the worst vertex it adds to the exact bound: 1 + 1.7e-6.
-    mismatch = 1e-5
+    # On the true signals the plant satisfies its ARRs to rounding (|r| ~ 1e-15 at nominal):
+    # the bound is attained at a vertex and never exceeded beyond the alarm tolerance
+    mismatch = 1e-9
     ratios, fired = check(corners)
     worst = ratios.max(axis=0)
     mech = [j for j, a in enumerate(arrs) if a.groups]
     assert worst.max() <= 1.0 + mismatch, worst
-    assert np.allclose(worst[mech], 1.0, atol=mismatch), worst  # exact at a vertex
-    other = [j for j, a in enumerate(arrs) if a.name not in ("ARR9", "ARR10")]
-    assert not fired[:, other].any(), worst
+    assert np.allclose(worst[mech], 1.0, atol=1e-6), worst  # exact at a vertex
+    assert not fired.any(), worst
     # one parameter of joint 2, 1 % of its bound beyond the worst vertex of its ARRs
     for arr_name, p in (("ARR2", "Ra2"), ("ARR2", "La2"), ("ARR10", "fm2"), ("ARR10", "Jm2")):
         j = arrs.names.index(arr_name)
