@@ -20,15 +20,13 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-# measure this checkout (and run without an install): the repository root and examples/
+# measure this checkout (and run without an install)
 _ROOT = Path(__file__).resolve().parent.parent
-for _p in (_ROOT / "examples", _ROOT):
-    if str(_p) not in sys.path:
-        sys.path.insert(0, str(_p))
-
-from dc_motor import dc_motor_joint  # noqa: E402
+if str(_ROOT) not in sys.path:
+    sys.path.insert(0, str(_ROOT))
 
 from bondgraph import BondGraph  # noqa: E402
+from bondgraph.examples.dc_motor import dc_motor_joint  # noqa: E402
 
 __all__ = ["dc_motor_joint", "expected_counts", "motor_chains"]
 

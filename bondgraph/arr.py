@@ -23,8 +23,7 @@ data (:attr:`ARR.bounds`), never parsed from its name.  See ``docs/thresholds.md
 
 Examples
 --------
->>> import sys; sys.path.insert(0, "examples")
->>> from dc_motor import dc_motor_joint
+>>> from bondgraph.examples.dc_motor import dc_motor_joint
 >>> arrs = dc_motor_joint().arrs()
 >>> [a.junction for a in arrs]
 ['je', 'jm']
@@ -159,8 +158,7 @@ class ARR:
 
     Examples
     --------
-    >>> import sys; sys.path.insert(0, "examples")
-    >>> from dc_motor import dc_motor_joint
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
     >>> arr = dc_motor_joint().arrs()["ARR2"]
     >>> arr.signals, [str(p) for p in arr.parameters]
     (('i', 'omega'), ['Jm', 'Jz', 'K', 'N', 'fm'])
@@ -188,8 +186,7 @@ class ARR:
 
         Examples
         --------
-        >>> import sys; sys.path.insert(0, "examples")
-        >>> from dc_motor import dc_motor_joint
+        >>> from bondgraph.examples.dc_motor import dc_motor_joint
         >>> dc_motor_joint().arrs()[1].bound_method
         'exact'
         """
@@ -211,8 +208,7 @@ class ARR:
 
         Examples
         --------
-        >>> import sys; sys.path.insert(0, "examples")
-        >>> from dc_motor import dc_motor_joint
+        >>> from bondgraph.examples.dc_motor import dc_motor_joint
         >>> dc_motor_joint().arrs()[0].conservativeness
         1.0
         """
@@ -247,8 +243,7 @@ class ARR:
 
         Examples
         --------
-        >>> import sys; sys.path.insert(0, "examples")
-        >>> from dc_motor import dc_motor_joint
+        >>> from bondgraph.examples.dc_motor import dc_motor_joint
         >>> dc_motor_joint().arrs()[0].numeric()
         0.5*Abs(i(t)) + 0.004*Abs(omega(t)) + 0.005*Abs(Derivative(i(t), t))
         """
@@ -290,8 +285,7 @@ class ARRSet(Sequence):
 
     Examples
     --------
-    >>> import sys; sys.path.insert(0, "examples")
-    >>> from dc_motor import dc_motor_joint
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
     >>> arrs = dc_motor_joint().arrs()
     >>> len(arrs), arrs.names
     (2, ('ARR1', 'ARR2'))
@@ -364,8 +358,7 @@ class ParameterBound:
 
     Examples
     --------
-    >>> import sys; sys.path.insert(0, "examples")
-    >>> from dc_motor import dc_motor_joint
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
     >>> arr = dc_motor_joint().arrs()[0]
     >>> arr.bounds[sp.Symbol("Delta_Ra")]
     ParameterBound(parameters=('Ra',), function=Ra, side='magnitude')
@@ -385,8 +378,7 @@ class SensorBound:
 
     Examples
     --------
-    >>> import sys; sys.path.insert(0, "examples")
-    >>> from dc_motor import dc_motor_joint
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
     >>> arr = dc_motor_joint(current_bound=0.005).arrs()[0]
     >>> sorted((b.sensor, b.order) for b in arr.bounds.values() if isinstance(b, SensorBound))
     [('i', 0), ('i', 1)]
@@ -416,8 +408,7 @@ class ParameterGroup:
 
     Examples
     --------
-    >>> import sys; sys.path.insert(0, "examples")
-    >>> from dc_motor import dc_motor_joint
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
     >>> [(g.parameters, g.method) for g in dc_motor_joint().arrs()[0].groups]
     [(('K',), 'exact'), (('La',), 'exact'), (('Ra',), 'exact')]
     """
@@ -590,8 +581,7 @@ def derive_arrs(bg: BondGraph, *, bounds: str = "exact") -> ARRSet:
 
     Examples
     --------
-    >>> import sys; sys.path.insert(0, "examples")
-    >>> from dc_motor import dc_motor_joint
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
     >>> derive_arrs(dc_motor_joint(), bounds="first-order")[0].first_order
     False
     """
@@ -1157,8 +1147,7 @@ def measure_conservativeness(
 
     Examples
     --------
-    >>> import sys; sys.path.insert(0, "examples")
-    >>> from dc_motor import dc_motor_joint
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
     >>> arr = dc_motor_joint().arrs()[0]
     >>> round(measure_conservativeness(arr, arr.groups[0]), 9)
     1.0

@@ -38,8 +38,7 @@ evaluated once; then:
 
 Examples
 --------
->>> import sys; sys.path.insert(0, "examples")
->>> from dc_motor import dc_motor_joint
+>>> from bondgraph.examples.dc_motor import dc_motor_joint
 >>> from bondgraph import ActuatorFault, simulate
 >>> bg = dc_motor_joint()
 >>> run = simulate(bg, 3.0, {"U": 24.0}, 1000.0, faults=[ActuatorFault("U", offset=-6.0, at=1.5)],
@@ -185,8 +184,7 @@ def hypotheses(arrs: ARRSet, ranges: Mapping[str, tuple[float, float]] | None = 
 
     Examples
     --------
-    >>> import sys; sys.path.insert(0, "examples")
-    >>> from dc_motor import dc_motor_joint
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
     >>> [h.name for h in hypotheses(dc_motor_joint().arrs())][:4]
     ['U', 'U:gain', 'Ra', 'La']
     """
@@ -389,8 +387,7 @@ class Diagnoser:
 
     Examples
     --------
-    >>> import sys; sys.path.insert(0, "examples")
-    >>> from dc_motor import dc_motor_joint
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
     >>> dg = Diagnoser(dc_motor_joint().arrs())
     >>> len(dg.hypotheses)     # U offset and gain, 7 parameters, 2 sensor biases
     11
@@ -1285,8 +1282,7 @@ def diagnose(arrs: ARRSet, data, **options) -> Diagnosis:
 
     Examples
     --------
-    >>> import sys; sys.path.insert(0, "examples")
-    >>> from dc_motor import dc_motor_joint
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
     >>> from bondgraph import SensorBias, simulate
     >>> bg = dc_motor_joint()
     >>> run = simulate(bg, 3.0, {"U": 24.0}, 1000.0, faults=[SensorBias("i", 0.5, at=1.0)])

@@ -58,8 +58,7 @@ class StateEquations:
 
     Examples
     --------
-    >>> import sys; sys.path.insert(0, "examples")
-    >>> from dc_motor import dc_motor_joint
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
     >>> se = dc_motor_joint().state_equations()
     >>> [str(s) for s in se.states]
     ['p_La', 'p_Jm']

@@ -15,8 +15,7 @@ scatter (optimistic, since filtered samples are correlated) and the guaranteed b
 
 Examples
 --------
->>> import sys; sys.path.insert(0, "examples")
->>> from dc_motor import dc_motor_joint
+>>> from bondgraph.examples.dc_motor import dc_motor_joint
 >>> from bondgraph import simulate, SensorBias
 >>> bg = dc_motor_joint()
 >>> run = simulate(bg, 3.0, {"U": 24.0}, 1000.0, faults=[SensorBias("i", 0.6, at=1.0)])

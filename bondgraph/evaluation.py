@@ -23,8 +23,7 @@ residual outside its bounds by more than :data:`ALARM_RTOL` of them (:func:`exce
 
 Examples
 --------
->>> import sys; sys.path.insert(0, "examples")
->>> from dc_motor import dc_motor_joint
+>>> from bondgraph.examples.dc_motor import dc_motor_joint
 >>> from bondgraph import simulate
 >>> bg = dc_motor_joint()
 >>> run = simulate(bg, t_end=1.0, inputs={"U": 24.0}, rate=1000.0)
@@ -244,8 +243,7 @@ def compile_arrs(
 
     Examples
     --------
-    >>> import sys; sys.path.insert(0, "examples")
-    >>> from dc_motor import dc_motor_joint
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
     >>> es = compile_arrs(dc_motor_joint().arrs())
     >>> list(es.expressions)[:2], sorted(es.signals)
     (['r_ARR1', 'lo_ARR1'], ['U', 'i', 'omega'])
@@ -340,8 +338,7 @@ def sampling_inputs(arrs: ARRSet, signals: Sequence[str]) -> dict[str, str]:
 
     Examples
     --------
-    >>> import sys; sys.path.insert(0, "examples")
-    >>> from dc_motor import dc_motor_joint
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
     >>> sampling_inputs(dc_motor_joint().arrs(), ["U"])
     {'U': 'eps_U'}
     """
@@ -407,8 +404,7 @@ def sampling_bounds(arrs: ARRSet, t: np.ndarray, signals: Mapping[str, np.ndarra
 
     Examples
     --------
-    >>> import sys; sys.path.insert(0, "examples")
-    >>> from dc_motor import dc_motor_joint
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
     >>> tt = np.arange(5) * 0.1
     >>> b = sampling_bounds(dc_motor_joint().arrs(), tt, {"U": tt**2, "i": 0 * tt, "omega": tt})
     >>> {k: round(v, 6) for k, v in b.items()}

@@ -38,8 +38,7 @@ and the interval form for asymmetric bounds.
 
 Examples
 --------
->>> import sys; sys.path.insert(0, "examples")
->>> from dc_motor import dc_motor_joint
+>>> from bondgraph.examples.dc_motor import dc_motor_joint
 >>> g = lft(dc_motor_joint())
 >>> [w.name for w in g.inputs]
 ['w_Ra', 'w_La', 'w_K_port1', 'w_K_port2', 'w_Jm', 'w_fm']
@@ -128,8 +127,7 @@ class FictitiousInput:
 
     Examples
     --------
-    >>> import sys; sys.path.insert(0, "examples")
-    >>> from dc_motor import dc_motor_joint
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
     >>> w = lft(dc_motor_joint()).input("w_Ra")
     >>> w.parameter, w.junction, w.kind, w.z
     (Ra, 'lft_Ra', 'MSe', Ra*f3(t))
@@ -180,8 +178,7 @@ class LFTGraph(BondGraph):
 
     Examples
     --------
-    >>> import sys; sys.path.insert(0, "examples")
-    >>> from dc_motor import dc_motor_joint
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
     >>> g = lft(dc_motor_joint())
     >>> g["Ra"], g["lft_Ra"].kind, g.causality_of
     (R('Ra', 8.13), '1', {'Ra': 'resistance', 'fm': 'resistance'})
@@ -516,8 +513,7 @@ class LFTARR:
 
     Examples
     --------
-    >>> import sys; sys.path.insert(0, "examples")
-    >>> from dc_motor import dc_motor_joint
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
     >>> arr = lft_arrs(dc_motor_joint())[1]
     >>> arr.coefficients["w_fm"], arr.z["w_fm"]
     ({0: -1}, fm*omega(t))
@@ -628,8 +624,7 @@ def lft_arrs(bg: BondGraph, *, conductance: str = "exact") -> list[LFTARR]:
 
     Examples
     --------
-    >>> import sys; sys.path.insert(0, "examples")
-    >>> from dc_motor import dc_motor_joint
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
     >>> [str(a.threshold) for a in lft_arrs(dc_motor_joint())][1]
     'Delta_Jm*Abs(Derivative(omega(t), t)) + Delta_K*Abs(i(t)) + Delta_fm*Abs(omega(t))'
     """

@@ -9,8 +9,7 @@ other fault's (METHOD.md section 6).
 
 Examples
 --------
->>> import sys; sys.path.insert(0, "examples")
->>> from dc_motor import dc_motor_joint
+>>> from bondgraph.examples.dc_motor import dc_motor_joint
 >>> sig = dc_motor_joint().arrs().signature
 >>> sig.column("Ra"), sig.column("i")
 ((1, 0), (1, 1))

@@ -215,8 +215,7 @@ class Simulator:
 
     Examples
     --------
-    >>> import sys; sys.path.insert(0, "examples")
-    >>> from dc_motor import dc_motor_joint
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
     >>> sim = Simulator(dc_motor_joint())
     >>> run = sim.run(t_end=2.0, inputs={"U": 24.0}, rate=100.0)
     >>> run.true["omega"].shape
@@ -913,8 +912,7 @@ def simulate(
 
     Examples
     --------
-    >>> import sys; sys.path.insert(0, "examples")
-    >>> from dc_motor import dc_motor_joint
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
     >>> run = simulate(dc_motor_joint(), t_end=1.0, inputs={"U": 24.0}, rate=10.0, seed=0)
     >>> sorted(run.measured)
     ['i', 'omega']

@@ -10,17 +10,11 @@ simulator integrates the model in integral causality, independently of the deriv
 from __future__ import annotations
 
 import itertools
-import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 import sympy as sp
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
-
-from dc_motor import dc_motor_joint
 
 from bondgraph import (
     GY,
@@ -43,6 +37,7 @@ from bondgraph import (
     signal,
     t,
 )
+from bondgraph.examples.dc_motor import dc_motor_joint
 
 __all__ = [
     "MODELS",

@@ -2,14 +2,8 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
-
-from dc_motor import dc_motor_joint
-
 from bondgraph import BondGraph, ModelError
+from bondgraph.examples.dc_motor import dc_motor_joint
 
 __all__ = ["model_error", "noisy_joint", "not_a_graph", "sensorless"]
 

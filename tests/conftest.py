@@ -1,16 +1,14 @@
-"""Shared fixtures: the example models are importable from ``examples/``."""
+"""Shared fixtures and markers (the example models are :mod:`bondgraph.examples`)."""
 
 from __future__ import annotations
 
 import os
 import shutil
-import sys
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "examples"))
 
 
 def requires_tool(name: str) -> pytest.MarkDecorator:
@@ -25,7 +23,7 @@ requires_octave = requires_tool("octave")
 
 @pytest.fixture
 def dc_motor():
-    from dc_motor import dc_motor_joint
+    from bondgraph.examples.dc_motor import dc_motor_joint
 
     return dc_motor_joint()
 

@@ -131,7 +131,7 @@ def test_default_tau_follows_the_rate_and_a_short_tau_is_refused():
 def test_generated_code_carries_the_sampling_bound(tmp_path):
     """DC motor driven by a sweep: U's interpolation bound enters as the raw input eps_U,
     and the Python target gives evaluate()'s bounds."""
-    from dc_motor import dc_motor_joint
+    from bondgraph.examples.dc_motor import dc_motor_joint
 
     bg = dc_motor_joint(current_bound=0.005, speed_bound=0.01)
     arrs = bg.arrs()

@@ -105,7 +105,7 @@ def test_dc_motor_thresholds_by_hand(dc_motor):
 
 def test_dc_motor_measurement_terms():
     """ERRATA 8: Ra zeta_i + La zeta_di + K zeta_w and K zeta_i + fm zeta_w + J zeta_dw."""
-    from dc_motor import dc_motor_joint
+    from bondgraph.examples.dc_motor import dc_motor_joint
 
     arrs = dc_motor_joint(current_bound=0.005, speed_bound=0.01).arrs()
     Ra, La, K, Jm, fm, N, Jz = sp.symbols("Ra La K Jm fm N Jz")
@@ -159,7 +159,7 @@ def test_arrs_display(dc_motor):
 
 
 def _motor(params):
-    from dc_motor import dc_motor_joint
+    from bondgraph.examples.dc_motor import dc_motor_joint
 
     bg = dc_motor_joint()
     return bg, simulate(bg, 1.5, {"U": 24.0}, 1000.0, params=params)

@@ -39,7 +39,7 @@ _MODEL: dict[str, tuple] = {}
 def _model():
     """The noisy DC-motor joint, its simulator and ARRs: once per process."""
     if "dc" not in _MODEL:
-        from dc_motor import dc_motor_joint
+        from bondgraph.examples.dc_motor import dc_motor_joint
 
         bg = dc_motor_joint(current_bound=0.005, speed_bound=0.01)
         _MODEL["dc"] = (bg, Simulator(bg), bg.arrs())

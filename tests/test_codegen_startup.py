@@ -25,7 +25,7 @@ from codegen.filters import StateVariableFilter
 
 @pytest.fixture(scope="module")
 def case():
-    from dc_motor import dc_motor_joint
+    from bondgraph.examples.dc_motor import dc_motor_joint
 
     bg = dc_motor_joint(current_bound=0.005, speed_bound=0.01)
     arrs = bg.arrs()

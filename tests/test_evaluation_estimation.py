@@ -11,7 +11,7 @@ from bondgraph.estimation import estimate
 
 @pytest.fixture(scope="module")
 def noisy():
-    from dc_motor import dc_motor_joint
+    from bondgraph.examples.dc_motor import dc_motor_joint
 
     bg = dc_motor_joint(current_bound=0.005, speed_bound=0.01)
     return bg, bg.arrs()
@@ -56,7 +56,7 @@ def test_current_bias_detected_within_half_a_second(noisy):
 
 
 def test_exact_method_needs_derivatives():
-    from dc_motor import dc_motor_joint
+    from bondgraph.examples.dc_motor import dc_motor_joint
 
     bg = dc_motor_joint()
     arrs = bg.arrs()

@@ -283,7 +283,7 @@ METHODS = ("filter", "savgol", "diff", "exact")
 @cache
 def motor_arrs() -> ARRSet:
     """The DC-motor joint's ARRs with sensor bounds (derived once per session)."""
-    from dc_motor import dc_motor_joint
+    from bondgraph.examples.dc_motor import dc_motor_joint
 
     return dc_motor_joint(current_bound=0.005, speed_bound=0.01).arrs()
 

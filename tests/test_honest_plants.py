@@ -131,7 +131,7 @@ def test_discrete_controller_arguments_are_checked():
     ],
 )
 def test_noise_models_exceed_the_bound_as_often_as_derived(model, beyond):
-    from dc_motor import dc_motor_joint
+    from bondgraph.examples.dc_motor import dc_motor_joint
 
     bound = 0.01
     run = simulate(

@@ -355,7 +355,7 @@ def test_errors_name_the_element():
 
 
 def test_sensor_bounds_as_in_arr_py():
-    from dc_motor import dc_motor_joint
+    from bondgraph.examples.dc_motor import dc_motor_joint
 
     bg = dc_motor_joint(current_bound=0.01, speed_bound=0.1)
     for lf, ar in zip(lft_arrs(bg), bg.arrs(), strict=True):

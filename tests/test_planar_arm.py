@@ -5,9 +5,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import sympy as sp
-from planar_arm import FAULT_TIME, LINKS, MOTOR, arm_field, diagnose, planar_arm, simulate_move
 
 from bondgraph import ParameterChange, Simulator
+from bondgraph.examples.planar_arm import (
+    FAULT_TIME,
+    LINKS,
+    MOTOR,
+    arm_field,
+    diagnose,
+    planar_arm,
+    simulate_move,
+)
 
 
 @pytest.fixture(scope="module")

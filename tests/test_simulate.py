@@ -66,7 +66,7 @@ def test_rlc_step_response_underdamped():
 
 
 def test_sensor_noise_is_bounded_and_seeded():
-    from dc_motor import dc_motor_joint
+    from bondgraph.examples.dc_motor import dc_motor_joint
 
     g = dc_motor_joint(current_bound=0.005)
     run1 = simulate(g, t_end=0.5, inputs={"U": 24.0}, rate=1000.0, seed=3)
