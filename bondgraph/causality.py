@@ -53,7 +53,7 @@ from bondgraph.elements import (
     R,
     Sensor,
     Source,
-    _TwoPort,
+    TwoPort,
     diff_real,
     t,
 )
@@ -244,7 +244,7 @@ def build_equations(bg: BondGraph, mode: str) -> tuple[list[Equation], dict[str,
                 eqs.append(derivative)
             else:
                 storage[el.name] = ([integral[0].variables[0]], [derivative], integral)
-        elif isinstance(el, _TwoPort):
+        elif isinstance(el, TwoPort):
             (b1,) = [b for b in bonds if b.head == el.name]
             (b2,) = [b for b in bonds if b.tail == el.name]
             m = el.modulus

@@ -54,6 +54,8 @@ __all__ = [
     "Sensor",
     "Sf",
     "Source",
+    "Storage",
+    "TwoPort",
     "Zero",
     "diff_real",
     "displacement",
@@ -805,7 +807,73 @@ class R(_Lawful):
 
 
 @dataclass(frozen=True, repr=False)
-class C(_Lawful):
+class Storage(_Lawful):
+    """The common part of C and I: a stored quantity and the law of the port variable in it.
+
+    A storage element holds a state ``x`` (displacement for C, momentum for I) and gives its
+    output port variable (effort for C, flow for I) either linearly, ``x / theta``, or by
+    a law ``law(x)`` of the class's state symbol.  Integral causality reads the output from
+    the state (:meth:`output_of_state`); derivative causality needs the inverse
+    (:meth:`state_of_output`), found once and checked at sample points.
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> isinstance(C("C1", 1e-3), Storage), C("C1", 1e-3).output_of_state(sp.Symbol("q"))
+    (True, q/C1)
+    """
+
+    state: ClassVar[sp.Symbol]
+    law_field: ClassVar[str]
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self._check_law(self.law, self.state, self.law_field)
+
+    @property
+    def law(self) -> sp.Expr | None:
+        """The nonlinear law of the output in :attr:`state`, or None when linear."""
+        return getattr(self, self.law_field)
+
+    @property
+    def is_linear(self) -> bool:
+        return self.law is None
+
+    @property
+    def _uses_value(self) -> bool:
+        return self.is_linear
+
+    def output_of_state(self, x: sp.Expr) -> sp.Expr:
+        """The output port variable as a function of the stored quantity (integral causality)."""
+        if self.is_linear:
+            return x / self.symbol
+        return self.law.xreplace({self.state: x})
+
+    def state_of_output(self, y: sp.Expr) -> sp.Expr:
+        """The stored quantity as a function of the output variable (derivative causality)."""
+        if self.is_linear:
+            return self.symbol * y
+        return self._inverse_law.xreplace({self.state: y})
+
+    @cached_property
+    def _inverse_law(self) -> sp.Expr:
+        # the state as a law in the state symbol standing for the output
+        return _invert_law(
+            self.law, self.state, f"{self.kind} {self.name!r}", self.state.name, self.law_symbols
+        )
+
+    def renamed(self, names: Mapping[str, str]) -> Storage:
+        law = {self.law_field: self._rename_expr(self.law, names)}
+        return type(self)(value=self.value, **law, **self._renamed_fields(names))
+
+    def __repr__(self) -> str:
+        if self.is_linear:
+            return f"{self.kind}({self.name!r}, {self.value!r})"
+        return f"{self.kind}({self.name!r}, {self.law_field}={self.law})"
+
+
+@dataclass(frozen=True, repr=False)
+class C(Storage):
     """Capacitor (spring, tank): linear ``e = q / C``, or ``effort_law(displacement)``.
 
     Examples
@@ -819,53 +887,20 @@ class C(_Lawful):
     kind: ClassVar[str] = "C"
     quantity: ClassVar[str] = "compliance"
     nonnegative: ClassVar[bool] = True
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        self._check_law(self.effort_law, displacement, "effort_law")
-
-    @property
-    def is_linear(self) -> bool:
-        return self.effort_law is None
-
-    @property
-    def _uses_value(self) -> bool:
-        return self.is_linear
+    state: ClassVar[sp.Symbol] = displacement
+    law_field: ClassVar[str] = "effort_law"
 
     def effort_of_displacement(self, q: sp.Expr) -> sp.Expr:
         """Effort as a function of the stored displacement (integral causality)."""
-        if self.is_linear:
-            return q / self.symbol
-        return self.effort_law.xreplace({displacement: q})
+        return self.output_of_state(q)
 
     def displacement_of_effort(self, e: sp.Expr) -> sp.Expr:
         """Displacement as a function of the effort (derivative causality)."""
-        if self.is_linear:
-            return self.symbol * e
-        return self._inverse_law.xreplace({displacement: e})
-
-    @cached_property
-    def _inverse_law(self) -> sp.Expr:
-        # the displacement as a law in `displacement` standing for the effort
-        return _invert_law(
-            self.effort_law, displacement, f"C {self.name!r}", "displacement", self.law_symbols
-        )
-
-    def renamed(self, names: Mapping[str, str]) -> C:
-        return C(
-            value=self.value,
-            effort_law=self._rename_expr(self.effort_law, names),
-            **self._renamed_fields(names),
-        )
-
-    def __repr__(self) -> str:
-        if self.is_linear:
-            return f"C({self.name!r}, {self.value!r})"
-        return f"C({self.name!r}, effort_law={self.effort_law})"
+        return self.state_of_output(e)
 
 
 @dataclass(frozen=True, repr=False)
-class I(_Lawful):
+class I(Storage):
     """Inertia (inductance, mass): linear ``f = p / I``, or ``flow_law(momentum)``.
 
     Examples
@@ -879,57 +914,30 @@ class I(_Lawful):
     kind: ClassVar[str] = "I"
     quantity: ClassVar[str] = "inertia"
     nonnegative: ClassVar[bool] = True
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        self._check_law(self.flow_law, momentum, "flow_law")
-
-    @property
-    def is_linear(self) -> bool:
-        return self.flow_law is None
-
-    @property
-    def _uses_value(self) -> bool:
-        return self.is_linear
+    state: ClassVar[sp.Symbol] = momentum
+    law_field: ClassVar[str] = "flow_law"
 
     def flow_of_momentum(self, p: sp.Expr) -> sp.Expr:
         """Flow as a function of the momentum (integral causality)."""
-        if self.is_linear:
-            return p / self.symbol
-        return self.flow_law.xreplace({momentum: p})
+        return self.output_of_state(p)
 
     def momentum_of_flow(self, f: sp.Expr) -> sp.Expr:
         """Momentum as a function of the flow (derivative causality)."""
-        if self.is_linear:
-            return self.symbol * f
-        return self._inverse_law.xreplace({momentum: f})
-
-    @cached_property
-    def _inverse_law(self) -> sp.Expr:
-        # the momentum as a law in `momentum` standing for the flow
-        return _invert_law(
-            self.flow_law, momentum, f"I {self.name!r}", "momentum", self.law_symbols
-        )
-
-    def renamed(self, names: Mapping[str, str]) -> I:
-        return I(
-            value=self.value,
-            flow_law=self._rename_expr(self.flow_law, names),
-            **self._renamed_fields(names),
-        )
-
-    def __repr__(self) -> str:
-        if self.is_linear:
-            return f"I({self.name!r}, {self.value!r})"
-        return f"I({self.name!r}, flow_law={self.flow_law})"
+        return self.state_of_output(f)
 
 
 # --- two-ports ---------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True, repr=False)
-class _TwoPort(_Lawful):
-    """TF or GY: port 1 is the bond into the element, port 2 the bond out of it."""
+class TwoPort(_Lawful):
+    """TF or GY (and MTF, MGY): port 1 is the bond into the element, port 2 the bond out.
+
+    Examples
+    --------
+    >>> isinstance(TF("N", 30), TwoPort), TF("N", 30).modulus
+    (True, N)
+    """
 
     modulus_law: sp.Expr | None = field(default=None, kw_only=True)
     n_ports: ClassVar[int | None] = 2
@@ -958,7 +966,7 @@ class _TwoPort(_Lawful):
         """The ratio: the element's symbol, or the modulus expression of an MTF/MGY."""
         return self.modulus_law if self.modulated else self.symbol
 
-    def renamed(self, names: Mapping[str, str]) -> _TwoPort:
+    def renamed(self, names: Mapping[str, str]) -> TwoPort:
         return type(self)(
             value=self.value,
             modulus_law=self._rename_expr(self.modulus_law, names),
@@ -972,7 +980,7 @@ class _TwoPort(_Lawful):
 
 
 @dataclass(frozen=True, repr=False)
-class TF(_TwoPort):
+class TF(TwoPort):
     """Transformer of ratio n: ``f1 = n f2`` and ``e2 = n e1`` (port 1 = bond in).
 
     For the gear of DESIGN.md, ``TF("N", 30)`` wired motor -> TF -> load means
@@ -989,7 +997,7 @@ class TF(_TwoPort):
 
 
 @dataclass(frozen=True, repr=False)
-class GY(_TwoPort):
+class GY(TwoPort):
     """Gyrator of ratio r: ``e1 = r f2`` and ``e2 = r f1`` (port 1 = bond in).
 
     Examples
@@ -1002,7 +1010,7 @@ class GY(_TwoPort):
     quantity: ClassVar[str] = "ratio"
 
 
-class _Modulated(_TwoPort):
+class _Modulated(TwoPort):
     """An MTF or MGY: no value of its own, a modulus law of parameters and signals."""
 
     modulated: ClassVar[bool] = True

@@ -28,7 +28,7 @@ import networkx as nx
 import sympy as sp
 
 from bondgraph.causality import Causality, assign_causality
-from bondgraph.elements import Source, _TwoPort, diff_real, t
+from bondgraph.elements import Source, TwoPort, diff_real, t
 from bondgraph.errors import CausalityError, DerivationError
 from bondgraph.model import BondGraph
 
@@ -220,7 +220,7 @@ def state_equations(bg: BondGraph) -> StateEquations:
         loop = {sp.Function(c)(t) for c in cycle}
         readers = sorted(
             el.name
-            for el in bg.of_type(_TwoPort, Source)
+            for el in bg.of_type(TwoPort, Source)
             if any(
                 law is not None and law.atoms(sp.core.function.AppliedUndef) & loop
                 for law in (getattr(el, "modulus_law", None), getattr(el, "law", None))

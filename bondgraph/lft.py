@@ -72,8 +72,8 @@ from bondgraph.elements import (
     R,
     Sensor,
     Source,
+    TwoPort,
     Zero,
-    _TwoPort,
     t,
 )
 from bondgraph.errors import DerivationError
@@ -329,7 +329,7 @@ def lft(bg: BondGraph) -> LFTGraph:
         if not params:
             continue
         bonds = bg.bonds_of(el.name)
-        if isinstance(el, _TwoPort):
+        if isinstance(el, TwoPort):
             (b1,) = [b for b in bonds if b.head == el.name]
             (b2,) = [b for b in bonds if b.tail == el.name]
             if el.kind in ("TF", "MTF"):
@@ -426,7 +426,7 @@ def lft(bg: BondGraph) -> LFTGraph:
     return out
 
 
-def _other_bond_var(out: BondGraph, el: _TwoPort, which: str, var: str) -> sp.Expr:
+def _other_bond_var(out: BondGraph, el: TwoPort, which: str, var: str) -> sp.Expr:
     """The variable ``var`` ("e" or "f") of the two-port's own bond on port ``which``."""
     bonds = out.bonds_of(el.name)
     if which == "1":
@@ -448,7 +448,7 @@ def _z_expression(
     e, f = _fn(f"e{bond.index}"), _fn(f"f{bond.index}")
     passive = 1 if bond.head == el.name else -1
     source = -passive
-    if isinstance(el, _TwoPort):
+    if isinstance(el, TwoPort):
         m = el.modulus
         if sp_.relation == "flow":  # f1 = m f2
             F = m * _other_bond_var(out, el, "2", "f")

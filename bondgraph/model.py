@@ -15,7 +15,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from dataclasses import dataclass
 
-from bondgraph.elements import Element, IField, Junction, One, Sensor, _TwoPort
+from bondgraph.elements import Element, IField, Junction, One, Sensor, TwoPort
 from bondgraph.errors import ModelError
 
 __all__ = ["Bond", "BondGraph"]
@@ -191,7 +191,7 @@ class BondGraph:
                         f"{self.name}: {el.kind}-junction {el.name!r} has {n} bond(s); "
                         "a junction needs at least two"
                     )
-            elif isinstance(el, _TwoPort):
+            elif isinstance(el, TwoPort):
                 ins = [b for b in bonds if b.head == el.name]
                 outs = [b for b in bonds if b.tail == el.name]
                 if len(ins) != 1 or len(outs) != 1:
