@@ -42,6 +42,7 @@ from bondgraph.errors import (
     SimulationError,
 )
 from bondgraph.faults import ActuatorFault, ParameterChange, SensorBias
+from bondgraph.graph import Graph
 from bondgraph.model import Bond, BondGraph
 from bondgraph.simulate import Simulator, Trajectory, simulate
 from bondgraph.uncertainty import Uncertain
@@ -65,6 +66,7 @@ __all__ = [
     "De",
     "DerivationError",
     "Df",
+    "Graph",
     "I",
     "MSe",
     "MSf",

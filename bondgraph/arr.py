@@ -49,7 +49,7 @@ import sympy as sp
 from bondgraph.causality import Causality, assign_causality
 from bondgraph.elements import Sensor, t
 from bondgraph.errors import DerivationError
-from bondgraph.model import BondGraph
+from bondgraph.graph import Graph
 from bondgraph.uncertainty import Uncertain
 
 __all__ = [
@@ -296,7 +296,7 @@ class ARRSet(Sequence):
     unmonitored: tuple[str, ...]
     non_redundant_sensors: tuple[str, ...]
     causality: Causality
-    graph: BondGraph = field(repr=False, default=None)
+    graph: Graph = field(repr=False, default=None)
 
     def __getitem__(self, key):
         if isinstance(key, str):
@@ -502,7 +502,7 @@ def _function_name(g: sp.Expr) -> str:
     return "_".join(parts)
 
 
-def graph_namer(bg: BondGraph) -> _Namer:
+def graph_namer(bg: Graph) -> _Namer:
     """The namer of one graph's bound symbols, order-0 sensor and parameter names first.
 
     Reserving ``zeta_<sensor>`` for every bounded sensor and ``Delta_<param>`` for every
@@ -547,12 +547,12 @@ BOUNDS = ("exact", "first-order")
 MAX_CORNERS = 64
 
 
-def derive_arrs(bg: BondGraph, *, bounds: str = "exact") -> ARRSet:
+def derive_arrs(bg: Graph, *, bounds: str = "exact") -> ARRSet:
     """Derive the ARRs of ``bg`` with their BG-LFT thresholds.
 
     Parameters
     ----------
-    bg : BondGraph
+    bg : Graph
     bounds : {"exact", "first-order"}
         ``"exact"`` (the default): every threshold is at least the worst case of
         ``|r(theta_n, y) - r(theta, y)|`` over the parameter box, exactly that worst case
@@ -713,7 +713,7 @@ def _robust_first_order(
     bounded: Mapping[str, float],
     support: set[str],
     namer: _Namer,
-    bg: BondGraph,
+    bg: Graph,
 ) -> ARR:
     """The linearised bound ``sum_theta Delta_theta |dr/dtheta|`` (exact in 1/theta)."""
     values = _nominal_values(r, params)
@@ -900,7 +900,7 @@ def _robust(
     bounded: Mapping[str, float],
     support: set[str],
     namer: _Namer,
-    bg: BondGraph,
+    bg: Graph,
 ) -> ARR:
     """Bounds that hold over the whole parameter box (docs/thresholds.md, section 2).
 

@@ -58,7 +58,7 @@ from bondgraph.elements import (
     t,
 )
 from bondgraph.errors import CausalityError
-from bondgraph.model import Bond, BondGraph
+from bondgraph.graph import Bond, Graph
 
 __all__ = ["Causality", "Equation", "assign_causality", "build_equations"]
 
@@ -146,7 +146,7 @@ def _assign(owner: str, role: str, var: Var, value: Solver, deps: tuple[Var, ...
     return Equation(owner, role, (var, *deps), {var: value}, lambda v: v[var] - value(v), prio)
 
 
-def build_equations(bg: BondGraph, mode: str) -> tuple[list[Equation], dict[str, list[Equation]]]:
+def build_equations(bg: Graph, mode: str) -> tuple[list[Equation], dict[str, list[Equation]]]:
     """The graph's equations, and the storage equations offered to SCAP step 2 per element.
 
     ``mode`` is ``"integral"`` (simulation: sensors detect, storages may integrate) or
@@ -426,7 +426,7 @@ class Causality:
 
     Attributes
     ----------
-    graph : BondGraph
+    graph : Graph
     mode : str
         ``"integral"`` (simulation) or ``"derivative"`` (diagnosis).
     effort_setter : dict of int to str
@@ -449,7 +449,7 @@ class Causality:
     'j'
     """
 
-    graph: BondGraph
+    graph: Graph
     mode: str
     propagation: _Propagation
     storage: dict[str, str]
@@ -490,7 +490,7 @@ class Causality:
         p.text(str(self))
 
 
-def _conflict_message(bg: BondGraph, prop: _Propagation, k: int) -> str:
+def _conflict_message(bg: Graph, prop: _Propagation, k: int) -> str:
     eq = prop.equations[k]
     sources = []
     for var in eq.variables:
@@ -510,7 +510,7 @@ def _conflict_message(bg: BondGraph, prop: _Propagation, k: int) -> str:
 
 
 def _solve_tears(
-    bg: BondGraph,
+    bg: Graph,
     prop: _Propagation,
     tears: dict[sp.Expr, Var],
     closures: list[int],
@@ -566,12 +566,12 @@ def _solve_tears(
     return back, closures
 
 
-def assign_causality(bg: BondGraph, mode: str = "integral") -> Causality:
+def assign_causality(bg: Graph, mode: str = "integral") -> Causality:
     """Assign causality by SCAP (see the module docstring) and return the matching.
 
     Parameters
     ----------
-    bg : BondGraph
+    bg : Graph
     mode : {"integral", "derivative"}
         Integral preference for simulation; derivative preference with dualised sensors
         for diagnosis.
@@ -659,7 +659,7 @@ def assign_causality(bg: BondGraph, mode: str = "integral") -> Causality:
     return caus
 
 
-def _strokes(bg: BondGraph, prop: _Propagation, diagnosis: bool) -> dict[int, str]:
+def _strokes(bg: Graph, prop: _Propagation, diagnosis: bool) -> dict[int, str]:
     out: dict[int, str] = {}
     for b in bg.bonds:
         by = prop.computed_by.get(e_(b))

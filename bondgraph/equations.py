@@ -30,7 +30,7 @@ import sympy as sp
 from bondgraph.causality import Causality, assign_causality
 from bondgraph.elements import Source, TwoPort, diff_real, t
 from bondgraph.errors import CausalityError, DerivationError
-from bondgraph.model import BondGraph
+from bondgraph.graph import Graph
 
 __all__ = ["StateEquations", "state_equations"]
 
@@ -173,12 +173,12 @@ def _solve_state_derivatives(dx: dict[sp.Expr, sp.Expr], graph_name: str) -> dic
     return solved
 
 
-def state_equations(bg: BondGraph) -> StateEquations:
+def state_equations(bg: Graph) -> StateEquations:
     """Derive the explicit state equations and sensor outputs of ``bg``.
 
     Parameters
     ----------
-    bg : BondGraph
+    bg : Graph
 
     Returns
     -------

@@ -77,7 +77,7 @@ from bondgraph.elements import (
     t,
 )
 from bondgraph.errors import DerivationError
-from bondgraph.model import Bond, BondGraph
+from bondgraph.graph import Bond, Graph
 from bondgraph.uncertainty import Uncertain
 
 __all__ = ["LFTARR", "FictitiousInput", "LFTError", "LFTGraph", "lft", "lft_arrs"]
@@ -160,15 +160,15 @@ class FictitiousInput:
         )
 
 
-class LFTGraph(BondGraph):
-    """The expanded BG-LFT graph: a :class:`BondGraph` with its fictitious inputs.
+class LFTGraph(Graph):
+    """The expanded BG-LFT graph: a :class:`Graph` with its fictitious inputs.
 
     Build it with :func:`lft`.  The nominal elements keep their names and symbols with their
     nominal values; every ``w_*`` is a plain known :class:`MSe` or :class:`MSf`.
 
     Attributes
     ----------
-    original : BondGraph
+    original : Graph
         The graph that was expanded.
     inputs : tuple of FictitiousInput
         The fictitious inputs, in the order of the original elements.
@@ -185,7 +185,7 @@ class LFTGraph(BondGraph):
     >>> g.validate()
     """
 
-    def __init__(self, name: str, original: BondGraph) -> None:
+    def __init__(self, name: str, original: Graph) -> None:
         super().__init__(name)
         self.original = original
         self.inputs: tuple[FictitiousInput, ...] = ()
@@ -265,7 +265,7 @@ class _Split:
     w_names: list[str] = field(default_factory=list)
 
 
-def _r_causality(bg: BondGraph, caus, el: R) -> str:
+def _r_causality(bg: Graph, caus, el: R) -> str:
     """``"conductance"`` when the diagnostic propagation computed the R's flow from its law."""
     (b,) = bg.bonds_of(el.name)
     by = caus.propagation.computed_by.get(f"f{b.index}")
@@ -274,7 +274,7 @@ def _r_causality(bg: BondGraph, caus, el: R) -> str:
     return "resistance"
 
 
-def lft(bg: BondGraph) -> LFTGraph:
+def lft(bg: Graph) -> LFTGraph:
     """The BG-LFT expanded graph of ``bg``.
 
     Each element with an :class:`~bondgraph.uncertainty.Uncertain` parameter becomes its
@@ -287,7 +287,7 @@ def lft(bg: BondGraph) -> LFTGraph:
 
     Parameters
     ----------
-    bg : BondGraph
+    bg : Graph
 
     Returns
     -------
@@ -426,7 +426,7 @@ def lft(bg: BondGraph) -> LFTGraph:
     return out
 
 
-def _other_bond_var(out: BondGraph, el: TwoPort, which: str, var: str) -> sp.Expr:
+def _other_bond_var(out: Graph, el: TwoPort, which: str, var: str) -> sp.Expr:
     """The variable ``var`` ("e" or "f") of the two-port's own bond on port ``which``."""
     bonds = out.bonds_of(el.name)
     if which == "1":
@@ -437,7 +437,7 @@ def _other_bond_var(out: BondGraph, el: TwoPort, which: str, var: str) -> sp.Exp
 
 
 def _z_expression(
-    out: BondGraph, el: Element, sp_: _Split, bond: Bond, sym: sp.Symbol, own: bool
+    out: Graph, el: Element, sp_: _Split, bond: Bond, sym: sp.Symbol, own: bool
 ) -> tuple[sp.Expr, str, bool]:
     """z over bond variables for one w, its parametrisation, and whether it is exact.
 
@@ -599,12 +599,12 @@ def _relative_bounds(
     return mag, clo, chi, values
 
 
-def lft_arrs(bg: BondGraph, *, conductance: str = "exact") -> list[LFTARR]:
+def lft_arrs(bg: Graph, *, conductance: str = "exact") -> list[LFTARR]:
     """Derive the ARRs on the BG-LFT expanded graph with their thresholds.
 
     Parameters
     ----------
-    bg : BondGraph
+    bg : Graph
         The model (not expanded: :func:`lft` is applied here).
     conductance : {"exact", "first_order"}
         How an R in conductance causality is bounded: with the exact deviation of its

@@ -43,7 +43,7 @@ from bondgraph.elements import Element, Sensor, Source, _Lawful, t
 from bondgraph.equations import StateEquations, state_equations
 from bondgraph.errors import DerivationError, SimulationError
 from bondgraph.faults import ActuatorFault, Fault, ParameterChange, SensorBias
-from bondgraph.model import BondGraph
+from bondgraph.graph import Graph
 from bondgraph.uncertainty import Uncertain
 from codegen.numeric import compile_expressions, compile_scalar
 
@@ -211,7 +211,7 @@ class Simulator:
 
     Parameters
     ----------
-    bg : BondGraph
+    bg : Graph
 
     Examples
     --------
@@ -222,7 +222,7 @@ class Simulator:
     (201,)
     """
 
-    def __init__(self, bg: BondGraph) -> None:
+    def __init__(self, bg: Graph) -> None:
         self.graph = bg
         self.equations = se = state_equations(bg)
         self.states = [str(x) for x in se.states]
@@ -852,7 +852,7 @@ class _Culprit:
 
 
 def simulate(
-    bg: BondGraph,
+    bg: Graph,
     t_end: float,
     inputs: Mapping[str, InputSpec] | None = None,
     rate: float = 1000.0,
@@ -865,7 +865,7 @@ def simulate(
 
     Parameters
     ----------
-    bg : BondGraph
+    bg : Graph
     t_end : float
         End time (s); the run starts at 0 from ``x0`` (zero by default).
     inputs : mapping

@@ -25,6 +25,7 @@ from bondgraph import (
     t,
 )
 from bondgraph.errors import BondGraphError
+from bondgraph.graph import Graph
 from bondgraph.lft import LFTError, LFTGraph, lft, lft_arrs
 
 i, om, U, v, p, Q = (sp.Function(n)(t) for n in ("i", "omega", "U", "v", "p", "Q"))
@@ -97,7 +98,7 @@ def by_junction(arrs):
 
 def test_dc_motor_structure(dc_motor):
     g = lft(dc_motor)
-    assert isinstance(g, LFTGraph) and isinstance(g, BondGraph)
+    assert isinstance(g, LFTGraph) and isinstance(g, Graph)  # the data, not the methods
     g.validate()
     names = [w.name for w in g.inputs]
     assert names == ["w_Ra", "w_La", "w_K_port1", "w_K_port2", "w_Jm", "w_fm"]
