@@ -32,7 +32,7 @@ from typing import ClassVar
 import sympy as sp
 
 from bondgraph.errors import DerivationError, ModelError
-from bondgraph.uncertainty import ParamLike, Uncertain, _check_value
+from bondgraph.uncertainty import ParamLike, Uncertain, param_value
 
 __all__ = [
     "GY",
@@ -446,7 +446,7 @@ def _params_tuple(owner: str, params: Mapping[str, ParamLike] | None) -> tuple:
         key = str(key)
         if not _NAME.match(key) or key in _RESERVED:
             raise ModelError(f"parameter name {key!r} of {owner!r} is not a valid name")
-        out.append((key, _check_value(value, owner)))
+        out.append((key, param_value(value, owner)))
     return tuple(sorted(out))
 
 
@@ -464,7 +464,7 @@ class _Lawful(Element):
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.value is not None:
-            object.__setattr__(self, "value", _check_value(self.value, self.name))
+            object.__setattr__(self, "value", param_value(self.value, self.name))
             number = self.value.nominal if isinstance(self.value, Uncertain) else self.value
             if self._uses_value and isinstance(number, float):
                 self.check_value(number)
@@ -1265,14 +1265,14 @@ class Sensor(Element):
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.resolution is not None:
-            q = _check_value(self.resolution, self.name)
+            q = param_value(self.resolution, self.name)
             if not isinstance(q, float) or q <= 0:
                 raise ModelError(f"resolution of sensor {self.name!r} must be a number > 0")
             object.__setattr__(self, "resolution", q)
             if self.bound is None:
                 object.__setattr__(self, "bound", q / 2)
         if self.bound is not None:
-            b = _check_value(self.bound, self.name)
+            b = param_value(self.bound, self.name)
             if not isinstance(b, float) or b < 0:
                 raise ModelError(f"error bound of sensor {self.name!r} must be a number >= 0")
             object.__setattr__(self, "bound", b)
