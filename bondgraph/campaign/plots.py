@@ -1,0 +1,193 @@
+"""Figures of a campaign: detection probability, detection delays, estimation error.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bondgraph.campaign.stats import DETECTION_LEVEL
+from bondgraph.campaign.table import CampaignTable
+
+__all__ = [
+    "plot_delay_histograms",
+    "plot_detection_probability",
+    "plot_estimation_error",
+    "save_figures",
+]
+
+
+def _figure(n: int, width: float = 4.2, height: float = 3.2):
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width * max(1, n), height), layout="constrained")
+    axes = fig.subplots(1, max(1, n), squeeze=False)[0]
+    return fig, axes
+
+
+def plot_detection_probability(stats: Mapping[str, Any], level: float = DETECTION_LEVEL):
+    """Detection probability vs relative magnitude, one curve per fault family.
+
+    Each point carries its Clopper-Pearson 95 % interval; the dashed line is ``level`` and
+    the markers on it the minimum detectable magnitudes.
+
+    Parameters
+    ----------
+    stats : dict
+        :meth:`CampaignTable.statistics`.
+    level : float
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> rows = [{"index": 0, "family": "f", "relative": 1.0, "magnitude": 1.0,
+    ...          "detected": True, "detection_delay": 0.1}]
+    >>> fig = plot_detection_probability(CampaignTable(rows).statistics())
+    >>> fig.axes[0].get_xlabel()
+    'magnitude / reference magnitude'
+    """
+    fig, (ax,) = _figure(1, 5.0, 3.4)
+    for name, fam in stats["families"].items():
+        g = fam["by_magnitude"]
+        x = [e["relative"] for e in g]
+        p = np.array([e["detection_rate"] for e in g])
+        ci = np.array([e["detection_ci95"] for e in g])
+        line = ax.errorbar(
+            x,
+            p,
+            yerr=[p - ci[:, 0], ci[:, 1] - p],
+            marker="o",
+            capsize=3,
+            label=f"{name} ({fam['target']})",
+        )
+        mdm = fam.get("minimum_detectable")
+        if mdm:
+            ax.plot([mdm["relative"]], [level], "v", color=line[0].get_color(), ms=8)
+    ax.axhline(level, ls="--", color="0.5", lw=1)
+    ax.set_xscale("log")
+    ax.set_ylim(-0.03, 1.05)
+    ax.set_xlabel("magnitude / reference magnitude")
+    ax.set_ylabel("detection probability")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize="small")
+    return fig
+
+
+def plot_delay_histograms(table: CampaignTable, bins: int = 30):
+    """Histograms of the detection delay, one panel per fault family.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> rows = [{"index": 0, "family": "f", "detected": True, "detection_delay": 0.1}]
+    >>> len(plot_delay_histograms(CampaignTable(rows)).axes)
+    1
+    """
+    fams = [f for f in dict.fromkeys(table.column("family")) if f is not None]
+    fig, axes = _figure(len(fams))
+    for ax, name in zip(axes, fams, strict=False):
+        d = [
+            float(r["detection_delay"])
+            for r in table.rows
+            if r.get("family") == name
+            and r.get("detection_delay") is not None
+            and not r.get("error")
+        ]
+        if d and max(d) > 0:
+            edges = (
+                np.logspace(
+                    np.log10(max(min(x for x in d if x > 0), 1e-4)),
+                    np.log10(max(d)) + 1e-9,
+                    bins + 1,
+                )
+                if min(d) > 0
+                else bins
+            )
+            ax.hist(d, bins=edges)
+            if min(d) > 0:
+                ax.set_xscale("log")
+        elif d:
+            ax.hist(d, bins=bins)
+        ax.set_title(f"{name}: {len(d)} detections", fontsize="medium")
+        ax.set_xlabel("detection delay (s)")
+        ax.set_ylabel("runs")
+    return fig
+
+
+def plot_estimation_error(table: CampaignTable):
+    """Relative estimation error vs relative magnitude, one panel per fault family.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> rows = [{"index": 0, "family": "f", "relative": 1.0, "estimate_error": 0.01}]
+    >>> len(plot_estimation_error(CampaignTable(rows)).axes)
+    1
+    """
+    fams = [f for f in dict.fromkeys(table.column("family")) if f is not None]
+    fig, axes = _figure(len(fams))
+    for ax, name in zip(axes, fams, strict=False):
+        pts = [
+            (float(r["relative"]), float(r["estimate_error"]))
+            for r in table.rows
+            if r.get("family") == name and r.get("estimate_error") is not None
+        ]
+        if pts:
+            x, y = np.array(pts).T
+            jitter = np.exp(np.random.default_rng(0).uniform(-0.04, 0.04, x.size))
+            ax.scatter(x * jitter, y, s=8, alpha=0.5)
+            ax.set_xscale("log")
+        ax.axhline(0.0, color="0.5", lw=1)
+        ax.set_title(name, fontsize="medium")
+        ax.set_xlabel("magnitude / reference magnitude")
+        ax.set_ylabel("(estimate - injected) / injected")
+    return fig
+
+
+def save_figures(
+    table: CampaignTable,
+    out: str | os.PathLike,
+    *,
+    dpi: int = 90,
+    stats: Mapping[str, Any] | None = None,
+) -> list[Path]:
+    """Write ``detection_probability.png``, ``delays.png`` and ``estimation_error.png``.
+
+    Returns
+    -------
+    list of Path
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> rows = [{"index": 0, "family": "f", "relative": 1.0, "magnitude": 1.0,
+    ...          "detected": True, "detection_delay": 0.1, "estimate_error": 0.01}]
+    >>> [p.name for p in save_figures(CampaignTable(rows), tempfile.mkdtemp(), dpi=40)]
+    ['detection_probability.png', 'delays.png', 'estimation_error.png']
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    stats = stats if stats is not None else table.statistics()
+    paths = []
+    for name, fig in (
+        ("detection_probability", plot_detection_probability(stats)),
+        ("delays", plot_delay_histograms(table)),
+        ("estimation_error", plot_estimation_error(table)),
+    ):
+        p = out / f"{name}.png"
+        fig.savefig(p, dpi=dpi)
+        paths.append(p)
+    return paths
