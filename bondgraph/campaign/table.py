@@ -41,7 +41,7 @@ def _format(value: Any) -> str:
     if value is None:
         return ""
     if isinstance(value, float):
-        return repr(value)
+        return repr(float(value))  # a numpy float's repr is "np.float64(0.1)"
     return str(value)
 
 
