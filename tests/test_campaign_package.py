@@ -87,14 +87,19 @@ def test_no_import_cycle_inside_the_package():
     assert set(graph.successors("stats")) == set()  # the statistics need no table
 
 
+def _worker(spec: RunSpec) -> dict:
+    return {"doubled": 2 * spec.seed}
+
+
 def test_specs_and_the_task_pickle_for_worker_processes():
     from bondgraph.campaign import runner
 
     spec = RunSpec(3, 11, {"R": 1.5}, "corner", FaultSpec("f", "sensor", "i", 0.2, 1.0, 4.0))
     assert pickle.loads(pickle.dumps(spec)) == spec
-    task = pickle.loads(pickle.dumps(partial(runner._execute, dict)))
+    task = pickle.loads(pickle.dumps(partial(runner._execute, _worker)))
     row = task(spec)
-    assert (row["index"], row["param.R"], row["magnitude"], row["error"]) == (3, 1.5, 0.2, None)
+    assert (row["index"], row["param.R"], row["magnitude"]) == (3, 1.5, 0.2)
+    assert (row["doubled"], row["error"]) == (22, None)
 
 
 def test_a_numpy_float_cell_round_trips_through_csv(tmp_path):
