@@ -1,8 +1,8 @@
-"""Figures of a campaign: detection probability, detection delays, estimation error.
-"""
+"""Figures of a campaign: detection probability, detection delays, estimation error."""
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -83,6 +83,15 @@ def plot_detection_probability(stats: Mapping[str, Any], level: float = DETECTIO
 def plot_delay_histograms(table: CampaignTable, bins: int = 30):
     """Histograms of the detection delay, one panel per fault family.
 
+    Delays spanning a decade or more go on a log axis labelled at powers of ten only (at
+    most five labels); narrower ones (or any zero delay) on a linear axis with at most
+    five ticks, so that tick labels never overlap.  Every detection is counted in a bin.
+
+    Parameters
+    ----------
+    table : CampaignTable
+    bins : int
+
     Returns
     -------
     matplotlib.figure.Figure
@@ -93,6 +102,8 @@ def plot_delay_histograms(table: CampaignTable, bins: int = 30):
     >>> len(plot_delay_histograms(CampaignTable(rows)).axes)
     1
     """
+    from matplotlib.ticker import MaxNLocator
+
     fams = [f for f in dict.fromkeys(table.column("family")) if f is not None]
     fig, axes = _figure(len(fams))
     for ax, name in zip(axes, fams, strict=False):
@@ -103,25 +114,34 @@ def plot_delay_histograms(table: CampaignTable, bins: int = 30):
             and r.get("detection_delay") is not None
             and not r.get("error")
         ]
-        if d and max(d) > 0:
-            edges = (
-                np.logspace(
-                    np.log10(max(min(x for x in d if x > 0), 1e-4)),
-                    np.log10(max(d)) + 1e-9,
-                    bins + 1,
-                )
-                if min(d) > 0
-                else bins
-            )
-            ax.hist(d, bins=edges)
-            if min(d) > 0:
-                ax.set_xscale("log")
+        if d and min(d) > 0 and max(d) >= 10 * min(d):
+            ax.hist(d, bins=np.geomspace(min(d), max(d), bins + 1))
+            _decade_axis(ax, min(d), max(d))
         elif d:
-            ax.hist(d, bins=bins)
-        ax.set_title(f"{name}: {len(d)} detections", fontsize="medium")
+            lo, hi = min(d), max(d)
+            pad = 0.0 if hi > lo else (0.1 * abs(lo) or 0.5)
+            ax.hist(d, bins=bins, range=(max(lo - pad, min(lo, 0.0)), hi + pad))
+            ax.xaxis.set_major_locator(MaxNLocator(nbins=4, min_n_ticks=2))
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.set_title(f"{name}: {len(d)} detection{'' if len(d) == 1 else 's'}", fontsize="medium")
         ax.set_xlabel("detection delay (s)")
         ax.set_ylabel("runs")
     return fig
+
+
+def _decade_axis(ax, lo: float, hi: float, labels: int = 5) -> None:
+    """A log x axis from the decade below ``lo`` to the one above ``hi``, labelled at
+    powers of ten only (every k-th one, at most ``labels`` of them)."""
+    from matplotlib.ticker import FixedLocator, LogFormatterSciNotation, LogLocator, NullFormatter
+
+    a, b = math.floor(math.log10(lo)), math.ceil(math.log10(hi))
+    step = math.ceil((b - a + 1) / labels)
+    ax.set_xscale("log")
+    ax.set_xlim(10.0**a, 10.0**b)
+    ax.xaxis.set_major_locator(FixedLocator([10.0**k for k in range(a, b + 1, step)]))
+    ax.xaxis.set_major_formatter(LogFormatterSciNotation())
+    ax.xaxis.set_minor_locator(LogLocator(subs=np.arange(2, 10), numticks=100))
+    ax.xaxis.set_minor_formatter(NullFormatter())
 
 
 def plot_estimation_error(table: CampaignTable):
