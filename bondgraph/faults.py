@@ -6,12 +6,20 @@ no discontinuity is stepped over.  Every number of a fault must be finite and it
 a parameter change leaves the element physical (a resistance >= 0, ...) depends on the
 parameter's value, so the simulator checks it before integrating.
 
+A fault's :attr:`~Fault.magnitude` is in one of two units, said by :attr:`~Fault.is_relative`:
+the target's own unit (a bias in A, a resistance change in ohm, an input offset in V) when
+``is_relative`` is False, a fraction of the healthy value (``factor - 1``, ``gain - 1``)
+when it is True; :meth:`~Fault.absolute_magnitude` gives the change in the target's unit either way.
+
 Examples
 --------
 >>> SensorBias("i", 0.6, at=6.0)
 SensorBias(sensor='i', bias=0.6, at=6.0)
 >>> ParameterChange("Ra", delta=2.0, at=6.0).applied_to(8.13)
 10.13
+>>> f = ParameterChange("Ra", factor=1.25, at=6.0)
+>>> f.magnitude, f.is_relative, f.absolute_magnitude(8.0)
+(0.25, True, 2.0)
 """
 
 from __future__ import annotations
@@ -50,7 +58,13 @@ class Fault(ABC):
     """Base class: a fault that starts at time ``at``.
 
     Subclasses say what it acts on (``target``), its ``kind`` (``"sensor"``,
-    ``"parameter"`` or ``"actuator"``) and its ``magnitude`` in the target's own unit.
+    ``"parameter"`` or ``"actuator"``), its ``magnitude`` and whether that magnitude
+    ``is_relative`` (a fraction of the healthy value) or in the target's own unit.
+
+    Examples
+    --------
+    >>> [(f.magnitude, f.is_relative) for f in (SensorBias("i", 0.6), ActuatorFault("U", gain=0.8))]
+    [(0.6, False), (-0.19999999999999996, True)]
     """
 
     @property
@@ -66,7 +80,39 @@ class Fault(ABC):
     @property
     @abstractmethod
     def magnitude(self) -> float:
-        """The size of the fault in the target's own unit."""
+        """The size of the fault: in the target's own unit, or relative (``is_relative``)."""
+
+    @property
+    def is_relative(self) -> bool:
+        """True when :attr:`magnitude` is a fraction of the healthy value, not in its unit."""
+        return False
+
+    def absolute_magnitude(self, healthy: float) -> float:
+        """The fault's change in the target's own unit, where its healthy value is ``healthy``.
+
+        Examples
+        --------
+        >>> ActuatorFault("U", gain=0.5).absolute_magnitude(24.0)
+        -12.0
+        """
+        return self.applied_to(healthy) - healthy
+
+    @abstractmethod
+    def applied_to(self, value: float) -> float:
+        """The faulty value of a target whose healthy value is ``value``."""
+
+
+def _one_unit(fault: Fault, name: str, absolute: float, scale: float) -> float:
+    """The magnitude of a fault set by an additive ``absolute`` or a multiplicative ``scale``."""
+    if scale == 1.0:
+        return absolute
+    if absolute != 0.0:
+        raise SimulationError(
+            f"{fault.kind} fault on {fault.target!r}: both {name} = {absolute:g} and a "
+            f"relative change of {scale - 1.0:g}, so its magnitude has no single unit; "
+            "use absolute_magnitude(healthy value)"
+        )
+    return scale - 1.0
 
 
 @dataclass(frozen=True)
@@ -91,6 +137,10 @@ class SensorBias(Fault):
         object.__setattr__(self, "at", _check_time(self.at, what))
         object.__setattr__(self, "bias", _check_number(self.bias, what, "the bias"))
 
+    def applied_to(self, value: float) -> float:
+        """What the sensor reports when the true value is ``value``."""
+        return value + self.bias
+
     target = property(lambda self: self.sensor)
     kind = property(lambda self: "sensor")
     magnitude = property(lambda self: self.bias)
@@ -99,6 +149,10 @@ class SensorBias(Fault):
 @dataclass(frozen=True)
 class ParameterChange(Fault):
     """A parameter leaves its value at ``at``: ``value + delta`` or ``value * factor``.
+
+    Its :attr:`magnitude` is ``delta`` (in the parameter's unit) or, for a ``factor``,
+    ``factor - 1`` (relative, :attr:`is_relative` True); with both set it has no single unit
+    and :attr:`magnitude` raises (:meth:`absolute_magnitude` still answers).
 
     Examples
     --------
@@ -125,12 +179,16 @@ class ParameterChange(Fault):
 
     target = property(lambda self: self.parameter)
     kind = property(lambda self: "parameter")
-    magnitude = property(lambda self: self.delta if self.factor == 1.0 else self.factor - 1.0)
+    magnitude = property(lambda self: _one_unit(self, "delta", self.delta, self.factor))
+    is_relative = property(lambda self: self.factor != 1.0)
 
 
 @dataclass(frozen=True)
 class ActuatorFault(Fault):
     """A fault on a known input from ``at``: the plant receives ``gain * u + offset``.
+
+    Its :attr:`magnitude` is ``offset`` (in the input's unit) or, for a ``gain``,
+    ``gain - 1`` (relative, :attr:`is_relative` True).
 
     Examples
     --------
@@ -155,4 +213,5 @@ class ActuatorFault(Fault):
 
     target = property(lambda self: self.input)
     kind = property(lambda self: "actuator")
-    magnitude = property(lambda self: self.offset if self.gain == 1.0 else self.gain - 1.0)
+    magnitude = property(lambda self: _one_unit(self, "offset", self.offset, self.gain))
+    is_relative = property(lambda self: self.gain != 1.0)
