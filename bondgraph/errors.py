@@ -20,6 +20,7 @@ __all__ = [
     "DerivationError",
     "ModelError",
     "SimulationError",
+    "UnknownNameError",
 ]
 
 
@@ -45,3 +46,18 @@ class SimulationError(BondGraphError):
 
 class DataError(BondGraphError, _CodegenDataError):
     """Measured or simulated data is unusable (missing signal, NaN, gaps, unequal lengths)."""
+
+
+class UnknownNameError(BondGraphError, KeyError):
+    """A name the object does not hold (an ARR, a fault candidate); the message lists its names.
+
+    A :class:`KeyError` too, for the callers that catch one; its message is printed as is.
+
+    Examples
+    --------
+    >>> str(UnknownNameError("unknown ARR 'ARR9' (have ARR1, ARR2)"))
+    "unknown ARR 'ARR9' (have ARR1, ARR2)"
+    """
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else ""

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import sympy as sp
 
 from bondgraph.elements import Sensor, Source
+from bondgraph.errors import UnknownNameError
 
 __all__ = ["FaultCandidate", "FaultSignatureMatrix"]
 
@@ -103,7 +104,7 @@ class FaultSignatureMatrix:
         try:
             return self.fault_names.index(fault)
         except ValueError:
-            raise KeyError(
+            raise UnknownNameError(
                 f"no fault candidate {fault!r} (have {', '.join(self.fault_names)})"
             ) from None
 
@@ -123,25 +124,43 @@ class FaultSignatureMatrix:
         return out
 
     def sensitive_to(self, arr: str) -> tuple[str, ...]:
-        """The faults ARR ``arr`` is sensitive to."""
-        i = self.arrs.index(arr)
+        """The faults ARR ``arr`` is sensitive to.
+
+        Examples
+        --------
+        >>> m = FaultSignatureMatrix(("r1",), (FaultCandidate("a", "sensor", "a"),), ((1,),))
+        >>> m.sensitive_to("r1")
+        ('a',)
+        """
+        i = self._arr_index(arr)
         return tuple(f.name for f, hit in zip(self.faults, self.matrix[i], strict=True) if hit)
+
+    def _arr_index(self, arr: str) -> int:
+        try:
+            return self.arrs.index(arr)
+        except ValueError:
+            raise UnknownNameError(f"unknown ARR {arr!r} (have {', '.join(self.arrs)})") from None
 
     def isolate(self, alarms: Mapping[str, bool] | Sequence[str]) -> list[str]:
         """The single faults consistent with a pattern of fired and silent ARRs.
 
         ``alarms`` maps ARR names to fired (True) or silent (False); ARRs left out are not
-        used.  A sequence of names means those fired and all others stayed silent.
+        used.  A sequence of names means those fired and all others stayed silent.  An
+        unknown ARR name is an :class:`~bondgraph.errors.UnknownNameError` (a ``KeyError``)
+        naming it and listing the matrix's ARRs.
+
+        Examples
+        --------
+        >>> m = FaultSignatureMatrix(("r1", "r2"), (FaultCandidate("a", "sensor", "a"),),
+        ...                          ((1,), (0,)))
+        >>> m.isolate(["r1"])
+        ['a']
         """
+        names = alarms if isinstance(alarms, Mapping) else set(alarms)
+        for a in sorted(names, key=str):
+            self._arr_index(a)
         if not isinstance(alarms, Mapping):
-            fired = set(alarms)
-            unknown = fired - set(self.arrs)
-            if unknown:
-                raise KeyError(f"unknown ARR(s) {', '.join(sorted(unknown))}")
-            alarms = {a: a in fired for a in self.arrs}
-        for a in alarms:
-            if a not in self.arrs:
-                raise KeyError(f"unknown ARR {a!r} (have {', '.join(self.arrs)})")
+            alarms = {a: a in names for a in self.arrs}
         if not any(alarms.values()):
             return []
         out = []

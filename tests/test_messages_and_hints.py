@@ -36,3 +36,39 @@ def test_a_fault_with_both_units_has_no_single_magnitude():
         _ = fault.magnitude
     with pytest.raises(SimulationError, match=r"'U'.*no single unit"):
         _ = ActuatorFault("U", offset=1.0, gain=0.5).magnitude
+
+
+# -- unknown names in the signature matrix ------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def signature():
+    from bondgraph.examples.dc_motor import dc_motor_joint
+
+    return dc_motor_joint().arrs().signature
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda sig: sig.isolate({"ARR9": True}),
+        lambda sig: sig.isolate({"ARR1": True, "ARR9": False}),
+        lambda sig: sig.isolate(["ARR9"]),
+        lambda sig: sig.sensitive_to("ARR9"),
+    ],
+)
+def test_an_unknown_arr_is_named_with_the_known_ones(signature, call):
+    from bondgraph.errors import BondGraphError, UnknownNameError
+
+    with pytest.raises(UnknownNameError) as info:
+        call(signature)
+    assert isinstance(info.value, BondGraphError) and isinstance(info.value, KeyError)
+    # the dc motor joint has two ARRs (its two junctions' redundancy), ARR1 and ARR2
+    assert str(info.value) == "unknown ARR 'ARR9' (have ARR1, ARR2)"
+
+
+def test_an_unknown_fault_candidate_is_named(signature):
+    from bondgraph.errors import UnknownNameError
+
+    with pytest.raises(UnknownNameError, match=r"^no fault candidate 'Rx' \(have .*\bRa\b"):
+        signature.column("Rx")
