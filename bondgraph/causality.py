@@ -505,7 +505,7 @@ def _conflict_message(bg: BondGraph, prop: _Propagation, k: int) -> str:
     )
     return (
         f"causal conflict at {where}: {', '.join(repr(s) for s in sources) or 'its neighbours'} "
-        f"over-determine its {eq.role} equation"
+        f"over-determine{'s' if len(sources) == 1 else ''} its {eq.role} equation"
     )
 
 

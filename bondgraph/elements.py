@@ -32,7 +32,7 @@ from typing import ClassVar
 import sympy as sp
 
 from bondgraph.errors import DerivationError, ModelError
-from bondgraph.uncertainty import ParamLike, Uncertain, _check_value
+from bondgraph.uncertainty import ParamLike, Uncertain, _check_value, check_interval
 
 __all__ = [
     "GY",
@@ -448,6 +448,20 @@ def _params_tuple(owner: str, params: Mapping[str, ParamLike] | None) -> tuple:
     return tuple(sorted(out))
 
 
+def _undeclared(what: str, extra: set, law: sp.Basic, declared, port=None) -> str:
+    """The message of a law using symbols it does not declare, with hints: a symbol named
+    like the time or port variable but not it, and the declared parameters it leaves out."""
+    names = ", ".join(sorted(map(str, extra)))
+    msg = f"{what} uses {names}: declare them in params="
+    twins = sorted(str(s) for s in extra if str(s) in {"t", str(port)})
+    if twins:
+        msg += f"; {', '.join(twins)} is not bondgraph's own symbol (import it from bondgraph)"
+    unused = sorted(str(s) for s in declared if s not in law.free_symbols)
+    if unused:
+        msg += f"; declared in params= but unused in this law: {', '.join(unused)}"
+    return msg + (f" (the port variable is {port})" if port is not None else "")
+
+
 @dataclass(frozen=True)
 class _Lawful(Element):
     """An element with an optional value and optional named law parameters."""
@@ -458,6 +472,8 @@ class _Lawful(Element):
     quantity: ClassVar[str] = "value"
     #: True when a negative value would make the element generate energy
     nonnegative: ClassVar[bool] = False
+    #: True when the value may have either sign but not be 0 (a ratio): an interval across 0
+    nonzero: ClassVar[bool] = False
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -466,6 +482,13 @@ class _Lawful(Element):
             number = self.value.nominal if isinstance(self.value, Uncertain) else self.value
             if self._uses_value and isinstance(number, float):
                 self.check_value(number)
+                check_interval(
+                    self.value,
+                    f"{self.kind} {self.name!r}",
+                    self.quantity,
+                    nonnegative=self.nonnegative,
+                    nonzero=self.nonzero,
+                )
         if not isinstance(self.params, tuple):
             object.__setattr__(self, "params", _params_tuple(self.name, self.params))
 
@@ -477,8 +500,9 @@ class _Lawful(Element):
         Zero is admissible here (an ideal frictionless bearing, a massless link); the
         simulator rejects it only where its equations divide by it (an I in integral
         causality, f = p / I).  Of an :class:`~bondgraph.uncertainty.Uncertain` value the
-        nominal is checked, not its interval (a BG-LFT bound may reach 0, as
-        ``Uncertain(0.03, 0.03)`` does).
+        nominal is checked here; an interval reaching below 0 (or, for a ratio, across 0)
+        gives an :class:`~bondgraph.uncertainty.IntervalWarning` naming the element (one
+        reaching 0 does not: a BG-LFT bound may, as ``Uncertain(0.03, 0.03)`` does).
 
         Parameters
         ----------
@@ -557,11 +581,8 @@ one would generate energy)
         allowed = {placeholder, t} | set(self.law_symbols)
         extra = law.free_symbols - allowed
         if extra:
-            names = ", ".join(sorted(map(str, extra)))
-            raise ModelError(
-                f"{label} of {self.name!r} uses {names}: declare them in params= "
-                f"(the port variable is {placeholder})"
-            )
+            where = f"{label} of {self.kind} {self.name!r}"
+            raise ModelError(_undeclared(where, extra, law, self.law_symbols, placeholder))
 
 
 # --- sources -------------------------------------------------------------------------------
@@ -584,8 +605,8 @@ class Source(_Lawful):
                 raise ModelError(f"law of {self.name!r} must be a sympy expression")
             extra = self.law.free_symbols - {t} - set(self.law_symbols)
             if extra:
-                names = ", ".join(sorted(map(str, extra)))
-                raise ModelError(f"law of {self.name!r} uses {names}: declare them in params=")
+                where = f"law of {self.kind} {self.name!r}"
+                raise ModelError(_undeclared(where, extra, self.law, self.law_symbols))
         if not self.modulated and self.law is not None:
             raise ModelError(f"{self.kind} {self.name!r} is constant: use M{self.kind} for a law")
         if not self.known and (not self.modulated or self.law is not None):
@@ -942,10 +963,8 @@ class _TwoPort(_Lawful):
                 raise ModelError(f"{self.kind} {self.name!r} needs a sympy modulus expression")
             extra = self.modulus_law.free_symbols - {t} - set(self.law_symbols)
             if extra:
-                names = ", ".join(sorted(map(str, extra)))
-                raise ModelError(
-                    f"modulus of {self.kind} {self.name!r} uses {names}: declare them in params="
-                )
+                where = f"modulus of {self.kind} {self.name!r}"
+                raise ModelError(_undeclared(where, extra, self.modulus_law, self.law_symbols))
         elif self.modulus_law is not None:
             raise ModelError(f"{self.kind} {self.name!r}: use M{self.kind} for a modulus law")
 
@@ -986,6 +1005,7 @@ class TF(_TwoPort):
 
     kind: ClassVar[str] = "TF"
     quantity: ClassVar[str] = "ratio"
+    nonzero: ClassVar[bool] = True
 
 
 @dataclass(frozen=True, repr=False)
@@ -1000,6 +1020,7 @@ class GY(_TwoPort):
 
     kind: ClassVar[str] = "GY"
     quantity: ClassVar[str] = "ratio"
+    nonzero: ClassVar[bool] = True
 
 
 class _Modulated(_TwoPort):
@@ -1118,11 +1139,9 @@ class IField(Element):
         allowed = set(self.coordinate_symbols) | {sp.Symbol(k) for k, _ in self.params}
         extra = M.free_symbols - allowed
         if extra:
-            names = ", ".join(sorted(map(str, extra)))
-            raise ModelError(
-                f"IField {self.name!r}: mass_matrix uses {names}: declare them in params= "
-                "or as coordinates"
-            )
+            declared = {sp.Symbol(k) for k, _ in self.params}
+            msg = _undeclared(f"IField {self.name!r}: mass_matrix", extra, M, declared)
+            raise ModelError(msg.replace("params=", "params= or as coordinates", 1))
         object.__setattr__(self, "mass_matrix", M)
 
     @property

@@ -18,13 +18,24 @@ Examples
 from __future__ import annotations
 
 import math
+import os
+import sys
+import warnings
 from dataclasses import dataclass
 
 import sympy as sp
 
 from bondgraph.errors import ModelError
 
-__all__ = ["ParamLike", "Uncertain", "nominal_value", "param_value"]
+__all__ = [
+    "IntervalWarning",
+    "ParamLike",
+    "Uncertain",
+    "check_interval",
+    "interval_problem",
+    "nominal_value",
+    "param_value",
+]
 
 
 @dataclass(frozen=True, init=False)
@@ -137,6 +148,92 @@ class Uncertain:
 
 
 ParamLike = float | int | sp.Expr | Uncertain
+
+
+class IntervalWarning(UserWarning):
+    """An element's uncertain value reaches values the element cannot physically take."""
+
+
+def interval_problem(
+    value: Uncertain, quantity: str, *, nonnegative: bool = False, nonzero: bool = False
+) -> str | None:
+    """Why the interval of an element's uncertain value reaches unphysical values, or None.
+
+    Parameters
+    ----------
+    value : Uncertain
+    quantity : str
+        What the value is, for the message (``"resistance"``, ``"ratio"``).
+    nonnegative : bool
+        The quantity must be ``>= 0`` (a resistance, a compliance, an inertia): an interval
+        reaching below 0 is a problem; one reaching 0 is not (a BG-LFT bound may, as
+        ``Uncertain(0.03, 0.03)`` does).
+    nonzero : bool
+        The quantity may have either sign but not change it (a gear or gyrator ratio): an
+        interval that includes 0 is a problem.
+
+    Returns
+    -------
+    str or None
+
+    Examples
+    --------
+    >>> print(interval_problem(Uncertain(1.0, 2.0), "resistance", nonnegative=True))
+    ... # doctest: +NORMALIZE_WHITESPACE
+    its resistance interval [-1, 3] of Uncertain(1, 2) reaches negative values
+    (a negative resistance would generate energy)
+    >>> interval_problem(Uncertain(-30.0, 1.0), "ratio", nonzero=True) is None  # reversing
+    True
+    """
+    lo, hi = value.interval
+    where = f"its {quantity} interval [{lo:g}, {hi:g}] of {value!r}"
+    if nonnegative and lo < 0:
+        return f"{where} reaches negative values (a negative {quantity} would generate energy)"
+    if nonzero and lo <= 0.0 <= hi:
+        return f"{where} includes 0, where the {quantity} changes sign"
+    return None
+
+
+def check_interval(
+    value: ParamLike,
+    owner: str,
+    quantity: str,
+    *,
+    nonnegative: bool = False,
+    nonzero: bool = False,
+) -> None:
+    """Warn (:class:`IntervalWarning`, naming ``owner``) of an :func:`interval_problem`.
+
+    A warning, not an error: the nominal model stays valid, and a diagnosis on the
+    interval rejects it where it matters (an unbounded BG-LFT threshold); a campaign drawing
+    values in it should be given narrower ``limits``.
+
+    Examples
+    --------
+    >>> import warnings
+    >>> with warnings.catch_warnings(record=True) as caught:
+    ...     warnings.simplefilter("always")
+    ...     check_interval(Uncertain(30.0, 40.0), "TF 'N'", "ratio", nonzero=True)
+    >>> print(caught[0].message)  # doctest: +NORMALIZE_WHITESPACE
+    TF 'N': its ratio interval [-10, 70] of Uncertain(30, 40) includes 0,
+    where the ratio changes sign
+    """
+    if not isinstance(value, Uncertain):
+        return
+    problem = interval_problem(value, quantity, nonnegative=nonnegative, nonzero=nonzero)
+    if problem:
+        warnings.warn(f"{owner}: {problem}", IntervalWarning, stacklevel=_outside_level())
+
+
+def _outside_level() -> int:
+    """The ``stacklevel`` of the first caller outside bondgraph (and its dataclass inits)."""
+    package = os.path.dirname(os.path.abspath(__file__)) + os.sep
+    frame, level = sys._getframe(1), 1
+    while frame is not None and (
+        frame.f_code.co_filename.startswith(package) or frame.f_code.co_filename == "<string>"
+    ):
+        frame, level = frame.f_back, level + 1
+    return level
 
 
 def _check_value(value: object, owner: str) -> ParamLike:

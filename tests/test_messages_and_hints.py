@@ -3,10 +3,24 @@ element or ARR at fault, numbers without numpy reprs, physical parameter interva
 
 from __future__ import annotations
 
-import pytest
+import re
+import warnings
 
-from bondgraph.errors import SimulationError
+import pytest
+import sympy as sp
+
+from bondgraph import GY, TF, C, I, R, Se, Uncertain, flow
+from bondgraph.errors import ModelError, SimulationError
 from bondgraph.faults import ActuatorFault, ParameterChange, SensorBias
+from bondgraph.uncertainty import IntervalWarning
+
+#: a law parameter's interval across 0: its sign is the law's business, not the element's
+U_ACROSS = Uncertain(0.1, lower=-0.3, upper=0.5)
+
+
+def flow_sign() -> sp.Expr:
+    return sp.sign(flow)
+
 
 # -- the unit of a fault's magnitude ------------------------------------------------------
 
@@ -72,3 +86,95 @@ def test_an_unknown_fault_candidate_is_named(signature):
 
     with pytest.raises(UnknownNameError, match=r"^no fault candidate 'Rx' \(have .*\bRa\b"):
         signature.column("Rx")
+
+
+# -- causality: one source over-determines --------------------------------------------------
+
+
+def _graph(name, elements, bonds):
+    from bondgraph import BondGraph
+
+    bg = BondGraph(name)
+    for el in elements:
+        bg.add(el)
+    for a, b in bonds:
+        bg.connect(a, b)
+    return bg
+
+
+def test_one_conflicting_source_over_determines():
+    from bondgraph import CausalityError, Zero
+
+    bg = _graph(
+        "bad",
+        [Se("E1", 1.0), Se("E2", 2.0), Zero("n"), R("R1", 1.0)],
+        [("E1", "n"), ("E2", "n"), ("n", "R1")],
+    )
+    with pytest.raises(CausalityError) as info:
+        bg.state_equations()
+    # one source named: the verb agrees with it ("'E1' over-determine" before)
+    assert re.search(r": 'E[12]' over-determines its \w+ equation$", str(info.value))
+
+
+# -- a law with a symbol it does not declare ----------------------------------------------
+
+
+def test_an_undeclared_symbol_names_the_element_and_the_unused_parameter():
+    k = sp.Symbol("k")
+    with pytest.raises(ModelError) as info:
+        R("Rm", effort_law=k * flow, params={"kk": 1.0})
+    msg = str(info.value)
+    assert msg.startswith("effort_law of R 'Rm' uses k: declare them in params=")
+    assert "declared in params= but unused in this law: kk" in msg
+
+
+def test_a_lookalike_time_symbol_is_pointed_out():
+    from bondgraph import MSe
+
+    k, t_plain = sp.Symbol("k"), sp.Symbol("t")  # bondgraph's t is real
+    with pytest.raises(ModelError, match=r"^law of MSe 'U' uses t:.*t is not bondgraph's own"):
+        MSe("U", law=k * t_plain, params={"k": 2.0})
+
+
+def test_the_modulus_and_the_mass_matrix_name_their_element():
+    from bondgraph import MGY
+    from bondgraph.elements import IField
+
+    with pytest.raises(ModelError, match=r"^modulus of MGY 'g' uses k:.*unused in this law: kk"):
+        MGY("g", sp.Symbol("k"), params={"kk": 1.0})
+    with pytest.raises(ModelError, match=r"^IField 'x': mass_matrix uses m:.*coordinates.*: mp$"):
+        IField("x", ("q1",), sp.Matrix([[sp.Symbol("m")]]), params={"mp": 1.0})
+
+
+# -- uncertain values that leave the physical range -----------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("make", "match"),
+    [
+        (lambda: R("Ra", Uncertain(1.0, 2.0)), r"^R 'Ra': .*\[-1, 3\].*negative values"),
+        (lambda: C("Cs", Uncertain(1e-3, lower=-1e-4, upper=2e-3)), r"^C 'Cs': .*compliance"),
+        (lambda: I("Jm", Uncertain(0.03, 0.04)), r"^I 'Jm': .*inertia interval \[-0.01, 0.07\]"),
+        (lambda: TF("N", Uncertain(30.0, 40.0)), r"^TF 'N': .*\[-10, 70\].*includes 0"),
+        (lambda: GY("K", Uncertain(0.043, lower=-0.01, upper=0.05)), r"^GY 'K': .*includes 0"),
+    ],
+)
+def test_an_interval_beyond_the_physical_range_warns_naming_the_element(make, match):
+    with pytest.warns(IntervalWarning, match=match) as record:
+        make()
+    assert record[0].filename == __file__  # pointing at the line that built the element
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: I("Jm", Uncertain(0.03, 0.03)),  # reaches 0: a BG-LFT bound may
+        lambda: TF("N", Uncertain(-30.0, 1.0)),  # a reversing gear keeps its sign
+        lambda: Se("U", Uncertain(1.0, 2.0)),  # a source's effort is signed
+        lambda: R("fc", effort_law=sp.Symbol("Fc") * flow_sign(), params={"Fc": U_ACROSS}),
+    ],
+)
+def test_physical_or_signed_intervals_do_not_warn(make):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", IntervalWarning)
+        make()
