@@ -508,7 +508,7 @@ def _split_data(arrs: ARRSet, data):
         k = int(np.flatnonzero(d <= 0)[0]) + 1
         raise DataError(
             f"{arrs.model}: time stamps 't' are not strictly increasing at sample {k} "
-            f"(t = {t[k]!r})"
+            f"(t = {float(t[k])!r} after {float(t[k - 1])!r})"
         )
     signals = {}
     for k, v in data.items():

@@ -30,6 +30,7 @@ from __future__ import annotations
 import bisect
 import itertools
 import math
+import numbers
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -746,6 +747,13 @@ def _budget(max_evaluations: int | None, n_samples: int, graph: str) -> int:
     return int(min(max_evaluations, 2**62))
 
 
+def _shown(value: object) -> str:
+    """A value for a message: a real number (numpy's too) as a float, without np.float64()."""
+    if isinstance(value, numbers.Real) and not isinstance(value, bool):
+        return repr(float(value))
+    return repr(value)
+
+
 def _set_by(param: str, faults: Sequence[Fault], at: float, overrides) -> str:
     """Who set a parameter's value in the segment starting at ``at``."""
     who = [
@@ -754,7 +762,7 @@ def _set_by(param: str, faults: Sequence[Fault], at: float, overrides) -> str:
         if isinstance(f, ParameterChange) and f.parameter == param and f.at <= at
     ]
     if overrides and param in overrides:
-        who.insert(0, f"params={{{param!r}: {overrides[param]!r}}}")
+        who.insert(0, f"params={{{param!r}: {_shown(overrides[param])}}}")
     return " with ".join(who) if who else "its declared value"
 
 
@@ -833,7 +841,7 @@ class _Culprit:
                 text += self._role(f.parameter)
             out.append(text)
         for p, v in self.overrides.items():
-            out.append(f"params= sets {p} = {v!r}{self._role(p)}")
+            out.append(f"params= sets {p} = {_shown(v)}{self._role(p)}")
         named = {f.parameter for f in active if isinstance(f, ParameterChange)}
         for p, v in healthy.items():
             el = sim._owner.get(p)

@@ -178,3 +178,40 @@ def test_physical_or_signed_intervals_do_not_warn(make):
     with warnings.catch_warnings():
         warnings.simplefilter("error", IntervalWarning)
         make()
+
+
+# -- numbers in messages without numpy's repr -----------------------------------------------
+
+
+def test_a_time_stamp_is_shown_as_a_number():
+    import numpy as np
+
+    from bondgraph.errors import DataError
+    from bondgraph.examples.dc_motor import dc_motor_joint
+
+    arrs = dc_motor_joint().arrs()
+    t = np.array([0.0, 0.1, 0.099, 0.2])
+    data = {"t": t, **{s: np.zeros(4) for s in ("i", "omega", "U")}}
+    with pytest.raises(DataError) as info:
+        arrs.evaluate(data)
+    assert "np." not in str(info.value)
+    assert str(info.value).endswith("at sample 2 (t = 0.099 after 0.1)")
+
+
+@pytest.mark.parametrize(
+    ("params", "shown"),
+    [
+        ({"Ra": -1.0}, "params={'Ra': -1.0} makes R 'Ra' non-physical"),
+        ({"Jm": 0.0}, "params= sets Jm = 0.0 (the inertia of I 'Jm')"),
+    ],
+)
+def test_a_numpy_parameter_override_is_shown_as_a_number(params, shown):
+    import numpy as np
+
+    from bondgraph import Simulator
+    from bondgraph.examples.dc_motor import dc_motor_joint
+
+    numpy_params = {k: np.float64(v) for k, v in params.items()}
+    with pytest.raises(SimulationError) as info:
+        Simulator(dc_motor_joint()).run(1.0, inputs={"U": 24.0}, params=numpy_params)
+    assert shown in str(info.value) and "np.float64" not in str(info.value)
