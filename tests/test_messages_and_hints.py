@@ -91,25 +91,15 @@ def test_an_unknown_fault_candidate_is_named(signature):
 # -- causality: one source over-determines --------------------------------------------------
 
 
-def _graph(name, elements, bonds):
-    from bondgraph import BondGraph
-
-    bg = BondGraph(name)
-    for el in elements:
-        bg.add(el)
-    for a, b in bonds:
-        bg.connect(a, b)
-    return bg
-
-
 def test_one_conflicting_source_over_determines():
-    from bondgraph import CausalityError, Zero
+    from bondgraph import BondGraph, CausalityError, Zero
 
-    bg = _graph(
-        "bad",
-        [Se("E1", 1.0), Se("E2", 2.0), Zero("n"), R("R1", 1.0)],
-        [("E1", "n"), ("E2", "n"), ("n", "R1")],
-    )
+    bg = BondGraph("bad")  # two effort sources on one 0-junction
+    for el in (Se("E1", 1.0), Se("E2", 2.0), Zero("n"), R("R1", 1.0)):
+        bg.add(el)
+    for source in ("E1", "E2"):
+        bg.connect(source, "n")
+    bg.connect("n", "R1")
     with pytest.raises(CausalityError) as info:
         bg.state_equations()
     # one source named: the verb agrees with it ("'E1' over-determine" before)
