@@ -12,7 +12,12 @@ import numpy as np
 import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-from bondgraph.campaign import CampaignTable, plot_delay_histograms
+from bondgraph.campaign import (
+    CampaignTable,
+    plot_delay_histograms,
+    plot_detection_probability,
+    plot_estimation_error,
+)
 
 
 def _drawn_tick_labels(ax, renderer):
@@ -93,3 +98,38 @@ def test_the_smallest_delays_are_not_dropped():
     (ax,) = plot_delay_histograms(CampaignTable(rows)).axes
     assert sum(p.get_height() for p in ax.patches) == 6
     assert ax.get_xlim()[0] <= 5e-7
+
+
+SWEEPS = {
+    "one magnitude": [1.0],
+    "half and one": [0.5, 1.0],  # labels 7e-1, 8e-1, 9e-1 on a log axis overlapped
+    "within ten percent": [0.9, 1.0, 1.1],
+    "a usual sweep": [0.2, 0.3, 0.5, 0.7, 1.0, 1.5, 2.0, 3.0, 5.0],  # 2e-1, 3e-1, ... overlapped
+    "six decades": [0.01, 0.1, 1.0, 10.0, 100.0, 1000.0, 1e4],
+}
+
+
+def _sweep_rows(magnitudes) -> list[dict]:
+    return [
+        {
+            "index": i,
+            "family": "f",
+            "fault_target": "x",
+            "relative": m,
+            "magnitude": 2.0 * m,
+            "detected": i % 2 == 0,
+            "detection_delay": 0.1,
+            "estimate_error": 0.01 * (i % 3 - 1),
+        }
+        for i, m in enumerate(list(magnitudes) * 3)
+    ]
+
+
+@pytest.mark.parametrize("sweep", SWEEPS)
+def test_magnitude_axes_tick_labels_do_not_overlap(sweep):
+    table = CampaignTable(_sweep_rows(SWEEPS[sweep]))
+    for fig in (plot_detection_probability(table.statistics()), plot_estimation_error(table)):
+        assert _overlaps(fig) == []
+        (ax,) = fig.axes
+        lo, hi = ax.get_xlim()
+        assert lo < min(SWEEPS[sweep]) and max(SWEEPS[sweep]) < hi  # no point on the edge

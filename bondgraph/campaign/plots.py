@@ -33,7 +33,8 @@ def plot_detection_probability(stats: Mapping[str, Any], level: float = DETECTIO
     """Detection probability vs relative magnitude, one curve per fault family.
 
     Each point carries its Clopper-Pearson 95 % interval; the dashed line is ``level`` and
-    the markers on it the minimum detectable magnitudes.
+    the markers on it the minimum detectable magnitudes.  The magnitude axis is
+    logarithmic when the sweep spans a decade (labelled at powers of ten), linear otherwise.
 
     Parameters
     ----------
@@ -54,9 +55,11 @@ def plot_detection_probability(stats: Mapping[str, Any], level: float = DETECTIO
     'magnitude / reference magnitude'
     """
     fig, (ax,) = _figure(1, 5.0, 3.4)
+    swept = []
     for name, fam in stats["families"].items():
         g = fam["by_magnitude"]
         x = [e["relative"] for e in g]
+        swept += x
         p = np.array([e["detection_rate"] for e in g])
         ci = np.array([e["detection_ci95"] for e in g])
         line = ax.errorbar(
@@ -71,7 +74,8 @@ def plot_detection_probability(stats: Mapping[str, Any], level: float = DETECTIO
         if mdm:
             ax.plot([mdm["relative"]], [level], "v", color=line[0].get_color(), ms=8)
     ax.axhline(level, ls="--", color="0.5", lw=1)
-    ax.set_xscale("log")
+    if swept:
+        _magnitude_axis(ax, swept)
     ax.set_ylim(-0.03, 1.05)
     ax.set_xlabel("magnitude / reference magnitude")
     ax.set_ylabel("detection probability")
@@ -114,14 +118,14 @@ def plot_delay_histograms(table: CampaignTable, bins: int = 30):
             and r.get("detection_delay") is not None
             and not r.get("error")
         ]
-        if d and min(d) > 0 and max(d) >= 10 * min(d):
+        if d and _spans_decades(d):
             ax.hist(d, bins=np.geomspace(min(d), max(d), bins + 1))
-            _decade_axis(ax, min(d), max(d))
         elif d:
             lo, hi = min(d), max(d)
             pad = 0.0 if hi > lo else (0.1 * abs(lo) or 0.5)
             ax.hist(d, bins=bins, range=(max(lo - pad, min(lo, 0.0)), hi + pad))
-            ax.xaxis.set_major_locator(MaxNLocator(nbins=4, min_n_ticks=2))
+        if d:
+            _magnitude_axis(ax, d)
         ax.yaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_title(f"{name}: {len(d)} detection{'' if len(d) == 1 else 's'}", fontsize="medium")
         ax.set_xlabel("detection delay (s)")
@@ -129,15 +133,41 @@ def plot_delay_histograms(table: CampaignTable, bins: int = 30):
     return fig
 
 
-def _decade_axis(ax, lo: float, hi: float, labels: int = 5) -> None:
-    """A log x axis from the decade below ``lo`` to the one above ``hi``, labelled at
-    powers of ten only (every k-th one, at most ``labels`` of them)."""
-    from matplotlib.ticker import FixedLocator, LogFormatterSciNotation, LogLocator, NullFormatter
+def _spans_decades(values) -> bool:
+    """Positive values whose largest is at least ten times the smallest: a log axis."""
+    return min(values) > 0 and max(values) >= 10 * min(values)
 
-    a, b = math.floor(math.log10(lo)), math.ceil(math.log10(hi))
+
+def _magnitude_axis(ax, values, labels: int = 5) -> None:
+    """An x axis whose tick labels cannot overlap, for ``values``.
+
+    Values spanning a decade or more: a log axis 10 % beyond them (widened to the nearer
+    power of ten when one only lies inside), labelled at powers of ten only (every k-th
+    one, at most ``labels``); others (narrower, or with a zero): a linear axis with at most
+    ``labels`` ticks (matplotlib labels every minor tick of a log axis spanning less than a
+    decade).
+    """
+    from matplotlib.ticker import (
+        FixedLocator,
+        LogFormatterSciNotation,
+        LogLocator,
+        MaxNLocator,
+        NullFormatter,
+    )
+
+    if not _spans_decades(values):
+        ax.xaxis.set_major_locator(MaxNLocator(nbins=labels - 1, min_n_ticks=2))
+        return
+    lo, hi = math.log10(min(values) / 1.1), math.log10(max(values) * 1.1)  # the view, log
+    a, b = math.ceil(lo - 1e-9), math.floor(hi + 1e-9)  # the decades inside it
+    if a == b:  # one: widen the view to the nearer decade outside, for a second label
+        if lo - math.floor(lo) <= math.ceil(hi) - hi:
+            lo = a = math.floor(lo)
+        else:
+            hi = b = math.ceil(hi)
     step = math.ceil((b - a + 1) / labels)
     ax.set_xscale("log")
-    ax.set_xlim(10.0**a, 10.0**b)
+    ax.set_xlim(10.0**lo, 10.0**hi)
     ax.xaxis.set_major_locator(FixedLocator([10.0**k for k in range(a, b + 1, step)]))
     ax.xaxis.set_major_formatter(LogFormatterSciNotation())
     ax.xaxis.set_minor_locator(LogLocator(subs=np.arange(2, 10), numticks=100))
@@ -169,7 +199,7 @@ def plot_estimation_error(table: CampaignTable):
             x, y = np.array(pts).T
             jitter = np.exp(np.random.default_rng(0).uniform(-0.04, 0.04, x.size))
             ax.scatter(x * jitter, y, s=8, alpha=0.5)
-            ax.set_xscale("log")
+            _magnitude_axis(ax, list(x))
         ax.axhline(0.0, color="0.5", lw=1)
         ax.set_title(name, fontsize="medium")
         ax.set_xlabel("magnitude / reference magnitude")
