@@ -21,7 +21,7 @@ import sys
 import tempfile
 import warnings
 from collections.abc import Callable, Iterator, Mapping
-from contextlib import contextmanager, suppress
+from contextlib import contextmanager
 from functools import cache
 from pathlib import Path
 from typing import Any, TypeVar
@@ -332,10 +332,12 @@ def expect_data_error(
     derivs: Mapping[str, Any],
     signal_name: str,
     sample: int | None = None,
+    match: str | None = None,
 ) -> None:
-    """Evaluation must raise DataError naming ``signal_name`` (and ``sample`` if given)."""
+    """Evaluation must raise DataError naming ``signal_name`` (and ``sample`` if given;
+    the message must also match the regular expression ``match`` if given)."""
     note(f"method={method}, corrupted {signal_name!r} at {sample}")
-    with case_timeout(), pytest.raises(DataError) as info:
+    with case_timeout(), pytest.raises(DataError, match=match) as info:
         run_eval(data, method, derivs)
     msg = str(info.value)
     assert names_signal(msg, signal_name), f"message does not name {signal_name!r}: {msg}"
@@ -520,7 +522,7 @@ def test_profiles_registered() -> None:
     assert settings.get_profile("fuzz-ci").derandomize
 
 
-# --- known bugs found by the fuzzer: minimal reproducers, to be un-marked once fixed ------------
+# --- bugs the fuzzer found (docs/fuzzing.md), now fixed: each test asserts the fixed behaviour --
 
 _k, _a, _b = (sp.Symbol(n) for n in ("k", "a", "b"))
 
@@ -530,10 +532,10 @@ def _graph(elements: list[Any], bonds: list[tuple[str, str]]) -> BondGraph:
     return GraphPlan(elements=elements, bonds=bonds).build()
 
 
-def test_bug_f1_state_equations_hang_on_modulus_loop() -> None:
-    """F1: two modulated two-ports read ``y0`` that their own junction sets; the sensor
-    substitution loop in ``equations.state_equations`` grows the expressions exponentially
-    (no error after minutes).  Expected: a quick CausalityError/DerivationError naming y0."""
+def test_f1_modulus_loop_is_a_causality_error_naming_the_sensor() -> None:
+    """F1: two modulated two-ports read ``y0``, which their own junction sets.  The sensor
+    substitution in ``state_equations`` once grew the expressions without end (a hang);
+    it is an algebraic loop through the modulation: CausalityError naming y0, w1 and w3."""
     y = bsignal("y0")
     bg = _graph(
         [
@@ -545,14 +547,23 @@ def test_bug_f1_state_equations_hang_on_modulus_loop() -> None:
         [("j0", "w1"), ("w1", "j1"), ("j2", "j0"), ("j3", "w3"), ("w3", "j0"),
          ("j2", "p0"), ("p1", "j1"), ("j2", "y0"), ("j3", "r")],
     )  # fmt: skip
-    with case_timeout(5), suppress(CausalityError, DerivationError):
+    with case_timeout(5), pytest.raises(CausalityError) as info:
         bg.state_equations()
+    msg = str(info.value)
+    assert "y0" in msg and "w1" in msg and "w3" in msg and "loop" in msg, msg
 
 
-def test_bug_f2_arrs_hang_in_robust_simplify() -> None:
-    """F2: Uncertain modulus parameters of MGYs reading ``y0`` and a sign-law R: the
-    affine-in-1/theta test ``sp.simplify(sp.diff(r_phi, phi, 2)) == 0`` in ``arr._robust``
-    runs for minutes (the same graph with plain modulus values derives in 0.5 s)."""
+def test_f2_uncertain_modulated_gyrators_derive_the_hand_written_arr() -> None:
+    """F2: Uncertain modulus parameters of MGYs reading ``y0`` and a sign-law R once made
+    ``arr._robust``'s ``sp.simplify`` run for minutes.  The one ARR (the flow balance of
+    the 0-junction j0, whose effort y0 measures) derives, and equals the one by hand:
+
+    * GY ``w1`` (r1 = k1 + cos y0): the flow through j1 is ``f1 = y0 / r1``;
+    * GY ``w2`` (r2 = k2 y0) into the 1-junction j2 with ``r``: its flow ``r2 f1 / r``,
+      so w2's input effort is ``r2^2 f1 / r``;
+    * j1's effort balance: w1's input effort ``e1 = -(a sign f1 + b f1 + r2^2 f1 / r)``;
+    * j0's flow balance: ``e1 / r1`` from w1, ``-y0 / p1`` through j3 and ``p1``.
+    """
     y = bsignal("y0")
     bg = _graph(
         [
@@ -566,27 +577,38 @@ def test_bug_f2_arrs_hang_in_robust_simplify() -> None:
         [("j1", "w1"), ("w1", "j0"), ("j1", "w2"), ("w2", "j2"), ("j3", "j0"),
          ("j1", "p0"), ("p1", "j3"), ("j0", "y0"), ("j2", "r")],
     )  # fmt: skip
-    with case_timeout(5):
-        bg.arrs()
+    with case_timeout(5), warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the sign term's bound is first order: warned
+        arrs = bg.arrs()
+    assert len(arrs) == 1
+    (arr,) = arrs
+    assert arr.junction == "j0" and set(arr.signals) == {"y0"}
+    k1, k2, r, p1 = sp.symbols("k1 k2 r p1")
+    r1, r2 = k1 + sp.cos(y), k2 * y
+    f1 = y / r1
+    hand = -(_a * sp.sign(f1) + _b * f1 + r2**2 * f1 / r) / r1 - y / p1
+    fn = sp.lambdify((y, _a, _b, k1, k2, r, p1), [arr.residual, hand], "numpy")
+    for point in [(0.3, 1, 2, 1, 2, 38, 99), (-1.2, 0.5, 3, 1.1, 1.8, 30, 70)]:
+        got, want = fn(*point)
+        assert got == pytest.approx(want, rel=1e-12) or got == pytest.approx(-want, rel=1e-12)
+        assert got != 0
 
 
-def test_bug_f3_arr_without_signals_breaks_codegen(tmp_path: Path) -> None:
-    """F3: Sf -> 0 -> GY -> 1 -> Df: the ARR is ``r = Q*w`` (no signal at all);
-    ``ExpressionSet.max_order`` calls ``max()`` on no signals (ValueError)."""
+def test_f3_arr_without_signals_is_a_derivation_error_naming_the_junction() -> None:
+    """F3: Sf -> 0 -> GY -> 1 -> Df: the balance of j1 is ``Q*w = 0``, with no signal.
+    It once became an ARR without signals on which code generation crashed (``max()`` of
+    nothing); derivation now refuses it, naming the junction and the relation."""
     bg = _graph(
         [Zero("j0"), One("j1"), GY("w", 2.0), Sf("Q", 1.0), Df("y")],
         [("j0", "w"), ("w", "j1"), ("Q", "j0"), ("j1", "y")],
     )
-    try:
-        es = compile_arrs(bg.arrs())
-        codegen.write_target("python", es, tmp_path)
-    except PROJECT_ERRORS:
-        pass
+    with pytest.raises(DerivationError, match=r"'j1'.*Q\*w = 0.*no measurement"):
+        bg.arrs()
 
 
-def test_bug_f4_conflicting_law_parameters_are_merged_silently() -> None:
-    """F4: two elements declare law parameter ``k`` with different values; the graph keeps
-    the last (``bg.parameters()[k] == 5.0``) and derives with it, silently."""
+def test_f4_conflicting_law_parameters_are_a_model_error() -> None:
+    """F4: two elements declare law parameter ``k`` with different values; the graph once
+    kept the last silently.  Now a ModelError naming ``k``."""
     bg = BondGraph("bug")
     with pytest.raises(ModelError, match="'k'"):
         for el in (
@@ -607,71 +629,87 @@ def _motor_case(n: int = 100) -> tuple[dict[str, Any], dict[str, Any]]:
     return d, {s: rng.standard_normal(n) for s in DERIVED}
 
 
+def _motor_case(n: int = 100) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Deterministic clean motor data and exact derivatives."""
+    rng = np.random.default_rng(0)
+    d = {"t": np.arange(n) * 1e-3, **{s: rng.standard_normal(n) for s in SIGNALS}}
+    return d, {s: rng.standard_normal(n) for s in DERIVED}
+
+
 @pytest.mark.parametrize("method", METHODS)
-def test_bug_d1_numeric_strings_accepted(method: str) -> None:
-    """D1: ``data["i"] = np.array(["0.123", ...])`` evaluates (np.asarray(float) parses
-    them); other objects give a bare TypeError/ValueError (filters.filtered_signals,
-    numeric._gather, evaluation._split_data)."""
+def test_d1_numeric_strings_are_a_data_error(method: str) -> None:
+    """D1: ``data["i"] = np.array(["0.123", ...])`` was once parsed silently as numbers:
+    now a DataError naming ``i`` and its dtype."""
     d, derivs = _motor_case()
     d["i"] = np.array([f"{x:.3f}" for x in d["i"]])
-    expect_data_error(d, method, derivs, "i")
-
-
-@pytest.mark.parametrize("name", ["t", "i"])
-def test_bug_d1_objects_give_type_error(name: str) -> None:
-    """D1: a list of dicts as a signal: TypeError from float() in the evaluator."""
-    d, derivs = _motor_case()
-    d[name] = [{"x": x} for x in d[name]]
-    expect_data_error(d, "filter", derivs, name)
+    expect_data_error(d, method, derivs, "i", match=r"must be real numbers, got dtype <U")
 
 
 @pytest.mark.parametrize("method", METHODS)
-def test_bug_d2_complex_discarded(method: str) -> None:
-    """D2: complex samples are cast to float (only a ComplexWarning)."""
+@pytest.mark.parametrize("name", ["t", "i"])
+def test_d1_objects_are_a_data_error(name: str, method: str) -> None:
+    """D1: a list of dicts as a signal once gave a bare TypeError from float(): now a
+    DataError naming the signal and the object dtype."""
+    d, derivs = _motor_case()
+    d[name] = [{"x": x} for x in d[name]]
+    expect_data_error(d, method, derivs, name, match="must be real numbers, got dtype object")
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_d2_complex_samples_are_a_data_error(method: str) -> None:
+    """D2: complex samples were once cast to float (only a ComplexWarning): now a
+    DataError naming ``omega`` and no warning."""
     d, derivs = _motor_case()
     d["omega"] = d["omega"] + 1j
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        expect_data_error(d, method, derivs, "omega")
+        warnings.simplefilter("error")  # the cast's ComplexWarning would fail the test
+        expect_data_error(d, method, derivs, "omega", match="got dtype complex")
 
 
 @pytest.mark.parametrize("k", [0, 50, 99])
-def test_bug_d3_exact_nan_time_passes(k: int) -> None:
-    """D3: ``method="exact"`` only checks ``np.diff(t) <= 0``, false for NaN; an inf at k
-    is reported as 'not strictly increasing at sample k+1' (evaluate_expressions)."""
+def test_d3_exact_nan_time_is_a_data_error_at_its_sample(k: int) -> None:
+    """D3: ``method="exact"`` once let a NaN in ``t`` pass (``np.diff(t) <= 0`` is false
+    for NaN): now a DataError naming ``t`` and sample ``k``."""
     d, derivs = _motor_case()
     d["t"] = d["t"].copy()
     d["t"][k] = np.nan
-    expect_data_error(d, "exact", derivs, "t", k)
+    expect_data_error(d, "exact", derivs, "t", k, match="not finite")
 
 
-@pytest.mark.parametrize("how", ["short", "2d", "scalar"])
-def test_bug_d4_exact_time_shape(how: str) -> None:
-    """D4: ``method="exact"`` never checks t against the signals: a numpy broadcast
-    ValueError (evaluate_expressions, broadcast_to) or ``len() of unsized object``."""
+@pytest.mark.parametrize(
+    ("how", "match"), [("short", "'t' has 97"), ("2d", "1-D"), ("scalar", "1-D")]
+)
+def test_d4_exact_time_shape_is_a_data_error(how: str, match: str) -> None:
+    """D4: ``method="exact"`` once never checked ``t`` against the signals (a numpy
+    broadcast ValueError or ``len() of unsized object``): now a DataError naming ``t``."""
     d, derivs = _motor_case()
     d["t"] = {"short": d["t"][:-3], "2d": np.stack([d["t"]] * 2), "scalar": 0.0}[how]
-    expect_data_error(d, "exact", derivs, "t")
+    expect_data_error(d, "exact", derivs, "t", match=match)
 
 
-def test_bug_d5_exact_empty() -> None:
-    """D5: all arrays empty with ``method="exact"``: ValueError 'range() arg 3 must not be
-    zero' from the generated codegen.numeric kernel."""
+def test_d5_exact_empty_is_a_data_error() -> None:
+    """D5: all arrays empty with ``method="exact"`` once crashed the generated kernel
+    (``range() arg 3 must not be zero``): now a DataError saying ``t`` holds no sample."""
     d = {"t": np.array([]), **{s: np.array([]) for s in SIGNALS}}
-    expect_data_error(d, "exact", {s: np.array([]) for s in DERIVED}, "t")
+    derivs = {s: np.array([]) for s in DERIVED}
+    expect_data_error(d, "exact", derivs, "t", match="no sample")
 
 
-def test_bug_d6_exact_length_blames_other_signal() -> None:
-    """D6: U shortened by 3: the message is "signal 'i' has 100 samples, expected 97 (the
-    length of the signals before it)"; lengths are compared to the first signal, not t."""
+def test_d6_exact_length_blames_the_short_signal() -> None:
+    """D6: ``U`` shortened by 3 was once reported against ``'i'`` (lengths compared to the
+    first signal): now the message names ``U``, its length and ``t``'s, and not ``i``."""
     d, derivs = _motor_case()
     d["U"] = d["U"][:-3]
-    expect_data_error(d, "exact", derivs, "U")
+    expect_data_error(d, "exact", derivs, "U", match="'U' has 97 samples, 't' has 100")
+    with pytest.raises(DataError) as info:
+        run_eval(d, "exact", derivs)
+    assert "'i'" not in str(info.value), str(info.value)
 
 
-def test_bug_d7_none_signal() -> None:
-    """D7: ``data["U"] = None`` with the filter methods: TypeError in filtered_signals
-    (with exact it becomes 'not finite (nan) at sample 0')."""
+@pytest.mark.parametrize("method", METHODS)
+def test_d7_none_signal_is_a_data_error(method: str) -> None:
+    """D7: ``data["U"] = None`` once gave a bare TypeError (filter) or NaN (exact): now a
+    DataError saying ``U`` is None."""
     d, derivs = _motor_case()
     d["U"] = None
-    expect_data_error(d, "filter", derivs, "U")
+    expect_data_error(d, method, derivs, "U", match="is None")
