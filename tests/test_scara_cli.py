@@ -11,9 +11,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from estimate_bounds import bias_tolerance, resistance_tolerance
 
 from robots.cli import main
 from robots.figures import FIGURES
+from robots.scenarios import SCENARIOS
+from robots.system import ScaraSystem
 
 TOP_KEYS = {"scenario", "preset", "fault", "residuals", "isolated", "estimate"}
 EXTRA_TOP = {"candidates", "path_deviation", "faults", "diagnosis"}
@@ -97,7 +100,10 @@ def test_current_sensor_json(capsys):
     assert all(r["max_ratio_before_fault"] < 1.0 for r in doc["residuals"])
     assert doc["isolated"] == ["i2"]
     assert doc["estimate"]["fault"] == "i2"
-    assert doc["estimate"]["value"] == pytest.approx(0.6, rel=0.10)
+    system = ScaraSystem("paper")  # the injected 0.6 A, to the noise-limited accuracy
+    t = np.arange(round(system.trajectory.duration * system.rate) + 1) / system.rate
+    tol = bias_tolerance(system.preset, t, 6.0, 0.6)
+    assert tol < 0.01 and doc["estimate"]["value"] == pytest.approx(0.6, rel=tol)
 
 
 def test_resistance_json(capsys):
@@ -112,7 +118,10 @@ def test_resistance_json(capsys):
     # Ra2 and a gain on U2 both fit (U2 is nearly proportional to i2 on this task)
     assert doc["diagnosis"]["status"] == "ambiguous" and doc["isolated"] == []
     assert doc["estimate"]["fault"] == "Ra2" and doc["estimate"]["guaranteed"] is None
-    assert doc["estimate"]["value"] == pytest.approx(2.0, rel=0.10)
+    system = ScaraSystem("paper")  # the injected 2 ohm; the true current from the plant
+    run = system.run([SCENARIOS["resistance"]])
+    tol = resistance_tolerance(system.preset, run.t, run.true["i2"], 6.0, 2.0)
+    assert tol < 0.01 and doc["estimate"]["value"] == pytest.approx(2.0, rel=tol)
 
 
 def _console_script() -> list[str]:

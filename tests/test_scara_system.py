@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import sympy as sp
+from estimate_bounds import bias_tolerance, resistance_tolerance
 
 from bondgraph import Df, t
 from robots.scara import ARM, Scara, scara_bond_graph
@@ -115,7 +116,10 @@ def test_current_sensor_fault(outcome):
     # K2 sees both ARRs too, but no single change of K2 fits both: i2 alone is consistent
     assert res.candidates == ["i2"] and res.isolated == ["i2"]
     assert res.diagnosis.status == "isolated"
-    assert res.estimate.value == pytest.approx(0.6, rel=0.1)
+    # the injected 0.6 A, to the noise-limited accuracy of a mean (estimate_bounds.py)
+    tol = bias_tolerance(system.preset, res.run.t, FAULT_TIME, 0.6)
+    assert tol < 0.01  # a 1 % regression of the estimate fails
+    assert res.estimate.value == pytest.approx(0.6, rel=tol)
     lo, hi = res.diagnosis.best.bound  # a guaranteed interval: it holds the injected 0.6
     assert lo <= 0.6 <= hi and hi - lo < 0.1
     # the onset comes from the data: within the filter's delay of the true 6 s
@@ -136,7 +140,9 @@ def test_resistance_fault(outcome):
     # Ra2 the better fit
     assert res.diagnosis.status == "ambiguous"
     assert res.candidates[0] == "Ra2" and set(res.candidates) <= {"Ra2", "U2:gain"}
-    assert res.estimate.value == pytest.approx(2.0, rel=0.1)
+    tol = resistance_tolerance(system.preset, res.run.t, res.run.true["i2"], FAULT_TIME, 2.0)
+    assert tol < 0.01  # the injected 2 ohm: a 1 % regression of the estimate fails
+    assert res.estimate.value == pytest.approx(2.0, rel=tol)
     assert res.isolated == [] and res.diagnosis.best.bound is None  # not called guaranteed
 
 
