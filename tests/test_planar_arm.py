@@ -84,9 +84,11 @@ def test_friction_fault_detected_by_the_arrs_of_its_signature(model, friction):
     assert d.isolated == "fm2"
 
 
-def test_friction_fault_estimated_within_ten_percent(friction):
+def test_friction_fault_estimated_within_half_a_percent(friction):
     fault, d = friction
     est = d.estimates["fm2"]
     true_delta = fault.applied_to(float(MOTOR.fm.nominal)) - float(MOTOR.fm.nominal)
-    assert est.value == pytest.approx(true_delta, rel=0.10)
+    # 0.5 % (was 10 %): a 1 % regression fails; measured 6.6e-4 (the guaranteed bound
+    # below is wider, 23 % of the change)
+    assert est.value == pytest.approx(true_delta, rel=5e-3)
     assert abs(est.value - true_delta) <= est.bound

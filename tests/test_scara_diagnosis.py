@@ -9,7 +9,9 @@ once its transient has passed.
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
+from estimate_bounds import bias_tolerance
 
 from bondgraph import ActuatorFault, ParameterChange, SensorBias
 from robots.system import ScaraSystem
@@ -46,7 +48,9 @@ def test_isolated_with_a_guaranteed_interval(paper, fault, name):
     assert d.status == "isolated" and d.isolated == [name]
     lo, hi = d.best.bound
     assert lo <= fault.magnitude <= hi
-    assert d.best.estimate == pytest.approx(fault.magnitude, rel=0.02)
+    # 0.5 % (was 2 %): a 1 % regression fails; measured 7e-5 to 2.8e-3 (the 1e-4 rad
+    # encoder bias is 16 counts of the encoder: its quantisation is the worst case)
+    assert d.best.estimate == pytest.approx(fault.magnitude, rel=5e-3)
     assert abs(d.onset_estimate - fault.at) <= 0.01
     assert d.first_alarm_time >= fault.at
 
@@ -59,7 +63,10 @@ def test_a_small_current_bias_is_ambiguous_not_wrong(paper):
     names = [c.fault for c in d.consistent]
     assert names[0] == "i2" and "U2" in names
     assert all(c.bound is None for c in d.consistent)
-    assert d.best.estimate == pytest.approx(0.02, rel=0.05)
+    # the current noise's mean over the window bounds the error (estimate_bounds.py)
+    t = np.arange(round(paper.trajectory.duration * paper.rate) + 1) / paper.rate
+    tol = bias_tolerance(paper.preset, t, 6.0, 0.02)
+    assert tol < 0.01 and d.best.estimate == pytest.approx(0.02, rel=tol)
 
 
 def test_a_weaker_motor_constant_is_not_misnamed(paper):
@@ -71,7 +78,7 @@ def test_a_weaker_motor_constant_is_not_misnamed(paper):
     if d.status == "isolated":
         assert d.isolated == ["K1"]
     best = next(c for c in d.consistent if c.fault == "K1")
-    assert best.estimate == pytest.approx(-0.2 * 0.043, rel=0.05)
+    assert best.estimate == pytest.approx(-0.2 * 0.043, rel=5e-3)  # measured 1.7e-3
     assert d.onset_estimate >= 3.0  # dated when visible, never before the fault
 
 
