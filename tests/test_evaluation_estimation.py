@@ -101,15 +101,18 @@ def test_estimates_of_the_papers_faults(noisy):
     bg, arrs = noisy
     run = simulate(bg, 10.0, {"U": 24.0}, 1000.0, seed=2, faults=[SensorBias("i", 0.6, at=6.0)])
     est = estimate(arrs, run, "i", start=6.2)
-    assert est.value == pytest.approx(0.6, rel=0.01)
+    # 0.1 % (was 1 %, which a 1 % regression passes): the noise-limited 4 sigma is 3e-4
+    # (4 zeta_i / sqrt(3 N) over N = 3801 samples); measured 2.9e-5
+    assert est.value == pytest.approx(0.6, rel=1e-3)
     assert abs(est.value - 0.6) <= est.bound  # the guaranteed bound holds
     assert est.arrs == ("ARR1", "ARR2") and est.kind == "sensor"
     run = simulate(
         bg, 10.0, {"U": 24.0}, 1000.0, seed=2, faults=[ParameterChange("Ra", 2.0, at=6.0)]
     )
     est = estimate(arrs, run, "Ra", start=6.2)
-    assert est.value == pytest.approx(2.0, rel=0.01) and est.nominal == 8.13
-    assert est.relative == pytest.approx(2.0 / 8.13, rel=0.01)
+    # 4 sigma of Ra zeta_i / sqrt(3 sum i^2) is 2.6e-4 of the 2 ohm; measured 3.8e-5
+    assert est.value == pytest.approx(2.0, rel=1e-3) and est.nominal == 8.13
+    assert est.relative == pytest.approx(2.0 / 8.13, rel=1e-3)
     assert "Ra (parameter)" in str(est)
 
 
