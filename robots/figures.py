@@ -11,10 +11,13 @@ Fig. 5     the tool position px, py, pz against time
 Fig. 6     the joint positions theta1..theta3 and d4 against time
 Fig. 7     joint 2's electrical and mechanical residuals with their thresholds, healthy
 Fig. 8     the same with the 0.6 A current-sensor bias at t = 6 s (first alarms marked)
-Fig. 9     the current-sensor fault estimate over a growing window, with its guaranteed bound
+Fig. 9     the current-sensor fault estimate over a growing and a sliding window, with its
+           guaranteed bound; below, the estimates minus the injected value, zoomed
 Fig. 10    the tool path healthy against the Ra fault, and the deviation against time
 Fig. 11    joint 2's residuals with the Ra fault
-Fig. 12    the Ra fault estimate over a growing window
+Fig. 12    the Ra fault estimate, drawn as Fig. 9; where the sliding window holds too
+           little of the fault (its own bound wider than the plot: joint 2 resting, its
+           current near the sensor noise) the time is shaded and the note says why
 Fig. 13    beyond the paper: all ARRs normalised r/a on the healthy run, and beside them the
            paper's decoupled mechanical ARRs on the same data
 =========  ==================================================================================
@@ -37,6 +40,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
 
 from robots.scenarios import ESTIMATION_DELAY, ScenarioResult
 from robots.system import ScaraSystem
@@ -346,6 +351,10 @@ class RunningEstimate:
         resistance fault while little current flows).
     window : float
         The sliding window's length (s).
+    sliding_bound : ndarray or None
+        The guaranteed error bound of the sliding estimate, ``sum |g| a / sum g^2`` over
+        the sliding window: where it is wide the window holds little of the fault and the
+        sliding estimate says little (it is also biased there, see :func:`fig_estimate`).
     """
 
     fault: str
@@ -356,6 +365,7 @@ class RunningEstimate:
     std_error: np.ndarray
     sliding: np.ndarray
     window: float
+    sliding_bound: np.ndarray | None = None
 
 
 def running_estimate(
@@ -422,15 +432,76 @@ def running_estimate(
         sse = np.maximum(c_rr - value**2 * c_gg, 0.0)
         std = np.sqrt(sse / np.maximum(n - 1, 1) / c_gg)
         w = max(1, round(window * system.rate))
-        s_gr = c_gr - np.concatenate([np.zeros(w), c_gr[:-w]])[: c_gr.size]
-        s_gg = c_gg - np.concatenate([np.zeros(w), c_gg[:-w]])[: c_gg.size]
+        s_gr, s_gg, s_ga = (_sliding_sum(c, w) for c in (c_gr, c_gg, c_ga))
         sliding = np.where(s_gg > 0, -s_gr / s_gg, np.nan)
+        sliding_bound = np.where(s_gg > 0, s_ga / s_gg, np.nan)
     sliding[: w - 1] = np.nan  # not a full window yet
-    return RunningEstimate(est.fault, start, ev.t[m], value, bound, std, sliding, window)
+    sliding_bound[: w - 1] = np.nan
+    return RunningEstimate(
+        est.fault, start, ev.t[m], value, bound, std, sliding, window, sliding_bound
+    )
+
+
+def _sliding_sum(cumulative: np.ndarray, w: int) -> np.ndarray:
+    """The sums over the last ``w`` samples from the cumulative sums."""
+    return cumulative - np.concatenate([np.zeros(w), cumulative[:-w]])[: cumulative.size]
+
+
+def _uninformative(run_est: RunningEstimate) -> np.ndarray:
+    """Window ends where the sliding estimate says little: its own guaranteed bound is
+    wider than the largest magnitude on the plot (the growing window's band, the value)."""
+    b = run_est.sliding_bound
+    if b is None:
+        return np.zeros(run_est.t.shape, dtype=bool)
+    limit = float(np.nanmax(np.abs(run_est.value) + run_est.bound))
+    weak = ~(b <= limit)  # NaN (an empty window) counts as weak
+    weak[np.isnan(run_est.sliding)] = False  # not a full window yet: nothing drawn
+    return weak
+
+
+def _spans(t: np.ndarray, mask: np.ndarray) -> list[tuple[float, float]]:
+    """The contiguous stretches of ``t`` where ``mask`` holds, as (start, end)."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
+    return [(float(t[a]), float(t[b - 1])) for a, b in zip(edges[::2], edges[1::2], strict=True)]
+
+
+def _rest_note(system: ScaraSystem, result: ScenarioResult, t_weak: np.ndarray) -> str:
+    """Why a parameter fault's sliding window is weak at the window ends ``t_weak``: how
+    much of that time its joint rests, and how small its current is then."""
+    fault = result.fault
+    joint = fault.target[-1:]
+    if fault.kind != "parameter" or not joint.isdigit() or f"i{joint}" not in result.run.true:
+        return ""
+    j = int(joint)
+    run = result.run
+    # the samples the weak windows cover
+    window = np.zeros(run.t.shape, dtype=bool)
+    for end in t_weak:
+        window |= (run.t > end - 0.5) & (run.t <= end)
+    qdot = system.trajectory.joints(run.t[window]).qdot[:, j - 1]
+    resting = float(np.mean(np.abs(qdot) < 1e-9))
+    rms = float(np.sqrt(np.mean(run.true[f"i{j}"][window] ** 2)))
+    text = (
+        f" Joint {j} rests during {100 * resting:.0f} % of those windows; its current i{j} "
+        f"is then {1e3 * rms:.2g} mA rms, near the current sensor's noise "
+        f"(±{1e3 * system.preset.current_bound:g} mA)"
+    )
+    if fault.target.startswith("Ra"):
+        text += (
+            ", and a least-squares Ra estimate drifts towards -Ra there: the measured current,"
+            " its regressor, carries the same noise as the residual"
+        )
+    return text + "."
 
 
 def fig_estimate(system: ScaraSystem, result: ScenarioResult, number: int, caption: str) -> Figure:
     """Figs. 9 and 12: the running estimate of the isolated fault with its bound band.
+
+    The upper panel shows the estimates against the guaranteed band; the lower one the
+    same estimates minus the injected magnitude, zoomed so that the curves, which sit on
+    top of each other above, can be told apart.  Where the sliding window holds little of
+    the fault (a resistance fault while the joint rests and little current flows) its own
+    guaranteed bound widens; the figure draws that bound and says so.
 
     Parameters
     ----------
@@ -447,77 +518,107 @@ def fig_estimate(system: ScaraSystem, result: ScenarioResult, number: int, capti
     est, fault = result.estimate, result.fault
     unit = _unit(est.fault)
     t, v, b = run_est.t, run_est.value, run_est.bound
-    fig = _figure((8.0, 5.0))
-    ax = fig.add_subplot()
-    ax.fill_between(
-        t,
-        v - b,
-        v + b,
-        color="C0",
-        alpha=0.18,
-        lw=0,
-        label="guaranteed bound (from the thresholds)",
-    )
-    ax.plot(
-        t,
-        run_est.sliding,
-        color="C2",
-        lw=0.9,
-        label=f"estimate on a sliding {run_est.window:g} s window",
-    )
-    ax.plot(
-        t,
-        v,
-        color="C0",
-        lw=2.2,
-        zorder=3,
-        label=f"estimate on the growing window [{run_est.start:.2f} s, t)",
-    )
-    ax.axhline(
-        fault.magnitude,
-        color="k",
-        ls="--",
-        lw=1.0,
-        zorder=4,
-        label=f"injected {fault.magnitude:g} {unit}",
-    )
-    ax.axhline(
-        est.value,
-        color="C3",
-        ls=":",
-        lw=1.4,
-        zorder=5,
-        label=f"batch estimate {est.value:.4f} ± {est.std_error:.1g} (1σ) {unit}",
-    )
-    ax.axvline(fault.at, color="0.4", ls="--", lw=0.8)
-    ax.text(
-        fault.at,
-        0.02,
-        f" fault at {fault.at:g} s",
-        transform=ax.get_xaxis_transform(),
-        fontsize=8,
-        color="0.3",
-    )
-    ax.set_xlim(fault.at - 0.5, t[-1])
-    # the first samples of the window are ill-conditioned: scale on the converged part
-    late = t >= run_est.start + 1.0
+    fig = _figure((8.0, 7.0))
+    ax, dev = fig.subplots(2, 1, sharex=True, height_ratios=(3, 2))
+    every = max(1, round(0.5 * system.rate))  # a marker every 0.5 s
+    styles = {
+        "growing": dict(color="C0", ls="-", lw=2.0, marker="s", ms=4, markevery=every),
+        "sliding": dict(color="C2", ls="-.", lw=1.0, marker="o", ms=3.5, markevery=every),
+        "injected": dict(color="k", ls="--", lw=1.1),
+        "batch": dict(color="C3", ls=":", lw=1.6),
+    }
+    ax.fill_between(t, v - b, v + b, color="C0", alpha=0.18, lw=0)
+    sb = run_est.sliding_bound
+    if sb is not None:
+        for sign in (-1, 1):
+            ax.plot(t, run_est.sliding + sign * sb, color="C2", lw=0.6, ls=":", alpha=0.8)
+    ax.plot(t, run_est.sliding, **styles["sliding"])
+    ax.plot(t, v, zorder=3, **styles["growing"])
+    ax.axhline(fault.magnitude, zorder=4, **styles["injected"])
+    ax.axhline(est.value, zorder=5, **styles["batch"])
+    late = t >= run_est.start + 1.0  # the first samples of the window are ill-conditioned
     if not late.any():
         late = np.ones_like(t, dtype=bool)
     lo = min(0.0, np.min((v - b)[late]), fault.magnitude)
     hi = max(np.max((v + b)[late]), fault.magnitude)
     pad = 0.15 * (hi - lo)
-    ax.set_ylim(lo - 3.5 * pad, hi + pad)  # room for the legend below the curves
-    ax.set_xlabel("end of the estimation window t (s)")
+    ax.set_ylim(lo - pad, hi + pad)
     ax.set_ylabel(f"estimated {est.fault} fault ({unit})")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="lower center", fontsize=8, ncol=2)
+    # the zoom: estimates minus the injected magnitude
+    scale, zunit = (1e3, f"m{unit}") if unit in ("A", "Ω", "V") else (1.0, unit)
+    d_grow = (v - fault.magnitude) * scale
+    d_slide = (run_est.sliding - fault.magnitude) * scale
+    dev.plot(t, d_slide, **styles["sliding"])
+    dev.plot(t, d_grow, zorder=3, **styles["growing"])
+    dev.axhline(0.0, zorder=4, **styles["injected"])
+    dev.axhline((est.value - fault.magnitude) * scale, zorder=5, **styles["batch"])
+    weak = _uninformative(run_est)
+    steady = late & ~weak
+    if not steady.any():
+        steady = late
+    span = np.nanmax(np.abs(np.concatenate([d_grow[late], d_slide[steady]])))
+    span = max(span, abs(est.value - fault.magnitude) * scale, 1e-12)
+    dev.set_ylim(-1.25 * span, 1.25 * span)
+    dev.set_ylabel(f"estimate − injected ({zunit})")
+    dev.set_xlabel("end of the estimation window t (s)")
+    for a in (ax, dev):
+        a.axvline(fault.at, color="0.4", ls="--", lw=0.8)
+        a.grid(True, alpha=0.3)
+    ax.set_xlim(fault.at - 0.5, t[-1])
+    ax.text(
+        fault.at,
+        0.97,
+        f" fault at {fault.at:g} s",
+        transform=ax.get_xaxis_transform(),
+        fontsize=8,
+        color="0.2",
+        va="top",
+        bbox=dict(facecolor="white", edgecolor="none", alpha=0.85, pad=1.5),
+    )
+    note = ""
+    spans = _spans(t, weak)
+    if spans:
+        for a in (ax, dev):
+            for t0, t1 in spans:
+                a.axvspan(t0, t1, color="0.5", alpha=0.12, lw=0)
+        t0, t1 = max(spans, key=lambda span: span[1] - span[0])
+        dev.text(
+            0.5 * (t0 + t1),
+            0.9,
+            "sliding window\nuninformative",
+            transform=dev.get_xaxis_transform(),
+            ha="center",
+            va="top",
+            fontsize=7.5,
+            color="C2",
+            bbox=dict(facecolor="white", edgecolor="none", alpha=0.85, pad=1.5),
+        )
+        where = ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in spans)
+        note = (
+            f" Shaded ({where}): the {run_est.window:g} s sliding window holds too little of "
+            "the fault for an estimate: its own bound (dotted) is wider than the plot, up to "
+            f"±{np.nanmax(run_est.sliding_bound[weak]):.2g} {unit}."
+            f"{_rest_note(system, result, t[weak])}"
+        )
+    labels = {
+        "growing": f"estimate on the growing window [{run_est.start:.2f} s, t)",
+        "sliding": f"estimate on a sliding {run_est.window:g} s window (its bound dotted)",
+        "injected": f"injected {fault.magnitude:g} {unit}",
+        "batch": f"batch estimate {est.value:.6g} ± {est.std_error:.1g} (1σ) {unit}",
+    }
+    handles = [Patch(color="C0", alpha=0.18, label="guaranteed bound (growing window)")]
+    handles += [Line2D([], [], label=labels[k], **styles[k]) for k in labels]
+    ax.legend(
+        handles=handles, loc="lower center", bbox_to_anchor=(0.5, 1.01), ncol=2, fontsize=8
+    )  # above the plot: it hides no curve and no label
     _caption(
         fig,
         number,
         caption,
         f"{_preset_note(system)}: least squares on {', '.join(est.arrs)} over the growing "
         f"window after the first alarm (+{ESTIMATION_DELAY:g} s settling); the band is the "
-        "guaranteed error bound sum|g|a / sum g² that follows from |r| <= a when healthy.",
+        "guaranteed error bound sum|g|a / sum g² that follows from |r| <= a when healthy. "
+        "Lower panel: the same estimates minus the injected magnitude." + note,
     )
     return fig
 

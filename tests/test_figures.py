@@ -1,0 +1,57 @@
+"""The estimate figures' running estimates against a second method, and Fig. 12's note."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bondgraph.estimation import estimate
+from robots.figures import _spans, _uninformative, fig_estimate, running_estimate
+from robots.scenarios import run_scenario
+from robots.system import ScaraSystem
+
+
+@pytest.fixture(scope="module")
+def resistance():
+    system = ScaraSystem("paper")
+    return system, run_scenario(system, "resistance", decoupled=False)
+
+
+def test_spans_by_hand():
+    t = np.arange(8.0)
+    mask = np.array([0, 1, 1, 0, 0, 1, 0, 1], dtype=bool)
+    assert _spans(t, mask) == [(1.0, 2.0), (5.0, 5.0), (7.0, 7.0)]
+    assert _spans(t, np.zeros(8, dtype=bool)) == []
+
+
+def test_sliding_estimate_is_the_batch_estimator_on_its_window(resistance):
+    """The sliding estimate and its bound at T, from cumulative sums, equal
+    bondgraph.estimation.estimate on the window (T - 0.5 s, T] of the same data."""
+    system, res = resistance
+    run_est = running_estimate(system, res)
+    data = {"t": res.run.t, **res.run.signals("measured")}
+    dt = 1.0 / system.rate
+    for end in (7.5, 9.0, 11.0):
+        k = int(np.searchsorted(run_est.t, end))
+        t_end = run_est.t[k]
+        second = estimate(
+            system.arrs, data, "Ra2", start=t_end - run_est.window + dt / 2, end=t_end + dt / 2
+        )
+        assert run_est.sliding[k] == pytest.approx(second.value, rel=1e-6, abs=1e-9)
+        assert run_est.sliding_bound[k] == pytest.approx(second.bound, rel=1e-6)
+
+
+def test_fig12_shades_where_joint_2_rests_and_says_why(resistance):
+    """After 10 s joint 2 never moves again (the transfer to hole 3 ends): a 0.5 s window
+    there sees a current near the sensor noise, so the last shaded span runs to the end
+    and starts after 10 s; the note gives the reason."""
+    system, res = resistance
+    run_est = running_estimate(system, res)
+    spans = _spans(run_est.t, _uninformative(run_est))
+    assert spans and spans[-1][1] == pytest.approx(res.run.t[-1])
+    assert 10.0 <= spans[-1][0] < 11.0
+    moving = np.abs(system.trajectory.joints(np.linspace(10.0, 12.0, 201)).qdot[:, 1])
+    assert np.all(moving < 1e-9)  # the reason the span exists, from the trajectory itself
+    fig = fig_estimate(system, res, 12, "Estimated parameter fault magnitude.")
+    note = " ".join(t.get_text() for t in fig.texts)
+    assert "Joint 2 rests" in note and "sliding window" in note
