@@ -445,7 +445,7 @@ def test_time_gap_with_exact_derivatives(
 @budget(30)
 @given(
     motor_data(),
-    st.sampled_from(("filter", "savgol", "diff")),  # exact: known bugs D4, D6
+    st.sampled_from(METHODS),  # exact too, since D4 and D6 are fixed
     st.sampled_from(("t", *SIGNALS)),
     st.integers(-5, 5).filter(lambda x: x != 0),
 )
@@ -481,12 +481,12 @@ def test_missing_signal_is_named(
     motor_data(),
     st.sampled_from(METHODS),
     st.sampled_from(("t", *SIGNALS)),
-    st.sampled_from(("2d", "empty")),  # strings, objects, None, complex: known bugs D1, D2, D7
+    st.sampled_from(("2d", "empty", "strings", "object", "none", "complex")),  # D1, D2, D7 fixed
 )
 def test_wrong_shape_is_named(
     case: tuple[dict[str, Any], dict[str, Any]], method: str, name: str, how: str
 ) -> None:
-    """2-D or empty arrays: DataError naming the signal (or t)."""
+    """2-D, empty, string, object, None or complex data: DataError naming the signal."""
     d, derivs = case
     v = np.asarray(d[name], dtype=float)
     d[name] = {
