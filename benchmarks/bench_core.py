@@ -559,7 +559,7 @@ def render(
         "repetition since nothing is cached, and sympy's global cache is cleared before each "
         "repetition, so the figures are those of a first derivation in a process; the "
         "'warm cache' column keeps the cache, as a repeated derivation of the same model "
-        "would). Models: the DC-motor joint of DESIGN.md and n "
+        "would). Models: the DC-motor joint (`bondgraph.examples.dc_motor`) and n "
         "independent copies of it (`benchmarks/models.py`, `BondGraph.include(joint, "
         "suffix=str(k))`); each result is checked (2n states, 2n ARRs each over one chain's "
         "signals, the naive baseline equal to ours at random points).",
