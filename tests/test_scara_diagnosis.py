@@ -49,7 +49,7 @@ def test_isolated_with_a_guaranteed_interval(paper, fault, name):
     lo, hi = d.best.bound
     assert lo <= fault.magnitude <= hi
     # 0.5 % (was 2 %): a 1 % regression fails; measured 7e-5 to 2.8e-3 (the 1e-4 rad
-    # encoder bias is 16 counts of the encoder: its quantisation is the worst case)
+    # encoder bias is about 17 counts of the encoder: its quantisation is the worst case)
     assert d.best.estimate == pytest.approx(fault.magnitude, rel=5e-3)
     assert abs(d.onset_estimate - fault.at) <= 0.01
     assert d.first_alarm_time >= fault.at
