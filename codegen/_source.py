@@ -1,57 +1,25 @@
-"""Helpers shared by the source generators: CSE with safe names, header text, the filter.
+"""Helpers shared by the source generators: header text, the filter, CSE with safe names.
+
+``cse_all`` is re-exported from :mod:`codegen.cse`.
 
 Examples
 --------
->>> import sympy as sp
->>> x = sp.Symbol("x")
->>> repl, reduced = cse_all([sp.sin(x) + 1, sp.sin(x) ** 2], taken={"x"})
->>> repl
-[(cse0, sin(x))]
+>>> output_weights(StateVariableFilter(0.1, 2), 0)
+([(1, 1.0)], 1.0)
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 
 import sympy as sp
 
+from codegen.cse import cse_all
 from codegen.errors import ExpressionError
 from codegen.expressions import ExpressionSet
 from codegen.filters import DEFAULT_TAU, StateVariableFilter, svf_output_weights
 
 __all__ = ["cse_all", "default_filter", "header_lines", "output_weights"]
-
-
-def cse_all(
-    exprs: Sequence[sp.Expr], taken: Iterable[str], prefix: str = "cse"
-) -> tuple[list[tuple[sp.Symbol, sp.Expr]], list[sp.Expr]]:
-    """CSE across all *exprs* at once, temporaries named ``<prefix><k>`` clear of *taken*.
-
-    Parameters
-    ----------
-    exprs : sequence of sympy expressions
-        All outputs of one set.
-    taken : iterable of str
-        Names already in use (signals, outputs, arguments).
-    prefix : str
-        Preferred prefix; lengthened with ``x`` until no taken name starts with it.
-
-    Returns
-    -------
-    (replacements, reduced)
-        As :func:`sympy.cse`.
-
-    Examples
-    --------
-    >>> import sympy as sp
-    >>> a = sp.Symbol("a")
-    >>> cse_all([a + 1], taken={"cse0"})[0]
-    []
-    """
-    taken = set(taken)
-    while any(t.startswith(prefix) for t in taken):
-        prefix += "x"
-    return sp.cse(list(exprs), symbols=sp.numbered_symbols(prefix), order="none")
 
 
 def default_filter(exprset: ExpressionSet, estimator: object | None) -> StateVariableFilter:

@@ -23,138 +23,15 @@ Examples
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-import sympy as sp
-from sympy.printing.c import C99CodePrinter
-
-from codegen._source import cse_all, default_filter, header_lines, output_weights
+from codegen._source import default_filter, header_lines, output_weights
+from codegen.ckernel import c_kernel_source, c_statements
 from codegen.errors import ExpressionError
 from codegen.expressions import ExpressionSet
 from codegen.filters import StateVariableFilter
 
 __all__ = ["c_kernel_source", "generate_c", "write_c"]
-
-
-class _Printer(C99CodePrinter):
-    """C99 printer with small integer powers as products (exact, and vectorisable)."""
-
-    def _print_Pow(self, expr: sp.Pow) -> str:
-        base, ex = expr.base, expr.exp
-        if ex.is_Integer and 2 <= abs(int(ex)) <= 8:
-            b = self.parenthesize(base, 100)  # always parenthesise compound bases
-            prod = "*".join([b] * abs(int(ex)))
-            return f"({prod})" if ex > 0 else f"(1.0/({prod}))"
-        return super()._print_Pow(expr)
-
-
-def _print(expr: sp.Expr) -> str:
-    return _Printer().doprint(expr)
-
-
-def _c_body(
-    exprs: Sequence[sp.Expr],
-    subs: Mapping[sp.Symbol, str],
-    lvalues: Sequence[str],
-    taken: set[str],
-    indent: str,
-) -> list[str]:
-    """Statements computing *exprs* into *lvalues*; symbols printed as *subs* says."""
-    repl, reduced = cse_all(exprs, taken)
-    names = {s: sp.Symbol(v) for s, v in subs.items()}
-    lines = []
-    for sym, e in repl:
-        lines.append(f"{indent}const double {sym} = {_print(e.xreplace(names))};")
-    for lv, e in zip(lvalues, reduced, strict=True):
-        lines.append(f"{indent}{lv} = {_print(e.xreplace(names))};")
-    return lines
-
-
-def c_kernel_source(
-    func: str,
-    names: Sequence[str],
-    exprs: Sequence[sp.Expr],
-    inputs: Sequence[sp.Symbol],
-    free: Sequence[sp.Symbol] = (),
-    *,
-    cse: bool = True,
-) -> str:
-    """A self-contained C99 kernel ``int func(n, inputs..., free params..., outputs...)``.
-
-    Internal argument names (``x0``, ``p0``, ``o0`` ...) make any symbol names usable;
-    :mod:`codegen.numeric` compiles this for its ``"c"`` backend.
-
-    Parameters
-    ----------
-    func : str
-        Function name.
-    names : sequence of str
-        Output names (for the comment only).
-    exprs : sequence of sympy expressions
-        The outputs, parameters already substituted except *free*.
-    inputs : sequence of sympy symbols
-        Array arguments, in order.
-    free : sequence of sympy symbols
-        Scalar arguments, in order.
-    cse : bool
-        Share common subexpressions.
-
-    Returns
-    -------
-    str
-
-    Examples
-    --------
-    >>> import sympy as sp
-    >>> x = sp.Symbol("x")
-    >>> print(c_kernel_source("f", ["y"], [2 * x], [x]).splitlines()[-4])
-            o0[k] = 2*x0[k];
-    """
-    subs = {s: f"x{k}[k]" for k, s in enumerate(inputs)} | {s: f"p{k}" for k, s in enumerate(free)}
-    args = (
-        ["size_t n"]
-        + [f"const double *restrict x{k}" for k in range(len(inputs))]
-        + [f"double p{k}" for k in range(len(free))]
-        + [f"double *restrict o{k}" for k in range(len(names))]
-    )
-    taken = {f"x{k}" for k in range(len(inputs))} | {f"o{k}" for k in range(len(names))}
-    taken |= {f"p{k}" for k in range(len(free))}
-    lv = [f"o{k}[k]" for k in range(len(names))]
-    if cse:
-        body = _c_body(exprs, subs, lv, taken, "        ")
-    else:
-        nm = {s: sp.Symbol(v) for s, v in subs.items()}
-        body = [f"        {a} = {_print(e.xreplace(nm))};" for a, e in zip(lv, exprs, strict=True)]
-    outs = ", ".join(f"o{k} = {n}" for k, n in enumerate(names))
-    # Non-finite inputs are flagged by their exponent bits: integer operations that the
-    # compiler vectorises (isfinite() on doubles would need -ffast-math-like liberties).
-    flags = " | ".join(f"nonfinite(x{k}[k])" for k in range(len(inputs))) or "0"
-    return "\n".join(
-        [
-            "#include <math.h>",
-            "#include <stddef.h>",
-            "#include <stdint.h>",
-            "#include <string.h>",
-            "static inline uint64_t nonfinite(double v)",
-            "{",
-            "    uint64_t u;",
-            "    memcpy(&u, &v, sizeof u);",
-            "    return (u & 0x7ff0000000000000ULL) == 0x7ff0000000000000ULL;",
-            "}",
-            f"/* outputs: {outs}; returns 1 if any input is NaN or infinite */",
-            f"int {func}({', '.join(args)})",
-            "{",
-            "    uint64_t bad = 0;",
-            "    for (size_t k = 0; k < n; ++k) {",
-            f"        bad |= {flags};",
-            *body,
-            "    }",
-            "    return bad != 0;",
-            "}",
-            "",
-        ]
-    )
 
 
 def _filter_functions(name: str, filt: StateVariableFilter) -> list[str]:
@@ -298,12 +175,12 @@ def generate_c(
     bound = list(exprset.bound_expressions().values())
     syms = exprset.symbols
     taken = used | set(raws) | {"n_", "k_", "dt"}
-    ev_body = _c_body(
+    ev_body = c_statements(
         bound, {s: f"{s.name}[k_]" for s in syms}, [f"{o}[k_]" for o in exprset.names],
         taken, "        ",
     )
     # eval_raw: the filtered values as locals named after the symbols.
-    raw_body = _c_body(
+    raw_body = c_statements(
         bound, {s: s.name for s in syms}, [f"{o}[k_]" for o in exprset.names], taken,
         "        ",
     )
@@ -344,7 +221,7 @@ def generate_c(
         used_st = {n for r, a, _ in exprset.startup.values() for n in (r, a)}
         needed = [(o, e) for o, e in zip(exprset.names, bound, strict=True) if o in used_st]
         start_decl = [f"    double st_{o};" for o, _ in needed]
-        start_decl += _c_body(
+        start_decl += c_statements(
             [e for _, e in needed], first, [f"st_{o}" for o, _ in needed], taken, "    "
         )
         start_decl.append(f"    double x_step_[{P}_FILTER_ORDER] = {{0.0}};")

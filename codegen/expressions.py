@@ -32,11 +32,10 @@ from typing import TYPE_CHECKING, Any
 import sympy as sp
 
 from codegen.errors import ExpressionError
+from codegen.numeric import CompiledExpressions, compile_expressions
 
 if TYPE_CHECKING:
     import numpy as np
-
-    from codegen.numeric import CompiledExpressions
 
 __all__ = ["ExpressionSet", "check_identifier"]
 
@@ -448,8 +447,6 @@ class ExpressionSet:
         >>> ev({"x": np.array([1.0, 2.0])})["r"]
         array([2., 4.])
         """
-        from codegen.numeric import compile_expressions
-
         key = (backend, tuple(sorted(options.items())))
         cache: dict[Any, CompiledExpressions] = self._cache  # type: ignore[attr-defined]
         if key not in cache:

@@ -28,7 +28,8 @@ from pathlib import Path
 import sympy as sp
 from sympy.printing.numpy import NumPyPrinter
 
-from codegen._source import cse_all, default_filter, header_lines, output_weights
+from codegen._source import default_filter, header_lines, output_weights
+from codegen.cse import cse_all
 from codegen.errors import ExpressionError
 from codegen.expressions import ExpressionSet
 from codegen.filters import StateVariableFilter
