@@ -42,6 +42,7 @@ from scipy.signal import lfilter, savgol_coeffs, savgol_filter
 
 from codegen.errors import DataError, ExpressionError
 from codegen.expressions import ExpressionSet
+from codegen.pyruntime import lag_chain_coefficients
 
 __all__ = [
     "DEFAULT_TAU",
@@ -172,7 +173,8 @@ def svf_coefficients(order: int, a: float) -> tuple[np.ndarray, np.ndarray, np.n
 
     (``y`` linear between samples).  The series have positive terms only, so no digits are
     lost to cancellation when ``a`` is small; the generated C, Octave and Python code
-    computes them the same way.
+    computes them the same way (the Python with this very function,
+    :func:`codegen.pyruntime.lag_chain_coefficients`).
 
     Parameters
     ----------
@@ -193,32 +195,7 @@ def svf_coefficients(order: int, a: float) -> tuple[np.ndarray, np.ndarray, np.n
     """
     if not (0.0 < a <= _MAX_STEP_RATIO):
         raise ExpressionError(f"dt/tau must be in (0, {_MAX_STEP_RATIO}], got {a}")
-    e = math.exp(-a)
-    c = [e]
-    for d in range(1, order):
-        c.append(c[-1] * a / d)
-    Ad = np.zeros((order, order))
-    for i in range(order):
-        for j in range(i + 1):
-            Ad[i, j] = c[i - j]
-    b0 = np.zeros(order)
-    b1 = np.zeros(order)
-    for i in range(order):
-        term = e
-        for m in range(1, i + 2):
-            term *= a / m
-        m = i + 1
-        s0 = s1 = 0.0
-        while True:
-            s0 += term * (i + 1.0) / (m + 1.0)
-            s1 += term * (m - i) / (m + 1.0)
-            if (m > a and term < 1e-17 * (s0 + s1)) or m > 100000:
-                break
-            m += 1
-            term *= a / m
-        b0[i] = s0
-        b1[i] = s1
-    return Ad, b0, b1
+    return lag_chain_coefficients(order, a)
 
 
 def svf_output_weights(order: int, k: int) -> np.ndarray:

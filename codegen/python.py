@@ -33,6 +33,7 @@ from codegen.cse import cse_all
 from codegen.errors import ExpressionError
 from codegen.expressions import ExpressionSet
 from codegen.filters import StateVariableFilter
+from codegen.pyruntime import runtime_source
 
 __all__ = ["generate_python", "write_python"]
 
@@ -41,85 +42,7 @@ def _print(expr: sp.Expr) -> str:
     return NumPyPrinter({"fully_qualified_modules": True}).doprint(expr)
 
 
-_RUNTIME = '''
-
-def _coefficients(order, a):
-    """Exact first-order-hold discretisation of the chain of lags (positive series)."""
-    e = math.exp(-a)
-    c = [e]
-    for d in range(1, order):
-        c.append(c[-1] * a / d)
-    Ad = numpy.zeros((order, order))
-    for i in range(order):
-        for j in range(i + 1):
-            Ad[i, j] = c[i - j]
-    b0 = numpy.zeros(order)
-    b1 = numpy.zeros(order)
-    for i in range(order):
-        term = e
-        for m in range(1, i + 2):
-            term *= a / m
-        m = i + 1
-        s0 = s1 = 0.0
-        while True:
-            s0 += term * (i + 1.0) / (m + 1.0)
-            s1 += term * (m - i) / (m + 1.0)
-            if (m > a and term < 1e-17 * (s0 + s1)) or m > 100000:
-                break
-            m += 1
-            term *= a / m
-        b0[i] = s0
-        b1[i] = s1
-    return Ad, b0, b1
-
-
-def _recursion(f, p, y0, block=64):
-    """y[k] = p y[k-1] + f[k] with y[-1] = y0, without a Python loop per sample."""
-    n = f.shape[0]
-    if n <= block:
-        y = numpy.empty(n)
-        prev = y0
-        for k in range(n):
-            prev = p * prev + f[k]
-            y[k] = prev
-        return y
-    nb = -(-n // block)
-    padded = numpy.zeros(nb * block)
-    padded[:n] = f
-    lag = numpy.subtract.outer(numpy.arange(block), numpy.arange(block))
-    powers = p ** numpy.arange(block + 1, dtype=float)
-    T = numpy.where(lag >= 0, powers[numpy.clip(lag, 0, block)], 0.0)
-    local = padded.reshape(nb, block) @ T.T  # each block from a zero start
-    ends = _recursion(local[:, -1], powers[block], y0, block)  # the carries
-    starts = numpy.concatenate(([y0], ends[:-1]))
-    return (local + starts[:, None] * powers[1:][None, :]).ravel()[:n]
-
-
-def _states(Ad, b0, b1, y):
-    """States of the lag chain at every sample, at steady state on y[0]."""
-    order = b0.shape[0]
-    p = Ad[0, 0]
-    x = numpy.empty((order, y.shape[0]))
-    for j in range(order):
-        x[j, 0] = y[0]
-        if y.shape[0] > 1:
-            f = b0[j] * y[:-1] + b1[j] * y[1:]
-            for m in range(j):
-                f += Ad[j, m] * x[m, :-1]
-            x[j, 1:] = _recursion(f, p, y[0])
-    return x
-
-
-def _raw(name, y):
-    y = numpy.asarray(y, dtype=float)
-    if y.ndim != 1 or y.shape[0] < 1:
-        raise ValueError(f"raw signal {name!r} must be a non-empty 1-D array")
-    bad = ~numpy.isfinite(y)
-    if bad.any():
-        first = int(numpy.flatnonzero(bad)[0])
-        raise ValueError(f"raw signal {name!r} is not finite at sample {first}")
-    return y
-'''
+_RUNTIME = runtime_source()
 
 
 def generate_python(

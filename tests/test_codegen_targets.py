@@ -193,7 +193,7 @@ def test_octave_target_agrees_with_numpy(make, tmp_path):
 # ------------------------------------------------------------------------------ Python
 BLOCK_SYMPY = (
     "import sys; sys.modules['sympy'] = None; sys.modules['scipy'] = None; "
-    "sys.path.insert(0, sys.argv[1]); "
+    "sys.modules['codegen'] = None; sys.path.insert(0, sys.argv[1]); "
     "import numpy as np, importlib; m = importlib.import_module(sys.argv[2]); "
     "d = np.load(sys.argv[3]); "
     "sy = [d['sym_' + s] for s in m.SYMBOLS]; raw = [d['raw_' + s] for s in m.SIGNALS]; "
@@ -232,6 +232,10 @@ def test_python_blocker_really_blocks(tmp_path):
     res = subprocess.run([sys.executable, "-c", BLOCK_SYMPY.split(" sys.path")[0]
                           + " import sympy"], capture_output=True, text=True, check=False)
     assert res.returncode != 0 and "import of sympy halted" in res.stderr
+    # the generated module carries codegen's runtime as text, never an import of codegen
+    res = subprocess.run([sys.executable, "-c", BLOCK_SYMPY.split(" sys.path")[0]
+                          + " import codegen"], capture_output=True, text=True, check=False)
+    assert res.returncode != 0 and "import of codegen halted" in res.stderr
 
 
 # ------------------------------------------------------------------------------ golden
