@@ -23,6 +23,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
+from codegen._source import write_files
 from codegen.c import generate_c
 from codegen.errors import CodegenError, DataError, ExpressionError
 from codegen.expressions import ExpressionSet
@@ -142,12 +143,4 @@ def write_target(
     >>> [p.name for p in write_target("python", es, tempfile.mkdtemp())]
     ['sq.py']
     """
-    files = generate_target(target, exprset, estimator)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for fname, text in files.items():
-        p = out / fname
-        p.write_text(text)
-        paths.append(p)
-    return paths
+    return write_files(generate_target(target, exprset, estimator), out_dir)

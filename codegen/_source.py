@@ -1,4 +1,4 @@
-"""Helpers shared by the source generators: header text, the filter, CSE with safe names.
+"""Helpers shared by the source generators: header text, the filter, the file writer.
 
 ``cse_all`` is re-exported from :mod:`codegen.cse`.
 
@@ -10,7 +10,9 @@ Examples
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import NamedTuple
 
 import sympy as sp
 
@@ -19,7 +21,15 @@ from codegen.errors import ExpressionError
 from codegen.expressions import ExpressionSet
 from codegen.filters import DEFAULT_TAU, StateVariableFilter, svf_output_weights
 
-__all__ = ["cse_all", "default_filter", "header_lines", "output_weights"]
+__all__ = [
+    "TargetNames",
+    "cse_all",
+    "default_filter",
+    "header_lines",
+    "output_weights",
+    "target_names",
+    "write_files",
+]
 
 
 def default_filter(exprset: ExpressionSet, estimator: object | None) -> StateVariableFilter:
@@ -56,6 +66,35 @@ def default_filter(exprset: ExpressionSet, estimator: object | None) -> StateVar
             f"order {estimator.order} is too low"
         )
     return estimator
+
+
+class TargetNames(NamedTuple):
+    """The filter a generated target carries and the names its code is written in."""
+
+    filt: StateVariableFilter
+    name: str  #: the set's name, the prefix of the generated functions
+    syms: list[str]  #: the signal symbols, signal by signal, order 0 first
+    raws: list[str]  #: ``raw_<signal>``, the raw-sample arguments
+    outs: list[str]  #: the outputs, in output order
+
+
+def target_names(exprset: ExpressionSet, estimator: object | None) -> TargetNames:
+    """The :class:`TargetNames` of *exprset*, its filter checked by :func:`default_filter`.
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> x, dx = sp.symbols("x dx")
+    >>> target_names(ExpressionSet("s", {"r": dx}, {"x": [x, dx]}), None)[1:]
+    ('s', ['x', 'dx'], ['raw_x'], ['r'])
+    """
+    return TargetNames(
+        default_filter(exprset, estimator),
+        exprset.name,
+        [s.name for s in exprset.symbols],
+        [f"raw_{s}" for s in exprset.signals],
+        list(exprset.names),
+    )
 
 
 def output_weights(filt: StateVariableFilter, k: int) -> tuple[list[tuple[int, float]], float]:
@@ -117,3 +156,36 @@ def header_lines(
     ]
     lines += [f"  {c}" for c in calls]
     return lines
+
+
+def write_files(files: Mapping[str, str], out_dir: str | Path) -> list[Path]:
+    """Write generated *files* (``{file name: text}``) into *out_dir*, created if absent.
+
+    The one writer of every target (:func:`codegen.write_target`).
+
+    Parameters
+    ----------
+    files : mapping of str to str
+        As a generator of :data:`codegen.TARGETS` returns them.
+    out_dir : str or Path
+        Target directory.
+
+    Returns
+    -------
+    list of Path
+        The files written, in the order of *files*.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> [p.name for p in write_files({"a.txt": "a", "b.txt": "b"}, tempfile.mkdtemp())]
+    ['a.txt', 'b.txt']
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for fname, text in files.items():
+        p = out / fname
+        p.write_text(text)
+        paths.append(p)
+    return paths

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from codegen._source import default_filter, header_lines, output_weights
+from codegen._source import TargetNames, header_lines, output_weights, target_names, write_files
 from codegen.ckernel import c_kernel_source, c_statements
 from codegen.errors import ExpressionError
 from codegen.expressions import ExpressionSet
@@ -88,11 +88,14 @@ def _outputs_of_states(filt: StateVariableFilter, state: str, k: int) -> str:
     return f"({s}) * {scale!r}" if k else s
 
 
-def _signatures(exprset: ExpressionSet) -> tuple[str, str, str]:
-    n = exprset.name
-    syms = [s.name for s in exprset.symbols]
-    raws = [f"raw_{s}" for s in exprset.signals]
-    outs = list(exprset.names)
+def _loop_function(signature: str, before: list[str], body: list[str]) -> list[str]:
+    """A generated function: *before*, then *body* in the loop over the samples; returns 0."""
+    loop = ["    for (size_t k_ = 0; k_ < n_; ++k_) {", *body, "    }"]
+    return [signature, "{", *before, *loop, "    return 0;", "}", ""]
+
+
+def _signatures(names: TargetNames) -> tuple[str, str, str]:
+    n, syms, raws, outs = names.name, names.syms, names.raws, names.outs
     ev = ", ".join(
         ["size_t n_"] + [f"const double *{s}" for s in syms] + [f"double *{o}" for o in outs]
     )
@@ -112,16 +115,9 @@ def generate_c(
 ) -> dict[str, str]:
     """The text of ``<name>.h`` and ``<name>.c`` for *exprset*.
 
-    Parameters
-    ----------
-    exprset : ExpressionSet
-        The expressions, signals and parameter values.
-    estimator : StateVariableFilter, optional
-        The filter to carry; default as :func:`codegen._source.default_filter`.
-
-    Returns
-    -------
-    dict of file name to text
+    *estimator* is the filter the code carries (default as
+    :func:`codegen._source.default_filter`); the result is ``{file name: text}``, as
+    :func:`codegen.generate_target` returns it.
 
     Examples
     --------
@@ -131,10 +127,9 @@ def generate_c(
     >>> "y[k_] = (x[k_]*x[k_]);" in src["sq.c"]
     True
     """
-    filt = default_filter(exprset, estimator)
-    name = exprset.name
+    names = target_names(exprset, estimator)
+    filt, name, _, raws, _ = names
     P = name.upper()
-    raws = [f"raw_{s}" for s in exprset.signals]
     used = {s.name for s in exprset.symbols} | set(exprset.names) | {p.name for p in exprset.params}
     # Locals of the generated functions, and the libm functions they call.
     local = set(raws) | {f"x_{s}" for s in exprset.signals} | {"Ad", "b0", "b1", "j_", "k_", "n_"}
@@ -145,7 +140,7 @@ def generate_c(
         raise ExpressionError(
             f"names {sorted(clash)} clash with locals or functions of the generated C"
         )
-    sig_eval, sig_filter, sig_raw = _signatures(exprset)
+    sig_eval, sig_filter, sig_raw = _signatures(names)
     head = header_lines(exprset, filt, [sig_eval + ";", sig_filter + ";", sig_raw + ";"])
     comment = ["/*"] + [f" * {h}".rstrip() for h in head] + [" */"]
     h = [
@@ -241,41 +236,15 @@ def generate_c(
         "",
         "#include <math.h>",
         "",
-        sig_eval,
-        "{",
-        "    for (size_t k_ = 0; k_ < n_; ++k_) {",
-        *ev_body,
-        "    }",
-        "    return 0;",
-        "}",
-        "",
+        *_loop_function(sig_eval, [], ev_body),
         *_filter_functions(name, filt),
-        sig_filter,
-        "{",
-        *coef,
-        *init,
-        "    for (size_t k_ = 0; k_ < n_; ++k_) {",
-        *step,
-        *outputs("        {sym}[k_] = {val};"),
-        "    }",
-        "    return 0;",
-        "}",
-        "",
-        sig_raw,
-        "{",
-        *coef,
-        *init,
-        *start_decl,
-        "    for (size_t k_ = 0; k_ < n_; ++k_) {",
-        *step,
-        *start_step,
-        *outputs("        const double {sym} = {val};"),
-        *raw_body,
-        *start_add,
-        "    }",
-        "    return 0;",
-        "}",
-        "",
+        *_loop_function(sig_filter, coef + init, step + outputs("        {sym}[k_] = {val};")),
+        *_loop_function(
+            sig_raw,
+            coef + init + start_decl,
+            step + start_step + outputs("        const double {sym} = {val};") + raw_body
+            + start_add,
+        ),
     ]
     return {f"{name}.h": "\n".join(h), f"{name}.c": "\n".join(c)}
 
@@ -283,35 +252,16 @@ def generate_c(
 def write_c(
     exprset: ExpressionSet, out_dir: str | Path, estimator: StateVariableFilter | None = None
 ) -> list[Path]:
-    """Write ``<name>.h`` and ``<name>.c`` into *out_dir* (created if absent).
+    """Write ``<name>.h`` and ``<name>.c`` of :func:`generate_c` into *out_dir*.
 
-    Parameters
-    ----------
-    exprset : ExpressionSet
-        The set to generate.
-    out_dir : str or Path
-        Target directory.
-    estimator : StateVariableFilter, optional
-        The filter to carry.
-
-    Returns
-    -------
-    list of Path
-        The files written.
+    The same as ``codegen.write_target("c", exprset, out_dir, estimator)``.
 
     Examples
     --------
     >>> import sympy as sp, tempfile
     >>> x = sp.Symbol("x")
-    >>> paths = write_c(ExpressionSet("sq", {"y": x**2}, {"x": [x]}), tempfile.mkdtemp())
-    >>> [p.name for p in paths]
+    >>> es = ExpressionSet("sq", {"y": x}, {"x": [x]})
+    >>> [p.name for p in write_c(es, tempfile.mkdtemp())]
     ['sq.h', 'sq.c']
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for fname, text in generate_c(exprset, estimator).items():
-        p = out / fname
-        p.write_text(text)
-        paths.append(p)
-    return paths
+    return write_files(generate_c(exprset, estimator), out_dir)

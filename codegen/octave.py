@@ -25,7 +25,7 @@ from pathlib import Path
 import sympy as sp
 from sympy.printing.octave import OctaveCodePrinter
 
-from codegen._source import default_filter, header_lines, output_weights
+from codegen._source import header_lines, output_weights, target_names, write_files
 from codegen.cse import cse_all
 from codegen.errors import ExpressionError
 from codegen.expressions import ExpressionSet
@@ -108,16 +108,9 @@ def generate_octave(
 ) -> dict[str, str]:
     """The text of ``<name>_eval.m``, ``<name>_filter.m`` and ``<name>_eval_raw.m``.
 
-    Parameters
-    ----------
-    exprset : ExpressionSet
-        The expressions, signals and parameter values.
-    estimator : StateVariableFilter, optional
-        The filter to carry; default as :func:`codegen._source.default_filter`.
-
-    Returns
-    -------
-    dict of file name to text
+    *estimator* is the filter the code carries (default as
+    :func:`codegen._source.default_filter`); the result is ``{file name: text}``, as
+    :func:`codegen.generate_target` returns it.
 
     Examples
     --------
@@ -126,11 +119,7 @@ def generate_octave(
     >>> "y = x.^2;" in generate_octave(ExpressionSet("sq", {"y": x**2}, {"x": [x]}))["sq_eval.m"]
     True
     """
-    filt = default_filter(exprset, estimator)
-    name = exprset.name
-    syms = [s.name for s in exprset.symbols]
-    raws = [f"raw_{s}" for s in exprset.signals]
-    outs = list(exprset.names)
+    filt, name, syms, raws, outs = target_names(exprset, estimator)
     calls = [
         f"[{', '.join(outs)}] = {name}_eval({', '.join(syms)})",
         f"[{', '.join(syms)}] = {name}_filter(dt, {', '.join(raws)})",
@@ -211,34 +200,16 @@ def generate_octave(
 def write_octave(
     exprset: ExpressionSet, out_dir: str | Path, estimator: StateVariableFilter | None = None
 ) -> list[Path]:
-    """Write the ``.m`` files of :func:`generate_octave` into *out_dir*.
+    """Write the three ``.m`` files of :func:`generate_octave` into *out_dir*.
 
-    Parameters
-    ----------
-    exprset : ExpressionSet
-        The set to generate.
-    out_dir : str or Path
-        Target directory (created if absent).
-    estimator : StateVariableFilter, optional
-        The filter to carry.
-
-    Returns
-    -------
-    list of Path
+    The same as ``codegen.write_target("octave", exprset, out_dir, estimator)``.
 
     Examples
     --------
     >>> import sympy as sp, tempfile
     >>> x = sp.Symbol("x")
-    >>> paths = write_octave(ExpressionSet("sq", {"y": x**2}, {"x": [x]}), tempfile.mkdtemp())
-    >>> [p.name for p in paths]
+    >>> es = ExpressionSet("sq", {"y": x}, {"x": [x]})
+    >>> [p.name for p in write_octave(es, tempfile.mkdtemp())]
     ['sq_eval.m', 'sq_filter.m', 'sq_eval_raw.m']
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for fname, text in generate_octave(exprset, estimator).items():
-        p = out / fname
-        p.write_text(text)
-        paths.append(p)
-    return paths
+    return write_files(generate_octave(exprset, estimator), out_dir)

@@ -28,7 +28,7 @@ from pathlib import Path
 import sympy as sp
 from sympy.printing.numpy import NumPyPrinter
 
-from codegen._source import default_filter, header_lines, output_weights
+from codegen._source import header_lines, output_weights, target_names, write_files
 from codegen.cse import cse_all
 from codegen.errors import ExpressionError
 from codegen.expressions import ExpressionSet
@@ -50,16 +50,9 @@ def generate_python(
 ) -> dict[str, str]:
     """The text of the standalone module ``<name>.py``.
 
-    Parameters
-    ----------
-    exprset : ExpressionSet
-        The expressions, signals and parameter values.
-    estimator : StateVariableFilter, optional
-        The filter to carry; default as :func:`codegen._source.default_filter`.
-
-    Returns
-    -------
-    dict of file name to text
+    *estimator* is the filter the code carries (default as
+    :func:`codegen._source.default_filter`); the result is ``{file name: text}``, as
+    :func:`codegen.generate_target` returns it.
 
     Examples
     --------
@@ -68,11 +61,7 @@ def generate_python(
     >>> list(generate_python(ExpressionSet("sq", {"y": x**2}, {"x": [x]})))
     ['sq.py']
     """
-    filt = default_filter(exprset, estimator)
-    name = exprset.name
-    syms = [s.name for s in exprset.symbols]
-    raws = [f"raw_{s}" for s in exprset.signals]
-    outs = list(exprset.names)
+    filt, name, syms, raws, outs = target_names(exprset, estimator)
     calls = [
         f"evaluate({', '.join(syms)}) -> dict of {', '.join(outs)}",
         f"filter_signals(dt, {', '.join(raws)}) -> dict of {', '.join(syms)}",
@@ -181,34 +170,16 @@ def _with_imports(lines: list[str]) -> str:
 def write_python(
     exprset: ExpressionSet, out_dir: str | Path, estimator: StateVariableFilter | None = None
 ) -> list[Path]:
-    """Write the module of :func:`generate_python` into *out_dir*.
+    """Write the module ``<name>.py`` of :func:`generate_python` into *out_dir*.
 
-    Parameters
-    ----------
-    exprset : ExpressionSet
-        The set to generate.
-    out_dir : str or Path
-        Target directory (created if absent).
-    estimator : StateVariableFilter, optional
-        The filter to carry.
-
-    Returns
-    -------
-    list of Path
+    The same as ``codegen.write_target("python", exprset, out_dir, estimator)``.
 
     Examples
     --------
     >>> import sympy as sp, tempfile
     >>> x = sp.Symbol("x")
-    >>> [p.name for p in write_python(ExpressionSet("sq", {"y": x**2}, {"x": [x]}),
-    ...                               tempfile.mkdtemp())]
+    >>> es = ExpressionSet("sq", {"y": x}, {"x": [x]})
+    >>> [p.name for p in write_python(es, tempfile.mkdtemp())]
     ['sq.py']
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for fname, text in generate_python(exprset, estimator).items():
-        p = out / fname
-        p.write_text(text)
-        paths.append(p)
-    return paths
+    return write_files(generate_python(exprset, estimator), out_dir)
