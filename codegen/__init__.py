@@ -6,6 +6,23 @@ vectorised evaluators (:func:`compile_expressions`), is evaluated derivative-fre
 samples (:func:`evaluate_filtered` with a :class:`StateVariableFilter`), and is written
 out as C99, Octave/MATLAB or standalone Python (:func:`write_target`, :data:`TARGETS`).
 
+Layers
+------
+Each module imports only from modules of lower layers, at module level and inside
+functions alike, so there is no import cycle (``tests/test_codegen_layers.py`` checks it):
+
+1. ``errors`` (the exceptions), ``cse`` (CSE with temporaries clear of taken names),
+   ``pyruntime`` (the numpy-only runtime a generated Python module carries)
+2. ``threads`` (the thread pool), ``ckernel`` (C99 printing and the kernel of the C backend)
+3. ``numpy_backend`` (the numpy kernel and its linear layer), ``cbuild`` (gcc, the on-disk
+   cache of built kernels, the ctypes call)
+4. ``numeric`` (the evaluator: :class:`CompiledExpressions`, :func:`compile_expressions`)
+5. ``expressions`` (:class:`ExpressionSet`, which compiles itself through the layer below)
+6. ``filters`` (the derivative estimators, :func:`evaluate_filtered`)
+7. ``_source`` (what the source generators share: header, filter, names, the writer)
+8. ``c``, ``octave``, ``python`` (the source generators)
+9. ``codegen`` itself (this module: the public names, :data:`TARGETS`)
+
 Examples
 --------
 >>> import numpy as np, sympy as sp
