@@ -150,11 +150,12 @@ def cache_key(source: str, gcc: str) -> str:
     source : str
         The C source.
     gcc : str
-        The compiler's path.
+        The compiler that builds it; its version and the CPU it targets enter the key.
 
     Returns
     -------
     str
+        The library is ``k_<key>.so`` in :func:`cache_dir`.
 
     Examples
     --------
