@@ -138,14 +138,10 @@ def write_target(
 
     Parameters
     ----------
-    target : {"c", "octave", "python"}
-        A key of :data:`TARGETS`.
-    exprset : ExpressionSet
-        What to generate.
+    target, exprset, estimator
+        As for :func:`generate_target`.
     out_dir : str or Path
         Target directory.
-    estimator : StateVariableFilter, optional
-        The derivative filter the code carries.
 
     Returns
     -------

@@ -115,8 +115,9 @@ def generate_c(
 ) -> dict[str, str]:
     """The text of ``<name>.h`` and ``<name>.c`` for *exprset*.
 
-    *estimator* is the filter the code carries (default as
-    :func:`codegen._source.default_filter`); the result is ``{file name: text}``, as
+    The header declares the three functions, ``<NAME>_FILTER_ORDER`` and
+    ``<NAME>_FILTER_TAU`` of the filter *estimator* carried (default as
+    :func:`codegen._source.default_filter`).  ``{file name: text}``, as
     :func:`codegen.generate_target` returns it.
 
     Examples

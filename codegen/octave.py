@@ -108,9 +108,9 @@ def generate_octave(
 ) -> dict[str, str]:
     """The text of ``<name>_eval.m``, ``<name>_filter.m`` and ``<name>_eval_raw.m``.
 
-    *estimator* is the filter the code carries (default as
-    :func:`codegen._source.default_filter`); the result is ``{file name: text}``, as
-    :func:`codegen.generate_target` returns it.
+    One function per file, as Octave and MATLAB look them up; the filter's helpers are
+    local functions of ``<name>_filter.m``, with the tau and order of *estimator* (default
+    as :func:`codegen._source.default_filter`) inlined.
 
     Examples
     --------

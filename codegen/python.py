@@ -50,9 +50,9 @@ def generate_python(
 ) -> dict[str, str]:
     """The text of the standalone module ``<name>.py``.
 
-    *estimator* is the filter the code carries (default as
-    :func:`codegen._source.default_filter`); the result is ``{file name: text}``, as
-    :func:`codegen.generate_target` returns it.
+    The module carries its runtime (:mod:`codegen.pyruntime`) and the filter *estimator*
+    (default as :func:`codegen._source.default_filter`) as ``FILTER_TAU`` and
+    ``FILTER_ORDER``, and imports only numpy.
 
     Examples
     --------
