@@ -35,7 +35,7 @@ import itertools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import Literal, Protocol, runtime_checkable
 
 import numpy as np
 from scipy.signal import lfilter, savgol_coeffs, savgol_filter
@@ -241,9 +241,8 @@ def _lag_chain_derivative_l1(order: int, k: int) -> float:
         q.append(q[-1].deriv() - q[-1])
     if k == 0:
         return 1.0
-    roots = sorted(
-        float(r.real) for r in q[k].roots() if abs(r.imag) < 1e-9 and r.real > 1e-12
-    )
+    zeros = np.asarray(q[k].roots(), dtype=complex)
+    roots = sorted(float(r.real) for r in zeros if abs(r.imag) < 1e-9 and r.real > 1e-12)
     pts = [0.0, *roots]
     vals = [math.exp(-v) * float(q[k - 1](v)) for v in pts] + [0.0]
     return float(sum(abs(b - a) for a, b in itertools.pairwise(vals)))
@@ -536,7 +535,7 @@ class FiniteDifference:
     2000.0
     """
 
-    edge_order: int = 1
+    edge_order: Literal[1, 2] = 1
 
     def derivatives(
         self, t: np.ndarray, y: np.ndarray, max_order: int, *, name: str = "y"

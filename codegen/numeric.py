@@ -212,7 +212,7 @@ class CompiledExpressions:
                 )
             return result
         scalar = length is None
-        n = 1 if scalar else length
+        n = 1 if length is None else length
         if self.backend == "c":
             full = [a if a.ndim == 1 else np.full(n, float(a)) for a in arrays]
         else:
