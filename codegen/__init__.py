@@ -6,6 +6,23 @@ vectorised evaluators (:func:`compile_expressions`), is evaluated derivative-fre
 samples (:func:`evaluate_filtered` with a :class:`StateVariableFilter`), and is written
 out as C99, Octave/MATLAB or standalone Python (:func:`write_target`, :data:`TARGETS`).
 
+Layers
+------
+Each module imports only from modules of lower layers, at module level and inside
+functions alike, so there is no import cycle (``tests/test_codegen_layers.py`` checks it):
+
+1. ``errors`` (the exceptions), ``cse`` (CSE with temporaries clear of taken names),
+   ``pyruntime`` (the numpy-only runtime a generated Python module carries)
+2. ``threads`` (the thread pool), ``ckernel`` (C99 printing and the kernel of the C backend)
+3. ``numpy_backend`` (the numpy kernel and its linear layer), ``cbuild`` (gcc, the on-disk
+   cache of built kernels, the ctypes call)
+4. ``numeric`` (the evaluator: :class:`CompiledExpressions`, :func:`compile_expressions`)
+5. ``expressions`` (:class:`ExpressionSet`, which compiles itself through the layer below)
+6. ``filters`` (the derivative estimators, :func:`evaluate_filtered`)
+7. ``_source`` (what the source generators share: header, filter, names, the writer)
+8. ``c``, ``octave``, ``python`` (the source generators)
+9. ``codegen`` itself (this module: the public names, :data:`TARGETS`)
+
 Examples
 --------
 >>> import numpy as np, sympy as sp
@@ -23,6 +40,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
+from codegen._source import write_files
 from codegen.c import generate_c
 from codegen.errors import CodegenError, DataError, ExpressionError
 from codegen.expressions import ExpressionSet
@@ -120,14 +138,10 @@ def write_target(
 
     Parameters
     ----------
-    target : {"c", "octave", "python"}
-        A key of :data:`TARGETS`.
-    exprset : ExpressionSet
-        What to generate.
+    target, exprset, estimator
+        As for :func:`generate_target`.
     out_dir : str or Path
         Target directory.
-    estimator : StateVariableFilter, optional
-        The derivative filter the code carries.
 
     Returns
     -------
@@ -142,12 +156,4 @@ def write_target(
     >>> [p.name for p in write_target("python", es, tempfile.mkdtemp())]
     ['sq.py']
     """
-    files = generate_target(target, exprset, estimator)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for fname, text in files.items():
-        p = out / fname
-        p.write_text(text)
-        paths.append(p)
-    return paths
+    return write_files(generate_target(target, exprset, estimator), out_dir)

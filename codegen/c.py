@@ -23,138 +23,15 @@ Examples
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-import sympy as sp
-from sympy.printing.c import C99CodePrinter
-
-from codegen._source import cse_all, default_filter, header_lines, output_weights
+from codegen._source import TargetNames, header_lines, output_weights, target_names, write_files
+from codegen.ckernel import c_kernel_source, c_statements
 from codegen.errors import ExpressionError
 from codegen.expressions import ExpressionSet
 from codegen.filters import StateVariableFilter
 
 __all__ = ["c_kernel_source", "generate_c", "write_c"]
-
-
-class _Printer(C99CodePrinter):
-    """C99 printer with small integer powers as products (exact, and vectorisable)."""
-
-    def _print_Pow(self, expr: sp.Pow) -> str:
-        base, ex = expr.base, expr.exp
-        if ex.is_Integer and 2 <= abs(int(ex)) <= 8:
-            b = self.parenthesize(base, 100)  # always parenthesise compound bases
-            prod = "*".join([b] * abs(int(ex)))
-            return f"({prod})" if ex > 0 else f"(1.0/({prod}))"
-        return super()._print_Pow(expr)
-
-
-def _print(expr: sp.Expr) -> str:
-    return _Printer().doprint(expr)
-
-
-def _c_body(
-    exprs: Sequence[sp.Expr],
-    subs: Mapping[sp.Symbol, str],
-    lvalues: Sequence[str],
-    taken: set[str],
-    indent: str,
-) -> list[str]:
-    """Statements computing *exprs* into *lvalues*; symbols printed as *subs* says."""
-    repl, reduced = cse_all(exprs, taken)
-    names = {s: sp.Symbol(v) for s, v in subs.items()}
-    lines = []
-    for sym, e in repl:
-        lines.append(f"{indent}const double {sym} = {_print(e.xreplace(names))};")
-    for lv, e in zip(lvalues, reduced, strict=True):
-        lines.append(f"{indent}{lv} = {_print(e.xreplace(names))};")
-    return lines
-
-
-def c_kernel_source(
-    func: str,
-    names: Sequence[str],
-    exprs: Sequence[sp.Expr],
-    inputs: Sequence[sp.Symbol],
-    free: Sequence[sp.Symbol] = (),
-    *,
-    cse: bool = True,
-) -> str:
-    """A self-contained C99 kernel ``int func(n, inputs..., free params..., outputs...)``.
-
-    Internal argument names (``x0``, ``p0``, ``o0`` ...) make any symbol names usable;
-    :mod:`codegen.numeric` compiles this for its ``"c"`` backend.
-
-    Parameters
-    ----------
-    func : str
-        Function name.
-    names : sequence of str
-        Output names (for the comment only).
-    exprs : sequence of sympy expressions
-        The outputs, parameters already substituted except *free*.
-    inputs : sequence of sympy symbols
-        Array arguments, in order.
-    free : sequence of sympy symbols
-        Scalar arguments, in order.
-    cse : bool
-        Share common subexpressions.
-
-    Returns
-    -------
-    str
-
-    Examples
-    --------
-    >>> import sympy as sp
-    >>> x = sp.Symbol("x")
-    >>> print(c_kernel_source("f", ["y"], [2 * x], [x]).splitlines()[-4])
-            o0[k] = 2*x0[k];
-    """
-    subs = {s: f"x{k}[k]" for k, s in enumerate(inputs)} | {s: f"p{k}" for k, s in enumerate(free)}
-    args = (
-        ["size_t n"]
-        + [f"const double *restrict x{k}" for k in range(len(inputs))]
-        + [f"double p{k}" for k in range(len(free))]
-        + [f"double *restrict o{k}" for k in range(len(names))]
-    )
-    taken = {f"x{k}" for k in range(len(inputs))} | {f"o{k}" for k in range(len(names))}
-    taken |= {f"p{k}" for k in range(len(free))}
-    lv = [f"o{k}[k]" for k in range(len(names))]
-    if cse:
-        body = _c_body(exprs, subs, lv, taken, "        ")
-    else:
-        nm = {s: sp.Symbol(v) for s, v in subs.items()}
-        body = [f"        {a} = {_print(e.xreplace(nm))};" for a, e in zip(lv, exprs, strict=True)]
-    outs = ", ".join(f"o{k} = {n}" for k, n in enumerate(names))
-    # Non-finite inputs are flagged by their exponent bits: integer operations that the
-    # compiler vectorises (isfinite() on doubles would need -ffast-math-like liberties).
-    flags = " | ".join(f"nonfinite(x{k}[k])" for k in range(len(inputs))) or "0"
-    return "\n".join(
-        [
-            "#include <math.h>",
-            "#include <stddef.h>",
-            "#include <stdint.h>",
-            "#include <string.h>",
-            "static inline uint64_t nonfinite(double v)",
-            "{",
-            "    uint64_t u;",
-            "    memcpy(&u, &v, sizeof u);",
-            "    return (u & 0x7ff0000000000000ULL) == 0x7ff0000000000000ULL;",
-            "}",
-            f"/* outputs: {outs}; returns 1 if any input is NaN or infinite */",
-            f"int {func}({', '.join(args)})",
-            "{",
-            "    uint64_t bad = 0;",
-            "    for (size_t k = 0; k < n; ++k) {",
-            f"        bad |= {flags};",
-            *body,
-            "    }",
-            "    return bad != 0;",
-            "}",
-            "",
-        ]
-    )
 
 
 def _filter_functions(name: str, filt: StateVariableFilter) -> list[str]:
@@ -211,11 +88,14 @@ def _outputs_of_states(filt: StateVariableFilter, state: str, k: int) -> str:
     return f"({s}) * {scale!r}" if k else s
 
 
-def _signatures(exprset: ExpressionSet) -> tuple[str, str, str]:
-    n = exprset.name
-    syms = [s.name for s in exprset.symbols]
-    raws = [f"raw_{s}" for s in exprset.signals]
-    outs = list(exprset.names)
+def _loop_function(signature: str, before: list[str], body: list[str]) -> list[str]:
+    """A generated function: *before*, then *body* in the loop over the samples; returns 0."""
+    loop = ["    for (size_t k_ = 0; k_ < n_; ++k_) {", *body, "    }"]
+    return [signature, "{", *before, *loop, "    return 0;", "}", ""]
+
+
+def _signatures(names: TargetNames) -> tuple[str, str, str]:
+    n, syms, raws, outs = names.name, names.syms, names.raws, names.outs
     ev = ", ".join(
         ["size_t n_"] + [f"const double *{s}" for s in syms] + [f"double *{o}" for o in outs]
     )
@@ -235,16 +115,10 @@ def generate_c(
 ) -> dict[str, str]:
     """The text of ``<name>.h`` and ``<name>.c`` for *exprset*.
 
-    Parameters
-    ----------
-    exprset : ExpressionSet
-        The expressions, signals and parameter values.
-    estimator : StateVariableFilter, optional
-        The filter to carry; default as :func:`codegen._source.default_filter`.
-
-    Returns
-    -------
-    dict of file name to text
+    The header declares the three functions, ``<NAME>_FILTER_ORDER`` and
+    ``<NAME>_FILTER_TAU`` of the filter *estimator* carried (default as
+    :func:`codegen._source.default_filter`).  ``{file name: text}``, as
+    :func:`codegen.generate_target` returns it.
 
     Examples
     --------
@@ -254,10 +128,9 @@ def generate_c(
     >>> "y[k_] = (x[k_]*x[k_]);" in src["sq.c"]
     True
     """
-    filt = default_filter(exprset, estimator)
-    name = exprset.name
+    names = target_names(exprset, estimator)
+    filt, name, _, raws, _ = names
     P = name.upper()
-    raws = [f"raw_{s}" for s in exprset.signals]
     used = {s.name for s in exprset.symbols} | set(exprset.names) | {p.name for p in exprset.params}
     # Locals of the generated functions, and the libm functions they call.
     local = set(raws) | {f"x_{s}" for s in exprset.signals} | {"Ad", "b0", "b1", "j_", "k_", "n_"}
@@ -268,7 +141,7 @@ def generate_c(
         raise ExpressionError(
             f"names {sorted(clash)} clash with locals or functions of the generated C"
         )
-    sig_eval, sig_filter, sig_raw = _signatures(exprset)
+    sig_eval, sig_filter, sig_raw = _signatures(names)
     head = header_lines(exprset, filt, [sig_eval + ";", sig_filter + ";", sig_raw + ";"])
     comment = ["/*"] + [f" * {h}".rstrip() for h in head] + [" */"]
     h = [
@@ -298,12 +171,12 @@ def generate_c(
     bound = list(exprset.bound_expressions().values())
     syms = exprset.symbols
     taken = used | set(raws) | {"n_", "k_", "dt"}
-    ev_body = _c_body(
+    ev_body = c_statements(
         bound, {s: f"{s.name}[k_]" for s in syms}, [f"{o}[k_]" for o in exprset.names],
         taken, "        ",
     )
     # eval_raw: the filtered values as locals named after the symbols.
-    raw_body = _c_body(
+    raw_body = c_statements(
         bound, {s: s.name for s in syms}, [f"{o}[k_]" for o in exprset.names], taken,
         "        ",
     )
@@ -344,7 +217,7 @@ def generate_c(
         used_st = {n for r, a, _ in exprset.startup.values() for n in (r, a)}
         needed = [(o, e) for o, e in zip(exprset.names, bound, strict=True) if o in used_st]
         start_decl = [f"    double st_{o};" for o, _ in needed]
-        start_decl += _c_body(
+        start_decl += c_statements(
             [e for _, e in needed], first, [f"st_{o}" for o, _ in needed], taken, "    "
         )
         start_decl.append(f"    double x_step_[{P}_FILTER_ORDER] = {{0.0}};")
@@ -364,41 +237,15 @@ def generate_c(
         "",
         "#include <math.h>",
         "",
-        sig_eval,
-        "{",
-        "    for (size_t k_ = 0; k_ < n_; ++k_) {",
-        *ev_body,
-        "    }",
-        "    return 0;",
-        "}",
-        "",
+        *_loop_function(sig_eval, [], ev_body),
         *_filter_functions(name, filt),
-        sig_filter,
-        "{",
-        *coef,
-        *init,
-        "    for (size_t k_ = 0; k_ < n_; ++k_) {",
-        *step,
-        *outputs("        {sym}[k_] = {val};"),
-        "    }",
-        "    return 0;",
-        "}",
-        "",
-        sig_raw,
-        "{",
-        *coef,
-        *init,
-        *start_decl,
-        "    for (size_t k_ = 0; k_ < n_; ++k_) {",
-        *step,
-        *start_step,
-        *outputs("        const double {sym} = {val};"),
-        *raw_body,
-        *start_add,
-        "    }",
-        "    return 0;",
-        "}",
-        "",
+        *_loop_function(sig_filter, coef + init, step + outputs("        {sym}[k_] = {val};")),
+        *_loop_function(
+            sig_raw,
+            coef + init + start_decl,
+            step + start_step + outputs("        const double {sym} = {val};") + raw_body
+            + start_add,
+        ),
     ]
     return {f"{name}.h": "\n".join(h), f"{name}.c": "\n".join(c)}
 
@@ -406,35 +253,16 @@ def generate_c(
 def write_c(
     exprset: ExpressionSet, out_dir: str | Path, estimator: StateVariableFilter | None = None
 ) -> list[Path]:
-    """Write ``<name>.h`` and ``<name>.c`` into *out_dir* (created if absent).
+    """Write ``<name>.h`` and ``<name>.c`` of :func:`generate_c` into *out_dir*.
 
-    Parameters
-    ----------
-    exprset : ExpressionSet
-        The set to generate.
-    out_dir : str or Path
-        Target directory.
-    estimator : StateVariableFilter, optional
-        The filter to carry.
-
-    Returns
-    -------
-    list of Path
-        The files written.
+    The same as ``codegen.write_target("c", exprset, out_dir, estimator)``.
 
     Examples
     --------
     >>> import sympy as sp, tempfile
     >>> x = sp.Symbol("x")
-    >>> paths = write_c(ExpressionSet("sq", {"y": x**2}, {"x": [x]}), tempfile.mkdtemp())
-    >>> [p.name for p in paths]
+    >>> es = ExpressionSet("sq", {"y": x}, {"x": [x]})
+    >>> [p.name for p in write_c(es, tempfile.mkdtemp())]
     ['sq.h', 'sq.c']
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for fname, text in generate_c(exprset, estimator).items():
-        p = out / fname
-        p.write_text(text)
-        paths.append(p)
-    return paths
+    return write_files(generate_c(exprset, estimator), out_dir)

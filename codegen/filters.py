@@ -35,13 +35,14 @@ import itertools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import Literal, Protocol, runtime_checkable
 
 import numpy as np
 from scipy.signal import lfilter, savgol_coeffs, savgol_filter
 
 from codegen.errors import DataError, ExpressionError
 from codegen.expressions import ExpressionSet
+from codegen.pyruntime import lag_chain_coefficients
 
 __all__ = [
     "DEFAULT_TAU",
@@ -172,7 +173,8 @@ def svf_coefficients(order: int, a: float) -> tuple[np.ndarray, np.ndarray, np.n
 
     (``y`` linear between samples).  The series have positive terms only, so no digits are
     lost to cancellation when ``a`` is small; the generated C, Octave and Python code
-    computes them the same way.
+    computes them the same way (the Python with this very function,
+    :func:`codegen.pyruntime.lag_chain_coefficients`).
 
     Parameters
     ----------
@@ -193,32 +195,7 @@ def svf_coefficients(order: int, a: float) -> tuple[np.ndarray, np.ndarray, np.n
     """
     if not (0.0 < a <= _MAX_STEP_RATIO):
         raise ExpressionError(f"dt/tau must be in (0, {_MAX_STEP_RATIO}], got {a}")
-    e = math.exp(-a)
-    c = [e]
-    for d in range(1, order):
-        c.append(c[-1] * a / d)
-    Ad = np.zeros((order, order))
-    for i in range(order):
-        for j in range(i + 1):
-            Ad[i, j] = c[i - j]
-    b0 = np.zeros(order)
-    b1 = np.zeros(order)
-    for i in range(order):
-        term = e
-        for m in range(1, i + 2):
-            term *= a / m
-        m = i + 1
-        s0 = s1 = 0.0
-        while True:
-            s0 += term * (i + 1.0) / (m + 1.0)
-            s1 += term * (m - i) / (m + 1.0)
-            if (m > a and term < 1e-17 * (s0 + s1)) or m > 100000:
-                break
-            m += 1
-            term *= a / m
-        b0[i] = s0
-        b1[i] = s1
-    return Ad, b0, b1
+    return lag_chain_coefficients(order, a)
 
 
 def svf_output_weights(order: int, k: int) -> np.ndarray:
@@ -264,9 +241,8 @@ def _lag_chain_derivative_l1(order: int, k: int) -> float:
         q.append(q[-1].deriv() - q[-1])
     if k == 0:
         return 1.0
-    roots = sorted(
-        float(r.real) for r in q[k].roots() if abs(r.imag) < 1e-9 and r.real > 1e-12
-    )
+    zeros = np.asarray(q[k].roots(), dtype=complex)
+    roots = sorted(float(r.real) for r in zeros if abs(r.imag) < 1e-9 and r.real > 1e-12)
     pts = [0.0, *roots]
     vals = [math.exp(-v) * float(q[k - 1](v)) for v in pts] + [0.0]
     return float(sum(abs(b - a) for a, b in itertools.pairwise(vals)))
@@ -559,7 +535,7 @@ class FiniteDifference:
     2000.0
     """
 
-    edge_order: int = 1
+    edge_order: Literal[1, 2] = 1
 
     def derivatives(
         self, t: np.ndarray, y: np.ndarray, max_order: int, *, name: str = "y"
