@@ -8,7 +8,12 @@ Each row of a chain is one :class:`DHJoint` with the standard DH parameters
 A revolute joint adds its variable to ``theta`` and a prismatic joint adds it to ``d``;
 the constant ``theta`` (revolute) or ``d`` (prismatic) is the joint's offset, and ``sign``
 (+1 or -1) lets a joint variable enter with the opposite sense (``d = -d4`` for a quill
-that moves down as ``d4`` grows).  A new robot is a few lines:
+that moves down as ``d4`` grows).
+
+The same chain gives the numeric kinematics (:meth:`DHChain.fk`, :meth:`DHChain.jacobian`)
+and, exactly in sympy, the frames (:meth:`DHChain.symbolic_frames`) and the mass matrix of
+the links carried by the frames (:meth:`DHChain.mass_matrix`, with :class:`Link`), so that
+one table describes the robot for both.  A new robot is a few lines:
 
 Examples
 --------
@@ -26,17 +31,22 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
-from typing import Literal
+from dataclasses import dataclass, field
+from fractions import Fraction
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+if TYPE_CHECKING:  # sympy is imported on first symbolic use: the numeric side needs numpy only
+    import sympy as sp
 
 __all__ = [
     "DHChain",
     "DHError",
     "DHJoint",
     "KinematicsError",
+    "Link",
     "prismatic",
     "revolute",
 ]
@@ -63,6 +73,27 @@ def _finite_float(value: object, what: str) -> float:
     if not math.isfinite(x):
         raise DHError(f"{what} must be finite, got {x!r}")
     return x
+
+
+def _dh_entries(ct: Any, st: Any, ca: Any, sa: Any, a: Any, d: Any) -> list[list[Any]]:
+    """The entries of ``Rz(theta) Tz(d) Tx(a) Rx(alpha)``, for numpy arrays or sympy alike."""
+    return [
+        [ct, -st * ca, st * sa, a * ct],
+        [st, ct * ca, -ct * sa, a * st],
+        [0, sa, ca, d],
+        [0, 0, 0, 1],
+    ]
+
+
+def _exact(x: float) -> sp.Expr:
+    """A float as an exact sympy number: a rational multiple of pi when it is one, else the
+    float's rational value (floats would leave 1e-18 debris that trigsimp cannot cancel)."""
+    import sympy as sp
+
+    turns = Fraction(x / math.pi).limit_denominator(720)
+    if x != 0.0 and turns.denominator < 720 and float(turns) * math.pi == x:
+        return sp.Rational(turns.numerator, turns.denominator) * sp.pi
+    return sp.nsimplify(x, rational=True)
 
 
 @dataclass(frozen=True)
@@ -113,10 +144,8 @@ class DHJoint:
 
     def __post_init__(self) -> None:
         label = f"DH row {self.name!r}" if self.name else "DH row"
-        for field in ("theta", "d", "a", "alpha", "sign"):
-            object.__setattr__(
-                self, field, _finite_float(getattr(self, field), f"{label}: {field}")
-            )
+        for name in ("theta", "d", "a", "alpha", "sign"):
+            object.__setattr__(self, name, _finite_float(getattr(self, name), f"{label}: {name}"))
         if self.kind not in ("revolute", "prismatic"):
             raise DHError(f"{label}: kind must be 'revolute' or 'prismatic', got {self.kind!r}")
         if self.sign not in (1.0, -1.0):
@@ -154,22 +183,44 @@ class DHJoint:
         else:
             theta = np.full_like(q, self.theta)
             d = self.d + self.sign * q
-        ct, st = np.cos(theta), np.sin(theta)
-        ca, sa = math.cos(self.alpha), math.sin(self.alpha)
+        entries = _dh_entries(
+            np.cos(theta), np.sin(theta), math.cos(self.alpha), math.sin(self.alpha), self.a, d
+        )
         out = np.zeros((*q.shape, 4, 4))
-        out[..., 0, 0] = ct
-        out[..., 0, 1] = -st * ca
-        out[..., 0, 2] = st * sa
-        out[..., 0, 3] = self.a * ct
-        out[..., 1, 0] = st
-        out[..., 1, 1] = ct * ca
-        out[..., 1, 2] = -ct * sa
-        out[..., 1, 3] = self.a * st
-        out[..., 2, 1] = sa
-        out[..., 2, 2] = ca
-        out[..., 2, 3] = d
-        out[..., 3, 3] = 1.0
+        for i, row in enumerate(entries):
+            for j, value in enumerate(row):
+                out[..., i, j] = value
         return out
+
+    def symbolic_transform(self, q: sp.Expr) -> sp.Matrix:
+        """The same transform in exact sympy arithmetic, for the joint coordinate ``q``.
+
+        Parameters
+        ----------
+        q : sympy.Expr
+            The joint coordinate (usually a symbol).
+
+        Returns
+        -------
+        sympy.Matrix
+            4x4; the row's numbers as exact rationals (or rational multiples of pi).
+
+        Examples
+        --------
+        >>> import sympy as sp
+        >>> prismatic(sign=-1).symbolic_transform(sp.Symbol("d4"))[2, 3]
+        -d4
+        """
+        import sympy as sp
+
+        theta, d = _exact(self.theta), _exact(self.d)
+        if self.kind == "revolute":
+            theta = theta + _exact(self.sign) * q
+        else:
+            d = d + _exact(self.sign) * q
+        alpha = _exact(self.alpha)
+        ct, st, ca, sa = sp.cos(theta), sp.sin(theta), sp.cos(alpha), sp.sin(alpha)
+        return sp.Matrix(_dh_entries(ct, st, ca, sa, _exact(self.a), d))
 
 
 def revolute(
@@ -398,3 +449,241 @@ class DHChain:
         )
         cols = cols * np.array([j.sign for j in self.joints])[:, None] + 0.0  # no -0.0
         return np.swapaxes(cols, -1, -2)
+
+    # -- the exact (sympy) side: frames and the mass matrix --------------------------------
+
+    def coordinates(self, names: Sequence[str] | None = None) -> list[sp.Symbol]:
+        """The joint coordinates as sympy symbols: ``names``, or ``q1 .. qn`` by default.
+
+        Parameters
+        ----------
+        names : sequence of str, optional
+            One name per row.
+
+        Returns
+        -------
+        list of sympy.Symbol
+
+        Raises
+        ------
+        DHError
+            ``names`` does not have one entry per row.
+
+        Examples
+        --------
+        >>> DHChain([revolute(a=1.0), revolute(a=1.0)]).coordinates()
+        [q1, q2]
+        """
+        import sympy as sp
+
+        names = [f"q{i + 1}" for i in range(self.ndof)] if names is None else list(names)
+        if len(names) != self.ndof:
+            raise DHError(
+                f"chain {self.name!r}: {len(names)} coordinate names for {self.ndof} rows"
+            )
+        return [sp.Symbol(str(n)) for n in names]
+
+    def symbolic_frames(self, q: Sequence[sp.Expr] | None = None) -> list[sp.Matrix]:
+        """Poses of all frames 0..n in the base frame, exactly, as functions of ``q``.
+
+        Parameters
+        ----------
+        q : sequence of sympy.Expr, optional
+            One coordinate per row (default :meth:`coordinates`).
+
+        Returns
+        -------
+        list of sympy.Matrix
+            ``ndof + 1`` 4x4 matrices; index 0 is the identity.
+
+        Examples
+        --------
+        >>> import sympy as sp
+        >>> DHChain([revolute(a=1.0)]).symbolic_frames()[1][:2, 3].T
+        Matrix([[cos(q1), sin(q1)]])
+        """
+        import sympy as sp
+
+        q = self.coordinates() if q is None else list(q)
+        if len(q) != self.ndof:
+            raise DHError(f"chain {self.name!r}: {len(q)} coordinates for {self.ndof} rows")
+        frames = [sp.eye(4)]
+        for joint, qi in zip(self.joints, q, strict=True):
+            frames.append(frames[-1] * joint.symbolic_transform(qi))
+        return frames
+
+    def mass_matrix(
+        self, links: Sequence[Link], q: Sequence[sp.Expr] | None = None
+    ) -> sp.Matrix:
+        """The mass matrix M(q) of the links carried by the frames: sum m Jv^T Jv + Jw^T I Jw.
+
+        ``Jv`` is the Jacobian of a link's centre of mass, ``Jw`` its angular-velocity
+        Jacobian (the z axes of the revolute joints before its frame), ``I`` its inertia
+        about the centre of mass turned into the base frame.  The result is exact and
+        simplified (``trigsimp`` of the expanded entries).
+
+        Parameters
+        ----------
+        links : sequence of Link
+            Each on a frame 1..n of the chain; a mass may be a sympy expression.
+        q : sequence of sympy.Expr, optional
+            The joint coordinates (default :meth:`coordinates`).
+
+        Returns
+        -------
+        sympy.Matrix
+            ``ndof x ndof``.
+
+        Raises
+        ------
+        DHError
+            A link is on a frame the chain does not have (the link is named by index).
+
+        Examples
+        --------
+        >>> DHChain([revolute(a=1.0)]).mass_matrix([Link.point(1, 2.0)])
+        Matrix([[2]])
+        """
+        import sympy as sp
+
+        q = self.coordinates() if q is None else list(q)
+        frames = self.symbolic_frames(q)
+        n = self.ndof
+        M = sp.zeros(n, n)
+        for k, link in enumerate(links):
+            if not 1 <= link.frame <= n:
+                raise DHError(
+                    f"link {k}: frame {link.frame} is not a frame of the chain {self.name!r} "
+                    f"(1..{n})"
+                )
+            T = frames[link.frame]
+            pc = (T * sp.Matrix([*map(_exact_any, link.com), 1]))[:3, 0]
+            Jv = pc.jacobian(list(q))
+            Jw = sp.zeros(3, n)
+            for j in range(link.frame):
+                if self.joints[j].kind == "revolute":
+                    Jw[:, j] = _exact_any(self.joints[j].sign) * frames[j][:3, 2]
+            Rm = T[:3, :3]
+            Ic = sp.Matrix(link.inertia).applyfunc(_exact_any)
+            M += _exact_any(link.mass) * Jv.T * Jv + Jw.T * Rm * Ic * Rm.T * Jw
+        return M.applyfunc(lambda e: sp.trigsimp(sp.expand(e)))
+
+    @classmethod
+    def from_rows(
+        cls,
+        rows: Sequence[Sequence[object]],
+        kinds: Sequence[str],
+        q: Sequence[object],
+        name: str = "",
+    ) -> DHChain:
+        """A chain from sympy DH rows ``(theta, d, a, alpha)`` written with the coordinates.
+
+        A revolute row's ``theta`` (a prismatic row's ``d``) must be ``offset + q_i`` or
+        ``offset - q_i``; every other entry a number.
+
+        Parameters
+        ----------
+        rows : sequence of (theta, d, a, alpha)
+            Entries are numbers or sympy expressions of the coordinates.
+        kinds : sequence of {"revolute", "prismatic"}
+        q : sequence of sympy.Symbol or str
+            The coordinate of each row.
+        name : str
+            Label for reprs and messages.
+
+        Returns
+        -------
+        DHChain
+
+        Raises
+        ------
+        DHError
+            A row is not of that form (the row is named).
+
+        Examples
+        --------
+        >>> import sympy as sp
+        >>> q1, d2 = sp.symbols("q1 d2")
+        >>> DHChain.from_rows([(q1, 0.5, 0.4, 0), (0, -d2, 0, 0)], ["revolute", "prismatic"],
+        ...                   [q1, d2]).joints[1].sign
+        -1.0
+        """
+        import sympy as sp
+
+        if not len(rows) == len(kinds) == len(q):
+            raise DHError(f"{len(rows)} rows, {len(kinds)} kinds and {len(q)} coordinates")
+        joints = []
+        for i, (row, kind, qi) in enumerate(zip(rows, kinds, q, strict=True)):
+            var = sp.Symbol(qi) if isinstance(qi, str) else qi
+            if len(row) != 4:
+                raise DHError(f"row {i}: expected (theta, d, a, alpha), got {row!r}")
+            theta, d, a, alpha = (sp.sympify(x) for x in row)
+            driven = theta if kind == "revolute" else d
+            sign = sp.diff(driven, var)
+            offset = sp.expand(driven - sign * var)
+            others = [theta, d, a, alpha]
+            others[0 if kind == "revolute" else 1] = offset
+            if sign not in (1, -1) or any(x.free_symbols for x in others):
+                raise DHError(
+                    f"row {i}: a {kind} row needs {'theta' if kind == 'revolute' else 'd'} = "
+                    f"offset +- {var} and numbers elsewhere, got {tuple(row)!r}"
+                )
+            t, dd, aa, al = (float(x) for x in others)
+            joints.append(DHJoint(t, dd, aa, al, kind, float(sign), str(var)))  # type: ignore[arg-type]
+        return cls(joints, name=name)
+
+
+def _exact_any(x: object) -> sp.Expr:
+    """An exact sympy value of ``x``: floats inside (or as) an expression become exact."""
+    import sympy as sp
+
+    e = sp.sympify(x)
+    return e.xreplace({f: _exact(float(f)) for f in e.atoms(sp.Float)})
+
+
+@dataclass(frozen=True)
+class Link:
+    """A rigid link attached to DH frame ``frame`` (1-based: frame i moves with joint i).
+
+    ``com`` is the centre of mass in that frame's coordinates, ``inertia`` the 3x3 inertia
+    tensor about the centre of mass in the same axes.  The mass (or an inertia entry) may be
+    a sympy expression: a payload, an uncertain mass.
+
+    Examples
+    --------
+    >>> Link(frame=1, mass=4.0, com=(-0.2, 0, 0), inertia=((0, 0, 0), (0, 0, 0), (0, 0, 0.05)))
+    Link(frame=1, mass=4.0, com=(-0.2, 0, 0), inertia=((0, 0, 0), (0, 0, 0), (0, 0, 0.05)))
+    """
+
+    frame: int
+    mass: float | sp.Expr
+    com: tuple[float, float, float] = (0, 0, 0)
+    inertia: tuple[tuple[float, float, float], ...] = field(
+        default=((0, 0, 0), (0, 0, 0), (0, 0, 0))
+    )
+
+    @classmethod
+    def rod(cls, frame: int, mass: float, length: float) -> Link:
+        """A slender rod along the frame's -x axis, ending at the frame origin (a DH link).
+
+        Its centre of mass is at ``-length/2`` and its inertia about the y and z axes
+        through the centre of mass is ``m L^2 / 12``.
+
+        Examples
+        --------
+        >>> Link.rod(1, 3.0, 0.4).com
+        (-0.2, 0, 0)
+        """
+        izz = mass * length**2 / 12
+        return cls(frame, mass, (-length / 2, 0, 0), ((0, 0, 0), (0, izz, 0), (0, 0, izz)))
+
+    @classmethod
+    def point(cls, frame: int, mass: float | sp.Expr, izz: float = 0.0) -> Link:
+        """A lumped mass at the frame origin with inertia ``izz`` about the frame's z axis.
+
+        Examples
+        --------
+        >>> Link.point(2, 0.8).inertia[2]
+        (0, 0, 0.0)
+        """
+        return cls(frame, mass, (0, 0, 0), ((0, 0, 0), (0, 0, 0), (0, 0, izz)))

@@ -3,7 +3,8 @@
 A robot is a set of servo joints (motor, gear, optional screw, current / speed / position
 sensors), included into one graph with a suffix each, and one I-field carrying the arm's
 coupled rigid-body dynamics, whose mass matrix comes from the links' masses and inertias
-along a Denavit-Hartenberg chain.
+along the arm's Denavit-Hartenberg chain (:class:`robots.dh.DHChain`, the same chain that
+gives its kinematics; :class:`Link` lives there and is re-exported here).
 
 Examples
 --------
@@ -18,7 +19,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import sympy as sp
 
@@ -26,6 +27,7 @@ from bondgraph import GY, TF, BondGraph, Df, I, MSe, One, R, Se
 from bondgraph.elements import IField
 from bondgraph.errors import ModelError
 from bondgraph.uncertainty import ParamLike, Uncertain, nominal_value
+from robots.dh import DHChain, Link
 
 __all__ = [
     "Link",
@@ -171,62 +173,23 @@ def servo_joint(
     return bg
 
 
-@dataclass(frozen=True)
-class Link:
-    """A rigid link attached to DH frame ``frame`` (1-based: frame i moves with joint i).
-
-    ``com`` is the centre of mass in that frame's coordinates, ``inertia`` the 3x3 inertia
-    tensor about the centre of mass in the same axes.
-
-    Examples
-    --------
-    >>> Link(frame=1, mass=4.0, com=(-0.2, 0, 0), inertia=((0, 0, 0), (0, 0, 0), (0, 0, 0.05)))
-    Link(frame=1, mass=4.0, com=(-0.2, 0, 0), inertia=((0, 0, 0), (0, 0, 0), (0, 0, 0.05)))
-    """
-
-    frame: int
-    mass: float | sp.Expr
-    com: tuple = (0, 0, 0)
-    inertia: tuple = field(default=((0, 0, 0), (0, 0, 0), (0, 0, 0)))
-
-    @classmethod
-    def rod(cls, frame: int, mass: float, length: float) -> Link:
-        """A slender rod along the frame's -x axis, ending at the frame origin (a DH link).
-
-        Its centre of mass is at ``-length/2`` and its inertia about the z axis through the
-        centre of mass is ``m L^2 / 12``.
-        """
-        izz = mass * length**2 / 12
-        return cls(frame, mass, (-length / 2, 0, 0), ((0, 0, 0), (0, izz, 0), (0, 0, izz)))
-
-    @classmethod
-    def point(cls, frame: int, mass: float, izz: float = 0.0) -> Link:
-        """A lumped mass at the frame origin with inertia ``izz`` about the frame's z axis."""
-        return cls(frame, mass, (0, 0, 0), ((0, 0, 0), (0, 0, 0), (0, 0, izz)))
-
-
-def _dh(theta, d, a, alpha) -> sp.Matrix:
-    ct, st, ca, sa = sp.cos(theta), sp.sin(theta), sp.cos(alpha), sp.sin(alpha)
-    return sp.Matrix(
-        [
-            [ct, -st * ca, st * sa, a * ct],
-            [st, ct * ca, -ct * sa, a * st],
-            [0, sa, ca, d],
-            [0, 0, 0, 1],
-        ]
-    )
-
-
 def dh_mass_matrix(
-    rows: Sequence[tuple], kinds: Sequence[str], q: Sequence[sp.Symbol], links: Sequence[Link]
+    rows: Sequence[tuple] | DHChain,
+    kinds: Sequence[str] | None,
+    q: Sequence[sp.Symbol],
+    links: Sequence[Link],
 ) -> sp.Matrix:
     """The mass matrix M(q) of a serial chain from its links: sum m Jv^T Jv + Jw^T I Jw.
 
+    The chain is one :class:`~robots.dh.DHChain` (given, or read from sympy rows by
+    :meth:`~robots.dh.DHChain.from_rows`); the matrix is :meth:`~robots.dh.DHChain.mass_matrix`,
+    so that the kinematics and the dynamics come from the same table.
+
     Parameters
     ----------
-    rows : sequence of (theta, d, a, alpha)
-        Standard DH rows as sympy expressions of the joint coordinates ``q``.
-    kinds : sequence of {"revolute", "prismatic"}
+    rows : DHChain or sequence of (theta, d, a, alpha)
+        The chain, or standard DH rows as sympy expressions of the joint coordinates ``q``.
+    kinds : sequence of {"revolute", "prismatic"}, or None with a DHChain
     q : sequence of sympy.Symbol
         The joint coordinates, one per row.
     links : sequence of Link
@@ -241,46 +204,31 @@ def dh_mass_matrix(
     >>> dh_mass_matrix([(q1, 0, 1, 0)], ["revolute"], [q1], [Link.point(1, 2.0)])
     Matrix([[2]])
     """
-    # exact arithmetic: floats would leave 1e-18 debris that trigsimp cannot cancel
-    exact = lambda x: sp.nsimplify(x, rational=True)  # noqa: E731
-    frames = [sp.eye(4)]
-    for row in rows:
-        frames.append(
-            frames[-1]
-            * _dh(
-                *(
-                    sp.sympify(x).xreplace({f: exact(f) for f in sp.sympify(x).atoms(sp.Float)})
-                    for x in row
-                )
-            )
-        )
-    n = len(q)
-    M = sp.zeros(n, n)
-    for link in links:
-        T = frames[link.frame]
-        pc = (T * sp.Matrix([*map(exact, link.com), 1]))[:3, 0]
-        Jv = pc.jacobian(list(q))
-        Jw = sp.zeros(3, n)
-        for j in range(link.frame):
-            if kinds[j] == "revolute":
-                Jw[:, j] = frames[j][:3, 2]
-        Rm = T[:3, :3]
-        Ic = sp.Matrix(link.inertia).applyfunc(exact)
-        M += exact(link.mass) * Jv.T * Jv + Jw.T * Rm * Ic * Rm.T * Jw
-    return M.applyfunc(lambda e: sp.trigsimp(sp.expand(e)))
+    return _chain(rows, kinds, q).mass_matrix(links, list(q))
+
+
+def _chain(rows: Sequence[tuple] | DHChain, kinds: Sequence[str] | None, q: Sequence) -> DHChain:
+    if isinstance(rows, DHChain):
+        if kinds is not None and tuple(kinds) != rows.kinds:
+            raise ModelError(f"kinds {tuple(kinds)} do not match the chain's {rows.kinds}")
+        return rows
+    if kinds is None:
+        raise ModelError("DH rows need their kinds ('revolute' or 'prismatic' per row)")
+    return DHChain.from_rows(rows, kinds, list(q))
 
 
 def arm_ifield(
     name: str,
     coordinates: Sequence[str],
-    rows: Sequence[tuple],
-    kinds: Sequence[str],
+    rows: Sequence[tuple] | DHChain,
+    kinds: Sequence[str] | None,
     links: Sequence[Link],
     params: Mapping[str, ParamLike] | None = None,
 ) -> IField:
     """An I-field for a rigid serial arm from its DH rows and links.
 
-    ``rows`` may use the coordinate names as sympy symbols.  A link's mass may be a symbol
+    ``rows`` is the arm's :class:`~robots.dh.DHChain` (``kinds`` None), or its DH rows
+    written with the coordinate names as sympy symbols.  A link's mass may be a symbol
     (a payload, an uncertain mass) declared in ``params`` with its value, possibly
     :class:`~bondgraph.uncertainty.Uncertain`: the mass matrix is affine in every mass,
     and the ARRs' thresholds then cover the whole declared range.
@@ -289,8 +237,8 @@ def arm_ifield(
     ----------
     name : str
     coordinates : sequence of str
-    rows : sequence of (theta, d, a, alpha)
-    kinds : sequence of {"revolute", "prismatic"}
+    rows : DHChain or sequence of (theta, d, a, alpha)
+    kinds : sequence of {"revolute", "prismatic"}, or None with a DHChain
     links : sequence of Link
     params : mapping of str to float or Uncertain, optional
         The symbols used by the links' masses (and inertias), with their values.

@@ -18,20 +18,18 @@ Examples
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from bondgraph import BondGraph, I, ParameterChange, SensorBias, Trajectory
+from bondgraph import ParameterChange, SensorBias, Trajectory
 from bondgraph.diagnosis import Diagnosis as FaultDiagnosis
 from bondgraph.errors import BondGraphError
 from bondgraph.estimation import Estimate, estimate
 from bondgraph.evaluation import Evaluation
 from bondgraph.faults import Fault
-from robots.parts import SensorSpec, servo_joint
-from robots.system import ScaraSystem
+from robots.system import ScaraSystem, decoupled_arrs
 
 __all__ = [
     "FAULT_TIME",
@@ -106,7 +104,14 @@ class ScenarioResult:
     faults: tuple[Fault, ...] = ()
 
     def to_json(self) -> dict:
-        """The JSON object of DESIGN.md (plus a few extra keys)."""
+        """The outcome as a JSON object of plain values.
+
+        Keys: ``scenario``, ``preset``, ``fault`` (``kind``, ``target``, ``magnitude``,
+        ``time``, or None when healthy), ``faults`` (all injected faults, same form),
+        ``residuals`` (one object per ARR), ``isolated``, ``estimate`` (the best
+        consistent hypothesis: ``fault``, ``value``, ``guaranteed`` interval or None),
+        ``candidates``, ``path_deviation`` and ``diagnosis``.
+        """
         f = self.fault
         fault = None
         if f is not None:
@@ -134,40 +139,6 @@ class ScenarioResult:
             "path_deviation": self.path_deviation,
             "diagnosis": None if self.diagnosis is None else self.diagnosis.to_json(),
         }
-
-
-def decoupled_arrs(system: ScaraSystem):
-    """The paper's decoupled mechanical ARRs (eqs. 24-27), derived by the tool.
-
-    Each joint alone: its servo with a constant load inertia ``Jz_k`` equal to the arm's
-    ``M_kk`` at the task's first pose, no coupling and no gravity, exactly the structure
-    of the paper's ARR5-ARR8.  Returns the ARR set and a mapping of its ARR names to
-    labels ``"mech k"``.
-    """
-    p = system.preset
-    M = system.graph["arm"].mass(list(system.trajectory.joints(0.0).q))
-    bg = BondGraph(f"scara_{p.name}_decoupled")
-    for k in (1, 2, 3, 4):
-        sub = servo_joint(
-            p.motor,
-            p.gear4 if k == 4 else p.gear,
-            screw_lead=p.lead if k == 4 else None,
-            sensors=SensorSpec(
-                current=p.current_bound,
-                speed=p.speed_bound,
-                resolution=p.stroke_resolution if k == 4 else p.angle_resolution,
-            ),
-        )
-        sub.add(I("Jz", float(M[k - 1, k - 1])))
-        sub.connect("jl", "Jz")
-        bg.include(sub, suffix=str(k))
-    arrs = bg.arrs()
-    labels = {}
-    for a in arrs:
-        k = int(re.search(r"(\d+)$", a.junction).group(1))
-        if any(s.startswith("i") for s in a.signals) and not a.junction.startswith("je"):
-            labels[a.name] = f"mech {k}"
-    return arrs, labels
 
 
 def _summaries(system: ScaraSystem, ev: Evaluation, t_fault: float | None):

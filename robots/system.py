@@ -1,7 +1,7 @@
 """The SCARA as a running system: plant, drilling task, controllers, diagnosis.
 
 :class:`ScaraSystem` ties the bond graph of :func:`robots.scara.scara_bond_graph` to the
-drilling task of :mod:`robots.trajectory`, tunes one position controller per joint from
+drilling task of :mod:`robots.drilling`, tunes one position controller per joint from
 the nominal plant, starts the robot at rest on its first pose (the quill held against
 gravity), and evaluates the derived ARRs on the simulated measurements with the
 derivative-free filter.
@@ -23,25 +23,27 @@ from functools import cached_property
 
 import numpy as np
 
-from bondgraph import Simulator, Trajectory
+from bondgraph import BondGraph, I, Simulator, Trajectory
+from bondgraph.arr import ARRSet
 from bondgraph.controllers import PI, PIV
 from bondgraph.diagnosis import Diagnoser
 from bondgraph.errors import ModelError
 from bondgraph.faults import Fault
 from bondgraph.uncertainty import nominal_value
-from robots.scara import (
+from robots.drilling import PRESETS, drilling_task
+from robots.parts import SensorSpec, servo_joint
+from robots.scara_kinematics import Scara
+from robots.scara_plant import (
     ARM,
     GRAVITY,
     PAYLOAD,
     PAYLOAD_RANGE,
-    Scara,
     payload_parameter,
     scara_bond_graph,
-    scara_preset,
 )
-from robots.trajectory import drilling_task
+from robots.scara_presets import scara_preset
 
-__all__ = ["ScaraSystem", "joint_gains"]
+__all__ = ["ScaraSystem", "decoupled_arrs", "joint_gains"]
 
 
 @dataclass(frozen=True)
@@ -174,8 +176,6 @@ class ScaraSystem:
         p = self.preset
         layout_home = None
         if p.descent is not None:
-            from robots.trajectory import PRESETS
-
             layout = PRESETS[p.name]
             first = np.asarray(layout.holes[0], dtype=float)
             layout_home = (*layout.home[:2], float(first[2] + p.descent))
@@ -201,9 +201,7 @@ class ScaraSystem:
 
     @cached_property
     def decoupled(self):
-        """The paper's decoupled ARRs and their labels (:func:`robots.scenarios.decoupled_arrs`)."""
-        from robots.scenarios import decoupled_arrs
-
+        """The paper's decoupled ARRs and their labels (:func:`decoupled_arrs`)."""
         return decoupled_arrs(self)
 
     @cached_property
@@ -339,3 +337,37 @@ class ScaraSystem:
         """The end effector's true position along the run, (n, 3)."""
         q = np.column_stack([run.states[f"x_jl{k}"] for k in (1, 2, 3, 4)])
         return self.robot.fk(q)[:, :3, 3]
+
+
+def decoupled_arrs(system: ScaraSystem) -> tuple[ARRSet, dict[str, str]]:
+    """The paper's decoupled mechanical ARRs (eqs. 24-27), derived by the tool.
+
+    Each joint alone: its servo with a constant load inertia ``Jz_k`` equal to the arm's
+    ``M_kk`` at the task's first pose, no coupling and no gravity, exactly the structure
+    of the paper's ARR5-ARR8.  Returns the ARR set and a mapping of its ARR names to
+    labels ``"mech k"``.
+    """
+    p = system.preset
+    M = system.graph["arm"].mass(list(system.trajectory.joints(0.0).q))
+    bg = BondGraph(f"scara_{p.name}_decoupled")
+    for k in (1, 2, 3, 4):
+        sub = servo_joint(
+            p.motor,
+            p.gear4 if k == 4 else p.gear,
+            screw_lead=p.lead if k == 4 else None,
+            sensors=SensorSpec(
+                current=p.current_bound,
+                speed=p.speed_bound,
+                resolution=p.stroke_resolution if k == 4 else p.angle_resolution,
+            ),
+        )
+        sub.add(I("Jz", float(M[k - 1, k - 1])))
+        sub.connect("jl", "Jz")
+        bg.include(sub, suffix=str(k))
+    arrs = bg.arrs()
+    labels = {}
+    for a in arrs:
+        k = int(re.search(r"(\d+)$", a.junction).group(1))
+        if any(s.startswith("i") for s in a.signals) and not a.junction.startswith("je"):
+            labels[a.name] = f"mech {k}"
+    return arrs, labels
