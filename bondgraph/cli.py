@@ -7,7 +7,7 @@ current directory (which is put on ``sys.path``) or the path of a ``.py`` file, 
 
 ``bondgraph arrs MODULE:FACTORY [--json | --latex]``
     The ARRs (residual r, threshold a), the fault signature matrix with Mb and Ib, and the
-    elements no ARR monitors.  ``--json`` prints the stable schema of DESIGN.md (see
+    elements no ARR monitors.  ``--json`` prints the stable JSON schema (see
     :func:`arrs_to_json`); :func:`parse_expression` reads its expression strings back.
 ``bondgraph codegen MODULE:FACTORY --target {c,octave,python} --out DIR [--tau T]``
     The residuals and thresholds as C99, Octave/MATLAB or standalone Python source, carrying
@@ -15,9 +15,11 @@ current directory (which is put on ``sys.path``) or the path of a ``.py`` file, 
 ``bondgraph simulate MODULE:FACTORY --t-end T --input NAME=VALUE ... [--out FILE.csv]``
     A run with constant inputs, written as CSV or summarised.
 
-Errors (an unusable ``MODULE:FACTORY``, a factory that does not return a bond graph, any
-:class:`~bondgraph.errors.BondGraphError` or :class:`~codegen.errors.CodegenError`) print
-one line ``bondgraph: error: ...`` on stderr and exit with status 2.
+Errors (a bad command line, an unusable ``MODULE:FACTORY``, a factory that does not
+return a bond graph, any :class:`~bondgraph.errors.BondGraphError` or
+:class:`~codegen.errors.CodegenError`) print one line ``bondgraph: error: ...`` on stderr
+and exit with status 2 (:mod:`bondgraph.cliutil`); a bad command line ends with
+``(see bondgraph [COMMAND] --help)``.
 
 Examples
 --------
@@ -43,11 +45,12 @@ import sys
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from types import ModuleType
-from typing import Any, NoReturn
+from typing import Any
 
 import sympy as sp
 
 from bondgraph.arr import ARRSet
+from bondgraph.cliutil import ArgumentParser, CLIError, run_command
 from bondgraph.elements import t as time_symbol
 from bondgraph.errors import BondGraphError
 from bondgraph.model import BondGraph
@@ -64,10 +67,6 @@ __all__ = [
 ]
 
 PROG = "bondgraph"
-
-
-class CLIError(Exception):
-    """A command-line problem reported as ``bondgraph: error: <message>`` with status 2."""
 
 
 # --------------------------------------------------------------------------------------
@@ -212,7 +211,7 @@ def _arrs_to_latex(arrs: ARRSet) -> str:
 
 
 def arrs_to_json(arrs: ARRSet) -> dict[str, Any]:
-    """The ARR set in the stable JSON schema of DESIGN.md.
+    """The ARR set in the stable JSON schema (``docs/cli.md``).
 
     ``{"model", "arrs": [{"name", "residual", "threshold", "signals", "parameters",
     "sensitive_to"}], "signature": {"faults", "arrs", "matrix", "detectable",
@@ -434,17 +433,9 @@ _MODEL_HELP = (
 )
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse with the project's error line and exit status."""
-
-    def error(self, message: str) -> NoReturn:
-        self.print_usage(sys.stderr)
-        self.exit(2, f"{PROG}: error: {message}\n")
-
-
 def _parser() -> argparse.ArgumentParser:
     fmt = argparse.RawDescriptionHelpFormatter
-    p = _Parser(
+    p = ArgumentParser(
         prog=PROG,
         description="Model-based fault diagnosis with bond graphs: ARRs with BG-LFT "
         "thresholds, fault signatures, generated code, simulation.",
@@ -453,10 +444,10 @@ def _parser() -> argparse.ArgumentParser:
         "  bondgraph arrs examples/dc_motor.py:dc_motor_joint --json\n"
         "  bondgraph codegen examples/dc_motor.py:dc_motor_joint --target c --out gen/\n"
         "  bondgraph simulate examples/dc_motor.py:dc_motor_joint --t-end 2 --input U=24\n"
-        "\nerrors print 'bondgraph: error: ...' on stderr and exit with status 2.",
+        "\nerrors print one line 'bondgraph: error: ...' on stderr and exit with status 2.",
         formatter_class=fmt,
     )
-    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
     a = sub.add_parser(
@@ -547,20 +538,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     Returns
     -------
     int
-        0 on success, 2 on an error (reported on stderr as ``bondgraph: error: ...``).
+        0 on success, 2 on an error, reported as one line ``bondgraph: error: ...`` on
+        stderr (:mod:`bondgraph.cliutil`, the convention ``scara-fdi`` shares).
     """
     parser = _parser()
-    try:
-        args = parser.parse_args(None if argv is None else list(argv))
-    except SystemExit as exc:  # --help (0) or a usage error (2)
-        return int(exc.code or 0)
-    run: Callable[[argparse.Namespace], int] = args.run
-    try:
-        return run(args)
-    except (CLIError, BondGraphError, CodegenError) as exc:
-        msg = " ".join(str(exc).split()) or type(exc).__name__
-        print(f"{PROG}: error: {msg}", file=sys.stderr)
-        return 2
-    except OSError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
+
+    def run(args: argparse.Namespace) -> int:
+        job: Callable[[argparse.Namespace], int] = args.run
+        return job(args)
+
+    return run_command(
+        PROG,
+        lambda: parser.parse_args(None if argv is None else list(argv)),
+        run,
+        errors=(BondGraphError, CodegenError, OSError),
+    )
