@@ -1,4 +1,4 @@
-"""Monte-Carlo campaigns on the SCARA: the worker, the default campaign, its report and CLI.
+"""Monte-Carlo campaigns on the SCARA: the worker, the default campaign and its report.
 
 One run (:class:`ScaraWorker`) is the SCARA's drilling task simulated with a parameter draw
 as the *true* plant (the ARRs keep the nominal values: that is what the thresholds must
@@ -11,8 +11,9 @@ The paper's decoupled ARRs are not evaluated.
 The default campaign (:func:`default_specs`) mixes healthy runs (at least 200 when the
 total allows) with the paper's two faults of :data:`robots.scenarios.SCENARIOS`
 (current-sensor bias on i2, 0.6 A; Ra2 + 2 ohm) at :data:`MAGNITUDES` times the paper's
-magnitude, onsets drawn in :data:`ONSET`.  ``scara-fdi campaign`` is
-:func:`add_campaign_arguments` and :func:`campaign_main`.
+magnitude, onsets drawn in :data:`ONSET`.  :func:`run_default_campaign` and
+:func:`run_honest_study` run and save them; ``scara-fdi campaign`` (:mod:`robots.cli`) is
+their command line.
 
 Examples
 --------
@@ -23,10 +24,7 @@ Examples
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,7 +40,6 @@ from bondgraph.campaign import (
     run_campaign,
     save_figures,
 )
-from bondgraph.errors import BondGraphError
 from bondgraph.uncertainty import Uncertain, nominal_value
 from robots.scara import PAYLOAD, scara_bond_graph
 from robots.scenarios import SCENARIOS
@@ -58,14 +55,15 @@ __all__ = [
     "HonestSpec",
     "HonestWorker",
     "ScaraWorker",
-    "add_campaign_arguments",
-    "campaign_main",
     "campaign_report",
+    "campaign_text",
     "default_specs",
     "diagnose",
     "honest_report",
     "honest_specs",
     "positive_limits",
+    "run_default_campaign",
+    "run_honest_study",
     "scara_system",
 ]
 
@@ -80,7 +78,8 @@ FAMILIES: tuple[FaultFamily, ...] = tuple(
 MAGNITUDES: tuple[float, ...] = (0.1, 0.2, 0.3, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0)
 
 #: Window of the drawn onset times (s): joint 2 moves (transfer 1-2) from 3.5 s to 6.5 s;
-#: after that it holds still and its current drops below 0.2 A (ERRATA 11).
+#: after that it holds still and its current drops below 0.2 A (a resistance fault is
+#: invisible while no current flows).
 ONSET: tuple[float, float] = (4.0, 8.0)
 
 #: A parameter whose bound reaches 0 (the paper's Jm = 0.03 +- 0.03: a plant without motor
@@ -650,130 +649,160 @@ def _text(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def add_campaign_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """Add the options of ``scara-fdi campaign`` to ``parser``.
+def _run_and_save(
+    specs: list,
+    worker: ScaraWorker | HonestWorker,
+    preset: str,
+    out: str | Path,
+    stem: str,
+    fmt: str,
+    workers: int | None,
+    scheduler: str | None,
+    progress: bool,
+) -> tuple[CampaignTable, Path]:
+    """Run ``specs`` on ``worker`` and save the table as ``out/stem.fmt``."""
+    if workers is not None and workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    if scheduler is None:
+        scara_system(preset)  # compiled once here: forked workers inherit it
+    table = run_campaign(specs, worker, workers=workers, scheduler=scheduler, progress=progress)
+    return table, table.save(folder / f"{stem}.{fmt}")
 
-    ``--runs N --seed S [--scheduler ADDR] [--out DIR] [--json] [--preset P]
-    [--workers W] [--healthy H] [--format {csv,parquet}] [--quiet]``.
+
+def run_default_campaign(
+    runs: int = 1000,
+    seed: int = 0,
+    preset: str = "paper",
+    *,
+    healthy: int | None = None,
+    out: str | Path = "scara-fdi-campaign",
+    fmt: str = "csv",
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Run the default campaign (:func:`default_specs`), save its table and figures.
+
+    Writes ``campaign.csv`` (or ``.parquet``) and the figures into ``out``.
+
+    Parameters
+    ----------
+    runs, seed, preset, healthy
+        As :func:`default_specs`.
+    out : str or Path
+        The folder (created).
+    fmt : {"csv", "parquet"}
+        Table format (parquet needs pyarrow).
+    workers : int, optional
+        Local worker processes (all cores by default).
+    scheduler : str, optional
+        A Dask scheduler address instead of local processes.
+    progress : bool
+        A progress bar on stderr.
+
+    Returns
+    -------
+    dict
+        :func:`campaign_report`.
+
+    Raises
+    ------
+    ValueError
+        ``runs`` or ``workers`` below 1.
 
     Examples
     --------
-    >>> p = add_campaign_arguments(argparse.ArgumentParser())
-    >>> a = p.parse_args(["--runs", "4", "--json"])
-    >>> a.runs, a.seed, a.json, a.out
-    (4, 0, True, 'scara-fdi-campaign')
+    >>> run_default_campaign(0)
+    Traceback (most recent call last):
+    ...
+    ValueError: runs must be >= 1, got 0
     """
-    parser.add_argument("--runs", type=int, default=1000, help="number of runs (1000)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of every draw (0)")
-    parser.add_argument(
-        "--scheduler",
-        default=None,
-        help="Dask scheduler address (tcp://host:8786); local processes if not",
+    if runs < 1:
+        raise ValueError(f"runs must be >= 1, got {runs}")
+    specs = default_specs(runs, seed, preset, healthy)
+    table, path = _run_and_save(
+        specs, ScaraWorker(preset), preset, out, "campaign", fmt, workers, scheduler, progress
     )
-    parser.add_argument(
-        "--out",
-        default="scara-fdi-campaign",
-        help="directory of the table and figures (./scara-fdi-campaign)",
+    stats = table.statistics()
+    figures = [str(p) for p in save_figures(table, Path(out), stats=stats)]
+    return campaign_report(
+        table, preset=preset, seed=seed, table_path=str(path), figures=figures, stats=stats
     )
-    parser.add_argument("--json", action="store_true", help="the report as JSON on stdout")
-    parser.add_argument("--preset", choices=("paper", "catalog"), default="paper")
-    parser.add_argument(
-        "--workers", type=int, default=None, help="local worker processes (all cores)"
-    )
-    parser.add_argument(
-        "--healthy",
-        type=int,
-        default=None,
-        help="healthy runs (a fifth of --runs, at least 200 if it allows)",
-    )
-    parser.add_argument(
-        "--format",
-        choices=("csv", "parquet"),
-        default="csv",
-        help="table format (parquet needs pyarrow)",
-    )
-    parser.add_argument(
-        "--honest",
-        action="store_true",
-        help="the honest-plant study instead: healthy runs inside the assumptions and with "
-        "unmodelled effects (payload beyond its range, Coulomb friction, noise beyond the "
-        "bounds, a discrete controller); --runs is then the number of runs per cell",
-    )
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    return parser
 
 
-def campaign_main(args: argparse.Namespace) -> int:
-    """Run ``scara-fdi campaign`` with parsed ``args``; returns the exit status.
+def run_honest_study(
+    runs: int,
+    seed: int = 0,
+    preset: str = "paper",
+    *,
+    out: str | Path = "scara-fdi-campaign",
+    fmt: str = "csv",
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Run the honest-plant study (:func:`honest_specs`, ``runs`` per cell) and save it.
 
-    Writes ``campaign.csv`` (or ``.parquet``) and the figures to ``--out``, then prints the
-    report (:func:`campaign_report`) as text or, with ``--json``, as JSON on stdout.
-    Errors (bad counts, a missing optional dependency) print one line on stderr and give 2.
+    Writes ``honest.csv`` (or ``.parquet``) into ``out``.
+
+    Parameters
+    ----------
+    runs : int
+        Runs per cell.
+    seed, preset
+        As :func:`honest_specs`.
+    out, fmt, workers, scheduler, progress
+        As :func:`run_default_campaign`.
+
+    Returns
+    -------
+    dict
+        ``preset``, ``seed``, ``runs_per_cell``, ``wall_time``, the keys of
+        :func:`honest_report` and ``table`` (the file written).
+
+    Examples
+    --------
+    >>> run_honest_study(2, workers=0)
+    Traceback (most recent call last):
+    ...
+    ValueError: workers must be >= 1, got 0
     """
-    try:
-        if args.runs < 1:
-            raise ValueError(f"--runs must be >= 1, got {args.runs}")
-        if args.workers is not None and args.workers < 1:
-            raise ValueError(f"--workers must be >= 1, got {args.workers}")
-        if getattr(args, "honest", False):
-            return _honest_main(args)
-        specs = default_specs(args.runs, args.seed, args.preset, args.healthy)
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        if args.scheduler is None:
-            scara_system(args.preset)  # compiled once here: forked workers inherit it
-        table = run_campaign(
-            specs,
-            ScaraWorker(args.preset),
-            workers=args.workers,
-            scheduler=args.scheduler,
-            progress=not args.quiet,
-        )
-        path = table.save(out / f"campaign.{args.format}")
-        stats = table.statistics()
-        figures = [str(p) for p in save_figures(table, out, stats=stats)]
-    except (ValueError, ImportError, OSError, BondGraphError) as exc:
-        print(f"scara-fdi campaign: {exc}", file=sys.stderr)
-        return 2
-    report = campaign_report(
-        table,
-        preset=args.preset,
-        seed=args.seed,
-        table_path=str(path),
-        figures=figures,
-        stats=stats,
+    specs = honest_specs(runs, seed, preset)
+    table, path = _run_and_save(
+        specs, HonestWorker(preset), preset, out, "honest", fmt, workers, scheduler, progress
     )
-    if args.json:
-        print(json.dumps(report, indent=2))
-    else:
-        print(_text(report))
-    return 0
-
-
-def _honest_main(args: argparse.Namespace) -> int:
-    specs = honest_specs(args.runs, args.seed, args.preset)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    if args.scheduler is None:
-        scara_system(args.preset)
-    table = run_campaign(
-        specs,
-        HonestWorker(args.preset),
-        workers=args.workers,
-        scheduler=args.scheduler,
-        progress=not args.quiet,
-    )
-    path = table.save(out / f"honest.{args.format}")
-    report = {
-        "preset": args.preset,
-        "seed": args.seed,
-        "runs_per_cell": args.runs,
+    return {
+        "preset": preset,
+        "seed": seed,
+        "runs_per_cell": runs,
         "wall_time": table.wall_time,
         **honest_report(table),
         "table": str(path),
     }
-    if args.json:
-        print(json.dumps(report, indent=2))
-    else:
-        print(_honest_text(report, args.preset, table.wall_time))
-    return 0
+
+
+def campaign_text(report: dict[str, Any]) -> str:
+    """The report of :func:`run_default_campaign` (or :func:`run_honest_study`) as text.
+
+    Parameters
+    ----------
+    report : dict
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> print(campaign_text({"preset": "paper", "wall_time": 1.0, "inside": {
+    ...     "false_alarms": 0, "runs": 3, "ci95": [0.0, 0.7], "max_ratio": 0.5},
+    ...     "outside": {}}))
+    SCARA honest-plant study (paper), 1.0 s
+    inside the assumptions: 0 false alarms in 3 runs (95 % upper bound 0.7), max |r|/a 0.5
+    outside them:
+    """
+    if "inside" in report:
+        return _honest_text(report, report["preset"], report["wall_time"])
+    return _text(report)

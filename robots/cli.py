@@ -1,21 +1,34 @@
 """The ``scara-fdi`` command: the SCARA drilling robot's fault diagnosis, end to end.
 
-``scara-fdi`` alone is the main job of DESIGN.md: derive the ARRs of the SCARA's bond graph
-and print them, run the paper's three scenarios (healthy; a 0.6 A bias on joint 2's current
-sensor at t = 6 s; Ra2 + 2 ohm at t = 6 s), print the detection and isolation table, the
-fault estimates against the injected magnitudes and the comparison with the paper's
-decoupled ARRs, and write Figs. 4-13 as PNG files into ``./scara-fdi-out/``.
+Subcommands (``scara-fdi --help`` lists them, ``scara-fdi COMMAND --help`` details one):
 
-``scara-fdi --scenario NAME --json`` prints one scenario as one JSON object on stdout (the
-schema of DESIGN.md, plus the keys ``kind``, ``std_error``, ``bound``, ``candidates`` and
-``path_deviation``); without ``--json`` it prints that scenario's table.
+``scara-fdi run [--preset P] [--out DIR] [--payload KG] [--seed S]``
+    The main job (also ``scara-fdi`` alone): derive the ARRs of the SCARA's bond graph and
+    print them, run the paper's three scenarios (healthy; a 0.6 A bias on joint 2's
+    current sensor at t = 6 s; Ra2 + 2 ohm at t = 6 s), print the detection and isolation
+    table, the fault estimates against the injected magnitudes and the comparison with the
+    paper's decoupled ARRs, and write Figs. 4-13 as PNG files into ``./scara-fdi-out/``.
+``scara-fdi scenario NAME [--preset P] [--json] ...``
+    One scenario: its table, or with ``--json`` one JSON object on stdout
+    (:func:`scenario_json`).
+``scara-fdi fault SPEC [SPEC ...] [--preset P] [--json] ...``
+    Inject the faults of the SPECs (:func:`parse_fault`) and diagnose the run.
+``scara-fdi campaign [--runs N] [--seed S] [--honest] ...``
+    A Monte-Carlo campaign (:mod:`robots.campaign`).
+
+The forms without a subcommand keep working exactly: ``scara-fdi --scenario NAME [--json]``
+and ``scara-fdi --fault SPEC [--fault SPEC ...] [--json]``, with ``--preset``,
+``--payload``, ``--seed``, ``--out``, ``-q`` before them.
 
 Progress goes to stderr (``-q`` silences it), never to stdout.  Errors print one line
-``scara-fdi: error: ...`` and exit with status 2.
+``scara-fdi: error: ...`` and exit with status 2 (:mod:`bondgraph.cliutil`, shared with
+the ``bondgraph`` command).
 
 Examples
 --------
 >>> main(["--scenario", "flood", "--json"])
+2
+>>> main(["scenario", "flood"])
 2
 """
 
@@ -30,15 +43,27 @@ import textwrap
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, NoReturn, TextIO, TypeVar
+from typing import Any, TextIO, TypeVar
 
 import sympy as sp
 
+from bondgraph.cliutil import ArgumentParser, UsageError, report_error, run_command
 from bondgraph.errors import BondGraphError
 from bondgraph.faults import ActuatorFault, Fault, ParameterChange, SensorBias
+from robots.campaign import campaign_text, run_default_campaign, run_honest_study
+from robots.figures import write_figures
 from robots.scenarios import FAULT_TIME, SCENARIOS, ScenarioResult, run_faults, run_scenario
+from robots.system import ScaraSystem
 
-__all__ = ["DEFAULT_OUT", "format_expression", "main", "parse_fault", "scenario_json"]
+__all__ = [
+    "DEFAULT_OUT",
+    "add_campaign_arguments",
+    "campaign_main",
+    "format_expression",
+    "main",
+    "parse_fault",
+    "scenario_json",
+]
 
 #: Where the main job writes its figures.
 DEFAULT_OUT = "scara-fdi-out"
@@ -60,65 +85,178 @@ _KIND_NAMES = {"sensor": "sensor bias", "parameter": "parameter change", "actuat
 T = TypeVar("T")
 
 
-class _UsageError(Exception):
-    """A bad command line (reported like a library error: one line, status 2)."""
+_PRESET_HELP = (
+    "parameter set: 'paper' (Table 2 as printed) or 'catalog' (fm, Jm / 1000, a full-size "
+    "task); default: paper"
+)
+_FAULT_HELP = (
+    "bias:SENSOR:VALUE@T, change:PARAM:DELTA@T, factor:PARAM:FACTOR@T, actuator:INPUT:OFFSET@T "
+    "or actuator-gain:INPUT:GAIN@T, e.g. bias:q2:0.001@6, factor:K1:0.8@3, actuator:U2:-3@6"
+)
+_PAYLOAD_HELP = (
+    "the true payload at the quill's tip in the plant, in kg (default: the middle of the "
+    "declared range 0..1 kg); outside the range the diagnosis' assumptions break"
+)
+#: The options of the forms without a subcommand, with their defaults.
+_LEGACY = {
+    "scenario": None,
+    "fault": None,
+    "preset": "paper",
+    "json": False,
+    "out": None,
+    "payload": None,
+    "seed": 0,
+    "quiet": False,
+}
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        raise _UsageError(message)
+def _job_options(p: argparse.ArgumentParser, *, json: bool, out: bool, top: bool = False) -> None:
+    """The options of the jobs (``--preset`` ... ``-q``).
+
+    ``top``: the options of the forms without a subcommand, kept apart (``top_`` names, no
+    defaults) so that :func:`_job` can tell them from a subcommand's.
+    """
+
+    def opt(*flags: str, default: object, **kw: Any) -> None:
+        name = flags[-1].lstrip("-")
+        p.add_argument(*flags, dest=f"top_{name}" if top else name,
+                       default=None if top else default, **kw)
+
+    opt("--preset", choices=["paper", "catalog"], default="paper", help=_PRESET_HELP)
+    if json:
+        opt("--json", action="store_true", default=False,
+            help="print one JSON object on stdout instead of the table")
+    if out:
+        opt("--out", metavar="DIR", default=None,
+            help=f"where to write the figures (default ./{DEFAULT_OUT}/)")
+    opt("--payload", metavar="KG", type=float, default=None, help=_PAYLOAD_HELP)
+    opt("--seed", metavar="S", type=int, default=0, help="seed of the sensor noise (default 0)")
+    opt("-q", "--quiet", action="store_true", default=False, help="no progress on stderr")
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(
+    fmt = argparse.RawDescriptionHelpFormatter
+    p = ArgumentParser(
         prog=_PROG,
-        description="Model-based fault diagnosis of the SCARA drilling robot with bond graphs: "
+        description="Model-based fault diagnosis of the SCARA drilling robot with bond graphs:\n"
         "ARRs, BG-LFT thresholds, the paper's fault scenarios, estimates and figures.",
-        epilog="Without --scenario: the main job (all scenarios, tables, figures in --out). "
-        f"'{_PROG} campaign --help': Monte-Carlo campaigns.",
+        epilog="examples:\n"
+        f"  {_PROG}                                  the main job (= {_PROG} run)\n"
+        f"  {_PROG} scenario current-sensor --json\n"
+        f"  {_PROG} fault bias:q2:0.001@6 actuator:U2:-3@6\n"
+        f"  {_PROG} campaign --runs 100 --seed 1\n"
+        f"\nthe forms without a subcommand still work: {_PROG} --scenario NAME [--json],\n"
+        f"{_PROG} --fault SPEC [--fault SPEC ...] [--json], with the options above.\n"
+        f"errors print one line '{_PROG}: error: ...' on stderr and exit with status 2.",
+        formatter_class=fmt,
     )
-    p.add_argument(
-        "--scenario",
-        choices=list(SCENARIOS),
-        help="run one scenario only and print its table (or JSON with --json)",
+    p.add_argument("--scenario", dest="top_scenario", choices=list(SCENARIOS),
+                   help="run one scenario only and print its table (or JSON with --json)")
+    p.add_argument("--fault", dest="top_fault", metavar="SPEC", action="append",
+                   type=parse_fault,
+                   help="inject a fault and diagnose the run (repeatable): " + _FAULT_HELP)
+    _job_options(p, json=True, out=True, top=True)
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", title="commands")
+    run = sub.add_parser(
+        "run",
+        help="the main job (also without a command): ARRs, the three scenarios, tables, "
+        "Figs. 4-13",
+        description="Derive and print the ARRs, run the paper's three scenarios, print the "
+        "detection, isolation and estimation tables and the comparison with the paper's "
+        "decoupled ARRs, and write Figs. 4-13 as PNG files.",
     )
-    p.add_argument(
-        "--preset",
-        choices=["paper", "catalog"],
-        default="paper",
-        help="parameter set: 'paper' (Table 2 as printed) or 'catalog' (fm, Jm "
-        "/ 1000, a full-size task); default: paper",
+    _job_options(run, json=False, out=True)
+    scen = sub.add_parser(
+        "scenario",
+        help="one of the paper's scenarios: its table, or JSON",
+        description="Simulate and diagnose one of the paper's scenarios (faults in joint 2 at "
+        f"t = {FAULT_TIME:g} s): healthy, current-sensor (a 0.6 A bias on i2), resistance "
+        "(Ra2 + 2 ohm).",
     )
-    p.add_argument(
-        "--json", action="store_true", help="with --scenario: print one JSON object on stdout"
+    scen.add_argument("name", metavar="NAME", choices=list(SCENARIOS),
+                      help="one of " + ", ".join(SCENARIOS))
+    _job_options(scen, json=True, out=False)
+    fault = sub.add_parser(
+        "fault",
+        help="inject faults given as SPECs and diagnose the run",
+        description="Inject the faults and diagnose the run from the data alone. SPEC: "
+        + _FAULT_HELP,
     )
-    p.add_argument(
-        "--out",
-        metavar="DIR",
-        default=None,
-        help=f"main job: where to write the figures (default ./{DEFAULT_OUT}/)",
+    fault.add_argument("specs", metavar="SPEC", nargs="+", type=parse_fault, help="a fault")
+    _job_options(fault, json=True, out=False)
+    add_campaign_arguments(
+        sub.add_parser(
+            "campaign",
+            help="a Monte-Carlo campaign (rates, delays, minimum detectable faults)",
+            description="Monte-Carlo campaign of the SCARA diagnosis: healthy runs with "
+            "parameters drawn inside their bounds, and the paper's faults over swept "
+            "magnitudes and drawn onsets; rates, delays, minimum detectable faults. "
+            "With --honest: the honest-plant study.",
+        )
     )
-    p.add_argument(
-        "--fault",
-        metavar="SPEC",
-        action="append",
-        type=parse_fault,
-        help="inject a fault and diagnose the run (repeatable): bias:SENSOR:VALUE@T, "
-        "change:PARAM:DELTA@T, factor:PARAM:FACTOR@T, actuator:INPUT:OFFSET@T or "
-        "actuator-gain:INPUT:GAIN@T, e.g. bias:q2:0.001@6, factor:K1:0.8@3, actuator:U2:-3@6",
-    )
-    p.add_argument(
-        "--payload",
-        metavar="KG",
-        type=float,
-        default=None,
-        help="the true payload at the quill's tip in the plant, in kg (default: the middle "
-        "of the declared range 0..1 kg); outside the range the diagnosis' assumptions break",
-    )
-    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     return p
 
+
+def add_campaign_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add the options of ``scara-fdi campaign`` to ``parser``.
+
+    ``--runs N --seed S [--scheduler ADDR] [--out DIR] [--json] [--preset P]
+    [--workers W] [--healthy H] [--format {csv,parquet}] [--honest] [--quiet]``.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        ``parser``.
+
+    Examples
+    --------
+    >>> p = add_campaign_arguments(argparse.ArgumentParser())
+    >>> a = p.parse_args(["--runs", "4", "--json"])
+    >>> a.runs, a.seed, a.json, a.out
+    (4, 0, True, 'scara-fdi-campaign')
+    """
+    parser.add_argument("--runs", type=int, default=1000, help="number of runs (1000)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of every draw (0)")
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        help="Dask scheduler address (tcp://host:8786); local processes if not",
+    )
+    parser.add_argument(
+        "--out",
+        default="scara-fdi-campaign",
+        help="directory of the table and figures (./scara-fdi-campaign)",
+    )
+    parser.add_argument("--json", action="store_true", help="the report as JSON on stdout")
+    parser.add_argument("--preset", choices=("paper", "catalog"), default="paper")
+    parser.add_argument(
+        "--workers", type=int, default=None, help="local worker processes (all cores)"
+    )
+    parser.add_argument(
+        "--healthy",
+        type=int,
+        default=None,
+        help="healthy runs (a fifth of --runs, at least 200 if it allows)",
+    )
+    parser.add_argument(
+        "--format",
+        choices=("csv", "parquet"),
+        default="csv",
+        help="table format (parquet needs pyarrow)",
+    )
+    parser.add_argument(
+        "--honest",
+        action="store_true",
+        help="the honest-plant study instead: healthy runs inside the assumptions and with "
+        "unmodelled effects (payload beyond its range, Coulomb friction, noise beyond the "
+        "bounds, a discrete controller); --runs is then the number of runs per cell",
+    )
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    return parser
 
 _SPEC = re.compile(
     r"^(?P<kind>bias|change|factor|actuator|actuator-gain):(?P<target>[A-Za-z_][A-Za-z0-9_]*)"
@@ -339,7 +477,7 @@ def _plain_json(value: Any) -> Any:
 
 
 def scenario_json(result: ScenarioResult) -> dict[str, Any]:
-    """The scenario as the JSON object of DESIGN.md, with plain JSON values only.
+    """The scenario as one JSON object, with plain JSON values only.
 
     Parameters
     ----------
@@ -528,8 +666,6 @@ def _print_scenario(system, res: ScenarioResult, out: TextIO) -> None:
 
 
 def _build_system(preset: str, progress: _Progress, payload: float | None = None):
-    from robots.system import ScaraSystem
-
     system = progress(
         f"building the SCARA model (preset {preset})",
         lambda: ScaraSystem(preset, payload=payload),
@@ -584,8 +720,6 @@ def _payload_line(system) -> str:
 
 
 def _main_job(args: argparse.Namespace, err: TextIO | None, out: TextIO) -> int:
-    from robots.figures import write_figures
-
     out_dir = Path(args.out if args.out is not None else DEFAULT_OUT)
     out_dir.mkdir(parents=True, exist_ok=True)  # fail before the work, not after it
     progress = _Progress(4 + len(SCENARIOS), err)
@@ -638,6 +772,90 @@ def _main_job(args: argparse.Namespace, err: TextIO | None, out: TextIO) -> int:
     return 0
 
 
+def campaign_main(args: argparse.Namespace) -> int:
+    """Run ``scara-fdi campaign`` with parsed ``args``; returns the exit status.
+
+    Writes the table (``campaign.csv``, or ``honest.csv`` with ``--honest``; ``.parquet``
+    with ``--format parquet``) and the figures to ``--out``
+    (:func:`robots.campaign.run_default_campaign`, :func:`robots.campaign.run_honest_study`),
+    then prints the report as text or, with ``--json``, as JSON on stdout.  Errors (bad
+    counts, a missing optional dependency) print one line ``scara-fdi: error: ...`` on
+    stderr and give 2.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        From a parser given the options by :func:`add_campaign_arguments`.
+
+    Returns
+    -------
+    int
+
+    Examples
+    --------
+    >>> args = add_campaign_arguments(argparse.ArgumentParser()).parse_args(["--runs", "0"])
+    >>> campaign_main(args)
+    2
+    """
+    try:
+        if args.runs < 1:
+            raise ValueError(f"--runs must be >= 1, got {args.runs}")
+        if args.workers is not None and args.workers < 1:
+            raise ValueError(f"--workers must be >= 1, got {args.workers}")
+        options = {
+            "out": args.out,
+            "fmt": args.format,
+            "workers": args.workers,
+            "scheduler": args.scheduler,
+            "progress": not args.quiet,
+        }
+        if getattr(args, "honest", False):
+            report = run_honest_study(args.runs, args.seed, args.preset, **options)
+        else:
+            report = run_default_campaign(
+                args.runs, args.seed, args.preset, healthy=args.healthy, **options
+            )
+    except (ValueError, ImportError, OSError, BondGraphError) as exc:
+        return report_error(_PROG, exc)
+    print(json.dumps(report, indent=2) if args.json else campaign_text(report))
+    return 0
+
+
+def _job(args: argparse.Namespace) -> argparse.Namespace:
+    """The parsed command line as one job: ``command`` and the options of the jobs.
+
+    Without a subcommand the options given before it are the job's (the forms that keep
+    working); after a subcommand they must follow it.
+    """
+    given = {k: getattr(args, f"top_{k}") for k in _LEGACY if getattr(args, f"top_{k}") is not None}
+    if args.command is None:
+        job = argparse.Namespace(**{**_LEGACY, **given})
+        if job.fault and job.scenario is not None:
+            raise UsageError("--fault and --scenario exclude each other", _PROG)
+        one = job.scenario is not None or bool(job.fault)
+        if job.json and not one:
+            raise UsageError("--json needs --scenario or --fault (the main job prints tables)",
+                             _PROG)
+        if job.out is not None and one:
+            raise UsageError("--out applies to the main job only (without --scenario/--fault)",
+                             _PROG)
+        job.command = "one" if one else "run"
+        return job
+    if given:
+        opts = ", ".join("--" + k for k in given)
+        raise UsageError(f"{opts}: give the options after the command {args.command!r}",
+                         f"{_PROG} {args.command}")
+    if args.command == "campaign":
+        return args
+    job = argparse.Namespace(**{k: getattr(args, k, v) for k, v in _LEGACY.items()})
+    job.command = "run"
+    if args.command == "scenario":
+        job.scenario, job.command = args.name, "one"
+    elif args.command == "fault":
+        job.fault, job.command = args.specs, "one"
+    return job
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``scara-fdi``; returns the exit status.
 
@@ -650,56 +868,33 @@ def main(argv: Sequence[str] | None = None) -> int:
     -------
     int
         0 on success, 2 on a bad command line or a library error (one line on stderr).
+
+    Examples
+    --------
+    >>> main(["--json"])
+    2
     """
     out, err = sys.stdout, sys.stderr
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv[:1] == ["campaign"]:
-        return _campaign(argv[1:], err)
-    try:
-        args = _parser().parse_args(argv)
-        if args.fault and args.scenario is not None:
-            raise _UsageError("--fault and --scenario exclude each other")
-        one = args.scenario is not None or bool(args.fault)
-        if args.json and not one:
-            raise _UsageError("--json needs --scenario or --fault (the main job prints tables)")
-        if args.out is not None and one:
-            raise _UsageError("--out applies to the main job only (without --scenario/--fault)")
-        stream = None if args.quiet else err
-        if one:
-            return _run_one(args, stream, out)
-        return _main_job(args, stream, out)
-    except _UsageError as exc:
-        _error(f"{exc} (see {_PROG} --help)", err)
-    except (BondGraphError, ValueError, OSError) as exc:
-        _error(str(exc).splitlines()[0] if str(exc) else type(exc).__name__, err)
-    except KeyboardInterrupt:
-        _error("interrupted", err)
-    return 2
+    parser = _parser()
 
+    def run(args: argparse.Namespace) -> int:
+        job = _job(args)
+        if job.command == "campaign":
+            return campaign_main(job)
+        stream = None if job.quiet else err
+        if job.command == "one":
+            return _run_one(job, stream, out)
+        return _main_job(job, stream, out)
 
-def _campaign(argv: list[str], err: TextIO) -> int:
-    """``scara-fdi campaign ...``: a Monte-Carlo campaign (see :mod:`robots.campaign`)."""
-    from robots.campaign import add_campaign_arguments, campaign_main
+    def parse() -> argparse.Namespace:
+        args, extra = parser.parse_known_args(argv)
+        if extra:  # argparse would blame the top level for a subcommand's stray arguments
+            where = _PROG if args.command is None else f"{_PROG} {args.command}"
+            raise UsageError(f"unrecognized arguments: {' '.join(extra)}", where)
+        return args
 
-    parser = add_campaign_arguments(
-        _Parser(
-            prog=f"{_PROG} campaign",
-            description="Monte-Carlo campaign of the SCARA diagnosis: healthy runs with "
-            "parameters drawn inside their bounds, and the paper's faults over swept "
-            "magnitudes and drawn onsets; rates, delays, minimum detectable faults.",
-        )
-    )
-    try:
-        args = parser.parse_args(argv)
-    except _UsageError as exc:
-        _error(f"{exc} (see {_PROG} campaign --help)", err)
-        return 2
-    return campaign_main(args)
-
-
-def _error(message: str, err: TextIO) -> None:
-    err.write(f"{_PROG}: error: {message}\n")
-    err.flush()
+    return run_command(_PROG, parse, run, errors=(BondGraphError, ValueError, OSError))
 
 
 if __name__ == "__main__":

@@ -334,7 +334,7 @@ def test_figures_are_written(table, tmp_path):
 
 
 def test_scara_campaign_cli_json(tmp_path, capsys):
-    from robots.campaign import add_campaign_arguments, campaign_main
+    from robots.cli import add_campaign_arguments, campaign_main
 
     parser = add_campaign_arguments(argparse.ArgumentParser())
     args = parser.parse_args(
@@ -375,7 +375,7 @@ def test_scara_campaign_cli_json(tmp_path, capsys):
 
 
 def test_scara_campaign_cli_errors(tmp_path, capsys):
-    from robots.campaign import add_campaign_arguments, campaign_main
+    from robots.cli import add_campaign_arguments, campaign_main
 
     parser = add_campaign_arguments(argparse.ArgumentParser())
     assert campaign_main(parser.parse_args(["--runs", "0", "--out", str(tmp_path)])) == 2

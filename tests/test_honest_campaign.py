@@ -19,11 +19,11 @@ from robots.campaign import (
     EFFECTS,
     HonestSpec,
     HonestWorker,
-    add_campaign_arguments,
     honest_report,
     honest_specs,
     scara_system,
 )
+from robots.cli import add_campaign_arguments
 from robots.scara import PAYLOAD
 
 
