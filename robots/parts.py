@@ -57,7 +57,7 @@ class MotorParams:
 
     @property
     def speed_per_volt(self) -> float:
-        """Steady no-load motor speed per volt, K / (Ra fm + K^2) (ERRATA 10)."""
+        """Steady no-load motor speed per volt, K / (Ra fm + K^2) (friction and back-EMF)."""
         K, Ra, fm = (float(nominal_value(x)) for x in (self.K, self.Ra, self.fm))
         return K / (Ra * fm + K**2)
 
