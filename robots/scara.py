@@ -17,13 +17,10 @@ Rz(th3) . Tz(-d4)``: ``p = (r1 c1 + r2 c12, r1 s1 + r2 s12, d1 - d4)``, tool yaw
 
 Examples
 --------
->>> import numpy as np
->>> robot = Scara()
->>> q = robot.ik([0.5, 0.2, 0.3], phi=0.1)
->>> np.allclose(robot.fk(q)[:3, 3], [0.5, 0.2, 0.3])
-True
->>> scara_preset("catalog").controller
-'PIV'
+>>> Scara().position([0.0, 0.0, 0.0, 0.1]).round(12).tolist()   # stretched out along x
+[0.7, 0.0, 0.4]
+>>> scara_preset("catalog").controller, len(scara_bond_graph().of_type(__import__("bondgraph").Df))
+('PIV', 12)
 """
 
 from __future__ import annotations

@@ -107,18 +107,8 @@ def plot_positions(traj: ScaraTrajectory, path: str | Path, samples: int = 2001)
     'fig5.png'
     """
     t = _times(traj, samples)
-    p = traj.position(t)
-    fig = _figure((7.0, 6.0))
-    axes = fig.subplots(3, 1, sharex=True)
-    for k, (ax, label) in enumerate(zip(axes, ("px (m)", "py (m)", "pz (m)"), strict=True)):
-        ax.plot(t, p[:, k])
-        ax.set_ylabel(label)
-        ax.grid(True, alpha=0.3)
-    axes[-1].set_xlabel("t (s)")
-    axes[0].set_title("End-effector positions")
-    out = Path(path)
-    fig.savefig(out, dpi=120)
-    return out
+    labels = ("px (m)", "py (m)", "pz (m)")
+    return _stacked(t, traj.position(t), labels, "End-effector positions", 6.0, path)
 
 
 def plot_joints(traj: ScaraTrajectory, path: str | Path, samples: int = 2001) -> Path:
@@ -147,16 +137,27 @@ def plot_joints(traj: ScaraTrajectory, path: str | Path, samples: int = 2001) ->
     'fig6.png'
     """
     t = _times(traj, samples)
-    q = traj.joints(t).q
     labels = ("theta1 (rad)", "theta2 (rad)", "theta3 (rad)", "d4 (m)")
-    fig = _figure((7.0, 7.0))
-    axes = fig.subplots(4, 1, sharex=True)
+    return _stacked(t, traj.joints(t).q, labels, "Joint positions", 7.0, path)
+
+
+def _stacked(
+    t: NDArray[np.float64],
+    values: NDArray[np.float64],
+    labels: tuple[str, ...],
+    title: str,
+    height: float,
+    path: str | Path,
+) -> Path:
+    """One panel per column of ``values`` against ``t``, stacked; saved as a PNG."""
+    fig = _figure((7.0, height))
+    axes = fig.subplots(len(labels), 1, sharex=True)
     for k, (ax, label) in enumerate(zip(axes, labels, strict=True)):
-        ax.plot(t, q[:, k])
+        ax.plot(t, values[:, k])
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
     axes[-1].set_xlabel("t (s)")
-    axes[0].set_title("Joint positions")
+    axes[0].set_title(title)
     out = Path(path)
     fig.savefig(out, dpi=120)
     return out
