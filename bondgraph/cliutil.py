@@ -199,9 +199,10 @@ def run_command(
         return int(exc.code or 0)
     except CLIError as exc:
         return report_error(prog, exc, stream)
+    reported: tuple[type[BaseException], ...] = (CLIError, *errors)
     try:
         return run(args)
-    except (CLIError, *errors) as exc:
+    except reported as exc:
         return report_error(prog, exc, stream)
     except KeyboardInterrupt:
         return report_error(prog, "interrupted", stream)
