@@ -678,13 +678,26 @@ def _measurement_bound(
     bounded: Mapping[str, float],
     namer: _Namer,
     values: dict[sp.Symbol, float],
+    params: Mapping[sp.Symbol, object] | None = None,
+    where: str = "",
 ) -> tuple[sp.Expr, dict[tuple[str, int], sp.Expr]]:
-    """``sum_y zeta_y |dr/dy|`` (first order in the sensor errors)."""
+    """The sensor part of the bound, over the sensor errors and the parameter box.
+
+    With the measured signals ``y_m = y + e``, ``|e| <= zeta``, and the true parameters
+    theta anywhere in the box, it bounds ``|r(theta, y_m) - r(theta, y)|``
+    (docs/thresholds.md, section 3).  A term that is a power of one linear combination of
+    signals (``sign(Q) Q^2``, ``sign(p1 - p2) sqrt|p1 - p2|``) gets its exact range over the
+    sensor interval; the rest gets the mean-value bound ``sum_y zeta_y sup |dr/dy|``, with
+    ``dr/dy`` at its worst over the parameter box at the measured signals plus an enclosure
+    of its change over the sensor intervals.  Where r is linear in the signals with
+    coefficients free of uncertain parameters this is the classical
+    ``sum_y zeta_y |dr/dy|``.  Returns the bound and ``dr/dy`` (at the nominal values) per
+    bounded signal and derivative order.
+    """
+    atoms = {k: a for k, a in sorted(_signal_atoms(r).items()) if k[0] in bounded}
     meas_terms: dict[tuple[str, int], sp.Expr] = {}
-    meas = sp.S.Zero
-    for (sig, order), atom in sorted(_signal_atoms(r).items()):
-        if sig not in bounded:
-            continue
+    zetas: dict[sp.Expr, sp.Symbol] = {}
+    for (sig, order), atom in atoms.items():
         g = _real_diff(r, atom)
         if g == 0:
             continue
@@ -692,8 +705,236 @@ def _measurement_bound(
         z = namer.zeta(sig, order)
         if order == 0:  # derivative bounds depend on how derivatives are estimated
             values[z] = bounded[sig]
-        meas += z * _positive(g, positive)
+        zetas[atom] = z
+    if not zetas:
+        return sp.S.Zero, meas_terms
+    box = _SensorBox(params or {}, positive, zetas, namer, values)
+    pieces, rest = _power_pieces(r, set(zetas))
+    meas = sp.S.Zero
+    for (x, p, odd), (c, coeffs) in pieces.items():
+        meas += box.sup(c) * _power_deviation(x, p, odd, box.spread(coeffs))
+    left = set(_signal_atoms(rest).values())
+    for atom, z in zetas.items():
+        g = _real_diff(rest, atom) if atom in left else sp.S.Zero
+        if g == 0:
+            continue
+        sup, dev = box.sup(g), box.deviation(g)
+        if sup is None or dev is None:  # a pole of dr/dy, a parameter inside a function
+            warnings.warn(
+                f"{where}: no bound of dr/d{atom} = {g} over the parameter box and the "
+                "sensor interval is known: its sensor term is first order, at the nominal "
+                "parameters and the measured signals",
+                stacklevel=4,
+            )
+            meas += z * _positive(g, positive)
+            continue
+        meas += z * (sup + dev)
     return meas, meas_terms
+
+
+def _power_pieces(r: sp.Expr, bounded: set[sp.Expr]) -> tuple[dict, sp.Expr]:
+    """Split off the terms ``c(theta) h(x)`` with h a nonlinear power of one linear x.
+
+    ``h = sign(x)^s |x|^a x^q`` (:func:`_power_base`) and x a linear combination of signals
+    (with numeric coefficients) that reads a bounded sensor.  Returns ``{(x, p, odd): (c,
+    {atom: coefficient in x})}`` and the rest of r (r itself when nothing is split off).
+    """
+    pieces: dict = {}
+    rest = []
+    terms = sp.Add.make_args(sp.expand(r))
+    for term in terms:
+        atoms = list(_signal_atoms(term).values())
+        c, h = term.as_independent(*atoms, as_Add=False) if atoms else (term, sp.S.One)
+        shape = _power_base(h)
+        x = shape[0] if shape else None
+        if x is None or h == x or not (set(_signal_atoms(x).values()) & bounded):
+            rest.append(term)
+            continue
+        ats = _signal_atoms(x).values()
+        coeffs = {a: _real_diff(x, a) for a in ats}
+        offset = x - sp.Add(*[k * a for a, k in coeffs.items()])
+        if not all(k.is_number for k in coeffs.values()) or _signal_atoms(sp.expand(offset)):
+            rest.append(term)
+            continue
+        key = shape
+        old = pieces.get(key, (sp.S.Zero, coeffs))[0]
+        pieces[key] = (old + c, coeffs)
+    if not pieces:
+        return pieces, r
+    return pieces, sp.Add(*rest)
+
+
+def _power_base(h: sp.Expr) -> tuple[sp.Expr, sp.Expr, bool] | None:
+    """``(x, p, odd)`` when ``h = sign(x)^s |x|^a x^q`` (q integer, ``p = a + q > 0``).
+
+    ``odd``: h is ``sign(x) |x|^p`` (``s + q`` odd), else ``|x|^p``.  None otherwise.
+    """
+    base, power, flips = None, sp.S.Zero, 0
+    for f in sp.Mul.make_args(h):
+        if isinstance(f, sp.sign):
+            b, flips = f.args[0], flips + 1
+        elif isinstance(f, sp.Abs):
+            b, power = f.args[0], power + 1
+        elif isinstance(f, sp.Pow) and isinstance(f.base, sp.Abs) and f.exp.is_number:
+            b, power = f.base.args[0], power + f.exp
+        elif isinstance(f, sp.Pow) and f.exp.is_Integer:
+            b, power, flips = f.base, power + f.exp, flips + int(f.exp)
+        elif isinstance(f, sp.Pow | sp.Function):
+            return None
+        else:
+            b, power, flips = f, power + 1, flips + 1
+        if base is not None and b != base:
+            return None
+        base = b
+    if base is None or not power.is_positive:
+        return None
+    return base, power, flips % 2 == 1
+
+
+def _power_deviation(x: sp.Expr, p: sp.Expr, odd: bool, spread: sp.Expr) -> sp.Expr:
+    """``max |h(x') - h(x)|`` over ``|x' - x| <= spread`` for ``h = sign(x)^odd |x|^p``.
+
+    Exact: an odd h is monotone, so its worst change is at an end of the interval; an even
+    h is monotone in ``|x|``, which moves by at most ``spread``.
+    """
+    if odd:
+
+        def h(v):
+            return sp.sign(v) * sp.Abs(v) ** p
+
+        return Max(sp.Abs(h(x + spread) - h(x)), sp.Abs(h(x) - h(x - spread)))
+    A = sp.Abs(x)
+    return Max((A + spread) ** p - A**p, A**p - Max(A - spread, 0) ** p)
+
+
+class _SensorBox:
+    """Bounds over the parameter box and the sensor intervals ``[y_m - zeta, y_m + zeta]``.
+
+    ``sup(e)`` bounds ``|e(theta, y_m)|`` over the parameter box (the worst vertex where e
+    is monotone in each parameter), ``magnitude(e)`` the same by sums and products of such
+    bounds, ``deviation(e)`` bounds ``|e(theta, y) - e(theta, y_m)|`` over the sensor
+    intervals, ``widest(e)`` bounds ``|e(theta, y)|`` over both; None where no bound is
+    known (a pole, a root of a signal).
+    """
+
+    def __init__(self, params, positive, zetas, namer, values) -> None:
+        self.params = params
+        self.positive = positive
+        self.zetas = zetas
+        self.namer = namer
+        self.values = values
+
+    def uncertain(self, e: sp.Expr) -> list[sp.Symbol]:
+        return sorted(
+            (s for s in e.free_symbols if isinstance(self.params.get(s), Uncertain)), key=str
+        )
+
+    def corner(self, p: sp.Symbol) -> tuple[sp.Expr, sp.Expr]:
+        u = self.params[p]
+        if u.symmetric:
+            B = self.namer.delta((p.name,), p)
+            self.values[B] = u.bound
+            return (p - B, p + B)
+        L, U = self.namer.delta((p.name,), p, "low"), self.namer.delta((p.name,), p, "high")
+        self.values[L], self.values[U] = u.minus, u.plus
+        return (p + L, p + U)
+
+    def sup(self, e: sp.Expr) -> sp.Expr | None:
+        """``max over the box of |e(theta, y_m)|``, a closed form in the signals."""
+        ps = self.uncertain(e)
+        if not ps:
+            return _positive(e, self.positive)
+        box = {p: self.params[p].interval for p in ps}
+        ex = sp.expand(e)
+        if all(_monotone_in(ex, p, *box[p]) for p in ps) and 2 ** len(ps) <= MAX_CORNERS:
+            ends = [self.corner(p) for p in ps]
+            cands = []
+            for idx in itertools.product((0, 1), repeat=len(ps)):
+                # the vertex theta -+ Delta as a positive symbol where its interval is > 0
+                dums, back = {}, {}
+                for p, k in zip(ps, idx, strict=True):
+                    num = (self.params[p].lower, self.params[p].upper)[k]
+                    d = sp.Dummy(p.name, positive=True) if num > 0 else sp.Dummy(p.name)
+                    dums[p], back[d] = d, ends[ps.index(p)][k]
+                cands.append(_positive(e.xreplace(dums), self.positive).xreplace(back))
+            if not _signal_atoms(e):  # the worst vertex by its number
+                nums = {k: sp.Float(v) for k, v in self.values.items()}
+                return max(cands, key=lambda c: float(c.xreplace(nums).xreplace(nums)))
+            return Max(*cands)
+        if not _signal_atoms(e):
+            fixed = {s: sp.Float(self.values[s]) for s in e.free_symbols - set(ps)}
+            lo, hi, _ = _range_of(e.xreplace(fixed), ps, box, "a sensor term")
+            return sp.Float(max(abs(lo), abs(hi)))
+        return self.magnitude(e, split=True)
+
+    def magnitude(self, e: sp.Expr, split: bool = False) -> sp.Expr | None:
+        """A bound on ``|e(theta, y_m)|`` over the box, by sums and products of bounds."""
+        if not self.uncertain(e):
+            return _positive(e, self.positive)
+        if not _signal_atoms(e) and not split:
+            return self.sup(e)
+        if isinstance(e, sp.Add | sp.Mul):
+            parts = [self.magnitude(a) for a in e.args]
+            if any(p is None for p in parts):
+                return None
+            return sp.Add(*parts) if isinstance(e, sp.Add) else sp.Mul(*parts)
+        if isinstance(e, sp.Pow) and e.exp.is_number and e.exp > 0:
+            m = self.magnitude(e.base)
+            return None if m is None else m**e.exp
+        if isinstance(e, sp.sin | sp.cos | sp.sign | sp.tanh):
+            return sp.S.One
+        if isinstance(e, sp.Abs):
+            return self.magnitude(e.args[0])
+        return None
+
+    def widest(self, e: sp.Expr) -> sp.Expr | None:
+        """A bound on ``|e(theta, y)|`` over the box and the sensor intervals."""
+        if isinstance(e, sp.sin | sp.cos | sp.sign | sp.tanh):
+            return sp.S.One
+        m, d = self.magnitude(e), self.deviation(e)
+        return None if m is None or d is None else m + d
+
+    def spread(self, coeffs: Mapping[sp.Expr, sp.Expr]) -> sp.Expr:
+        """How far ``sum c_a y_a`` moves over the sensor intervals: ``sum |c_a| zeta_a``."""
+        return sp.Add(*[abs(c) * self.zetas[a] for a, c in coeffs.items() if a in self.zetas])
+
+    def deviation(self, e: sp.Expr) -> sp.Expr | None:
+        """A bound on ``|e(theta, y) - e(theta, y_m)|`` over the sensor intervals."""
+        if not any(a in self.zetas for a in _signal_atoms(e).values()):
+            return sp.S.Zero
+        if e in self.zetas:
+            return self.zetas[e]
+        if isinstance(e, sp.Add):
+            parts = [self.deviation(a) for a in e.args]
+            return None if any(p is None for p in parts) else sp.Add(*parts)
+        if isinstance(e, sp.Mul):
+            # prod f(y) - prod f(y_m) =
+            #     sum_i [prod_(j<i) f_j(y_m)] (f_i(y) - f_i(y_m)) [prod_(j>i) f_j(y)]
+            fs = e.args
+            out = sp.S.Zero
+            for i, f in enumerate(fs):
+                d = self.deviation(f)
+                if d is None:
+                    return None
+                if d == 0:
+                    continue
+                left = [self.magnitude(g) for g in fs[:i]]
+                right = [self.widest(g) for g in fs[i + 1 :]]
+                if any(x is None for x in left + right):
+                    return None
+                out += sp.Mul(*left) * d * sp.Mul(*right)
+            return out
+        if isinstance(e, sp.Pow):
+            b, n = e.args
+            if not (n.is_Integer and n >= 1):
+                return None  # a root or a pole of a signal: not Lipschitz
+            d, w = self.deviation(b), self.widest(b)
+            return None if d is None or w is None else n * w ** (n - 1) * d
+        if isinstance(e, sp.Abs | sp.sin | sp.cos | sp.atan | sp.tanh):
+            return self.deviation(e.args[0])  # Lipschitz with constant 1
+        if isinstance(e, sp.sign):
+            return sp.Integer(2)  # a jump
+        return None
 
 
 def _uncertain_symbols(r: sp.Expr, params: Mapping[sp.Symbol, object]) -> list[sp.Symbol]:
@@ -759,7 +1000,9 @@ def _robust_first_order(
         uncertain += sp.Symbol(f"delta_{s.name}") * s * sp.diff(r, s)
         method = "first-order" if first_order or h.has(s) else "exact"
         groups.append(ParameterGroup((s.name,), method, g * h, B * absh, _box([s], params)))
-    meas, meas_terms = _measurement_bound(r, positive, bounded, namer, values)
+    meas, meas_terms = _measurement_bound(
+        r, positive, bounded, namer, values, params, f"{bg.name}: {name} (on {junction})"
+    )
     a = sp.Add(*sym_terms) + meas
     if first_order:
         groups = [dataclasses.replace(gr, method="first-order") for gr in groups]
@@ -1093,7 +1336,9 @@ def _robust(
         high_terms.append(high_g)
         names = tuple(p.name for p in ps)
         groups.append(ParameterGroup(names, method, part, thr, _box(ps, params)))
-    meas, meas_terms = _measurement_bound(r, positive, bounded, namer, values)
+    meas, meas_terms = _measurement_bound(
+        r, positive, bounded, namer, values, params, f"{bg.name}: {name} (on {junction})"
+    )
     a = sp.Add(*sym_terms) + meas
     low, high = sp.Add(*low_terms) - meas, sp.Add(*high_terms) + meas
     return ARR(

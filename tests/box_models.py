@@ -9,6 +9,7 @@ simulator integrates the model in integral causality, independently of the deriv
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -41,6 +42,7 @@ from bondgraph.examples.dc_motor import dc_motor_joint
 
 __all__ = [
     "MODELS",
+    "SENSOR_MODELS",
     "BoxModel",
     "box_check",
     "crank",
@@ -50,16 +52,18 @@ __all__ = [
 ]
 
 
-def _build(name: str, elements, bonds) -> BondGraph:
+def _build(name: str, elements, bonds, sensor_bounds: Mapping[str, float] | None = None):
     bg = BondGraph(name)
     for el in elements:
+        if sensor_bounds and el.name in sensor_bounds:
+            el = dataclasses.replace(el, bound=sensor_bounds[el.name])
         bg.add(el)
     for a, b in bonds:
         bg.connect(a, b)
     return bg
 
 
-def flexible_shaft_motor() -> BondGraph:
+def flexible_shaft_motor(sensor_bounds: Mapping[str, float] | None = None) -> BondGraph:
     """The DC motor driving its load through a compliant shaft, with a shaft torque sensor."""
     return _build(
         "flexible_shaft",
@@ -100,10 +104,13 @@ def flexible_shaft_motor() -> BondGraph:
             ("jl", "omega_l"),
             ("shaft", "tau_s"),
         ],
+        sensor_bounds,
     )
 
 
-def two_tanks(outlet_sensor: bool = True) -> BondGraph:
+def two_tanks(
+    outlet_sensor: bool = True, sensor_bounds: Mapping[str, float] | None = None
+) -> BondGraph:
     """The two-tank benchmark, the outlet valve as ``sign(Q) Q^2 / Cd2^2``, 5 % bounds.
 
     With ``outlet_sensor`` the outlet flow ``Qo`` is measured too (the second sensor set);
@@ -143,10 +150,11 @@ def two_tanks(outlet_sensor: bool = True) -> BondGraph:
     if outlet_sensor:
         elements.append(Df("Qo"))
         bonds.append(("out", "Qo"))
-    return _build("two_tanks" if outlet_sensor else "two_tanks_levels", elements, bonds)
+    name = "two_tanks" if outlet_sensor else "two_tanks_levels"
+    return _build(name, elements, bonds, sensor_bounds)
 
 
-def rlc() -> BondGraph:
+def rlc(sensor_bounds: Mapping[str, float] | None = None) -> BondGraph:
     """A series RLC circuit fed by an uncertain source, current and capacitor voltage sensed."""
     return _build(
         "rlc",
@@ -171,10 +179,11 @@ def rlc() -> BondGraph:
             ("j1", "i"),
             ("n1", "v"),
         ],
+        sensor_bounds,
     )
 
 
-def crank() -> BondGraph:
+def crank(sensor_bounds: Mapping[str, float] | None = None) -> BondGraph:
     """A motor driving a slider through a crank (MTF ``rc cos(theta)``), all uncertain."""
     rc = sp.Symbol("rc")
     theta = signal("theta")
@@ -205,6 +214,7 @@ def crank() -> BondGraph:
             ("jl", "b"),
             ("jl", "v"),
         ],
+        sensor_bounds,
     )
 
 
@@ -330,5 +340,56 @@ MODELS: dict[str, BoxModel] = {
         ),
         BoxModel("rlc", rlc, {}, 0.05, 2000.0),
         BoxModel("crank", crank, {"T": _chirp(0.5)}, 0.25, 400.0),
+    )
+}
+
+
+#: The same models with error bounds on their sensors (tests/test_sensor_enclosures.py): the
+#: sensor part of each threshold must hold with every error at its bound and the parameters
+#: anywhere in the box.  The bounds are a few per mille of each signal's range.
+SENSOR_MODELS: dict[str, BoxModel] = {
+    m.name: m
+    for m in (
+        BoxModel(
+            "dc_motor_sensors",
+            lambda: dc_motor_joint(current_bound=0.02, speed_bound=0.05),
+            {"U": _chirp(24.0)},
+            0.15,
+            500.0,
+            floor={"Jm": 1e-4},
+        ),
+        BoxModel(
+            "flexible_shaft_sensors",
+            lambda: flexible_shaft_motor(
+                {"i": 0.02, "omega": 0.05, "omega_l": 0.05, "tau_s": 0.002}
+            ),
+            {"U": _chirp(24.0)},
+            0.15,
+            500.0,
+        ),
+        BoxModel(
+            "two_tanks_sensors",
+            lambda: two_tanks(sensor_bounds={"p1": 0.01, "p2": 0.01, "Qo": 1e-6}),
+            {"Qp": 1e-4 * (1 + sp.sin(0.05 * t) / 2)},
+            60.0,
+            5.0,
+            x0={"q_C1": 0.05 * 2.0, "q_C2": 0.05 * 1.0},
+        ),
+        BoxModel(
+            "two_tanks_levels_sensors",
+            lambda: two_tanks(outlet_sensor=False, sensor_bounds={"p1": 0.01, "p2": 0.01}),
+            {"Qp": 1e-4 * (1 + sp.sin(0.05 * t) / 2)},
+            60.0,
+            5.0,
+            x0={"q_C1": 0.05 * 2.0, "q_C2": 0.05 * 1.0},
+        ),
+        BoxModel("rlc_sensors", lambda: rlc({"i": 0.005, "v": 0.02}), {}, 0.05, 2000.0),
+        BoxModel(
+            "crank_sensors",
+            lambda: crank({"omega": 0.01, "theta": 0.002, "v": 0.001}),
+            {"T": _chirp(0.5)},
+            0.25,
+            400.0,
+        ),
     )
 }
