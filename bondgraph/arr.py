@@ -441,9 +441,7 @@ class _Namer:
         return sym
 
     def zeta(self, sensor: str, order: int) -> sp.Symbol:
-        return self(
-            SensorBound(sensor, order), f"zeta_{sensor}" + (f"_d{order}" if order else "")
-        )
+        return self(SensorBound(sensor, order), f"zeta_{sensor}" + (f"_d{order}" if order else ""))
 
     def delta(self, params: tuple[str, ...], g: sp.Expr, side: str = "magnitude") -> sp.Symbol:
         suffix = {"magnitude": "", "low": "_lo", "high": "_hi"}[side]

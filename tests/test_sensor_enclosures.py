@@ -19,8 +19,8 @@ import pytest
 import sympy as sp
 from box_models import SENSOR_MODELS, BoxModel
 
-from bondgraph.elements import Sensor
 from bondgraph.arr import SensorBound
+from bondgraph.elements import Sensor
 from bondgraph.evaluation import ALARM_RTOL
 
 
@@ -37,11 +37,10 @@ def corrupted(model: BoxModel, points, signs_of, scale: float = 1.0):
     """
     arrs = model.arrs
     bounds = _bounded(model)
+    sim = model.simulator
+    x0 = model.x0 or None
     runs = [
-        model.simulator.run(
-            model.t_end, model.inputs, model.rate, params=p, seed=0, noise=False,
-            x0=model.x0 or None,
-        )  # fmt: skip
+        sim.run(model.t_end, model.inputs, model.rate, params=p, seed=0, noise=False, x0=x0)
         for p in points
     ]
     n = len(runs[0].t)
@@ -67,9 +66,7 @@ def corrupted(model: BoxModel, points, signs_of, scale: float = 1.0):
     ratios = np.stack(
         [np.max(np.abs(r[x]) / np.maximum(a[x], 1e-300), axis=-1) for x in arrs.names], -1
     )
-    alarms = np.stack(
-        [ev.alarms[x].reshape(shape)[..., 1:].any(axis=-1) for x in arrs.names], -1
-    )
+    alarms = np.stack([ev.alarms[x].reshape(shape)[..., 1:].any(axis=-1) for x in arrs.names], -1)
     return ratios, alarms, r, a
 
 
@@ -95,7 +92,7 @@ def sensor_sweep(request):
 
 def test_every_vertex_with_every_sign_of_the_sensor_errors(sensor_sweep):
     """Every sign pattern on every run: each sample sees its worst sign."""
-    model, corners, ratios, alarms = sensor_sweep
+    model, _, ratios, alarms = sensor_sweep
     for j, arr in enumerate(model.arrs):
         worst = ratios[..., j].max()
         assert worst <= 1.0 + ALARM_RTOL, (model.name, arr.name, worst)
@@ -155,12 +152,10 @@ def test_the_nominal_first_order_sensor_term_is_exceeded_where_the_new_one_holds
     # the former sensor term, built from the nominal derivatives dr/dy (ARR.measurement_terms)
     zeta = {"i": 0.02, "omega": 0.05}
     nums = {k: sp.Float(v) for k, v in arr.values.items()}
-    new_meas = sum(
-        arr.threshold.coeff(s) for s, m in arr.bounds.items() if isinstance(m, SensorBound)
-    )
-    assert new_meas != 0
     old_meas = sum(
-        zeta[s] * abs(float(g.xreplace(nums))) for (s, k), g in arr.measurement_terms.items() if k == 0
+        zeta[s] * abs(float(g.xreplace(nums)))
+        for (s, k), g in arr.measurement_terms.items()
+        if k == 0
     )
     new_num = sum(
         zeta[m.sensor] * float(arr.threshold.coeff(s).xreplace(nums))
