@@ -58,7 +58,12 @@ from dataclasses import dataclass, field
 
 import sympy as sp
 
-from bondgraph.arr import _Namer, _real_diff, _signal_atoms, derive_arrs, graph_namer
+from bondgraph.arr import (
+    _measurement_bound,
+    _Namer,
+    derive_arrs,
+    graph_namer,
+)
 from bondgraph.causality import assign_causality
 from bondgraph.elements import (
     MGY,
@@ -713,17 +718,9 @@ def lft_arrs(bg: BondGraph, *, conductance: str = "exact") -> list[LFTARR]:
             # r_n = -delta g with delta in [lo, hi]
             low_terms.append(_simplify(-((hi + lo) * gsum + (hi - lo) * absg) / 2, signs))
             high_terms.append(_simplify(-((hi + lo) * gsum - (hi - lo) * absg) / 2, signs))
-        meas = sp.S.Zero
-        for (sig, order), atom in sorted(_signal_atoms(rn).items()):
-            if sig not in bounded:
-                continue
-            dr = _real_diff(rn, atom)
-            if dr == 0:
-                continue
-            zeta = namer.zeta(sig, order)
-            if order == 0:
-                values[zeta] = bounded[sig]
-            meas += zeta * _abs(dr, signs)
+        # the sensor terms over the sensor intervals and the parameter box, as bg.arrs()
+        where = f"{bg.name}: {a.name} (on {a.junction}, BG-LFT)"
+        meas, _ = _measurement_bound(rn, signs, bounded, namer, values, params, where)
         results.append(
             LFTARR(
                 name=a.name,

@@ -104,17 +104,22 @@ def test_dc_motor_thresholds_by_hand(dc_motor):
 
 
 def test_dc_motor_measurement_terms():
-    """ERRATA 8: Ra zeta_i + La zeta_di + K zeta_w and K zeta_i + fm zeta_w + J zeta_dw."""
+    """ERRATA 8: Ra zeta_i + La zeta_di + K zeta_w and K zeta_i + fm zeta_w + J zeta_dw, each
+    coefficient at its worst over the parameter box (the true Ra multiplies the current's
+    error): (Ra + Delta_Ra) zeta_i, ... (docs/thresholds.md, section 3)."""
     from bondgraph.examples.dc_motor import dc_motor_joint
 
     arrs = dc_motor_joint(current_bound=0.005, speed_bound=0.01).arrs()
     Ra, La, K, Jm, fm, N, Jz = sp.symbols("Ra La K Jm fm N Jz")
+    dRa, dLa, dK, dJm, dfm = sp.symbols("Delta_Ra Delta_La Delta_K Delta_Jm Delta_fm")
     zi, zdi, zw, zdw = sp.symbols("zeta_i zeta_i_d1 zeta_omega zeta_omega_d1")
     base = dc_motor_joint().arrs()
     extra1 = sp.expand(arrs[0].threshold - base[0].threshold)
     extra2 = sp.expand(arrs[1].threshold - base[1].threshold)
-    assert sp.simplify(extra1 - (Ra * zi + La * zdi + K * zw)) == 0
-    assert sp.simplify(extra2 - (K * zi + fm * zw + (Jm + Jz / N**2) * zdw)) == 0
+    hand1 = (Ra + dRa) * zi + (La + dLa) * zdi + (K + dK) * zw
+    hand2 = (K + dK) * zi + (fm + dfm) * zw + (Jm + dJm + Jz / N**2) * zdw
+    assert sp.simplify(extra1 - hand1) == 0
+    assert sp.simplify(extra2 - hand2) == 0
     assert arrs[0].values[zi] == 0.005 and arrs[0].values[zw] == 0.01
 
 
@@ -315,7 +320,8 @@ def test_effort_sensor_on_a_zero_junction():
     assert not arr.first_order
     d_lo, d_hi = 1 / 105 - 1 / 100, 1 / 95 - 1 / 100
     g = y("U") - v
-    meas = 0.01 * (1 / 100.0 + 1 / 200.0)
+    # the sensor's coefficient 1/R1 + 1/R2 at its worst over R1's interval: 1/95 + 1/200
+    meas = 0.01 * (1 / 95.0 + 1 / 200.0)
     # -max(g l, g u) and -min(g l, g u), written with |g|
     hand_hi = (-(d_hi + d_lo) * g + (d_hi - d_lo) * sp.Abs(g)) / 2 + 1e-4 * sp.Abs(y("v", 1)) + meas
     hand_lo = (-(d_hi + d_lo) * g - (d_hi - d_lo) * sp.Abs(g)) / 2 - 1e-4 * sp.Abs(y("v", 1)) - meas
