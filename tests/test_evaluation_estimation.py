@@ -39,11 +39,14 @@ def test_raw_differences_amplify_noise_the_filter_does_not(noisy):
     for name in arrs.names:
         assert np.std(raw.residuals[name][late]) > 10 * np.std(filt.residuals[name][late])
     # honest differences carry the 2/dt noise gain of the one-sided end differences
-    # (La zeta_i 2/dt = 0.85 V here, against La zeta_i 2/(e tau) = 0.031 V for the filter):
+    # ((La + Delta_La) zeta_i 2/dt = 0.9 V here, the inductance at its worst over its
+    # interval, against (La + Delta_La) zeta_i 2/(e tau) = 0.033 V for the filter):
     # their thresholds lose sensitivity
     diff = arrs.evaluate(run, method="diff")
     gap = np.median(diff.thresholds["ARR1"][late] - filt.thresholds["ARR1"][late])
-    assert gap == pytest.approx(0.085 * 0.005 * (2000.0 - 2 / (np.e * 0.01)), rel=0.05)
+    assert gap == pytest.approx(
+        (0.085 + 0.005) * 0.005 * (2000.0 - 2 / (np.e * 0.01)), rel=0.05
+    )
 
 
 def test_current_bias_detected_within_half_a_second(noisy):
