@@ -386,27 +386,48 @@ def _sampling_term(arrs: ARRSet, arr, samp: Mapping[str, str], gains: Mapping[in
     return term
 
 
-def sampling_bounds(arrs: ARRSet, t: np.ndarray, signals: Mapping[str, np.ndarray]) -> dict:
+def sampling_bounds(
+    arrs: ARRSet,
+    t: np.ndarray,
+    signals: Mapping[str, np.ndarray],
+    *,
+    causal: bool = True,
+) -> dict:
     """Interpolation error bounds of the exact signals' samples, from their second differences.
 
     The derivative filter acts on the piecewise-linear interpolation of the samples; a
     signal y differs from it by at most ``dt**2 / 8 max|y''|`` between samples.  With exact
     sensors nothing else covers that error, and where a run starts from rest it is as
-    large as the thresholds themselves.  ``max|y''| dt**2`` is estimated by the largest
-    second difference of the samples, times :data:`SAMPLING_SAFETY`: an estimate from the
-    data (y'' assumed not to grow more than that factor between samples), not a guarantee.
-    Sensors with an error bound get none: their declared bound must cover it.
+    large as the thresholds themselves.  ``max|y''| dt**2`` is estimated from second
+    differences of the samples, times :data:`SAMPLING_SAFETY`: an estimate from the data,
+    not a guarantee.  Sensors with an error bound get none: their declared bound must cover
+    it.
+
+    ``causal=True`` (the default): at sample n, the largest *backward* second difference
+    ``y[m] - 2 y[m-1] + y[m-2]`` over ``2 <= m <= n``.  Each is ``dt**2 y''`` somewhere in
+    its two intervals, the last of which ends at sample m; the assumption is that y''
+    changes by less than the factor :data:`SAMPLING_SAFETY` over two samples.  The running
+    maximum covers every past interval, which the filtered residual at n still remembers.
+    At sample 0 the filters are in their steady start and no interval has entered (0); the
+    first interval's bound is the first second difference, known one sample late (at
+    sample 2).  ``causal=False``: the offline estimate, one number per signal from the
+    largest centred second difference over the whole record (it reads samples after n).
 
     Returns
     -------
-    dict of str to float
-        The bound per signal (inputs and exact sensors that the ARRs read), zeros left out.
+    dict of str to ndarray or float
+        The bound per signal (inputs and exact sensors that the ARRs read), zeros left out:
+        an array of one bound per sample (causal) or one float (offline).
 
     Examples
     --------
     >>> from bondgraph.examples.dc_motor import dc_motor_joint
     >>> tt = np.arange(5) * 0.1
-    >>> b = sampling_bounds(dc_motor_joint().arrs(), tt, {"U": tt**2, "i": 0 * tt, "omega": tt})
+    >>> arrs = dc_motor_joint().arrs()
+    >>> b = sampling_bounds(arrs, tt, {"U": tt**2, "i": 0 * tt, "omega": tt})
+    >>> {k: np.round(v, 6).tolist() for k, v in b.items()}
+    {'U': [0.0, 0.005, 0.005, 0.005, 0.005]}
+    >>> b = sampling_bounds(arrs, tt, {"U": tt**2, "i": 0 * tt, "omega": tt}, causal=False)
     >>> {k: round(v, 6) for k, v in b.items()}
     {'U': 0.005}
     """
@@ -417,8 +438,17 @@ def sampling_bounds(arrs: ARRSet, t: np.ndarray, signals: Mapping[str, np.ndarra
         y = np.asarray(signals.get(name, 0.0), dtype=float)
         if y.ndim == 0 or y.shape[0] < 3:
             continue
+        floor = 64 * np.finfo(float).eps * float(np.max(np.abs(y)))  # rounding
+        if causal:
+            d2 = np.zeros_like(y)
+            d2[2:] = np.abs(y[2:] - 2 * y[1:-1] + y[:-2])  # backward: samples m-2, m-1, m
+            d2[1] = d2[2]  # the first interval: known one sample late (docstring)
+            eps = SAMPLING_SAFETY * np.maximum.accumulate(d2) / 8.0
+            if eps[-1] > floor:
+                out[name] = np.where(eps > floor, eps, 0.0)
+            continue
         eps = SAMPLING_SAFETY * float(np.max(np.abs(np.diff(y, 2)))) / 8.0
-        if eps > 64 * np.finfo(float).eps * float(np.max(np.abs(y))):  # above rounding
+        if eps > floor:
             out[name] = eps
     return out
 
@@ -563,6 +593,7 @@ def evaluate_expressions(
     extra: Mapping[str, sp.Expr] | None = None,
     startup_bound: bool = True,
     sampling_bound: bool = True,
+    sampling: str = "causal",
 ) -> tuple[np.ndarray, dict[str, np.ndarray], str]:
     """The compiled ARR set (and ``extra`` expressions of the same signals) on data.
 
@@ -570,8 +601,11 @@ def evaluate_expressions(
     the samples' length, and the method used.  Parameters as :func:`evaluate`;
     ``startup_bound`` and ``sampling_bound`` (method ``"filter"``) switch off the filters'
     start-up term and the exact signals' interpolation bound (:func:`sampling_bounds`), to
-    see what they add.
+    see what they add; ``sampling`` is ``"causal"`` (the default: at each sample, from the
+    samples up to it) or ``"offline"`` (one bound per signal from the whole record).
     """
+    if sampling not in ("causal", "offline"):
+        raise DataError(f"sampling must be 'causal' or 'offline', got {sampling!r}")
     if method not in (*METHODS, "auto"):
         raise DataError(f"unknown evaluation method {method!r}: use one of {METHODS}")
     t, signals, exact_d, run = _split_data(arrs, data)
@@ -609,7 +643,7 @@ def evaluate_expressions(
             gains = {k: est.noise_gain(k, dt) for k in range(0, max_order + 1)}
             samp = {}
             if method == "filter" and sampling_bound:
-                samp = sampling_bounds(arrs, t, signals)
+                samp = sampling_bounds(arrs, t, signals, causal=sampling == "causal")
             eps = sampling_inputs(arrs, list(samp))
             # the order-0 noise bounds scale by the estimator's own gain too (gains[0])
             es = compile_arrs(arrs, gains, params, extra, sampling=list(samp))
@@ -619,6 +653,10 @@ def evaluate_expressions(
                     raise DataError(f"{arrs.model}: signal {sname!r} is missing from the data")
                 raw.setdefault(sname, signals.get(sname))
             feed = filtered_signals(es, t, raw, est)
+            # a bound is not a signal: the filter would delay a growing one (a constant one
+            # passes unchanged, as in generated code, which takes constant bounds)
+            for name in eps.values():
+                feed[es.signals[name][0].name] = raw[name]
         out = dict(es.compile()(feed))
         if method == "filter" and startup_bound:
             _add_startup_bound(arrs, es, est, t, raw, out)
@@ -649,6 +687,7 @@ def evaluate(
     tau: float | None = None,
     window: int | None = None,
     params: Mapping[str, float] | None = None,
+    sampling: str = "causal",
 ) -> Evaluation:
     """Evaluate every ARR of ``arrs`` on sampled data.
 
@@ -671,6 +710,10 @@ def evaluate(
         Window length of the Savitzky-Golay smoother (``"savgol"``).
     params : mapping, optional
         Parameter values overriding the nominal ones.
+    sampling : {"causal", "offline"}
+        How the interpolation bound of exact signals is estimated (``"filter"``, see
+        :func:`sampling_bounds`): from the samples up to each one (the default, as online),
+        or one number per signal from the whole record.
 
     Returns
     -------
@@ -690,6 +733,7 @@ def evaluate(
         tau=tau,
         window=window,
         params=params,
+        sampling=sampling,
     )
     names = arrs.names
     return Evaluation(

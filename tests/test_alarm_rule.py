@@ -109,7 +109,7 @@ def test_without_the_sampling_bound_the_start_up_alarms():
     r, a = out[f"r_{spring}"], out[f"a_{spring}"]
     assert np.max(np.abs(r[1:5]) / a[1:5]) > 2  # the interpolation error, uncovered
     # the bound: the second differences of fs (a parabola from rest: fs'' = F/(m k) dt^2)
-    eps = sampling_bounds(arrs, run.t, run.signals())["fs"]
+    eps = sampling_bounds(arrs, run.t, run.signals(), causal=False)["fs"]
     assert eps == pytest.approx(2 * np.max(np.abs(np.diff(run.measured["fs"], 2))) / 8)
 
 
@@ -136,7 +136,8 @@ def test_generated_code_carries_the_sampling_bound(tmp_path):
     bg = dc_motor_joint(current_bound=0.005, speed_bound=0.01)
     arrs = bg.arrs()
     run = simulate(bg, 0.5, {"U": 24 * sp.sin(2 * sp.pi * 5 * t)}, 1000.0, seed=0)
-    samp = sampling_bounds(arrs, run.t, run.signals())
+    # generated code filters its raw inputs: it takes a constant bound (the offline one)
+    samp = sampling_bounds(arrs, run.t, run.signals(), causal=False)
     assert set(samp) == {"U"}  # the sensors carry bounds of their own
     est = StateVariableFilter(0.01, 2)
     es = compile_arrs(arrs, {k: est.noise_gain(k) for k in range(2)}, sampling=["U"])
@@ -148,7 +149,7 @@ def test_generated_code_carries_the_sampling_bound(tmp_path):
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     got = module.evaluate_raw(0.001, *[np.ascontiguousarray(raw[s]) for s in es.signals])
-    ev = arrs.evaluate(run, method="filter", tau=0.01)
+    ev = arrs.evaluate(run, method="filter", tau=0.01, sampling="offline")
     for n in arrs.names:
         np.testing.assert_allclose(got[f"hi_{n}"], ev.upper[n], rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(got[f"lo_{n}"], ev.lower[n], rtol=1e-9, atol=1e-12)

@@ -330,12 +330,13 @@ def test_vertex_thresholds_in_generated_c_and_python(tmp_path):
     assert any(a.threshold.has(sp.Max) and a.threshold_low.has(sp.Min) for a in arrs)
     run = model.simulator.run(model.t_end, model.inputs, model.rate, seed=0)
     est = StateVariableFilter(0.025, 2)  # 10 sample periods at 400 Hz, the default
-    samp = sampling_bounds(arrs, run.t, run.signals())
+    # generated code filters its raw inputs: it takes a constant bound (the offline one)
+    samp = sampling_bounds(arrs, run.t, run.signals(), causal=False)
     es = compile_arrs(arrs, {k: est.noise_gain(k) for k in range(2)}, sampling=list(samp))
     eps = sampling_inputs(arrs, list(samp))
     raw = {**run.signals(), **{eps[s]: np.full(run.t.shape, v) for s, v in samp.items()}}
     ins = [np.ascontiguousarray(raw[s], dtype=float) for s in es.signals]
-    ev = arrs.evaluate(run, method="filter")
+    ev = arrs.evaluate(run, method="filter", sampling="offline")
     dt = 1.0 / model.rate
 
     (path,) = codegen.write_target("python", es, tmp_path, estimator=est)
