@@ -290,7 +290,8 @@ def test_sensors_named_i_and_i_d1_keep_their_own_bounds():
                 assert s != z_i_d1
     assert meanings[ParameterBound(("R1",), sp.Symbol("R1"))].name == "Delta_R1"
     # numerically, by hand, with the filter's gain g1 = 2/(e tau) on derivative noise:
-    # U - R1 i - L1 di/dt has a = 0.1 |F i| + 0.01 R1 + 0.01 g1 L1; i - i_d1 has 0.01 + 0.2
+    # U - R1 i - L1 di/dt has a = 0.1 |F i| + 0.01 (R1 + 0.1) + 0.01 g1 L1 (the current's
+    # error multiplied by the true R1, at worst 2.1); i - i_d1 has 0.01 + 0.2
     run = simulate(bg, 0.5, {"U": 2.0 * sp.sin(10 * t)}, 1000.0, seed=0)
     _, out, _ = evaluate_expressions(
         arrs, run, method="filter", tau=0.01, startup_bound=False, sampling_bound=False
@@ -298,7 +299,7 @@ def test_sensors_named_i_and_i_d1_keep_their_own_bounds():
     g1 = 2 / (np.e * 0.01)
     filt_i = StateVariableFilter(0.01, 2).derivatives(run.t, run.measured["i"], 0)[0]
     hand = {
-        frozenset({"U", "i"}): 0.1 * np.abs(filt_i) + 0.01 * 2.0 + 0.01 * g1 * 0.5,
+        frozenset({"U", "i"}): 0.1 * np.abs(filt_i) + 0.01 * (2.0 + 0.1) + 0.01 * g1 * 0.5,
         frozenset({"i", "i_d1"}): np.full(run.t.shape, 0.21),
     }
     assert {frozenset(a.signals) for a in arrs} == set(hand)
