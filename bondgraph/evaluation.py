@@ -34,6 +34,7 @@ Examples
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -553,6 +554,155 @@ def _split_data(arrs: ARRSet, data):
     return t, signals, None, None
 
 
+def _lti_form(arrs: ARRSet):
+    """The ARR set with the derivative-free nonlinear terms as signals of their own.
+
+    The filter commutes with an ARR linear time-invariant in its signals.  A term ``c(theta)
+    h(y)`` nonlinear in the signals but free of derivatives (the tanks' ``Cd12 sign(p1 -
+    p2) sqrt|p1 - p2|``) becomes ``c(theta) phi(t)`` with ``phi = h(y)`` computed on the raw
+    samples and then filtered like a signal: ``F[c h(y)] = c F[phi]`` exactly.  Where the
+    ARR is then linear time-invariant, its bounds are derived again on the new residual
+    (the parameter part with phi as a signal; the sensor part of h as the raw bound
+    ``sup|c| |h(y_m) - h(y)|`` fed as a signal ``phi_dev``, whose filtered value bounds the
+    filtered error since the filter's impulse response is positive).  Any other ARR (a
+    nonlinear term holding a derivative: the SCARA's M(q) q'') is kept as it is
+    (docs/thresholds.md, section 5).
+
+    Returns ``(arrs_f, phis)``: the ARR set to compile and, per new signal, its expression
+    in the original signals (numbers put in).
+    """
+    cache = arrs.__dict__.setdefault("_lti", {})
+    if "form" in cache:
+        return cache["form"]
+    from bondgraph.arr import (
+        _power_base,
+        _power_deviation,
+        _robust,
+        _SensorBox,
+        graph_namer,
+    )
+    from bondgraph.uncertainty import Uncertain
+
+    bg = arrs.graph
+    params = bg.parameters()
+    positive = {
+        s: sp.Dummy(s.name, positive=True)
+        for s, v in params.items()
+        if isinstance(v, Uncertain | float | int) and float(getattr(v, "nominal", v)) > 0
+    }
+    sensors = bg.of_type(_sensor_type())
+    bounded = {x.name: x.bound for x in sensors if x.bound}
+    taken = set(bg.elements) | {x.name for x in params} | {n for a in arrs for n in a.signals}
+    namer = graph_namer(bg)
+    phis: dict[str, sp.Expr] = {}
+    out = []
+
+    def new_name(base):
+        name, k = base, 2
+        while name in taken:
+            name, k = f"{base}_{k}", k + 1
+        taken.add(name)
+        return name
+
+    for a in arrs:
+        split = []  # (c(theta), h(y)) per term of the expanded residual
+        for term in sp.Add.make_args(sp.expand(a.residual)):
+            atoms = list(_signal_atoms(term).values())
+            split.append(term.as_independent(*atoms, as_Add=False) if atoms else (term, 1))
+        nonlinear = {h for _, h in split if h != 1 and h not in _signal_atoms(h).values()}
+        if not nonlinear or any(
+            isinstance(x, sp.Derivative) for h in nonlinear for x in _signal_atoms(h).values()
+        ):
+            out.append(a)  # LTI already, or a nonlinear term holds a derivative
+            continue
+        values = dict(a.values)
+        zetas = {}
+        for (sig, order), atom in _signal_atoms(a.residual).items():
+            if sig in bounded and order == 0:
+                zetas[atom] = namer.zeta(sig, 0)
+                values[zetas[atom]] = bounded[sig]
+        box = _SensorBox(params, positive, zetas, namer, values)
+        nums = {k: sp.Float(v) for k, v in values.items()}
+        swap, extra, mine = {}, sp.S.Zero, {}
+        for h in sorted(nonlinear, key=sp.default_sort_key):
+            name = new_name(f"phi{len(phis) + len(mine) + 1}")
+            swap[h] = sp.Function(name)(t_sym)
+            mine[name] = h
+            if not any(x in zetas for x in _signal_atoms(h).values()):
+                continue
+            shape = _power_base(h)
+            x = shape[0] if shape else None
+            coeffs = {v: _real_diff(x, v) for v in _signal_atoms(x).values()} if shape else {}
+            if shape and all(k.is_number for k in coeffs.values()):
+                dev = _power_deviation(x, shape[1], shape[2], box.spread(coeffs))
+            else:
+                dev = box.deviation(h)
+            sup = box.sup(sp.Add(*[c for c, g in split if g == h]))
+            if dev is None or sup is None:
+                break
+            dname = new_name(f"{name}_dev")
+            mine[dname] = dev.xreplace(nums).xreplace(nums)
+            extra += sup * sp.Function(dname)(t_sym)
+        else:
+            r2 = sp.Add(*[c * swap.get(h, h) for c, h in split])
+            b = _robust(
+                a.name, a.junction, r2, params, positive, bounded, set(a.support), namer, bg
+            )
+            values.update(b.values)
+            out.append(
+                dataclasses.replace(
+                    b,
+                    threshold=b.threshold + extra,
+                    threshold_low=b.threshold_low - extra,
+                    threshold_high=b.threshold_high + extra,
+                    values=values,
+                )
+            )
+            phis.update(mine)
+            continue
+        out.append(a)  # no bound of the sensor error of a nonlinear term: as it is
+    if phis:
+        lti = ARRSet(
+            arrs.model, out, arrs.unmonitored, arrs.non_redundant_sensors, arrs.causality, bg
+        )
+        form = (lti, phis)
+    else:
+        form = (arrs, phis)
+    cache["form"] = form
+    return form
+
+
+def _phi_samples(model: str, phis: Mapping[str, sp.Expr], signals) -> dict[str, np.ndarray]:
+    """The raw samples of each new signal of :func:`_lti_form` from the data's signals."""
+    out = {}
+    for name, expr in phis.items():
+        atoms = _signal_atoms(expr)
+        syms = {a: sp.Dummy(n) for (n, _), a in atoms.items()}
+        missing = sorted(n for n, _ in atoms if n not in signals)
+        if missing:
+            raise DataError(f"{model}: signal {missing[0]!r} is missing from the data")
+        f = sp.lambdify(list(syms.values()), expr.xreplace(syms), "numpy")
+        args = [np.asarray(signals[n], dtype=float) for (n, _) in atoms]
+        with np.errstate(all="ignore"):
+            v = np.asarray(f(*args), dtype=float)
+        out[name] = np.broadcast_to(v, args[0].shape).copy()
+    return out
+
+
+def _needs_sampling(name: str, phis: Mapping[str, sp.Expr], arrs: ARRSet) -> bool:
+    """A signal's interpolation bound enters unless a sensor bound covers it.
+
+    A new signal ``phi`` of :func:`_lti_form` needs one when it reads a signal without an
+    error bound; its ``phi_dev`` (a bound, not a signal) never does.
+    """
+    if name not in phis:
+        return True
+    if any(name == f"{p}_dev" for p in phis):
+        return False
+    bounded = {x.name for x in arrs.graph.of_type(_sensor_type()) if x.bound}
+    return any(n not in bounded for n, _ in _signal_atoms(phis[name]))
+
+
 def _add_startup_bound(arrs, es, est, t, raw, out) -> None:
     """Widen the bounds by the exact start-up transient of the filters.
 
@@ -641,9 +791,15 @@ def evaluate_expressions(
             dt = check_time(t)
             est = _estimator(method, tau, window, max_order, dt, arrs.model)
             gains = {k: est.noise_gain(k, dt) for k in range(0, max_order + 1)}
+            phis: dict[str, sp.Expr] = {}
+            if method == "filter":
+                # nonlinear terms free of derivatives are filtered as signals of their own
+                arrs, phis = _lti_form(arrs)
+                signals = {**signals, **_phi_samples(arrs.model, phis, signals)}
             samp = {}
             if method == "filter" and sampling_bound:
                 samp = sampling_bounds(arrs, t, signals, causal=sampling == "causal")
+                samp = {k: v for k, v in samp.items() if _needs_sampling(k, phis, arrs)}
             eps = sampling_inputs(arrs, list(samp))
             # the order-0 noise bounds scale by the estimator's own gain too (gains[0])
             es = compile_arrs(arrs, gains, params, extra, sampling=list(samp))
