@@ -49,6 +49,9 @@ from robots.scenarios import SCENARIOS
 from robots.system import ScaraSystem
 
 __all__ = [
+    "COMPLIANCE_DAMPING",
+    "COMPLIANCE_HUB",
+    "COMPLIANCE_JOINT",
     "COULOMB_JOINT",
     "EFFECTS",
     "FAMILIES",
@@ -97,17 +100,38 @@ MOTION_END = 6.5
 #: ``noise-gaussian`` and ``noise-laplace``, sensor noise with tails beyond the declared
 #: bounds (``simulate(noise=...)``: normal with sd b/2, Laplace with scale b/3; one level,
 #: 1); ``discrete``, the controllers run by a computer every ``level`` s, one sample of
-#: delay, the encoders read through the ADC at their resolution, the output held.
+#: delay, the encoders read through the ADC at their resolution, the output held;
+#: ``compliance``, a torsional spring (compliance ``level`` rad/(N m)) and damper between
+#: the gear and the link of joint :data:`COMPLIANCE_JOINT`, which the model takes as rigid.
 EFFECTS: dict[str, tuple[float, ...]] = {
     "payload": (0.05, 0.1, 0.2, 0.3, 0.5, 1.0),
     "coulomb": (0.01, 0.02, 0.05, 0.1, 0.2, 0.5),
     "noise-gaussian": (1.0,),
     "noise-laplace": (1.0,),
     "discrete": (0.001, 0.002, 0.005, 0.01),
+    "compliance": (1e-5, 1e-4, 3e-4, 1e-3, 3e-3, 1e-2),
 }
 
 #: The joint that gets the unmodelled Coulomb friction.
 COULOMB_JOINT = 2
+
+#: The joint that gets the unmodelled compliance (``compliance`` effect): a torsional spring
+#: and damper between the gear's output and the link, which the model takes as rigid.  The
+#: levels are the spring's compliance in rad/(N m): 1e-5 is a stiffness of 1e5 N m/rad, a
+#: stiff harmonic drive (catalogue torsional stiffness of the sizes 14 to 32: about 5e3 to
+#: 1e5 N m/rad, so 1e-5 to 2e-4 rad/(N m)); the larger levels are gears far softer than any
+#: of them, to find where alarms start.
+COMPLIANCE_JOINT = 2
+
+#: The compliant joint's damping as a time constant: ``d = COMPLIANCE_DAMPING / compliance``
+#: (N m s/rad), a loss of a few per cent of critical at the link (harmonic drives: 2 to 5 %
+#: of critical, from their hysteresis).
+COMPLIANCE_DAMPING = 2e-4
+
+#: Inertia of the gear's output flange and the link's hub (kg m^2), on the link's side of
+#: the spring.  The arm's I-field takes its causality from the links (rigid behind every
+#: gear); the hub keeps it so on the compliant joint too.
+COMPLIANCE_HUB = 1e-4
 
 _SYSTEMS: dict[str, ScaraSystem] = {}
 _PLANTS: dict[tuple[str, str], Any] = {}
@@ -388,6 +412,51 @@ def _coulomb_plant(system: ScaraSystem):
     return _PLANTS[key]
 
 
+def _compliant_plant(system: ScaraSystem):
+    """The SCARA with a torsional spring and damper between joint k's gear and its link.
+
+    The gear's output drives a 0-junction (one torque), which feeds the link's junction
+    ``jl<k>`` and a 1-junction of the relative speed carrying the spring ``Kc<k>`` (a C,
+    compliance in rad/(N m)) and the damper ``Dc<k>`` (N m s/rad) in parallel: the link
+    moves with the gear only through the spring.  The link's hub ``Jh<k>``
+    (:data:`COMPLIANCE_HUB`) sits on ``jl<k>``.  The motor speed sensor stays on the motor,
+    the encoder on the link.
+    """
+    key = (system.preset.name, "compliance")
+    if key not in _PLANTS:
+        from bondgraph import BondGraph, C, I, One, R, Simulator, Zero
+
+        k = COMPLIANCE_JOINT
+        rigid = scara_bond_graph(system.robot, system.preset.name, system.payload_range)
+        graph = BondGraph(f"{rigid.name}_compliant{k}")
+        for el in rigid:
+            graph.add(el)
+        gear, link = f"N{k}" if k != 4 else "S4", f"jl{k}"
+        for b in rigid.bonds:
+            if (b.tail, b.head) != (gear, link):
+                graph.connect(b.tail, b.head)
+        level = EFFECTS["compliance"][0]
+        for el in (
+            Zero(f"tc{k}"),
+            One(f"jc{k}"),
+            C(f"Kc{k}", level),
+            R(f"Dc{k}", COMPLIANCE_DAMPING / level),
+            I(f"Jh{k}", COMPLIANCE_HUB),
+        ):
+            graph.add(el)
+        for a, b in [
+            (gear, f"tc{k}"),
+            (f"tc{k}", link),
+            (f"tc{k}", f"jc{k}"),
+            (f"jc{k}", f"Kc{k}"),
+            (f"jc{k}", f"Dc{k}"),
+            (link, f"Jh{k}"),
+        ]:
+            graph.connect(a, b)
+        _PLANTS[key] = Simulator(graph)
+    return _PLANTS[key]
+
+
 def _discrete_controllers(system: ScaraSystem, period: float, payload: float) -> dict:
     from bondgraph.controllers import Discrete
 
@@ -429,6 +498,10 @@ class HonestWorker:
         elif effect == "coulomb":
             options["plant"] = _coulomb_plant(system)
             params[f"Fc{COULOMB_JOINT}"] = level
+        elif effect == "compliance":
+            options["plant"] = _compliant_plant(system)
+            params[f"Kc{COMPLIANCE_JOINT}"] = level
+            params[f"Dc{COMPLIANCE_JOINT}"] = COMPLIANCE_DAMPING / level
         elif effect.startswith("noise-"):
             options["noise"] = effect.removeprefix("noise-")
         elif effect == "discrete":
