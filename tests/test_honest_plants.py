@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+import sympy as sp
 from conftest import PAPER
 from scipy.linalg import expm
 from scipy.stats import norm
@@ -150,3 +151,65 @@ def test_noise_models_exceed_the_bound_as_often_as_derived(model, beyond):
 def test_an_unknown_noise_model_is_named(dc_motor):
     with pytest.raises(SimulationError, match="noise must be True, False or one of"):
         simulate(dc_motor, 0.1, {"U": 24.0}, noise="pink")
+
+
+# --- joint compliance: a spring and damper between joint 2's gear and its link -------------
+
+
+@pytest.fixture(scope="module")
+def compliant():
+    from robots.campaign import COMPLIANCE_DAMPING, _compliant_plant, scara_system
+
+    system = scara_system("paper")
+    plant = _compliant_plant(system)
+    c = 1e-3
+
+    def run(compliance=c, t_end=4.0):
+        params = {"Kc2": compliance, "Dc2": COMPLIANCE_DAMPING / compliance, "m_payload": 0.5}
+        return system.run(seed=0, t_end=t_end, params=params, plant=plant, noise=False)
+
+    return system, plant, run
+
+
+def test_the_spring_sits_between_the_gear_and_the_link(compliant):
+    """The gear's output speed omega2/N2 minus the link's q2' is the spring's deflection rate
+    (the simulator's state q_Kc2, differentiated here), and the spring and damper carry the
+    torque (q/c + d (omega2/N2 - q2')) that the link receives."""
+    system, _, run = compliant
+    r = run(t_end=4.0)
+    N2 = float(system.graph.parameters()[sp.Symbol("N2")])
+    rel = r.true["omega2"] / N2 - r.true_derivatives["q2"]
+    defl = r.states["q_Kc2"]
+    rate = np.gradient(defl, r.t)
+    inner = slice(5, -5)
+    assert np.max(np.abs(rel[inner] - rate[inner])) <= 1e-3 * np.max(np.abs(rel)) + 1e-9
+    assert np.max(np.abs(defl)) > 0  # joint 2 moves: the spring deflects
+
+
+def test_a_stiff_gear_is_the_rigid_joint_and_a_soft_one_is_seen_on_joint_2(compliant):
+    """At 1e-5 rad/(N m) the link follows the gear to the spring's deflection; at 1e-2 the
+    kinematic ARR of joint 2 (omega2/N2 - q2', the deflection rate) alarms, joint 1's not."""
+    system, _, run = compliant
+    stiff = run(1e-5)
+    rigid = system.run(seed=0, t_end=4.0, params={"m_payload": 0.5}, noise=False)
+    defl = stiff.states["q_Kc2"]
+    assert np.max(np.abs(stiff.true["q2"] - rigid.true["q2"])) <= 10 * np.max(np.abs(defl))
+    soft = run(1e-2)
+    ev = system.evaluate(soft)
+    fired = ev.fired()
+    arr6 = [a.name for a in system.arrs if set(a.signals) == {"omega2", "q2"}]
+    assert len(arr6) == 1 and fired[arr6[0]]
+    arr5 = next(a.name for a in system.arrs if set(a.signals) == {"omega1", "q1"})
+    assert not fired[arr5]
+
+
+def test_compliance_is_an_effect_of_the_honest_study():
+    from robots.campaign import EFFECTS, honest_specs
+
+    assert EFFECTS["compliance"] == tuple(sorted(EFFECTS["compliance"]))
+    specs = honest_specs(1, effects={"compliance": (1e-5, 1e-2)})
+    assert [(s.effect, s.level, s.to_row()["inside"]) for s in specs] == [
+        ("none", None, True),
+        ("compliance", 1e-5, False),
+        ("compliance", 1e-2, False),
+    ]
