@@ -591,11 +591,7 @@ def derive_arrs(bg: BondGraph, *, bounds: str = "exact") -> ARRSet:
     caus = assign_causality(bg, "derivative")
     prop = caus.propagation
     params = bg.parameters()
-    positive = {
-        s: sp.Dummy(s.name, positive=True)
-        for s, v in params.items()
-        if isinstance(v, Uncertain | float | int) and float(getattr(v, "nominal", v)) > 0
-    }
+    positive = _positive_parameters(params)
     bounded = {s.name: s.bound for s in sensors if s.bound}
     sensor_names = {s.name for s in sensors}
     namer = graph_namer(bg)
@@ -655,6 +651,15 @@ def derive_arrs(bg: BondGraph, *, bounds: str = "exact") -> ARRSet:
         object.__setattr__(a, "sensitive_to", result.signature.sensitive_to(a.name))
         result.arrs[i] = a
     return result
+
+
+def _positive_parameters(params: Mapping[sp.Symbol, object]) -> dict[sp.Symbol, sp.Symbol]:
+    """A positive dummy for every parameter with a positive (nominal) value, to simplify |.|."""
+    return {
+        s: sp.Dummy(s.name, positive=True)
+        for s, v in params.items()
+        if isinstance(v, Uncertain | float | int) and float(getattr(v, "nominal", v)) > 0
+    }
 
 
 def _nominal_values(r: sp.Expr, params: Mapping[sp.Symbol, object]) -> dict[sp.Symbol, float]:

@@ -575,21 +575,17 @@ def _lti_form(arrs: ARRSet):
     if "form" in cache:
         return cache["form"]
     from bondgraph.arr import (
+        _positive_parameters,
         _power_base,
         _power_deviation,
         _robust,
         _SensorBox,
         graph_namer,
     )
-    from bondgraph.uncertainty import Uncertain
 
     bg = arrs.graph
     params = bg.parameters()
-    positive = {
-        s: sp.Dummy(s.name, positive=True)
-        for s, v in params.items()
-        if isinstance(v, Uncertain | float | int) and float(getattr(v, "nominal", v)) > 0
-    }
+    positive = _positive_parameters(params)
     sensors = bg.of_type(_sensor_type())
     bounded = {x.name: x.bound for x in sensors if x.bound}
     taken = set(bg.elements) | {x.name for x in params} | {n for a in arrs for n in a.signals}

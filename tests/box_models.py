@@ -305,6 +305,11 @@ def box_check(model: BoxModel, points: Sequence[Mapping[str, float]], *, skip: i
     return ratios, alarms
 
 
+#: the tanks' pump, slowly varying, and their initial levels (tank 1 above tank 2)
+TANKS_INPUT = {"Qp": 1e-4 * (1 + sp.sin(0.05 * t) / 2)}
+TANKS_X0 = {"q_C1": 0.05 * 2.0, "q_C2": 0.05 * 1.0}
+
+
 def _chirp(amplitude: float) -> sp.Expr:
     """A sweep from 1 Hz up: every signal changes sign, so every vertex is the worst somewhere."""
     return amplitude * sp.sin(2 * sp.pi * (1 + 8 * t) * t)
@@ -325,18 +330,18 @@ MODELS: dict[str, BoxModel] = {
         BoxModel(
             "two_tanks",
             two_tanks,
-            {"Qp": 1e-4 * (1 + sp.sin(0.05 * t) / 2)},
+            TANKS_INPUT,
             60.0,
             5.0,
-            x0={"q_C1": 0.05 * 2.0, "q_C2": 0.05 * 1.0},
+            x0=TANKS_X0,
         ),
         BoxModel(
             "two_tanks_levels",
             lambda: two_tanks(outlet_sensor=False),
-            {"Qp": 1e-4 * (1 + sp.sin(0.05 * t) / 2)},
+            TANKS_INPUT,
             60.0,
             5.0,
-            x0={"q_C1": 0.05 * 2.0, "q_C2": 0.05 * 1.0},
+            x0=TANKS_X0,
         ),
         BoxModel("rlc", rlc, {}, 0.05, 2000.0),
         BoxModel("crank", crank, {"T": _chirp(0.5)}, 0.25, 400.0),
@@ -370,18 +375,18 @@ SENSOR_MODELS: dict[str, BoxModel] = {
         BoxModel(
             "two_tanks_sensors",
             lambda: two_tanks(sensor_bounds={"p1": 0.01, "p2": 0.01, "Qo": 1e-6}),
-            {"Qp": 1e-4 * (1 + sp.sin(0.05 * t) / 2)},
+            TANKS_INPUT,
             60.0,
             5.0,
-            x0={"q_C1": 0.05 * 2.0, "q_C2": 0.05 * 1.0},
+            x0=TANKS_X0,
         ),
         BoxModel(
             "two_tanks_levels_sensors",
             lambda: two_tanks(outlet_sensor=False, sensor_bounds={"p1": 0.01, "p2": 0.01}),
-            {"Qp": 1e-4 * (1 + sp.sin(0.05 * t) / 2)},
+            TANKS_INPUT,
             60.0,
             5.0,
-            x0={"q_C1": 0.05 * 2.0, "q_C2": 0.05 * 1.0},
+            x0=TANKS_X0,
         ),
         BoxModel("rlc_sensors", lambda: rlc({"i": 0.005, "v": 0.02}), {}, 0.05, 2000.0),
         BoxModel(
