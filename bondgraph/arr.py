@@ -862,7 +862,10 @@ class _SensorBox:
                 cands.append(_positive(e.xreplace(dums), self.positive).xreplace(back))
             if not _signal_atoms(e):  # the worst vertex by its number
                 nums = {k: sp.Float(v) for k, v in self.values.items()}
-                return max(cands, key=lambda c: float(c.xreplace(nums).xreplace(nums)))
+                try:
+                    return max(cands, key=lambda c: float(c.xreplace(nums).xreplace(nums)))
+                except TypeError:  # a symbol without a number: every vertex
+                    pass
             return Max(*cands)
         if not _signal_atoms(e):
             fixed = {s: sp.Float(self.values[s]) for s in e.free_symbols - set(ps)}
