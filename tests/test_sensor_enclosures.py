@@ -168,3 +168,24 @@ def test_the_nominal_first_order_sensor_term_is_exceeded_where_the_new_one_holds
     assert ratios[..., j].max() <= 1.0 + ALARM_RTOL
     old_a = a["ARR1"] - (new_num - old_meas)
     assert np.max(np.abs(r["ARR1"]) / old_a) > 1.0 + 1e-4
+
+
+def test_the_scara_payload_in_a_sensor_term_takes_its_worst_value():
+    """ARR12 (the quill): the speed's derivative error multiplies the reflected inertia
+    Jm4 N4 S4 + (m_payload + 1)/(N4 S4); over the box, Jm4 at 0.06 and the payload at the
+    top of its range, 1 kg (the former term took the nominal 0.03 and 0.5 kg)."""
+    from robots.system import ScaraSystem
+
+    arr = ScaraSystem("paper").arrs["ARR12"]
+    (z,) = [
+        s
+        for s, m in arr.bounds.items()
+        if isinstance(m, SensorBound) and (m.sensor, m.order) == ("omega4", 1)
+    ]
+    coeff = float(sp.expand(arr.threshold).coeff(z).xreplace(arr.values).xreplace(arr.values))
+    N4, S4 = 30.0, 2 * np.pi / 0.2  # the gear and the screw's ratio (2 pi / lead, 0.2 m)
+    assert coeff == pytest.approx(0.06 * N4 * S4 + (1.0 + 1.0) / (N4 * S4), rel=1e-12)
+    nominal = 0.03 * N4 * S4 + (0.5 + 1.0) / (N4 * S4)
+    assert abs(float(arr.measurement_terms[("omega4", 1)].xreplace(arr.values))) == (
+        pytest.approx(nominal, rel=1e-12)
+    )
