@@ -740,6 +740,7 @@ def evaluate_expressions(
     startup_bound: bool = True,
     sampling_bound: bool = True,
     sampling: str = "causal",
+    commute: bool = True,
 ) -> tuple[np.ndarray, dict[str, np.ndarray], str]:
     """The compiled ARR set (and ``extra`` expressions of the same signals) on data.
 
@@ -749,6 +750,10 @@ def evaluate_expressions(
     start-up term and the exact signals' interpolation bound (:func:`sampling_bounds`), to
     see what they add; ``sampling`` is ``"causal"`` (the default: at each sample, from the
     samples up to it) or ``"offline"`` (one bound per signal from the whole record).
+    ``commute`` (method ``"filter"``): filter each derivative-free nonlinear term of an ARR
+    as a signal of its own, so that the filter commutes with the ARR (the default); False
+    evaluates the ARRs as derived, the law applied to the filtered signals, as generated
+    code does.
     """
     if sampling not in ("causal", "offline"):
         raise DataError(f"sampling must be 'causal' or 'offline', got {sampling!r}")
@@ -788,7 +793,7 @@ def evaluate_expressions(
             est = _estimator(method, tau, window, max_order, dt, arrs.model)
             gains = {k: est.noise_gain(k, dt) for k in range(0, max_order + 1)}
             phis: dict[str, sp.Expr] = {}
-            if method == "filter":
+            if method == "filter" and commute:
                 # nonlinear terms free of derivatives are filtered as signals of their own
                 arrs, phis = _lti_form(arrs)
                 signals = {**signals, **_phi_samples(arrs.model, phis, signals)}
@@ -840,6 +845,7 @@ def evaluate(
     window: int | None = None,
     params: Mapping[str, float] | None = None,
     sampling: str = "causal",
+    commute: bool = True,
 ) -> Evaluation:
     """Evaluate every ARR of ``arrs`` on sampled data.
 
@@ -866,6 +872,11 @@ def evaluate(
         How the interpolation bound of exact signals is estimated (``"filter"``, see
         :func:`sampling_bounds`): from the samples up to each one (the default, as online),
         or one number per signal from the whole record.
+    commute : bool
+        With ``"filter"``: filter every derivative-free nonlinear term of an ARR as a
+        signal of its own, so that the filter commutes with the ARR (the default;
+        docs/thresholds.md, section 5); False applies the laws to the filtered signals, as
+        generated code does.
 
     Returns
     -------
@@ -886,6 +897,7 @@ def evaluate(
         window=window,
         params=params,
         sampling=sampling,
+        commute=commute,
     )
     names = arrs.names
     return Evaluation(

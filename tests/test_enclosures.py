@@ -337,7 +337,8 @@ def test_vertex_thresholds_in_generated_c_and_python(tmp_path):
     eps = sampling_inputs(arrs, list(samp))
     raw = {**run.signals(), **{eps[s]: np.full(run.t.shape, v) for s, v in samp.items()}}
     ins = [np.ascontiguousarray(raw[s], dtype=float) for s in es.signals]
-    ev = arrs.evaluate(run, method="filter", sampling="offline")
+    # generated code applies the laws to the filtered signals: evaluate() the same way
+    ev = arrs.evaluate(run, method="filter", sampling="offline", commute=False)
     dt = 1.0 / model.rate
 
     (path,) = codegen.write_target("python", es, tmp_path, estimator=est)

@@ -69,7 +69,7 @@ def test_specs_draw_the_payload_over_its_whole_range():
 
 @pytest.mark.parametrize(
     ("kwargs", "match"),
-    [({"effects": {"compliance": (1.0,)}}, "compliance"), ({"runs": 0}, "runs per cell")],
+    [({"effects": {"backlash": (1.0,)}}, "backlash"), ({"runs": 0}, "runs per cell")],
 )
 def test_bad_study_options_are_errors(kwargs, match):
     args = {"runs": 2, **kwargs}
