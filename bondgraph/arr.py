@@ -782,10 +782,10 @@ def _power_base(h: sp.Expr) -> tuple[sp.Expr, sp.Expr, bool] | None:
             b, power = f.base.args[0], power + f.exp
         elif isinstance(f, sp.Pow) and f.exp.is_Integer:
             b, power, flips = f.base, power + f.exp, flips + int(f.exp)
-        elif isinstance(f, sp.Pow | sp.Function):
-            return None
+        elif isinstance(f, sp.core.function.AppliedUndef | sp.Derivative | sp.Add):
+            b, power, flips = f, power + 1, flips + 1  # a signal or a combination
         else:
-            b, power, flips = f, power + 1, flips + 1
+            return None  # another function of the signals (cos, exp...)
         if base is not None and b != base:
             return None
         base = b
