@@ -34,6 +34,7 @@ Examples
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -386,27 +387,48 @@ def _sampling_term(arrs: ARRSet, arr, samp: Mapping[str, str], gains: Mapping[in
     return term
 
 
-def sampling_bounds(arrs: ARRSet, t: np.ndarray, signals: Mapping[str, np.ndarray]) -> dict:
+def sampling_bounds(
+    arrs: ARRSet,
+    t: np.ndarray,
+    signals: Mapping[str, np.ndarray],
+    *,
+    causal: bool = True,
+) -> dict:
     """Interpolation error bounds of the exact signals' samples, from their second differences.
 
     The derivative filter acts on the piecewise-linear interpolation of the samples; a
     signal y differs from it by at most ``dt**2 / 8 max|y''|`` between samples.  With exact
     sensors nothing else covers that error, and where a run starts from rest it is as
-    large as the thresholds themselves.  ``max|y''| dt**2`` is estimated by the largest
-    second difference of the samples, times :data:`SAMPLING_SAFETY`: an estimate from the
-    data (y'' assumed not to grow more than that factor between samples), not a guarantee.
-    Sensors with an error bound get none: their declared bound must cover it.
+    large as the thresholds themselves.  ``max|y''| dt**2`` is estimated from second
+    differences of the samples, times :data:`SAMPLING_SAFETY`: an estimate from the data,
+    not a guarantee.  Sensors with an error bound get none: their declared bound must cover
+    it.
+
+    ``causal=True`` (the default): at sample n, the largest *backward* second difference
+    ``y[m] - 2 y[m-1] + y[m-2]`` over ``2 <= m <= n``.  Each is ``dt**2 y''`` somewhere in
+    its two intervals, the last of which ends at sample m; the assumption is that y''
+    changes by less than the factor :data:`SAMPLING_SAFETY` over two samples.  The running
+    maximum covers every past interval, which the filtered residual at n still remembers.
+    At sample 0 the filters are in their steady start and no interval has entered (0); the
+    first interval's bound is the first second difference, known one sample late (at
+    sample 2).  ``causal=False``: the offline estimate, one number per signal from the
+    largest centred second difference over the whole record (it reads samples after n).
 
     Returns
     -------
-    dict of str to float
-        The bound per signal (inputs and exact sensors that the ARRs read), zeros left out.
+    dict of str to ndarray or float
+        The bound per signal (inputs and exact sensors that the ARRs read), zeros left out:
+        an array of one bound per sample (causal) or one float (offline).
 
     Examples
     --------
     >>> from bondgraph.examples.dc_motor import dc_motor_joint
     >>> tt = np.arange(5) * 0.1
-    >>> b = sampling_bounds(dc_motor_joint().arrs(), tt, {"U": tt**2, "i": 0 * tt, "omega": tt})
+    >>> arrs = dc_motor_joint().arrs()
+    >>> b = sampling_bounds(arrs, tt, {"U": tt**2, "i": 0 * tt, "omega": tt})
+    >>> {k: np.round(v, 6).tolist() for k, v in b.items()}
+    {'U': [0.0, 0.005, 0.005, 0.005, 0.005]}
+    >>> b = sampling_bounds(arrs, tt, {"U": tt**2, "i": 0 * tt, "omega": tt}, causal=False)
     >>> {k: round(v, 6) for k, v in b.items()}
     {'U': 0.005}
     """
@@ -417,8 +439,17 @@ def sampling_bounds(arrs: ARRSet, t: np.ndarray, signals: Mapping[str, np.ndarra
         y = np.asarray(signals.get(name, 0.0), dtype=float)
         if y.ndim == 0 or y.shape[0] < 3:
             continue
+        floor = 64 * np.finfo(float).eps * float(np.max(np.abs(y)))  # rounding
+        if causal:
+            d2 = np.zeros_like(y)
+            d2[2:] = np.abs(y[2:] - 2 * y[1:-1] + y[:-2])  # backward: samples m-2, m-1, m
+            d2[1] = d2[2]  # the first interval: known one sample late (docstring)
+            eps = SAMPLING_SAFETY * np.maximum.accumulate(d2) / 8.0
+            if eps[-1] > floor:
+                out[name] = np.where(eps > floor, eps, 0.0)
+            continue
         eps = SAMPLING_SAFETY * float(np.max(np.abs(np.diff(y, 2)))) / 8.0
-        if eps > 64 * np.finfo(float).eps * float(np.max(np.abs(y))):  # above rounding
+        if eps > floor:
             out[name] = eps
     return out
 
@@ -523,6 +554,151 @@ def _split_data(arrs: ARRSet, data):
     return t, signals, None, None
 
 
+def _lti_form(arrs: ARRSet):
+    """The ARR set with the derivative-free nonlinear terms as signals of their own.
+
+    The filter commutes with an ARR linear time-invariant in its signals.  A term ``c(theta)
+    h(y)`` nonlinear in the signals but free of derivatives (the tanks' ``Cd12 sign(p1 -
+    p2) sqrt|p1 - p2|``) becomes ``c(theta) phi(t)`` with ``phi = h(y)`` computed on the raw
+    samples and then filtered like a signal: ``F[c h(y)] = c F[phi]`` exactly.  Where the
+    ARR is then linear time-invariant, its bounds are derived again on the new residual
+    (the parameter part with phi as a signal; the sensor part of h as the raw bound
+    ``sup|c| |h(y_m) - h(y)|`` fed as a signal ``phi_dev``, whose filtered value bounds the
+    filtered error since the filter's impulse response is positive).  Any other ARR (a
+    nonlinear term holding a derivative: the SCARA's M(q) q'') is kept as it is
+    (docs/thresholds.md, section 5).
+
+    Returns ``(arrs_f, phis)``: the ARR set to compile and, per new signal, its expression
+    in the original signals (numbers put in).
+    """
+    cache = arrs.__dict__.setdefault("_lti", {})
+    if "form" in cache:
+        return cache["form"]
+    from bondgraph.arr import (
+        _positive_parameters,
+        _power_base,
+        _power_deviation,
+        _robust,
+        _SensorBox,
+        graph_namer,
+    )
+
+    bg = arrs.graph
+    params = bg.parameters()
+    positive = _positive_parameters(params)
+    sensors = bg.of_type(_sensor_type())
+    bounded = {x.name: x.bound for x in sensors if x.bound}
+    taken = set(bg.elements) | {x.name for x in params} | {n for a in arrs for n in a.signals}
+    namer = graph_namer(bg)
+    phis: dict[str, sp.Expr] = {}
+    out = []
+
+    def new_name(base):
+        name, k = base, 2
+        while name in taken:
+            name, k = f"{base}_{k}", k + 1
+        taken.add(name)
+        return name
+
+    for a in arrs:
+        split = []  # (c(theta), h(y)) per term of the expanded residual
+        for term in sp.Add.make_args(sp.expand(a.residual)):
+            atoms = list(_signal_atoms(term).values())
+            split.append(term.as_independent(*atoms, as_Add=False) if atoms else (term, 1))
+        nonlinear = {h for _, h in split if h != 1 and h not in _signal_atoms(h).values()}
+        if not nonlinear or any(
+            isinstance(x, sp.Derivative) for h in nonlinear for x in _signal_atoms(h).values()
+        ):
+            out.append(a)  # LTI already, or a nonlinear term holds a derivative
+            continue
+        values = dict(a.values)
+        zetas = {}
+        for (sig, order), atom in _signal_atoms(a.residual).items():
+            if sig in bounded and order == 0:
+                zetas[atom] = namer.zeta(sig, 0)
+                values[zetas[atom]] = bounded[sig]
+        box = _SensorBox(params, positive, zetas, namer, values)
+        nums = {k: sp.Float(v) for k, v in values.items()}
+        swap, extra, mine = {}, sp.S.Zero, {}
+        for h in sorted(nonlinear, key=sp.default_sort_key):
+            name = new_name(f"phi{len(phis) + len(mine) + 1}")
+            swap[h] = sp.Function(name)(t_sym)
+            mine[name] = h
+            if not any(x in zetas for x in _signal_atoms(h).values()):
+                continue
+            shape = _power_base(h)
+            x = shape[0] if shape else None
+            coeffs = {v: _real_diff(x, v) for v in _signal_atoms(x).values()} if shape else {}
+            if shape and all(k.is_number for k in coeffs.values()):
+                dev = _power_deviation(x, shape[1], shape[2], box.spread(coeffs))
+            else:
+                dev = box.deviation(h)
+            sup = box.sup(sp.Add(*[c for c, g in split if g == h]))
+            if dev is None or sup is None:
+                break
+            dname = new_name(f"{name}_dev")
+            mine[dname] = dev.xreplace(nums).xreplace(nums)
+            extra += sup * sp.Function(dname)(t_sym)
+        else:
+            r2 = sp.Add(*[c * swap.get(h, h) for c, h in split])
+            b = _robust(
+                a.name, a.junction, r2, params, positive, bounded, set(a.support), namer, bg
+            )
+            values.update(b.values)
+            out.append(
+                dataclasses.replace(
+                    b,
+                    threshold=b.threshold + extra,
+                    threshold_low=b.threshold_low - extra,
+                    threshold_high=b.threshold_high + extra,
+                    values=values,
+                )
+            )
+            phis.update(mine)
+            continue
+        out.append(a)  # no bound of the sensor error of a nonlinear term: as it is
+    if phis:
+        lti = ARRSet(
+            arrs.model, out, arrs.unmonitored, arrs.non_redundant_sensors, arrs.causality, bg
+        )
+        form = (lti, phis)
+    else:
+        form = (arrs, phis)
+    cache["form"] = form
+    return form
+
+
+def _phi_samples(model: str, phis: Mapping[str, sp.Expr], signals) -> dict[str, np.ndarray]:
+    """The raw samples of each new signal of :func:`_lti_form` from the data's signals."""
+    out = {}
+    for name, expr in phis.items():
+        atoms = _signal_atoms(expr)
+        syms = {a: sp.Dummy(n) for (n, _), a in atoms.items()}
+        missing = sorted(n for n, _ in atoms if n not in signals)
+        if missing:
+            raise DataError(f"{model}: signal {missing[0]!r} is missing from the data")
+        f = sp.lambdify(list(syms.values()), expr.xreplace(syms), "numpy")
+        args = [np.asarray(signals[n], dtype=float) for (n, _) in atoms]
+        with np.errstate(all="ignore"):
+            v = np.asarray(f(*args), dtype=float)
+        out[name] = np.broadcast_to(v, args[0].shape).copy()
+    return out
+
+
+def _needs_sampling(name: str, phis: Mapping[str, sp.Expr], arrs: ARRSet) -> bool:
+    """A signal's interpolation bound enters unless a sensor bound covers it.
+
+    A new signal ``phi`` of :func:`_lti_form` needs one when it reads a signal without an
+    error bound; its ``phi_dev`` (a bound, not a signal) never does.
+    """
+    if name not in phis:
+        return True
+    if any(name == f"{p}_dev" for p in phis):
+        return False
+    bounded = {x.name for x in arrs.graph.of_type(_sensor_type()) if x.bound}
+    return any(n not in bounded for n, _ in _signal_atoms(phis[name]))
+
+
 def _add_startup_bound(arrs, es, est, t, raw, out) -> None:
     """Widen the bounds by the exact start-up transient of the filters.
 
@@ -563,6 +739,8 @@ def evaluate_expressions(
     extra: Mapping[str, sp.Expr] | None = None,
     startup_bound: bool = True,
     sampling_bound: bool = True,
+    sampling: str = "causal",
+    commute: bool = True,
 ) -> tuple[np.ndarray, dict[str, np.ndarray], str]:
     """The compiled ARR set (and ``extra`` expressions of the same signals) on data.
 
@@ -570,8 +748,15 @@ def evaluate_expressions(
     the samples' length, and the method used.  Parameters as :func:`evaluate`;
     ``startup_bound`` and ``sampling_bound`` (method ``"filter"``) switch off the filters'
     start-up term and the exact signals' interpolation bound (:func:`sampling_bounds`), to
-    see what they add.
+    see what they add; ``sampling`` is ``"causal"`` (the default: at each sample, from the
+    samples up to it) or ``"offline"`` (one bound per signal from the whole record).
+    ``commute`` (method ``"filter"``): filter each derivative-free nonlinear term of an ARR
+    as a signal of its own, so that the filter commutes with the ARR (the default); False
+    evaluates the ARRs as derived, the law applied to the filtered signals, as generated
+    code does.
     """
+    if sampling not in ("causal", "offline"):
+        raise DataError(f"sampling must be 'causal' or 'offline', got {sampling!r}")
     if method not in (*METHODS, "auto"):
         raise DataError(f"unknown evaluation method {method!r}: use one of {METHODS}")
     t, signals, exact_d, run = _split_data(arrs, data)
@@ -607,9 +792,15 @@ def evaluate_expressions(
             dt = check_time(t)
             est = _estimator(method, tau, window, max_order, dt, arrs.model)
             gains = {k: est.noise_gain(k, dt) for k in range(0, max_order + 1)}
+            phis: dict[str, sp.Expr] = {}
+            if method == "filter" and commute:
+                # nonlinear terms free of derivatives are filtered as signals of their own
+                arrs, phis = _lti_form(arrs)
+                signals = {**signals, **_phi_samples(arrs.model, phis, signals)}
             samp = {}
             if method == "filter" and sampling_bound:
-                samp = sampling_bounds(arrs, t, signals)
+                samp = sampling_bounds(arrs, t, signals, causal=sampling == "causal")
+                samp = {k: v for k, v in samp.items() if _needs_sampling(k, phis, arrs)}
             eps = sampling_inputs(arrs, list(samp))
             # the order-0 noise bounds scale by the estimator's own gain too (gains[0])
             es = compile_arrs(arrs, gains, params, extra, sampling=list(samp))
@@ -619,6 +810,10 @@ def evaluate_expressions(
                     raise DataError(f"{arrs.model}: signal {sname!r} is missing from the data")
                 raw.setdefault(sname, signals.get(sname))
             feed = filtered_signals(es, t, raw, est)
+            # a bound is not a signal: the filter would delay a growing one (a constant one
+            # passes unchanged, as in generated code, which takes constant bounds)
+            for name in eps.values():
+                feed[es.signals[name][0].name] = raw[name]
         out = dict(es.compile()(feed))
         if method == "filter" and startup_bound:
             _add_startup_bound(arrs, es, est, t, raw, out)
@@ -649,6 +844,8 @@ def evaluate(
     tau: float | None = None,
     window: int | None = None,
     params: Mapping[str, float] | None = None,
+    sampling: str = "causal",
+    commute: bool = True,
 ) -> Evaluation:
     """Evaluate every ARR of ``arrs`` on sampled data.
 
@@ -671,6 +868,15 @@ def evaluate(
         Window length of the Savitzky-Golay smoother (``"savgol"``).
     params : mapping, optional
         Parameter values overriding the nominal ones.
+    sampling : {"causal", "offline"}
+        How the interpolation bound of exact signals is estimated (``"filter"``, see
+        :func:`sampling_bounds`): from the samples up to each one (the default, as online),
+        or one number per signal from the whole record.
+    commute : bool
+        With ``"filter"``: filter every derivative-free nonlinear term of an ARR as a
+        signal of its own, so that the filter commutes with the ARR (the default;
+        docs/thresholds.md, section 5); False applies the laws to the filtered signals, as
+        generated code does.
 
     Returns
     -------
@@ -690,6 +896,8 @@ def evaluate(
         tau=tau,
         window=window,
         params=params,
+        sampling=sampling,
+        commute=commute,
     )
     names = arrs.names
     return Evaluation(

@@ -290,7 +290,8 @@ def test_sensors_named_i_and_i_d1_keep_their_own_bounds():
                 assert s != z_i_d1
     assert meanings[ParameterBound(("R1",), sp.Symbol("R1"))].name == "Delta_R1"
     # numerically, by hand, with the filter's gain g1 = 2/(e tau) on derivative noise:
-    # U - R1 i - L1 di/dt has a = 0.1 |F i| + 0.01 R1 + 0.01 g1 L1; i - i_d1 has 0.01 + 0.2
+    # U - R1 i - L1 di/dt has a = 0.1 |F i| + 0.01 (R1 + 0.1) + 0.01 g1 L1 (the current's
+    # error multiplied by the true R1, at worst 2.1); i - i_d1 has 0.01 + 0.2
     run = simulate(bg, 0.5, {"U": 2.0 * sp.sin(10 * t)}, 1000.0, seed=0)
     _, out, _ = evaluate_expressions(
         arrs, run, method="filter", tau=0.01, startup_bound=False, sampling_bound=False
@@ -298,7 +299,7 @@ def test_sensors_named_i_and_i_d1_keep_their_own_bounds():
     g1 = 2 / (np.e * 0.01)
     filt_i = StateVariableFilter(0.01, 2).derivatives(run.t, run.measured["i"], 0)[0]
     hand = {
-        frozenset({"U", "i"}): 0.1 * np.abs(filt_i) + 0.01 * 2.0 + 0.01 * g1 * 0.5,
+        frozenset({"U", "i"}): 0.1 * np.abs(filt_i) + 0.01 * (2.0 + 0.1) + 0.01 * g1 * 0.5,
         frozenset({"i", "i_d1"}): np.full(run.t.shape, 0.21),
     }
     assert {frozenset(a.signals) for a in arrs} == set(hand)
@@ -330,12 +331,14 @@ def test_vertex_thresholds_in_generated_c_and_python(tmp_path):
     assert any(a.threshold.has(sp.Max) and a.threshold_low.has(sp.Min) for a in arrs)
     run = model.simulator.run(model.t_end, model.inputs, model.rate, seed=0)
     est = StateVariableFilter(0.025, 2)  # 10 sample periods at 400 Hz, the default
-    samp = sampling_bounds(arrs, run.t, run.signals())
+    # generated code filters its raw inputs: it takes a constant bound (the offline one)
+    samp = sampling_bounds(arrs, run.t, run.signals(), causal=False)
     es = compile_arrs(arrs, {k: est.noise_gain(k) for k in range(2)}, sampling=list(samp))
     eps = sampling_inputs(arrs, list(samp))
     raw = {**run.signals(), **{eps[s]: np.full(run.t.shape, v) for s, v in samp.items()}}
     ins = [np.ascontiguousarray(raw[s], dtype=float) for s in es.signals]
-    ev = arrs.evaluate(run, method="filter")
+    # generated code applies the laws to the filtered signals: evaluate() the same way
+    ev = arrs.evaluate(run, method="filter", sampling="offline", commute=False)
     dt = 1.0 / model.rate
 
     (path,) = codegen.write_target("python", es, tmp_path, estimator=est)
