@@ -185,8 +185,16 @@ def test_no_false_alarm_anywhere_in_the_declared_range(system):
     assert max(worst.values()) < 1.0
 
 
+#: A payload beyond the declared 0..1 kg.  On the paper preset the sensor terms, with Jm4 at
+#: the top of its box (0.03 +- 0.03: the filtered speed derivative's error counts twice),
+#: hold 1.5 kg inside ARR12's band (max |r|/a 0.87 measured): the first payload it sees is
+#: about 1.7 kg (1.8 kg gives 1.09), so the paper case is tried at 2 kg.
+HEAVY = {"paper": 2.0, "catalog": 1.5}
+
+
 def test_a_payload_beyond_the_range_alarms_and_is_diagnosed_honestly(system):
-    heavy = ScaraSystem(system.preset.name, payload=1.5)
+    mass = HEAVY[system.preset.name]
+    heavy = ScaraSystem(system.preset.name, payload=mass)
     heavy.__dict__["arrs"] = system.arrs  # the same model: share the compiled pieces
     heavy.__dict__["simulator"] = system.simulator
     run = heavy.run(seed=0)
@@ -196,6 +204,7 @@ def test_a_payload_beyond_the_range_alarms_and_is_diagnosed_honestly(system):
     assert d.status in ("ambiguous", "isolated", "unexplained")
     consistent = {c.fault: c.estimate for c in d.consistent}
     # the excess over the nominal 0.5 kg, in kg, or as a force on the quill, in N
-    assert consistent[PAYLOAD] == pytest.approx(1.0, abs=0.01)
-    assert consistent["G4"] == pytest.approx(1.0 * GRAVITY, rel=0.01)
+    excess = mass - 0.5  # over the nominal 0.5 kg
+    assert consistent[PAYLOAD] == pytest.approx(excess, abs=0.01)
+    assert consistent["G4"] == pytest.approx(excess * GRAVITY, rel=0.01)
     assert d.status != "isolated" or d.consistent[0].fault in (PAYLOAD, "G4")

@@ -70,15 +70,17 @@ def test_a_small_current_bias_is_ambiguous_not_wrong(paper):
 
 
 def test_a_weaker_motor_constant_is_not_misnamed(paper):
-    # K1 -20 % at 3 s, joint 1 at rest: it shows when joint 1 moves (onset estimated then);
-    # K1 i1 in ARR9 and fm1 omega1 are close to proportional there: ambiguous, K1 first
-    d = _diagnose(paper, ParameterChange("K1", factor=0.8, at=3.0))
+    # K1 -25 % at 3 s, joint 1 at rest: it shows when joint 1 moves (onset estimated then);
+    # K1 i1 in ARR9 and fm1 omega1 are close to proportional there: ambiguous, K1 first.
+    # (-20 % stays inside ARR9's band, max |r|/a 0.95, since the sensor terms take Jm1 at
+    # the top of its box: the filtered speed derivative's error counts twice there.)
+    d = _diagnose(paper, ParameterChange("K1", factor=0.75, at=3.0))
     names = [c.fault for c in d.consistent]
     assert d.status in ("isolated", "ambiguous") and "K1" in names
     if d.status == "isolated":
         assert d.isolated == ["K1"]
     best = next(c for c in d.consistent if c.fault == "K1")
-    assert best.estimate == pytest.approx(-0.2 * 0.043, rel=5e-3)  # measured 1.7e-3
+    assert best.estimate == pytest.approx(-0.25 * 0.043, rel=5e-3)
     assert d.onset_estimate >= 3.0  # dated when visible, never before the fault
 
 
