@@ -64,7 +64,7 @@ import sympy as sp
 from bondgraph.arr import ARRSet
 from bondgraph.elements import GY, TF, C, I, R, Source, signal
 from bondgraph.errors import DataError, DerivationError
-from bondgraph.evaluation import Evaluation, evaluate_expressions
+from bondgraph.evaluation import Evaluation, derivative_estimator, evaluate_expressions
 
 __all__ = [
     "Candidate",
@@ -492,8 +492,6 @@ class Diagnoser:
 
     # --------------------------------------------------------------------- evaluation
     def _evaluate(self, data) -> tuple[Evaluation, dict[str, np.ndarray], float]:
-        from bondgraph.evaluation import _estimator, _orders
-
         t, out, method = evaluate_expressions(
             self.arrs, data, method=self.method, tau=self.tau, params=self.params,
             extra=self._extra,
@@ -508,10 +506,10 @@ class Diagnoser:
             method=method,
         )
         est = None
-        max_order = max((k for a in self.arrs for (_, k) in _orders(a.residual)), default=0)
+        max_order = max((k for a in self.arrs for k in a.derivative_orders.values()), default=0)
         if method != "exact":
             dt = float(t[1] - t[0]) if len(t) > 1 else 1.0
-            est = _estimator(method, self.tau, None, max_order, dt, self.arrs.model)
+            est = derivative_estimator(method, self.tau, None, max_order, dt, self.arrs.model)
         steps = _step_responses(est, t, max_order)
         length = len(steps["data"][0])
         settle = float(t[min(len(t) - 1, length)] - t[0]) if est is not None else 0.0

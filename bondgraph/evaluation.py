@@ -37,13 +37,29 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import sympy as sp
 
-from bondgraph.arr import ARRSet, SensorBound, _positive, _real_diff, _signal_atoms
+from bondgraph.bounds import (
+    SensorBox,
+    power_base,
+    power_deviation,
+    range_of,
+    robust_arr,
+)
 from bondgraph.elements import t as t_sym
 from bondgraph.errors import DataError
+from bondgraph.symbols import (
+    SensorBound,
+    graph_namer,
+    positive_abs,
+    positive_parameters,
+    real_diff,
+    signal_atoms,
+)
+from bondgraph.uncertainty import Uncertain
 from codegen.errors import CodegenError
 from codegen.expressions import ExpressionSet
 from codegen.filters import (
@@ -54,6 +70,9 @@ from codegen.filters import (
     filtered_signals,
 )
 
+if TYPE_CHECKING:  # the ARR layer sits above this one
+    from bondgraph.arr import ARRSet
+
 __all__ = [
     "ALARM_RTOL",
     "MIN_TAU_SAMPLES",
@@ -62,6 +81,7 @@ __all__ = [
     "Evaluation",
     "compile_arrs",
     "default_tau",
+    "derivative_estimator",
     "evaluate",
     "evaluate_expressions",
     "exceeds",
@@ -202,9 +222,21 @@ class Evaluation:
         )
 
 
-def _estimator(
+def derivative_estimator(
     method: str, tau: float | None, window: int | None, max_order: int, dt: float, model: str
-):
+) -> StateVariableFilter | SavitzkyGolay | FiniteDifference:
+    """The derivative estimator of an evaluation method for data sampled every ``dt``.
+
+    ``"filter"``: the derivative-free state-variable filter of time constant ``tau``
+    (default :func:`default_tau`; below ``MIN_TAU_SAMPLES dt`` a :class:`DataError` naming
+    the model) and order ``max(2, max_order + 1)``; ``"savgol"``: a Savitzky-Golay window
+    (default 51 samples); otherwise finite differences.
+
+    Examples
+    --------
+    >>> derivative_estimator("filter", None, None, 1, 1e-3, "m").tau
+    0.01
+    """
     if method == "filter":
         if tau is None:
             tau = default_tau(dt)
@@ -279,7 +311,7 @@ def compile_arrs(
         tuple(samp.items()),
         tuple(sorted(gains.items())) if samp else (),
     )
-    cache = arrs.__dict__.setdefault("_exprsets", {})
+    cache = arrs.cache.setdefault("exprsets", {})
     if key not in cache:
         try:
             # generated code widens the bounds by the same start-up term as evaluate()
@@ -304,14 +336,14 @@ _POSITIVE: dict = {}  # |term| with real signals; the parameters' signs are in t
 def _bound_expressions(arrs: ARRSet, samp: Mapping[str, str], gains: Mapping[int, float]):
     """r, lo, hi and a of every ARR with the rounding and sampling terms (cached per set)."""
     key = (tuple(samp.items()), tuple(sorted(gains.items())) if samp else ())
-    cache = arrs.__dict__.setdefault("_bound_exprs", {})
+    cache = arrs.cache.setdefault("bound_exprs", {})
     if key in cache:
         return cache[key]
     exprs: dict[str, sp.Expr] = {}
     for a in arrs:
         # the rounding of r itself: a sum of double terms is exact to n u sum |terms|
         terms = sp.Add.make_args(_expanded(a))
-        extra = sp.Float(ROUNDING_RTOL) * sp.Add(*[_positive(x, _POSITIVE) for x in terms])
+        extra = sp.Float(ROUNDING_RTOL) * sp.Add(*[positive_abs(x, _POSITIVE) for x in terms])
         if samp:
             extra += _sampling_term(arrs, a, samp, gains)
         exprs[f"r_{a.name}"] = a.residual
@@ -326,7 +358,7 @@ def _bound_expressions(arrs: ARRSet, samp: Mapping[str, str], gains: Mapping[int
 
 def _expanded(arr) -> sp.Expr:
     """The residual expanded into its terms (cached on the ARR: expand is not free)."""
-    cache = arr.__dict__.setdefault("_expanded", {})
+    cache = arr.cache.setdefault("expanded", {})
     if "r" not in cache:
         cache["r"] = sp.expand(arr.residual)
     return cache["r"]
@@ -362,26 +394,23 @@ def _sampling_term(arrs: ARRSet, arr, samp: Mapping[str, str], gains: Mapping[in
     true system's coefficients are what multiply the interpolation error), and taken at
     the nominal parameters otherwise.
     """
-    from bondgraph.arr import _range_of
-    from bondgraph.uncertainty import Uncertain
-
     params = arrs.graph.parameters()
     term = sp.S.Zero
-    for (sig, k), atom in sorted(_signal_atoms(arr.residual).items()):
+    for (sig, k), atom in sorted(signal_atoms(arr.residual).items()):
         if sig not in samp:
             continue
-        g = _real_diff(arr.residual, atom)
+        g = real_diff(arr.residual, atom)
         gain = gains.get(k, 1.0 if k == 0 else 0.0)
         if g == 0 or gain == 0:
             continue
-        if _signal_atoms(g):
-            coeff = _positive(g, _POSITIVE)
+        if signal_atoms(g):
+            coeff = positive_abs(g, _POSITIVE)
         else:
             unc = [s for s in g.free_symbols if isinstance(params.get(s), Uncertain)]
             unc.sort(key=str)
             fixed = {s: sp.Float(arr.values[s]) for s in g.free_symbols - set(unc)}
             box = {s: params[s].interval for s in unc}
-            lo, hi, _ = _range_of(g.xreplace(fixed), unc, box, f"{arrs.model}: {arr.name}")
+            lo, hi, _ = range_of(g.xreplace(fixed), unc, box, f"{arrs.model}: {arr.name}")
             coeff = sp.Float(max(abs(lo), abs(hi)))
         term += sp.Function(samp[sig])(t_sym) * sp.Float(gain) * coeff
     return term
@@ -464,7 +493,7 @@ def _sampled_symbols(
     """
     orders: dict[str, int] = {}
     for e in exprs.values():
-        for name, k in _signal_atoms(e):
+        for name, k in signal_atoms(e):
             orders[name] = max(orders.get(name, 0), k)
     taken = set(taken) | set(orders)
     repl: dict[sp.Expr, sp.Symbol] = {}
@@ -571,21 +600,12 @@ def _lti_form(arrs: ARRSet):
     Returns ``(arrs_f, phis)``: the ARR set to compile and, per new signal, its expression
     in the original signals (numbers put in).
     """
-    cache = arrs.__dict__.setdefault("_lti", {})
+    cache = arrs.cache.setdefault("lti", {})
     if "form" in cache:
         return cache["form"]
-    from bondgraph.arr import (
-        _positive_parameters,
-        _power_base,
-        _power_deviation,
-        _robust,
-        _SensorBox,
-        graph_namer,
-    )
-
     bg = arrs.graph
     params = bg.parameters()
-    positive = _positive_parameters(params)
+    positive = positive_parameters(params)
     sensors = bg.of_type(_sensor_type())
     bounded = {x.name: x.bound for x in sensors if x.bound}
     taken = set(bg.elements) | {x.name for x in params} | {n for a in arrs for n in a.signals}
@@ -603,34 +623,34 @@ def _lti_form(arrs: ARRSet):
     for a in arrs:
         split = []  # (c(theta), h(y)) per term of the expanded residual
         for term in sp.Add.make_args(sp.expand(a.residual)):
-            atoms = list(_signal_atoms(term).values())
+            atoms = list(signal_atoms(term).values())
             split.append(term.as_independent(*atoms, as_Add=False) if atoms else (term, 1))
-        nonlinear = {h for _, h in split if h != 1 and h not in _signal_atoms(h).values()}
+        nonlinear = {h for _, h in split if h != 1 and h not in signal_atoms(h).values()}
         if not nonlinear or any(
-            isinstance(x, sp.Derivative) for h in nonlinear for x in _signal_atoms(h).values()
+            isinstance(x, sp.Derivative) for h in nonlinear for x in signal_atoms(h).values()
         ):
             out.append(a)  # LTI already, or a nonlinear term holds a derivative
             continue
         values = dict(a.values)
         zetas = {}
-        for (sig, order), atom in _signal_atoms(a.residual).items():
+        for (sig, order), atom in signal_atoms(a.residual).items():
             if sig in bounded and order == 0:
                 zetas[atom] = namer.zeta(sig, 0)
                 values[zetas[atom]] = bounded[sig]
-        box = _SensorBox(params, positive, zetas, namer, values)
+        box = SensorBox(params, positive, zetas, namer, values)
         nums = {k: sp.Float(v) for k, v in values.items()}
         swap, extra, mine = {}, sp.S.Zero, {}
         for h in sorted(nonlinear, key=sp.default_sort_key):
             name = new_name(f"phi{len(phis) + len(mine) + 1}")
             swap[h] = sp.Function(name)(t_sym)
             mine[name] = h
-            if not any(x in zetas for x in _signal_atoms(h).values()):
+            if not any(x in zetas for x in signal_atoms(h).values()):
                 continue
-            shape = _power_base(h)
+            shape = power_base(h)
             x = shape[0] if shape else None
-            coeffs = {v: _real_diff(x, v) for v in _signal_atoms(x).values()} if shape else {}
+            coeffs = {v: real_diff(x, v) for v in signal_atoms(x).values()} if shape else {}
             if shape and all(k.is_number for k in coeffs.values()):
-                dev = _power_deviation(x, shape[1], shape[2], box.spread(coeffs))
+                dev = power_deviation(x, shape[1], shape[2], box.spread(coeffs))
             else:
                 dev = box.deviation(h)
             sup = box.sup(sp.Add(*[c for c, g in split if g == h]))
@@ -641,7 +661,7 @@ def _lti_form(arrs: ARRSet):
             extra += sup * sp.Function(dname)(t_sym)
         else:
             r2 = sp.Add(*[c * swap.get(h, h) for c, h in split])
-            b = _robust(
+            b = robust_arr(
                 a.name, a.junction, r2, params, positive, bounded, set(a.support), namer, bg
             )
             values.update(b.values)
@@ -658,9 +678,7 @@ def _lti_form(arrs: ARRSet):
             continue
         out.append(a)  # no bound of the sensor error of a nonlinear term: as it is
     if phis:
-        lti = ARRSet(
-            arrs.model, out, arrs.unmonitored, arrs.non_redundant_sensors, arrs.causality, bg
-        )
+        lti = dataclasses.replace(arrs, arrs=out)  # the same set, these relations
         form = (lti, phis)
     else:
         form = (arrs, phis)
@@ -672,7 +690,7 @@ def _phi_samples(model: str, phis: Mapping[str, sp.Expr], signals) -> dict[str, 
     """The raw samples of each new signal of :func:`_lti_form` from the data's signals."""
     out = {}
     for name, expr in phis.items():
-        atoms = _signal_atoms(expr)
+        atoms = signal_atoms(expr)
         syms = {a: sp.Dummy(n) for (n, _), a in atoms.items()}
         missing = sorted(n for n, _ in atoms if n not in signals)
         if missing:
@@ -696,7 +714,7 @@ def _needs_sampling(name: str, phis: Mapping[str, sp.Expr], arrs: ARRSet) -> boo
     if any(name == f"{p}_dev" for p in phis):
         return False
     bounded = {x.name for x in arrs.graph.of_type(_sensor_type()) if x.bound}
-    return any(n not in bounded for n, _ in _signal_atoms(phis[name]))
+    return any(n not in bounded for n, _ in signal_atoms(phis[name]))
 
 
 def _add_startup_bound(arrs, es, est, t, raw, out) -> None:
@@ -790,7 +808,7 @@ def evaluate_expressions(
                     )
         else:
             dt = check_time(t)
-            est = _estimator(method, tau, window, max_order, dt, arrs.model)
+            est = derivative_estimator(method, tau, window, max_order, dt, arrs.model)
             gains = {k: est.noise_gain(k, dt) for k in range(0, max_order + 1)}
             phis: dict[str, sp.Expr] = {}
             if method == "filter" and commute:
@@ -830,9 +848,7 @@ def evaluate_expressions(
 
 
 def _orders(expr: sp.Expr):
-    from bondgraph.arr import _signal_atoms
-
-    return _signal_atoms(expr)
+    return signal_atoms(expr)
 
 
 def evaluate(

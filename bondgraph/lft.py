@@ -58,12 +58,8 @@ from dataclasses import dataclass, field
 
 import sympy as sp
 
-from bondgraph.arr import (
-    _measurement_bound,
-    _Namer,
-    derive_arrs,
-    graph_namer,
-)
+from bondgraph.arr import derive_arrs
+from bondgraph.bounds import measurement_bound
 from bondgraph.causality import assign_causality
 from bondgraph.elements import (
     MGY,
@@ -83,6 +79,7 @@ from bondgraph.elements import (
 )
 from bondgraph.errors import DerivationError
 from bondgraph.graph import Bond, Graph
+from bondgraph.symbols import BoundNamer, graph_namer
 from bondgraph.uncertainty import Uncertain
 
 __all__ = ["LFTARR", "FictitiousInput", "LFTError", "LFTGraph", "lft", "lft_arrs"]
@@ -574,7 +571,7 @@ def _abs(expr: sp.Expr, signs: Mapping[sp.Symbol, sp.Symbol]) -> sp.Expr:
 
 
 def _relative_bounds(
-    sym: sp.Symbol, unc: Uncertain, parametrisation: str, conductance: str, namer: _Namer
+    sym: sp.Symbol, unc: Uncertain, parametrisation: str, conductance: str, namer: BoundNamer
 ) -> tuple[sp.Expr, sp.Expr, sp.Expr, dict[sp.Symbol, float]]:
     """(largest |delta|, delta_low, delta_high) over the bound symbols, and their values."""
     B, L, U = (namer.delta((sym.name,), sym, side) for side in ("magnitude", "low", "high"))
@@ -720,7 +717,7 @@ def lft_arrs(bg: Graph, *, conductance: str = "exact") -> list[LFTARR]:
             high_terms.append(_simplify(-((hi + lo) * gsum - (hi - lo) * absg) / 2, signs))
         # the sensor terms over the sensor intervals and the parameter box, as bg.arrs()
         where = f"{bg.name}: {a.name} (on {a.junction}, BG-LFT)"
-        meas, _ = _measurement_bound(rn, signs, bounded, namer, values, params, where)
+        meas, _ = measurement_bound(rn, signs, bounded, namer, values, params, where)
         results.append(
             LFTARR(
                 name=a.name,

@@ -1,0 +1,247 @@
+"""The symbols the ARR, LFT and evaluation layers exchange, and what they mean.
+
+An ARR is a sympy expression in signals, which are functions of time named after their
+sensor or source (``i(t)``, ``Derivative(i(t), t)``), in parameters, symbols named after
+their element (``Ra``), and in bound symbols: ``Delta_*`` for the deviation of an
+uncertain parameter (:class:`ParameterBound`) and ``zeta_*`` for a sensor's error bound
+(:class:`SensorBound`).  A bound symbol's meaning is data held by the :class:`BoundNamer`
+that made it, never parsed back from its name, so that any sensor name works.  This module
+is the lowest of the ARR layers: :mod:`bondgraph.relation`, :mod:`bondgraph.bounds`,
+:mod:`bondgraph.arr`, :mod:`bondgraph.lft` and :mod:`bondgraph.evaluation` all read it.
+
+Examples
+--------
+>>> from bondgraph.elements import signal
+>>> sorted(signal_atoms(signal("i") + sp.Derivative(signal("i"), t)))
+[('i', 0), ('i', 1)]
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import sympy as sp
+
+from bondgraph.elements import Sensor, t
+from bondgraph.graph import Graph
+from bondgraph.uncertainty import Uncertain
+
+__all__ = [
+    "BoundNamer",
+    "Max",
+    "Min",
+    "ParameterBound",
+    "SensorBound",
+    "graph_namer",
+    "positive_abs",
+    "positive_parameters",
+    "real_diff",
+    "signal_atoms",
+    "signal_symbol",
+]
+
+
+def signal_symbol(name: str, order: int = 0) -> sp.Symbol:
+    """The plain symbol standing for signal ``name`` (or its ``order``-th derivative).
+
+    Used when ARRs are compiled: ``i(t)`` becomes ``i`` and ``Derivative(i(t), t)``
+    becomes ``i__d1``.
+
+    Examples
+    --------
+    >>> signal_symbol("i", 1)
+    i__d1
+    """
+    return sp.Symbol(name if order == 0 else f"{name}__d{order}")
+
+
+def signal_atoms(expr: sp.Expr) -> dict[tuple[str, int], sp.Expr]:
+    """Every signal and derivative of one in ``expr``: (name, order) -> atom."""
+    out: dict[tuple[str, int], sp.Expr] = {}
+    for d in expr.atoms(sp.Derivative):
+        f = d.expr
+        if isinstance(f, sp.core.function.AppliedUndef) and f.args == (t,):
+            out[(f.func.__name__, int(d.derivative_count))] = d
+    for f in expr.atoms(sp.core.function.AppliedUndef):
+        if f.args == (t,):
+            out[(f.func.__name__, 0)] = f
+    return out
+
+
+def positive_abs(expr: sp.Expr, positive: Mapping[sp.Symbol, sp.Symbol]) -> sp.Expr:
+    """|expr| simplified: the mapped parameters are positive and signals are real."""
+    real = {
+        atom: sp.Dummy(f"s{k}", real=True) for k, atom in enumerate(signal_atoms(expr).values())
+    }
+    # derivatives first, so that i(t) inside Derivative(i(t), t) is not replaced alone
+    ders = {a: d for a, d in real.items() if isinstance(a, sp.Derivative)}
+    plain = {a: d for a, d in real.items() if not isinstance(a, sp.Derivative)}
+    e = expr.xreplace(ders).xreplace(plain).xreplace(positive)
+    back = {v: k for k, v in positive.items()}
+    back.update({d: a for a, d in real.items()})
+    return sp.Abs(e).xreplace(back)
+
+
+def real_diff(r: sp.Expr, atom: sp.Expr) -> sp.Expr:
+    """dr/d(atom) with the signals real (sign(y) differentiates to 0 almost everywhere).
+
+    ``sympy.diff`` by a function of time leaves ``Derivative(sign(y(t)), y(t))`` unevaluated;
+    with real symbols in its place it gives DiracDelta, which is 0 but at one point.
+    """
+    atoms = signal_atoms(r)
+    real = {a: sp.Dummy(f"y{k}", real=True) for k, a in enumerate(atoms.values())}
+    ders = {a: d for a, d in real.items() if isinstance(a, sp.Derivative)}
+    plain = {a: d for a, d in real.items() if not isinstance(a, sp.Derivative)}
+    e = r.xreplace(ders).xreplace(plain)
+    g = sp.diff(e, real[atom]).replace(sp.DiracDelta, lambda *args: sp.S.Zero)
+    return g.xreplace({d: a for a, d in real.items()})
+
+
+@dataclass(frozen=True)
+class ParameterBound:
+    """What a ``Delta_*`` symbol stands for, as data (its name is only for display).
+
+    For the function ``g`` of the uncertain ``parameters`` and the box of their intervals:
+    ``side="magnitude"`` is ``max |g(theta) - g(theta_n)|``, ``"low"`` and ``"high"`` are
+    ``min`` and ``max`` of ``g(theta) - g(theta_n)``.  For ``g = theta`` these are the
+    declared bound and the interval's ends as deviations (``Uncertain.minus``, ``.plus``).
+
+    Examples
+    --------
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
+    >>> arr = dc_motor_joint().arrs()[0]
+    >>> arr.bounds[sp.Symbol("Delta_Ra")]
+    ParameterBound(parameters=('Ra',), function=Ra, side='magnitude')
+    """
+
+    parameters: tuple[str, ...]
+    function: sp.Expr
+    side: str = "magnitude"
+
+
+@dataclass(frozen=True)
+class SensorBound:
+    """What a ``zeta_*`` symbol stands for: the error bound of a sensor's signal.
+
+    ``order`` 0 is the sensor's declared bound; ``order`` k the bound on the error of its
+    k-th derivative, which depends on how derivatives are estimated (set at evaluation).
+
+    Examples
+    --------
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
+    >>> arr = dc_motor_joint(current_bound=0.005).arrs()[0]
+    >>> sorted((b.sensor, b.order) for b in arr.bounds.values() if isinstance(b, SensorBound))
+    [('i', 0), ('i', 1)]
+    """
+
+    sensor: str
+    order: int = 0
+
+
+class BoundNamer:
+    """Bound symbols by meaning: one symbol per meaning, names unique among all names."""
+
+    def __init__(self, taken: set[str]) -> None:
+        self.taken = set(taken)
+        self.by_meaning: dict[object, sp.Symbol] = {}
+        self.meaning: dict[sp.Symbol, object] = {}
+
+    def __call__(self, meaning: object, name: str) -> sp.Symbol:
+        if meaning in self.by_meaning:
+            return self.by_meaning[meaning]
+        base, k = name, 2
+        while name in self.taken:
+            name, k = f"{base}_{k}", k + 1
+        self.taken.add(name)
+        sym = sp.Symbol(name)
+        self.by_meaning[meaning] = sym
+        self.meaning[sym] = meaning
+        return sym
+
+    def zeta(self, sensor: str, order: int) -> sp.Symbol:
+        return self(SensorBound(sensor, order), f"zeta_{sensor}" + (f"_d{order}" if order else ""))
+
+    def delta(self, params: tuple[str, ...], g: sp.Expr, side: str = "magnitude") -> sp.Symbol:
+        suffix = {"magnitude": "", "low": "_lo", "high": "_hi"}[side]
+        return self(ParameterBound(params, g, side), f"Delta_{_function_name(g)}{suffix}")
+
+
+class Max(sp.Max):
+    """sympy's Max, left unevaluated when rebuilt (``xreplace``, ``subs``, CSE).
+
+    sympy's own simplification of a Max compares every pair of its arguments; over the
+    vertex expressions of a threshold that takes seconds at each substitution.
+
+    Examples
+    --------
+    >>> x, y = sp.symbols("x y")
+    >>> Max(x, y).xreplace({y: 2 * x}).func is Max, Max(x, y).subs({x: 1, y: 2})
+    (True, 2)
+    """
+
+    def __new__(cls, *args, **assumptions):
+        args = [sp.sympify(a) for a in args]
+        if all(a.is_number for a in args):  # numbers: the plain value
+            return sp.Max(*args)
+        assumptions["evaluate"] = False
+        return super().__new__(cls, *args, **assumptions)
+
+
+class Min(sp.Min):
+    """sympy's Min, left unevaluated when rebuilt (see :class:`Max`).
+
+    Examples
+    --------
+    >>> x = sp.Symbol("x")
+    >>> Min(x, 1).func is Min
+    True
+    """
+
+    def __new__(cls, *args, **assumptions):
+        args = [sp.sympify(a) for a in args]
+        if all(a.is_number for a in args):  # numbers: the plain value
+            return sp.Min(*args)
+        assumptions["evaluate"] = False
+        return super().__new__(cls, *args, **assumptions)
+
+
+def _function_name(g: sp.Expr) -> str:
+    """A readable name for g: ``Ra``, ``inv_Rl``, ``inv_Cd2_pow2``, ``Jz_inv_N_pow2``."""
+    parts = []
+    for b, e in sorted(g.as_powers_dict().items(), key=lambda kv: str(kv[0])):
+        if not (isinstance(b, sp.Symbol) and e.is_Integer):
+            names = "_".join(sorted(s.name for s in g.free_symbols))
+            return f"f_{names}"
+        k = int(e)
+        name = b.name if k > 0 else f"inv_{b.name}"
+        parts.append(name if abs(k) == 1 else f"{name}_pow{abs(k)}")
+    return "_".join(parts)
+
+
+def graph_namer(bg: Graph) -> BoundNamer:
+    """The namer of one graph's bound symbols, order-0 sensor and parameter names first.
+
+    Reserving ``zeta_<sensor>`` for every bounded sensor and ``Delta_<param>`` for every
+    uncertain parameter first keeps those names whatever other sensor or parameter names
+    exist (a sensor ``i_d1`` keeps ``zeta_i_d1``; the derivative bound of ``i`` then gets
+    another name).
+    """
+    taken = set(bg.elements) | {s.name for s in bg.parameters()}
+    namer = BoundNamer(taken)
+    for s in sorted(bg.of_type(Sensor), key=lambda s: s.name):
+        if s.bound:
+            namer.zeta(s.name, 0)
+    for s, v in sorted(bg.parameters().items(), key=lambda kv: kv[0].name):
+        if isinstance(v, Uncertain):
+            namer.delta((s.name,), s)
+    return namer
+
+
+def positive_parameters(params: Mapping[sp.Symbol, object]) -> dict[sp.Symbol, sp.Symbol]:
+    """A positive dummy for every parameter with a positive (nominal) value, to simplify |.|."""
+    return {
+        s: sp.Dummy(s.name, positive=True)
+        for s, v in params.items()
+        if isinstance(v, Uncertain | float | int) and float(getattr(v, "nominal", v)) > 0
+    }
