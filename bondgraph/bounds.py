@@ -341,12 +341,21 @@ class SensorBox:
         return None
 
 
-def _uncertain_symbols(r: sp.Expr, params: Mapping[sp.Symbol, object]) -> list[sp.Symbol]:
-    return [
-        s
-        for s in sorted(r.free_symbols, key=str)
-        if isinstance(params.get(s), Uncertain) and sp.diff(r, s) != 0
-    ]
+def _parameter_derivatives(
+    r: sp.Expr, params: Mapping[sp.Symbol, object]
+) -> dict[sp.Symbol, sp.Expr]:
+    """``dr/dtheta`` for every uncertain parameter r depends on, in name order.
+
+    Differentiated once here and reused (the symbols r depends on, its parameter terms and
+    its uncertain part all read them).
+    """
+    out: dict[sp.Symbol, sp.Expr] = {}
+    for s in sorted(r.free_symbols, key=str):
+        if isinstance(params.get(s), Uncertain):
+            d = sp.diff(r, s)
+            if d != 0:
+                out[s] = d
+    return out
 
 
 def first_order_arr(
@@ -369,14 +378,15 @@ def first_order_arr(
     groups = []
     uncertain = sp.S.Zero
     first_order = False
-    uncertain_syms = _uncertain_symbols(r, params)
+    drs = _parameter_derivatives(r, params)
+    uncertain_syms = list(drs)
     for k, s in enumerate(uncertain_syms):
-        ds = sp.diff(r, s)
+        ds = drs[s]
         if any(ds.has(o) for o in uncertain_syms[k + 1 :]):
             first_order = True  # products of deviations are left out of the bound
     for s in uncertain_syms:
         v = params[s]
-        h = sp.diff(r, s)
+        h = drs[s]
         g = s
         lo, hi, bound = v.minus, v.plus, v.bound
         symmetric = v.symmetric
@@ -401,7 +411,7 @@ def first_order_arr(
         # r_n = -h d with d in [L, U]
         low_terms.append(-((U + L) * h + (U - L) * absh) / 2 if not symmetric else -B * absh)
         high_terms.append(-((U + L) * h - (U - L) * absh) / 2 if not symmetric else B * absh)
-        uncertain += sp.Symbol(f"delta_{s.name}") * s * sp.diff(r, s)
+        uncertain += sp.Symbol(f"delta_{s.name}") * s * drs[s]
         method = "first-order" if first_order or h.has(s) else "exact"
         groups.append(ParameterGroup((s.name,), method, g * h, B * absh, _box([s], params)))
     meas, meas_terms = measurement_bound(
@@ -559,7 +569,8 @@ def robust_arr(
     """
     where = f"{bg.name}: {name} (on {junction})"
     values = _nominal_values(r, params)
-    usyms = _uncertain_symbols(r, params)
+    drs = _parameter_derivatives(r, params)
+    usyms = list(drs)
     box = {s: (params[s].lower, params[s].upper) for s in usyms}
     # r = r0 + sum_j dep_j Z_j, each dep_j the product of the factors holding parameters
     parts: dict[sp.Expr, sp.Expr] = {}
@@ -750,12 +761,12 @@ def robust_arr(
         threshold=a,
         threshold_low=low,
         threshold_high=high,
-        parameter_terms={s: sp.diff(r, s) for s in usyms},
+        parameter_terms=dict(drs),
         measurement_terms=meas_terms,
         values=values,
         support=tuple(sorted(support)),
         first_order=any(g.method == "first-order" for g in groups),
-        uncertain_part=sp.Add(*[sp.Symbol(f"delta_{s.name}") * s * sp.diff(r, s) for s in usyms]),
+        uncertain_part=sp.Add(*[sp.Symbol(f"delta_{s.name}") * s * d for s, d in drs.items()]),
         bounds=_meanings(namer, values, a, low, high),
         groups=tuple(groups),
     )
