@@ -35,6 +35,7 @@ from bondgraph.symbols import (
     Min,
     positive_abs,
     real_diff,
+    real_gradient,
     signal_atoms,
 )
 from bondgraph.uncertainty import Uncertain
@@ -98,8 +99,9 @@ def measurement_bound(
     atoms = {k: a for k, a in sorted(signal_atoms(r).items()) if k[0] in bounded}
     meas_terms: dict[tuple[str, int], sp.Expr] = {}
     zetas: dict[sp.Expr, sp.Symbol] = {}
+    grad = real_gradient(r, atoms.values())
     for (sig, order), atom in atoms.items():
-        g = real_diff(r, atom)
+        g = grad[atom]
         if g == 0:
             continue
         meas_terms[(sig, order)] = g
@@ -115,8 +117,10 @@ def measurement_bound(
     for (x, p, odd), (c, coeffs) in pieces.items():
         meas += box.sup(c) * power_deviation(x, p, odd, box.spread(coeffs))
     left = set(signal_atoms(rest).values())
+    # dr/dy of the rest: r's own where nothing was split off
+    rest_grad = grad if rest is r else real_gradient(rest, [a for a in zetas if a in left])
     for atom, z in zetas.items():
-        g = real_diff(rest, atom) if atom in left else sp.S.Zero
+        g = rest_grad[atom] if atom in left else sp.S.Zero
         if g == 0:
             continue
         sup, dev = box.sup(g), box.deviation(g)
@@ -250,14 +254,27 @@ class SensorBox:
         if all(_monotone_in(ex, p, *box[p]) for p in ps) and 2 ** len(ps) <= MAX_CORNERS:
             ends = [self.corner(p) for p in ps]
             cands = []
+            # |e| at a vertex depends on the vertex only through which of its parameters
+            # are positive there: one |e| per sign pattern, the vertices substituted into it
+            by_signs: dict[tuple[bool, ...], tuple[sp.Expr, list[sp.Dummy]]] = {}
             for idx in itertools.product((0, 1), repeat=len(ps)):
                 # the vertex theta -+ Delta as a positive symbol where its interval is > 0
-                dums, back = {}, {}
-                for p, k in zip(ps, idx, strict=True):
-                    num = (self.params[p].lower, self.params[p].upper)[k]
-                    d = sp.Dummy(p.name, positive=True) if num > 0 else sp.Dummy(p.name)
-                    dums[p], back[d] = d, ends[ps.index(p)][k]
-                cands.append(positive_abs(e.xreplace(dums), self.positive).xreplace(back))
+                signs = tuple(
+                    (self.params[p].lower, self.params[p].upper)[k] > 0
+                    for p, k in zip(ps, idx, strict=True)
+                )
+                if signs not in by_signs:
+                    dums = [
+                        sp.Dummy(p.name, positive=True) if pos else sp.Dummy(p.name)
+                        for p, pos in zip(ps, signs, strict=True)
+                    ]
+                    absolute = positive_abs(
+                        e.xreplace(dict(zip(ps, dums, strict=True))), self.positive
+                    )
+                    by_signs[signs] = absolute, dums
+                absolute, dums = by_signs[signs]
+                back = {d: ends[j][k] for j, (d, k) in enumerate(zip(dums, idx, strict=True))}
+                cands.append(absolute.xreplace(back))
             if not signal_atoms(e):  # the worst vertex by its number
                 nums = {k: sp.Float(v) for k, v in self.values.items()}
                 try:

@@ -37,6 +37,7 @@ __all__ = [
     "positive_abs",
     "positive_parameters",
     "real_diff",
+    "real_gradient",
     "signal_atoms",
     "signal_symbol",
 ]
@@ -89,13 +90,32 @@ def real_diff(r: sp.Expr, atom: sp.Expr) -> sp.Expr:
     ``sympy.diff`` by a function of time leaves ``Derivative(sign(y(t)), y(t))`` unevaluated;
     with real symbols in its place it gives DiracDelta, which is 0 but at one point.
     """
-    atoms = signal_atoms(r)
-    real = {a: sp.Dummy(f"y{k}", real=True) for k, a in enumerate(atoms.values())}
+    return real_gradient(r, [atom])[atom]
+
+
+def real_gradient(r: sp.Expr, atoms) -> dict[sp.Expr, sp.Expr]:
+    """:func:`real_diff` of r by each of ``atoms``, with one substitution of the signals.
+
+    Examples
+    --------
+    >>> from bondgraph.elements import signal
+    >>> i, w = signal("i"), signal("w")
+    >>> real_gradient(i * w + sp.sign(w), [i, w]) == {i: w, w: i}
+    True
+    """
+    real = {a: sp.Dummy(f"y{k}", real=True) for k, a in enumerate(signal_atoms(r).values())}
     ders = {a: d for a, d in real.items() if isinstance(a, sp.Derivative)}
     plain = {a: d for a, d in real.items() if not isinstance(a, sp.Derivative)}
     e = r.xreplace(ders).xreplace(plain)
-    g = sp.diff(e, real[atom]).replace(sp.DiracDelta, lambda *args: sp.S.Zero)
-    return g.xreplace({d: a for a, d in real.items()})
+    back = {d: a for a, d in real.items()}
+    out = {}
+    for atom in atoms:
+        if atom not in real:
+            out[atom] = sp.S.Zero
+            continue
+        g = sp.diff(e, real[atom]).replace(sp.DiracDelta, lambda *args: sp.S.Zero)
+        out[atom] = g.xreplace(back)
+    return out
 
 
 @dataclass(frozen=True)
