@@ -45,6 +45,7 @@ from matplotlib.patches import Patch
 
 from robots.scenarios import ESTIMATION_DELAY, ScenarioResult
 from robots.system import ScaraSystem
+from robots.trajectory_plots import band_decimate, columns_of, peak_indices
 
 __all__ = [
     "FIGURES",
@@ -94,6 +95,27 @@ def _figure(size: tuple[float, float]) -> Figure:
     fig = Figure(figsize=size, layout="constrained")
     FigureCanvasAgg(fig)
     return fig
+
+
+def _line(ax, x, y, *fmt, **style):
+    """``ax.plot`` of a long series, decimated for display with no peak lost.
+
+    The samples kept are each pixel column's minimum and maximum
+    (:func:`robots.trajectory_plots.peak_decimate`) and, for a ``markevery=k`` style,
+    every k-th sample, where its markers sit.
+    """
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    every = style.get("markevery")
+    marks = np.arange(0, len(x), every) if isinstance(every, int) else ()
+    idx = peak_indices(x, y, columns_of(ax.get_figure(), _DPI), keep=marks)
+    if len(marks):
+        style["markevery"] = list(np.searchsorted(idx, marks))
+    return ax.plot(x[idx], y[idx], *fmt, **style)
+
+
+def _band(ax, x, low, high, **style):
+    """``ax.fill_between`` of a long band, decimated like :func:`_line`."""
+    return ax.fill_between(*band_decimate(x, low, high, columns_of(ax.get_figure(), _DPI)), **style)
 
 
 def _caption(fig: Figure, number: int, caption: str, note: str) -> None:
@@ -206,8 +228,8 @@ def fig_tool_position(system: ScaraSystem, healthy: ScenarioResult) -> Figure:
     fig = _figure((7.5, 6.5))
     axes = fig.subplots(3, 1, sharex=True)
     for k, (ax, label) in enumerate(zip(axes, ("$p_x$", "$p_y$", "$p_z$"), strict=True)):
-        ax.plot(t, p[:, k] * 1e3, color="C3", lw=1.6, label="simulated")
-        ax.plot(t, ref[:, k] * 1e3, "k--", lw=0.9, label="reference")
+        _line(ax, t, p[:, k] * 1e3, color="C3", lw=1.6, label="simulated")
+        _line(ax, t, ref[:, k] * 1e3, "k--", lw=0.9, label="reference")
         ax.set_ylabel(f"{label} (mm)")
         ax.yaxis.get_major_formatter().set_useOffset(False)
         ax.grid(True, alpha=0.3)
@@ -242,8 +264,8 @@ def fig_joint_positions(system: ScaraSystem, healthy: ScenarioResult) -> Figure:
     fig = _figure((7.5, 7.5))
     axes = fig.subplots(4, 1, sharex=True)
     for k, (ax, label) in enumerate(zip(axes, _JOINT_LABELS, strict=True)):
-        ax.plot(t, q[:, k] * scale[k], color="C3", lw=1.6, label="simulated")
-        ax.plot(t, qref[:, k] * scale[k], "k--", lw=0.9, label="reference")
+        _line(ax, t, q[:, k] * scale[k], color="C3", lw=1.6, label="simulated")
+        _line(ax, t, qref[:, k] * scale[k], "k--", lw=0.9, label="reference")
         ax.set_ylabel(label)
         ax.yaxis.get_major_formatter().set_useOffset(False)
         ax.grid(True, alpha=0.3)
@@ -287,10 +309,10 @@ def fig_residuals(
     for label, kind, ax in zip(("$r_1$", "$r_2$"), ("electrical", "mechanical"), axes, strict=True):
         name = _joint_arr(system, joint, kind)
         r, lo, hi = ev.residuals[name], ev.lower[name], ev.upper[name]
-        ax.fill_between(t, lo, hi, color="C0", alpha=0.15, lw=0, label="healthy interval")
-        ax.plot(t, hi, color="C0", lw=0.9, label=r"thresholds $\pm a$")
-        ax.plot(t, lo, color="C0", lw=0.9)
-        ax.plot(t, r, color="C3", lw=1.0, label=f"{label} ({name})")
+        _band(ax, t, lo, hi, color="C0", alpha=0.15, lw=0, label="healthy interval")
+        _line(ax, t, hi, color="C0", lw=0.9, label=r"thresholds $\pm a$")
+        _line(ax, t, lo, color="C0", lw=0.9)
+        _line(ax, t, r, color="C3", lw=1.0, label=f"{label} ({name})")
         ax.set_ylabel(f"{label} = {name}, {kind} ({_RESIDUAL_UNITS[kind]})")
         ax.grid(True, alpha=0.3)
         if fault is not None:
@@ -527,13 +549,13 @@ def fig_estimate(system: ScaraSystem, result: ScenarioResult, number: int, capti
         "injected": dict(color="k", ls="--", lw=1.1),
         "batch": dict(color="C3", ls=":", lw=1.6),
     }
-    ax.fill_between(t, v - b, v + b, color="C0", alpha=0.18, lw=0)
+    _band(ax, t, v - b, v + b, color="C0", alpha=0.18, lw=0)
     sb = run_est.sliding_bound
     if sb is not None:
         for sign in (-1, 1):
-            ax.plot(t, run_est.sliding + sign * sb, color="C2", lw=0.6, ls=":", alpha=0.8)
-    ax.plot(t, run_est.sliding, **styles["sliding"])
-    ax.plot(t, v, zorder=3, **styles["growing"])
+            _line(ax, t, run_est.sliding + sign * sb, color="C2", lw=0.6, ls=":", alpha=0.8)
+    _line(ax, t, run_est.sliding, **styles["sliding"])
+    _line(ax, t, v, zorder=3, **styles["growing"])
     ax.axhline(fault.magnitude, zorder=4, **styles["injected"])
     ax.axhline(est.value, zorder=5, **styles["batch"])
     late = t >= run_est.start + 1.0  # the first samples of the window are ill-conditioned
@@ -548,8 +570,8 @@ def fig_estimate(system: ScaraSystem, result: ScenarioResult, number: int, capti
     scale, zunit = (1e3, f"m{unit}") if unit in ("A", "Ω", "V") else (1.0, unit)
     d_grow = (v - fault.magnitude) * scale
     d_slide = (run_est.sliding - fault.magnitude) * scale
-    dev.plot(t, d_slide, **styles["sliding"])
-    dev.plot(t, d_grow, zorder=3, **styles["growing"])
+    _line(dev, t, d_slide, **styles["sliding"])
+    _line(dev, t, d_grow, zorder=3, **styles["growing"])
     dev.axhline(0.0, zorder=4, **styles["injected"])
     dev.axhline((est.value - fault.magnitude) * scale, zorder=5, **styles["batch"])
     weak = _uninformative(run_est)
@@ -660,7 +682,7 @@ def fig_tool_path_fault(
     ax3.legend(loc="upper left", fontsize=8)
     ax = fig.add_subplot(1, 2, 2)
     scale, unit = _length_scale(float(dev.max()) if dev.size else 0.0)
-    ax.plot(t, dev * scale, color="C0")
+    _line(ax, t, dev * scale, color="C0")
     ax.axvline(
         faulty.fault.at, color="k", ls="--", lw=0.9, label=f"fault at t = {faulty.fault.at:g} s"
     )
@@ -719,7 +741,7 @@ def fig_normalised_residuals(system: ScaraSystem, healthy: ScenarioResult) -> Fi
         ax.axhspan(-1, 1, color="C2", alpha=0.12, lw=0)
         ax.axhline(1, color="C2", lw=0.8)
         ax.axhline(-1, color="C2", lw=0.8)
-        ax.plot(t, ratio, color=color, lw=0.8)
+        _line(ax, t, ratio, color=color, lw=0.8)
         peak = float(np.max(np.abs(ratio))) if ratio.size else 0.0
         lim = max(1.5, 1.1 * peak)
         ax.set_ylim(-lim, lim)

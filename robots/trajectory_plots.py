@@ -15,6 +15,7 @@ Examples
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +25,135 @@ from numpy.typing import NDArray
 
 from robots.scara_trajectory import ScaraTrajectory
 
-__all__ = ["plot_cartesian_path", "plot_joints", "plot_positions"]
+__all__ = [
+    "band_decimate",
+    "columns_of",
+    "peak_decimate",
+    "peak_indices",
+    "plot_cartesian_path",
+    "plot_joints",
+    "plot_positions",
+]
+
+
+def columns_of(fig: Figure, dpi: float) -> int:
+    """How many pixel columns the figure has at ``dpi``: the bins of :func:`peak_decimate`.
+
+    An axes is narrower than its figure, so a bin of the figure's width is narrower than a
+    pixel column of any axes in it.
+
+    Examples
+    --------
+    >>> columns_of(Figure(figsize=(8.0, 6.0)), 120)
+    960
+    """
+    return max(1, math.ceil(fig.get_figwidth() * dpi))
+
+
+def _bins(x: NDArray[np.float64], columns: int) -> NDArray[np.int64]:
+    """The bin of each sample: ``columns`` bins of equal width over ``[x[0], x[-1]]``."""
+    span = x[-1] - x[0]
+    b = np.floor((x - x[0]) / span * columns).astype(np.int64)
+    return np.clip(b, 0, columns - 1)
+
+
+def _decimable(x: NDArray[np.float64], ys, columns: int) -> bool:
+    return (
+        len(x) > 2 * columns + 2
+        and bool(np.all(np.diff(x) >= 0))
+        and x[-1] > x[0]
+        and all(bool(np.all(np.isfinite(y))) for y in ys)
+    )
+
+
+def peak_decimate(x, y, columns: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The samples of a line plot that draw it at ``columns`` pixel columns: no peak lost.
+
+    Splits ``[x[0], x[-1]]`` into ``columns`` bins of equal width and keeps, in each, the
+    samples of its minimum and maximum of y, and the first and last sample of the series:
+    every bin spans the same range of y as all its samples, so a line drawn through the
+    kept samples covers the same pixels in each column.  A series that is short (at most
+    ``2 columns + 2`` samples), not sorted in x, or holds a NaN or an infinity is returned
+    as it is.
+
+    Parameters
+    ----------
+    x, y : array_like
+        The abscissae (non-decreasing) and the values, of the same length.
+    columns : int
+        Pixel columns of the drawing (:func:`columns_of`).
+
+    Returns
+    -------
+    x, y : numpy.ndarray
+        The kept samples, in their order.
+
+    Examples
+    --------
+    >>> x = np.linspace(0.0, 1.0, 10001)
+    >>> y = np.zeros_like(x)
+    >>> y[5000] = 1.0  # a one-sample spike
+    >>> xd, yd = peak_decimate(x, y, 100)
+    >>> len(xd) < 300, float(yd.max()), float(xd[0]), float(xd[-1])
+    (True, 1.0, 0.0, 1.0)
+    """
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    idx = peak_indices(x, y, columns)
+    return x[idx], y[idx]
+
+
+def peak_indices(x, y, columns: int, keep=()) -> NDArray[np.int64]:
+    """The indices :func:`peak_decimate` keeps, and those of ``keep`` (markers), sorted.
+
+    Examples
+    --------
+    >>> x = np.linspace(0.0, 1.0, 1001)
+    >>> idx = peak_indices(x, x**2, 10, keep=[500])
+    >>> 500 in idx, len(idx) <= 2 * 10 + 3
+    (True, True)
+    """
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if not _decimable(x, [y], columns):
+        return np.arange(len(x))
+    b = _bins(x, columns)
+    order = np.lexsort((y, b))  # by bin, then by value: a bin's first is its minimum
+    sb = b[order]
+    first = np.flatnonzero(np.r_[True, sb[1:] != sb[:-1]])
+    last = np.r_[first[1:] - 1, len(sb) - 1]
+    extra = np.asarray(keep, dtype=np.int64)
+    return np.unique(np.r_[0, order[first], order[last], len(x) - 1, extra])
+
+
+def band_decimate(
+    x, low, high, columns: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """A band ``low <= y <= high`` (``fill_between``) at ``columns`` pixel columns.
+
+    In each bin of :func:`peak_decimate`, the band from the least ``low`` to the greatest
+    ``high`` of its samples, drawn from the bin's first to its last sample: it covers the
+    band of every sample.  Returned as it is where :func:`peak_decimate` would.
+
+    Examples
+    --------
+    >>> x = np.linspace(0.0, 1.0, 10001)
+    >>> xd, lo, hi = band_decimate(x, -np.ones_like(x), np.cos(x), 100)
+    >>> len(xd) <= 200, float(lo.min()), float(hi.max())
+    (True, -1.0, 1.0)
+    """
+    x = np.asarray(x, dtype=float)
+    low = np.asarray(low, dtype=float)
+    high = np.asarray(high, dtype=float)
+    if not _decimable(x, [low, high], columns):
+        return x, low, high
+    b = _bins(x, columns)
+    first = np.flatnonzero(np.r_[True, b[1:] != b[:-1]])
+    last = np.r_[first[1:] - 1, len(b) - 1]
+    lo = np.minimum.reduceat(low, first)
+    hi = np.maximum.reduceat(high, first)
+    xs = np.column_stack([x[first], x[last]]).ravel()
+    return xs, np.repeat(lo, 2), np.repeat(hi, 2)
 
 
 def _figure(size: tuple[float, float]) -> Figure:
@@ -153,7 +282,7 @@ def _stacked(
     fig = _figure((7.0, height))
     axes = fig.subplots(len(labels), 1, sharex=True)
     for k, (ax, label) in enumerate(zip(axes, labels, strict=True)):
-        ax.plot(t, values[:, k])
+        ax.plot(*peak_decimate(t, values[:, k], columns_of(fig, 120)))
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
     axes[-1].set_xlabel("t (s)")
