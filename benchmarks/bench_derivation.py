@@ -1,0 +1,151 @@
+"""ARR derivation with thresholds: the SCARA's 12 ARRs and n independent DC-motor joints.
+
+Times ``derive_arrs`` with a cold sympy cache (cleared before each repetition: a first
+derivation in a process) and a warm one (the cache kept: a repeated derivation), as the
+min and median of the repetitions, in CPU seconds of this process (``time.process_time``,
+less sensitive to other work on a shared machine than wall time; wall time beside it).
+Growth is reported as ratios measured in the same run: ``t(n) / (n t(1))`` and
+``t(2n) / t(n)`` over the joints, cold and warm, and the share of ``robust_arr`` (the
+thresholds, :mod:`bondgraph.bounds`) in the SCARA's time.  Each derivation is checked
+(12 SCARA ARRs; 2n ARRs for n joints), so a broken derivation cannot look fast.
+
+Usage::
+
+    python benchmarks/bench_derivation.py               # print the figures
+    python benchmarks/bench_derivation.py --write-docs  # and write them to docs/benchmarks.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from sympy.core.cache import clear_cache
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from models import motor_chains
+
+import bondgraph.arr as arr_module
+from bondgraph.arr import derive_arrs
+
+__all__ = ["main", "measure"]
+
+SECTION = "## ARR derivation with thresholds (issue 13)"
+DOC = Path(__file__).resolve().parent.parent / "docs" / "benchmarks.md"
+SIZES = (1, 2, 4, 8, 16, 32, 64)
+
+
+def measure(build: Callable, count: int, repeat: int, warm: bool) -> tuple[float, float, float]:
+    """(min, median) CPU seconds and the min wall seconds of ``derive_arrs(build())``."""
+    cpu, wall = [], []
+    if warm:
+        derive_arrs(build())
+    for _ in range(repeat):
+        bg = build()
+        if not warm:
+            clear_cache()
+        c0, w0 = time.process_time(), time.perf_counter()
+        arrs = derive_arrs(bg)
+        cpu.append(time.process_time() - c0)
+        wall.append(time.perf_counter() - w0)
+        if len(arrs) != count:
+            raise RuntimeError(f"{bg.name}: {len(arrs)} ARRs, expected {count}")
+    return min(cpu), statistics.median(cpu), min(wall)
+
+
+def _bounds_share(build: Callable) -> float:
+    """The share of robust_arr (the thresholds) in one cold derivation, in CPU time."""
+    spent = [0.0]
+    inner = arr_module.robust_arr
+
+    def timed(*args, **kw):
+        c0 = time.process_time()
+        try:
+            return inner(*args, **kw)
+        finally:
+            spent[0] += time.process_time() - c0
+
+    arr_module.robust_arr = timed
+    try:
+        bg = build()
+        clear_cache()
+        c0 = time.process_time()
+        derive_arrs(bg)
+        total = time.process_time() - c0
+    finally:
+        arr_module.robust_arr = inner
+    return spent[0] / total
+
+
+def _scara(preset: str) -> Callable:
+    from robots.scara import Scara, scara_bond_graph
+
+    return lambda: scara_bond_graph(Scara(), preset)
+
+
+def main(argv=None) -> str:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--write-docs", action="store_true")
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args(argv)
+    lines = [SECTION, ""]
+    lines.append(
+        "Measured by `python benchmarks/bench_derivation.py --write-docs`: CPU seconds of "
+        f"the process (min / median of {args.repeat}; min wall time beside it, which on a "
+        "shared machine includes waiting for a core). Cold: sympy's cache cleared before "
+        "each derivation; warm: kept. Every derivation is checked (12 SCARA ARRs; 2n ARRs "
+        "for n joints)."
+    )
+    lines += ["", "| model | cache | CPU s (min / median) | wall s (min) |", "|---|---|---:|---:|"]
+    for preset in ("paper", "catalog"):
+        for warm in (False, True):
+            lo, med, w = measure(_scara(preset), 12, args.repeat, warm)
+            cache = "warm" if warm else "cold"
+            lines.append(f"| SCARA {preset}, 12 ARRs | {cache} | {lo:.3f} / {med:.3f} | {w:.3f} |")
+    share = _bounds_share(_scara("paper"))
+    times: dict[tuple[int, bool], float] = {}
+    for n in SIZES:
+        for warm in (False, True):
+            lo, med, w = measure(lambda n=n: motor_chains(n), 2 * n, args.repeat, warm)
+            times[(n, warm)] = lo
+            cache = "warm" if warm else "cold"
+            lines.append(f"| {n} joints | {cache} | {lo:.3f} / {med:.3f} | {w:.3f} |")
+    lines += [
+        "",
+        "| joints n | cold t(n)/(n t(1)) | cold t(n)/t(n/2) | warm t(n)/(n t(1)) "
+        "| warm t(n)/t(n/2) |",
+        "|---:|---:|---:|---:|---:|",
+    ]
+    for n in SIZES[1:]:
+        row = [f"{n}"]
+        for warm in (False, True):
+            t1, tn, th = times[(1, warm)], times[(n, warm)], times[(n // 2, warm)]
+            row += [f"{tn / (n * t1):.2f}", f"{tn / th:.2f}"]
+        lines.append("| " + " | ".join(row) + " |")
+    lines += [
+        "",
+        f"Thresholds (`robust_arr`) are {100 * share:.0f} % of the SCARA's cold "
+        "derivation (CPU time).",
+    ]
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if args.write_docs:
+        doc = DOC.read_text()
+        pat = re.compile(re.escape(SECTION) + r"\n.*?(?=\n## |\Z)", re.S)
+        doc = (
+            pat.sub(lambda m: text.rstrip("\n") + "\n", doc)
+            if pat.search(doc)
+            else (doc.rstrip("\n") + "\n\n" + text)
+        )
+        DOC.write_text(doc)
+    return text
+
+
+if __name__ == "__main__":
+    main()
