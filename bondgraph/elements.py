@@ -56,6 +56,7 @@ __all__ = [
     "Source",
     "Storage",
     "TwoPort",
+    "ValuedElement",
     "Zero",
     "diff_real",
     "displacement",
@@ -465,11 +466,24 @@ def _undeclared(what: str, extra: set, law: sp.Basic, declared, port=None) -> st
 
 
 @dataclass(frozen=True)
-class _Lawful(Element):
-    """An element with an optional value and optional named law parameters."""
+class ValuedElement(Element):
+    """An element with an optional value and optional named law parameters.
+
+    The base of sources, R, C, I and the two-ports.  ``params`` is given as a mapping of
+    name to value (or as pairs) and kept as sorted pairs, so that the element stays
+    immutable and hashable.
+
+    Examples
+    --------
+    >>> r = R("V", flow_law=sp.Symbol("Cd") * effort, params={"Cd": 2.0})
+    >>> isinstance(r, ValuedElement), r.params, r.uses_value
+    (True, (('Cd', 2.0),), False)
+    """
 
     value: ParamLike | None = None
-    params: tuple = field(default=(), kw_only=True)
+    params: Mapping[str, ParamLike] | tuple[tuple[str, ParamLike], ...] = field(
+        default=(), kw_only=True
+    )
     #: what the element's own value is, for messages (e.g. "resistance")
     quantity: ClassVar[str] = "value"
     #: True when a negative value would make the element generate energy
@@ -482,7 +496,7 @@ class _Lawful(Element):
         if self.value is not None:
             object.__setattr__(self, "value", param_value(self.value, self.name))
             number = self.value.nominal if isinstance(self.value, Uncertain) else self.value
-            if self._uses_value and isinstance(number, float):
+            if self.uses_value and isinstance(number, float):
                 self.check_value(number)
                 check_interval(
                     self.value,
@@ -560,13 +574,14 @@ one would generate energy)
     @property
     def parameters(self) -> dict[sp.Symbol, ParamLike | None]:
         out: dict[sp.Symbol, ParamLike | None] = {}
-        if self._uses_value:
+        if self.uses_value:
             out[self.symbol] = self.value
         out.update(self.law_symbols)
         return out
 
     @property
-    def _uses_value(self) -> bool:
+    def uses_value(self) -> bool:
+        """True when the element's own value enters its law (False for a law of its own)."""
         return True
 
     def _renamed_fields(self, names: Mapping[str, str]) -> dict:
@@ -591,7 +606,7 @@ one would generate energy)
 
 
 @dataclass(frozen=True)
-class Source(_Lawful):
+class Source(ValuedElement):
     """Base of the sources; the law gives the imposed effort (Se) or flow (Sf)."""
 
     law: sp.Expr | None = field(default=None, kw_only=True)
@@ -617,7 +632,7 @@ class Source(_Lawful):
             )
 
     @property
-    def _uses_value(self) -> bool:
+    def uses_value(self) -> bool:
         return not self.modulated
 
     @property
@@ -713,7 +728,7 @@ class MSf(Source):
 
 
 @dataclass(frozen=True, repr=False)
-class R(_Lawful):
+class R(ValuedElement):
     """Resistor: linear ``e = R f``, or a law ``effort_law(flow)`` / ``flow_law(effort)``.
 
     A law given one way is inverted where the causality needs the other way: sympy's
@@ -780,7 +795,7 @@ class R(_Lawful):
         return self.effort_law is None and self.flow_law is None
 
     @property
-    def _uses_value(self) -> bool:
+    def uses_value(self) -> bool:
         return self.is_linear
 
     def effort_of(self, f: sp.Expr) -> sp.Expr:
@@ -828,7 +843,7 @@ class R(_Lawful):
 
 
 @dataclass(frozen=True, repr=False)
-class Storage(_Lawful):
+class Storage(ValuedElement):
     """The common part of C and I: a stored quantity and the law of the port variable in it.
 
     A storage element holds a state ``x`` (displacement for C, momentum for I) and gives its
@@ -861,7 +876,7 @@ class Storage(_Lawful):
         return self.law is None
 
     @property
-    def _uses_value(self) -> bool:
+    def uses_value(self) -> bool:
         return self.is_linear
 
     def output_of_state(self, x: sp.Expr) -> sp.Expr:
@@ -951,7 +966,7 @@ class I(Storage):
 
 
 @dataclass(frozen=True, repr=False)
-class TwoPort(_Lawful):
+class TwoPort(ValuedElement):
     """TF or GY (and MTF, MGY): port 1 is the bond into the element, port 2 the bond out.
 
     Examples
@@ -977,7 +992,7 @@ class TwoPort(_Lawful):
             raise ModelError(f"{self.kind} {self.name!r}: use M{self.kind} for a modulus law")
 
     @property
-    def _uses_value(self) -> bool:
+    def uses_value(self) -> bool:
         return not self.modulated
 
     @property

@@ -40,7 +40,7 @@ import sympy as sp
 from scipy.integrate import BDF, DOP853, LSODA, RK23, RK45, OdeSolver, Radau
 
 from bondgraph.controllers import Controller, Discrete
-from bondgraph.elements import Element, Sensor, Source, _Lawful, t
+from bondgraph.elements import Element, Sensor, Source, ValuedElement, t
 from bondgraph.equations import StateEquations, state_equations
 from bondgraph.errors import DerivationError, SimulationError
 from bondgraph.faults import ActuatorFault, Fault, ParameterChange, SensorBias
@@ -257,7 +257,7 @@ class Simulator:
         for el in bg.elements.values():
             for sym in el.parameters:
                 self._owner.setdefault(sym.name, el)
-            if isinstance(el, _Lawful) and el._uses_value:
+            if isinstance(el, ValuedElement) and el.uses_value:
                 self._own_value.add(el.name)
         self._discontinuous = sorted(
             el.name
