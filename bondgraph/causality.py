@@ -3,7 +3,7 @@
 Every causal reading of a bond graph is the same set of equations (junction balances,
 constitutive laws, TF and GY relations, sensor relations) together with a *matching* that
 gives each equation the one variable it computes; the causal strokes are that matching
-drawn on the bonds (METHOD.md sections 1-2).  :func:`assign_causality` builds the matching
+drawn on the bonds (``docs/causality.md``).  :func:`assign_causality` builds the matching
 the way SCAP assigns strokes:
 
 1. sources (and, for diagnosis, the dualised sensors) impose their variable, and the

@@ -1017,8 +1017,8 @@ class TwoPort(ValuedElement):
 class TF(TwoPort):
     """Transformer of ratio n: ``f1 = n f2`` and ``e2 = n e1`` (port 1 = bond in).
 
-    For the gear of DESIGN.md, ``TF("N", 30)`` wired motor -> TF -> load means
-    motor speed = 30 x load speed.
+    For the gear of the DC-motor joint (:mod:`bondgraph.examples.dc_motor`), ``TF("N", 30)``
+    wired motor -> TF -> load means motor speed = 30 x load speed.
 
     Examples
     --------
@@ -1102,7 +1102,7 @@ class IField(Element):
     whose displacement is that coordinate.  In integral causality the element gives the
     Hamiltonian state equations (states: the momenta ``p = M(q) v`` and the coordinates);
     in derivative causality Lagrange's equations
-    ``e_k = d/dt (dT*/dv_k) - dT*/dq_k`` (METHOD.md section 7).
+    ``e_k = d/dt (dT*/dv_k) - dT*/dq_k`` (Lagrange's equations; ``docs/causality.md``, the I-field).
 
     Parameters
     ----------

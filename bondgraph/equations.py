@@ -4,7 +4,7 @@ States are named after their elements: ``p_<I>`` (momentum of an I), ``q_<C>``
 (displacement of a C) and ``x_<sensor>`` (the displacement a position sensor integrates).
 Dependent storages (derivative causality) bring the time derivative of other states into the
 balances; the state derivatives are then solved for together, one strongly connected group
-at a time (METHOD.md section 2), which gives the reflected inertia Jm + Jz/N^2 of a rigid
+at a time (``docs/causality.md``), which gives the reflected inertia Jm + Jz/N^2 of a rigid
 load behind a gear.
 
 Examples

@@ -5,7 +5,7 @@ additive bias) and every known source (an actuator fault).  ARR k is sensitive t
 parameter or a sensor when its residual depends on that symbol or signal, and to a source
 when the source lies in its structural support.  ``Mb`` (detectable) is 1 when some ARR is
 sensitive; ``Ib`` (isolable) is 1 when the fault's column is non-zero and differs from every
-other fault's (METHOD.md section 6).
+other fault's (see ``docs/arrs.md``).
 
 Examples
 --------

@@ -3,7 +3,7 @@
 ``Uncertain(nominal, bound)`` is a symmetric absolute bound, ``Uncertain(nominal, rel=0.1)``
 a symmetric relative one, and ``Uncertain(nominal, lower=..., upper=...)`` an asymmetric
 interval of values ``lower <= theta <= upper``.  Internally every form is the multiplicative
-deviation of METHOD.md section 4: ``theta = nominal * (1 + delta)`` with
+deviation of BG-LFT (``docs/bg-lft.md``): ``theta = nominal * (1 + delta)`` with
 ``delta_low <= delta <= delta_high``.
 
 Examples
