@@ -2,9 +2,9 @@
 
 Each chain is the DC-motor joint of :mod:`bondgraph.examples.dc_motor` (motor, gear, load,
 current and speed sensors) copied into one graph with :meth:`bondgraph.BondGraph.include`
-and the suffix ``str(k)``, so chain ``k`` has the elements ``U1, je1, Ra1, ...`` and the sensors ``i1`` and
-``omega1``. The chains share nothing: a derivation that scales with the model should take n
-times as long for n chains.
+and the suffix ``str(k)``, so chain ``k`` has the elements ``U1, je1, Ra1, ...`` and the
+sensors ``i1`` and ``omega1``. The chains share nothing: a derivation that scales with the
+model should take n times as long for n chains.
 
 Examples
 --------
