@@ -73,7 +73,7 @@ def close(a, b, rel=1e-12, trials=5):
     return True
 
 
-# --- the DC-motor joint of DESIGN.md ----------------------------------------------------
+# --- the DC-motor joint (bondgraph.examples.dc_motor) -----------------------------------
 
 
 def test_dc_motor_residuals_by_hand(dc_motor):
@@ -104,7 +104,8 @@ def test_dc_motor_thresholds_by_hand(dc_motor):
 
 
 def test_dc_motor_measurement_terms():
-    """ERRATA 8: Ra zeta_i + La zeta_di + K zeta_w and K zeta_i + fm zeta_w + J zeta_dw, each
+    """Erratum 8 (docs/scara.md): Ra zeta_i + La zeta_di + K zeta_w and K zeta_i + fm zeta_w +
+    J zeta_dw, each
     coefficient at its worst over the parameter box (the true Ra multiplies the current's
     error): (Ra + Delta_Ra) zeta_i, ... (docs/thresholds.md, section 3)."""
     from bondgraph.examples.dc_motor import dc_motor_joint
@@ -130,7 +131,7 @@ def test_dc_motor_signature(dc_motor):
     assert set(sig.sensitive_to("ARR1")) == r1
     assert set(sig.sensitive_to("ARR2")) == r2
     assert all(sig.detectable.values())
-    # two ARRs only: pairs of faults share a signature (ERRATA 12), so none is isolable
+    # two ARRs only: pairs of faults share a signature (erratum 12, docs/scara.md): none isolable
     assert not any(sig.isolable.values())
     assert sig.isolate({"ARR1": True, "ARR2": True}) == ["K", "i", "omega"]
     assert sig.isolate(["ARR2"]) == ["Jm", "Jz", "N", "fm"]

@@ -1,4 +1,4 @@
-"""The ``bondgraph`` command line: text, LaTeX and the stable JSON of DESIGN.md, generated code
+"""The ``bondgraph`` command line: text, LaTeX and the stable JSON (docs/cli.md), generated code
 that evaluates what the library evaluates, simulation, and one-line errors with status 2."""
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ NOISY = "tests/cli_models.py:noisy_joint"
 
 ARR_KEYS = {"name", "residual", "threshold", "signals", "parameters", "sensitive_to"}
 SIG_KEYS = {"faults", "arrs", "matrix", "detectable", "isolable"}
-# the documented extras (docs/cli.md): DESIGN.md allows keys beyond the listed ones
+# the documented extras (docs/cli.md): the documented JSON allows keys beyond the listed ones
 ARR_EXTRA = {"junction", "threshold_low", "threshold_high", "values", "first_order"}
 TOP_EXTRA = {"unmonitored", "non_redundant_sensors"}
 

@@ -29,7 +29,8 @@ def test_filtered_residuals_stay_inside_on_healthy_noisy_runs(noisy, seed):
 
 
 def test_raw_differences_amplify_noise_the_filter_does_not(noisy):
-    """ERRATA 14: differences of noisy samples blow up the residual; the filter does not."""
+    """Erratum 14 (docs/scara.md): differences of noisy samples blow up the residual; the
+    filter does not."""
     bg, arrs = noisy
     run = simulate(bg, 4.0, {"U": 24.0}, 1000.0, seed=0)
     d = {k: np.gradient(v, run.t) for k, v in run.measured.items()}

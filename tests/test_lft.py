@@ -154,7 +154,7 @@ def test_uncertain_load_behind_the_gear():
     bg = motor(Jz_value=Uncertain(1.0, 0.1))
     lf = by_junction(lft_arrs(bg))["jm"]
     ar = by_junction(bg.arrs())["jm"]
-    assert lf.coefficients["w_Jz"] == {0: -1 / N}  # METHOD.md: c = -1/N
+    assert lf.coefficients["w_Jz"] == {0: -1 / N}  # Jz behind the gear: c = -1/N
     assert sp.simplify(lf.z["w_Jz"] - Jz * dom / N) == 0
     hand = D["K"] * abs(i) + D["fm"] * abs(om) + D["Jm"] * abs(dom) + D["Jz"] * abs(dom) / N**2
     assert same(lf.threshold, hand) and same(lf.threshold, ar.threshold)

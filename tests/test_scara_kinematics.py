@@ -15,7 +15,7 @@ ROBOT = Scara(r1=R1, r2=R2, d1=D1, d4_min=0.0, d4_max=0.3)
 
 
 def fk_by_hand(q: np.ndarray, r1: float = R1, r2: float = R2, d1: float = D1) -> np.ndarray:
-    """0M4 written out by trigonometry (ERRATA 1-3), not via robots.dh."""
+    """0M4 written out by trigonometry (errata 1-3, docs/scara.md), not via robots.dh."""
     th1, th2, th3, d4 = q
     yaw = th1 + th2 + th3
     c, s = math.cos(yaw), math.sin(yaw)
@@ -270,7 +270,7 @@ def test_jacobian_against_hand_formula_finite_differences_and_determinant():
             e[k] = h
             fd.append((fk_by_hand(q + e)[:3, 3] - fk_by_hand(q - e)[:3, 3]) / (2 * h))
         assert np.allclose(j, np.column_stack(fd), atol=1e-9)
-        assert j[2, 2] == -1.0  # ERRATA 4
+        assert j[2, 2] == -1.0  # the paper's erratum 4 (docs/scara.md)
         assert np.linalg.det(j) == pytest.approx(-R1 * R2 * math.sin(q[1]), abs=1e-14)
 
 
