@@ -15,14 +15,15 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+import sympy as sp
 
 from bondgraph.errors import SimulationError
 
-__all__ = ["PI", "PIV", "Controller", "Discrete"]
+__all__ = ["PI", "PIV", "ControlLaw", "Controller", "Discrete"]
 
 Signal = float | Callable[[float], float]
 
@@ -31,6 +32,53 @@ def _value(spec: Signal, t):
     if callable(spec):
         return spec(t)
     return float(spec)
+
+
+@dataclass(frozen=True)
+class ControlLaw:
+    """A controller's law as sympy expressions, compiled by the simulator with the plant.
+
+    Symbols stand for the reported sensor values and the controller's states (given to
+    :meth:`Controller.law`), for its gains (``values``: one number each) and for its
+    references (``signals``: a function of time each, evaluated once per time the solver
+    asks for).  Expressions of the same structure share one compiled function: the
+    numbers are arguments, not constants.
+
+    Attributes
+    ----------
+    output : sympy.Expr
+        The output driving the plant's input.
+    derivatives : tuple of sympy.Expr
+        The derivatives of the controller's states.
+    values : dict of sympy.Symbol to float
+    signals : dict of sympy.Symbol to callable
+
+    Examples
+    --------
+    >>> z, y = sp.symbols("z y")
+    >>> law = PI("omega", setpoint=1.0, kp=2.0).law([z], {"omega": y}, "U")
+    >>> float(law.output.subs(law.values).subs({y: 0.25, z: 0.0}))
+    1.5
+    """
+
+    output: sp.Expr
+    derivatives: tuple[sp.Expr, ...]
+    values: dict[sp.Symbol, float]
+    signals: dict[sp.Symbol, Callable[[float], float]]
+
+    @property
+    def structure(self) -> tuple[sp.Expr, ...]:
+        """What decides the compiled code: the expressions, without the numbers."""
+        return (self.output, *self.derivatives)
+
+
+def _signal(spec: Signal, symbol: sp.Symbol, law_values: dict, law_signals: dict) -> sp.Symbol:
+    """A reference as a symbol: a number joins the law's values, a function its signals."""
+    if callable(spec):
+        law_signals[symbol] = spec
+    else:
+        law_values[symbol] = float(spec)
+    return symbol
 
 
 def _limits(limit, who: str):
@@ -72,6 +120,18 @@ class Controller(ABC):
     @abstractmethod
     def control(self, t, z, reported: Mapping[str, float]):
         """The output driving the plant's input."""
+
+    def law(
+        self, z: Sequence[sp.Symbol], reported: Mapping[str, sp.Expr], tag: str
+    ) -> ControlLaw | None:
+        """The law as sympy expressions of ``z`` and ``reported``, or None (the default).
+
+        A controller that gives its law is compiled with the plant: no Python call per
+        evaluation of the right-hand side.  One that does not is called as it is, through
+        :meth:`derivative` and :meth:`control`.  ``tag`` (the driven input's name) makes
+        the symbols of its gains and references unique in the run.
+        """
+        return None
 
 
 @dataclass(frozen=True)
@@ -148,6 +208,38 @@ class PI(Controller):
     def control(self, t, z, reported):
         return self._saturate(self._unsaturated(t, z, reported))
 
+    def _unsaturated_law(self, z, reported, tag, values, signals):
+        kp, ki = sp.Symbol(f"kp_{tag}"), sp.Symbol(f"ki_{tag}")
+        values.update({kp: self.kp, ki: self.ki})
+        r = _signal(self.setpoint, sp.Symbol(f"r_{tag}"), values, signals)
+        return kp * (r - reported[self.measure]) + ki * z[0]
+
+    def law(self, z, reported, tag):
+        """The law of :meth:`derivative` and :meth:`control` as sympy expressions.
+
+        Examples
+        --------
+        >>> z, y = sp.symbols("z y")
+        >>> law = PI("y", setpoint=1.0, kp=2.0, ki=1.0, limit=1.0).law([z], {"y": y}, "U")
+        >>> law.output
+        Min(hi_U, Max(lo_U, ki_U*z + kp_U*(r_U - y)))
+        """
+        values: dict[sp.Symbol, float] = {}
+        signals: dict[sp.Symbol, Callable[[float], float]] = {}
+        v = self._unsaturated_law(z, reported, tag, values, signals)
+        u = v
+        if self.limit is not None:
+            lo, hi = sp.Symbol(f"lo_{tag}"), sp.Symbol(f"hi_{tag}")
+            values.update({lo: self.limit[0], hi: self.limit[1]})
+            u = sp.Min(sp.Max(v, lo), hi)
+        e = sp.Symbol(f"r_{tag}") - reported[self.measure]
+        dz = e
+        if self.ki:
+            kaw = sp.Symbol(f"kaw_{tag}")
+            values[kaw] = self.kaw
+            dz = e + kaw * (u - v) / sp.Symbol(f"ki_{tag}")
+        return ControlLaw(u, (dz,), values, signals)
+
 
 @dataclass(frozen=True)
 class PIV(PI):
@@ -184,6 +276,13 @@ class PIV(PI):
     def _unsaturated(self, t, z, reported):
         rate_error = _value(self.rate_setpoint, t) - self.rate_scale * reported[self.rate_measure]
         return super()._unsaturated(t, z, reported) + self.kv * rate_error
+
+    def _unsaturated_law(self, z, reported, tag, values, signals):
+        kv, scale = sp.Symbol(f"kv_{tag}"), sp.Symbol(f"scale_{tag}")
+        values.update({kv: self.kv, scale: self.rate_scale})
+        rd = _signal(self.rate_setpoint, sp.Symbol(f"rd_{tag}"), values, signals)
+        rate_error = rd - scale * reported[self.rate_measure]
+        return super()._unsaturated_law(z, reported, tag, values, signals) + kv * rate_error
 
 
 @dataclass(frozen=True)
