@@ -222,7 +222,7 @@ class PI(Controller):
         >>> z, y = sp.symbols("z y")
         >>> law = PI("y", setpoint=1.0, kp=2.0, ki=1.0, limit=1.0).law([z], {"y": y}, "U")
         >>> law.output
-        Min(hi_U, Max(lo_U, ki_U*z + kp_U*(r_U - y)))
+        Min(Max(ki_U*z + kp_U*(r_U - y), lo_U), hi_U)
         """
         values: dict[sp.Symbol, float] = {}
         signals: dict[sp.Symbol, Callable[[float], float]] = {}
@@ -231,7 +231,8 @@ class PI(Controller):
         if self.limit is not None:
             lo, hi = sp.Symbol(f"lo_{tag}"), sp.Symbol(f"hi_{tag}")
             values.update({lo: self.limit[0], hi: self.limit[1]})
-            u = sp.Min(sp.Max(v, lo), hi)
+            # unevaluated: sympy's simplification of Min/Max costs ~10 ms a controller
+            u = sp.Min(sp.Max(v, lo, evaluate=False), hi, evaluate=False)
         e = sp.Symbol(f"r_{tag}") - reported[self.measure]
         dz = e
         if self.ki:

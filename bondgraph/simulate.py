@@ -32,23 +32,26 @@ import itertools
 import math
 import numbers
 import time
+import types
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 import sympy as sp
-from scipy.integrate import BDF, DOP853, LSODA, RK23, RK45, OdeSolver, Radau
+from scipy.integrate import BDF, DOP853, LSODA, RK23, RK45, ODEintWarning, OdeSolver, Radau, odeint
 
-from bondgraph.controllers import Controller, Discrete
+from bondgraph.controllers import ControlLaw, Controller, Discrete
 from bondgraph.elements import Element, Sensor, Source, _Lawful, t
 from bondgraph.equations import StateEquations, state_equations
 from bondgraph.errors import DerivationError, SimulationError
 from bondgraph.faults import ActuatorFault, Fault, ParameterChange, SensorBias
 from bondgraph.graph import Graph
 from bondgraph.uncertainty import Uncertain
-from codegen.numeric import compile_expressions, compile_scalar
+from codegen import compile_expressions, compile_scalar
 
 __all__ = [
+    "ENGINES",
     "EVALUATIONS_PER_SAMPLE",
     "MIN_EVALUATIONS",
     "NOISE_MODELS",
@@ -69,6 +72,21 @@ MIN_EVALUATIONS = 20_000
 #: Added to the default budget for each restart at a discrete controller's sample instant
 #: (LSODA restarts at order 1: the SCARA under 500 Hz controllers needs 25-27 a restart).
 RESTART_EVALUATIONS = 100
+
+#: The simulator's engines (``run(engine=...)``).
+ENGINES = {
+    "compiled": (
+        "the default: PI/PIV controllers compiled with the plant into one right-hand side, "
+        "each reference evaluated once per time the solver asks for, and LSODA stepped in "
+        "Fortran (scipy's odeint) between the sample times; any failure is re-run with "
+        "scipy's step loop, so that the error message is the reference engine's"
+    ),
+    "reference": (
+        "the plant compiled alone, every controller called in Python at every evaluation, "
+        "scipy's OdeSolver stepped in Python and sampled by its dense output: the engine "
+        "the compiled one is tested against"
+    ),
+}
 
 _METHODS: dict[str, type[OdeSolver]] = {
     "RK23": RK23,
@@ -259,6 +277,7 @@ class Simulator:
                 self._owner.setdefault(sym.name, el)
             if isinstance(el, _Lawful) and el._uses_value:
                 self._own_value.add(el.name)
+        self._fused_cache: dict[tuple, _Fused] = {}
         self._discontinuous = sorted(
             el.name
             for el in bg.elements.values()
@@ -284,9 +303,14 @@ class Simulator:
         max_step: float | None = None,
         max_evaluations: int | None = None,
         timeout: float | None = None,
+        engine: str = "compiled",
     ) -> Trajectory:
         """Simulate from t = 0 to ``t_end``; see :func:`simulate` for the parameters."""
         se, name = self.equations, self.graph.name
+        if engine not in ENGINES:
+            raise SimulationError(
+                f"{name}: unknown engine {engine!r} (one of {', '.join(ENGINES)})"
+            )
         if not (t_end > 0 and math.isfinite(t_end)):
             raise SimulationError(f"{name}: t_end must be a positive number, got {t_end}")
         if not (rate > 0 and math.isfinite(rate)):
@@ -380,6 +404,9 @@ class Simulator:
             return u
 
         calls = [0]  # right-hand-side evaluations, against the run's budget
+        fused = None
+        if engine == "compiled":
+            fused = self._fused(controllers, offset) if controllers else self._fused([], n_x)
 
         def rhs(tt, X, pvals, bias, act):
             calls[0] += 1
@@ -401,6 +428,7 @@ class Simulator:
         for a, _b, pvals, _bias, _act in segments:  # before integrating anything
             self._check_physical(pvals, faults, a, params)
         solver_cls = _solver_class(method, name)
+        native = fused is not None and solver_cls is LSODA
         deadline = None
         if timeout is not None:
             if not (timeout > 0 and math.isfinite(timeout)):
@@ -475,8 +503,13 @@ class Simulator:
                     # a restart at a sample instant (the plant's laws unchanged): start
                     # from the step the solver had reached, not from a cautious guess
                     piece_options = {**options, "first_step": min(last_step, b2 - a2)}
-                X, last_step = self._integrate(
-                    lambda tt, x, args=(pvals, bias, act): rhs(tt, x, *args),
+                if fused is None:
+                    fun = lambda tt, x, args=(pvals, bias, act): rhs(tt, x, *args)  # noqa: E731
+                    watch = None
+                else:
+                    fun, watch = fused.rhs(open_loop, pvals, bias, act, calls)
+                stepped = (
+                    fun,
                     solver_cls,
                     (a2, b2),
                     X,
@@ -488,6 +521,10 @@ class Simulator:
                     deadline,
                     culprit,
                 )
+                if native:
+                    X, last_step = self._integrate_native(*stepped, watch)
+                else:
+                    X, last_step = self._integrate(*stepped)
                 for k, z in zd.items():
                     Zs[k][:, lo2:hi2] = np.asarray(z, dtype=float)[:, None]
                 # a slice, not a mask: a run may have thousands of pieces
@@ -546,6 +583,79 @@ class Simulator:
             # generated code divides by a parameter that is zero, or a law leaves its domain
             culprit.fail(f"evaluating the model raised {type(exc).__name__}: {exc}", solver)
         return solver.y, solver.step_size
+
+    def _integrate_native(
+        self, fun, solver_cls, span, X, ts, out, options, calls, budget, deadline, culprit, watch
+    ) -> tuple[np.ndarray, float | None]:
+        """:meth:`_integrate` with LSODA stepped in Fortran (scipy's odeint): the same steps
+        (same Fortran code, same tolerances, step bounds and critical time), sampled by
+        LSODA's own interpolation, with no Python between the evaluations.
+
+        The right-hand side watches the budget, the timeout and the states' finiteness
+        (``watch``); on any failure the piece is integrated again by :meth:`_integrate`,
+        whose error message (or result) is the reference engine's.
+        """
+        a, b = span
+        inner = ts[ts > a]
+        tout = np.concatenate(([a], inner, [] if inner.size and inner[-1] == b else [b]))
+        start = calls[0]
+        watch.arm(budget, deadline)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", ODEintWarning)
+                sol, info = odeint(
+                    fun,
+                    X,
+                    tout,
+                    tfirst=True,
+                    full_output=True,
+                    rtol=options["rtol"],
+                    atol=options["atol"],
+                    tcrit=[b],
+                    h0=options.get("first_step") or 0.0,
+                    hmax=options["max_step"],
+                    mxstep=int(min(budget, 2**31 - 1)),
+                )
+            ok = info["message"] == "Integration successful."
+        except (_AbortError, ArithmeticError, ValueError):
+            ok = False
+        finally:
+            watch.disarm()
+        if not ok:
+            if deadline is not None and time.perf_counter() > deadline:
+                where = types.SimpleNamespace(t=watch.t, y=watch.y, step_size=None)
+                culprit.fail(f"the timeout ran out at t = {watch.t:.6g} s", where)
+            calls[0] = start
+            return self._integrate(
+                fun, solver_cls, span, X, ts, out, options, calls, budget, deadline, culprit
+            )
+        m = inner.size
+        out[:, out.shape[1] - m :] = sol[1 : 1 + m].T
+        if out.shape[1] > m:  # a sample at the piece's start: its initial state
+            out[:, 0] = sol[0]
+        return sol[-1].copy(), float(info["hu"][-1])
+
+    def _fused(self, controllers, n_states: int) -> _Fused | None:
+        """The plant and the controllers' laws compiled together (cached by structure), or
+        None when a controller gives no symbolic law (:meth:`Controller.law`): the run then
+        takes the reference engine, calling the controllers in Python."""
+        # the laws over plain symbols of the reported values (cheap to build for every run);
+        # the outputs and biases replace them once, when the structure is compiled
+        reported = {m: sp.Symbol(f"_y_{m}") for m in self.output_names}
+        laws: dict[int, ControlLaw] = {}
+        for k, ctrl, off in controllers:
+            z = [sp.Symbol(f"_z{off + j}") for j in range(ctrl.n_states)]
+            law = ctrl.law(z, {m: reported[m] for m in ctrl.measures}, self.input_names[k])
+            if law is None:
+                return None
+            laws[k] = law
+        key = tuple(
+            (k, off, law.structure, tuple(law.values), tuple(law.signals))
+            for (k, _c, off), law in zip(controllers, laws.values(), strict=True)
+        )
+        if key not in self._fused_cache:
+            self._fused_cache[key] = _Fused.compile(self, controllers, laws, n_states)
+        return self._fused_cache[key].bind(laws)
 
     def _check_physical(self, pvals, faults, at, overrides) -> None:
         """Reject parameter values that make an element non-physical, naming who set them."""
@@ -712,6 +822,143 @@ def _noise(rng: np.random.Generator, model: str | None, bound: float, n: int):
     if model == "gaussian":
         return rng.normal(0.0, bound / 2, n)
     return rng.laplace(0.0, bound / 3, n)
+
+
+class _AbortError(Exception):
+    """Raised by the compiled engine's right-hand side to stop odeint (budget, timeout,
+    a non-finite state): the piece is then integrated again by the step loop."""
+
+
+class _Watch:
+    """What the compiled right-hand side checks at every evaluation while odeint runs."""
+
+    def __init__(self) -> None:
+        self.armed = False
+        self.budget = 0
+        self.deadline = math.inf
+        self.t = 0.0
+        self.y: np.ndarray | None = None
+
+    def arm(self, budget: int, deadline: float | None) -> None:
+        self.armed, self.budget = True, budget
+        self.deadline = math.inf if deadline is None else deadline
+
+    def disarm(self) -> None:
+        self.armed = False
+
+
+@dataclass(frozen=True)
+class _Fused:
+    """One compiled right-hand side: the plant with the controllers' laws substituted for
+    the inputs they drive (``gain * u + offset`` for an actuator fault), the controllers'
+    state derivatives after the plant's.
+
+    Arguments of :attr:`fn`: t, the states (plant then controllers), the open-loop inputs,
+    the controllers' references, the parameters, the controllers' gains, the biases of the
+    sensors they read, and the actuator faults' gains and offsets of the inputs they drive.
+    """
+
+    fn: Callable[..., list[float]]
+    controlled: tuple[int, ...]
+    open_inputs: tuple[int, ...]
+    gains: tuple[sp.Symbol, ...]
+    signals: tuple[sp.Symbol, ...]
+    biased: tuple[str, ...]
+    gain_values: tuple[float, ...] = ()
+    signal_fns: tuple[Callable[[float], float], ...] = ()
+
+    @classmethod
+    def compile(cls, sim: Simulator, controllers, laws: dict[int, ControlLaw], n_states: int):
+        se = sim.equations
+        n_x = len(sim.states)
+        controlled = tuple(laws)
+        open_inputs = tuple(k for k in range(len(sim.input_names)) if k not in laws)
+        gains = tuple(s for law in laws.values() for s in law.values)
+        signals = tuple(s for law in laws.values() for s in law.signals)
+        biased = tuple(sorted({m for _k, c, _o in controllers for m in c.measures}))
+        if not laws:  # the plant alone: the simulator's own compiled right-hand side
+            return cls(sim._rhs, (), open_inputs, (), (), ())
+        gain_of = {k: sp.Symbol(f"_gain{k}") for k in controlled}
+        offset_of = {k: sp.Symbol(f"_offset{k}") for k in controlled}
+        reported = {
+            sp.Symbol(f"_y_{m}"): h + sp.Symbol(f"_bias_{m}") for m, h in se.outputs.items()
+        }
+        applied = {
+            se.input_symbols[sim.input_names[k]]: gain_of[k] * law.output.xreplace(reported)
+            + offset_of[k]
+            for k, law in laws.items()
+        }
+        exprs = [e.xreplace(applied) for e in se.rhs]
+        exprs += [d.xreplace(reported) for law in laws.values() for d in law.derivatives]
+        args = [
+            t,
+            *se.states,
+            *[sp.Symbol(f"_z{i}") for i in range(n_x, n_states)],
+            *[se.input_symbols[sim.input_names[k]] for k in open_inputs],
+            *signals,
+            *sim.param_symbols,
+            *gains,
+            *[sp.Symbol(f"_bias_{m}") for m in biased],
+            *gain_of.values(),
+            *offset_of.values(),
+        ]
+        return cls(compile_scalar(exprs, args), controlled, open_inputs, gains, signals, biased)
+
+    def bind(self, laws: dict[int, ControlLaw]) -> _Fused:
+        """The same code with one run's gains and references."""
+        values = {s: v for law in laws.values() for s, v in law.values.items()}
+        fns = {s: f for law in laws.values() for s, f in law.signals.items()}
+        return _Fused(
+            self.fn,
+            self.controlled,
+            self.open_inputs,
+            self.gains,
+            self.signals,
+            self.biased,
+            tuple(values[s] for s in self.gains),
+            tuple(fns[s] for s in self.signals),
+        )
+
+    def rhs(self, open_loop, pvals, bias, act, calls):
+        """The right-hand side ``f(t, x)`` of one piece of a run, and its watch.
+
+        The open-loop inputs and the references are evaluated once per time asked for
+        (a solver evaluates several times at one time: corrector iterations, Jacobian).
+        """
+        factors, offsets = [], []
+        for k in self.controlled:
+            f = act.get(k)
+            offset = f.applied_to(0.0) if f is not None else 0.0
+            factors.append(f.applied_to(1.0) - offset if f is not None else 1.0)
+            offsets.append(offset)
+        tail = (
+            *pvals,
+            *self.gain_values,
+            *[bias.get(m, 0.0) for m in self.biased],
+            *factors,
+            *offsets,
+        )
+        open_fns = [(open_loop[k], act.get(k)) for k in self.open_inputs]
+        signal_fns, fn = self.signal_fns, self.fn
+        watch = _Watch()
+        memo: list = [None, ()]
+        isfinite, clock = math.isfinite, time.perf_counter
+
+        def f(tt, X):
+            calls[0] += 1
+            xs = X.tolist()
+            if watch.armed and (
+                calls[0] > watch.budget or not isfinite(sum(xs)) or clock() > watch.deadline
+            ):
+                watch.t, watch.y = tt, np.array(X, dtype=float)
+                raise _AbortError
+            if tt != memo[0]:
+                vals = [u(tt) if a is None else a.applied_to(u(tt)) for u, a in open_fns]
+                vals.extend([r(tt) for r in signal_fns])
+                memo[0], memo[1] = tt, vals
+            return fn(tt, *xs, *memo[1], *tail)
+
+        return f, watch
 
 
 @dataclass(frozen=True)
@@ -899,8 +1146,11 @@ def simulate(
         ``max_evaluations`` (the budget of right-hand-side evaluations of each segment
         between fault times: by default :data:`EVALUATIONS_PER_SAMPLE` per sample, at
         least :data:`MIN_EVALUATIONS`, plus :data:`RESTART_EVALUATIONS` per restart at a
-        discrete controller's sample instant) and ``timeout`` (seconds of wall clock for the whole
-        integration; none by default, so that a run is reproducible).
+        discrete controller's sample instant), ``timeout`` (seconds of wall clock for the whole
+        integration; none by default, so that a run is reproducible) and ``engine``
+        (``"compiled"``, the default, or ``"reference"``, see :data:`ENGINES`: the two
+        agree to the solver's tolerance, not bit for bit, as any change of rounding in
+        the right-hand side moves LSODA's step choices).
 
     Returns
     -------
