@@ -384,6 +384,10 @@ class Diagnoser:
         (default 0: every sample of every ARR inside its band, as the bounds promise).
     pairs : bool
         Try pairs of hypotheses when no single one is consistent.
+    reference : bool
+        Take the unoptimised search for a signal fault's step time (every trial's
+        least-squares cost recomputed over every ARR), kept to test the default against:
+        both give the same verdicts and intervals.
 
     Examples
     --------
@@ -403,6 +407,7 @@ class Diagnoser:
         ranges: Mapping[str, tuple[float, float]] | None = None,
         max_violation: float = 0.0,
         pairs: bool = True,
+        reference: bool = False,
     ) -> None:
         if not 0.0 <= max_violation < 1.0:
             raise DataError(f"max_violation must be in [0, 1), got {max_violation}")
@@ -412,6 +417,7 @@ class Diagnoser:
         self.params = dict(params or {})
         self.max_violation = float(max_violation)
         self.pairs = pairs
+        self.reference = bool(reference)
         self.hypotheses = hypotheses(arrs, ranges)
         self._extra: dict[str, sp.Expr] = {}
         self._terms: dict[str, dict[str, tuple[str, str | None]]] = {}
@@ -422,6 +428,7 @@ class Diagnoser:
         self._input_keys: dict[str, dict[str, str]] = {}
         self._estimator = None
         self._data = None
+        self._steps: dict[tuple, dict] = {}
         for index, h in enumerate(self.hypotheses):
             if h.mode in ("bias", "offset") and h.nominal is None:
                 sign = -1 if h.mode == "bias" else 1
@@ -512,7 +519,11 @@ class Diagnoser:
         if method != "exact":
             dt = float(t[1] - t[0]) if len(t) > 1 else 1.0
             est = _estimator(method, self.tau, None, max_order, dt, self.arrs.model)
-        steps = _step_responses(est, t, max_order)
+        # the filter's step responses depend on the method, tau, dt and the order only
+        key = (method, self.tau, max_order, float(t[1] - t[0]) if len(t) > 1 else None, len(t) < 3)
+        if self.reference or key not in self._steps:
+            self._steps[key] = _step_responses(est, t, max_order)
+        steps = self._steps[key]
         length = len(steps["data"][0])
         settle = float(t[min(len(t) - 1, length)] - t[0]) if est is not None else 0.0
         # the commanded inputs as sampled, for the jumps a controller makes at an onset
@@ -731,23 +742,32 @@ class Diagnoser:
         local = slice(k0, min(n_all, k_alarm + 2 * span))
         scale = {a: _weights_scale(ev.thresholds[a][local]) for a in names}
         res = {a: ev.residuals[a][local] for a in names}
+        cost_of = _CostOf(res, scale)
+        jump_a = np.asarray(jump)
+        tried: dict = {}
 
         def trial(m: int, shape):
+            if not self.reference and (m, shape) in tried:  # the fine pass repeats three
+                return tried[(m, shape)]
             g = {
                 a: _stepped_sensitivity(keys, out, steps[shape], m, k0, local.stop)
                 for a, keys in parts.items()
             }
             shifts = [None]
             if h.mode == "bias" and m >= 2 and self._input_keys:
-                shifts.append(self._input_jumps(out, raw, np.asarray(jump), m, k0, local.stop))
+                shifts.append(self._input_jumps(out, raw, jump_a, m, k0, local.stop))
             found = None
             for shift in shifts:
-                r = res if shift is None else {a: res[a] + shift.get(a, 0.0) for a in names}
-                cost = _least_squares_cost(g, r, scale)
+                if self.reference:
+                    r = res if shift is None else {a: res[a] + shift.get(a, 0.0) for a in names}
+                    cost = _least_squares_cost(g, r, scale)
+                else:
+                    cost = cost_of(g, shift)
                 if cost is None:
                     continue
                 if found is None or cost < found[0]:
                     found = (cost, m, shape, shift)
+            tried[(m, shape)] = found
             return found
 
         step = max(1, (k_alarm - k0) // 12)
@@ -1124,6 +1144,34 @@ def _least_squares_cost(g, r, scale) -> float | None:
     return sum(
         float(np.sum(((r[a] + (b * g[a] if a in g else 0.0)) / scale[a]) ** 2)) for a in r
     )
+
+
+class _CostOf:
+    """:func:`_least_squares_cost` of many trials on the same residuals and scales, to the
+    bit: the terms of the ARRs a trial leaves alone (no sensitivity, no shift) are summed
+    once, and every term keeps the reference's operations and summation order."""
+
+    def __init__(self, res: dict[str, np.ndarray], scale: dict[str, np.ndarray]) -> None:
+        self.res, self.scale = res, scale
+        self.scale2 = {a: s**2 for a, s in scale.items()}
+        # ((r + 0.0) / scale)^2 summed: what the reference computes for an ARR without g
+        self.alone = {a: float(np.sum(((r + 0.0) / scale[a]) ** 2)) for a, r in res.items()}
+
+    def __call__(self, g: dict[str, np.ndarray], shift=None) -> float | None:
+        res, scale, scale2 = self.res, self.scale, self.scale2
+        r = res if not shift else {a: res[a] + shift[a] if a in shift else res[a] for a in res}
+        num = sum(float((g[a] * r[a] / scale2[a]).sum()) for a in g)
+        den = sum(float((g[a] ** 2 / scale2[a]).sum()) for a in g)
+        if den <= 0.0 or not math.isfinite(den):
+            return None
+        b = -num / den
+        alone, moved = self.alone, shift or {}
+        return sum(
+            float((((r[a] + b * g[a]) / scale[a]) ** 2).sum())
+            if a in g
+            else (float(((r[a] / scale[a]) ** 2).sum()) if a in moved else alone[a])
+            for a in r
+        )
 
 
 def _weights_scale(a: np.ndarray) -> np.ndarray:
