@@ -1,0 +1,256 @@
+"""Simulator and campaign-run benchmark: the compiled engine against the reference (issue 13).
+
+Run ``python benchmarks/bench_simulate.py [--repeats 7] [--runs 12] [--write-docs]``.
+
+Everything is measured in one process, the two engines (and the two diagnosis paths)
+interleaved repeat by repeat, so that their ratio compares like with like on a machine
+whose load varies; the load average is printed with the figures.  Measured:
+
+- the SCARA's 12-s drilling task (``paper`` preset, 4 PI joints, 12 sensors at 1 kHz):
+  ``engine="compiled"`` (the default) and ``engine="reference"``, min and median of the
+  repeats, and where the compiled run's time goes (the controllers' references, the
+  compiled right-hand side, the sampling after the integration);
+- one campaign run (``robots.campaign.ScaraWorker`` on the default specs): simulate,
+  evaluate, diagnose, with the diagnosis also timed on its reference path, and the
+  projection of a 10^4-run campaign on 2 cores.
+
+With ``--write-docs`` the section ``## Simulator and campaign runs`` of
+``docs/benchmarks.md`` is replaced.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import re
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+import bondgraph.simulate  # noqa: E402, F401  (the module, shadowed by the function)
+from bondgraph.diagnosis import Diagnoser  # noqa: E402
+from robots.campaign import ScaraWorker, default_specs, scara_system  # noqa: E402
+
+SECTION = "## Simulator and campaign runs"
+DOC = ROOT / "docs" / "benchmarks.md"
+TARGET_SECONDS = 0.060  # the 12-s task at >= 200x real time
+CAMPAIGN_RUNS, CAMPAIGN_SECONDS, CORES = 10_000, 600.0, 2
+simulate_module = sys.modules["bondgraph.simulate"]
+
+
+def _load() -> str:
+    return "/".join(f"{x:.1f}" for x in os.getloadavg())
+
+
+def _task(system, engine: str):
+    """One 12-s task as ScaraSystem.run does it, with the engine chosen."""
+    return system.simulator.run(
+        system.trajectory.duration,
+        system.controllers(),
+        system.rate,
+        params={"m_payload": system.payload},
+        seed=1,
+        x0=system.initial_state(),
+        rtol=1e-7,
+        atol=1e-9,
+        engine=engine,
+    )
+
+
+def simulator(repeats: int) -> dict:
+    """Both engines on the SCARA task, interleaved; the compiled run's breakdown."""
+    system = scara_system("paper")
+    times: dict[str, list[float]] = {"compiled": [], "reference": []}
+    for engine in times:  # warm-up: the compiled engine compiles its laws once
+        _task(system, engine)
+    for _ in range(repeats):
+        for engine in times:
+            t0 = time.perf_counter()
+            _task(system, engine)
+            times[engine].append(time.perf_counter() - t0)
+    out = {"duration": system.trajectory.duration, "repeats": repeats}
+    for engine, ts in times.items():
+        out[engine] = (min(ts), statistics.median(ts))
+    out.update(_breakdown(system))
+    return out
+
+
+def _breakdown(system) -> dict:
+    """Evaluations, distinct solver times, and the seconds of each part of a compiled run."""
+    calls, stamps, sampling = [0], [], [0.0]
+    original_rhs = simulate_module._Fused.rhs
+    original_sample = simulate_module.Simulator._sample_run
+
+    def counting_rhs(self, *args):
+        f, watch = original_rhs(self, *args)
+
+        def g(tt, X):
+            calls[0] += 1
+            stamps.append(tt)
+            return f(tt, X)
+
+        return g, watch
+
+    def timed_sample(self, *args, **kwargs):
+        t0 = time.perf_counter()
+        out = original_sample(self, *args, **kwargs)
+        sampling[0] += time.perf_counter() - t0
+        return out
+
+    simulate_module._Fused.rhs = counting_rhs
+    simulate_module.Simulator._sample_run = timed_sample
+    try:
+        _task(system, "compiled")
+    finally:
+        simulate_module._Fused.rhs = original_rhs
+        simulate_module.Simulator._sample_run = original_sample
+    distinct = [tt for k, tt in enumerate(stamps) if k == 0 or tt != stamps[k - 1]]
+    # the references at the solver's distinct times, as the run calls them (once a time)
+    refs = [c.setpoint for c in system.controllers().values()]
+    t0 = time.perf_counter()
+    for tt in distinct:
+        for r in refs:
+            r(tt)
+    t_refs = time.perf_counter() - t0
+    # the compiled right-hand side alone at the same (t, x): the plant and the four laws
+    fused = next(iter(system.simulator._fused_cache.values()))
+    n_args = fused.fn.__code__.co_argcount
+    args = [0.1] * n_args
+    t0 = time.perf_counter()
+    for _ in range(calls[0]):
+        fused.fn(*args)
+    t_rhs = time.perf_counter() - t0
+    return {
+        "evaluations": calls[0],
+        "distinct_times": len(distinct),
+        "t_references": t_refs,
+        "t_rhs": t_rhs,
+        "t_sampling": sampling[0],
+    }
+
+
+def campaign_run(runs: int, seed: int = 1) -> dict:
+    """The worker's own timing columns on ``runs`` default specs (healthy and faulty),
+    and the diagnosis of the same runs on its reference path."""
+    system = scara_system("paper")
+    specs = default_specs(1000, seed=seed)
+    picked = specs[: runs // 3] + specs[300 : 300 + runs - runs // 3]
+    worker = ScaraWorker("paper")
+    worker(picked[0])  # warm-up: compiles the diagnosis' expression sets once
+    reference = Diagnoser(system.arrs, method="filter", reference=True)
+    rows, t_ref = [], []
+    for spec in picked:
+        row = worker(spec)
+        run = system.run(spec.faults, seed=spec.seed, params=spec.params)
+        t0 = time.perf_counter()
+        reference(run)
+        t_ref.append(time.perf_counter() - t0)
+        rows.append(row)
+    per = {k: [r[k] for r in rows] for k in ("t_simulate", "t_evaluate", "t_diagnose")}
+    whole = [sum(r[k] for k in per) for r in rows]
+    return {
+        "runs": len(rows),
+        "median": {k: statistics.median(v) for k, v in per.items()},
+        "mean": {k: statistics.fmean(v) for k, v in per.items()},
+        "diagnose_reference_mean": statistics.fmean(t_ref),
+        "whole_mean": statistics.fmean(whole),
+        "whole_median": statistics.median(whole),
+    }
+
+
+def report(repeats: int, runs: int) -> str:
+    load0 = _load()
+    t_start = time.perf_counter()
+    sim = simulator(repeats)
+    camp = campaign_run(runs)
+    wall = time.perf_counter() - t_start
+    load1 = _load()
+    c_min, c_med = sim["compiled"]
+    r_min, r_med = sim["reference"]
+    dur = sim["duration"]
+    met = "met" if c_min <= TARGET_SECONDS else "not met"
+    projected = camp["whole_mean"] * CAMPAIGN_RUNS / CORES
+    fits = "met" if projected <= CAMPAIGN_SECONDS else "not met"
+    lines = [
+        SECTION,
+        "",
+        f"Measured by `python benchmarks/bench_simulate.py --write-docs` on "
+        f"{platform.processor() or platform.machine()} ({os.cpu_count()} cores, shared with "
+        f"other work: load average {load0} before, {load1} after, over 1, 5, 15 min), "
+        f"Python {platform.python_version()}, numpy {np.__version__}; {wall:.0f} s in all. "
+        "The engines, and the diagnosis' two paths, are interleaved repeat by repeat in one "
+        "process.",
+        "",
+        f"### The SCARA's {dur:g}-s drilling task (`paper`, 4 PI joints, 12 sensors at 1 kHz)",
+        "",
+        "| engine | min (s) | median (s) | real-time factor (min) |",
+        "| --- | ---: | ---: | ---: |",
+        f"| `reference` (Python step loop, Python controllers) | {r_min:.3f} | {r_med:.3f} "
+        f"| {dur / r_min:.0f}x |",
+        f"| `compiled` (the default) | {c_min:.3f} | {c_med:.3f} | {dur / c_min:.0f}x |",
+        "",
+        f"The compiled engine is {r_min / c_min:.1f} times faster than the reference "
+        f"(min over {repeats} repeats each; {r_med / c_med:.1f} on the medians). Target: "
+        f"<= {1000 * TARGET_SECONDS:.0f} ms (200x real time): **{met}** "
+        f"({1000 * c_min:.0f} ms).",
+        "",
+        f"Where a compiled run goes: {sim['evaluations']} evaluations of the right-hand side "
+        f"at {sim['distinct_times']} distinct times; the compiled right-hand side (plant and "
+        f"the four PI laws) alone takes {sim['t_rhs']:.3f} s for them, the controllers' "
+        f"references (`robots.system`'s cubic splines, called once per distinct time) "
+        f"{sim['t_references']:.3f} s, the sampling after the integration (outputs, exact "
+        f"derivatives, the controllers' outputs recomputed on the 12001 samples from the "
+        f"exact trajectory, noise) {sim['t_sampling']:.3f} s; the rest is odeint, the "
+        "Python call per evaluation and the run's set-up.",
+        "",
+        f"### One campaign run (`ScaraWorker('paper')`, {camp['runs']} default specs: "
+        "healthy, current-sensor and resistance faults)",
+        "",
+        "| part | median (s) | mean (s) |",
+        "| --- | ---: | ---: |",
+    ]
+    for key, label in [("t_simulate", "simulate"), ("t_evaluate", "evaluate the 12 ARRs"),
+                       ("t_diagnose", "diagnose (optimised)")]:
+        lines.append(f"| {label} | {camp['median'][key]:.3f} | {camp['mean'][key]:.3f} |")
+    lines += [
+        f"| diagnose, reference path (`Diagnoser(reference=True)`) | | "
+        f"{camp['diagnose_reference_mean']:.3f} |",
+        f"| whole run | {camp['whole_median']:.3f} | {camp['whole_mean']:.3f} |",
+        "",
+        f"Projected: {CAMPAIGN_RUNS} runs x {camp['whole_mean']:.3f} s / {CORES} cores = "
+        f"{projected / 60:.1f} min against the {CAMPAIGN_SECONDS / 60:.0f}-min target "
+        f"(**{fits}**; the mean, not the median, is what a campaign's total adds up, and "
+        "it assumes two whole cores).",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _write(section: str) -> None:
+    text = DOC.read_text() if DOC.exists() else "# Benchmarks\n"
+    pattern = re.compile(re.escape(SECTION) + r"\n.*?(?=\n## |\Z)", flags=re.S)
+    if pattern.search(text):
+        text = pattern.sub(lambda _m: section.rstrip("\n"), text)
+    else:
+        text = text.rstrip("\n") + "\n\n" + section
+    DOC.write_text(text)
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--runs", type=int, default=12)
+    ap.add_argument("--write-docs", action="store_true")
+    args = ap.parse_args()
+    section = report(args.repeats, args.runs)
+    print(section)
+    if args.write_docs:
+        _write(section)
