@@ -50,19 +50,19 @@ def _load() -> str:
     return "/".join(f"{x:.1f}" for x in os.getloadavg())
 
 
+class _Engine:
+    """The SCARA's simulator with the engine chosen: ``ScaraSystem.run(plant=...)``."""
+
+    def __init__(self, simulator, engine: str) -> None:
+        self.simulator, self.engine = simulator, engine
+
+    def run(self, *args, **kwargs):
+        return self.simulator.run(*args, engine=self.engine, **kwargs)
+
+
 def _task(system, engine: str):
-    """One 12-s task as ScaraSystem.run does it, with the engine chosen."""
-    return system.simulator.run(
-        system.trajectory.duration,
-        system.controllers(),
-        system.rate,
-        params={"m_payload": system.payload},
-        seed=1,
-        x0=system.initial_state(),
-        rtol=1e-7,
-        atol=1e-9,
-        engine=engine,
-    )
+    """One 12-s task, as the campaign's worker runs it, on the engine chosen."""
+    return system.run(seed=1, plant=_Engine(system.simulator, engine))
 
 
 def simulator(repeats: int) -> dict:

@@ -36,19 +36,15 @@ def scara():
     return ScaraSystem("paper")
 
 
-def _scara_run(system, **options):
-    """The 12-s drilling task as ScaraSystem.run does it, with simulator options."""
-    return system.simulator.run(
-        system.trajectory.duration,
-        system.controllers(),
-        system.rate,
-        params={"m_payload": system.payload},
-        seed=1,
-        x0=system.initial_state(),
-        rtol=1e-7,
-        atol=1e-9,
-        **options,
-    )
+class _Plant:
+    """The SCARA's simulator with run options changed: ``ScaraSystem.run(plant=...)``."""
+
+    def __init__(self, simulator, rtol_factor: float = 1.0, **options) -> None:
+        self.simulator, self.rtol_factor, self.options = simulator, rtol_factor, options
+
+    def run(self, *args, **kwargs):
+        kwargs["rtol"] *= self.rtol_factor
+        return self.simulator.run(*args, **kwargs, **self.options)
 
 
 def _worst(a: dict, b: dict, rtol: float, atol_of_range: float) -> float:
@@ -62,13 +58,11 @@ def _worst(a: dict, b: dict, rtol: float, atol_of_range: float) -> float:
 
 
 def test_scara_task_compiled_engine_matches_the_reference(scara):
-    fast = _scara_run(scara)
-    ref = _scara_run(scara, engine="reference")
+    fast = scara.run(seed=1)
+    ref = scara.run(seed=1, plant=_Plant(scara.simulator, engine="reference"))
     # the reference against itself with rtol moved by 1e-12: its own reproducibility
-    moved = scara.simulator.run(
-        scara.trajectory.duration, scara.controllers(), scara.rate,
-        params={"m_payload": scara.payload}, seed=1, x0=scara.initial_state(),
-        rtol=1e-7 * (1 + 1e-12), atol=1e-9, engine="reference",
+    moved = scara.run(
+        seed=1, plant=_Plant(scara.simulator, 1 + 1e-12, engine="reference")
     )
     assert fast.t.shape == ref.t.shape == (12001,)
     # joint positions (states and encoders' true values): rtol 1e-7, no absolute slack
