@@ -429,6 +429,7 @@ class Diagnoser:
         self._estimator = None
         self._data = None
         self._steps: dict[tuple, dict] = {}
+        self._window: tuple | None = None
         for index, h in enumerate(self.hypotheses):
             if h.mode in ("bias", "offset") and h.nominal is None:
                 sign = -1 if h.mode == "bias" else 1
@@ -945,18 +946,34 @@ class Diagnoser:
                     shift[a] = shift.get(a, 0.0) - out[key][k0:stop] * step * resp
         return shift
 
+    def _on_window(self, ev: Evaluation, w: np.ndarray, tol) -> tuple[dict, dict, dict, dict]:
+        """The residuals, the bands widened by ``tol`` and the least-squares scales on the
+        window ``w``: kept for the next call on the same (unchanged) objects, as every
+        hypothesis is tried on one window and every trial step of a hull on another."""
+        last = self._window
+        if not self.reference and last is not None and last[0] is ev and last[1] is w and (
+            last[2] is tol
+        ):
+            return last[3]
+        names = ev.names
+        found = (
+            {a: ev.residuals[a][w] for a in names},
+            {a: ev.lower[a][w] - tol[a][w] for a in names},
+            {a: ev.upper[a][w] + tol[a][w] for a in names},
+            {a: _weights_scale(ev.thresholds[a][w]) for a in names},
+        )
+        self._window = (ev, w, tol, found)
+        return found
+
     def _single(
         self, h: Hypothesis, ev, out, window, tol, settled: bool, given=None, shift=None
     ) -> Candidate:
         names = ev.names
         w = window
         n = int(w.sum())
-        r = {a: ev.residuals[a][w] for a in names}
+        r, lo, hi, scale = self._on_window(ev, w, tol)
         if shift:
             r = {a: r[a] + shift.get(a, 0.0) for a in names}
-        lo = {a: ev.lower[a][w] - tol[a][w] for a in names}
-        hi = {a: ev.upper[a][w] + tol[a][w] for a in names}
-        scale = {a: _weights_scale(ev.thresholds[a][w]) for a in names}
         if given is not None:
             terms = {a: (None, None) for a in given}
             g = given
