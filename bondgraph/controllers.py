@@ -222,7 +222,7 @@ class PI(Controller):
         >>> z, y = sp.symbols("z y")
         >>> law = PI("y", setpoint=1.0, kp=2.0, ki=1.0, limit=1.0).law([z], {"y": y}, "U")
         >>> law.output
-        Min(Max(ki_U*z + kp_U*(r_U - y), lo_U), hi_U)
+        Min(hi_U, Max(lo_U, ki_U*z + kp_U*(r_U - y)))
         """
         values: dict[sp.Symbol, float] = {}
         signals: dict[sp.Symbol, Callable[[float], float]] = {}
