@@ -278,6 +278,7 @@ class Simulator:
             if isinstance(el, _Lawful) and el._uses_value:
                 self._own_value.add(el.name)
         self._fused_cache: dict[tuple, _Fused] = {}
+        self._outputs_only = None
         self._discontinuous = sorted(
             el.name
             for el in bg.elements.values()
@@ -543,6 +544,14 @@ class Simulator:
             Zs,
         )
 
+    def _outputs(self, data: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """The sensors' true values on the samples (``y:<name>``), without their derivatives
+        (which cost a whole right-hand side each): what the controllers read."""
+        if self._outputs_only is None:
+            exprs = {f"y:{n}": h for n, h in self.equations.outputs.items()}
+            self._outputs_only = compile_expressions(exprs, self._args)
+        return self._outputs_only(data, check=False)
+
     def _integrate(
         self, fun, solver_cls, span, X, ts, out, options, calls, budget, deadline, culprit
     ) -> tuple[np.ndarray, float | None]:
@@ -735,7 +744,7 @@ class Simulator:
         pdata = {s.name: P[i] for i, s in enumerate(self.param_symbols)}
         if controllers:
             zero_u = {u: np.zeros(n) for u in self.input_names}
-            y0 = self._sample({**data, **zero_u, **pdata}, check=False) if self._sample else {}
+            y0 = self._outputs({**data, **zero_u, **pdata}) if self.output_names else {}
             for k, ctrl, off in controllers:
                 reported = {m: y0[f"y:{m}"] + B[m] for m in ctrl.measures}
                 try:
