@@ -12,6 +12,10 @@ side (ten per sample by default); a run that diverges, blows up or chatters ends
 the message naming the fault active in the segment, the parameters it changed, and any
 non-finite input or discontinuous law.
 
+By default PI/PIV controllers are compiled with the plant into one right-hand side and
+LSODA steps in Fortran (``engine="compiled"``); ``engine="reference"`` keeps every
+controller a Python call and scipy's step loop (:data:`ENGINES`).
+
 Examples
 --------
 >>> from bondgraph import BondGraph, Se, One, R, I, Df
