@@ -635,7 +635,8 @@ class Simulator:
         finally:
             watch.disarm()
         if not ok:
-            if deadline is not None and time.perf_counter() > deadline:
+            if watch.y is not None and deadline is not None and time.perf_counter() > deadline:
+                # stopped by the watch: where the run was when the time ran out
                 where = types.SimpleNamespace(t=watch.t, y=watch.y, step_size=None)
                 culprit.fail(f"the timeout ran out at t = {watch.t:.6g} s", where)
             calls[0] = start
