@@ -110,24 +110,33 @@ class _Reference:
         n = int(np.ceil(trajectory.duration / step)) + 1
         ts = np.linspace(0.0, trajectory.duration, n)
         joints = trajectory.joints(ts)
-        self._q = CubicSpline(ts, joints.q, axis=0)
-        self._qdot = CubicSpline(ts, joints.qdot, axis=0)
+        # one spline over q and qdot side by side: each column is its own cubic, one call
+        self._n = joints.q.shape[1]
+        self._spline = CubicSpline(ts, np.hstack([joints.q, joints.qdot]), axis=0)
         self._end = trajectory.duration
         self._key = None
         self._value = None
+        self._times = None  # the last vector of times asked for, and its answer
+        self._values = None
 
     def __call__(self, t):
         if np.ndim(t) == 0:
             if self._key != t:
                 if 0.0 <= t <= self._end:
-                    self._value = (self._q(t), self._qdot(t))
+                    v = self._spline(t)
+                    self._value = (v[: self._n], v[self._n :])
                 else:
                     j = self.trajectory.joints(t)
                     self._value = (j.q, j.qdot)
                 self._key = t
             return self._value
-        j = self.trajectory.joints(t)
-        return (j.q, j.qdot)
+        # every controller asks for the same sample times: solve the IK once for them
+        if self._times is None or not (
+            t is self._times or np.array_equal(np.asarray(t), self._times)
+        ):
+            j = self.trajectory.joints(t)
+            self._times, self._values = np.array(t, copy=True), (j.q, j.qdot)
+        return self._values
 
 
 class ScaraSystem:
