@@ -289,7 +289,12 @@ def compile_arrs(
                 startup[f"lo_{a.name}"] = (res, thr, -1)
                 startup[thr] = (res, thr, 1)
             plain, signals = _sampled_symbols(exprs, {s.name for s in values})
-            cache[key] = ExpressionSet(arrs.model, plain, signals, values, startup=startup)
+            # the alarm rule of exceeds(), for the generated state machines' alarm flags
+            alarms = {a.name: (f"r_{a.name}", f"lo_{a.name}", f"hi_{a.name}") for a in arrs}
+            cache[key] = ExpressionSet(
+                arrs.model, plain, signals, values, startup=startup, alarms=alarms,
+                alarm_rtol=ALARM_RTOL,
+            )
         except CodegenError as exc:
             raise DataError(f"{arrs.model}: {exc}") from exc
         if len(cache) > 32:  # keep the cache small (estimations vary their extras)

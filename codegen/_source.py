@@ -27,6 +27,8 @@ __all__ = [
     "default_filter",
     "header_lines",
     "output_weights",
+    "step_layout",
+    "step_layout_lines",
     "target_names",
     "write_files",
 ]
@@ -107,6 +109,53 @@ def output_weights(filt: StateVariableFilter, k: int) -> tuple[list[tuple[int, f
     """
     w = svf_output_weights(filt.order, k)
     return [(j, float(w[j])) for j in range(filt.order) if w[j] != 0.0], 1.0 / filt.tau**k
+
+
+def step_layout(exprset: ExpressionSet) -> list[tuple[str, str]]:
+    """What each entry of the state machine's output vector holds, in order.
+
+    ``("output", name)`` for an output of *exprset*, ``("alarm", name)`` for an alarm
+    flag (1 raised, 0 not).  With alarms (:attr:`ExpressionSet.alarms`): their residuals,
+    their lower bounds, their upper bounds, their flags, then the other outputs in output
+    order; without: the outputs in output order.
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> x = sp.Symbol("x")
+    >>> es = ExpressionSet("s", {"r": x, "lo": -1 + 0 * x, "hi": 1 + 0 * x, "q": 2 * x},
+    ...                    {"x": [x]}, alarms={"A": ("r", "lo", "hi")})
+    >>> [n for _, n in step_layout(es)]
+    ['r', 'lo', 'hi', 'A', 'q']
+    """
+    specs = list(exprset.alarms.values())
+    first = [spec[k] for k in range(3) for spec in specs]
+    layout = [("output", n) for n in first]
+    layout += [("alarm", a) for a in exprset.alarms]
+    layout += [("output", n) for n in exprset.names if n not in first]
+    return layout
+
+
+def step_layout_lines(exprset: ExpressionSet, index_base: int = 0) -> list[str]:
+    """The header text describing the output vector of ``step`` (see :func:`step_layout`).
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> x = sp.Symbol("x")
+    >>> step_layout_lines(ExpressionSet("s", {"y": 2 * x}, {"x": [x]}))
+    ['Output vector of step (index: content):', '  0: y']
+    """
+    lines = ["Output vector of step (index: content):"]
+    for k, (kind, n) in enumerate(step_layout(exprset)):
+        if kind == "alarm":
+            r, lo, hi = exprset.alarms[n]
+            what = (f"alarm {n}: 1 if {r} < {lo} - tol or {r} > {hi} + tol, else 0 "
+                    f"(tol = {exprset.alarm_rtol!r} max(|{lo}|, |{hi}|))")
+        else:
+            what = n
+        lines.append(f"  {k + index_base}: {what}")
+    return lines
 
 
 def header_lines(

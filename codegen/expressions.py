@@ -136,6 +136,22 @@ def check_identifier(name: str, what: str) -> str:
     return name
 
 
+def _checked_alarms(
+    alarms: Mapping[str, Sequence[str]], exprs: Mapping[str, sp.Expr]
+) -> dict[str, tuple[str, str, str]]:
+    """The alarm specification of an :class:`ExpressionSet`, each name checked."""
+    out = {}
+    for alarm, spec in dict(alarms).items():
+        check_identifier(alarm, "alarm name")
+        if isinstance(spec, str) or len(spec) != 3:
+            raise ExpressionError(f"alarm {alarm!r} must be (residual, lower, upper)")
+        for n in spec:
+            if n not in exprs:
+                raise ExpressionError(f"alarm {alarm!r} names unknown output {n!r}")
+        out[alarm] = (str(spec[0]), str(spec[1]), str(spec[2]))
+    return out
+
+
 def _freeze_mapping(m: Mapping[Any, Any]) -> types.MappingProxyType[Any, Any]:
     return types.MappingProxyType(dict(m))
 
@@ -165,6 +181,13 @@ class ExpressionSet:
         filters start as if the signals had been constant before the first sample; for a
         linear time-invariant residual this term is exactly what that fictitious history
         adds (``bondgraph.evaluation`` derives it), so the bound stays valid from the start.
+    alarms : mapping of str to (str, str, str), optional
+        Alarm flags of the generated state machines (``<name>_step``): ``{alarm: (residual,
+        lower, upper)}`` raises ``alarm`` where ``residual < lower - tol`` or ``residual >
+        upper + tol``, ``tol = alarm_rtol * max(|lower|, |upper|)``; the outputs named are
+        those the step's output vector lists first (residuals, lows, highs, then the flags).
+    alarm_rtol : float, optional
+        The relative tolerance of that rule (default 0).
 
     Raises
     ------
@@ -187,6 +210,8 @@ class ExpressionSet:
     params: Mapping[sp.Symbol, float] = field(default_factory=dict)
     description: str = ""
     startup: Mapping[str, tuple[str, str, int]] = field(default_factory=dict)
+    alarms: Mapping[str, tuple[str, str, str]] = field(default_factory=dict)
+    alarm_rtol: float = 0.0
 
     def __post_init__(self) -> None:
         check_identifier(self.name, "expression set name")
@@ -257,6 +282,9 @@ class ExpressionSet:
                 raise ExpressionError(f"startup entry {bound!r}: side must be 1 or -1")
             startup[bound] = (res, thr, int(side))
         object.__setattr__(self, "startup", _freeze_mapping(startup))
+        object.__setattr__(self, "alarms", _freeze_mapping(_checked_alarms(self.alarms, exprs)))
+        if not (math.isfinite(self.alarm_rtol) and self.alarm_rtol >= 0):
+            raise ExpressionError(f"alarm_rtol must be finite and >= 0, got {self.alarm_rtol}")
         object.__setattr__(self, "_cache", {})
 
     # -- construction from functions of time -------------------------------------------

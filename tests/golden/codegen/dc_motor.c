@@ -26,6 +26,19 @@
  *   int dc_motor_eval(size_t n_, const double *i, const double *i_d1, const double *omega, const double *omega_d1, const double *U, double *r1, double *r2, double *a1, double *a2);
  *   int dc_motor_filter(size_t n_, double dt, const double *raw_i, const double *raw_omega, const double *raw_U, double *i, double *i_d1, double *omega, double *omega_d1, double *U);
  *   int dc_motor_eval_raw(size_t n_, double dt, const double *raw_i, const double *raw_omega, const double *raw_U, double *r1, double *r2, double *a1, double *a2);
+ *   int dc_motor_init(dc_motor_state *s, double dt, const double *raw0);
+ *   int dc_motor_step(dc_motor_state *s, const double *raw, double *out);
+ *   int dc_motor_run(dc_motor_state *s, size_t n_, const double *raw_i, const double *raw_omega, const double *raw_U, double *r1, double *r2, double *a1, double *a2);
+ * Output vector of step (index: content):
+ *   0: r1
+ *   1: r2
+ *   2: a1
+ *   3: a2
+ * Return codes:
+ *   0: success
+ *   -1: dt not positive or dt/tau > 700
+ *   -2: a raw sample is not finite (NaN or inf); the state stays at the last good sample
+ *   -3: the first step was not given the raw samples of init
  */
 #include "dc_motor.h"
 
@@ -72,72 +85,120 @@ int dc_motor_filter_coefficients(double dt, double Ad[DC_MOTOR_FILTER_ORDER][DC_
     return 0;
 }
 
-static void dc_motor_step(const double Ad[DC_MOTOR_FILTER_ORDER][DC_MOTOR_FILTER_ORDER],
-        const double *b0, const double *b1, double *x, double u_prev, double u)
+static void dc_motor_lag_step(const dc_motor_state *s, double *x, double u_prev, double u)
 {
     double xn[DC_MOTOR_FILTER_ORDER];
     for (int i = 0; i < DC_MOTOR_FILTER_ORDER; ++i) {
-        double s = b0[i] * u_prev + b1[i] * u;
-        for (int l = 0; l < i; ++l) s += Ad[i][l] * x[l];
-        xn[i] = Ad[i][i] * x[i] + s;
+        double v = s->b0[i] * u_prev + s->b1[i] * u;
+        for (int l = 0; l < i; ++l) v += s->Ad[i][l] * x[l];
+        xn[i] = s->Ad[i][i] * x[i] + v;
     }
     for (int i = 0; i < DC_MOTOR_FILTER_ORDER; ++i) x[i] = xn[i];
 }
 
 int dc_motor_filter(size_t n_, double dt, const double *raw_i, const double *raw_omega, const double *raw_U, double *i, double *i_d1, double *omega, double *omega_d1, double *U)
 {
-    double Ad[DC_MOTOR_FILTER_ORDER][DC_MOTOR_FILTER_ORDER], b0[DC_MOTOR_FILTER_ORDER], b1[DC_MOTOR_FILTER_ORDER];
-    if (dc_motor_filter_coefficients(dt, Ad, b0, b1) != 0) return -1;
+    dc_motor_state l_, *s = &l_;
+    if (dc_motor_filter_coefficients(dt, s->Ad, s->b0, s->b1) != 0) return -1;
     if (n_ == 0) return 0;
-    double x_i[DC_MOTOR_FILTER_ORDER];
-    for (int j_ = 0; j_ < DC_MOTOR_FILTER_ORDER; ++j_) x_i[j_] = raw_i[0];
-    double x_omega[DC_MOTOR_FILTER_ORDER];
-    for (int j_ = 0; j_ < DC_MOTOR_FILTER_ORDER; ++j_) x_omega[j_] = raw_omega[0];
-    double x_U[DC_MOTOR_FILTER_ORDER];
-    for (int j_ = 0; j_ < DC_MOTOR_FILTER_ORDER; ++j_) x_U[j_] = raw_U[0];
+    for (int i_ = 0; i_ < DC_MOTOR_FILTER_ORDER; ++i_) s->x[0][i_] = raw_i[0];
+    for (int i_ = 0; i_ < DC_MOTOR_FILTER_ORDER; ++i_) s->x[1][i_] = raw_omega[0];
+    for (int i_ = 0; i_ < DC_MOTOR_FILTER_ORDER; ++i_) s->x[2][i_] = raw_U[0];
     for (size_t k_ = 0; k_ < n_; ++k_) {
         if (k_ > 0) {
-            dc_motor_step(Ad, b0, b1, x_i, raw_i[k_ - 1], raw_i[k_]);
-            dc_motor_step(Ad, b0, b1, x_omega, raw_omega[k_ - 1], raw_omega[k_]);
-            dc_motor_step(Ad, b0, b1, x_U, raw_U[k_ - 1], raw_U[k_]);
+            dc_motor_lag_step(s, s->x[0], raw_i[k_ - 1], raw_i[k_]);
+            dc_motor_lag_step(s, s->x[1], raw_omega[k_ - 1], raw_omega[k_]);
+            dc_motor_lag_step(s, s->x[2], raw_U[k_ - 1], raw_U[k_]);
         }
-        i[k_] = (1.0) * x_i[1];
-        i_d1[k_] = ((1.0) * x_i[0] + (-1.0) * x_i[1]) * 100.0;
-        omega[k_] = (1.0) * x_omega[1];
-        omega_d1[k_] = ((1.0) * x_omega[0] + (-1.0) * x_omega[1]) * 100.0;
-        U[k_] = (1.0) * x_U[1];
+        i[k_] = (1.0) * s->x[0][1];
+        i_d1[k_] = ((1.0) * s->x[0][0] + (-1.0) * s->x[0][1]) * 100.0;
+        omega[k_] = (1.0) * s->x[1][1];
+        omega_d1[k_] = ((1.0) * s->x[1][0] + (-1.0) * s->x[1][1]) * 100.0;
+        U[k_] = (1.0) * s->x[2][1];
     }
+    return 0;
+}
+
+static int dc_motor_core(dc_motor_state *s, const double *u_, double *o_)
+{
+    if (!isfinite(u_[0]) || !isfinite(u_[1]) || !isfinite(u_[2])) return -2;
+    if (s->k > 0) {
+        dc_motor_lag_step(s, s->x[0], s->u[0], u_[0]);
+        dc_motor_lag_step(s, s->x[1], s->u[1], u_[1]);
+        dc_motor_lag_step(s, s->x[2], s->u[2], u_[2]);
+    } else {
+        for (int j_ = 0; j_ < DC_MOTOR_N_RAW; ++j_) if (u_[j_] != s->raw0[j_]) return -3;
+    }
+    for (int j_ = 0; j_ < DC_MOTOR_N_RAW; ++j_) s->u[j_] = u_[j_];
+    const double i = (1.0) * s->x[0][1];
+    const double i_d1 = ((1.0) * s->x[0][0] + (-1.0) * s->x[0][1]) * 100.0;
+    const double omega = (1.0) * s->x[1][1];
+    const double omega_d1 = ((1.0) * s->x[1][0] + (-1.0) * s->x[1][1]) * 100.0;
+    const double U = (1.0) * s->x[2][1];
+    const double cse0 = fabs(i);
+    const double cse1 = fabs(omega);
+    o_[0] = U - 8.1300000000000008*i - 0.085000000000000006*i_d1 - 0.042999999999999997*omega;
+    o_[1] = 0.042999999999999997*i - 0.40000000000000002*omega - 0.03111111111111111*omega_d1;
+    o_[2] = 0.5*cse0 + 0.0040000000000000001*cse1 + 0.0050000000000000001*fabs(i_d1) + 0.072349752499572609;
+    o_[3] = 0.0040000000000000001*cse0 + 0.040000000000000001*cse1 + 0.029999999999999999*fabs(omega_d1) + 0.027105276339556412;
+    s->k += 1;
+    return 0;
+}
+
+int dc_motor_init(dc_motor_state *s, double dt, const double *raw0)
+{
+    if (dc_motor_filter_coefficients(dt, s->Ad, s->b0, s->b1) != 0) return -1;
+    for (int j_ = 0; j_ < DC_MOTOR_N_RAW; ++j_) {
+        if (!isfinite(raw0[j_])) return -2;
+        s->raw0[j_] = s->u[j_] = raw0[j_];
+        for (int i_ = 0; i_ < DC_MOTOR_FILTER_ORDER; ++i_) s->x[j_][i_] = raw0[j_];
+    }
+    for (int i_ = 0; i_ < DC_MOTOR_FILTER_ORDER; ++i_) s->x_step[i_] = 0.0;
+    s->k = 0;
+    return 0;
+}
+
+int dc_motor_step(dc_motor_state *s, const double *raw, double *out)
+{
+    double o_[DC_MOTOR_N_OUTPUTS];
+    const int rc_ = dc_motor_core(s, raw, o_);
+    if (rc_ != 0) return rc_;
+    out[0] = o_[0];
+    out[1] = o_[1];
+    out[2] = o_[2];
+    out[3] = o_[3];
+    return 0;
+}
+
+int dc_motor_run(dc_motor_state *s, size_t n_, const double *raw_i, const double *raw_omega, const double *raw_U, double *r1, double *r2, double *a1, double *a2)
+{
+    dc_motor_state l_ = *s;
+    for (size_t k_ = 0; k_ < n_; ++k_) {
+        const double u_[DC_MOTOR_N_RAW] = {raw_i[k_], raw_omega[k_], raw_U[k_]};
+        double o_[DC_MOTOR_N_OUTPUTS];
+        const int rc_ = dc_motor_core(&l_, u_, o_);
+        if (rc_ != 0) {
+            *s = l_;
+            return rc_;
+        }
+        r1[k_] = o_[0];
+        r2[k_] = o_[1];
+        a1[k_] = o_[2];
+        a2[k_] = o_[3];
+    }
+    *s = l_;
     return 0;
 }
 
 int dc_motor_eval_raw(size_t n_, double dt, const double *raw_i, const double *raw_omega, const double *raw_U, double *r1, double *r2, double *a1, double *a2)
 {
-    double Ad[DC_MOTOR_FILTER_ORDER][DC_MOTOR_FILTER_ORDER], b0[DC_MOTOR_FILTER_ORDER], b1[DC_MOTOR_FILTER_ORDER];
-    if (dc_motor_filter_coefficients(dt, Ad, b0, b1) != 0) return -1;
-    if (n_ == 0) return 0;
-    double x_i[DC_MOTOR_FILTER_ORDER];
-    for (int j_ = 0; j_ < DC_MOTOR_FILTER_ORDER; ++j_) x_i[j_] = raw_i[0];
-    double x_omega[DC_MOTOR_FILTER_ORDER];
-    for (int j_ = 0; j_ < DC_MOTOR_FILTER_ORDER; ++j_) x_omega[j_] = raw_omega[0];
-    double x_U[DC_MOTOR_FILTER_ORDER];
-    for (int j_ = 0; j_ < DC_MOTOR_FILTER_ORDER; ++j_) x_U[j_] = raw_U[0];
-    for (size_t k_ = 0; k_ < n_; ++k_) {
-        if (k_ > 0) {
-            dc_motor_step(Ad, b0, b1, x_i, raw_i[k_ - 1], raw_i[k_]);
-            dc_motor_step(Ad, b0, b1, x_omega, raw_omega[k_ - 1], raw_omega[k_]);
-            dc_motor_step(Ad, b0, b1, x_U, raw_U[k_ - 1], raw_U[k_]);
-        }
-        const double i = (1.0) * x_i[1];
-        const double i_d1 = ((1.0) * x_i[0] + (-1.0) * x_i[1]) * 100.0;
-        const double omega = (1.0) * x_omega[1];
-        const double omega_d1 = ((1.0) * x_omega[0] + (-1.0) * x_omega[1]) * 100.0;
-        const double U = (1.0) * x_U[1];
-        const double cse0 = fabs(i);
-        const double cse1 = fabs(omega);
-        r1[k_] = U - 8.1300000000000008*i - 0.085000000000000006*i_d1 - 0.042999999999999997*omega;
-        r2[k_] = 0.042999999999999997*i - 0.40000000000000002*omega - 0.03111111111111111*omega_d1;
-        a1[k_] = 0.5*cse0 + 0.0040000000000000001*cse1 + 0.0050000000000000001*fabs(i_d1) + 0.072349752499572609;
-        a2[k_] = 0.0040000000000000001*cse0 + 0.040000000000000001*cse1 + 0.029999999999999999*fabs(omega_d1) + 0.027105276339556412;
+    dc_motor_state l_;
+    if (n_ == 0) {
+        const double d_ = dt / DC_MOTOR_FILTER_TAU;
+        return d_ > 0.0 && d_ <= 700.0 ? 0 : -1;
     }
-    return 0;
+    const double u_[DC_MOTOR_N_RAW] = {raw_i[0], raw_omega[0], raw_U[0]};
+    const int rc_ = dc_motor_init(&l_, dt, u_);
+    if (rc_ != 0) return rc_;
+    return dc_motor_run(&l_, n_, raw_i, raw_omega, raw_U, r1, r2, a1, a2);
 }

@@ -26,6 +26,19 @@
  *   int dc_motor_eval(size_t n_, const double *i, const double *i_d1, const double *omega, const double *omega_d1, const double *U, double *r1, double *r2, double *a1, double *a2);
  *   int dc_motor_filter(size_t n_, double dt, const double *raw_i, const double *raw_omega, const double *raw_U, double *i, double *i_d1, double *omega, double *omega_d1, double *U);
  *   int dc_motor_eval_raw(size_t n_, double dt, const double *raw_i, const double *raw_omega, const double *raw_U, double *r1, double *r2, double *a1, double *a2);
+ *   int dc_motor_init(dc_motor_state *s, double dt, const double *raw0);
+ *   int dc_motor_step(dc_motor_state *s, const double *raw, double *out);
+ *   int dc_motor_run(dc_motor_state *s, size_t n_, const double *raw_i, const double *raw_omega, const double *raw_U, double *r1, double *r2, double *a1, double *a2);
+ * Output vector of step (index: content):
+ *   0: r1
+ *   1: r2
+ *   2: a1
+ *   3: a2
+ * Return codes:
+ *   0: success
+ *   -1: dt not positive or dt/tau > 700
+ *   -2: a raw sample is not finite (NaN or inf); the state stays at the last good sample
+ *   -3: the first step was not given the raw samples of init
  */
 #ifndef DC_MOTOR_H
 #define DC_MOTOR_H
@@ -35,13 +48,42 @@
 #define DC_MOTOR_N_OUTPUTS 4
 #define DC_MOTOR_FILTER_ORDER 2
 #define DC_MOTOR_FILTER_TAU 0.01
+#define DC_MOTOR_N_RAW 3
+#define DC_MOTOR_N_ALARMS 0
+#define DC_MOTOR_N_OUT 4
+/* raw[] of init and step: the raw signals in this order */
+#define DC_MOTOR_RAW_I 0
+#define DC_MOTOR_RAW_OMEGA 1
+#define DC_MOTOR_RAW_U 2
+/* out[] of step: the outputs and alarm flags at these indices */
+#define DC_MOTOR_OUT_R1 0
+#define DC_MOTOR_OUT_R2 1
+#define DC_MOTOR_OUT_A1 2
+#define DC_MOTOR_OUT_A2 3
+
+/* The state of the streaming evaluation: fixed size, no pointers; copy it freely. */
+typedef struct {
+    double Ad[DC_MOTOR_FILTER_ORDER][DC_MOTOR_FILTER_ORDER];  /* the discretised filter */
+    double b0[DC_MOTOR_FILTER_ORDER], b1[DC_MOTOR_FILTER_ORDER];
+    double x[DC_MOTOR_N_RAW][DC_MOTOR_FILTER_ORDER];  /* the lag chain of every raw signal */
+    double u[DC_MOTOR_N_RAW];  /* the last raw samples */
+    double raw0[DC_MOTOR_N_RAW];  /* the first raw samples */
+    double x_step[DC_MOTOR_FILTER_ORDER];  /* the chain on a unit step: start-up decay */
+    size_t k;  /* samples stepped since init */
+} dc_motor_state;
 
 /* The expressions on samples of the signal symbols; returns 0. */
 int dc_motor_eval(size_t n_, const double *i, const double *i_d1, const double *omega, const double *omega_d1, const double *U, double *r1, double *r2, double *a1, double *a2);
 /* The derivative filter on raw samples; returns 0, or -1 for a bad dt. */
 int dc_motor_filter(size_t n_, double dt, const double *raw_i, const double *raw_omega, const double *raw_U, double *i, double *i_d1, double *omega, double *omega_d1, double *U);
-/* Filter and expressions in one pass; returns 0, or -1 for a bad dt. */
+/* Filter and expressions in one pass (init, then run); 0, -1 or -2. */
 int dc_motor_eval_raw(size_t n_, double dt, const double *raw_i, const double *raw_omega, const double *raw_U, double *r1, double *r2, double *a1, double *a2);
+/* Start at steady state on the first raw samples raw0[N_RAW]; 0, -1 or -2. */
+int dc_motor_init(dc_motor_state *s, double dt, const double *raw0);
+/* One sample raw[N_RAW] (the first: raw0 again) into out[N_OUT]; 0, -2 or -3. */
+int dc_motor_step(dc_motor_state *s, const double *raw, double *out);
+/* n_ samples of arrays from s on; alarm flags 0/1 (NULL: not written); 0, -2, -3. */
+int dc_motor_run(dc_motor_state *s, size_t n_, const double *raw_i, const double *raw_omega, const double *raw_U, double *r1, double *r2, double *a1, double *a2);
 /* The discretised filter x[k+1] = Ad x[k_] + b0 y[k_] + b1 y[k+1]; 0 or -1. */
 int dc_motor_filter_coefficients(double dt, double Ad[DC_MOTOR_FILTER_ORDER][DC_MOTOR_FILTER_ORDER], double b0[DC_MOTOR_FILTER_ORDER], double b1[DC_MOTOR_FILTER_ORDER]);
 
