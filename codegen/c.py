@@ -238,7 +238,7 @@ def generate_c(
     used_st = sorted({n for r, a, _ in exprset.startup.values() for n in (r, a)}, key=index.get)
     st_index = {o: k for k, o in enumerate(used_st)}
     first = {}
-    for j, (sname, ssyms) in enumerate(exprset.signals.items()):
+    for j, ssyms in enumerate(exprset.signals.values()):
         first[ssyms[0]] = f"raw0[{j}]"
         for sym in ssyms[1:]:
             first[sym] = "0.0"

@@ -25,7 +25,14 @@ from pathlib import Path
 import sympy as sp
 from sympy.printing.octave import OctaveCodePrinter
 
-from codegen._source import header_lines, output_weights, target_names, write_files
+from codegen._source import (
+    header_lines,
+    output_weights,
+    step_layout,
+    step_layout_lines,
+    target_names,
+    write_files,
+)
 from codegen.cse import cse_all
 from codegen.errors import ExpressionError
 from codegen.expressions import ExpressionSet
@@ -124,8 +131,11 @@ def generate_octave(
         f"[{', '.join(outs)}] = {name}_eval({', '.join(syms)})",
         f"[{', '.join(syms)}] = {name}_filter(dt, {', '.join(raws)})",
         f"[{', '.join(outs)}] = {name}_eval_raw(dt, {', '.join(raws)})",
+        f"s = {name}_init(dt, raw0), raw0 = [{'; '.join(exprset.signals)}]",
+        f"[s, out] = {name}_step(s, raw): out as below; error() for a non-finite sample",
     ]
-    head = ["% " + h if h else "%" for h in header_lines(exprset, filt, calls)]
+    lines = header_lines(exprset, filt, calls) + step_layout_lines(exprset, 1)
+    head = ["% " + h if h else "%" for h in lines]
     taken = set(syms) | set(outs) | set(raws) | {"dt"}
     clash = {v for v in set(syms) | set(outs) if v.startswith("svf_") or v == "dt"}
     clash |= (set(syms) | set(outs)) & set(raws)
@@ -190,11 +200,104 @@ def generate_octave(
             for b, (r, a, side) in exprset.startup.items()
         ]
     er.append("end")
+    init, step = _state_machine(exprset, filt, head)
     return {
         f"{name}_eval.m": "\n".join(ev) + "\n",
         f"{name}_filter.m": "\n".join(fi) + "\n",
         f"{name}_eval_raw.m": "\n".join(er) + "\n",
+        f"{name}_init.m": "\n".join(init) + "\n",
+        f"{name}_step.m": "\n".join(step) + "\n",
     }
+
+
+def _state_machine(
+    exprset: ExpressionSet, filt: StateVariableFilter, head: list[str]
+) -> tuple[list[str], list[str]]:
+    """``<name>_init.m`` and ``<name>_step.m``: the streaming evaluation, per sample."""
+    name = exprset.name
+    n_raw = len(exprset.signals)
+    order = filt.order
+    first = []
+    for j, ssyms in enumerate(exprset.signals.values()):
+        first += [f"raw0({j + 1})"] + ["0"] * (len(ssyms) - 1)
+    outs = list(exprset.names)
+    init = [f"function s = {name}_init(dt, raw0)", *head]
+    init += [
+        f"  a = dt / {filt.tau!r};  % dt / tau",
+        "  if ~(a > 0 && a <= 700)",
+        f"    error('{name}_init: dt/tau must be in (0, 700], got %g', a);",
+        "  end",
+        f"  raw0 = {name}_sample(raw0);",
+        f"  [s.Ad, s.b0, s.b1] = {name}_coefficients({order}, a);",
+        "  s.raw0 = raw0;",
+        "  s.u = raw0;",
+        f"  s.x = repmat(raw0, 1, {order});  % row j: the lag chain of raw signal j",
+        f"  s.x_step = zeros({order}, 1);",
+        "  s.k = 0;",
+        f"  [{', '.join(f'st.{o}' for o in outs)}] = {name}_eval({', '.join(first)});",
+        "  s.static = st;",
+        "end",
+        "",
+        *_coefficients_function(name),
+    ]
+    signals = ", ".join(f"'{s}'" for s in exprset.signals)
+    sample = [
+        f"function raw = {name}_sample(raw)",
+        f"  names = {{{signals}}};",
+        "  raw = raw(:);",
+        f"  if numel(raw) ~= {n_raw}",
+        f"    error('{name}: a sample holds {n_raw} raw values, got %d', numel(raw));",
+        "  end",
+        "  bad = find(~isfinite(raw), 1);",
+        "  if ~isempty(bad)",
+        f"    error('{name}: raw signal %s is not finite', names{{bad}});",
+        "  end",
+        "end",
+    ]
+    init += ["", *sample]
+    step = [f"function [s, out] = {name}_step(s, raw)", *head]
+    step += [
+        f"  raw = {name}_sample(raw);",
+        "  if s.k > 0",
+        "    s.x = s.x * s.Ad.' + s.u * s.b0.' + raw * s.b1.';",
+        "    s.x_step = s.Ad * s.x_step + s.b0 * (s.k > 1) + s.b1;",
+        "  elseif any(raw ~= s.raw0)",
+        f"    error('{name}_step: the first step takes the samples given to {name}_init');",
+        "  end",
+        "  s.u = raw;",
+    ]
+    args = []
+    for j, ssyms in enumerate(exprset.signals.values()):
+        for k, _sym in enumerate(ssyms):
+            terms, scale = output_weights(filt, k)
+            comb = " + ".join(f"({w!r}) * s.x({j + 1}, {i + 1})" for i, w in terms)
+            args.append(f"({comb}) * {scale!r}" if k else comb)
+    step.append(f"  [{', '.join(f'o.{o}' for o in outs)}] = {name}_eval({', '.join(args)});")
+    if exprset.startup:
+        terms, _scale = output_weights(filt, 0)
+        comb = " + ".join(f"({w!r}) * s.x_step({i + 1})" for i, w in terms)
+        step += [
+            "  if s.k == 0",
+            "    phi = 1;",
+            "  else",
+            f"    phi = 1 - ({comb});",
+            "  end",
+        ]
+        step += [
+            f"  o.{b} = o.{b} + {side} * (abs(s.static.{r}) + s.static.{a}) * phi;"
+            for b, (r, a, side) in exprset.startup.items()
+        ]
+    step += ["  s.k = s.k + 1;", f"  out = zeros({len(step_layout(exprset))}, 1);"]
+    rtol = repr(float(exprset.alarm_rtol))
+    for k, (kind, n) in enumerate(step_layout(exprset)):
+        if kind == "alarm":
+            r, lo, hi = (f"o.{v}" for v in exprset.alarms[n])
+            tol = f"{rtol} * max(abs({lo}), abs({hi}))"
+            step.append(f"  out({k + 1}) = {r} < {lo} - {tol} || {r} > {hi} + {tol};")
+        else:
+            step.append(f"  out({k + 1}) = o.{n};")
+    step += ["end", "", *sample]
+    return init, step
 
 
 def write_octave(

@@ -28,7 +28,14 @@ from pathlib import Path
 import sympy as sp
 from sympy.printing.numpy import NumPyPrinter
 
-from codegen._source import header_lines, output_weights, target_names, write_files
+from codegen._source import (
+    header_lines,
+    output_weights,
+    step_layout,
+    step_layout_lines,
+    target_names,
+    write_files,
+)
 from codegen.cse import cse_all
 from codegen.errors import ExpressionError
 from codegen.expressions import ExpressionSet
@@ -66,8 +73,10 @@ def generate_python(
         f"evaluate({', '.join(syms)}) -> dict of {', '.join(outs)}",
         f"filter_signals(dt, {', '.join(raws)}) -> dict of {', '.join(syms)}",
         f"evaluate_raw(dt, {', '.join(raws)}) -> dict of {', '.join(outs)}",
+        f"init(dt, raw0) -> state; raw0 = [{', '.join(exprset.signals)}] (RAW)",
+        "step(state, raw) -> out (LAYOUT); ValueError for a non-finite sample",
     ]
-    head = header_lines(exprset, filt, calls)
+    head = header_lines(exprset, filt, calls) + step_layout_lines(exprset)
     reserved = {
         "dt",
         "numpy",
@@ -86,6 +95,14 @@ def generate_python(
         "thr",
         "side",
         "term",
+        "init",
+        "state",
+        "raw",
+        "raw0",
+        "RAW",
+        "ALARMS",
+        "ALARM_RTOL",
+        "LAYOUT",
     }
     taken = set(syms) | set(outs) | set(raws) | reserved
     clash = (set(syms) | set(outs)) & (reserved | set(raws))
@@ -94,12 +111,17 @@ def generate_python(
     repl, reduced = cse_all(list(exprset.bound_expressions().values()), taken)
     lines = ['"""' + head[0], *head[1:], "", "Needs only numpy.", '"""', ""]
     lines += ["import math", "", "import numpy", ""]
-    lines += ["__all__ = ['evaluate', 'evaluate_raw', 'filter_signals']", ""]
+    lines += ["__all__ = ['evaluate', 'evaluate_raw', 'filter_signals', 'init', 'step']", ""]
     lines += [f"NAME = {name!r}", f"OUTPUTS = {tuple(outs)!r}", f"SYMBOLS = {tuple(syms)!r}"]
     lines += [
         f"SIGNALS = {dict((s, tuple(x.name for x in v)) for s, v in exprset.signals.items())!r}",
         f"FILTER_TAU = {filt.tau!r}",
         f"FILTER_ORDER = {filt.order}",
+        f"STARTUP = {dict(exprset.startup)!r}",
+        f"RAW = {tuple(exprset.signals)!r}",
+        f"ALARMS = {dict(exprset.alarms)!r}",
+        f"ALARM_RTOL = {float(exprset.alarm_rtol)!r}",
+        f"LAYOUT = {tuple(step_layout(exprset))!r}",
     ]
     lines.append(_RUNTIME)
     lines += ["", f"def evaluate({', '.join(syms)}):"]
@@ -130,34 +152,125 @@ def generate_python(
     lines += ["", f"def evaluate_raw(dt, {', '.join(raws)}):"]
     lines.append('    """Filter the raw samples, then evaluate the expressions."""')
     lines.append(f"    f = filter_signals(dt, {', '.join(raws)})")
-    if not exprset.startup:
-        lines.append(f"    return evaluate({', '.join(f'f[{s!r}]' for s in syms)})")
-        return {f"{name}.py": _with_imports(lines)}
     lines.append(f"    out = evaluate({', '.join(f'f[{s!r}]' for s in syms)})")
-    # the start-up term: the outputs on the first raw samples with every derivative zero
-    first = []
-    for sname, ssyms in exprset.signals.items():
-        first.append(f"_raw({sname!r}, raw_{sname}).ravel()[0]")
-        first += ["0.0"] * (len(ssyms) - 1)
-    terms, _scale = output_weights(filt, 0)
-    comb = " + ".join(f"({w!r}) * x[{j}]" for j, w in terms)
-    lines += [
-        f"    static = evaluate({', '.join(first)})",
-        f"    n = f[{syms[0]!r}].shape[0]",
-        "    step = numpy.ones(n)",
-        "    step[0] = 0.0",
-        "    Ad, b0, b1 = _coefficients(FILTER_ORDER, dt / FILTER_TAU)",
-        "    x = _states(Ad, b0, b1, step)",
-        f"    phi = 1.0 - ({comb})",
-        "    phi[0] = 1.0",
-        "    for bound, (res, thr, side) in STARTUP.items():",
-        "        term = abs(float(static[res])) + float(static[thr])",
-        "        out[bound] = out[bound] + side * term * phi",
-        "    return out",
-    ]
-    startup_line = f"STARTUP = {dict(exprset.startup)!r}"
-    lines.insert(lines.index(f"FILTER_ORDER = {filt.order}") + 1, startup_line)
+    if exprset.startup:
+        # the start-up term: the outputs on the first raw samples with every derivative zero
+        first = []
+        for sname, ssyms in exprset.signals.items():
+            first.append(f"_raw({sname!r}, raw_{sname}).ravel()[0]")
+            first += ["0.0"] * (len(ssyms) - 1)
+        lines += [
+            f"    static = evaluate({', '.join(first)})",
+            f"    n = f[{syms[0]!r}].shape[0]",
+            "    step = numpy.ones(n)",
+            "    step[0] = 0.0",
+            "    Ad, b0, b1 = _coefficients(FILTER_ORDER, dt / FILTER_TAU)",
+            "    x = _states(Ad, b0, b1, step)",
+            f"    phi = 1.0 - ({_order0(filt, 'x[{j}]')})",
+            "    phi[0] = 1.0",
+            "    for bound, (res, thr, side) in STARTUP.items():",
+            "        term = abs(float(static[res])) + float(static[thr])",
+            "        out[bound] = out[bound] + side * term * phi",
+        ]
+    lines += ["    return out", ""]
+    lines += _state_machine(exprset, filt)
     return {f"{name}.py": _with_imports(lines)}
+
+
+def _order0(filt: StateVariableFilter, state: str) -> str:
+    """The filter's order-0 output from its states, *state* formatted with ``j``."""
+    terms, _scale = output_weights(filt, 0)
+    return " + ".join(f"({w!r}) * {state.format(j=j)}" for j, w in terms)
+
+
+def _state_machine(exprset: ExpressionSet, filt: StateVariableFilter) -> list[str]:
+    """``init(dt, raw0)`` and ``step(state, raw)``: the streaming evaluation, per sample."""
+    syms = [s.name for s in exprset.symbols]
+    lines = ["", "def init(dt, raw0):"]
+    lines += [
+        '    """The state of a streaming evaluation, at steady state on the first raw samples.',
+        "",
+        "    raw0 holds one sample of every raw signal, in the order of RAW.",
+        '    """',
+        "    a_ = dt / FILTER_TAU",
+        "    if not (0.0 < a_ <= 700.0):",
+        "        raise ValueError(f'dt/tau must be in (0, 700], got {a_}')",
+        "    raw0 = _sample(raw0)",
+        "    Ad_, b0_, b1_ = _coefficients(FILTER_ORDER, a_)",
+        "    state = {'Ad': Ad_, 'b0': b0_, 'b1': b1_, 'raw0': raw0, 'u': raw0, 'k': 0,",
+        "             'x': numpy.repeat(raw0[:, None], FILTER_ORDER, axis=1),",
+        "             'x_step': numpy.zeros(FILTER_ORDER)}",
+    ]
+    first = []
+    for j, ssyms in enumerate(exprset.signals.values()):
+        first += [f"raw0[{j}]"] + ["0.0"] * (len(ssyms) - 1)
+    lines += [
+        f"    state['static'] = evaluate({', '.join(first)})",
+        "    return state",
+        "",
+        "",
+        "def _sample(raw):",
+        "    raw = numpy.array(raw, dtype=float).ravel()",
+        "    if raw.shape != (len(RAW),):",
+        "        raise ValueError(f'a sample holds {len(RAW)} raw values {RAW}, got {raw.size}')",
+        "    bad_ = ~numpy.isfinite(raw)",
+        "    if bad_.any():",
+        "        raise ValueError(f'raw signal {RAW[int(numpy.flatnonzero(bad_)[0])]!r} is not '",
+        "                         'finite')",
+        "    return raw",
+        "",
+        "",
+        "def step(state, raw):",
+        '    """One sample of every raw signal (RAW order; the first: raw0 again) -> out.',
+        "",
+        "    out follows LAYOUT: residuals, lower bounds, upper bounds, alarm flags (1.0/0.0),",
+        "    then the other outputs.  The state is updated in place; a ValueError (non-finite",
+        "    sample, or a first sample other than init's) leaves it unchanged.",
+        '    """',
+        "    raw = _sample(raw)",
+        "    if state['k'] > 0:",
+        "        Ad_, b0_, b1_ = state['Ad'], state['b0'], state['b1']",
+        "        state['x'] = (state['x'] @ Ad_.T + numpy.outer(state['u'], b0_)",
+        "                      + numpy.outer(raw, b1_))",
+        "        prev_ = 0.0 if state['k'] == 1 else 1.0",
+        "        state['x_step'] = Ad_ @ state['x_step'] + b0_ * prev_ + b1_",
+        "    elif (raw != state['raw0']).any():",
+        "        raise ValueError('the first step takes the samples given to init')",
+        "    state['u'] = raw",
+        "    x_ = state['x']",
+    ]
+    for j, ssyms in enumerate(exprset.signals.values()):
+        for k, sym in enumerate(ssyms):
+            terms, scale = output_weights(filt, k)
+            comb = " + ".join(f"({w!r}) * x_[{j}, {i}]" for i, w in terms)
+            value = f"({comb}) * {scale!r}" if k else comb
+            lines.append(f"    {sym.name} = {value}")
+    lines += [
+        f"    o_ = {{k_: float(v_) for k_, v_ in evaluate({', '.join(syms)}).items()}}",
+    ]
+    if exprset.startup:
+        phi = _order0(filt, "xs_[{j}]")
+        lines += [
+            "    xs_ = state['x_step']",
+            f"    phi_ = 1.0 if state['k'] == 0 else 1.0 - ({phi})",
+            "    st_ = state['static']",
+            "    for b_, (r_, a_, side_) in STARTUP.items():",
+            "        o_[b_] += side_ * (abs(float(st_[r_])) + float(st_[a_])) * phi_",
+        ]
+    lines += [
+        "    state['k'] += 1",
+        "    out_ = []",
+        "    for kind_, n_ in LAYOUT:",
+        "        if kind_ == 'alarm':",
+        "            r_, lo_, hi_ = (o_[v_] for v_ in ALARMS[n_])",
+        "            tol_ = ALARM_RTOL * max(abs(lo_), abs(hi_))",
+        "            out_.append(1.0 if (r_ < lo_ - tol_ or r_ > hi_ + tol_) else 0.0)",
+        "        else:",
+        "            out_.append(o_[n_])",
+        "    return out_",
+        "",
+    ]
+    return lines
 
 
 def _with_imports(lines: list[str]) -> str:

@@ -25,6 +25,13 @@ Functions and argument order:
   evaluate(i, i_d1, omega, omega_d1, U) -> dict of r1, r2, a1, a2
   filter_signals(dt, raw_i, raw_omega, raw_U) -> dict of i, i_d1, omega, omega_d1, U
   evaluate_raw(dt, raw_i, raw_omega, raw_U) -> dict of r1, r2, a1, a2
+  init(dt, raw0) -> state; raw0 = [i, omega, U] (RAW)
+  step(state, raw) -> out (LAYOUT); ValueError for a non-finite sample
+Output vector of step (index: content):
+  0: r1
+  1: r2
+  2: a1
+  3: a2
 
 Needs only numpy.
 """
@@ -33,7 +40,7 @@ import math
 
 import numpy
 
-__all__ = ['evaluate', 'evaluate_raw', 'filter_signals']
+__all__ = ['evaluate', 'evaluate_raw', 'filter_signals', 'init', 'step']
 
 NAME = 'dc_motor'
 OUTPUTS = ('r1', 'r2', 'a1', 'a2')
@@ -41,6 +48,11 @@ SYMBOLS = ('i', 'i_d1', 'omega', 'omega_d1', 'U')
 SIGNALS = {'i': ('i', 'i_d1'), 'omega': ('omega', 'omega_d1'), 'U': ('U',)}
 FILTER_TAU = 0.01
 FILTER_ORDER = 2
+STARTUP = {}
+RAW = ('i', 'omega', 'U')
+ALARMS = {}
+ALARM_RTOL = 0.0
+LAYOUT = (('output', 'r1'), ('output', 'r2'), ('output', 'a1'), ('output', 'a2'))
 
 
 def _coefficients(order, a):
@@ -159,4 +171,70 @@ def filter_signals(dt, raw_i, raw_omega, raw_U):
 def evaluate_raw(dt, raw_i, raw_omega, raw_U):
     """Filter the raw samples, then evaluate the expressions."""
     f = filter_signals(dt, raw_i, raw_omega, raw_U)
-    return evaluate(f['i'], f['i_d1'], f['omega'], f['omega_d1'], f['U'])
+    out = evaluate(f['i'], f['i_d1'], f['omega'], f['omega_d1'], f['U'])
+    return out
+
+
+def init(dt, raw0):
+    """The state of a streaming evaluation, at steady state on the first raw samples.
+
+    raw0 holds one sample of every raw signal, in the order of RAW.
+    """
+    a_ = dt / FILTER_TAU
+    if not (0.0 < a_ <= 700.0):
+        raise ValueError(f'dt/tau must be in (0, 700], got {a_}')
+    raw0 = _sample(raw0)
+    Ad_, b0_, b1_ = _coefficients(FILTER_ORDER, a_)
+    state = {'Ad': Ad_, 'b0': b0_, 'b1': b1_, 'raw0': raw0, 'u': raw0, 'k': 0,
+             'x': numpy.repeat(raw0[:, None], FILTER_ORDER, axis=1),
+             'x_step': numpy.zeros(FILTER_ORDER)}
+    state['static'] = evaluate(raw0[0], 0.0, raw0[1], 0.0, raw0[2])
+    return state
+
+
+def _sample(raw):
+    raw = numpy.array(raw, dtype=float).ravel()
+    if raw.shape != (len(RAW),):
+        raise ValueError(f'a sample holds {len(RAW)} raw values {RAW}, got {raw.size}')
+    bad_ = ~numpy.isfinite(raw)
+    if bad_.any():
+        raise ValueError(f'raw signal {RAW[int(numpy.flatnonzero(bad_)[0])]!r} is not '
+                         'finite')
+    return raw
+
+
+def step(state, raw):
+    """One sample of every raw signal (RAW order; the first: raw0 again) -> out.
+
+    out follows LAYOUT: residuals, lower bounds, upper bounds, alarm flags (1.0/0.0),
+    then the other outputs.  The state is updated in place; a ValueError (non-finite
+    sample, or a first sample other than init's) leaves it unchanged.
+    """
+    raw = _sample(raw)
+    if state['k'] > 0:
+        Ad_, b0_, b1_ = state['Ad'], state['b0'], state['b1']
+        state['x'] = (state['x'] @ Ad_.T + numpy.outer(state['u'], b0_)
+                      + numpy.outer(raw, b1_))
+        prev_ = 0.0 if state['k'] == 1 else 1.0
+        state['x_step'] = Ad_ @ state['x_step'] + b0_ * prev_ + b1_
+    elif (raw != state['raw0']).any():
+        raise ValueError('the first step takes the samples given to init')
+    state['u'] = raw
+    x_ = state['x']
+    i = (1.0) * x_[0, 1]
+    i_d1 = ((1.0) * x_[0, 0] + (-1.0) * x_[0, 1]) * 100.0
+    omega = (1.0) * x_[1, 1]
+    omega_d1 = ((1.0) * x_[1, 0] + (-1.0) * x_[1, 1]) * 100.0
+    U = (1.0) * x_[2, 1]
+    o_ = {k_: float(v_) for k_, v_ in evaluate(i, i_d1, omega, omega_d1, U).items()}
+    state['k'] += 1
+    out_ = []
+    for kind_, n_ in LAYOUT:
+        if kind_ == 'alarm':
+            r_, lo_, hi_ = (o_[v_] for v_ in ALARMS[n_])
+            tol_ = ALARM_RTOL * max(abs(lo_), abs(hi_))
+            out_.append(1.0 if (r_ < lo_ - tol_ or r_ > hi_ + tol_) else 0.0)
+        else:
+            out_.append(o_[n_])
+    return out_
+

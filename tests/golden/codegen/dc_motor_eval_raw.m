@@ -26,6 +26,13 @@ function [r1, r2, a1, a2] = dc_motor_eval_raw(dt, raw_i, raw_omega, raw_U)
 %   [r1, r2, a1, a2] = dc_motor_eval(i, i_d1, omega, omega_d1, U)
 %   [i, i_d1, omega, omega_d1, U] = dc_motor_filter(dt, raw_i, raw_omega, raw_U)
 %   [r1, r2, a1, a2] = dc_motor_eval_raw(dt, raw_i, raw_omega, raw_U)
+%   s = dc_motor_init(dt, raw0), raw0 = [i; omega; U]
+%   [s, out] = dc_motor_step(s, raw): out as below; error() for a non-finite sample
+% Output vector of step (index: content):
+%   1: r1
+%   2: r2
+%   3: a1
+%   4: a2
   [i, i_d1, omega, omega_d1, U] = dc_motor_filter(dt, raw_i, raw_omega, raw_U);
   [r1, r2, a1, a2] = dc_motor_eval(i, i_d1, omega, omega_d1, U);
 end
