@@ -21,7 +21,9 @@ functions alike, so there is no import cycle (``tests/test_codegen_layers.py`` c
 6. ``filters`` (the derivative estimators, :func:`evaluate_filtered`)
 7. ``_source`` (what the source generators share: header, filter, names, the writer)
 8. ``c``, ``octave``, ``python`` (the source generators)
-9. ``codegen`` itself (this module: the public names, :data:`TARGETS`)
+9. ``raw`` (the raw-sample path: filter, expressions, start-up term and alarms fused, in
+   numpy or through the generated C)
+10. ``codegen`` itself (this module: the public names, :data:`TARGETS`)
 
 Examples
 --------
@@ -63,10 +65,12 @@ from codegen.numeric import (
 )
 from codegen.octave import generate_octave
 from codegen.python import generate_python
+from codegen.raw import RAW_BACKENDS, RawEvaluator, compile_raw
 
 __all__ = [
     "BACKENDS",
     "DEFAULT_TAU",
+    "RAW_BACKENDS",
     "TARGETS",
     "CodegenError",
     "CompiledExpressions",
@@ -75,10 +79,12 @@ __all__ = [
     "ExpressionError",
     "ExpressionSet",
     "FiniteDifference",
+    "RawEvaluator",
     "SavitzkyGolay",
     "StateVariableFilter",
     "available_backends",
     "compile_expressions",
+    "compile_raw",
     "compile_scalar",
     "default_threads",
     "evaluate_filtered",

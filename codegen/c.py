@@ -51,6 +51,9 @@ from codegen.filters import StateVariableFilter
 
 __all__ = ["c_kernel_source", "generate_c", "write_c"]
 
+#: Samples per block of ``<name>_run``: the filtered signals of a block stay in L1.
+RUN_BLOCK = 128
+
 #: Return codes of the generated functions, as the header documents them.
 RETURN_CODES = {
     0: "success",
@@ -95,27 +98,51 @@ def _coefficients_function(name: str) -> list[str]:
     ]
 
 
-def _lag_function(name: str) -> list[str]:
-    """The one-sample step of a lag chain, its coefficients read from the state."""
-    P = name.upper()
-    return [
-        f"static void {name}_lag_step(const {name}_state *s, double *x, double u_prev, double u)",
-        "{",
-        f"    double xn[{P}_FILTER_ORDER];",
-        f"    for (int i = 0; i < {P}_FILTER_ORDER; ++i) {{",
-        "        double v = s->b0[i] * u_prev + s->b1[i] * u;",
-        "        for (int l = 0; l < i; ++l) v += s->Ad[i][l] * x[l];",
-        "        xn[i] = s->Ad[i][i] * x[i] + v;",
-        "    }",
-        f"    for (int i = 0; i < {P}_FILTER_ORDER; ++i) x[i] = xn[i];",
-        "}",
-        "",
+def _lag_update(order: int, x: str, u_prev: str, u: str, indent: str) -> list[str]:
+    """One sample of a lag chain on scalar locals: states ``x{i}_`` (*x* formatted with i).
+
+    ``x[i] <- Ad[i][i] x[i] + (b0[i] u_prev + b1[i] u + sum_{l<i} Ad[i][l] x[l])`` for
+    every ``i`` at once, the coefficients the locals ``A<i>_<l>_``, ``B0<i>_``, ``B1<i>_``.
+    """
+    new = [f"{x.format(i)}n" for i in range(order)]
+    lines = []
+    for i in range(order):
+        acc = f"B0{i}_ * {u_prev} + B1{i}_ * {u}"
+        for l_ in range(i):
+            acc = f"({acc}) + A{i}_{l_}_ * {x.format(l_)}"
+        lines.append(f"{indent}const double {new[i]} = A{i}_{i}_ * {x.format(i)} + ({acc});")
+    lines += [f"{indent}{x.format(i)} = {new[i]};" for i in range(order)]
+    return lines
+
+
+def _scalar_locals(exprset: ExpressionSet, order: int) -> set[str]:
+    """The names of the scalar locals of ``<name>_run`` and ``<name>_filter``."""
+    n_raw, n_out = len(exprset.signals), len(exprset.expressions)
+    names = {f"x{j}_{i}_" for j in range(n_raw) for i in range(order)}
+    names |= {f"{x}n" for x in names} | {f"xs{i}_" for i in range(order)}
+    names |= {f"xs{i}_n" for i in range(order)} | {f"st{m}_" for m in range(n_out)}
+    names |= {f"u{j}_" for j in range(n_raw)} | {f"v{j}_" for j in range(n_raw)}
+    names |= {f"o{k}_" for k in range(n_out)} | {f"B0{i}_" for i in range(order)}
+    names |= {f"B1{i}_" for i in range(order)} | {f"f{m}_" for m in range(len(exprset.symbols))}
+    names |= {f"fl{k}_" for k in range(len(exprset.alarms))}
+    return names | {f"A{i}_{j}_" for i in range(order) for j in range(i + 1)}
+
+
+def _coefficient_locals(order: int, state: str) -> list[str]:
+    """The filter's coefficients as constant locals, read from the state *state*."""
+    lines = [
+        f"    const double A{i}_{l_}_ = {state}->Ad[{i}][{l_}];"
+        for i in range(order) for l_ in range(i + 1)
     ]
+    lines += [f"    const double B0{i}_ = {state}->b0[{i}], B1{i}_ = {state}->b1[{i}];"
+              for i in range(order)]
+    return lines
 
 
 def _outputs_of_states(filt: StateVariableFilter, state: str, k: int) -> str:
+    """Output *k* of the filter from its states, *state* formatted with the state index."""
     terms, scale = output_weights(filt, k)
-    s = " + ".join(f"({w!r}) * {state}[{j}]" for j, w in terms)
+    s = " + ".join(f"({w!r}) * {state.format(j)}" for j, w in terms)
     return f"({s}) * {scale!r}" if k else s
 
 
@@ -133,9 +160,11 @@ def _signatures(names: TargetNames, alarms: list[str]) -> dict[str, str]:
     )
     fi = ", ".join(["size_t n_", "double dt", *cin] + [f"double *{s}" for s in syms])
     er = ", ".join(["size_t n_", "double dt", *cin] + [f"double *{o}" for o in outs])
+    # restrict: the arrays of run do not overlap (the loop over a block is vectorised)
     run = ", ".join(
-        [f"{n}_state *s", "size_t n_", *cin] + [f"double *{o}" for o in outs]
-        + [f"unsigned char *alarm_{a}" for a in alarms]
+        [f"{n}_state *s", "size_t n_"] + [f"const double *restrict {r}" for r in raws]
+        + [f"double *restrict {o}" for o in outs]
+        + [f"unsigned char *restrict alarm_{a}" for a in alarms]
     )
     return {
         "eval": f"int {n}_eval({ev})",
@@ -214,7 +243,9 @@ def generate_c(
     # Locals of the generated functions, and the libm functions they call.
     local = set(raws) | {"Ad", "b0", "b1", "j_", "k_", "n_", "s", "raw", "raw0", "out"}
     local |= {"o_", "u_", "l_", "rc_", "tol_", "phi_", "i_", "d_"}
-    local |= {"isfinite", "NULL"} | {f"alarm_{a}" for a in alarms}
+    local |= {"isfinite", "NULL", "k0_", "w_", "fl_", "s_", "m_", "q_", "ph_", "ok_"}
+    local |= {f"alarm_{a}" for a in alarms}
+    local |= _scalar_locals(exprset, filt.order)
     local |= {"exp", "fabs", "pow", "sqrt", "sin", "cos", "tan", "log", "fmax", "fmin"}
     clash = used & local
     if clash:
@@ -231,7 +262,6 @@ def generate_c(
     syms = exprset.symbols
     taken = used | local
     index = {o: k for k, o in enumerate(exprset.names)}
-    states = {s: f"s->x[{j}]" for j, s in enumerate(exprset.signals)}
 
     # the start-up term (see ExpressionSet.startup): the outputs on the first raw samples
     # with every derivative zero, kept in the state, and phi = 1 - F[step] from x_step
@@ -257,6 +287,7 @@ def generate_c(
         f"#define {P}_N_OUTPUTS {len(exprset.names)}",
         f"#define {P}_FILTER_ORDER {filt.order}",
         f"#define {P}_FILTER_TAU {filt.tau!r}",
+        f"#define {P}_RUN_BLOCK {RUN_BLOCK}  /* samples per block of run's L1 buffers */",
         *_state_header(exprset, len(used_st)),
         "/* The expressions on samples of the signal symbols; returns 0. */",
         sig["eval"] + ";",
@@ -282,45 +313,126 @@ def generate_c(
         bound, {s: f"{s.name}[k_]" for s in syms}, [f"{o}[k_]" for o in exprset.names],
         taken, "        ",
     )
-    # the core: one sample of every raw signal (u_) into the outputs in output order (o_)
-    finite = " || ".join(f"!isfinite(u_[{j}])" for j in range(len(raws)))
-    core = [
-        f"static int {name}_core({name}_state *s, const double *u_, double *o_)",
-        "{",
-        f"    if ({finite}) return -2;",
-        "    if (s->k > 0) {",
-        *[f"        {name}_lag_step(s, {xs}, s->u[{j}], u_[{j}]);"
-          for j, xs in enumerate(states.values())],
-        *([f"        {name}_lag_step(s, s->x_step, s->k == 1 ? 0.0 : 1.0, 1.0);"]
-          if exprset.startup else []),
-        "    } else {",
-        f"        for (int j_ = 0; j_ < {P}_N_RAW; ++j_) if (u_[j_] != s->raw0[j_]) return -3;",
-        "    }",
-        f"    for (int j_ = 0; j_ < {P}_N_RAW; ++j_) s->u[j_] = u_[j_];",
+    # run: the state in scalar locals (registers), written back at the end; by blocks of
+    # RUN_BLOCK samples, the recursion first (the filtered symbols into block buffers that
+    # stay in L1), then the expressions and alarms over the block (no recursion: vectorised)
+    N = filt.order
+    n_raw = len(raws)
+    xs = {j: f"x{j}_{{}}_" for j in range(n_raw)}
+    sym_names = [s_.name for s_ in syms]
+    rec = [f"            const double v{j}_ = {r}[k_ + j_];" for j, r in enumerate(raws)]
+    for j in range(n_raw):
+        rec += _lag_update(N, xs[j], f"u{j}_", f"v{j}_", "            ")
+    if exprset.startup:
+        rec.append("            const double w_ = k0_ + k_ + j_ == 1 ? 0.0 : 1.0;")
+        rec += _lag_update(N, "xs{}_", "w_", "1.0", "            ")
+    rec += [f"            u{j}_ = v{j}_;" for j in range(n_raw)]
+    # the block ends before its first non-finite sample: a check without a branch per sample
+    finite = " && ".join(f"isfinite({r}[k_ + q_])" for r in raws)
+    check = [
+        "        int ok_ = 1;",
+        f"        for (size_t q_ = 0; q_ < m_; ++q_) ok_ &= {finite} ? 1 : 0;",
+        "        if (!ok_) {",
+        f"            for (size_t q_ = 0; q_ < m_; ++q_) if (!({finite})) {{",
+        "                m_ = q_;",
+        "                rc_ = -2;",
+        "                break;",
+        "            }",
+        "        }",
     ]
-    for sname, syms_s in exprset.signals.items():
-        for k, sym in enumerate(syms_s):
-            core.append(
-                f"    const double {sym.name} = {_outputs_of_states(filt, states[sname], k)};"
-            )
-    core += c_statements(
-        bound, {s: s.name for s in syms}, [f"o_[{k}]" for k in range(len(bound))], taken, "    "
+    # the first sample: the state is init's, only checked against the samples given to it
+    same = " || ".join(f"{r}[0] != s->raw0[{j}]" for j, r in enumerate(raws))
+    first0 = [
+        "        if (k0_ + k_ == 0 && m_ > 0) {",
+        f"            if ({same}) {{",
+        "                rc_ = -3;",
+        "                break;",
+        "            }",
+    ]
+    keep = []
+    for j, syms_s in enumerate(exprset.signals.values()):
+        for k, _sym in enumerate(syms_s):
+            keep.append(f"f{len(keep)}_[j_] = {_outputs_of_states(filt, xs[j], k)};")
+    rec += [f"            {line}" for line in keep]
+    first0 += [f"            {line}" for line in keep]
+    if exprset.startup:
+        phi = _outputs_of_states(filt, "xs{}_", 0)
+        rec.append(f"            ph_[j_] = 1.0 - ({phi});")
+        first0.append("            ph_[0] = 1.0;")
+    first0 += ["            j_ = 1;", "        }"]
+    ev = [f"            const double {n} = f{m}_[q_];" for m, n in enumerate(sym_names)]
+    ev.append("            double " + ", ".join(f"o{k}_" for k in range(len(bound))) + ";")
+    ev += c_statements(
+        bound, {s_: s_.name for s_ in syms}, [f"o{k}_" for k in range(len(bound))], taken,
+        "            ",
     )
     if exprset.startup:
-        phi = _outputs_of_states(filt, "s->x_step", 0)
-        core.append(f"    const double phi_ = s->k == 0 ? 1.0 : 1.0 - ({phi});")
-        core += [
-            f"    o_[{index[b]}] += {side}.0 * (fabs(s->st[{st_index[r]}]) "
-            f"+ s->st[{st_index[a]}]) * phi_;"
-            for b, (r, a, side) in exprset.startup.items()
+        ev.append("            const double phi_ = ph_[q_];")
+        ev += [
+            f"            o{index[b_]}_ += {side}.0 * (fabs(st{st_index[r]}_) "
+            f"+ st{st_index[a_]}_) * phi_;"
+            for b_, (r, a_, side) in exprset.startup.items()
         ]
-    core += ["    s->k += 1;", "    return 0;", "}", ""]
+    ev += [f"            {o}[k_ + q_] = o{k}_;" for k, o in enumerate(exprset.names)]
+    ev += [
+        f"            fl{k}_[q_] = {name}_alarm("
+        + ", ".join(f"o{index[v]}_" for v in exprset.alarms[al]) + ");"
+        for k, al in enumerate(alarms)
+    ]
+    # the flags through a block buffer, so that the loop above has no branch (vectorised)
+    copy = [
+        f"        if (alarm_{al}) for (size_t q_ = 0; q_ < j_; ++q_) "
+        f"alarm_{al}[k_ + q_] = fl{k}_[q_];"
+        for k, al in enumerate(alarms)
+    ]
+    load = ["    int rc_ = 0;", "    size_t k_ = 0;", "    const size_t k0_ = s->k;"]
+    load += _coefficient_locals(N, "s")
+    load += [f"    double x{j}_{i}_ = s->x[{j}][{i}];" for j in range(n_raw) for i in range(N)]
+    load += [f"    double u{j}_ = s->u[{j}];" for j in range(n_raw)]
+    if exprset.startup:
+        load += [f"    double xs{i}_ = s->x_step[{i}];" for i in range(N)]
+        load += [f"    const double st{m}_ = s->st[{m}];" for m in range(len(used_st))]
+    buffers = [f"f{m}_[{P}_RUN_BLOCK]" for m in range(len(sym_names))]
+    if exprset.startup:
+        buffers.append(f"ph_[{P}_RUN_BLOCK]")
+    flag_buffers = [f"fl{k}_[{P}_RUN_BLOCK]" for k in range(len(alarms))]
+    store = [f"    s->x[{j}][{i}] = x{j}_{i}_;" for j in range(n_raw) for i in range(N)]
+    store += [f"    s->u[{j}] = u{j}_;" for j in range(n_raw)]
+    if exprset.startup:
+        store += [f"    s->x_step[{i}] = xs{i}_;" for i in range(N)]
+    store += ["    s->k = k0_ + k_;", "    return rc_;"]
+    run = [
+        sig["run"],
+        "{",
+        *load,
+        "    while (k_ < n_) {",
+        f"        size_t m_ = n_ - k_ < {P}_RUN_BLOCK ? n_ - k_ : {P}_RUN_BLOCK;",
+        f"        double {', '.join(buffers)};",
+        *([f"        unsigned char {', '.join(flag_buffers)};"] if alarms else []),
+        "        size_t j_ = 0;",
+        *check,
+        *first0,
+        "        for (; j_ < m_; ++j_) {",
+        *rec,
+        "        }",
+        "        for (size_t q_ = 0; q_ < j_; ++q_) {",
+        *ev,
+        "        }",
+        *copy,
+        "        k_ += j_;",
+        "        if (rc_ != 0) break;",
+        "    }",
+        *store,
+        "}",
+        "",
+    ]
     rtol = repr(float(exprset.alarm_rtol))
     alarm_rule = [
         f"static unsigned char {name}_alarm(double r, double lo, double hi)",
         "{",
-        f"    const double tol_ = {rtol} * fmax(fabs(lo), fabs(hi));",
-        "    return r < lo - tol_ || r > hi + tol_;",
+        "    const double l_ = fabs(lo), h_ = fabs(hi);  /* fmax is a libm call */",
+        f"    const double tol_ = {rtol} * (l_ > h_ ? l_ : h_);",
+        "    return (r < lo - tol_) | (r > hi + tol_);  /* no branch: vectorised */",
         "}",
         "",
     ] if alarms else []
@@ -342,35 +454,22 @@ def generate_c(
         "",
     ]
     layout = step_layout(exprset)
+    pos = {n: k for k, (kind, n) in enumerate(layout) if kind == "output"}
+    apos = {n: k for k, (kind, n) in enumerate(layout) if kind == "alarm"}
     step = [
         sig["step"],
         "{",
-        f"    double o_[{P}_N_OUTPUTS];",
-        f"    const int rc_ = {name}_core(s, raw, o_);",
+        *([f"    unsigned char fl_[{P}_N_ALARMS] = {{0}};"] if alarms else []),
+        f"    const int rc_ = {name}_run(s, 1, "
+        + ", ".join([f"raw + {j}" for j in range(n_raw)]
+                    + [f"out + {pos[o]}" for o in exprset.names]
+                    + [f"fl_ + {k}" for k in range(len(alarms))]) + ");",
         "    if (rc_ != 0) return rc_;",
+        *[f"    out[{apos[al]}] = fl_[{k}];" for k, al in enumerate(alarms)],
+        "    return 0;",
+        "}",
+        "",
     ]
-    for k, (kind, n) in enumerate(layout):
-        if kind == "alarm":
-            r, lo, hi = (index[v] for v in exprset.alarms[n])
-            step.append(f"    out[{k}] = {name}_alarm(o_[{r}], o_[{lo}], o_[{hi}]);")
-        else:
-            step.append(f"    out[{k}] = o_[{index[n]}];")
-    step += ["    return 0;", "}", ""]
-    # run: a local copy of the state, so that the compiler keeps it in registers
-    run_body = [
-        f"        const double u_[{P}_N_RAW] = {{{', '.join(f'{r}[k_]' for r in raws)}}};",
-        f"        double o_[{P}_N_OUTPUTS];",
-        f"        const int rc_ = {name}_core(&l_, u_, o_);",
-        "        if (rc_ != 0) {",
-        "            *s = l_;",
-        "            return rc_;",
-        "        }",
-        *[f"        {o}[k_] = o_[{k}];" for k, o in enumerate(exprset.names)],
-        *[f"        if (alarm_{a}) alarm_{a}[k_] = {name}_alarm("
-          + ", ".join(f"o_[{index[v]}]" for v in exprset.alarms[a]) + ");" for a in alarms],
-    ]
-    run = _loop_function(sig["run"], [f"    {name}_state l_ = *s;"], run_body)
-    run[-3:-2] = ["    *s = l_;", "    return 0;"]
     outs = ", ".join(exprset.names)
     eval_raw = [
         sig["eval_raw"],
@@ -394,38 +493,37 @@ def generate_c(
         "",
         *_loop_function(sig["eval"], [], ev_body),
         *_coefficients_function(name),
-        *_lag_function(name),
         *_filter_function(exprset, filt, sig["filter"]),
-        *core,
         *alarm_rule,
         *init,
-        *step,
         *run,
+        *step,
         *eval_raw,
     ]
     return {f"{name}.h": "\n".join(h), f"{name}.c": "\n".join(c)}
 
 
 def _filter_function(exprset: ExpressionSet, filt: StateVariableFilter, signature: str):
-    """``<name>_filter``: the filtered signal symbols of raw arrays, through the state."""
+    """``<name>_filter``: the filtered signal symbols of raw arrays (the lag update of run)."""
     name = exprset.name
-    P = name.upper()
-    raws = [f"raw_{s}" for s in exprset.signals]
-    states = {s: f"s->x[{j}]" for j, s in enumerate(exprset.signals)}
+    N = filt.order
     before = [
-        f"    {name}_state l_, *s = &l_;",
-        f"    if ({name}_filter_coefficients(dt, s->Ad, s->b0, s->b1) != 0) return -1;",
+        f"    {name}_state s_;",
+        f"    if ({name}_filter_coefficients(dt, s_.Ad, s_.b0, s_.b1) != 0) return -1;",
         "    if (n_ == 0) return 0;",
+        *_coefficient_locals(N, "(&s_)"),
     ]
-    for j, r in enumerate(raws):
-        before.append(f"    for (int i_ = 0; i_ < {P}_FILTER_ORDER; ++i_) s->x[{j}][i_] = {r}[0];")
-    body = ["        if (k_ > 0) {"] + [
-        f"            {name}_lag_step(s, {xs}, raw_{sname}[k_ - 1], raw_{sname}[k_]);"
-        for sname, xs in states.items()
-    ] + ["        }"]
-    for sname, syms_s in exprset.signals.items():
+    body = []
+    for j, sname in enumerate(exprset.signals):
+        before += [f"    double x{j}_{i}_ = raw_{sname}[0];" for i in range(N)]
+    body.append("        if (k_ > 0) {")
+    for j, sname in enumerate(exprset.signals):
+        body += _lag_update(N, f"x{j}_{{}}_", f"raw_{sname}[k_ - 1]", f"raw_{sname}[k_]",
+                            "            ")
+    body.append("        }")
+    for j, syms_s in enumerate(exprset.signals.values()):
         for k, sym in enumerate(syms_s):
-            body.append(f"        {sym.name}[k_] = {_outputs_of_states(filt, states[sname], k)};")
+            body.append(f"        {sym.name}[k_] = {_outputs_of_states(filt, f'x{j}_{{}}_', k)};")
     return _loop_function(signature, before, body)
 
 

@@ -140,10 +140,11 @@ def _cpuinfo() -> list[str]:
     return [line for line in first if line.split(":")[0].strip() in ("model name", "flags")]
 
 
-def cache_key(source: str, gcc: str) -> str:
+def cache_key(source: str, gcc: str, flags: tuple[str, ...] = ()) -> str:
     """The name a kernel's library is cached under: 20 hex digits of a SHA-256.
 
-    The hash covers *source*, :data:`C_FLAGS` and :func:`cpu_identity` of *gcc*.
+    The hash covers *source*, :data:`C_FLAGS` and the extra *flags*, and
+    :func:`cpu_identity` of *gcc*.
 
     Parameters
     ----------
@@ -151,6 +152,8 @@ def cache_key(source: str, gcc: str) -> str:
         The C source.
     gcc : str
         The compiler that builds it; its version and the CPU it targets enter the key.
+    flags : tuple of str
+        Flags added to :data:`C_FLAGS` for this kernel.
 
     Returns
     -------
@@ -162,11 +165,13 @@ def cache_key(source: str, gcc: str) -> str:
     >>> cache_key("int f(void);", "gcc") == cache_key("int f(void);", "gcc")
     True
     """
-    text = "\n".join([source, " ".join(C_FLAGS), cpu_identity(gcc)])
+    text = "\n".join([source, " ".join(C_FLAGS + tuple(flags)), cpu_identity(gcc)])
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
-def build_c(source: str, func: str, nin: int, npar: int, nout: int) -> Callable[..., int]:
+def build_c(
+    source: str, func: str, nin: int, npar: int, nout: int, flags: tuple[str, ...] = ()
+) -> Callable[..., int]:
     """The kernel *func* of *source*, compiled (or taken from the cache) and loaded.
 
     Parameters
@@ -178,6 +183,9 @@ def build_c(source: str, func: str, nin: int, npar: int, nout: int) -> Callable[
         The kernel's name.
     nin, npar, nout : int
         Its numbers of input arrays, scalar parameters and output arrays.
+    flags : tuple of str
+        Flags added to :data:`C_FLAGS` (``-ffp-contract=fast`` for the raw path's
+        recursion, whose multiply-adds then fuse).
 
     Returns
     -------
@@ -205,12 +213,12 @@ def build_c(source: str, func: str, nin: int, npar: int, nout: int) -> Callable[
     gcc = gcc_path()
     if gcc is None:
         raise CodegenError("backend 'c' needs gcc on the PATH")
-    lib = cache_dir() / f"k_{cache_key(source, gcc)}.so"
+    lib = cache_dir() / f"k_{cache_key(source, gcc, flags)}.so"
     if not lib.exists():
         src = lib.with_suffix(".c")
         src.write_text(source)
         tmp = lib.with_suffix(f".{os.getpid()}.tmp")
-        cmd = [gcc, *C_FLAGS, "-o", str(tmp), str(src), "-lm"]
+        cmd = [gcc, *C_FLAGS, *flags, "-o", str(tmp), str(src), "-lm"]
         res = subprocess.run(cmd, capture_output=True, text=True, check=False)
         if res.returncode != 0 and "-march=native" in res.stderr:
             cmd.remove("-march=native")

@@ -143,6 +143,8 @@ def _checked_alarms(
     out = {}
     for alarm, spec in dict(alarms).items():
         check_identifier(alarm, "alarm name")
+        if alarm in exprs:
+            raise ExpressionError(f"alarm {alarm!r} has the name of an output")
         if isinstance(spec, str) or len(spec) != 3:
             raise ExpressionError(f"alarm {alarm!r} must be (residual, lower, upper)")
         for n in spec:

@@ -1,6 +1,6 @@
 """Octave/MATLAB source for an expression set: vectorised functions, one per file.
 
-:func:`generate_octave` returns three function files:
+:func:`generate_octave` returns five function files:
 
 ``[out1, out2, ...] = <name>_eval(sym1, sym2, ...)``
     The expressions on samples of the signal symbols (element-wise, column or row vectors).
@@ -9,13 +9,16 @@
     each state is a first-order recursion run by the built-in ``filter``.
 ``[out1, ...] = <name>_eval_raw(dt, raw1, raw2, ...)``
     Both.
+``s = <name>_init(dt, raw0)``, ``[s, out] = <name>_step(s, raw)``
+    The streaming state machine of the C target, one sample at a time: ``out`` is the
+    step's output vector (:func:`codegen._source.step_layout`), ``s`` a struct.
 
 Examples
 --------
 >>> import sympy as sp
 >>> x = sp.Symbol("x")
 >>> sorted(generate_octave(ExpressionSet("sq", {"y": x**2}, {"x": [x]})))
-['sq_eval.m', 'sq_eval_raw.m', 'sq_filter.m']
+['sq_eval.m', 'sq_eval_raw.m', 'sq_filter.m', 'sq_init.m', 'sq_step.m']
 """
 
 from __future__ import annotations
@@ -113,7 +116,7 @@ def _states_function(name: str) -> list[str]:
 def generate_octave(
     exprset: ExpressionSet, estimator: StateVariableFilter | None = None
 ) -> dict[str, str]:
-    """The text of ``<name>_eval.m``, ``<name>_filter.m`` and ``<name>_eval_raw.m``.
+    """The text of ``<name>_eval.m``, ``_filter.m``, ``_eval_raw.m``, ``_init.m``, ``_step.m``.
 
     One function per file, as Octave and MATLAB look them up; the filter's helpers are
     local functions of ``<name>_filter.m``, with the tau and order of *estimator* (default
@@ -303,7 +306,7 @@ def _state_machine(
 def write_octave(
     exprset: ExpressionSet, out_dir: str | Path, estimator: StateVariableFilter | None = None
 ) -> list[Path]:
-    """Write the three ``.m`` files of :func:`generate_octave` into *out_dir*.
+    """Write the five ``.m`` files of :func:`generate_octave` into *out_dir*.
 
     The same as ``codegen.write_target("octave", exprset, out_dir, estimator)``.
 
@@ -313,6 +316,6 @@ def write_octave(
     >>> x = sp.Symbol("x")
     >>> es = ExpressionSet("sq", {"y": x}, {"x": [x]})
     >>> [p.name for p in write_octave(es, tempfile.mkdtemp())]
-    ['sq_eval.m', 'sq_filter.m', 'sq_eval_raw.m']
+    ['sq_eval.m', 'sq_filter.m', 'sq_eval_raw.m', 'sq_init.m', 'sq_step.m']
     """
     return write_files(generate_octave(exprset, estimator), out_dir)

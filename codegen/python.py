@@ -11,6 +11,9 @@
     is no Python loop per sample and no scipy.
 ``evaluate_raw(dt, raw1, raw2, ...) -> dict``
     Both.
+``init(dt, raw0) -> state``, ``step(state, raw) -> out``
+    The streaming state machine of the C target, one sample at a time: ``out`` is the
+    step's output vector (``LAYOUT``, :func:`codegen._source.step_layout`).
 
 Examples
 --------

@@ -28,7 +28,7 @@
  *   int dc_motor_eval_raw(size_t n_, double dt, const double *raw_i, const double *raw_omega, const double *raw_U, double *r1, double *r2, double *a1, double *a2);
  *   int dc_motor_init(dc_motor_state *s, double dt, const double *raw0);
  *   int dc_motor_step(dc_motor_state *s, const double *raw, double *out);
- *   int dc_motor_run(dc_motor_state *s, size_t n_, const double *raw_i, const double *raw_omega, const double *raw_U, double *r1, double *r2, double *a1, double *a2);
+ *   int dc_motor_run(dc_motor_state *s, size_t n_, const double *restrict raw_i, const double *restrict raw_omega, const double *restrict raw_U, double *restrict r1, double *restrict r2, double *restrict a1, double *restrict a2);
  * Output vector of step (index: content):
  *   0: r1
  *   1: r2
@@ -85,63 +85,43 @@ int dc_motor_filter_coefficients(double dt, double Ad[DC_MOTOR_FILTER_ORDER][DC_
     return 0;
 }
 
-static void dc_motor_lag_step(const dc_motor_state *s, double *x, double u_prev, double u)
-{
-    double xn[DC_MOTOR_FILTER_ORDER];
-    for (int i = 0; i < DC_MOTOR_FILTER_ORDER; ++i) {
-        double v = s->b0[i] * u_prev + s->b1[i] * u;
-        for (int l = 0; l < i; ++l) v += s->Ad[i][l] * x[l];
-        xn[i] = s->Ad[i][i] * x[i] + v;
-    }
-    for (int i = 0; i < DC_MOTOR_FILTER_ORDER; ++i) x[i] = xn[i];
-}
-
 int dc_motor_filter(size_t n_, double dt, const double *raw_i, const double *raw_omega, const double *raw_U, double *i, double *i_d1, double *omega, double *omega_d1, double *U)
 {
-    dc_motor_state l_, *s = &l_;
-    if (dc_motor_filter_coefficients(dt, s->Ad, s->b0, s->b1) != 0) return -1;
+    dc_motor_state s_;
+    if (dc_motor_filter_coefficients(dt, s_.Ad, s_.b0, s_.b1) != 0) return -1;
     if (n_ == 0) return 0;
-    for (int i_ = 0; i_ < DC_MOTOR_FILTER_ORDER; ++i_) s->x[0][i_] = raw_i[0];
-    for (int i_ = 0; i_ < DC_MOTOR_FILTER_ORDER; ++i_) s->x[1][i_] = raw_omega[0];
-    for (int i_ = 0; i_ < DC_MOTOR_FILTER_ORDER; ++i_) s->x[2][i_] = raw_U[0];
+    const double A0_0_ = (&s_)->Ad[0][0];
+    const double A1_0_ = (&s_)->Ad[1][0];
+    const double A1_1_ = (&s_)->Ad[1][1];
+    const double B00_ = (&s_)->b0[0], B10_ = (&s_)->b1[0];
+    const double B01_ = (&s_)->b0[1], B11_ = (&s_)->b1[1];
+    double x0_0_ = raw_i[0];
+    double x0_1_ = raw_i[0];
+    double x1_0_ = raw_omega[0];
+    double x1_1_ = raw_omega[0];
+    double x2_0_ = raw_U[0];
+    double x2_1_ = raw_U[0];
     for (size_t k_ = 0; k_ < n_; ++k_) {
         if (k_ > 0) {
-            dc_motor_lag_step(s, s->x[0], raw_i[k_ - 1], raw_i[k_]);
-            dc_motor_lag_step(s, s->x[1], raw_omega[k_ - 1], raw_omega[k_]);
-            dc_motor_lag_step(s, s->x[2], raw_U[k_ - 1], raw_U[k_]);
+            const double x0_0_n = A0_0_ * x0_0_ + (B00_ * raw_i[k_ - 1] + B10_ * raw_i[k_]);
+            const double x0_1_n = A1_1_ * x0_1_ + ((B01_ * raw_i[k_ - 1] + B11_ * raw_i[k_]) + A1_0_ * x0_0_);
+            x0_0_ = x0_0_n;
+            x0_1_ = x0_1_n;
+            const double x1_0_n = A0_0_ * x1_0_ + (B00_ * raw_omega[k_ - 1] + B10_ * raw_omega[k_]);
+            const double x1_1_n = A1_1_ * x1_1_ + ((B01_ * raw_omega[k_ - 1] + B11_ * raw_omega[k_]) + A1_0_ * x1_0_);
+            x1_0_ = x1_0_n;
+            x1_1_ = x1_1_n;
+            const double x2_0_n = A0_0_ * x2_0_ + (B00_ * raw_U[k_ - 1] + B10_ * raw_U[k_]);
+            const double x2_1_n = A1_1_ * x2_1_ + ((B01_ * raw_U[k_ - 1] + B11_ * raw_U[k_]) + A1_0_ * x2_0_);
+            x2_0_ = x2_0_n;
+            x2_1_ = x2_1_n;
         }
-        i[k_] = (1.0) * s->x[0][1];
-        i_d1[k_] = ((1.0) * s->x[0][0] + (-1.0) * s->x[0][1]) * 100.0;
-        omega[k_] = (1.0) * s->x[1][1];
-        omega_d1[k_] = ((1.0) * s->x[1][0] + (-1.0) * s->x[1][1]) * 100.0;
-        U[k_] = (1.0) * s->x[2][1];
+        i[k_] = (1.0) * x0_1_;
+        i_d1[k_] = ((1.0) * x0_0_ + (-1.0) * x0_1_) * 100.0;
+        omega[k_] = (1.0) * x1_1_;
+        omega_d1[k_] = ((1.0) * x1_0_ + (-1.0) * x1_1_) * 100.0;
+        U[k_] = (1.0) * x2_1_;
     }
-    return 0;
-}
-
-static int dc_motor_core(dc_motor_state *s, const double *u_, double *o_)
-{
-    if (!isfinite(u_[0]) || !isfinite(u_[1]) || !isfinite(u_[2])) return -2;
-    if (s->k > 0) {
-        dc_motor_lag_step(s, s->x[0], s->u[0], u_[0]);
-        dc_motor_lag_step(s, s->x[1], s->u[1], u_[1]);
-        dc_motor_lag_step(s, s->x[2], s->u[2], u_[2]);
-    } else {
-        for (int j_ = 0; j_ < DC_MOTOR_N_RAW; ++j_) if (u_[j_] != s->raw0[j_]) return -3;
-    }
-    for (int j_ = 0; j_ < DC_MOTOR_N_RAW; ++j_) s->u[j_] = u_[j_];
-    const double i = (1.0) * s->x[0][1];
-    const double i_d1 = ((1.0) * s->x[0][0] + (-1.0) * s->x[0][1]) * 100.0;
-    const double omega = (1.0) * s->x[1][1];
-    const double omega_d1 = ((1.0) * s->x[1][0] + (-1.0) * s->x[1][1]) * 100.0;
-    const double U = (1.0) * s->x[2][1];
-    const double cse0 = fabs(i);
-    const double cse1 = fabs(omega);
-    o_[0] = U - 8.1300000000000008*i - 0.085000000000000006*i_d1 - 0.042999999999999997*omega;
-    o_[1] = 0.042999999999999997*i - 0.40000000000000002*omega - 0.03111111111111111*omega_d1;
-    o_[2] = 0.5*cse0 + 0.0040000000000000001*cse1 + 0.0050000000000000001*fabs(i_d1) + 0.072349752499572609;
-    o_[3] = 0.0040000000000000001*cse0 + 0.040000000000000001*cse1 + 0.029999999999999999*fabs(omega_d1) + 0.027105276339556412;
-    s->k += 1;
     return 0;
 }
 
@@ -158,35 +138,113 @@ int dc_motor_init(dc_motor_state *s, double dt, const double *raw0)
     return 0;
 }
 
-int dc_motor_step(dc_motor_state *s, const double *raw, double *out)
+int dc_motor_run(dc_motor_state *s, size_t n_, const double *restrict raw_i, const double *restrict raw_omega, const double *restrict raw_U, double *restrict r1, double *restrict r2, double *restrict a1, double *restrict a2)
 {
-    double o_[DC_MOTOR_N_OUTPUTS];
-    const int rc_ = dc_motor_core(s, raw, o_);
-    if (rc_ != 0) return rc_;
-    out[0] = o_[0];
-    out[1] = o_[1];
-    out[2] = o_[2];
-    out[3] = o_[3];
-    return 0;
+    int rc_ = 0;
+    size_t k_ = 0;
+    const size_t k0_ = s->k;
+    const double A0_0_ = s->Ad[0][0];
+    const double A1_0_ = s->Ad[1][0];
+    const double A1_1_ = s->Ad[1][1];
+    const double B00_ = s->b0[0], B10_ = s->b1[0];
+    const double B01_ = s->b0[1], B11_ = s->b1[1];
+    double x0_0_ = s->x[0][0];
+    double x0_1_ = s->x[0][1];
+    double x1_0_ = s->x[1][0];
+    double x1_1_ = s->x[1][1];
+    double x2_0_ = s->x[2][0];
+    double x2_1_ = s->x[2][1];
+    double u0_ = s->u[0];
+    double u1_ = s->u[1];
+    double u2_ = s->u[2];
+    while (k_ < n_) {
+        size_t m_ = n_ - k_ < DC_MOTOR_RUN_BLOCK ? n_ - k_ : DC_MOTOR_RUN_BLOCK;
+        double f0_[DC_MOTOR_RUN_BLOCK], f1_[DC_MOTOR_RUN_BLOCK], f2_[DC_MOTOR_RUN_BLOCK], f3_[DC_MOTOR_RUN_BLOCK], f4_[DC_MOTOR_RUN_BLOCK];
+        size_t j_ = 0;
+        int ok_ = 1;
+        for (size_t q_ = 0; q_ < m_; ++q_) ok_ &= isfinite(raw_i[k_ + q_]) && isfinite(raw_omega[k_ + q_]) && isfinite(raw_U[k_ + q_]) ? 1 : 0;
+        if (!ok_) {
+            for (size_t q_ = 0; q_ < m_; ++q_) if (!(isfinite(raw_i[k_ + q_]) && isfinite(raw_omega[k_ + q_]) && isfinite(raw_U[k_ + q_]))) {
+                m_ = q_;
+                rc_ = -2;
+                break;
+            }
+        }
+        if (k0_ + k_ == 0 && m_ > 0) {
+            if (raw_i[0] != s->raw0[0] || raw_omega[0] != s->raw0[1] || raw_U[0] != s->raw0[2]) {
+                rc_ = -3;
+                break;
+            }
+            f0_[j_] = (1.0) * x0_1_;
+            f1_[j_] = ((1.0) * x0_0_ + (-1.0) * x0_1_) * 100.0;
+            f2_[j_] = (1.0) * x1_1_;
+            f3_[j_] = ((1.0) * x1_0_ + (-1.0) * x1_1_) * 100.0;
+            f4_[j_] = (1.0) * x2_1_;
+            j_ = 1;
+        }
+        for (; j_ < m_; ++j_) {
+            const double v0_ = raw_i[k_ + j_];
+            const double v1_ = raw_omega[k_ + j_];
+            const double v2_ = raw_U[k_ + j_];
+            const double x0_0_n = A0_0_ * x0_0_ + (B00_ * u0_ + B10_ * v0_);
+            const double x0_1_n = A1_1_ * x0_1_ + ((B01_ * u0_ + B11_ * v0_) + A1_0_ * x0_0_);
+            x0_0_ = x0_0_n;
+            x0_1_ = x0_1_n;
+            const double x1_0_n = A0_0_ * x1_0_ + (B00_ * u1_ + B10_ * v1_);
+            const double x1_1_n = A1_1_ * x1_1_ + ((B01_ * u1_ + B11_ * v1_) + A1_0_ * x1_0_);
+            x1_0_ = x1_0_n;
+            x1_1_ = x1_1_n;
+            const double x2_0_n = A0_0_ * x2_0_ + (B00_ * u2_ + B10_ * v2_);
+            const double x2_1_n = A1_1_ * x2_1_ + ((B01_ * u2_ + B11_ * v2_) + A1_0_ * x2_0_);
+            x2_0_ = x2_0_n;
+            x2_1_ = x2_1_n;
+            u0_ = v0_;
+            u1_ = v1_;
+            u2_ = v2_;
+            f0_[j_] = (1.0) * x0_1_;
+            f1_[j_] = ((1.0) * x0_0_ + (-1.0) * x0_1_) * 100.0;
+            f2_[j_] = (1.0) * x1_1_;
+            f3_[j_] = ((1.0) * x1_0_ + (-1.0) * x1_1_) * 100.0;
+            f4_[j_] = (1.0) * x2_1_;
+        }
+        for (size_t q_ = 0; q_ < j_; ++q_) {
+            const double i = f0_[q_];
+            const double i_d1 = f1_[q_];
+            const double omega = f2_[q_];
+            const double omega_d1 = f3_[q_];
+            const double U = f4_[q_];
+            double o0_, o1_, o2_, o3_;
+            const double cse0 = fabs(i);
+            const double cse1 = fabs(omega);
+            o0_ = U - 8.1300000000000008*i - 0.085000000000000006*i_d1 - 0.042999999999999997*omega;
+            o1_ = 0.042999999999999997*i - 0.40000000000000002*omega - 0.03111111111111111*omega_d1;
+            o2_ = 0.5*cse0 + 0.0040000000000000001*cse1 + 0.0050000000000000001*fabs(i_d1) + 0.072349752499572609;
+            o3_ = 0.0040000000000000001*cse0 + 0.040000000000000001*cse1 + 0.029999999999999999*fabs(omega_d1) + 0.027105276339556412;
+            r1[k_ + q_] = o0_;
+            r2[k_ + q_] = o1_;
+            a1[k_ + q_] = o2_;
+            a2[k_ + q_] = o3_;
+        }
+        k_ += j_;
+        if (rc_ != 0) break;
+    }
+    s->x[0][0] = x0_0_;
+    s->x[0][1] = x0_1_;
+    s->x[1][0] = x1_0_;
+    s->x[1][1] = x1_1_;
+    s->x[2][0] = x2_0_;
+    s->x[2][1] = x2_1_;
+    s->u[0] = u0_;
+    s->u[1] = u1_;
+    s->u[2] = u2_;
+    s->k = k0_ + k_;
+    return rc_;
 }
 
-int dc_motor_run(dc_motor_state *s, size_t n_, const double *raw_i, const double *raw_omega, const double *raw_U, double *r1, double *r2, double *a1, double *a2)
+int dc_motor_step(dc_motor_state *s, const double *raw, double *out)
 {
-    dc_motor_state l_ = *s;
-    for (size_t k_ = 0; k_ < n_; ++k_) {
-        const double u_[DC_MOTOR_N_RAW] = {raw_i[k_], raw_omega[k_], raw_U[k_]};
-        double o_[DC_MOTOR_N_OUTPUTS];
-        const int rc_ = dc_motor_core(&l_, u_, o_);
-        if (rc_ != 0) {
-            *s = l_;
-            return rc_;
-        }
-        r1[k_] = o_[0];
-        r2[k_] = o_[1];
-        a1[k_] = o_[2];
-        a2[k_] = o_[3];
-    }
-    *s = l_;
+    const int rc_ = dc_motor_run(s, 1, raw + 0, raw + 1, raw + 2, out + 0, out + 1, out + 2, out + 3);
+    if (rc_ != 0) return rc_;
     return 0;
 }
 

@@ -28,7 +28,7 @@
  *   int dc_motor_eval_raw(size_t n_, double dt, const double *raw_i, const double *raw_omega, const double *raw_U, double *r1, double *r2, double *a1, double *a2);
  *   int dc_motor_init(dc_motor_state *s, double dt, const double *raw0);
  *   int dc_motor_step(dc_motor_state *s, const double *raw, double *out);
- *   int dc_motor_run(dc_motor_state *s, size_t n_, const double *raw_i, const double *raw_omega, const double *raw_U, double *r1, double *r2, double *a1, double *a2);
+ *   int dc_motor_run(dc_motor_state *s, size_t n_, const double *restrict raw_i, const double *restrict raw_omega, const double *restrict raw_U, double *restrict r1, double *restrict r2, double *restrict a1, double *restrict a2);
  * Output vector of step (index: content):
  *   0: r1
  *   1: r2
@@ -48,6 +48,7 @@
 #define DC_MOTOR_N_OUTPUTS 4
 #define DC_MOTOR_FILTER_ORDER 2
 #define DC_MOTOR_FILTER_TAU 0.01
+#define DC_MOTOR_RUN_BLOCK 128  /* samples per block of run's L1 buffers */
 #define DC_MOTOR_N_RAW 3
 #define DC_MOTOR_N_ALARMS 0
 #define DC_MOTOR_N_OUT 4
@@ -83,7 +84,7 @@ int dc_motor_init(dc_motor_state *s, double dt, const double *raw0);
 /* One sample raw[N_RAW] (the first: raw0 again) into out[N_OUT]; 0, -2 or -3. */
 int dc_motor_step(dc_motor_state *s, const double *raw, double *out);
 /* n_ samples of arrays from s on; alarm flags 0/1 (NULL: not written); 0, -2, -3. */
-int dc_motor_run(dc_motor_state *s, size_t n_, const double *raw_i, const double *raw_omega, const double *raw_U, double *r1, double *r2, double *a1, double *a2);
+int dc_motor_run(dc_motor_state *s, size_t n_, const double *restrict raw_i, const double *restrict raw_omega, const double *restrict raw_U, double *restrict r1, double *restrict r2, double *restrict a1, double *restrict a2);
 /* The discretised filter x[k+1] = Ad x[k_] + b0 y[k_] + b1 y[k+1]; 0 or -1. */
 int dc_motor_filter_coefficients(double dt, double Ad[DC_MOTOR_FILTER_ORDER][DC_MOTOR_FILTER_ORDER], double b0[DC_MOTOR_FILTER_ORDER], double b1[DC_MOTOR_FILTER_ORDER]);
 
