@@ -1,21 +1,34 @@
 """The ``scara-fdi`` command: the SCARA drilling robot's fault diagnosis, end to end.
 
-``scara-fdi`` alone is the main job of DESIGN.md: derive the ARRs of the SCARA's bond graph
-and print them, run the paper's three scenarios (healthy; a 0.6 A bias on joint 2's current
-sensor at t = 6 s; Ra2 + 2 ohm at t = 6 s), print the detection and isolation table, the
-fault estimates against the injected magnitudes and the comparison with the paper's
-decoupled ARRs, and write Figs. 4-13 as PNG files into ``./scara-fdi-out/``.
+Subcommands (``scara-fdi --help`` lists them, ``scara-fdi COMMAND --help`` details one):
 
-``scara-fdi --scenario NAME --json`` prints one scenario as one JSON object on stdout (the
-schema of DESIGN.md, plus the keys ``kind``, ``std_error``, ``bound``, ``candidates`` and
-``path_deviation``); without ``--json`` it prints that scenario's table.
+``scara-fdi run [--preset P] [--out DIR] [--payload KG] [--seed S]``
+    The main job (also ``scara-fdi`` alone): derive the ARRs of the SCARA's bond graph and
+    print them, run the paper's three scenarios (healthy; a 0.6 A bias on joint 2's
+    current sensor at t = 6 s; Ra2 + 2 ohm at t = 6 s), print the detection and isolation
+    table, the fault estimates against the injected magnitudes and the comparison with the
+    paper's decoupled ARRs, and write Figs. 4-13 as PNG files into ``./scara-fdi-out/``.
+``scara-fdi scenario NAME [--preset P] [--json] ...``
+    One scenario: its table, or with ``--json`` one JSON object on stdout
+    (:func:`scenario_json`).
+``scara-fdi fault SPEC [SPEC ...] [--preset P] [--json] ...``
+    Inject the faults of the SPECs (:func:`parse_fault`) and diagnose the run.
+``scara-fdi campaign [--runs N] [--seed S] [--honest] ...``
+    A Monte-Carlo campaign (:mod:`robots.campaign`).
+
+The forms without a subcommand keep working exactly: ``scara-fdi --scenario NAME [--json]``
+and ``scara-fdi --fault SPEC [--fault SPEC ...] [--json]``, with ``--preset``,
+``--payload``, ``--seed``, ``--out``, ``-q`` before them.
 
 Progress goes to stderr (``-q`` silences it), never to stdout.  Errors print one line
-``scara-fdi: error: ...`` and exit with status 2.
+``scara-fdi: error: ...`` and exit with status 2 (:mod:`bondgraph.cliutil`, shared with
+the ``bondgraph`` command).
 
 Examples
 --------
 >>> main(["--scenario", "flood", "--json"])
+2
+>>> main(["scenario", "flood"])
 2
 """
 
@@ -26,99 +39,209 @@ import json
 import math
 import re
 import sys
-import textwrap
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, NoReturn, TextIO, TypeVar
+from typing import Any, TextIO, TypeVar
 
-import sympy as sp
-
+from bondgraph.cliutil import ArgumentParser, UsageError, report_error, run_command
 from bondgraph.errors import BondGraphError
 from bondgraph.faults import ActuatorFault, Fault, ParameterChange, SensorBias
+from robots.campaign import campaign_text, run_default_campaign, run_honest_study
+from robots.figures import write_figures
+from robots.report import format_expression, main_report, scenario_json, scenario_report
 from robots.scenarios import FAULT_TIME, SCENARIOS, ScenarioResult, run_faults, run_scenario
+from robots.system import ScaraSystem
 
-__all__ = ["DEFAULT_OUT", "format_expression", "main", "parse_fault", "scenario_json"]
+__all__ = [
+    "DEFAULT_OUT",
+    "add_campaign_arguments",
+    "campaign_main",
+    "format_expression",
+    "main",
+    "parse_fault",
+    "scenario_json",
+]
 
 #: Where the main job writes its figures.
 DEFAULT_OUT = "scara-fdi-out"
 
 _PROG = "scara-fdi"
-_WIDTH = 100
-_UNITS = {
-    "i": "A",
-    "omega": "rad/s",
-    "q": "rad",
-    "Ra": "ohm",
-    "La": "H",
-    "K": "N m/A",
-    "Jm": "kg m^2",
-    "fm": "N m s/rad",
-    "U": "V",
-}
-_KIND_NAMES = {"sensor": "sensor bias", "parameter": "parameter change", "actuator": "actuator"}
 T = TypeVar("T")
 
 
-class _UsageError(Exception):
-    """A bad command line (reported like a library error: one line, status 2)."""
+_PRESET_HELP = (
+    "parameter set: 'paper' (Table 2 as printed) or 'catalog' (fm, Jm / 1000, a full-size "
+    "task); default: paper"
+)
+_FAULT_HELP = (
+    "bias:SENSOR:VALUE@T, change:PARAM:DELTA@T, factor:PARAM:FACTOR@T, actuator:INPUT:OFFSET@T "
+    "or actuator-gain:INPUT:GAIN@T, e.g. bias:q2:0.001@6, factor:K1:0.8@3, actuator:U2:-3@6"
+)
+_PAYLOAD_HELP = (
+    "the true payload at the quill's tip in the plant, in kg (default: the middle of the "
+    "declared range 0..1 kg); outside the range the diagnosis' assumptions break"
+)
+#: The options of the forms without a subcommand, with their defaults.
+_LEGACY = {
+    "scenario": None,
+    "fault": None,
+    "preset": "paper",
+    "json": False,
+    "out": None,
+    "payload": None,
+    "seed": 0,
+    "quiet": False,
+}
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        raise _UsageError(message)
+def _job_options(p: argparse.ArgumentParser, *, json: bool, out: bool, top: bool = False) -> None:
+    """The options of the jobs (``--preset`` ... ``-q``).
+
+    ``top``: the options of the forms without a subcommand, kept apart (``top_`` names, no
+    defaults) so that :func:`_job` can tell them from a subcommand's.
+    """
+
+    def opt(*flags: str, default: object, **kw: Any) -> None:
+        name = flags[-1].lstrip("-")
+        p.add_argument(*flags, dest=f"top_{name}" if top else name,
+                       default=None if top else default, **kw)
+
+    opt("--preset", choices=["paper", "catalog"], default="paper", help=_PRESET_HELP)
+    if json:
+        opt("--json", action="store_true", default=False,
+            help="print one JSON object on stdout instead of the table")
+    if out:
+        opt("--out", metavar="DIR", default=None,
+            help=f"where to write the figures (default ./{DEFAULT_OUT}/)")
+    opt("--payload", metavar="KG", type=float, default=None, help=_PAYLOAD_HELP)
+    opt("--seed", metavar="S", type=int, default=0, help="seed of the sensor noise (default 0)")
+    opt("-q", "--quiet", action="store_true", default=False, help="no progress on stderr")
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(
+    fmt = argparse.RawDescriptionHelpFormatter
+    p = ArgumentParser(
         prog=_PROG,
-        description="Model-based fault diagnosis of the SCARA drilling robot with bond graphs: "
+        description="Model-based fault diagnosis of the SCARA drilling robot with bond graphs:\n"
         "ARRs, BG-LFT thresholds, the paper's fault scenarios, estimates and figures.",
-        epilog="Without --scenario: the main job (all scenarios, tables, figures in --out). "
-        f"'{_PROG} campaign --help': Monte-Carlo campaigns.",
+        epilog="examples:\n"
+        f"  {_PROG}                                  the main job (= {_PROG} run)\n"
+        f"  {_PROG} scenario current-sensor --json\n"
+        f"  {_PROG} fault bias:q2:0.001@6 actuator:U2:-3@6\n"
+        f"  {_PROG} campaign --runs 100 --seed 1\n"
+        f"\nthe forms without a subcommand still work: {_PROG} --scenario NAME [--json],\n"
+        f"{_PROG} --fault SPEC [--fault SPEC ...] [--json], with the options above.\n"
+        f"errors print one line '{_PROG}: error: ...' on stderr and exit with status 2.",
+        formatter_class=fmt,
     )
-    p.add_argument(
-        "--scenario",
-        choices=list(SCENARIOS),
-        help="run one scenario only and print its table (or JSON with --json)",
+    p.add_argument("--scenario", dest="top_scenario", choices=list(SCENARIOS),
+                   help="run one scenario only and print its table (or JSON with --json)")
+    p.add_argument("--fault", dest="top_fault", metavar="SPEC", action="append",
+                   type=parse_fault,
+                   help="inject a fault and diagnose the run (repeatable): " + _FAULT_HELP)
+    _job_options(p, json=True, out=True, top=True)
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", title="commands")
+    run = sub.add_parser(
+        "run",
+        help="the main job (also without a command): ARRs, the three scenarios, tables, "
+        "Figs. 4-13",
+        description="Derive and print the ARRs, run the paper's three scenarios, print the "
+        "detection, isolation and estimation tables and the comparison with the paper's "
+        "decoupled ARRs, and write Figs. 4-13 as PNG files.",
     )
-    p.add_argument(
-        "--preset",
-        choices=["paper", "catalog"],
-        default="paper",
-        help="parameter set: 'paper' (Table 2 as printed) or 'catalog' (fm, Jm "
-        "/ 1000, a full-size task); default: paper",
+    _job_options(run, json=False, out=True)
+    scen = sub.add_parser(
+        "scenario",
+        help="one of the paper's scenarios: its table, or JSON",
+        description="Simulate and diagnose one of the paper's scenarios (faults in joint 2 at "
+        f"t = {FAULT_TIME:g} s): healthy, current-sensor (a 0.6 A bias on i2), resistance "
+        "(Ra2 + 2 ohm).",
     )
-    p.add_argument(
-        "--json", action="store_true", help="with --scenario: print one JSON object on stdout"
+    scen.add_argument("name", metavar="NAME", choices=list(SCENARIOS),
+                      help="one of " + ", ".join(SCENARIOS))
+    _job_options(scen, json=True, out=False)
+    fault = sub.add_parser(
+        "fault",
+        help="inject faults given as SPECs and diagnose the run",
+        description="Inject the faults and diagnose the run from the data alone. SPEC: "
+        + _FAULT_HELP,
     )
-    p.add_argument(
-        "--out",
-        metavar="DIR",
-        default=None,
-        help=f"main job: where to write the figures (default ./{DEFAULT_OUT}/)",
+    fault.add_argument("specs", metavar="SPEC", nargs="+", type=parse_fault, help="a fault")
+    _job_options(fault, json=True, out=False)
+    add_campaign_arguments(
+        sub.add_parser(
+            "campaign",
+            help="a Monte-Carlo campaign (rates, delays, minimum detectable faults)",
+            description="Monte-Carlo campaign of the SCARA diagnosis: healthy runs with "
+            "parameters drawn inside their bounds, and the paper's faults over swept "
+            "magnitudes and drawn onsets; rates, delays, minimum detectable faults. "
+            "With --honest: the honest-plant study.",
+        )
     )
-    p.add_argument(
-        "--fault",
-        metavar="SPEC",
-        action="append",
-        type=parse_fault,
-        help="inject a fault and diagnose the run (repeatable): bias:SENSOR:VALUE@T, "
-        "change:PARAM:DELTA@T, factor:PARAM:FACTOR@T, actuator:INPUT:OFFSET@T or "
-        "actuator-gain:INPUT:GAIN@T, e.g. bias:q2:0.001@6, factor:K1:0.8@3, actuator:U2:-3@6",
-    )
-    p.add_argument(
-        "--payload",
-        metavar="KG",
-        type=float,
-        default=None,
-        help="the true payload at the quill's tip in the plant, in kg (default: the middle "
-        "of the declared range 0..1 kg); outside the range the diagnosis' assumptions break",
-    )
-    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     return p
 
+
+def add_campaign_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add the options of ``scara-fdi campaign`` to ``parser``.
+
+    ``--runs N --seed S [--scheduler ADDR] [--out DIR] [--json] [--preset P]
+    [--workers W] [--healthy H] [--format {csv,parquet}] [--honest] [--quiet]``.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        ``parser``.
+
+    Examples
+    --------
+    >>> p = add_campaign_arguments(argparse.ArgumentParser())
+    >>> a = p.parse_args(["--runs", "4", "--json"])
+    >>> a.runs, a.seed, a.json, a.out
+    (4, 0, True, 'scara-fdi-campaign')
+    """
+    parser.add_argument("--runs", type=int, default=1000, help="number of runs (1000)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of every draw (0)")
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        help="Dask scheduler address (tcp://host:8786); local processes if not",
+    )
+    parser.add_argument(
+        "--out",
+        default="scara-fdi-campaign",
+        help="directory of the table and figures (./scara-fdi-campaign)",
+    )
+    parser.add_argument("--json", action="store_true", help="the report as JSON on stdout")
+    parser.add_argument("--preset", choices=("paper", "catalog"), default="paper")
+    parser.add_argument(
+        "--workers", type=int, default=None, help="local worker processes (all cores)"
+    )
+    parser.add_argument(
+        "--healthy",
+        type=int,
+        default=None,
+        help="healthy runs (a fifth of --runs, at least 200 if it allows)",
+    )
+    parser.add_argument(
+        "--format",
+        choices=("csv", "parquet"),
+        default="csv",
+        help="table format (parquet needs pyarrow)",
+    )
+    parser.add_argument(
+        "--honest",
+        action="store_true",
+        help="the honest-plant study instead: healthy runs inside the assumptions and with "
+        "unmodelled effects (payload beyond its range, Coulomb friction, noise beyond the "
+        "bounds, a discrete controller); --runs is then the number of runs per cell",
+    )
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    return parser
 
 _SPEC = re.compile(
     r"^(?P<kind>bias|change|factor|actuator|actuator-gain):(?P<target>[A-Za-z_][A-Za-z0-9_]*)"
@@ -210,326 +333,14 @@ class _Progress:
             self.stream.flush()
 
 
-# -- formatting ----------------------------------------------------------------------------
-
-_DERIV = re.compile(r"Derivative\((\w+)\(t\), t\)")
-_DERIV2 = re.compile(r"Derivative\((\w+)\(t\), \(t, (\d+)\)\)")
-_SIGNAL = re.compile(r"\b(\w+)\(t\)")
-
-
-def format_expression(expr: sp.Expr, indent: str = "    ", width: int = _WIDTH) -> str:
-    """An ARR expression in plain text, wrapped to ``width`` between its additive terms.
-
-    Signals are written without their ``(t)`` and derivatives as ``d(x)/dt``; ``sympy.sympify``
-    does not read this form back (use ``bondgraph arrs --json`` for that).
-
-    Parameters
-    ----------
-    expr : sympy.Expr
-    indent : str
-        Prefix of every line.
-    width : int
-        Line width.
-
-    Returns
-    -------
-    str
-
-    Examples
-    --------
-    >>> t = sp.Symbol("t")
-    >>> i, U = sp.Function("i")(t), sp.Function("U")(t)
-    >>> print(format_expression(U - sp.Symbol("Ra") * i - sp.Symbol("La") * i.diff(t), ""))
-    -La*d(i)/dt - Ra*i + U
-    >>> print(format_expression(U - sp.Symbol("Ra") * i - sp.Symbol("La") * i.diff(t), "",
-    ...                         width=20))
-    -La*d(i)/dt - Ra*i
-    + U
-    """
-    room = max(20, width - len(indent))
-    lines: list[str] = []
-    line = ""
-    for k, term in enumerate(sp.Add.make_args(sp.sympify(expr))):
-        negative = term.could_extract_minus_sign()
-        text = _plain(-term if negative else term)
-        piece = (
-            ("-" if negative else "") + text if k == 0 else (("- " if negative else "+ ") + text)
-        )
-        if line and len(line) + 1 + len(piece) > room:
-            lines.append(line)
-            line = ""
-        if not line and len(piece) > room:  # a term longer than a line: break inside it
-            cut = textwrap.wrap(piece, width=room, subsequent_indent="    ", break_on_hyphens=False)
-            lines.extend(cut[:-1])
-            line = cut[-1]
-            continue
-        line = f"{line} {piece}" if line else piece
-    if line:
-        lines.append(line)
-    return "\n".join(indent + ln for ln in lines)
-
-
-def _plain(expr: sp.Expr) -> str:
-    s = sp.sstr(expr)
-    s = _DERIV2.sub(lambda m: f"d{m.group(2)}({m.group(1)})/dt{m.group(2)}", s)
-    s = _DERIV.sub(r"d(\1)/dt", s)
-    return _SIGNAL.sub(r"\1", s)
-
-
-def _unit(name: str) -> str:
-    return _UNITS.get(name.rstrip("0123456789"), "")
-
-
-def _num(x: float | None, fmt: str = ".3g") -> str:
-    return "-" if x is None else format(x, fmt)
-
-
-def _rel_time(t: float | None, t_fault: float | None) -> str:
-    if t is None:
-        return "-"
-    if t_fault is None:
-        return f"{t:.3f} s"
-    return f"{t - t_fault:+.3f} s"
-
-
-def _fault_text(res: ScenarioResult) -> str:
-    faults = res.faults or ((res.fault,) if res.fault is not None else ())
-    if not faults:
-        return "no fault"
-    return "; ".join(
-        f"{_KIND_NAMES.get(f.kind, f.kind)} on {f.target}: {f.magnitude:+g} "
-        f"{_unit(f.target) if f.kind != 'actuator' or f.gain == 1.0 else '(gain - 1)'} "
-        f"at t = {f.at:g} s"
-        for f in faults
-    )
-
-
 def _spec_text(f: Fault) -> str:
     return f"{f.target} {f.magnitude:+g} at {f.at:g} s"
-
-
-def _length(x: float | None) -> str:
-    if x is None:
-        return "-"
-    if x < 1e-3:
-        return f"{x * 1e6:.3g} um"
-    return f"{x * 1e3:.3g} mm"
-
-
-# -- JSON -----------------------------------------------------------------------------------
-
-
-def _plain_json(value: Any) -> Any:
-    """Python floats, ints, bools, str, None, lists and dicts only; non-finite floats null."""
-    if isinstance(value, dict):
-        return {str(k): _plain_json(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_plain_json(v) for v in value]
-    if isinstance(value, bool) or value is None or isinstance(value, str):
-        return value
-    if hasattr(value, "item") and not isinstance(value, int | float):
-        value = value.item()  # numpy scalars
-        if isinstance(value, bool):
-            return value
-    if isinstance(value, int) and not isinstance(value, bool):
-        return value
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    raise TypeError(f"not a JSON value: {value!r} ({type(value).__name__})")
-
-
-def scenario_json(result: ScenarioResult) -> dict[str, Any]:
-    """The scenario as the JSON object of DESIGN.md, with plain JSON values only.
-
-    Parameters
-    ----------
-    result : ScenarioResult
-
-    Returns
-    -------
-    dict
-        ``scenario``, ``preset``, ``fault``, ``residuals``, ``isolated``, ``estimate`` (and
-        the extra keys of :meth:`ScenarioResult.to_json`).  A ratio that is infinite (a
-        residual above a zero threshold) becomes ``null``.
-    """
-    return _plain_json(result.to_json())
-
-
-# -- the reports ---------------------------------------------------------------------------
-
-
-def _print_arrs(system, out: TextIO) -> None:
-    arrs = system.arrs
-    print(
-        f"Derived ARRs ({len(arrs)}): r = 0 and |r| <= a when healthy\n"
-        "(signals are functions of t, d(x)/dt is a derivative; Delta_p: the bound on "
-        "parameter p,\nzeta_s: sensor s's error bound, zeta_s_d1 its derivative's)",
-        file=out,
-    )
-    for a in arrs:
-        print(
-            f"\n{a.name}  joint {system.joint_of[a.name]}  {system.kind_of[a.name]}  "
-            f"(junction {a.junction}; signals {', '.join(a.signals)})",
-            file=out,
-        )
-        print("  r =", file=out)
-        print(format_expression(a.residual), file=out)
-        lo, hi = a.threshold_low, a.threshold_high
-        if sp.simplify(lo + hi) == 0:
-            print("  a =", file=out)
-            print(format_expression(a.threshold), file=out)
-        else:
-            print("  lower bound =", file=out)
-            print(format_expression(lo), file=out)
-            print("  upper bound =", file=out)
-            print(format_expression(hi), file=out)
-
-
-def _detection_table(system, results: dict[str, ScenarioResult], out: TextIO) -> None:
-    names = list(results)
-    print(
-        f"Detection (faults at t = {FAULT_TIME:g} s; alarm times relative to the fault;\n"
-        "max|r|/a: over the healthy part of each run, above 1 is an alarm)",
-        file=out,
-    )
-    head = f"{'ARR':<6}{'joint':>5}  {'kind':<11}"
-    sub = " " * len(head)
-    for n in names:
-        head += f"  {n:<20}"
-        sub += f"  {'max|r|/a':>8} {'1st alarm':>11}"
-    print(head.rstrip(), file=out)
-    print(sub.rstrip(), file=out)
-    first = next(iter(results.values()))
-    for k, row in enumerate(first.residuals):
-        line = f"{row.name:<6}{row.joint:>5}  {row.kind:<11}"
-        for n in names:
-            r = results[n].residuals[k]
-            t_f = results[n].fault.at if results[n].fault is not None else None
-            alarm = _rel_time(r.first_alarm_time, t_f) if r.alarm else "-"
-            line += f"  {r.max_ratio_before_fault:>8.3f} {alarm:>11}"
-        print(line, file=out)
-
-
-def _isolation_lines(res: ScenarioResult, out: TextIO) -> None:
-    fired = [r.name for r in res.residuals if r.alarm]
-    print(f"{res.scenario}: {_fault_text(res)}", file=out)
-    print(f"  fired:      {', '.join(fired) or 'none'}", file=out)
-    if res.fault is None:
-        worst = max(res.residuals, key=lambda r: r.max_ratio_before_fault)
-        print(
-            f"  margin:     largest max|r|/a {worst.max_ratio_before_fault:.3f} ({worst.name})",
-            file=out,
-        )
-        return
-    d = res.diagnosis
-    if d is not None:
-        onset = "-" if d.onset_estimate is None else f"{d.onset_estimate:.3f} s"
-        first = "-" if d.first_alarm_time is None else f"{d.first_alarm_time:.3f} s"
-        print(f"  verdict:    {d.status} (first alarm {first}, onset estimated {onset}; "
-              "from the data alone)", file=out)
-        for c in d.consistent:
-            bound = (
-                f", guaranteed in [{c.bound[0]:.4g}, {c.bound[1]:.4g}]"
-                if c.bound is not None else ""
-            )
-            unit = "(gain - 1)" if c.fault.endswith(":gain") else _unit(c.fault)
-            print(f"  consistent: {c.fault} ({c.kind}) = {c.estimate:.4g} "
-                  f"{unit}{bound}, fit {c.fit:.3g}", file=out)
-        ruled = [c for c in d.candidates if not c.consistent][:3]
-        for c in ruled:
-            print(f"  ruled out:  {c.fault}: {c.reason}", file=out)
-    print(f"  isolated:   {', '.join(res.isolated) or 'none'}", file=out)
-    print(
-        f"  tool path:  max deviation from the healthy run {_length(res.path_deviation)}", file=out
-    )
-
-
-def _estimates_table(results: dict[str, ScenarioResult], out: TextIO) -> None:
-    print("Fault estimates (best consistent hypothesis) against the injected magnitudes", file=out)
-    print(
-        f"{'scenario':<16}{'fault':<9}{'injected':>12}{'estimated':>12}{'rel. error':>12}"
-        f"  {'guaranteed interval':<24}holds the truth",
-        file=out,
-    )
-    for res in results.values():
-        f = res.fault
-        best = res.diagnosis.best if res.diagnosis is not None else None
-        if f is None:
-            continue
-        u = _unit(f.target) if f.kind != "actuator" or f.gain == 1.0 else ""
-        if best is None:
-            print(f"{res.scenario:<16}{f.target:<9}{f'{f.magnitude:g} {u}':>12}{'-':>12}",
-                  file=out)
-            continue
-        same = best.fault.split(":")[0] == f.target
-        rel = (best.estimate - f.magnitude) / f.magnitude if same and f.magnitude else None
-        if best.bound is None:
-            interval, ok = "not guaranteed", "-"
-        else:
-            interval = f"[{best.bound[0]:.4g}, {best.bound[1]:.4g}]"
-            ok = "yes" if same and best.bound[0] <= f.magnitude <= best.bound[1] else "no"
-        print(
-            f"{res.scenario:<16}{best.fault:<9}{f'{f.magnitude:g} {u}':>12}"
-            f"{best.estimate:>12.6g}{_num(rel, '+12.2e') if rel is not None else '-':>12}"
-            f"  {interval:<24}{ok}",
-            file=out,
-        )
-
-
-def _decoupled_table(system, healthy: ScenarioResult, out: TextIO) -> None:
-    dec = healthy.decoupled
-    if dec is None:
-        return
-    ev = healthy.evaluation
-    print(
-        "The paper's decoupled mechanical ARRs (eqs. 24-27: constant inertia M_kk at the "
-        "first pose,\nno coupling, no gravity) against this tool's, on the same healthy run",
-        file=out,
-    )
-    print(
-        f"{'joint':<7}{'this tool':<11}{'max|r|/a':>9}   {'paper (decoupled)':>17}  verdict",
-        file=out,
-    )
-    by_joint = {int(lbl.split()[-1]): name for name, lbl in healthy.decoupled_names.items()}
-    for joint in sorted(by_joint):
-        mine = next(
-            n for n in ev.names if system.joint_of[n] == joint and system.kind_of[n] == "mechanical"
-        )
-        ours = ev.max_ratio(mine)
-        theirs = dec.max_ratio(by_joint[joint])
-        if theirs <= 1.0:
-            verdict = "ok"
-        elif joint == 4:
-            verdict = "cries wolf: the quill's weight (gravity) is ignored"
-        elif joint in (1, 2):
-            verdict = "cries wolf: the arm's coupling and varying inertia are ignored"
-        else:
-            verdict = "cries wolf: the arm's coupling is ignored"
-        print(f"{joint:<7}{mine:<11}{ours:>9.3f}   {theirs:>17.3f}  {verdict}", file=out)
-
-
-def _print_scenario(system, res: ScenarioResult, out: TextIO) -> None:
-    print(
-        f"SCARA fault diagnosis, preset '{system.preset.name}': scenario {res.scenario}", file=out
-    )
-    print("", file=out)
-    _detection_table(system, {res.scenario: res}, out)
-    print("", file=out)
-    _isolation_lines(res, out)
-    if res.fault is not None:
-        print("", file=out)
-        _estimates_table({res.scenario: res}, out)
-    if res.decoupled is not None and res.fault is None:
-        print("", file=out)
-        _decoupled_table(system, res, out)
 
 
 # -- the jobs ------------------------------------------------------------------------------
 
 
 def _build_system(preset: str, progress: _Progress, payload: float | None = None):
-    from robots.system import ScaraSystem
-
     system = progress(
         f"building the SCARA model (preset {preset})",
         lambda: ScaraSystem(preset, payload=payload),
@@ -569,23 +380,11 @@ def _run_one(args: argparse.Namespace, err: TextIO | None, out: TextIO) -> int:
     if args.json:
         out.write(json.dumps(scenario_json(res), allow_nan=False) + "\n")
     else:
-        _print_scenario(system, res, out)
-        print(_payload_line(system), file=out)
+        scenario_report(system, res, out)
     return 0
 
 
-def _payload_line(system) -> str:
-    lo, hi = system.payload_range
-    where = "inside" if lo <= system.payload <= hi else "OUTSIDE"
-    line = f"Payload in the plant: {system.payload:g} kg, {where} the declared {lo:g}..{hi:g} kg"
-    if where == "OUTSIDE":
-        line += " (the diagnosis' assumptions do not hold: alarms are expected)"
-    return line
-
-
 def _main_job(args: argparse.Namespace, err: TextIO | None, out: TextIO) -> int:
-    from robots.figures import write_figures
-
     out_dir = Path(args.out if args.out is not None else DEFAULT_OUT)
     out_dir.mkdir(parents=True, exist_ok=True)  # fail before the work, not after it
     progress = _Progress(4 + len(SCENARIOS), err)
@@ -605,37 +404,92 @@ def _main_job(args: argparse.Namespace, err: TextIO | None, out: TextIO) -> int:
     )
     progress.done()
 
-    p = system.preset
-    rule = "=" * _WIDTH
-    print(f"scara-fdi: SCARA drilling robot, preset '{p.name}'\n  ({p.note})", file=out)
-    print(
-        f"{len(system.arrs)} ARRs from the bond graph '{system.graph.name}'; scenarios "
-        f"{', '.join(SCENARIOS)}; sensor noise seed {args.seed}",
-        file=out,
-    )
-    print(_payload_line(system), file=out)
-    print(rule, file=out)
-    _print_arrs(system, out)
-    print(rule, file=out)
-    _detection_table(system, results, out)
-    print("", file=out)
-    print(
-        "Isolation and estimation (candidates: the faults whose signature matches the fired "
-        "ARRs;\nfit: mean (r/a)^2 left after fitting each candidate's magnitude, the smallest "
-        "isolates)",
-        file=out,
-    )
-    for res in results.values():
-        _isolation_lines(res, out)
-    print(rule, file=out)
-    _estimates_table(results, out)
-    print(rule, file=out)
-    _decoupled_table(system, results["healthy"], out)
-    print(rule, file=out)
-    print(f"Figures ({len(paths)} PNG files) written to {out_dir.resolve()}/:", file=out)
-    for path in paths:
-        print(f"  {path.name}", file=out)
+    main_report(system, results, seed=args.seed, figures=paths, out_dir=out_dir, out=out)
     return 0
+
+
+def campaign_main(args: argparse.Namespace) -> int:
+    """Run ``scara-fdi campaign`` with parsed ``args``; returns the exit status.
+
+    Writes the table (``campaign.csv``, or ``honest.csv`` with ``--honest``; ``.parquet``
+    with ``--format parquet``) and the figures to ``--out``
+    (:func:`robots.campaign.run_default_campaign`, :func:`robots.campaign.run_honest_study`),
+    then prints the report as text or, with ``--json``, as JSON on stdout.  Errors (bad
+    counts, a missing optional dependency) print one line ``scara-fdi: error: ...`` on
+    stderr and give 2.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        From a parser given the options by :func:`add_campaign_arguments`.
+
+    Returns
+    -------
+    int
+
+    Examples
+    --------
+    >>> args = add_campaign_arguments(argparse.ArgumentParser()).parse_args(["--runs", "0"])
+    >>> campaign_main(args)
+    2
+    """
+    try:
+        if args.runs < 1:
+            raise ValueError(f"--runs must be >= 1, got {args.runs}")
+        if args.workers is not None and args.workers < 1:
+            raise ValueError(f"--workers must be >= 1, got {args.workers}")
+        options = {
+            "out": args.out,
+            "fmt": args.format,
+            "workers": args.workers,
+            "scheduler": args.scheduler,
+            "progress": not args.quiet,
+        }
+        if getattr(args, "honest", False):
+            report = run_honest_study(args.runs, args.seed, args.preset, **options)
+        else:
+            report = run_default_campaign(
+                args.runs, args.seed, args.preset, healthy=args.healthy, **options
+            )
+    except (ValueError, ImportError, OSError, BondGraphError) as exc:
+        return report_error(_PROG, exc)
+    print(json.dumps(report, indent=2) if args.json else campaign_text(report))
+    return 0
+
+
+def _job(args: argparse.Namespace) -> argparse.Namespace:
+    """The parsed command line as one job: ``command`` and the options of the jobs.
+
+    Without a subcommand the options given before it are the job's (the forms that keep
+    working); after a subcommand they must follow it.
+    """
+    given = {k: getattr(args, f"top_{k}") for k in _LEGACY if getattr(args, f"top_{k}") is not None}
+    if args.command is None:
+        job = argparse.Namespace(**{**_LEGACY, **given})
+        if job.fault and job.scenario is not None:
+            raise UsageError("--fault and --scenario exclude each other", _PROG)
+        one = job.scenario is not None or bool(job.fault)
+        if job.json and not one:
+            raise UsageError("--json needs --scenario or --fault (the main job prints tables)",
+                             _PROG)
+        if job.out is not None and one:
+            raise UsageError("--out applies to the main job only (without --scenario/--fault)",
+                             _PROG)
+        job.command = "one" if one else "run"
+        return job
+    if given:
+        opts = ", ".join("--" + k for k in given)
+        raise UsageError(f"{opts}: give the options after the command {args.command!r}",
+                         f"{_PROG} {args.command}")
+    if args.command == "campaign":
+        return args
+    job = argparse.Namespace(**{k: getattr(args, k, v) for k, v in _LEGACY.items()})
+    job.command = "run"
+    if args.command == "scenario":
+        job.scenario, job.command = args.name, "one"
+    elif args.command == "fault":
+        job.fault, job.command = args.specs, "one"
+    return job
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -650,56 +504,33 @@ def main(argv: Sequence[str] | None = None) -> int:
     -------
     int
         0 on success, 2 on a bad command line or a library error (one line on stderr).
+
+    Examples
+    --------
+    >>> main(["--json"])
+    2
     """
     out, err = sys.stdout, sys.stderr
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv[:1] == ["campaign"]:
-        return _campaign(argv[1:], err)
-    try:
-        args = _parser().parse_args(argv)
-        if args.fault and args.scenario is not None:
-            raise _UsageError("--fault and --scenario exclude each other")
-        one = args.scenario is not None or bool(args.fault)
-        if args.json and not one:
-            raise _UsageError("--json needs --scenario or --fault (the main job prints tables)")
-        if args.out is not None and one:
-            raise _UsageError("--out applies to the main job only (without --scenario/--fault)")
-        stream = None if args.quiet else err
-        if one:
-            return _run_one(args, stream, out)
-        return _main_job(args, stream, out)
-    except _UsageError as exc:
-        _error(f"{exc} (see {_PROG} --help)", err)
-    except (BondGraphError, ValueError, OSError) as exc:
-        _error(str(exc).splitlines()[0] if str(exc) else type(exc).__name__, err)
-    except KeyboardInterrupt:
-        _error("interrupted", err)
-    return 2
+    parser = _parser()
 
+    def run(args: argparse.Namespace) -> int:
+        job = _job(args)
+        if job.command == "campaign":
+            return campaign_main(job)
+        stream = None if job.quiet else err
+        if job.command == "one":
+            return _run_one(job, stream, out)
+        return _main_job(job, stream, out)
 
-def _campaign(argv: list[str], err: TextIO) -> int:
-    """``scara-fdi campaign ...``: a Monte-Carlo campaign (see :mod:`robots.campaign`)."""
-    from robots.campaign import add_campaign_arguments, campaign_main
+    def parse() -> argparse.Namespace:
+        args, extra = parser.parse_known_args(argv)
+        if extra:  # argparse would blame the top level for a subcommand's stray arguments
+            where = _PROG if args.command is None else f"{_PROG} {args.command}"
+            raise UsageError(f"unrecognized arguments: {' '.join(extra)}", where)
+        return args
 
-    parser = add_campaign_arguments(
-        _Parser(
-            prog=f"{_PROG} campaign",
-            description="Monte-Carlo campaign of the SCARA diagnosis: healthy runs with "
-            "parameters drawn inside their bounds, and the paper's faults over swept "
-            "magnitudes and drawn onsets; rates, delays, minimum detectable faults.",
-        )
-    )
-    try:
-        args = parser.parse_args(argv)
-    except _UsageError as exc:
-        _error(f"{exc} (see {_PROG} campaign --help)", err)
-        return 2
-    return campaign_main(args)
-
-
-def _error(message: str, err: TextIO) -> None:
-    err.write(f"{_PROG}: error: {message}\n")
-    err.flush()
+    return run_command(_PROG, parse, run, errors=(BondGraphError, ValueError, OSError))
 
 
 if __name__ == "__main__":
