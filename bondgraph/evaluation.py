@@ -52,6 +52,7 @@ from codegen.filters import (
     check_time,
     filtered_signals,
 )
+from codegen.raw import compile_raw
 
 __all__ = [
     "ALARM_RTOL",
@@ -281,7 +282,12 @@ def compile_arrs(
     cache = arrs.__dict__.setdefault("_exprsets", {})
     if key not in cache:
         try:
-            # generated code widens the bounds by the same start-up term as evaluate()
+            # the filters' start-up transient (evaluate() and the generated code alike): the
+            # filters start in steady state on the first samples, as if every signal had been
+            # constant before t[0]; for an LTI ARR the filtered residual then carries the
+            # residual of that fictitious history, r_static(y(t0)), times the filters' free
+            # response phi(t) = 1 - F[step](t), and the true system's static residual lies
+            # within |r_n,static| + a_static: that times phi widens the bounds
             startup = {}
             for a in arrs:
                 res, thr = f"r_{a.name}", f"a_{a.name}"
@@ -528,34 +534,6 @@ def _split_data(arrs: ARRSet, data):
     return t, signals, None, None
 
 
-def _add_startup_bound(arrs, es, est, t, raw, out) -> None:
-    """Widen the bounds by the exact start-up transient of the filters.
-
-    The filters start in steady state on the first samples, as if every signal had been
-    constant before ``t[0]``.  For an LTI ARR the filtered residual then carries the
-    residual of that fictitious constant history, ``r_static(y(t0))``, times the filter's
-    free response ``phi(t) = 1 - F[step](t)``; the true system's static residual lies within
-    ``|r_n,static| + a_static``, so that times ``phi`` is added to the bounds.
-    """
-    first = {}
-    for sname, syms in es.signals.items():
-        y0 = np.asarray(raw[sname], dtype=float)
-        y0 = float(y0) if y0.ndim == 0 else float(y0[0])
-        first[syms[0].name] = y0
-        for s in syms[1:]:
-            first[s.name] = 0.0
-    static = es.compile()(first)
-    step = np.ones_like(t)
-    step[0] = 0.0
-    phi = 1.0 - est.derivatives(t, step, 0, name="step")[0]
-    phi[0] = 1.0
-    for a in arrs.names:
-        extra = (abs(float(static[f"r_{a}"])) + float(static[f"a_{a}"])) * phi
-        out[f"a_{a}"] = out[f"a_{a}"] + extra
-        out[f"hi_{a}"] = out[f"hi_{a}"] + extra
-        out[f"lo_{a}"] = out[f"lo_{a}"] - extra
-
-
 def evaluate_expressions(
     arrs: ARRSet,
     data,
@@ -623,10 +601,14 @@ def evaluate_expressions(
                 if sname not in signals and sname not in raw:
                     raise DataError(f"{arrs.model}: signal {sname!r} is missing from the data")
                 raw.setdefault(sname, signals.get(sname))
-            feed = filtered_signals(es, t, raw, est)
-        out = dict(es.compile()(feed))
-        if method == "filter" and startup_bound:
-            _add_startup_bound(arrs, es, est, t, raw, out)
+            if method == "filter":
+                # the raw path: the filters of all signals at once, then the expressions
+                # and the start-up term (ExpressionSet.startup); Evaluation makes the alarms
+                out, _ = compile_raw(es, est)(dt, raw, startup=startup_bound, alarms=False)
+            else:
+                out = dict(es.compile()(filtered_signals(es, t, raw, est)))
+        if method == "exact":
+            out = dict(es.compile()(feed))
     except DataError:
         raise
     except CodegenError as exc:
