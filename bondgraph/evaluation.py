@@ -65,6 +65,7 @@ __all__ = [
     "evaluate",
     "evaluate_expressions",
     "exceeds",
+    "raw_inputs",
     "sampling_bounds",
 ]
 
@@ -534,6 +535,61 @@ def _split_data(arrs: ARRSet, data):
     return t, signals, None, None
 
 
+def _raw_inputs(arrs, t, signals, method, tau, window, max_order, params, extra, sampling_bound):
+    """(dt, estimator, ExpressionSet, raw inputs by signal) of a method other than exact."""
+    dt = check_time(t)
+    est = _estimator(method, tau, window, max_order, dt, arrs.model)
+    gains = {k: est.noise_gain(k, dt) for k in range(0, max_order + 1)}
+    samp = {}
+    if method == "filter" and sampling_bound:
+        samp = sampling_bounds(arrs, t, signals)
+    eps = sampling_inputs(arrs, list(samp))
+    # the order-0 noise bounds scale by the estimator's own gain too (gains[0])
+    es = compile_arrs(arrs, gains, params, extra, sampling=list(samp))
+    raw = {eps[s]: np.full(t.shape, v) for s, v in samp.items()}
+    for sname in es.signals:
+        if sname not in signals and sname not in raw:
+            raise DataError(f"{arrs.model}: signal {sname!r} is missing from the data")
+        raw.setdefault(sname, signals.get(sname))
+    return dt, est, es, raw
+
+
+def raw_inputs(
+    arrs: ARRSet,
+    data,
+    *,
+    tau: float | None = None,
+    params: Mapping[str, float] | None = None,
+    sampling_bound: bool = True,
+) -> tuple[float, StateVariableFilter, ExpressionSet, dict[str, np.ndarray]]:
+    """What ``evaluate(arrs, data, method="filter", tau=tau, params=params)`` runs on.
+
+    The sample time, the derivative filter, the compiled :class:`ExpressionSet` (generate
+    C, Octave or Python from it: :func:`codegen.write_target`) and its raw inputs by
+    signal, the interpolation bounds ``eps_<signal>`` included; fed sample by sample
+    to the generated ``<name>_step`` (raw signals in ``exprset.signals`` order) they give
+    the residuals, bounds and alarms of :func:`evaluate`.
+
+    Examples
+    --------
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
+    >>> from bondgraph import simulate
+    >>> bg = dc_motor_joint(0.005, 0.01)
+    >>> run = simulate(bg, t_end=0.1, inputs={"U": 24.0}, rate=1000.0, seed=0)
+    >>> dt, est, es, raw = raw_inputs(bg.arrs(), run)
+    >>> dt, est.tau, list(es.signals)
+    (0.001, 0.01, ['U', 'i', 'omega'])
+    """
+    t, signals, _, _ = _split_data(arrs, data)
+    max_order = max((k for a in arrs for (_, k) in _orders(a.residual)), default=0)
+    try:
+        return _raw_inputs(
+            arrs, t, signals, "filter", tau, None, max_order, params, None, sampling_bound
+        )
+    except CodegenError as exc:
+        raise DataError(f"{arrs.model}: {exc}") from exc
+
+
 def evaluate_expressions(
     arrs: ARRSet,
     data,
@@ -587,20 +643,9 @@ def evaluate_expressions(
                         what=f"the derivative of signal {sname!r}",
                     )
         else:
-            dt = check_time(t)
-            est = _estimator(method, tau, window, max_order, dt, arrs.model)
-            gains = {k: est.noise_gain(k, dt) for k in range(0, max_order + 1)}
-            samp = {}
-            if method == "filter" and sampling_bound:
-                samp = sampling_bounds(arrs, t, signals)
-            eps = sampling_inputs(arrs, list(samp))
-            # the order-0 noise bounds scale by the estimator's own gain too (gains[0])
-            es = compile_arrs(arrs, gains, params, extra, sampling=list(samp))
-            raw = {eps[s]: np.full(t.shape, v) for s, v in samp.items()}
-            for sname in es.signals:
-                if sname not in signals and sname not in raw:
-                    raise DataError(f"{arrs.model}: signal {sname!r} is missing from the data")
-                raw.setdefault(sname, signals.get(sname))
+            dt, est, es, raw = _raw_inputs(
+                arrs, t, signals, method, tau, window, max_order, params, extra, sampling_bound
+            )
             if method == "filter":
                 # the raw path: the filters of all signals at once, then the expressions
                 # and the start-up term (ExpressionSet.startup); Evaluation makes the alarms

@@ -309,6 +309,9 @@ def generate_c(
         "",
     ]
 
+    # symbols no expression reads: their arguments are kept, marked unused for -Wextra
+    read_any = set().union(*(e.free_symbols for e in bound))
+    unread = [f"    (void){s_.name};" for s_ in syms if s_ not in read_any]
     ev_body = c_statements(
         bound, {s: f"{s.name}[k_]" for s in syms}, [f"{o}[k_]" for o in exprset.names],
         taken, "        ",
@@ -319,7 +322,6 @@ def generate_c(
     N = filt.order
     n_raw = len(raws)
     xs = {j: f"x{j}_{{}}_" for j in range(n_raw)}
-    sym_names = [s_.name for s_ in syms]
     rec = [f"            const double v{j}_ = {r}[k_ + j_];" for j, r in enumerate(raws)]
     for j in range(n_raw):
         rec += _lag_update(N, xs[j], f"u{j}_", f"v{j}_", "            ")
@@ -349,10 +351,14 @@ def generate_c(
         "                break;",
         "            }",
     ]
+    # the symbols the expressions read (a signal may enter through its derivative only)
+    read = set().union(*(e.free_symbols for e in bound))
+    sym_names = [s_.name for s_ in syms if s_ in read]
     keep = []
     for j, syms_s in enumerate(exprset.signals.values()):
-        for k, _sym in enumerate(syms_s):
-            keep.append(f"f{len(keep)}_[j_] = {_outputs_of_states(filt, xs[j], k)};")
+        for k, sym in enumerate(syms_s):
+            if sym in read:
+                keep.append(f"f{len(keep)}_[j_] = {_outputs_of_states(filt, xs[j], k)};")
     rec += [f"            {line}" for line in keep]
     first0 += [f"            {line}" for line in keep]
     if exprset.startup:
@@ -491,7 +497,7 @@ def generate_c(
         "",
         "#include <math.h>",
         "",
-        *_loop_function(sig["eval"], [], ev_body),
+        *_loop_function(sig["eval"], unread, ev_body),
         *_coefficients_function(name),
         *_filter_function(exprset, filt, sig["filter"]),
         *alarm_rule,

@@ -9,9 +9,9 @@ uniform raw samples and returns every output (with the filters' start-up term of
     The filters of all signals at once, by blocks of samples that stay in cache: each lag
     of the chain is one :func:`scipy.signal.lfilter` call on a 2-D block (one row per
     signal), the state carried from block to block, so the filtered signals are those of
-    :meth:`StateVariableFilter.derivatives` bit for bit; then the compiled evaluator, the
-    start-up term over the samples where it is not yet below 1e-300, and the alarm rule by
-    blocks.
+    :meth:`StateVariableFilter.derivatives` bit for bit; then the compiled evaluator on
+    the block, into the output arrays; the start-up term over the samples where it is
+    not yet below 1e-300, and the alarm rule by blocks.
 ``backend="c"``
     The generated C state machine (:mod:`codegen.c`, ``<name>_init`` and ``<name>_run``)
     built with ``-O3 -march=native``: filter, expressions, start-up term and alarm flags
@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.signal import lfilter, lfilter_zi
+from scipy.signal import lfilter
 
 from codegen.c import generate_c
 from codegen.cbuild import build_c
@@ -62,38 +62,24 @@ _BLOCK = 16384
 _PHI_FLOOR = 1e-300
 
 
-def _output_filters(
-    filt: StateVariableFilter, dt: float
-) -> dict[int, tuple[np.ndarray, np.ndarray]]:
-    """``{k: (b, a)}``: the output ``s^k F y`` of the discretised chain as one filter of y.
+def _outputs(wanted, dest: dict[str, np.ndarray], x: np.ndarray) -> dict[str, np.ndarray]:
+    """The filter's outputs ``tau^-k sum_j w_j x_j`` into *dest* (x: rows, N, samples).
 
-    With ``D = 1 - p z^-1`` (``p = exp(-dt/tau)``), the chain's recursion
-    ``x_j = [(b1_j + b0_j z^-1) y + sum_{l<j} Ad_jl z^-1 x_l] / D`` gives
-    ``x_j = P_j / D^(j+1)``, and output k is ``tau^-k sum_j w_j P_j D^(n-1-j) / D^n``
-    (:func:`codegen.filters.svf_output_weights`): numerator and denominator of degree n.
+    The sums in the order of :meth:`StateVariableFilter.derivatives` (from 0, weight by
+    weight), so that the values are the same.
     """
-    Ad, b0, b1 = filt.coefficients(dt)
-    N, p = filt.order, Ad[0, 0]
-    P = np.polynomial.polynomial
-    D = np.array([1.0, -p])
-    num: list[np.ndarray] = []
-    for j in range(N):
-        acc = P.polymul([b1[j], b0[j]], P.polypow(D, j))
-        for l_ in range(j):
-            fed = P.polymul([0.0, 1.0], P.polymul(num[l_], P.polypow(D, j - 1 - l_)))
-            acc = P.polyadd(acc, Ad[j, l_] * fed)
-        num.append(acc)
-    den = P.polypow(D, N)
-    out = {}
-    for k in range(N):
-        w = svf_output_weights(N, k)
-        b = np.zeros(N + 1)
-        for j in range(N):
-            if w[j] != 0.0:
-                term = w[j] * P.polymul(num[j], P.polypow(D, N - 1 - j))
-                b[: term.shape[0]] += term
-        out[k] = (b / filt.tau**k, den)
-    return out
+    for s, k, name, w, scale in wanted:
+        d = dest[name]
+        terms = [j for j in range(w.shape[0]) if w[j] != 0.0]
+        if len(terms) == 1 and w[terms[0]] == 1.0 and not k:
+            d[:] = x[s, terms[0]]  # 0 + 1.0 x: x itself
+            continue
+        d[:] = 0.0
+        for j in terms:
+            d += w[j] * x[s, j]
+        if k:
+            d *= scale
+    return dest
 
 
 def _dest(out: Mapping[str, np.ndarray] | None, name: str, n: int, dtype: type) -> np.ndarray:
@@ -265,38 +251,48 @@ class RawEvaluator:
     def _filtered(self, dt: float, ys: list[np.ndarray]):
         """``(lo, hi, filtered symbols of samples lo:hi)`` by blocks, all signals at once.
 
-        Every output ``s^k F`` of the filter is one rational transfer function of order n
-        in ``z^-1`` (:func:`_output_filters`), the same for every signal: per block, one
-        :func:`scipy.signal.lfilter` call per derivative order on the rows of the signals
-        that need it, started at steady state on the first samples and its state carried
-        to the next block.  The arrays yielded are reused by the next block.
+        Each lag of the chain is one :func:`scipy.signal.lfilter` call on the block of
+        every signal (one row each), its state carried from block to block: the values of
+        :meth:`StateVariableFilter.derivatives`, bit for bit.  (One transfer function of
+        order n per output would need fewer calls, but its repeated pole in direct form
+        loses digits: 6e-12 relative at n = 3, tau = 50 dt.)  The arrays yielded are
+        reused by the next block.
         """
-        filters = _output_filters(self.filt, dt)
-        n = ys[0].shape[0]
-        groups: dict[int, list[tuple[int, str]]] = {}
-        for s, syms in enumerate(self.exprset.signals.values()):
-            for k, sym in enumerate(syms):
-                groups.setdefault(k, []).append((s, sym.name))
-        B = min(_BLOCK, n)
-        ins = {k: np.empty((len(g), B)) for k, g in groups.items()}
-        zis = {}
-        for k, g in groups.items():
-            b, a = filters[k]
-            y0 = np.array([ys[s][0] for s, _ in g])
-            zis[k] = y0[:, None] * lfilter_zi(b, a)[None, :]
-        for lo in range(0, n, B):
+        Ad, b0, b1 = self.filt.coefficients(dt)
+        N, p = self.filt.order, Ad[0, 0]
+        n, rows = ys[0].shape[0], len(ys)
+        wanted = [
+            (s, k, sym.name, svf_output_weights(N, k), 1.0 / self.filt.tau**k)
+            for s, syms in enumerate(self.exprset.signals.values())
+            for k, sym in enumerate(syms)
+        ]
+        B = min(_BLOCK, max(n - 1, 1))
+        buf = {name: np.empty(B) for _, _, name, _, _ in wanted}
+        x_last = np.repeat(np.array([y[0] for y in ys])[:, None], N, axis=1)  # (rows, N)
+        yield 0, 1, _outputs(wanted, {k: v[:1] for k, v in buf.items()}, x_last[:, :, None])
+        U = np.empty((rows, B + 1))
+        X = np.empty((N, rows, B + 1))  # column 0: the previous sample
+        F, T = np.empty((rows, B)), np.empty((rows, B))
+        U[:, 0] = x_last[:, 0]
+        for lo in range(1, n, B):
             hi = min(lo + B, n)
             m = hi - lo
-            feed = {}
-            for k, g in groups.items():
-                src = ins[k][:, :m]
-                for r, (s, _name) in enumerate(g):
-                    src[r] = ys[s][lo:hi]
-                b, a = filters[k]
-                res, zis[k] = lfilter(b, a, src, axis=1, zi=zis[k])
-                for r, (_s, name) in enumerate(g):
-                    feed[name] = res[r]
-            yield lo, hi, feed
+            for r, y in enumerate(ys):
+                U[r, 1 : m + 1] = y[lo:hi]
+            f, tmp = F[:, :m], T[:, :m]
+            for j in range(N):
+                X[j, :, 0] = x_last[:, j]
+                np.multiply(U[:, :m], b0[j], out=f)
+                np.multiply(U[:, 1 : m + 1], b1[j], out=tmp)
+                f += tmp
+                for l_ in range(j):
+                    np.multiply(X[l_, :, :m], Ad[j, l_], out=tmp)
+                    f += tmp
+                X[j, :, 1 : m + 1] = lfilter([1.0], [1.0, -p], f, axis=1, zi=p * X[j, :, :1])[0]
+            x = X[:, :, 1 : m + 1].transpose(1, 0, 2)
+            yield lo, hi, _outputs(wanted, {k: v[:m] for k, v in buf.items()}, x)
+            x_last = X[:, :, m].T.copy()
+            U[:, 0] = U[:, m]
 
     def _add_startup(self, dt: float, ys: list[np.ndarray], out: dict[str, np.ndarray]) -> None:
         """Widen by ``(|r_static| + a_static) phi``, ``phi = 1 - F[step]`` (see startup)."""
