@@ -142,3 +142,18 @@ def test_a_forked_worker_gets_its_own_thread_pool():
     with ProcessPoolExecutor(1, mp_context=ctx) as pool:
         child = pool.submit(_evaluate_in_child, LONG).result(timeout=120)
     assert child == parent
+
+
+def test_default_threads_leave_busy_cpus_alone(monkeypatch):
+    # a second thread was measured ~20 % slower than one where the CPUs were busy
+    import os
+
+    monkeypatch.delenv(THREADS_ENV, raising=False)
+    cpus = min(8, len(os.sched_getaffinity(0)))
+    monkeypatch.setattr(os, "getloadavg", lambda: (64.0, 64.0, 64.0))
+    assert default_threads() == 1
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.0, 0.0, 0.0))
+    assert default_threads() == cpus
+    # one busy CPU left to others of two: the caller's own thread and the free one
+    monkeypatch.setattr(os, "getloadavg", lambda: (cpus - 1.0, 0.0, 0.0))
+    assert default_threads() == min(cpus, 2)
