@@ -6,9 +6,16 @@ the memory-bandwidth limit measured in the same run (a streaming ``np.add`` over
 the same size, converted with the bytes the ARR set moves per sample: 5 inputs read plus
 4 outputs written, 72 bytes).
 
+A second section measures the raw path (``--raw``): raw samples of the DC-motor joint with
+bounded sensors (``bondgraph.examples.dc_motor``) to residuals, bounds and alarm flags, one
+thread, through :func:`codegen.compile_raw` (numpy, and the generated C), against what the
+same work cost before (the filter signal by signal, the evaluator, the start-up term and the
+alarm rule one after the other) and against the memory-bandwidth bound of the same bytes.
+
 Usage::
 
-    python benchmarks/bench_codegen.py [--samples N] [--repeat R] [--write docs/benchmarks.md]
+    python benchmarks/bench_codegen.py [--samples N] [--repeat R] [--raw]
+                                       [--write docs/benchmarks.md]
 """
 
 from __future__ import annotations
@@ -27,9 +34,10 @@ import sympy as sp
 from codegen import ExpressionSet, available_backends
 from codegen.numeric import default_threads
 
-__all__ = ["arr_set", "main", "measure"]
+__all__ = ["arr_set", "main", "measure", "measure_raw"]
 
 SECTION = "## Residual evaluation (codegen)"
+RAW_SECTION = "## Raw samples to alarms (codegen.raw)"
 
 
 def arr_set() -> ExpressionSet:
@@ -155,10 +163,136 @@ def table(res: dict[str, float], n: int) -> str:
     return "\n".join(lines)
 
 
-def write_section(path: Path, section: str) -> None:
+def raw_case(n: int):
+    """The DC-motor joint's set, filter, sample time and n raw samples of U, i, omega."""
+    from bondgraph import simulate
+    from bondgraph.evaluation import raw_inputs
+    from bondgraph.examples.dc_motor import dc_motor_joint
+
+    bg = dc_motor_joint(0.005, 0.01)
+    run = simulate(bg, t_end=0.5, inputs={"U": 24.0}, rate=1000.0, seed=0)
+    arrs = bg.arrs()
+    dt, est, es, _ = raw_inputs(arrs, run)
+    rng = np.random.default_rng(1)
+    t = np.arange(n) * dt
+    raw = {
+        "U": 24.0 + 0.5 * np.sin(2 * np.pi * t),
+        "i": 0.5 + 0.1 * np.sin(2 * np.pi * t) + rng.uniform(-0.005, 0.005, n),
+        "omega": 100.0 + rng.uniform(-0.01, 0.01, n),
+    }
+    return arrs, es, est, dt, t, raw
+
+
+def before_raw_path(es, est, dt, t, raw) -> None:
+    """The raw path as it ran before codegen.raw: each signal's filter, then the rest."""
+    from bondgraph.evaluation import ALARM_RTOL, exceeds
+    from codegen import evaluate_filtered
+
+    out = dict(evaluate_filtered(es, t, raw, est))
+    first = {}
+    for sname, syms in es.signals.items():
+        first[syms[0].name] = float(raw[sname][0])
+        first.update({s.name: 0.0 for s in syms[1:]})
+    static = es.evaluate(first)
+    step = np.ones_like(t)
+    step[0] = 0.0
+    phi = 1.0 - est.derivatives(t, step, 0)[0]
+    phi[0] = 1.0
+    for bound, (r, a, side) in es.startup.items():
+        out[bound] = out[bound] + side * (abs(float(static[r])) + float(static[a])) * phi
+    for r, lo, hi in es.alarms.values():
+        exceeds(out[r], out[lo], out[hi], ALARM_RTOL)
+
+
+def measure_raw(n: int, repeat: int) -> dict[str, float]:
+    """Msamples/s of the raw path's variants, the bandwidth bound, the default threads."""
+    import os
+
+    from codegen import compile_raw
+    from codegen.threads import idle_cpus
+
+    _, es, est, dt, t, raw = raw_case(n)
+    res: dict[str, float] = {"load": os.getloadavg()[0], "threads": default_threads()}
+    res["cpus"] = len(os.sched_getaffinity(0))
+    res["idle"] = idle_cpus(res["cpus"])
+    a, b, c = np.ones(n), np.ones(n), np.empty(n)
+    res["bandwidth_GBps"] = 24 * n / best(lambda: np.add(a, b, out=c), repeat) / 1e9
+    res["copy_GBps"] = 16 * n / best(lambda: np.copyto(c, a), repeat) / 1e9
+    # 3 raw signals read, r, lo, hi, a of two ARRs written (8 doubles), two bool flags
+    res["bytes_per_sample"] = 8 * len(es.signals) + 8 * len(es.names) + len(es.alarms)
+    bw = max(res["bandwidth_GBps"], res["copy_GBps"])
+    res["limit"] = bw * 1e3 / res["bytes_per_sample"]
+    m = min(n, 10**6)  # the old path is slow: timed on fewer samples
+    tm, rawm = t[:m], {k: v[:m] for k, v in raw.items()}
+    res["before: filter per signal, then evaluator, start-up, exceeds"] = (
+        m / best(lambda: before_raw_path(es, est, dt, tm, rawm), max(1, repeat // 3)) / 1e6
+    )
+    for backend in ("numpy", "c"):
+        if backend == "c" and "c" not in available_backends():
+            continue
+        ev = compile_raw(es, est, backend=backend)
+        out = {o: np.empty(n) for o in es.names} | {f: np.empty(n, bool) for f in es.alarms}
+        res[f"codegen.raw, {backend}"] = n / best(lambda ev=ev: ev(dt, raw), repeat) / 1e6
+        res[f"codegen.raw, {backend}, out= reused"] = (
+            n / best(lambda ev=ev, out=out: ev(dt, raw, out=out), repeat) / 1e6
+        )
+    return res
+
+
+def raw_table(res: dict[str, float], n: int) -> str:
+    """The markdown section of the raw path."""
+    figures = ("load", "threads", "cpus", "idle", "bandwidth_GBps", "copy_GBps",
+               "bytes_per_sample", "limit")
+    rows = [k for k in res if k not in figures]
+    limit = res["limit"]
+    lines = [
+        RAW_SECTION,
+        "",
+        f"`python benchmarks/bench_codegen.py --raw`: raw samples of the DC-motor joint with "
+        f"bounded sensors (`bondgraph.examples.dc_motor`, 3 raw signals U, i, omega) to the "
+        f"residuals, lower and upper bounds (the filters' start-up term included) and alarm "
+        f"flags of its two ARRs, {n:.0e} samples, one thread, best of several runs, on "
+        f"{platform.machine()}, numpy {np.__version__}; one-minute load average "
+        f"{res['load']:.1f} on {res['cpus']:.0f} CPUs when the run started. The old path "
+        "is timed on 1e6 samples.",
+        "",
+        "| variant | Msamples/s | / bandwidth bound |",
+        "|---|---:|---:|",
+    ]
+    for k in rows:
+        lines.append(f"| {k} | {res[k]:.1f} | {res[k] / limit:.2f} |")
+    lines += [
+        f"| memory-bandwidth bound of the same bytes | {limit:.1f} | 1.00 |",
+        "",
+        f"Bound: {res['bytes_per_sample']:.0f} bytes per sample (3 raw doubles read, 8 "
+        f"output doubles and 2 flag bytes written) at the faster of a streaming "
+        f"`np.add(a, b, out=c)` ({res['bandwidth_GBps']:.1f} GB/s) and `np.copyto` "
+        f"({res['copy_GBps']:.1f} GB/s) over {n:.0e} doubles in the same run.",
+    ]
+    c, npy = res.get("codegen.raw, c, out= reused"), res["codegen.raw, numpy, out= reused"]
+    if c is not None:
+        lines += [
+            "",
+            f"Targets (issue 13 item 1, one thread): C >= 100 Msamples/s and within 2x of the "
+            f"bound: {c:.1f} Msamples/s, {limit / c:.2f}x from the bound"
+            + (" (met)." if c >= 100 and limit / c <= 2 else " (not met)."),
+        ]
+    lines += [
+        f"numpy >= 30 Msamples/s and within 6x of the bound: {npy:.1f} Msamples/s, "
+        f"{limit / npy:.2f}x from the bound"
+        + (" (met)." if npy >= 30 and limit / npy <= 6 else " (not met)."),
+        "",
+        f"Default threads (`codegen.default_threads`): {res['threads']:.0f} of "
+        f"{res['cpus']:.0f} CPUs at this load (`idle_cpus`: {res['idle']:.0f}).",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def write_section(path: Path, section: str, title: str = SECTION) -> None:
     """Replace (or append) this benchmark's section of *path*, leaving the rest alone."""
     text = path.read_text() if path.exists() else "# Benchmarks\n"
-    pattern = re.compile(re.escape(SECTION) + r"\n.*?(?=^## |\Z)", re.S | re.M)
+    pattern = re.compile(re.escape(title) + r"\n.*?(?=^## |\Z)", re.S | re.M)
     if pattern.search(text):
         text = pattern.sub(lambda _m: section, text)
     else:
@@ -171,13 +305,17 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--samples", type=int, default=10**7)
     p.add_argument("--repeat", type=int, default=7)
+    p.add_argument("--raw", action="store_true", help="the raw path's section instead")
     p.add_argument("--write", type=Path, default=None, help="markdown file to update")
     args = p.parse_args(argv)
-    res = measure(args.samples, args.repeat)
-    section = table(res, args.samples)
+    if args.raw:
+        res = measure_raw(args.samples, args.repeat)
+        section, title = raw_table(res, args.samples), RAW_SECTION
+    else:
+        section, title = table(measure(args.samples, args.repeat), args.samples), SECTION
     print(section)
     if args.write is not None:
-        write_section(args.write, section)
+        write_section(args.write, section, title)
 
 
 if __name__ == "__main__":
