@@ -227,6 +227,25 @@ def measure_raw(n: int, repeat: int) -> dict[str, float]:
     res["before: filter per signal, then evaluator, start-up, exceeds"] = (
         m / best(lambda: before_raw_path(es, est, dt, tm, rawm), max(1, repeat // 3)) / 1e6
     )
+    # what the numpy path cannot go below: its lfilter calls alone, and the evaluator alone
+    from scipy.signal import lfilter
+
+    p = est.coefficients(dt)[0][0, 0]
+    rows = np.stack([raw[s_] for s_ in es.signals])
+    block = 16384
+
+    def lfilters() -> None:
+        for lo in range(0, n, block):
+            for _ in range(est.order):
+                lfilter([1.0], [1.0, -p], rows[:, lo : lo + block], axis=1)
+
+    res["floor of numpy: its lfilter calls alone"] = n / best(lfilters, repeat) / 1e6
+    feed = compile_raw(es, est).filtered(dt, raw)
+    ev1 = es.compile(threads=1)
+    outs = {o: np.empty(n) for o in es.names}
+    res["floor of numpy: the evaluator alone (1 thread, out= reused)"] = (
+        n / best(lambda: ev1(feed, check=False, out=outs), repeat) / 1e6
+    )
     for backend in ("numpy", "c"):
         if backend == "c" and "c" not in available_backends():
             continue
