@@ -296,7 +296,14 @@ def raw_table(res: dict[str, float], n: int) -> str:
             f"bound: {c:.1f} Msamples/s, {limit / c:.2f}x from the bound"
             + (" (met)." if c >= 100 and limit / c <= 2 else " (not met)."),
         ]
+    fl = res["floor of numpy: its lfilter calls alone"]
+    fe = res["floor of numpy: the evaluator alone (1 thread, out= reused)"]
+    floor = 1.0 / (1.0 / fl + 1.0 / fe)
     lines += [
+        f"The numpy path runs its lfilter calls and then the evaluator: together the two floors "
+        f"measured above allow at most 1/(1/{fl:.1f} + 1/{fe:.1f}) = {floor:.1f} Msamples/s "
+        f"on this run, and the path reaches {npy / floor:.2f} of that.",
+        "",
         f"numpy >= 30 Msamples/s and within 6x of the bound: {npy:.1f} Msamples/s, "
         f"{limit / npy:.2f}x from the bound"
         + (" (met)." if npy >= 30 and limit / npy <= 6 else " (not met)."),
