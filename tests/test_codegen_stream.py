@@ -268,7 +268,7 @@ def load_module(es: ExpressionSet, filt, tmp: Path):
     return mod
 
 
-@pytest.mark.parametrize(("model", "options"), CASES[:3])
+@pytest.mark.parametrize(("model", "options"), CASES)
 def test_python_step_is_batch_evaluate(model, options, request, tmp_path):
     arrs, run = request.getfixturevalue(model)
     dt, est, es, raw = raw_inputs(arrs, run, **options)
