@@ -323,8 +323,10 @@ def generate_c(
     n_raw = len(raws)
     xs = {j: f"x{j}_{{}}_" for j in range(n_raw)}
     rec = [f"            const double v{j}_ = {r}[k_ + j_];" for j, r in enumerate(raws)]
+    direct = {j for j, sname in enumerate(exprset.signals) if sname in exprset.unfiltered}
     for j in range(n_raw):
-        rec += _lag_update(N, xs[j], f"u{j}_", f"v{j}_", "            ")
+        if j not in direct:  # an unfiltered signal keeps its state: raw0
+            rec += _lag_update(N, xs[j], f"u{j}_", f"v{j}_", "            ")
     if exprset.startup:
         rec.append("            const double w_ = k0_ + k_ + j_ == 1 ? 0.0 : 1.0;")
         rec += _lag_update(N, "xs{}_", "w_", "1.0", "            ")
@@ -354,12 +356,14 @@ def generate_c(
     # the symbols the expressions read (a signal may enter through its derivative only)
     read = set().union(*(e.free_symbols for e in bound))
     sym_names = [s_.name for s_ in syms if s_ in read]
-    keep = []
+    keep, now = [], []  # the first sample from the state (raw0), the others
     for j, syms_s in enumerate(exprset.signals.values()):
         for k, sym in enumerate(syms_s):
             if sym in read:
-                keep.append(f"f{len(keep)}_[j_] = {_outputs_of_states(filt, xs[j], k)};")
-    rec += [f"            {line}" for line in keep]
+                f = f"f{len(keep)}_[j_]"
+                keep.append(f"{f} = {_outputs_of_states(filt, xs[j], k)};")
+                now.append(f"{f} = v{j}_;" if j in direct else keep[-1])
+    rec += [f"            {line}" for line in now]
     first0 += [f"            {line}" for line in keep]
     if exprset.startup:
         phi = _outputs_of_states(filt, "xs{}_", 0)
@@ -521,15 +525,20 @@ def _filter_function(exprset: ExpressionSet, filt: StateVariableFilter, signatur
     ]
     body = []
     for j, sname in enumerate(exprset.signals):
-        before += [f"    double x{j}_{i}_ = raw_{sname}[0];" for i in range(N)]
+        if sname not in exprset.unfiltered:
+            before += [f"    double x{j}_{i}_ = raw_{sname}[0];" for i in range(N)]
     body.append("        if (k_ > 0) {")
     for j, sname in enumerate(exprset.signals):
-        body += _lag_update(N, f"x{j}_{{}}_", f"raw_{sname}[k_ - 1]", f"raw_{sname}[k_]",
-                            "            ")
+        if sname not in exprset.unfiltered:
+            body += _lag_update(N, f"x{j}_{{}}_", f"raw_{sname}[k_ - 1]", f"raw_{sname}[k_]",
+                                "            ")
     body.append("        }")
-    for j, syms_s in enumerate(exprset.signals.values()):
+    for j, (sname, syms_s) in enumerate(exprset.signals.items()):
         for k, sym in enumerate(syms_s):
-            body.append(f"        {sym.name}[k_] = {_outputs_of_states(filt, f'x{j}_{{}}_', k)};")
+            value = _outputs_of_states(filt, f"x{j}_{{}}_", k)
+            if sname in exprset.unfiltered:
+                value = f"raw_{sname}[k_]"
+            body.append(f"        {sym.name}[k_] = {value};")
     return _loop_function(signature, before, body)
 
 

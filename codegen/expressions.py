@@ -190,6 +190,10 @@ class ExpressionSet:
         those the step's output vector lists first (residuals, lows, highs, then the flags).
     alarm_rtol : float, optional
         The relative tolerance of that rule (default 0).
+    unfiltered : sequence of str, optional
+        Raw signals that evaluation from raw samples takes as they are, the derivative
+        filter bypassed (each with one symbol, of order 0): bounds fed as signals, such as
+        a growing interpolation bound, which a filter would delay.
 
     Raises
     ------
@@ -214,6 +218,7 @@ class ExpressionSet:
     startup: Mapping[str, tuple[str, str, int]] = field(default_factory=dict)
     alarms: Mapping[str, tuple[str, str, str]] = field(default_factory=dict)
     alarm_rtol: float = 0.0
+    unfiltered: Sequence[str] = ()
 
     def __post_init__(self) -> None:
         check_identifier(self.name, "expression set name")
@@ -287,6 +292,12 @@ class ExpressionSet:
         object.__setattr__(self, "alarms", _freeze_mapping(_checked_alarms(self.alarms, exprs)))
         if not (math.isfinite(self.alarm_rtol) and self.alarm_rtol >= 0):
             raise ExpressionError(f"alarm_rtol must be finite and >= 0, got {self.alarm_rtol}")
+        for u in self.unfiltered:
+            if u not in sigs or len(sigs[u]) != 1:
+                raise ExpressionError(
+                    f"unfiltered signal {u!r} must be a signal with one symbol (order 0)"
+                )
+        object.__setattr__(self, "unfiltered", tuple(self.unfiltered))
         object.__setattr__(self, "_cache", {})
 
     # -- construction from functions of time -------------------------------------------

@@ -165,6 +165,9 @@ def generate_octave(
         f"  [svf_Ad, svf_b0, svf_b1] = {name}_coefficients({filt.order}, svf_a);",
     ]
     for sname, ssyms in exprset.signals.items():
+        if sname in exprset.unfiltered:  # taken as it is (ExpressionSet.unfiltered)
+            fi.append(f"  {ssyms[0].name} = raw_{sname};")
+            continue
         fi.append(f"  svf_x = {name}_states(svf_Ad, svf_b0, svf_b1, raw_{sname});")
         for k, sym in enumerate(ssyms):
             terms, scale = output_weights(filt, k)
@@ -270,10 +273,12 @@ def _state_machine(
         "  s.u = raw;",
     ]
     args = []
-    for j, ssyms in enumerate(exprset.signals.values()):
+    for j, (sname, ssyms) in enumerate(exprset.signals.items()):
         for k, _sym in enumerate(ssyms):
             terms, scale = output_weights(filt, k)
             comb = " + ".join(f"({w!r}) * s.x({j + 1}, {i + 1})" for i, w in terms)
+            if sname in exprset.unfiltered:  # taken as it is (ExpressionSet.unfiltered)
+                comb = f"raw({j + 1})"
             args.append(f"({comb}) * {scale!r}" if k else comb)
     step.append(f"  [{', '.join(f'o.{o}' for o in outs)}] = {name}_eval({', '.join(args)});")
     if exprset.startup:

@@ -145,6 +145,9 @@ def generate_python(
         "    out = {}",
     ]
     for sname, ssyms in exprset.signals.items():
+        if sname in exprset.unfiltered:  # taken as it is (ExpressionSet.unfiltered)
+            lines.append(f"    out[{ssyms[0].name!r}] = _raw({sname!r}, raw_{sname}) + 0.0")
+            continue
         lines.append(f"    x = _states(Ad, b0, b1, _raw({sname!r}, raw_{sname}))")
         for k, sym in enumerate(ssyms):
             terms, scale = output_weights(filt, k)
@@ -242,11 +245,13 @@ def _state_machine(exprset: ExpressionSet, filt: StateVariableFilter) -> list[st
         "    state['u'] = raw",
         "    x_ = state['x']",
     ]
-    for j, ssyms in enumerate(exprset.signals.values()):
+    for j, (sname, ssyms) in enumerate(exprset.signals.items()):
         for k, sym in enumerate(ssyms):
             terms, scale = output_weights(filt, k)
             comb = " + ".join(f"({w!r}) * x_[{j}, {i}]" for i, w in terms)
             value = f"({comb}) * {scale!r}" if k else comb
+            if sname in exprset.unfiltered:
+                value = f"raw[{j}]"
             lines.append(f"    {sym.name} = {value}")
     lines += [
         f"    o_ = {{k_: float(v_) for k_, v_ in evaluate({', '.join(syms)}).items()}}",

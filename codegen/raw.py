@@ -260,16 +260,26 @@ class RawEvaluator:
         """
         Ad, b0, b1 = self.filt.coefficients(dt)
         N, p = self.filt.order, Ad[0, 0]
-        n, rows = ys[0].shape[0], len(ys)
+        es = self.exprset
+        # the signals taken as they are (ExpressionSet.unfiltered) pass by the filter
+        direct = {es.signals[u][0].name: ys[list(es.signals).index(u)] for u in es.unfiltered}
+        kept = [(y, syms) for y, (s, syms) in zip(ys, es.signals.items(), strict=True)
+                if s not in es.unfiltered]
+        ys = [y for y, _ in kept]
+        n, rows = (ys or [next(iter(direct.values()))])[0].shape[0], len(ys)
         wanted = [
             (s, k, sym.name, svf_output_weights(N, k), 1.0 / self.filt.tau**k)
-            for s, syms in enumerate(self.exprset.signals.values())
+            for s, (_, syms) in enumerate(kept)
             for k, sym in enumerate(syms)
         ]
+        if not rows:
+            yield 0, n, dict(direct)
+            return
         B = min(_BLOCK, max(n - 1, 1))
         buf = {name: np.empty(B) for _, _, name, _, _ in wanted}
         x_last = np.repeat(np.array([y[0] for y in ys])[:, None], N, axis=1)  # (rows, N)
-        yield 0, 1, _outputs(wanted, {k: v[:1] for k, v in buf.items()}, x_last[:, :, None])
+        first = _outputs(wanted, {k: v[:1] for k, v in buf.items()}, x_last[:, :, None])
+        yield 0, 1, first | {k: v[:1] for k, v in direct.items()}
         U = np.empty((rows, B + 1))
         X = np.empty((N, rows, B + 1))  # column 0: the previous sample
         F, T = np.empty((rows, B)), np.empty((rows, B))
@@ -290,7 +300,8 @@ class RawEvaluator:
                     f += tmp
                 X[j, :, 1 : m + 1] = lfilter([1.0], [1.0, -p], f, axis=1, zi=p * X[j, :, :1])[0]
             x = X[:, :, 1 : m + 1].transpose(1, 0, 2)
-            yield lo, hi, _outputs(wanted, {k: v[:m] for k, v in buf.items()}, x)
+            feed = _outputs(wanted, {k: v[:m] for k, v in buf.items()}, x)
+            yield lo, hi, feed | {k: v[lo:hi] for k, v in direct.items()}
             x_last = X[:, :, m].T.copy()
             U[:, 0] = U[:, m]
 

@@ -17,7 +17,13 @@ from conftest import requires_octave
 from bondgraph import ParameterChange, SensorBias, simulate
 from bondgraph.evaluation import evaluate, evaluate_expressions, raw_inputs
 from bondgraph.examples.dc_motor import dc_motor_joint
-from codegen import ExpressionSet, StateVariableFilter, compile_raw, evaluate_filtered
+from codegen import (
+    ExpressionSet,
+    StateVariableFilter,
+    compile_raw,
+    evaluate_filtered,
+    filtered_signals,
+)
 from codegen._source import step_layout
 from codegen.c import generate_c
 from codegen.errors import ExpressionError
@@ -310,9 +316,13 @@ def test_octave_step_is_batch_evaluate(bounded_motor, tmp_path):
 
 # ------------------------------------------------------------------------ the raw path
 def startup_reference(es, t, raw, filt) -> dict[str, np.ndarray]:
-    """evaluate_filtered plus the start-up term, computed as evaluate() computed it before
-    the raw path: phi = 1 - F[step] through StateVariableFilter.derivatives."""
-    out = dict(evaluate_filtered(es, t, raw, filt))
+    """The filtered signals (the unfiltered ones as they are), the evaluator, and the
+    start-up term, as evaluate() computed them before the raw path: phi = 1 - F[step]
+    through StateVariableFilter.derivatives."""
+    feed = filtered_signals(es, t, raw, filt)
+    for name in es.unfiltered:
+        feed[es.signals[name][0].name] = raw[name]
+    out = dict(es.evaluate(feed))
     first = {}
     for s, syms in es.signals.items():
         first[syms[0].name] = float(np.asarray(raw[s], dtype=float).ravel()[0])
