@@ -69,6 +69,7 @@ from codegen.filters import (
     check_time,
     filtered_signals,
 )
+from codegen.raw import compile_raw
 
 if TYPE_CHECKING:  # the ARR layer sits above this one
     from bondgraph.arr import ARRSet
@@ -85,6 +86,7 @@ __all__ = [
     "evaluate",
     "evaluate_expressions",
     "exceeds",
+    "raw_inputs",
     "sampling_bounds",
 ]
 
@@ -314,7 +316,12 @@ def compile_arrs(
     cache = arrs.cache.setdefault("exprsets", {})
     if key not in cache:
         try:
-            # generated code widens the bounds by the same start-up term as evaluate()
+            # the filters' start-up transient (evaluate() and the generated code alike): the
+            # filters start in steady state on the first samples, as if every signal had been
+            # constant before t[0]; for an LTI ARR the filtered residual then carries the
+            # residual of that fictitious history, r_static(y(t0)), times the filters' free
+            # response phi(t) = 1 - F[step](t), and the true system's static residual lies
+            # within |r_n,static| + a_static: that times phi widens the bounds
             startup = {}
             for a in arrs:
                 res, thr = f"r_{a.name}", f"a_{a.name}"
@@ -322,7 +329,13 @@ def compile_arrs(
                 startup[f"lo_{a.name}"] = (res, thr, -1)
                 startup[thr] = (res, thr, 1)
             plain, signals = _sampled_symbols(exprs, {s.name for s in values})
-            cache[key] = ExpressionSet(arrs.model, plain, signals, values, startup=startup)
+            # the alarm rule of exceeds(), for the generated state machines' alarm flags
+            alarms = {a.name: (f"r_{a.name}", f"lo_{a.name}", f"hi_{a.name}") for a in arrs}
+            # the interpolation bounds are raw inputs the raw path takes unfiltered
+            cache[key] = ExpressionSet(
+                arrs.model, plain, signals, values, startup=startup, alarms=alarms,
+                alarm_rtol=ALARM_RTOL, unfiltered=tuple(n for n in samp.values() if n in signals),
+            )
         except CodegenError as exc:
             raise DataError(f"{arrs.model}: {exc}") from exc
         if len(cache) > 32:  # keep the cache small (estimations vary their extras)
@@ -717,32 +730,82 @@ def _needs_sampling(name: str, phis: Mapping[str, sp.Expr], arrs: ARRSet) -> boo
     return any(n not in bounded for n, _ in signal_atoms(phis[name]))
 
 
-def _add_startup_bound(arrs, es, est, t, raw, out) -> None:
-    """Widen the bounds by the exact start-up transient of the filters.
+def _raw_inputs(
+    arrs, t, signals, method, tau, window, max_order, params, extra, sampling_bound,
+    sampling="causal", commute=True,
+):
+    """(dt, estimator, ExpressionSet, raw inputs by signal) of a method other than exact.
 
-    The filters start in steady state on the first samples, as if every signal had been
-    constant before ``t[0]``.  For an LTI ARR the filtered residual then carries the
-    residual of that fictitious constant history, ``r_static(y(t0))``, times the filter's
-    free response ``phi(t) = 1 - F[step](t)``; the true system's static residual lies within
-    ``|r_n,static| + a_static``, so that times ``phi`` is added to the bounds.
+    With the filter, the derivative-free nonlinear terms become signals of their own
+    (``commute``, :func:`_lti_form`) and the interpolation bounds raw inputs ``eps_<signal>``
+    that the raw path takes as they are (``ExpressionSet.unfiltered``): a bound is not a
+    signal, the filter would delay a growing one.
     """
-    first = {}
-    for sname, syms in es.signals.items():
-        y0 = np.asarray(raw[sname], dtype=float)
-        y0 = float(y0) if y0.ndim == 0 else float(y0[0])
-        first[syms[0].name] = y0
-        for s in syms[1:]:
-            first[s.name] = 0.0
-    static = es.compile()(first)
-    step = np.ones_like(t)
-    step[0] = 0.0
-    phi = 1.0 - est.derivatives(t, step, 0, name="step")[0]
-    phi[0] = 1.0
-    for a in arrs.names:
-        extra = (abs(float(static[f"r_{a}"])) + float(static[f"a_{a}"])) * phi
-        out[f"a_{a}"] = out[f"a_{a}"] + extra
-        out[f"hi_{a}"] = out[f"hi_{a}"] + extra
-        out[f"lo_{a}"] = out[f"lo_{a}"] - extra
+    dt = check_time(t)
+    est = derivative_estimator(method, tau, window, max_order, dt, arrs.model)
+    gains = {k: est.noise_gain(k, dt) for k in range(0, max_order + 1)}
+    phis: dict[str, sp.Expr] = {}
+    if method == "filter" and commute:
+        # nonlinear terms free of derivatives are filtered as signals of their own
+        arrs, phis = _lti_form(arrs)
+        signals = {**signals, **_phi_samples(arrs.model, phis, signals)}
+    samp = {}
+    if method == "filter" and sampling_bound:
+        samp = sampling_bounds(arrs, t, signals, causal=sampling == "causal")
+        samp = {k: v for k, v in samp.items() if _needs_sampling(k, phis, arrs)}
+    eps = sampling_inputs(arrs, list(samp))
+    # the order-0 noise bounds scale by the estimator's own gain too (gains[0])
+    es = compile_arrs(arrs, gains, params, extra, sampling=list(samp))
+    raw = {eps[s]: np.full(t.shape, v) for s, v in samp.items()}
+    for sname in es.signals:
+        if sname not in signals and sname not in raw:
+            raise DataError(f"{arrs.model}: signal {sname!r} is missing from the data")
+        raw.setdefault(sname, signals.get(sname))
+    return dt, est, es, raw
+
+
+
+
+def raw_inputs(
+    arrs: ARRSet,
+    data,
+    *,
+    tau: float | None = None,
+    params: Mapping[str, float] | None = None,
+    sampling_bound: bool = True,
+    sampling: str = "causal",
+    commute: bool = True,
+) -> tuple[float, StateVariableFilter, ExpressionSet, dict[str, np.ndarray]]:
+    """What ``evaluate(arrs, data, method="filter", tau=tau, params=params)`` runs on.
+
+    The options as for :func:`evaluate_expressions`; with ``commute`` the raw inputs
+    include the derivative-free nonlinear terms computed from the samples (``phi<k>``).
+
+    The sample time, the derivative filter, the compiled :class:`ExpressionSet` (generate
+    C, Octave or Python from it: :func:`codegen.write_target`) and its raw inputs by
+    signal, the interpolation bounds ``eps_<signal>`` included; fed sample by sample
+    to the generated ``<name>_step`` (raw signals in ``exprset.signals`` order) they give
+    the residuals, bounds and alarms of :func:`evaluate`.
+
+    Examples
+    --------
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
+    >>> from bondgraph import simulate
+    >>> bg = dc_motor_joint(0.005, 0.01)
+    >>> run = simulate(bg, t_end=0.1, inputs={"U": 24.0}, rate=1000.0, seed=0)
+    >>> dt, est, es, raw = raw_inputs(bg.arrs(), run)
+    >>> dt, est.tau, list(es.signals)
+    (0.001, 0.01, ['U', 'i', 'omega'])
+    """
+    t, signals, _, _ = _split_data(arrs, data)
+    max_order = max((k for a in arrs for (_, k) in _orders(a.residual)), default=0)
+    try:
+        return _raw_inputs(
+            arrs, t, signals, "filter", tau, None, max_order, params, None, sampling_bound,
+            sampling, commute,
+        )
+    except CodegenError as exc:
+        raise DataError(f"{arrs.model}: {exc}") from exc
 
 
 def evaluate_expressions(
@@ -807,34 +870,19 @@ def evaluate_expressions(
                         what=f"the derivative of signal {sname!r}",
                     )
         else:
-            dt = check_time(t)
-            est = derivative_estimator(method, tau, window, max_order, dt, arrs.model)
-            gains = {k: est.noise_gain(k, dt) for k in range(0, max_order + 1)}
-            phis: dict[str, sp.Expr] = {}
-            if method == "filter" and commute:
-                # nonlinear terms free of derivatives are filtered as signals of their own
-                arrs, phis = _lti_form(arrs)
-                signals = {**signals, **_phi_samples(arrs.model, phis, signals)}
-            samp = {}
-            if method == "filter" and sampling_bound:
-                samp = sampling_bounds(arrs, t, signals, causal=sampling == "causal")
-                samp = {k: v for k, v in samp.items() if _needs_sampling(k, phis, arrs)}
-            eps = sampling_inputs(arrs, list(samp))
-            # the order-0 noise bounds scale by the estimator's own gain too (gains[0])
-            es = compile_arrs(arrs, gains, params, extra, sampling=list(samp))
-            raw = {eps[s]: np.full(t.shape, v) for s, v in samp.items()}
-            for sname in es.signals:
-                if sname not in signals and sname not in raw:
-                    raise DataError(f"{arrs.model}: signal {sname!r} is missing from the data")
-                raw.setdefault(sname, signals.get(sname))
-            feed = filtered_signals(es, t, raw, est)
-            # a bound is not a signal: the filter would delay a growing one (a constant one
-            # passes unchanged, as in generated code, which takes constant bounds)
-            for name in eps.values():
-                feed[es.signals[name][0].name] = raw[name]
-        out = dict(es.compile()(feed))
-        if method == "filter" and startup_bound:
-            _add_startup_bound(arrs, es, est, t, raw, out)
+            dt, est, es, raw = _raw_inputs(
+                arrs, t, signals, method, tau, window, max_order, params, extra,
+                sampling_bound, sampling, commute,
+            )
+            if method == "filter":
+                # the raw path: the filters of all signals at once (the bounds eps_ taken as
+                # they are), the expressions and the start-up term (ExpressionSet.startup);
+                # Evaluation makes the alarms
+                out, _ = compile_raw(es, est)(dt, raw, startup=startup_bound, alarms=False)
+            else:
+                out = dict(es.compile()(filtered_signals(es, t, raw, est)))
+        if method == "exact":
+            out = dict(es.compile()(feed))
     except DataError:
         raise
     except CodegenError as exc:
