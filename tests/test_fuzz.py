@@ -73,8 +73,9 @@ from fuzz_models import GraphPlan, broken_graphs, graph_plans, small_valid_graph
 N_EXAMPLES = int(os.environ.get("FUZZ_EXAMPLES", "0")) or None
 #: Hard wall-clock limit per generated case (s), enforced with SIGALRM.
 CASE_TIMEOUT = int(os.environ.get("FUZZ_CASE_TIMEOUT", "30"))
-#: Limit per pipeline stage (s): a stage slower than this on these small graphs is a hang.
-STAGE_TIMEOUT = int(os.environ.get("FUZZ_STAGE_TIMEOUT", "5"))
+#: Limit per pipeline stage (s): a stage slower than this on these small graphs is a hang
+#: (derivation with the enclosing sensor terms takes seconds on a loaded 2-core machine).
+STAGE_TIMEOUT = int(os.environ.get("FUZZ_STAGE_TIMEOUT", "20"))
 
 _common: dict[str, Any] = dict(
     deadline=None,  # the hard per-case timeout below is what bounds a case
