@@ -1,0 +1,938 @@
+"""The online monitor: residuals, bounds and alarms of an ARR set, block by block.
+
+:class:`Monitor` carries what batch :func:`bondgraph.evaluation.evaluate` (method
+``"filter"``) computes over a whole record as a state that is updated sample by sample:
+
+* the state-variable filters' states (every signal through ``F(s) = 1/(tau s + 1)^n``,
+  started at steady state on the first sample), and the filter's free response ``phi``
+  that carries the start-up bound;
+* per exact signal, the causal sampling bound ``eps``: the running maximum of backward
+  second differences (its last two samples, the maximum so far);
+* the static residual and threshold on the first samples (the start-up term).
+
+Memory is fixed: the states, a ring buffer of the last samples for the diagnosis, and the
+persistence counters; nothing grows with the length of the run.
+
+Equality with batch evaluation.  The monitor's residuals and bounds are those of
+``arrs.evaluate(data, method="filter")`` (``sampling="causal"``, the default) on the
+concatenated blocks.  Two details of batch evaluation read later samples; the monitor
+handles them so:
+
+* the first interval's sampling bound is known at sample 2 and batch assigns it to sample
+  1 already: the monitor holds sample 1 back until sample 2 arrives (an update with sample
+  1 as its last sample returns one sample fewer, the next returns it first; :meth:`flush`
+  gives it out at the end of a record), so the output stays exactly batch's;
+* batch drops a sampling bound below the rounding floor ``64 eps max|y|`` of the whole
+  record; the monitor uses the maximum so far.  The two differ only where the bound is
+  below 1.5e-14 of the signal's magnitude (a rounding-level term of the thresholds).
+
+Methods ``"savgol"`` and ``"diff"`` read samples after each one (a centred window, central
+differences): the monitor refuses them.  Method ``"exact"`` takes the derivatives with
+each block (``update(block, derivatives=...)``).
+
+Examples
+--------
+>>> from bondgraph.examples.dc_motor import dc_motor_joint
+>>> from bondgraph import simulate
+>>> bg = dc_motor_joint()
+>>> run = simulate(bg, 0.2, {"U": 24.0}, 1000.0)
+>>> mon = Monitor(bg.arrs(), dt=1e-3, diagnose=False)
+>>> out = mon.update({"t": run.t[:50], **{k: v[:50] for k, v in run.signals().items()}})
+>>> len(out), bool(out.alarms["ARR1"].any())
+(50, False)
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import sympy as sp
+from scipy.signal import lfilter
+
+from bondgraph.arr import ARRSet
+from bondgraph.elements import t as time_symbol
+from bondgraph.errors import DataError
+from bondgraph.evaluation import ALARM_RTOL, Evaluation
+from bondgraph.monitor.events import Detected, Estimate, Verdict
+from codegen.filters import UNIFORM_RTOL, svf_output_weights
+from codegen.numeric import compile_scalar
+
+__all__ = ["Monitor", "MonitorBlock", "Persistence"]
+
+_FLOOR = 64 * np.finfo(float).eps  # the rounding floor of a sampling bound, per unit of |y|
+_VECTOR_MIN = 8  # shorter blocks go sample by sample
+_T = time_symbol
+
+
+@dataclass(frozen=True)
+class Persistence:
+    """Alarm persistence: an alarm needs ``k`` raw alarms among the last ``n`` samples.
+
+    A trade of delay against false alarms: an isolated excursion (a noise spike beyond
+    the bounds, one sample of a transient the model does not hold) is not reported, at
+    the cost of up to ``k - 1`` samples of delay on a real fault (more when the fault's
+    residual hovers at the bound).  ``Persistence(1, 1)`` is the raw rule.
+
+    Examples
+    --------
+    >>> Persistence(3, 5).k
+    3
+    """
+
+    k: int
+    n: int
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.k, int) and isinstance(self.n, int) and 1 <= self.k <= self.n):
+            raise DataError(f"persistence needs 1 <= k <= n, got k = {self.k}, n = {self.n}")
+
+
+class MonitorBlock:
+    """The monitor's output for the samples an update released.
+
+    Attributes
+    ----------
+    names : tuple of str
+        The ARRs.
+    t : ndarray
+    residuals, lower, upper, thresholds : dict of str to ndarray
+    alarms : dict of str to ndarray of bool
+        After persistence, when it is on (``raw_alarms``: the rule on each sample alone).
+    events : list
+        The events emitted during the update.
+
+    Examples
+    --------
+    >>> b = MonitorBlock(("r",), [(0.0, 1.0, -2.0, 2.0, 2.0, False, False)], [])
+    >>> len(b), b.residuals["r"].tolist()
+    (1, [1.0])
+    """
+
+    def __init__(self, names: tuple[str, ...], rows, events: list, columns=None) -> None:
+        self.names = names
+        self.events = events
+        self._rows = rows
+        self._cols: dict[str, Any] | None = columns
+
+    def _columns(self) -> dict[str, Any]:
+        if self._cols is None:
+            m = len(self.names)
+            arr = np.array(self._rows, dtype=float).reshape(len(self._rows), 1 + 6 * m)
+            cols: dict[str, Any] = {"t": arr[:, 0]}
+            for q, key in enumerate(("r", "lo", "hi", "a", "alarm", "raw")):
+                part = arr[:, 1 + q * m : 1 + (q + 1) * m]
+                if key in ("alarm", "raw"):
+                    part = part.astype(bool)
+                cols[key] = {n: part[:, j].copy() for j, n in enumerate(self.names)}
+            self._cols = cols
+        return self._cols
+
+    def __len__(self) -> int:
+        return len(self._rows) if self._cols is None else len(self._cols["t"])
+
+    @property
+    def t(self) -> np.ndarray:
+        return self._columns()["t"]
+
+    @property
+    def residuals(self) -> dict[str, np.ndarray]:
+        return self._columns()["r"]
+
+    @property
+    def lower(self) -> dict[str, np.ndarray]:
+        return self._columns()["lo"]
+
+    @property
+    def upper(self) -> dict[str, np.ndarray]:
+        return self._columns()["hi"]
+
+    @property
+    def thresholds(self) -> dict[str, np.ndarray]:
+        return self._columns()["a"]
+
+    @property
+    def alarms(self) -> dict[str, np.ndarray]:
+        return self._columns()["alarm"]
+
+    @property
+    def raw_alarms(self) -> dict[str, np.ndarray]:
+        return self._columns()["raw"]
+
+    def __repr__(self) -> str:
+        return f"MonitorBlock({len(self)} samples, {len(self.events)} event(s))"
+
+
+def _filter_plan(arrs: ARRSet, dt: float, tau: float | None, params, commute: bool):
+    """What batch evaluation with the filter compiles, for one sample time.
+
+    Returns ``(es, est, phis, samp, eps)``: the expression set, the filter, the new signals
+    of the derivative-free nonlinear terms, the signals with a sampling bound and the raw
+    input carrying each one's bound.
+    """
+    from bondgraph import evaluation as ev
+
+    max_order = max((k for a in arrs for (_, k) in ev._orders(a.residual)), default=0)
+    est = ev._estimator("filter", tau, None, max_order, dt, arrs.model)
+    gains = {k: est.noise_gain(k, dt) for k in range(0, max_order + 1)}
+    phis: dict[str, sp.Expr] = {}
+    lti = getattr(ev, "_lti_form", None)
+    if commute and lti is not None:
+        arrs, phis = lti(arrs)
+    bounded = {s.name for s in arrs.graph.of_type(ev._sensor_type()) if s.bound}
+    read = sorted({n for a in arrs for n in a.signals} - bounded)
+    needs = getattr(ev, "_needs_sampling", None)
+    samp = [n for n in read if needs is None or needs(n, phis, arrs)]
+    eps = ev.sampling_inputs(arrs, samp)
+    es = ev.compile_arrs(arrs, gains, params, None, sampling=samp)
+    return arrs, es, est, phis, samp, eps
+
+
+class Monitor:
+    """Residuals, bounds, alarms and diagnosis of an ARR set, fed block by block.
+
+    Parameters
+    ----------
+    arrs : ARRSet
+    dt : float
+        The sample time (s); blocks must be uniform at it (relative tolerance
+        :data:`codegen.filters.UNIFORM_RTOL`) and continue each other.
+    tau : float, optional
+        The derivative filter's time constant, as for :func:`~bondgraph.evaluation.evaluate`
+        (default :data:`~bondgraph.evaluation.TAU_SAMPLES` sample periods).
+    params : mapping, optional
+        Parameter values overriding the nominal ones.
+    method : {"filter", "auto", "exact"}
+        ``"auto"`` is ``"filter"``; ``"exact"`` needs the first derivatives with each block.
+        ``"savgol"`` and ``"diff"`` read future samples and are refused.
+    commute : bool
+        As for :func:`~bondgraph.evaluation.evaluate` (method ``"filter"``).
+    persistence : Persistence or (int, int), optional
+        k alarms in n samples (off by default: every raw alarm is an alarm).
+    diagnose : bool
+        Run the diagnosis on detection and emit verdicts and estimates (default True).
+    history, horizon, window, rerun : float, optional
+        The diagnosis window (seconds): ``history`` before the first alarm is kept (default
+        5 settling times of the filter, at least 0.2 s); the first verdict comes
+        ``horizon`` after the alarm (default 2 settling times plus the diagnosis' minimum
+        window); it reruns every ``rerun`` (default one settling time) on all samples since
+        ``alarm - history`` until they span ``window`` (default ``history + 4 horizon``),
+        whose last run is final.  The buffer holds ``window`` of samples: fixed memory.
+    diagnoser_options : mapping, optional
+        Passed to :class:`~bondgraph.diagnosis.Diagnoser` (``ranges``, ``max_violation``,
+        ``pairs``).
+
+    Examples
+    --------
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
+    >>> mon = Monitor(dc_motor_joint().arrs(), dt=1e-3, diagnose=False)
+    >>> mon.update({"t": 0.0, "U": 24.0, "i": 0.0, "omega": 0.0}).residuals["ARR1"].tolist()
+    [0.0]
+    """
+
+    def __init__(
+        self,
+        arrs: ARRSet,
+        dt: float,
+        *,
+        tau: float | None = None,
+        params: Mapping[str, float] | None = None,
+        method: str = "filter",
+        commute: bool = True,
+        persistence: Persistence | tuple[int, int] | None = None,
+        diagnose: bool = True,
+        history: float | None = None,
+        horizon: float | None = None,
+        window: float | None = None,
+        rerun: float | None = None,
+        diagnoser_options: Mapping[str, Any] | None = None,
+    ) -> None:
+        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+            raise DataError(f"{arrs.model}: the sample time dt must be positive, got {dt!r}")
+        if method == "auto":
+            method = "filter"
+        if method in ("savgol", "diff"):
+            raise DataError(
+                f"{arrs.model}: method {method!r} reads samples after each one (a centred "
+                "window or central differences) and cannot run online: use 'filter'"
+            )
+        if method not in ("filter", "exact"):
+            raise DataError(f"{arrs.model}: unknown monitor method {method!r}: use 'filter'")
+        if isinstance(persistence, tuple):
+            persistence = Persistence(*persistence)
+        self.arrs = arrs
+        self.dt = float(dt)
+        self.method = method
+        self.params = dict(params or {})
+        self.persistence = persistence
+        self.names = tuple(arrs.names)
+        self._build(tau, commute)
+        self._init_diagnosis(diagnose, history, horizon, window, rerun, diagnoser_options)
+        self.reset()
+
+    # ------------------------------------------------------------------ compilation
+    def _build(self, tau: float | None, commute: bool) -> None:
+        from bondgraph import evaluation as ev
+
+        arrs = self.arrs
+        if self.method == "exact":
+            max_order = max((k for a in arrs for (_, k) in ev._orders(a.residual)), default=0)
+            es = ev.compile_arrs(arrs, {k: 0.0 for k in range(1, max_order + 1)}, self.params)
+            if es.max_order > 1:
+                raise DataError(f"{arrs.model}: method 'exact' takes first derivatives only")
+            self.tau = None
+            self._es, self._phis, self._samp, self._eps = es, {}, [], {}
+            self._est = None
+        else:
+            _, es, est, phis, samp, eps = _filter_plan(arrs, self.dt, tau, self.params, commute)
+            self._es, self._est, self._phis, self._samp, self._eps = es, est, phis, samp, eps
+            self.tau = est.tau
+        es = self._es
+        eps_names = set(self._eps.values())
+        # the signals every block must carry: the raw ones, and those the new signals read
+        needed = {n for n in es.signals if n not in eps_names and n not in self._phis}
+        for expr in self._phis.values():
+            needed |= {str(f.func) for f in expr.atoms(sp.Function) if f.args == (_T,)}
+        #: the signals every block must carry
+        self.signals = tuple(sorted(needed))
+        # raw channels: every signal of the set but the sampling bounds, in the set's order
+        self._channels = [n for n in es.signals if n not in eps_names]
+        self._syms = [s for n in self._channels for s in es.signals[n]]
+        self._eps_syms = [es.signals[self._eps[s]][0] for s in self._samp]
+        self._exprs = list(es.expressions)
+        self._vector = es.compile()
+        subs = {k: sp.Float(v) for k, v in es.params.items()}
+        self._scalar = compile_scalar(
+            [es.expressions[n].xreplace(subs) for n in self._exprs],
+            [*self._syms, *self._eps_syms],
+        )
+        self._phi_scalar = {
+            name: _phi_function(expr) for name, expr in self._phis.items()
+        }
+        if self._est is not None:
+            Ad, b0, b1 = self._est.coefficients(self.dt)
+            self._coef = (Ad, b0, b1)
+            self._order = int(self._est.order)
+            self._weights = [
+                [float(w) for w in svf_output_weights(self._order, k)]
+                for k in range(self._order)
+            ]
+            self._step = _generate_filter_step(
+                len(self._channels) + 1, Ad, b0, b1, self._est.tau,
+                [len(es.signals[n]) - 1 for n in self._channels] + [0],
+            )
+        idx = {n: i for i, n in enumerate(self._exprs)}
+        self._iout = [
+            (idx[f"r_{a}"], idx[f"lo_{a}"], idx[f"hi_{a}"], idx[f"a_{a}"]) for a in self.names
+        ]
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        """Forget every sample: the next one starts the filters again (start-up bound).
+
+        Examples
+        --------
+        >>> from bondgraph.examples.dc_motor import dc_motor_joint
+        >>> mon = Monitor(dc_motor_joint().arrs(), dt=1e-3, diagnose=False)
+        >>> mon.reset(); mon.samples
+        0
+        """
+        #: the number of samples received since the start (or the last reset)
+        self.samples = 0
+        self._t_last: float | None = None
+        self._state: list[float] = []
+        self._static: list[float] = []
+        self._eps_state = [[0.0, 0.0, 0.0, 0.0] for _ in self._samp]  # y-2, y-1, max d2, max|y|
+        self._pending: tuple | None = None
+        self._pers = [deque(maxlen=self.persistence.n) for _ in self.names] \
+            if self.persistence else []
+        self._pers_count = [0] * len(self.names)
+        self._reset_diagnosis()
+
+    # ------------------------------------------------------------------ input
+    def _block_arrays(self, block: Mapping[str, Any], derivatives):
+        model = self.arrs.model
+        if not isinstance(block, Mapping):
+            raise DataError(f"{model}: a block is a mapping of signal arrays with 't'")
+        if "t" not in block:
+            raise DataError(f"{model}: the block has no time stamps 't'")
+        t = np.atleast_1d(np.asarray(block["t"], dtype=float))
+        if t.ndim != 1:
+            raise DataError(f"{model}: time stamps 't' must be 1-D, got shape {t.shape}")
+        n = t.shape[0]
+        k0 = self.samples
+        bad = ~np.isfinite(t)
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            raise DataError(f"{model}: time stamp 't' is not finite at sample {k0 + k}")
+        prev = np.concatenate([[self._t_last], t]) if self._t_last is not None else t
+        off = 1 if self._t_last is not None else 0
+        if prev.shape[0] > 1:
+            d = np.diff(prev)
+            wrong = np.abs(d - self.dt) > UNIFORM_RTOL * self.dt
+            if wrong.any():
+                j = int(np.flatnonzero(wrong)[0])
+                k = k0 + j + 1 - off
+                what = "decreasing" if d[j] < 0 else "not uniform"
+                raise DataError(
+                    f"{model}: time stamps 't' are {what} at sample {k}: t = {prev[j + 1]!r} "
+                    f"after {prev[j]!r}, the sample time is {self.dt!r}"
+                )
+        vals = {}
+        for name in self.signals:
+            if name not in block:
+                raise DataError(f"{model}: signal {name!r} is missing from the block")
+            y = np.asarray(block[name], dtype=float)
+            y = np.full(n, float(y)) if y.ndim == 0 else y
+            if y.shape != (n,):
+                raise DataError(
+                    f"{model}: signal {name!r} has {y.shape[0]} samples, 't' has {n}"
+                )
+            bad = ~np.isfinite(y)
+            if bad.any():
+                k = int(np.flatnonzero(bad)[0])
+                raise DataError(
+                    f"{model}: signal {name!r} is not finite ({y[k]}) at sample {k0 + k}"
+                )
+            vals[name] = y
+        if self.method == "exact":
+            ders = dict(derivatives or {})
+            for name in self.signals:
+                if len(self._es.signals[name]) > 1:
+                    if name not in ders:
+                        raise DataError(
+                            f"{model}: method 'exact' needs the derivative of {name!r} "
+                            "with each block (derivatives=)"
+                        )
+                    vals[f"{name}'"] = np.broadcast_to(
+                        np.asarray(ders[name], dtype=float), (n,)
+                    )
+        return t, vals
+
+    def update(
+        self, block: Mapping[str, Any], derivatives: Mapping[str, Any] | None = None
+    ) -> MonitorBlock:
+        """Feed the next samples: a mapping of ``"t"`` and one value or array per signal.
+
+        Parameters
+        ----------
+        block : mapping
+            ``"t"`` (a float or an array) and every signal in :attr:`signals` (floats or
+            arrays of the same length); other keys are ignored.
+        derivatives : mapping, optional
+            Method ``"exact"``: the first derivative of every signal the ARRs differentiate.
+
+        Returns
+        -------
+        MonitorBlock
+            The samples released (see the module docstring for sample 1) and the events.
+
+        Raises
+        ------
+        DataError
+            A missing signal, a NaN or inf, time stamps that do not continue the previous
+            block at the sample time (naming the signal and the sample, counted from the
+            start).
+
+        Examples
+        --------
+        >>> from bondgraph.examples.dc_motor import dc_motor_joint
+        >>> mon = Monitor(dc_motor_joint().arrs(), dt=1e-3, diagnose=False)
+        >>> mon.update({"t": [0.0, 1e-3], "U": 24.0, "i": [0.0, 0.0], "omega": 0.0}).t
+        array([0.001])
+        """
+        t, vals = self._block_arrays(block, derivatives)
+        n = t.shape[0]
+        if n == 0:
+            return MonitorBlock(self.names, [], [])
+        self._record(t, vals)
+        if self.method == "exact":
+            return self._finish(t, self._exact_block(t, vals), [])
+        rows: list[tuple] = []
+        start = 0
+        # the first samples one by one (the start, the held sample 1), short blocks too
+        while start < n and (self.samples < 3 or n - start < _VECTOR_MIN):
+            one = {k: float(v[start]) for k, v in vals.items()}
+            rows.extend(self._sample(float(t[start]), one))
+            start += 1
+        if start < n:
+            sub = {k: v[start:] for k, v in vals.items()}
+            return self._finish(t[start:], self._vector_block(t[start:], sub), rows)
+        return self._emit(rows)
+
+    def step(self, t: float, values: Mapping[str, float]) -> MonitorBlock:
+        """One sample given as floats: the fast path of :meth:`update` (no arrays).
+
+        Examples
+        --------
+        >>> from bondgraph.examples.dc_motor import dc_motor_joint
+        >>> mon = Monitor(dc_motor_joint().arrs(), dt=1e-3, diagnose=False)
+        >>> mon.step(0.0, {"U": 24.0, "i": 0.0, "omega": 0.0}).alarms
+        {'ARR1': array([False]), 'ARR2': array([False])}
+        """
+        if self.method == "exact" or self.samples < 3:
+            return self.update({"t": t, **values})
+        last = self._t_last
+        if not (abs(t - last - self.dt) <= UNIFORM_RTOL * self.dt):
+            return self.update({"t": t, **values})  # the checks and their messages
+        vals = {}
+        for name in self.signals:
+            y = values.get(name, None)
+            if y is None or not math.isfinite(y):
+                return self.update({"t": t, **values})
+            vals[name] = float(y)
+        if self.diagnose:
+            self._record_one(t, vals)
+        return self._emit(self._sample(t, vals))
+
+    def flush(self) -> MonitorBlock:
+        """The held sample, if any (a record that ends at sample 1).
+
+        Examples
+        --------
+        >>> from bondgraph.examples.dc_motor import dc_motor_joint
+        >>> mon = Monitor(dc_motor_joint().arrs(), dt=1e-3, diagnose=False)
+        >>> _ = mon.update({"t": [0.0, 1e-3], "U": 24.0, "i": 0.0, "omega": 0.0})
+        >>> mon.flush().t
+        array([0.001])
+        """
+        rows: list[tuple] = []
+        if self._pending is not None:
+            rows.append(self._row(self._pending[0], self._pending[1], [0.0] * len(self._samp)))
+            self._pending = None
+        return self._emit(rows)
+
+    # ------------------------------------------------------------------ scalar path
+    def _sample(self, t: float, vals: dict[str, float]) -> list[tuple]:
+        """One sample through the generated scalar recurrences: the rows it releases."""
+        for name, f in self._phi_scalar.items():
+            vals[name] = f(vals)
+        raw = [vals[c] for c in self._channels]
+        k = self.samples
+        feed = self._start(raw) if k == 0 else self._step(self._state, raw, 1.0)
+        self.samples = k + 1
+        self._t_last = t
+        eps = self._eps_update(vals, k) if self._samp else []
+        if self._samp and k == 1:
+            self._pending = (t, feed)  # its sampling bound is known at sample 2
+            return []
+        if self._pending is not None:
+            held = self._row(self._pending[0], self._pending[1], eps)
+            self._pending = None
+            return [held, self._row(t, feed, eps)]
+        return [self._row(t, feed, eps)]
+
+    def _start(self, raw: list[float]) -> list[float]:
+        """Steady state on the first sample, the static residuals of the start-up term;
+        returns the first sample's filter outputs (the sample itself, zero derivatives)."""
+        m = self._order
+        state: list[float] = []
+        feed: list[float] = []
+        for name, y in zip(self._channels, raw, strict=True):
+            state.extend([y] * m + [y])
+            feed.extend([y] + [0.0] * (len(self._es.signals[name]) - 1))
+        state.extend([0.0] * m + [0.0])  # the unit step behind phi: 0 at sample 0
+        feed.append(0.0)
+        self._state[:] = state
+        first = {s.name: v for s, v in zip(self._syms, feed, strict=False)}
+        for s in self._eps_syms:
+            first[s.name] = 0.0
+        static = self._vector(first)
+        self._static = [
+            abs(float(static[f"r_{a}"])) + float(static[f"a_{a}"]) for a in self.names
+        ]
+        return feed
+
+    def _eps_update(self, vals: dict[str, float], k: int) -> list[float]:
+        """The causal sampling bounds at sample k (running max of backward 2nd differences)."""
+        out = []
+        for name, st in zip(self._samp, self._eps_state, strict=True):
+            y = vals[name]
+            if k >= 2:
+                d2 = abs(y - 2 * st[1] + st[0])
+                if d2 > st[2]:
+                    st[2] = d2
+            st[0], st[1] = st[1], y
+            ay = abs(y)
+            if ay > st[3]:
+                st[3] = ay
+            eps = 2.0 * st[2] / 8.0
+            out.append(eps if eps > _FLOOR * st[3] else 0.0)
+        return out
+
+    def _row(self, t: float, feed: list[float], eps: list[float]) -> tuple:
+        """(t, r..., lo..., hi..., a..., alarm..., raw alarm...) of one sample."""
+        v = self._scalar(*feed[:-1], *eps)
+        phi = 1.0 - feed[-1]
+        r_, lo_, hi_, a_, al_, raw_ = [], [], [], [], [], []
+        for j, (ir, ilo, ihi, ia) in enumerate(self._iout):
+            r = v[ir]
+            extra = self._static[j] * phi
+            lo, hi, a = v[ilo] - extra, v[ihi] + extra, v[ia] + extra
+            tol = ALARM_RTOL * max(abs(lo), abs(hi))
+            alarm = r < lo - tol or r > hi + tol
+            r_.append(r)
+            lo_.append(lo)
+            hi_.append(hi)
+            a_.append(a)
+            raw_.append(alarm)
+            al_.append(self._persist(j, alarm) if self.persistence else alarm)
+        return (t, *r_, *lo_, *hi_, *a_, *al_, *raw_)
+
+    def _persist(self, j: int, alarm: bool) -> bool:
+        p = self.persistence
+        if p is None:
+            return alarm
+        q = self._pers[j]
+        if len(q) == p.n and q[0]:
+            self._pers_count[j] -= 1
+        q.append(alarm)
+        if alarm:
+            self._pers_count[j] += 1
+        return self._pers_count[j] >= p.k
+
+    # ------------------------------------------------------------------ vector path
+    def _vector_block(self, t: np.ndarray, vals: dict[str, np.ndarray]) -> dict[str, Any]:
+        """A block of samples (the filters started, sample 2 passed) in numpy."""
+        from bondgraph import evaluation as ev
+
+        n = t.shape[0]
+        if self._phis:
+            plain = {k: v for k, v in vals.items() if k not in self._phis}
+            vals = {**vals, **ev._phi_samples(self.arrs.model, self._phis, plain)}
+        m = self._order
+        Ad, b0, b1 = self._coef
+        p = Ad[0, 0]
+        feed: dict[str, np.ndarray] = {}
+        channels = [*self._channels, None]
+        state = self._state
+        for c, name in enumerate(channels):
+            y = vals[name] if name is not None else np.ones(n)
+            base = c * (m + 1)
+            y_ext = np.concatenate([[state[base + m]], y])
+            x = np.empty((m, n + 1))
+            x[:, 0] = state[base : base + m]
+            for j in range(m):
+                f = b0[j] * y_ext[:-1] + b1[j] * y_ext[1:]
+                for q in range(j):
+                    f += Ad[j, q] * x[q, :-1]
+                x[j, 1:] = lfilter([1.0], [1.0, -p], f, zi=[p * x[j, 0]])[0]
+            state[base : base + m] = [float(v) for v in x[:, -1]]
+            state[base + m] = float(y[-1])
+            xs = x[:, 1:]
+            if name is None:
+                phi = 1.0 - xs[m - 1]
+                continue
+            syms = self._es.signals[name]
+            for k, s in enumerate(syms):
+                w = self._weights[k]
+                acc = np.zeros(n)
+                for j in range(m):
+                    if w[j] != 0.0:
+                        acc += w[j] * xs[j]
+                feed[s.name] = acc * (1.0 / self._est.tau**k) if k else acc
+        k0 = self.samples
+        for name, st, s in zip(self._samp, self._eps_state, self._eps_syms, strict=True):
+            y = vals[name]
+            y_ext = np.concatenate([[st[0], st[1]], y])
+            d2 = np.abs(y_ext[2:] - 2 * y_ext[1:-1] + y_ext[:-2])
+            mx = np.maximum.accumulate(np.concatenate([[st[2]], d2]))[1:]
+            ay = np.maximum.accumulate(np.concatenate([[st[3]], np.abs(y)]))[1:]
+            eps = 2.0 * mx / 8.0
+            feed[s.name] = np.where(eps > _FLOOR * ay, eps, 0.0)
+            st[0], st[1], st[2], st[3] = float(y_ext[-2]), float(y_ext[-1]), float(mx[-1]), float(
+                ay[-1]
+            )
+        self.samples = k0 + n
+        self._t_last = float(t[-1])
+        out = self._vector(feed)
+        cols = {}
+        for j, a in enumerate(self.names):
+            r = np.broadcast_to(np.asarray(out[f"r_{a}"], dtype=float), (n,))
+            lo = np.broadcast_to(np.asarray(out[f"lo_{a}"], dtype=float), (n,))
+            hi = np.broadcast_to(np.asarray(out[f"hi_{a}"], dtype=float), (n,))
+            th = np.broadcast_to(np.asarray(out[f"a_{a}"], dtype=float), (n,))
+            extra = self._static[j] * phi
+            cols[a] = (r.copy(), lo - extra, hi + extra, th + extra)
+        return cols
+
+    def _exact_block(self, t: np.ndarray, vals: dict[str, np.ndarray]) -> dict[str, Any]:
+        feed = {}
+        for name, syms in self._es.signals.items():
+            feed[syms[0].name] = vals[name]
+            if len(syms) > 1:
+                feed[syms[1].name] = vals[f"{name}'"]
+        self.samples += t.shape[0]
+        self._t_last = float(t[-1])
+        out = self._vector(feed)
+        n = t.shape[0]
+        return {
+            a: tuple(
+                np.broadcast_to(np.asarray(out[f"{q}_{a}"], dtype=float), (n,)).copy()
+                for q in ("r", "lo", "hi", "a")
+            )
+            for a in self.names
+        }
+
+    def _finish(self, t: np.ndarray, cols, rows: list[tuple]) -> MonitorBlock:
+        """Alarms (with persistence) of a vector block, after the rows released before it."""
+        alarms, raw = {}, {}
+        for j, a in enumerate(self.names):
+            r, lo, hi, _ = cols[a]
+            tol = ALARM_RTOL * np.maximum(np.abs(lo), np.abs(hi))
+            raw[a] = (r < lo - tol) | (r > hi + tol)
+            if self.persistence is None:
+                alarms[a] = raw[a]
+            else:
+                alarms[a] = np.array([self._persist(j, bool(x)) for x in raw[a]], dtype=bool)
+        head = MonitorBlock(self.names, rows, [])._columns() if rows else None
+        parts = {"r": 0, "lo": 1, "hi": 2, "a": 3}
+        columns: dict[str, Any] = {"t": t if head is None else np.concatenate([head["t"], t])}
+        for key in ("r", "lo", "hi", "a", "alarm", "raw"):
+            this = {
+                a: (alarms[a] if key == "alarm" else raw[a] if key == "raw"
+                    else cols[a][parts[key]])
+                for a in self.names
+            }
+            columns[key] = this if head is None else {
+                a: np.concatenate([head[key][a], this[a]]) for a in self.names
+            }
+        out = MonitorBlock(self.names, rows, [], columns)
+        self._events_of(out)
+        return out
+
+    def _emit(self, rows: list[tuple]) -> MonitorBlock:
+        out = MonitorBlock(self.names, rows, [])
+        if rows and (self._detected is None or (self.diagnose and not self._final)):
+            self._events_of(out)
+        return out
+
+    # ------------------------------------------------------------------ diagnosis
+    def _init_diagnosis(self, diagnose, history, horizon, window, rerun, options) -> None:
+        from bondgraph.diagnosis import MIN_WINDOW
+
+        self.diagnose = bool(diagnose)
+        self._diag_options = dict(options or {})
+        self._diagnoser = None
+        settle = self._settle_time()
+        #: seconds of samples kept before the first alarm for the diagnosis
+        self.history = float(history if history is not None else max(0.2, 5 * settle))
+        #: seconds after the first alarm before the first verdict
+        self.horizon = float(
+            horizon if horizon is not None else 2 * settle + (MIN_WINDOW + 5) * self.dt
+        )
+        #: the longest span of samples diagnosed (seconds): the ring buffer's length
+        self.window = float(window if window is not None else self.history + 4 * self.horizon)
+        #: seconds between reruns of the diagnosis
+        self.rerun = float(rerun if rerun is not None else max(settle, 10 * self.dt))
+        for name in ("history", "horizon", "window", "rerun"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise DataError(f"{self.arrs.model}: the diagnosis {name} must be positive")
+        if self.window < self.history + self.horizon:
+            raise DataError(
+                f"{self.arrs.model}: the diagnosis window ({self.window:g} s) must hold the "
+                f"history ({self.history:g} s) and the horizon ({self.horizon:g} s)"
+            )
+        self._buf_len = round(self.window / self.dt) + 1
+
+    def _settle_time(self) -> float:
+        """Time for the filter's step response to come within 1e-3 of 1."""
+        if self._est is None:
+            return 10 * self.dt
+        tt = np.arange(4000) * self.dt
+        step = np.ones(4000)
+        step[0] = 0.0
+        y = self._est.derivatives(tt, step, 0, name="step")[0]
+        off = np.flatnonzero(np.abs(y - 1.0) > 1e-3)
+        return float((off[-1] + 1) * self.dt) if off.size else self.dt
+
+    def _reset_diagnosis(self) -> None:
+        self._buf: np.ndarray | None = None
+        self._buf_n = 0
+        self._detected: float | None = None
+        self._k_alarm = -1
+        self._next_run = -1
+        self._final = False
+        self._verdict: Verdict | None = None
+
+    def _record(self, t: np.ndarray, vals: dict[str, np.ndarray]) -> None:
+        """Keep the block's samples in the ring buffer (for the diagnosis only)."""
+        if not self.diagnose:
+            return
+        L = self._buf_len
+        rows = np.column_stack([t, *(vals[s] for s in self.signals)])[-L:]
+        if self._buf is None:
+            self._buf = np.empty((L, rows.shape[1]))
+        pos = self._buf_n % L
+        k = rows.shape[0]
+        first = min(k, L - pos)
+        self._buf[pos : pos + first] = rows[:first]
+        if k > first:
+            self._buf[: k - first] = rows[first:]
+        self._buf_n += t.shape[0]
+
+    def _record_one(self, t: float, vals: dict[str, float]) -> None:
+        L = self._buf_len
+        if self._buf is None:
+            self._buf = np.empty((L, 1 + len(self.signals)))
+        self._buf[self._buf_n % L] = (t, *(vals[s] for s in self.signals))
+        self._buf_n += 1
+
+    def _recent(self, count: int) -> np.ndarray:
+        L = self._buf_len
+        count = min(count, self._buf_n, L)
+        end = self._buf_n % L
+        return self._buf[np.arange(end - count, end) % L]
+
+    def _first_alarm(self, block: MonitorBlock) -> int | None:
+        if block._cols is None:
+            m = len(self.names)
+            lo, hi = 1 + 4 * m, 1 + 5 * m
+            for i, row in enumerate(block._rows):
+                if any(row[lo:hi]):
+                    return i
+            return None
+        hits = [int(np.argmax(al)) for al in block.alarms.values() if al.any()]
+        return min(hits) if hits else None
+
+    def _events_of(self, block: MonitorBlock) -> None:
+        """Detection on the released samples; the diagnosis when its samples are in."""
+        if self._detected is None:
+            hit = self._first_alarm(block)
+            if hit is None:
+                return
+            t_alarm = float(block.t[hit])
+            self._detected = t_alarm
+            fired = tuple(a for a in self.names if block.alarms[a][hit])
+            block.events.append(Detected(t_alarm, fired))
+            if not self.diagnose:
+                return
+            # the index of the alarm among the samples received (one may be held)
+            held = 1 if self._pending is not None else 0
+            self._k_alarm = self.samples - held - len(block) + hit
+            self._next_run = self._k_alarm + round(self.horizon / self.dt)
+        while self.diagnose and not self._final and self.samples - 1 >= self._next_run:
+            self._run_diagnosis(block)
+
+    def _run_diagnosis(self, block: MonitorBlock) -> None:
+        """The diagnosis of the samples since ``alarm - history`` (at most ``window``)."""
+        from bondgraph.diagnosis import Diagnoser
+
+        if self._diagnoser is None:
+            self._diagnoser = Diagnoser(
+                self.arrs, method=self.method, tau=self.tau, params=self.params,
+                **self._diag_options,
+            )
+        first = max(0, self._k_alarm - round(self.history / self.dt))
+        span = self.samples - first
+        self._final = span >= self._buf_len
+        rows = self._recent(span)
+        data = {"t": rows[:, 0], **{s: rows[:, j + 1] for j, s in enumerate(self.signals)}}
+        d = self._diagnoser(data)
+        t_now = float(rows[-1, 0])
+        cands = tuple(c.to_json() for c in d.consistent)
+        status = "unexplained" if d.status == "healthy" else d.status
+        new = self._verdict is None or (self._verdict.status, self._verdict.faults) != (
+            status, tuple(c["fault"] for c in cands)
+        )
+        if new:
+            self._verdict = Verdict(
+                status, t_now, d.first_alarm_time, d.onset_estimate,
+                (float(rows[0, 0]), t_now), cands,
+            )
+            block.events.append(self._verdict)
+        best = d.best
+        if best is not None:
+            bound = None if best.bound is None else (float(best.bound[0]), float(best.bound[1]))
+            block.events.append(Estimate(t_now, best.fault, best.estimate, bound, self._final))
+        self._next_run += max(1, round(self.rerun / self.dt))
+
+    @property
+    def verdict(self) -> Verdict | None:
+        """The last verdict (None before the first diagnosis)."""
+        return self._verdict
+
+    # ------------------------------------------------------------------ batch view
+    def evaluation(self, block: MonitorBlock) -> Evaluation:
+        """A block as an :class:`~bondgraph.evaluation.Evaluation` (method ``"filter"``).
+
+        Examples
+        --------
+        >>> from bondgraph.examples.dc_motor import dc_motor_joint
+        >>> mon = Monitor(dc_motor_joint().arrs(), dt=1e-3, diagnose=False)
+        >>> mon.evaluation(mon.update({"t": 0.0, "U": 1.0, "i": 0.0, "omega": 0.0}))
+        Evaluation(1 samples, method 'filter', alarms: none)
+        """
+        return Evaluation(
+            t=block.t, residuals=block.residuals, thresholds=block.thresholds,
+            lower=block.lower, upper=block.upper, method=self.method, alarms=block.alarms,
+        )
+
+    def __repr__(self) -> str:
+        return (
+            f"Monitor({self.arrs.model}, {len(self.names)} ARR(s), dt = {self.dt:g} s, "
+            f"method {self.method!r}, {self.samples} samples)"
+        )
+
+
+def _phi_function(expr: sp.Expr) -> Callable[[dict[str, float]], float]:
+    """A new signal of the derivative-free nonlinear terms, on one sample's values."""
+    atoms = sorted({f for f in expr.atoms(sp.Function) if f.args == (_T,)},
+                   key=str)
+    syms = [sp.Symbol(f"_y{i}") for i in range(len(atoms))]
+    f = compile_scalar([expr.xreplace(dict(zip(atoms, syms, strict=True)))], syms)
+    names = [str(a.func) for a in atoms]
+
+    def value(vals: dict[str, float]) -> float:
+        return float(f(*[vals[n] for n in names])[0])
+
+    return value
+
+
+def _generate_filter_step(
+    channels: int, Ad: np.ndarray, b0: np.ndarray, b1: np.ndarray, tau: float,
+    orders: Sequence[int],
+) -> Callable[[list[float], list[float], float], list[float]]:
+    """The filters' update on one sample as straight-line Python (no numpy overhead).
+
+    The state holds, per channel, the ``n`` lag states and the previous raw sample; the
+    last channel is the unit step behind the start-up term (its raw value is the third
+    argument).  The arithmetic is the batch filter's, in the same order:
+    ``x_j = (b0_j y_prev + b1_j y + sum_{m<j} Ad_jm x_m) + p x_j``.  Returns every
+    channel's outputs ``s^k F y`` (k up to its order), then the step's order-0 output.
+    """
+    m = Ad.shape[0]
+    r = repr
+    lines = ["def _filter_step(S, Y, step):"]
+    outs = []
+    for c in range(channels):
+        base = c * (m + 1)
+        y = f"Y[{c}]" if c < channels - 1 else "step"
+        lines.append(f"    y = {y}; yp = S[{base + m}]")
+        lines += [f"    x{j} = S[{base + j}]" for j in range(m)]
+        for j in range(m):
+            f = f"{r(float(b0[j]))} * yp + {r(float(b1[j]))} * y"
+            for q in range(j):
+                f = f"({f}) + {r(float(Ad[j, q]))} * x{q}"
+            lines.append(f"    n{j} = ({f}) + {r(float(Ad[0, 0]))} * x{j}")
+        lines += [f"    S[{base + j}] = n{j}" for j in range(m)]
+        lines.append(f"    S[{base + m}] = y")
+        for k in range(orders[c] + 1):
+            w = svf_output_weights(m, k)
+            acc = "0.0"
+            for j in range(m):
+                if w[j] != 0.0:
+                    acc = f"({acc} + {r(float(w[j]))} * n{j})"
+            if k:
+                acc = f"{acc} * {r(1.0 / tau**k)}"
+            lines.append(f"    o{c}_{k} = {acc}")
+            outs.append(f"o{c}_{k}")
+    lines.append(f"    return [{', '.join(outs)}]")
+    namespace: dict[str, Any] = {}
+    exec(compile("\n".join(lines), "<bondgraph.monitor.filter_step>", "exec"), namespace)
+    return namespace["_filter_step"]
