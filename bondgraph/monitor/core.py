@@ -53,11 +53,12 @@ from typing import Any
 import numpy as np
 import sympy as sp
 from scipy.signal import lfilter
+from sympy.printing.pycode import PythonCodePrinter
 
 from bondgraph.arr import ARRSet
 from bondgraph.elements import t as time_symbol
 from bondgraph.errors import DataError
-from bondgraph.evaluation import ALARM_RTOL, Evaluation
+from bondgraph.evaluation import ALARM_RTOL, SAMPLING_SAFETY, Evaluation
 from bondgraph.monitor.events import Detected, Estimate, Verdict
 from codegen.filters import UNIFORM_RTOL, svf_output_weights
 from codegen.numeric import compile_scalar
@@ -329,6 +330,8 @@ class Monitor:
         self._iout = [
             (idx[f"r_{a}"], idx[f"lo_{a}"], idx[f"hi_{a}"], idx[f"a_{a}"]) for a in self.names
         ]
+        if self._est is not None:
+            self._fast = _generate_sample(self, subs)
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
@@ -346,7 +349,8 @@ class Monitor:
         self._t_last: float | None = None
         self._state: list[float] = []
         self._static: list[float] = []
-        self._eps_state = [[0.0, 0.0, 0.0, 0.0] for _ in self._samp]  # y-2, y-1, max d2, max|y|
+        # per sampled signal: the samples two and one before, max |2nd difference|, max |y|
+        self._eps_state = [0.0] * (4 * len(self._samp))
         self._pending: tuple | None = None
         self._pers = [deque(maxlen=self.persistence.n) for _ in self.names] \
             if self.persistence else []
@@ -445,6 +449,12 @@ class Monitor:
         >>> mon.update({"t": [0.0, 1e-3], "U": 24.0, "i": [0.0, 0.0], "omega": 0.0}).t
         array([0.001])
         """
+        t0 = block.get("t") if isinstance(block, Mapping) else None
+        if derivatives is None and isinstance(t0, (float, int)) and not isinstance(t0, bool):
+            return self.step(t0, block)  # one sample as floats: the fast path
+        return self._update(block, derivatives)
+
+    def _update(self, block: Mapping[str, Any], derivatives=None) -> MonitorBlock:
         t, vals = self._block_arrays(block, derivatives)
         n = t.shape[0]
         if n == 0:
@@ -474,17 +484,20 @@ class Monitor:
         >>> mon.step(0.0, {"U": 24.0, "i": 0.0, "omega": 0.0}).alarms
         {'ARR1': array([False]), 'ARR2': array([False])}
         """
-        if self.method == "exact" or self.samples < 3:
-            return self.update({"t": t, **values})
-        last = self._t_last
-        if not (abs(t - last - self.dt) <= UNIFORM_RTOL * self.dt):
-            return self.update({"t": t, **values})  # the checks and their messages
+        if self.method == "exact" or self.samples < 3 or self._pending is not None:
+            return self._update({**values, "t": t})
+        if not abs(t - self._t_last - self.dt) <= UNIFORM_RTOL * self.dt:
+            return self._update({**values, "t": t})  # the checks and their messages
         vals = {}
         for name in self.signals:
-            y = values.get(name, None)
-            if y is None or not math.isfinite(y):
-                return self.update({"t": t, **values})
-            vals[name] = float(y)
+            y = values.get(name)
+            if type(y) is not float:
+                if not isinstance(y, (int, float, np.floating)) or isinstance(y, bool):
+                    return self._update({**values, "t": t})
+                y = float(y)
+            if not math.isfinite(y):
+                return self._update({**values, "t": t})
+            vals[name] = y
         if self.diagnose:
             self._record_one(t, vals)
         return self._emit(self._sample(t, vals))
@@ -513,7 +526,12 @@ class Monitor:
             vals[name] = f(vals)
         raw = [vals[c] for c in self._channels]
         k = self.samples
-        feed = self._start(raw) if k == 0 else self._step(self._state, raw, 1.0)
+        if k >= 2 and self._pending is None:
+            self.samples = k + 1
+            self._t_last = t
+            row = self._fast(self._state, self._eps_state, self._static, t, *raw)
+            return [self._persisted(row) if self.persistence else row]
+        feed = self._start(raw) if k == 0 else self._step(self._state, raw)
         self.samples = k + 1
         self._t_last = t
         eps = self._eps_update(vals, k) if self._samp else []
@@ -550,18 +568,20 @@ class Monitor:
     def _eps_update(self, vals: dict[str, float], k: int) -> list[float]:
         """The causal sampling bounds at sample k (running max of backward 2nd differences)."""
         out = []
-        for name, st in zip(self._samp, self._eps_state, strict=True):
+        st = self._eps_state
+        for i, name in enumerate(self._samp):
+            b = 4 * i
             y = vals[name]
             if k >= 2:
-                d2 = abs(y - 2 * st[1] + st[0])
-                if d2 > st[2]:
-                    st[2] = d2
-            st[0], st[1] = st[1], y
+                d2 = abs(y - 2 * st[b + 1] + st[b])
+                if d2 > st[b + 2]:
+                    st[b + 2] = d2
+            st[b], st[b + 1] = st[b + 1], y
             ay = abs(y)
-            if ay > st[3]:
-                st[3] = ay
-            eps = 2.0 * st[2] / 8.0
-            out.append(eps if eps > _FLOOR * st[3] else 0.0)
+            if ay > st[b + 3]:
+                st[b + 3] = ay
+            eps = SAMPLING_SAFETY * st[b + 2] / 8.0
+            out.append(eps if eps > _FLOOR * st[b + 3] else 0.0)
         return out
 
     def _row(self, t: float, feed: list[float], eps: list[float]) -> tuple:
@@ -582,6 +602,12 @@ class Monitor:
             raw_.append(alarm)
             al_.append(self._persist(j, alarm) if self.persistence else alarm)
         return (t, *r_, *lo_, *hi_, *a_, *al_, *raw_)
+
+    def _persisted(self, row: tuple) -> tuple:
+        m = len(self.names)
+        lo = 1 + 4 * m
+        alarms = tuple(self._persist(j, row[1 + 5 * m + j]) for j in range(m))
+        return (*row[:lo], *alarms, *row[lo + m :])
 
     def _persist(self, j: int, alarm: bool) -> bool:
         p = self.persistence
@@ -636,17 +662,17 @@ class Monitor:
                         acc += w[j] * xs[j]
                 feed[s.name] = acc * (1.0 / self._est.tau**k) if k else acc
         k0 = self.samples
-        for name, st, s in zip(self._samp, self._eps_state, self._eps_syms, strict=True):
+        st = self._eps_state
+        for i, (name, s) in enumerate(zip(self._samp, self._eps_syms, strict=True)):
+            b = 4 * i
             y = vals[name]
-            y_ext = np.concatenate([[st[0], st[1]], y])
+            y_ext = np.concatenate([st[b : b + 2], y])
             d2 = np.abs(y_ext[2:] - 2 * y_ext[1:-1] + y_ext[:-2])
-            mx = np.maximum.accumulate(np.concatenate([[st[2]], d2]))[1:]
-            ay = np.maximum.accumulate(np.concatenate([[st[3]], np.abs(y)]))[1:]
-            eps = 2.0 * mx / 8.0
+            mx = np.maximum.accumulate(np.concatenate([[st[b + 2]], d2]))[1:]
+            ay = np.maximum.accumulate(np.concatenate([[st[b + 3]], np.abs(y)]))[1:]
+            eps = SAMPLING_SAFETY * mx / 8.0
             feed[s.name] = np.where(eps > _FLOOR * ay, eps, 0.0)
-            st[0], st[1], st[2], st[3] = float(y_ext[-2]), float(y_ext[-1]), float(mx[-1]), float(
-                ay[-1]
-            )
+            st[b : b + 4] = [float(y_ext[-2]), float(y_ext[-1]), float(mx[-1]), float(ay[-1])]
         self.samples = k0 + n
         self._t_last = float(t[-1])
         out = self._vector(feed)
@@ -894,25 +920,83 @@ def _phi_function(expr: sp.Expr) -> Callable[[dict[str, float]], float]:
     return value
 
 
-def _generate_filter_step(
-    channels: int, Ad: np.ndarray, b0: np.ndarray, b1: np.ndarray, tau: float,
-    orders: Sequence[int],
-) -> Callable[[list[float], list[float], float], list[float]]:
-    """The filters' update on one sample as straight-line Python (no numpy overhead).
+def _generate_sample(mon: Monitor, subs) -> Callable[..., tuple]:
+    """One sample after the start (sample 2 on) as one straight-line Python function.
 
-    The state holds, per channel, the ``n`` lag states and the previous raw sample; the
-    last channel is the unit step behind the start-up term (its raw value is the third
-    argument).  The arithmetic is the batch filter's, in the same order:
-    ``x_j = (b0_j y_prev + b1_j y + sum_{m<j} Ad_jm x_m) + p x_j``.  Returns every
-    channel's outputs ``s^k F y`` (k up to its order), then the step's order-0 output.
+    ``f(S, E, C, t, *raw)``: the filters' update (:func:`_generate_filter_step`'s lines),
+    the sampling bounds' update (``E``, as :meth:`Monitor._eps_update`), the expressions
+    (common subexpressions once), the start-up term (``C``: the static bounds) and the
+    alarm rule; returns the row of :class:`MonitorBlock`.  The same arithmetic as the
+    general path, without a function call or a list per step.
     """
+    es = mon._es
+    Ad, b0, b1 = mon._coef
+    orders = [len(es.signals[n]) - 1 for n in mon._channels] + [0]
+    r = repr
+    args = [f"y{c}" for c in range(len(mon._channels))]
+    lines = [f"def _sample(S, E, C, t, {', '.join(args)}):"]
+    lines += _filter_lines(len(mon._channels) + 1, Ad, b0, b1, mon._est.tau, orders, args)
+    for i, name in enumerate(mon._samp):
+        b = 4 * i
+        y = args[mon._channels.index(name)]
+        lines += [
+            f"    d2 = abs({y} - 2 * E[{b + 1}] + E[{b}])",
+            f"    if d2 > E[{b + 2}]:",
+            f"        E[{b + 2}] = d2",
+            f"    E[{b}] = E[{b + 1}]",
+            f"    E[{b + 1}] = {y}",
+            f"    ay = abs({y})",
+            f"    if ay > E[{b + 3}]:",
+            f"        E[{b + 3}] = ay",
+            f"    e{i} = {r(float(SAMPLING_SAFETY))} * E[{b + 2}] / 8.0",
+            f"    if not e{i} > {r(float(_FLOOR))} * E[{b + 3}]:",
+            f"        e{i} = 0.0",
+        ]
+    local: dict[sp.Symbol, sp.Symbol] = {}
+    c = 0
+    for ci, name in enumerate(mon._channels):
+        for k, sym in enumerate(es.signals[name]):
+            local[sym] = sp.Symbol(f"o{ci}_{k}")
+            c += 1
+    for i, sym in enumerate(mon._eps_syms):
+        local[sym] = sp.Symbol(f"e{i}")
+    exprs = [es.expressions[n].xreplace(subs).xreplace(local) for n in mon._exprs]
+    printer = PythonCodePrinter({"fully_qualified_modules": True})
+    steps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_c"))
+    lines += [f"    {s} = {printer.doprint(e)}" for s, e in steps]
+    lines += [f"    v{i} = {printer.doprint(e)}" for i, e in enumerate(reduced)]
+    step_out = f"o{len(mon._channels)}_0"
+    lines.append(f"    phi = 1.0 - {step_out}")
+    cols: list[list[str]] = [[], [], [], [], []]
+    for j, (ir, ilo, ihi, ia) in enumerate(mon._iout):
+        lines += [
+            f"    x = C[{j}] * phi",
+            f"    lo{j} = v{ilo} - x",
+            f"    hi{j} = v{ihi} + x",
+            f"    a{j} = v{ia} + x",
+            f"    tol = {r(float(ALARM_RTOL))} * max(abs(lo{j}), abs(hi{j}))",
+            f"    al{j} = v{ir} < lo{j} - tol or v{ir} > hi{j} + tol",
+        ]
+        for q, name in enumerate((f"v{ir}", f"lo{j}", f"hi{j}", f"a{j}", f"al{j}")):
+            cols[q].append(name)
+    out = ["t", *(x for col in cols for x in col), *cols[4]]
+    lines.append(f"    return ({', '.join(out)})")
+    namespace: dict[str, Any] = {"math": math}
+    exec(compile("\n".join(lines), "<bondgraph.monitor.sample>", "exec"), namespace)
+    return namespace["_sample"]
+
+
+def _filter_lines(
+    channels: int, Ad: np.ndarray, b0: np.ndarray, b1: np.ndarray, tau: float,
+    orders: Sequence[int], args: Sequence[str],
+) -> list[str]:
+    """The lines of the filters' update on one sample; the step's raw value is 1."""
     m = Ad.shape[0]
     r = repr
-    lines = ["def _filter_step(S, Y, step):"]
-    outs = []
+    lines = []
     for c in range(channels):
         base = c * (m + 1)
-        y = f"Y[{c}]" if c < channels - 1 else "step"
+        y = args[c] if c < channels - 1 else "1.0"
         lines.append(f"    y = {y}; yp = S[{base + m}]")
         lines += [f"    x{j} = S[{base + j}]" for j in range(m)]
         for j in range(m):
@@ -931,7 +1015,25 @@ def _generate_filter_step(
             if k:
                 acc = f"{acc} * {r(1.0 / tau**k)}"
             lines.append(f"    o{c}_{k} = {acc}")
-            outs.append(f"o{c}_{k}")
+    return lines
+
+
+def _generate_filter_step(
+    channels: int, Ad: np.ndarray, b0: np.ndarray, b1: np.ndarray, tau: float,
+    orders: Sequence[int],
+) -> Callable[[list[float], list[float]], list[float]]:
+    """The filters' update on one sample as straight-line Python (no numpy overhead).
+
+    ``f(S, Y)``: the state ``S`` holds, per channel, the ``n`` lag states and the previous
+    raw sample, ``Y`` the raw samples; the last channel is the unit step behind the
+    start-up term.  The arithmetic is the batch filter's, in the same order:
+    ``x_j = (b0_j y_prev + b1_j y + sum_{m<j} Ad_jm x_m) + p x_j``.  Returns every
+    channel's outputs ``s^k F y`` (k up to its order), then the step's order-0 output.
+    """
+    args = [f"Y[{c}]" for c in range(channels - 1)]
+    lines = ["def _filter_step(S, Y):"]
+    lines += _filter_lines(channels, Ad, b0, b1, tau, orders, args)
+    outs = [f"o{c}_{k}" for c in range(channels) for k in range(orders[c] + 1)]
     lines.append(f"    return [{', '.join(outs)}]")
     namespace: dict[str, Any] = {}
     exec(compile("\n".join(lines), "<bondgraph.monitor.filter_step>", "exec"), namespace)
