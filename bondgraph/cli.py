@@ -14,6 +14,10 @@ current directory (which is put on ``sys.path``) or the path of a ``.py`` file, 
     the state-variable derivative filter of time constant ``T``.
 ``bondgraph simulate MODULE:FACTORY --t-end T --input NAME=VALUE ... [--out FILE.csv]``
     A run with constant inputs, written as CSV or summarised.
+``bondgraph monitor MODULE:FACTORY --input FILE [--rate HZ] [--map SIGNAL=COLUMN ...]``
+    A robot log (CSV, Parquet, ROS 2 bag) streamed through the online monitor
+    (:mod:`bondgraph.monitor`): residuals, bounds and alarms to ``--out``, events as JSON
+    lines on stdout.
 
 Errors (a bad command line, an unusable ``MODULE:FACTORY``, a factory that does not
 return a bond graph, any :class:`~bondgraph.errors.BondGraphError` or
@@ -422,6 +426,110 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _parse_map(items: Sequence[str]) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for item in items:
+        name, sep, column = item.partition("=")
+        if not sep or not name.strip() or not column.strip():
+            raise CLIError(f"--map {item!r} is not SIGNAL=COLUMN (or SIGNAL=/topic.field)")
+        out[name.strip()] = column.strip()
+    return out
+
+
+def _parse_persistence(text: str | None):
+    if text is None:
+        return None
+    k, sep, n = text.partition("/")
+    try:
+        return (int(k), int(n)) if sep else None
+    except ValueError:
+        pass
+    raise CLIError(f"--persistence {text!r} is not K/N (K alarms in N samples)")
+
+
+def _cmd_monitor(args: argparse.Namespace) -> int:
+    from bondgraph.monitor import Monitor
+    from bondgraph.monitor.sources import read_blocks, sample_time, stream
+
+    if args.tau is not None and not args.tau > 0:
+        raise CLIError(f"--tau must be positive, got {args.tau}")
+    arrs = load_factory(args.model).arrs()
+    mapping = _parse_map(args.map or [])
+    if not args.block >= 1:
+        raise CLIError(f"--block must be at least 1, got {args.block}")
+    signals = sorted({n for a in arrs for n in a.signals})  # what the ARRs read
+    blocks = read_blocks(args.input, signals, mapping=mapping, rate=args.rate,
+                         block=args.block)
+    first = next(blocks, None)
+    if first is None:
+        raise CLIError(f"{args.input!r} holds no sample")
+    dt = sample_time(first[1]["t"], args.rate)
+    mon = Monitor(arrs, dt=dt, tau=args.tau, persistence=_parse_persistence(args.persistence),
+                  diagnose=not args.no_diagnosis)
+    names = mon.names
+    counts = dict.fromkeys(names, 0)
+    events: list[dict[str, Any]] = []
+    out_fh = None
+    writer = None
+    if args.out is not None:
+        out = Path(args.out)
+        if out.parent and not out.parent.exists():
+            out.parent.mkdir(parents=True, exist_ok=True)
+        out_fh = out.open("w", newline="")
+        writer = csv.writer(out_fh)
+        writer.writerow(["t", *(f"{a}_{q}" for a in names for q in ("r", "lo", "hi", "alarm"))])
+
+    def on_block(block) -> None:
+        for a in names:
+            counts[a] += int(block.alarms[a].sum())
+        if writer is not None:
+            cols = [block.t]
+            for a in names:
+                cols += [block.residuals[a], block.lower[a], block.upper[a],
+                         block.alarms[a].astype(int)]
+            for row in zip(*cols, strict=True):
+                # the alarm (every fourth column after t) as 0/1, the numbers exactly
+                writer.writerow(
+                    [str(int(v)) if j and j % 4 == 0 else repr(float(v))
+                     for j, v in enumerate(row)]
+                )
+
+    def on_event(e) -> None:
+        record = e.to_json()
+        events.append(record)
+        print(json.dumps(record), flush=True)
+
+    def chained():
+        yield first
+        yield from blocks
+
+    try:
+        fed = stream(mon, chained(), gaps=args.gaps, on_block=on_block, on_event=on_event)
+    finally:
+        if out_fh is not None:
+            out_fh.close()
+    verdicts = [e for e in events if e["event"] in ("isolated", "ambiguous", "unexplained")]
+    summary = {
+        "event": "end",
+        "model": arrs.model,
+        "samples": fed,
+        "dt": dt,
+        "alarms": counts,
+        "verdict": verdicts[-1]["event"] if verdicts else
+        ("healthy" if not any(counts.values()) else None),
+        "gaps": sum(e["event"] == "gap" for e in events),
+    }
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        fired = ", ".join(f"{a} ({c})" for a, c in counts.items() if c) or "none"
+        print(f"{arrs.model}: {fed} samples at {1 / dt:g} Hz, alarms: {fired}, verdict: "
+              f"{summary['verdict']}", file=sys.stderr)
+        if args.out is not None:
+            print(args.out, file=sys.stderr)
+    return 0
+
+
 # --------------------------------------------------------------------------------------
 # Parser and entry point
 # --------------------------------------------------------------------------------------
@@ -524,6 +632,50 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
     s.add_argument("--out", default=None, metavar="FILE.csv", help="write the samples as CSV")
     s.set_defaults(run=_cmd_simulate)
+
+    m = sub.add_parser(
+        "monitor",
+        help="stream a robot log (CSV, Parquet, ROS 2 bag) through the online monitor",
+        description="Read the log block by block and feed it to the online monitor "
+        "(bondgraph.monitor.Monitor, derivative-free filter): it gives the residuals, "
+        "bounds and alarms batch evaluation gives on the whole file, and diagnoses a "
+        "fault on detection. Events (detected, isolated/ambiguous/unexplained, estimate, "
+        "gap) are printed as JSON lines on stdout; --out writes t and <ARR>_r, <ARR>_lo, "
+        "<ARR>_hi, <ARR>_alarm per sample.",
+        epilog="examples:\n"
+        "  bondgraph monitor examples/dc_motor.py:dc_motor_joint --input run.csv "
+        "--out results.csv\n"
+        "  bondgraph monitor examples/dc_motor.py:dc_motor_joint --input log.parquet "
+        "--map i=current --map omega=speed\n"
+        "  bondgraph monitor examples/dc_motor.py:dc_motor_joint --input bag/ "
+        "--map U=/cmd.data --map i=/motor.effort[0] --map omega=/motor.velocity[0]\n"
+        "\nCSV and Parquet: a column t (or --rate) and one column per signal (named as "
+        "the signal, or\n--map SIGNAL=COLUMN); ROS 2 bags (sqlite3, MCAP): --map "
+        "SIGNAL=/topic.field for every signal.",
+        formatter_class=fmt,
+    )
+    m.add_argument("model", metavar="MODULE:FACTORY", help=_MODEL_HELP)
+    m.add_argument("--input", required=True, metavar="FILE",
+                   help="the log: .csv, .parquet, or a ROS 2 bag (directory, .db3, .mcap)")
+    m.add_argument("--rate", type=float, default=None, metavar="HZ",
+                   help="sampling rate (default: from the first two time stamps)")
+    m.add_argument("--map", action="append", metavar="SIGNAL=COLUMN",
+                   help="the column (CSV, Parquet) or /topic.field (bag) of a signal")
+    m.add_argument("--out", default=None, metavar="FILE.csv",
+                   help="write t, <ARR>_r, <ARR>_lo, <ARR>_hi, <ARR>_alarm per sample")
+    m.add_argument("--json", action="store_true", help="print the summary as a JSON line")
+    m.add_argument("--gaps", choices=["error", "skip"], default="error",
+                   help="a NaN or a time-stamp jump: an error (default), or a reported gap "
+                   "after which the filters restart")
+    m.add_argument("--tau", type=float, default=None, metavar="T",
+                   help="filter time constant in seconds (default 10 sample periods)")
+    m.add_argument("--persistence", default=None, metavar="K/N",
+                   help="an alarm needs K raw alarms in N samples (default off)")
+    m.add_argument("--no-diagnosis", action="store_true",
+                   help="detection only: no diagnosis on alarm")
+    m.add_argument("--block", type=int, default=1000, metavar="N",
+                   help="samples per block read (default 1000)")
+    m.set_defaults(run=_cmd_monitor)
     return p
 
 
