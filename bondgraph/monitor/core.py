@@ -634,45 +634,54 @@ class Monitor:
         Ad, b0, b1 = self._coef
         p = Ad[0, 0]
         feed: dict[str, np.ndarray] = {}
-        channels = [*self._channels, None]
-        state = self._state
-        for c, name in enumerate(channels):
-            y = vals[name] if name is not None else np.ones(n)
-            base = c * (m + 1)
-            y_ext = np.concatenate([[state[base + m]], y])
-            x = np.empty((m, n + 1))
-            x[:, 0] = state[base : base + m]
-            for j in range(m):
-                f = b0[j] * y_ext[:-1] + b1[j] * y_ext[1:]
-                for q in range(j):
-                    f += Ad[j, q] * x[q, :-1]
-                x[j, 1:] = lfilter([1.0], [1.0, -p], f, zi=[p * x[j, 0]])[0]
-            state[base : base + m] = [float(v) for v in x[:, -1]]
-            state[base + m] = float(y[-1])
-            xs = x[:, 1:]
-            if name is None:
-                phi = 1.0 - xs[m - 1]
-                continue
-            syms = self._es.signals[name]
-            for k, s in enumerate(syms):
+        # every channel at once (one row each, the unit step last): the batch filter's
+        # arithmetic element by element, one lfilter per lag over all rows
+        nc = len(self._channels) + 1
+        s0 = np.array(self._state).reshape(nc, m + 1)
+        y_ext = np.empty((nc, n + 1))
+        y_ext[:, 0] = s0[:, m]
+        for c, name in enumerate(self._channels):
+            y_ext[c, 1:] = vals[name]
+        y_ext[-1, 1:] = 1.0
+        x = np.empty((m, nc, n + 1))
+        x[:, :, 0] = s0[:, :m].T
+        for j in range(m):
+            f = b0[j] * y_ext[:, :-1] + b1[j] * y_ext[:, 1:]
+            for q in range(j):
+                f += Ad[j, q] * x[q, :, :-1]
+            x[j, :, 1:] = lfilter([1.0], [1.0, -p], f, axis=1, zi=p * x[j, :, :1])[0]
+        s0[:, :m] = x[:, :, -1].T
+        s0[:, m] = y_ext[:, -1]
+        self._state[:] = s0.ravel().tolist()
+        xs = x[:, :, 1:]
+        phi = 1.0 - xs[m - 1, -1]
+        for c, name in enumerate(self._channels):
+            for k, sym in enumerate(self._es.signals[name]):
                 w = self._weights[k]
                 acc = np.zeros(n)
                 for j in range(m):
                     if w[j] != 0.0:
-                        acc += w[j] * xs[j]
-                feed[s.name] = acc * (1.0 / self._est.tau**k) if k else acc
+                        acc += w[j] * xs[j, c]
+                feed[sym.name] = acc * (1.0 / self._est.tau**k) if k else acc
         k0 = self.samples
-        st = self._eps_state
-        for i, (name, s) in enumerate(zip(self._samp, self._eps_syms, strict=True)):
-            b = 4 * i
-            y = vals[name]
-            y_ext = np.concatenate([st[b : b + 2], y])
-            d2 = np.abs(y_ext[2:] - 2 * y_ext[1:-1] + y_ext[:-2])
-            mx = np.maximum.accumulate(np.concatenate([[st[b + 2]], d2]))[1:]
-            ay = np.maximum.accumulate(np.concatenate([[st[b + 3]], np.abs(y)]))[1:]
+        ne = len(self._samp)
+        if ne:
+            st = np.array(self._eps_state).reshape(ne, 4)
+            y_ext = np.empty((ne, n + 2))
+            y_ext[:, :2] = st[:, :2]
+            for i, name in enumerate(self._samp):
+                y_ext[i, 2:] = vals[name]
+            d2 = np.abs(y_ext[:, 2:] - 2 * y_ext[:, 1:-1] + y_ext[:, :-2])
+            mx = np.maximum.accumulate(np.concatenate([st[:, 2:3], d2], axis=1), axis=1)[:, 1:]
+            ay = np.abs(y_ext[:, 2:])
+            ay[:, 0] = np.maximum(ay[:, 0], st[:, 3])
+            ay = np.maximum.accumulate(ay, axis=1)
             eps = SAMPLING_SAFETY * mx / 8.0
-            feed[s.name] = np.where(eps > _FLOOR * ay, eps, 0.0)
-            st[b : b + 4] = [float(y_ext[-2]), float(y_ext[-1]), float(mx[-1]), float(ay[-1])]
+            eps = np.where(eps > _FLOOR * ay, eps, 0.0)
+            for i, sym in enumerate(self._eps_syms):
+                feed[sym.name] = eps[i]
+            st = np.column_stack([y_ext[:, -2], y_ext[:, -1], mx[:, -1], ay[:, -1]])
+            self._eps_state[:] = st.ravel().tolist()
         self.samples = k0 + n
         self._t_last = float(t[-1])
         out = self._vector(feed)
