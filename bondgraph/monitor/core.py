@@ -231,8 +231,9 @@ class Monitor:
     --------
     >>> from bondgraph.examples.dc_motor import dc_motor_joint
     >>> mon = Monitor(dc_motor_joint().arrs(), dt=1e-3, diagnose=False)
-    >>> mon.update({"t": 0.0, "U": 24.0, "i": 0.0, "omega": 0.0}).residuals["ARR1"].tolist()
-    [0.0]
+    >>> out = mon.update({"t": 0.0, "U": 24.0, "i": 0.0, "omega": 0.0})
+    >>> out.residuals["ARR1"].tolist(), out.alarms["ARR1"].tolist()  # the start-up bound
+    ([24.0], [False])
     """
 
     def __init__(
@@ -422,6 +423,9 @@ class Monitor:
     ) -> MonitorBlock:
         """Feed the next samples: a mapping of ``"t"`` and one value or array per signal.
 
+        Sample 1 is released with sample 2 (its sampling bound is known then, see the
+        module docstring): an update ending at sample 1 returns one sample fewer.
+
         Parameters
         ----------
         block : mapping
@@ -447,7 +451,7 @@ class Monitor:
         >>> from bondgraph.examples.dc_motor import dc_motor_joint
         >>> mon = Monitor(dc_motor_joint().arrs(), dt=1e-3, diagnose=False)
         >>> mon.update({"t": [0.0, 1e-3], "U": 24.0, "i": [0.0, 0.0], "omega": 0.0}).t
-        array([0.001])
+        array([0.])
         """
         t0 = block.get("t") if isinstance(block, Mapping) else None
         if derivatives is None and isinstance(t0, (float, int)) and not isinstance(t0, bool):

@@ -360,7 +360,7 @@ def stream(
     --------
     >>> from bondgraph.examples.dc_motor import dc_motor_joint
     >>> mon = Monitor(dc_motor_joint().arrs(), dt=1.0, diagnose=False)
-    >>> blocks = iter([(0, {"t": np.arange(4.0), "U": np.ones(4), "i": np.zeros(4),
+    >>> blocks = iter([(0, {"t": np.arange(4.0), "U": np.zeros(4), "i": np.zeros(4),
     ...                     "omega": np.array([0.0, np.nan, 0.0, 0.0])})])
     >>> stream(mon, blocks, gaps="skip", on_event=lambda e: print(e.to_json()["reason"]))
     not finite (nan)
