@@ -855,8 +855,8 @@ class Monitor:
             held = 1 if self._pending is not None else 0
             self._k_alarm = self.samples - held - len(block) + hit
             self._next_run = self._k_alarm + round(self.horizon / self.dt)
-        while self.diagnose and not self._final and self.samples - 1 >= self._next_run:
-            self._run_diagnosis(block)
+        if self.diagnose and not self._final and self.samples - 1 >= self._next_run:
+            self._run_diagnosis(block)  # once per update: later runs see the same samples
 
     def _run_diagnosis(self, block: MonitorBlock) -> None:
         """The diagnosis of the samples since ``alarm - history`` (at most ``window``)."""
@@ -889,7 +889,9 @@ class Monitor:
         if best is not None:
             bound = None if best.bound is None else (float(best.bound[0]), float(best.bound[1]))
             block.events.append(Estimate(t_now, best.fault, best.estimate, bound, self._final))
-        self._next_run += max(1, round(self.rerun / self.dt))
+        step = max(1, round(self.rerun / self.dt))
+        while self._next_run <= self.samples - 1:
+            self._next_run += step
 
     @property
     def verdict(self) -> Verdict | None:
