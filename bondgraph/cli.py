@@ -515,8 +515,9 @@ def _cmd_monitor(args: argparse.Namespace) -> int:
         "samples": fed,
         "dt": dt,
         "alarms": counts,
+        # the last verdict; without one, "detected" (no diagnosis, or not yet) or "healthy"
         "verdict": verdicts[-1]["event"] if verdicts else
-        ("healthy" if not any(counts.values()) else None),
+        ("detected" if any(counts.values()) else "healthy"),
         "gaps": sum(e["event"] == "gap" for e in events),
     }
     if args.json:
