@@ -65,6 +65,7 @@ __all__ = [
     "evaluate",
     "evaluate_expressions",
     "exceeds",
+    "filter_plan",
     "sampling_bounds",
 ]
 
@@ -697,6 +698,58 @@ def _needs_sampling(name: str, phis: Mapping[str, sp.Expr], arrs: ARRSet) -> boo
         return False
     bounded = {x.name for x in arrs.graph.of_type(_sensor_type()) if x.bound}
     return any(n not in bounded for n, _ in _signal_atoms(phis[name]))
+
+
+@dataclass(frozen=True)
+class FilterPlan:
+    """What method ``"filter"`` compiles for one sample time (see :func:`filter_plan`)."""
+
+    arrs: ARRSet
+    exprset: ExpressionSet
+    estimator: StateVariableFilter
+    phis: Mapping[str, sp.Expr]
+    sampled: tuple[str, ...]
+    eps: Mapping[str, str]
+
+    def phi_samples(self, signals: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """The raw samples of the new signals ``phis`` from the data's signals."""
+        return _phi_samples(self.arrs.model, self.phis, signals)
+
+
+def filter_plan(
+    arrs: ARRSet,
+    dt: float,
+    *,
+    tau: float | None = None,
+    params: Mapping[str, float] | None = None,
+    commute: bool = True,
+) -> FilterPlan:
+    """The compiled set, filter and sampling inputs of method ``"filter"`` at sample time dt.
+
+    For evaluation outside :func:`evaluate_expressions` (the online monitor): ``arrs`` the
+    set compiled (with ``commute``, the derivative-free nonlinear terms as signals
+    ``phis``), ``exprset`` compiled with the filter's noise gains and a sampling input
+    ``eps[signal]`` for every signal in ``sampled`` (those :func:`sampling_bounds` may
+    bound: without a sensor bound; the record decides which get a nonzero one).
+
+    Examples
+    --------
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
+    >>> plan = filter_plan(dc_motor_joint().arrs(), 1e-3)
+    >>> plan.estimator.tau, plan.sampled, plan.eps["U"]
+    (0.01, ('U', 'i', 'omega'), 'eps_U')
+    """
+    max_order = max((k for a in arrs for (_, k) in _orders(a.residual)), default=0)
+    est = _estimator("filter", tau, None, max_order, dt, arrs.model)
+    gains = {k: est.noise_gain(k, dt) for k in range(0, max_order + 1)}
+    phis: dict[str, sp.Expr] = {}
+    if commute:
+        arrs, phis = _lti_form(arrs)
+    bounded = {s.name for s in arrs.graph.of_type(_sensor_type()) if s.bound}
+    read = sorted({n for a in arrs for n in a.signals} - bounded)
+    sampled = tuple(n for n in read if _needs_sampling(n, phis, arrs))
+    es = compile_arrs(arrs, gains, params, None, sampling=list(sampled))
+    return FilterPlan(arrs, es, est, phis, sampled, sampling_inputs(arrs, sampled))
 
 
 def _add_startup_bound(arrs, es, est, t, raw, out) -> None:

@@ -58,7 +58,13 @@ from sympy.printing.pycode import PythonCodePrinter
 from bondgraph.arr import ARRSet
 from bondgraph.elements import t as time_symbol
 from bondgraph.errors import DataError
-from bondgraph.evaluation import ALARM_RTOL, SAMPLING_SAFETY, Evaluation
+from bondgraph.evaluation import (
+    ALARM_RTOL,
+    SAMPLING_SAFETY,
+    Evaluation,
+    compile_arrs,
+    filter_plan,
+)
 from bondgraph.monitor.events import Detected, Estimate, Verdict
 from codegen.filters import UNIFORM_RTOL, svf_output_weights
 from codegen.numeric import compile_scalar
@@ -168,31 +174,6 @@ class MonitorBlock:
         return f"MonitorBlock({len(self)} samples, {len(self.events)} event(s))"
 
 
-def _filter_plan(arrs: ARRSet, dt: float, tau: float | None, params, commute: bool):
-    """What batch evaluation with the filter compiles, for one sample time.
-
-    Returns ``(es, est, phis, samp, eps)``: the expression set, the filter, the new signals
-    of the derivative-free nonlinear terms, the signals with a sampling bound and the raw
-    input carrying each one's bound.
-    """
-    from bondgraph import evaluation as ev
-
-    max_order = max((k for a in arrs for (_, k) in ev._orders(a.residual)), default=0)
-    est = ev._estimator("filter", tau, None, max_order, dt, arrs.model)
-    gains = {k: est.noise_gain(k, dt) for k in range(0, max_order + 1)}
-    phis: dict[str, sp.Expr] = {}
-    lti = getattr(ev, "_lti_form", None)
-    if commute and lti is not None:
-        arrs, phis = lti(arrs)
-    bounded = {s.name for s in arrs.graph.of_type(ev._sensor_type()) if s.bound}
-    read = sorted({n for a in arrs for n in a.signals} - bounded)
-    needs = getattr(ev, "_needs_sampling", None)
-    samp = [n for n in read if needs is None or needs(n, phis, arrs)]
-    eps = ev.sampling_inputs(arrs, samp)
-    es = ev.compile_arrs(arrs, gains, params, None, sampling=samp)
-    return arrs, es, est, phis, samp, eps
-
-
 class Monitor:
     """Residuals, bounds, alarms and diagnosis of an ARR set, fed block by block.
 
@@ -278,21 +259,22 @@ class Monitor:
 
     # ------------------------------------------------------------------ compilation
     def _build(self, tau: float | None, commute: bool) -> None:
-        from bondgraph import evaluation as ev
-
         arrs = self.arrs
         if self.method == "exact":
-            max_order = max((k for a in arrs for (_, k) in ev._orders(a.residual)), default=0)
-            es = ev.compile_arrs(arrs, {k: 0.0 for k in range(1, max_order + 1)}, self.params)
+            # zero noise gains on derivatives: the exact ones carry no sensor error
+            es = compile_arrs(arrs, dict.fromkeys(range(1, 9), 0.0), self.params)
             if es.max_order > 1:
                 raise DataError(f"{arrs.model}: method 'exact' takes first derivatives only")
             self.tau = None
             self._es, self._phis, self._samp, self._eps = es, {}, [], {}
             self._est = None
+            self._plan = None
         else:
-            _, es, est, phis, samp, eps = _filter_plan(arrs, self.dt, tau, self.params, commute)
-            self._es, self._est, self._phis, self._samp, self._eps = es, est, phis, samp, eps
-            self.tau = est.tau
+            plan = filter_plan(arrs, self.dt, tau=tau, params=self.params, commute=commute)
+            self._plan = plan
+            self._es, self._est, self._phis = plan.exprset, plan.estimator, plan.phis
+            self._samp, self._eps = list(plan.sampled), plan.eps
+            self.tau = plan.estimator.tau
         es = self._es
         eps_names = set(self._eps.values())
         # the signals every block must carry: the raw ones, and those the new signals read
@@ -628,12 +610,10 @@ class Monitor:
     # ------------------------------------------------------------------ vector path
     def _vector_block(self, t: np.ndarray, vals: dict[str, np.ndarray]) -> dict[str, Any]:
         """A block of samples (the filters started, sample 2 passed) in numpy."""
-        from bondgraph import evaluation as ev
-
         n = t.shape[0]
         if self._phis:
             plain = {k: v for k, v in vals.items() if k not in self._phis}
-            vals = {**vals, **ev._phi_samples(self.arrs.model, self._phis, plain)}
+            vals = {**vals, **self._plan.phi_samples(plain)}
         m = self._order
         Ad, b0, b1 = self._coef
         p = Ad[0, 0]
