@@ -238,3 +238,24 @@ def test_events_are_json():
     for e in (Detected(1.0, ("ARR1",)), ev, Estimate(2.0, "i", 0.5, None, True)):
         back = json.loads(json.dumps(e.to_json()))
         assert back["event"] == e.kind and back["t"] == e.t
+
+
+def test_method_exact_with_the_derivatives_equals_batch():
+    bg = dc_motor_joint()
+    run = simulate(bg, 0.5, {"U": 24.0 * (1 + sp.sin(20 * t) / 4)}, 1000.0)
+    ev = bg.arrs().evaluate(run, method="exact")
+    mon = Monitor(bg.arrs(), dt=1e-3, method="exact", diagnose=False)
+    d = run.true_derivatives
+    data = _record(run)
+    parts = [
+        mon.update({k: v[a : a + 97] for k, v in data.items()},
+                   derivatives={s: d[s][a : a + 97] for s in ("i", "omega")})
+        for a in range(0, len(run.t), 97)
+    ]
+    for a in ev.names:
+        got = np.concatenate([p.residuals[a] for p in parts])
+        assert np.max(np.abs(got - ev.residuals[a])) <= TOL * (1 + ev.thresholds[a].max())
+        np.testing.assert_array_equal(np.concatenate([p.alarms[a] for p in parts]), ev.alarms[a])
+    mon.reset()
+    with pytest.raises(DataError, match="needs the derivative of 'i'"):
+        mon.update({k: v[:3] for k, v in data.items()})

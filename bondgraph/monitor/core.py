@@ -366,8 +366,9 @@ class Monitor:
                 k = k0 + j + 1 - off
                 what = "decreasing" if d[j] < 0 else "not uniform"
                 raise DataError(
-                    f"{model}: time stamps 't' are {what} at sample {k}: t = {prev[j + 1]!r} "
-                    f"after {prev[j]!r}, the sample time is {self.dt!r}"
+                    f"{model}: time stamps 't' are {what} at sample {k}: t = "
+                    f"{float(prev[j + 1])!r} after {float(prev[j])!r}, the sample time is "
+                    f"{self.dt!r}"
                 )
         vals = {}
         for name in self.signals:

@@ -334,8 +334,8 @@ def _first_bad(t: np.ndarray, block: Mapping[str, np.ndarray], signals, last: fl
             j = int(np.argmax(wrong)) + 1 - off
             if worst is None or j < worst[0]:
                 what = "decreasing" if d[j - 1 + off] <= 0 else "not uniform"
-                worst = (j, "t", f"time stamps {what}: t = {prev[j + off]!r} after "
-                         f"{prev[j + off - 1]!r}, the sample time is {dt!r}")
+                worst = (j, "t", f"time stamps {what}: t = {float(prev[j + off])!r} after "
+                         f"{float(prev[j + off - 1])!r}, the sample time is {dt!r}")
     return worst
 
 
