@@ -15,6 +15,10 @@ Subcommands (``scara-fdi --help`` lists them, ``scara-fdi COMMAND --help`` detai
     Inject the faults of the SPECs (:func:`parse_fault`) and diagnose the run.
 ``scara-fdi campaign [--runs N] [--seed S] [--honest] ...``
     A Monte-Carlo campaign (:mod:`robots.campaign`).
+``scara-fdi monitor [SPEC ...] [--speed 10x] [--no-plot] [--t-end T] ...``
+    Replay a simulated run (with the faults of the SPECs) through the online monitor
+    (:mod:`bondgraph.monitor`) in real time or faster, with a live view of the normalised
+    residuals and the verdict; events as JSON lines on stdout.
 
 The forms without a subcommand keep working exactly: ``scara-fdi --scenario NAME [--json]``
 and ``scara-fdi --fault SPEC [--fault SPEC ...] [--json]``, with ``--preset``,
@@ -44,6 +48,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, TextIO, TypeVar
 
+import numpy as np
+
 from bondgraph.cliutil import ArgumentParser, UsageError, report_error, run_command
 from bondgraph.errors import BondGraphError
 from bondgraph.faults import ActuatorFault, Fault, ParameterChange, SensorBias
@@ -59,6 +65,7 @@ __all__ = [
     "campaign_main",
     "format_expression",
     "main",
+    "monitor_main",
     "parse_fault",
     "scenario_json",
 ]
@@ -179,6 +186,28 @@ def _parser() -> argparse.ArgumentParser:
             "With --honest: the honest-plant study.",
         )
     )
+    mon = sub.add_parser(
+        "monitor",
+        help="replay a simulated fault run through the online monitor, live",
+        description="Simulate the drilling task with the faults of the SPECs (none: a "
+        "healthy run) and replay it through the online monitor (bondgraph.monitor) block "
+        "by block, in real time or --speed times faster, with a live view of |r|/a per ARR "
+        "and the verdict (--no-plot: headless). Events (detected, isolated/ambiguous/"
+        "unexplained, estimate) are printed as JSON lines on stdout. SPEC: " + _FAULT_HELP,
+        epilog="examples:\n"
+        f"  {_PROG} monitor bias:q2:0.001@6 --speed 10x\n"
+        f"  {_PROG} monitor actuator:U2:-3@6 --speed max --no-plot --t-end 7.5",
+        formatter_class=fmt,
+    )
+    mon.add_argument("specs", metavar="SPEC", nargs="*", type=parse_fault, help="a fault")
+    mon.add_argument("--speed", default="1x", type=parse_speed, metavar="Nx",
+                     help="replay speed: 1x (real time, default), 10x, ..., or max")
+    mon.add_argument("--no-plot", action="store_true", help="headless: no live view")
+    mon.add_argument("--t-end", type=float, default=None, metavar="T",
+                     help="end of the run in seconds (default: the whole task)")
+    mon.add_argument("--block", type=float, default=0.05, metavar="S",
+                     help="seconds of samples per update and frame (default 0.05)")
+    _job_options(mon, json=False, out=False)
     return p
 
 
@@ -333,6 +362,135 @@ class _Progress:
             self.stream.flush()
 
 
+def parse_speed(text: str) -> float | None:
+    """A replay speed: ``"10x"`` or ``"10"`` is 10, ``"realtime"`` 1, ``"max"`` None (no wait).
+
+    Examples
+    --------
+    >>> parse_speed("10x"), parse_speed("realtime"), parse_speed("max")
+    (10.0, 1.0, None)
+    """
+    t = text.strip().lower()
+    if t == "max":
+        return None
+    if t in ("realtime", "real-time"):
+        return 1.0
+    try:
+        v = float(t[:-1] if t.endswith("x") else t)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a speed (10x, realtime or max)")
+    return v
+
+
+class _LiveView:
+    """|r|/a of every ARR over the last seconds, and the verdict, in a matplotlib window."""
+
+    def __init__(self, names: Sequence[str], span: float = 3.0) -> None:
+        import matplotlib.pyplot as plt
+
+        self.plt = plt
+        self.names = list(names)
+        self.span = span
+        plt.ion()
+        self.fig, self.ax = plt.subplots(figsize=(9, 4.5))
+        self.ax.axhline(1.0, color="k", lw=0.8, ls="--")
+        self.ax.set_xlabel("t (s)")
+        self.ax.set_ylabel("|r| / a")
+        self.ax.set_yscale("log")
+        self.lines = {n: self.ax.plot([], [], lw=1, label=n)[0] for n in self.names}
+        self.ax.legend(ncol=6, fontsize=7, loc="upper left")
+        self.title = self.ax.set_title("monitoring: no alarm")
+        self.t: list[float] = []
+        self.q: dict[str, list[float]] = {n: [] for n in self.names}
+
+    def add(self, block, verdict: str | None) -> None:
+        keep = int(self.span / max(float(block.t[1] - block.t[0]), 1e-9)) \
+            if len(block) > 1 else 3000
+        self.t = (self.t + block.t.tolist())[-keep:]
+        for n in self.names:
+            a = np.maximum(block.thresholds[n], 1e-300)
+            self.q[n] = (self.q[n] + (np.abs(block.residuals[n]) / a).tolist())[-keep:]
+            self.lines[n].set_data(self.t, np.maximum(self.q[n], 1e-6))
+        self.ax.set_xlim(max(0.0, self.t[-1] - self.span), max(self.t[-1], self.span))
+        self.ax.set_ylim(1e-4, 1e2)
+        if verdict:
+            self.title.set_text(verdict)
+        self.plt.pause(0.001)
+
+    def close(self) -> None:
+        self.plt.ioff()
+        self.plt.show()
+
+
+def monitor_main(args: argparse.Namespace, err: TextIO | None = None,
+                 out: TextIO | None = None) -> int:
+    """Run ``scara-fdi monitor`` with parsed ``args``: a simulated run replayed live.
+
+    The run is simulated first (with the faults of ``args.specs``), then fed to
+    :class:`bondgraph.monitor.Monitor` in blocks of ``args.block`` seconds, each block
+    released when its last sample is due (``args.speed`` times real time; None: at once).
+    Events go to ``out`` as JSON lines, the summary to ``err``.
+
+    Examples
+    --------
+    >>> import io
+    >>> args = _parser().parse_args(["monitor", "--speed", "max", "--no-plot", "--t-end",
+    ...                              "0.05", "-q"])
+    >>> monitor_main(args, out=io.StringIO())
+    0
+    """
+    from bondgraph.monitor import Monitor
+    from bondgraph.monitor.events import Verdict
+
+    out = out or sys.stdout
+    if args.t_end is not None and not args.t_end > 0:
+        raise UsageError(f"--t-end must be positive, got {args.t_end}", f"{_PROG} monitor")
+    if not args.block > 0:
+        raise UsageError(f"--block must be positive, got {args.block}", f"{_PROG} monitor")
+    faults = list(args.specs or [])
+    progress = _Progress(6, err)
+    system = _build_system(args.preset, progress, args.payload)
+    what = ", ".join(map(_spec_text, faults)) or "no fault"
+    run = progress(f"simulating the task ({what})",
+                   lambda: system.run(faults, seed=args.seed, t_end=args.t_end))
+    mon = progress("compiling the monitor", lambda: Monitor(system.arrs, dt=1.0 / system.rate))
+    signals = run.signals()
+    n = len(run.t)
+    size = max(1, round(args.block * system.rate))
+    view = None if args.no_plot else _LiveView(mon.names)
+    verdict = None
+    start = time.perf_counter()
+
+    def replay() -> int:
+        nonlocal verdict
+        for a in range(0, n, size):
+            block = {"t": run.t[a : a + size], **{k: v[a : a + size] for k, v in
+                                                  signals.items()}}
+            if args.speed is not None:  # wait until the block's last sample is due
+                due = (float(block["t"][-1]) - float(run.t[0])) / args.speed
+                time.sleep(max(0.0, due - (time.perf_counter() - start)))
+            res = mon.update(block)
+            for e in res.events:
+                out.write(json.dumps(e.to_json(), allow_nan=False) + "\n")
+                out.flush()
+                if isinstance(e, Verdict):
+                    verdict = f"{e.status}: {', '.join(e.faults) or 'no candidate'} " \
+                              f"(alarm at {e.first_alarm_time:g} s)"
+            if view is not None and len(res):
+                view.add(res, verdict)
+        mon.flush()
+        return n
+
+    pace = "as fast as possible" if args.speed is None else f"at {args.speed:g}x real time"
+    progress(f"replaying {n} samples {pace}", replay)
+    progress.done()
+    if view is not None:
+        view.close()
+    return 0
+
+
 def _spec_text(f: Fault) -> str:
     return f"{f.target} {f.magnitude:+g} at {f.at:g} s"
 
@@ -481,7 +639,7 @@ def _job(args: argparse.Namespace) -> argparse.Namespace:
         opts = ", ".join("--" + k for k in given)
         raise UsageError(f"{opts}: give the options after the command {args.command!r}",
                          f"{_PROG} {args.command}")
-    if args.command == "campaign":
+    if args.command in ("campaign", "monitor"):
         return args
     job = argparse.Namespace(**{k: getattr(args, k, v) for k, v in _LEGACY.items()})
     job.command = "run"
@@ -518,6 +676,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         job = _job(args)
         if job.command == "campaign":
             return campaign_main(job)
+        if job.command == "monitor":
+            return monitor_main(job, None if job.quiet else err, out)
         stream = None if job.quiet else err
         if job.command == "one":
             return _run_one(job, stream, out)
