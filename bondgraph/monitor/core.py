@@ -309,6 +309,8 @@ class Monitor:
                 len(self._channels) + 1, Ad, b0, b1, self._est.tau,
                 [len(es.signals[n]) - 1 for n in self._channels] + [0],
             )
+        m = len(self.names)
+        self._alarm_cols = (1 + 4 * m, 1 + 5 * m)  # the alarms' columns in a row
         idx = {n: i for i, n in enumerate(self._exprs)}
         self._iout = [
             (idx[f"r_{a}"], idx[f"lo_{a}"], idx[f"hi_{a}"], idx[f"a_{a}"]) for a in self.names
@@ -436,8 +438,9 @@ class Monitor:
         >>> mon.update({"t": [0.0, 1e-3], "U": 24.0, "i": [0.0, 0.0], "omega": 0.0}).t
         array([0.])
         """
-        t0 = block.get("t") if isinstance(block, Mapping) else None
-        if derivatives is None and isinstance(t0, (float, int)) and not isinstance(t0, bool):
+        t0 = block.get("t") if type(block) is dict or isinstance(block, Mapping) else None
+        scalar = type(t0) is float or (isinstance(t0, (int, float)) and not isinstance(t0, bool))
+        if derivatives is None and scalar:
             return self.step(t0, block)  # one sample as floats: the fast path
         return self._update(block, derivatives)
 
@@ -727,7 +730,13 @@ class Monitor:
 
     def _emit(self, rows: list[tuple]) -> MonitorBlock:
         out = MonitorBlock(self.names, rows, [])
-        if rows and (self._detected is None or (self.diagnose and not self._final)):
+        if not rows:
+            return out
+        if self._detected is None:
+            lo, hi = self._alarm_cols
+            if any(any(row[lo:hi]) for row in rows):
+                self._events_of(out)
+        elif self.diagnose and not self._final and self.samples - 1 >= self._next_run:
             self._events_of(out)
         return out
 
@@ -774,6 +783,7 @@ class Monitor:
     def _reset_diagnosis(self) -> None:
         self._buf: np.ndarray | None = None
         self._buf_n = 0
+        self._chunk: list[tuple] = []
         self._detected: float | None = None
         self._k_alarm = -1
         self._next_run = -1
@@ -784,8 +794,26 @@ class Monitor:
         """Keep the block's samples in the ring buffer (for the diagnosis only)."""
         if not self.diagnose:
             return
+        self._flush_chunk()
         L = self._buf_len
-        rows = np.column_stack([t, *(vals[s] for s in self.signals)])[-L:]
+        self._put(np.column_stack([t[-L:], *(vals[s][-L:] for s in self.signals)]), len(t))
+
+    def _record_one(self, t: float, vals: dict[str, float]) -> None:
+        """One sample: kept in a short list, moved into the ring buffer 256 at a time."""
+        self._chunk.append((t, *[vals[s] for s in self.signals]))
+        if len(self._chunk) >= 256:
+            self._flush_chunk()
+
+    def _flush_chunk(self) -> None:
+        if not self._chunk:
+            return
+        rows = np.array(self._chunk, dtype=float)
+        self._chunk = []
+        self._put(rows, rows.shape[0])
+
+    def _put(self, rows: np.ndarray, count: int) -> None:
+        L = self._buf_len
+        rows = rows[-L:]
         if self._buf is None:
             self._buf = np.empty((L, rows.shape[1]))
         pos = self._buf_n % L
@@ -794,16 +822,10 @@ class Monitor:
         self._buf[pos : pos + first] = rows[:first]
         if k > first:
             self._buf[: k - first] = rows[first:]
-        self._buf_n += t.shape[0]
-
-    def _record_one(self, t: float, vals: dict[str, float]) -> None:
-        L = self._buf_len
-        if self._buf is None:
-            self._buf = np.empty((L, 1 + len(self.signals)))
-        self._buf[self._buf_n % L] = (t, *(vals[s] for s in self.signals))
-        self._buf_n += 1
+        self._buf_n += count
 
     def _recent(self, count: int) -> np.ndarray:
+        self._flush_chunk()
         L = self._buf_len
         count = min(count, self._buf_n, L)
         end = self._buf_n % L
