@@ -57,6 +57,19 @@ def _check(out, ev) -> None:
         assert np.array_equal(got, ev.alarms[a]), a
 
 
+def _timed(mon: Monitor, feeds: list[dict], reps: int, ev) -> float:
+    """Median time of streaming ``feeds`` from a reset; the last result checked."""
+    times = []
+    for _ in range(reps):
+        mon.reset()
+        t0 = time.perf_counter()
+        out = [mon.update(b) for b in feeds]
+        out.append(mon.flush())
+        times.append(time.perf_counter() - t0)
+    _check(out, ev)
+    return statistics.median(times)
+
+
 def run_all() -> list[str]:
     t_start = time.perf_counter()
     bg = dc_motor_joint()
@@ -74,26 +87,9 @@ def run_all() -> list[str]:
 
     mon = Monitor(arrs, dt=1e-3)
     rows = [{k: float(v[j]) for k, v in data.items()} for j in range(n)]
-    one = []
-    for _ in range(3):
-        mon.reset()
-        t0 = time.perf_counter()
-        out = [mon.update(r) for r in rows]
-        out.append(mon.flush())
-        one.append(time.perf_counter() - t0)
-    _check(out, ev)
-    t1 = statistics.median(one)
-
+    t1 = _timed(mon, rows, 3, ev)
     blocks = [{k: v[a : a + 1000] for k, v in data.items()} for a in range(0, n, 1000)]
-    thousand = []
-    for _ in range(5):
-        mon.reset()
-        t0 = time.perf_counter()
-        out = [mon.update(b) for b in blocks]
-        out.append(mon.flush())
-        thousand.append(time.perf_counter() - t0)
-    _check(out, ev)
-    tk = statistics.median(thousand)
+    tk = _timed(mon, blocks, 5, ev)
 
     # memory over 10^7 samples: the record again and again, time stamps continuing
     mon.reset()
