@@ -46,14 +46,12 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 import sympy as sp
 from scipy.signal import lfilter
-from sympy.printing.pycode import PythonCodePrinter
 
 from bondgraph.arr import ARRSet
 from bondgraph.elements import t as time_symbol
@@ -65,113 +63,16 @@ from bondgraph.evaluation import (
     compile_arrs,
     filter_plan,
 )
+from bondgraph.monitor.block import MonitorBlock, Persistence
 from bondgraph.monitor.events import Detected, Estimate, Verdict
+from bondgraph.monitor.ring import SampleRing
+from bondgraph.monitor.scalar import FLOOR, generate_filter_step, generate_sample, phi_function
 from codegen.filters import UNIFORM_RTOL, svf_output_weights
 from codegen.numeric import compile_scalar
 
 __all__ = ["Monitor", "MonitorBlock", "Persistence"]
 
-_FLOOR = 64 * np.finfo(float).eps  # the rounding floor of a sampling bound, per unit of |y|
 _VECTOR_MIN = 8  # shorter blocks go sample by sample
-_T = time_symbol
-
-
-@dataclass(frozen=True)
-class Persistence:
-    """Alarm persistence: an alarm needs ``k`` raw alarms among the last ``n`` samples.
-
-    A trade of delay against false alarms: an isolated excursion (a noise spike beyond
-    the bounds, one sample of a transient the model does not hold) is not reported, at
-    the cost of up to ``k - 1`` samples of delay on a real fault (more when the fault's
-    residual hovers at the bound).  ``Persistence(1, 1)`` is the raw rule.
-
-    Examples
-    --------
-    >>> Persistence(3, 5).k
-    3
-    """
-
-    k: int
-    n: int
-
-    def __post_init__(self) -> None:
-        if not (isinstance(self.k, int) and isinstance(self.n, int) and 1 <= self.k <= self.n):
-            raise DataError(f"persistence needs 1 <= k <= n, got k = {self.k}, n = {self.n}")
-
-
-class MonitorBlock:
-    """The monitor's output for the samples an update released.
-
-    Attributes
-    ----------
-    names : tuple of str
-        The ARRs.
-    t : ndarray
-    residuals, lower, upper, thresholds : dict of str to ndarray
-    alarms : dict of str to ndarray of bool
-        After persistence, when it is on (``raw_alarms``: the rule on each sample alone).
-    events : list
-        The events emitted during the update.
-
-    Examples
-    --------
-    >>> b = MonitorBlock(("r",), [(0.0, 1.0, -2.0, 2.0, 2.0, False, False)], [])
-    >>> len(b), b.residuals["r"].tolist()
-    (1, [1.0])
-    """
-
-    def __init__(self, names: tuple[str, ...], rows, events: list, columns=None) -> None:
-        self.names = names
-        self.events = events
-        self._rows = rows
-        self._cols: dict[str, Any] | None = columns
-
-    def _columns(self) -> dict[str, Any]:
-        if self._cols is None:
-            m = len(self.names)
-            arr = np.array(self._rows, dtype=float).reshape(len(self._rows), 1 + 6 * m)
-            cols: dict[str, Any] = {"t": arr[:, 0]}
-            for q, key in enumerate(("r", "lo", "hi", "a", "alarm", "raw")):
-                part = arr[:, 1 + q * m : 1 + (q + 1) * m]
-                if key in ("alarm", "raw"):
-                    part = part.astype(bool)
-                cols[key] = {n: part[:, j].copy() for j, n in enumerate(self.names)}
-            self._cols = cols
-        return self._cols
-
-    def __len__(self) -> int:
-        return len(self._rows) if self._cols is None else len(self._cols["t"])
-
-    @property
-    def t(self) -> np.ndarray:
-        return self._columns()["t"]
-
-    @property
-    def residuals(self) -> dict[str, np.ndarray]:
-        return self._columns()["r"]
-
-    @property
-    def lower(self) -> dict[str, np.ndarray]:
-        return self._columns()["lo"]
-
-    @property
-    def upper(self) -> dict[str, np.ndarray]:
-        return self._columns()["hi"]
-
-    @property
-    def thresholds(self) -> dict[str, np.ndarray]:
-        return self._columns()["a"]
-
-    @property
-    def alarms(self) -> dict[str, np.ndarray]:
-        return self._columns()["alarm"]
-
-    @property
-    def raw_alarms(self) -> dict[str, np.ndarray]:
-        return self._columns()["raw"]
-
-    def __repr__(self) -> str:
-        return f"MonitorBlock({len(self)} samples, {len(self.events)} event(s))"
 
 
 class Monitor:
@@ -280,7 +181,7 @@ class Monitor:
         # the signals every block must carry: the raw ones, and those the new signals read
         needed = {n for n in es.signals if n not in eps_names and n not in self._phis}
         for expr in self._phis.values():
-            needed |= {str(f.func) for f in expr.atoms(sp.Function) if f.args == (_T,)}
+            needed |= {str(f.func) for f in expr.atoms(sp.Function) if f.args == (time_symbol,)}
         #: the signals every block must carry
         self.signals = tuple(sorted(needed))
         # raw channels: every signal of the set but the sampling bounds, in the set's order
@@ -295,7 +196,7 @@ class Monitor:
             [*self._syms, *self._eps_syms],
         )
         self._phi_scalar = {
-            name: _phi_function(expr) for name, expr in self._phis.items()
+            name: phi_function(expr) for name, expr in self._phis.items()
         }
         if self._est is not None:
             Ad, b0, b1 = self._est.coefficients(self.dt)
@@ -305,7 +206,7 @@ class Monitor:
                 [float(w) for w in svf_output_weights(self._order, k)]
                 for k in range(self._order)
             ]
-            self._step = _generate_filter_step(
+            self._step = generate_filter_step(
                 len(self._channels) + 1, Ad, b0, b1, self._est.tau,
                 [len(es.signals[n]) - 1 for n in self._channels] + [0],
             )
@@ -316,7 +217,7 @@ class Monitor:
             (idx[f"r_{a}"], idx[f"lo_{a}"], idx[f"hi_{a}"], idx[f"a_{a}"]) for a in self.names
         ]
         if self._est is not None:
-            self._fast = _generate_sample(self, subs)
+            self._fast = generate_sample(self, subs)
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
@@ -571,7 +472,7 @@ class Monitor:
             if ay > st[b + 3]:
                 st[b + 3] = ay
             eps = SAMPLING_SAFETY * st[b + 2] / 8.0
-            out.append(eps if eps > _FLOOR * st[b + 3] else 0.0)
+            out.append(eps if eps > FLOOR * st[b + 3] else 0.0)
         return out
 
     def _row(self, t: float, feed: list[float], eps: list[float]) -> tuple:
@@ -665,7 +566,7 @@ class Monitor:
             ay[:, 0] = np.maximum(ay[:, 0], st[:, 3])
             ay = np.maximum.accumulate(ay, axis=1)
             eps = SAMPLING_SAFETY * mx / 8.0
-            eps = np.where(eps > _FLOOR * ay, eps, 0.0)
+            eps = np.where(eps > FLOOR * ay, eps, 0.0)
             for i, sym in enumerate(self._eps_syms):
                 feed[sym.name] = eps[i]
             st = np.column_stack([y_ext[:, -2], y_ext[:, -1], mx[:, -1], ay[:, -1]])
@@ -781,9 +682,7 @@ class Monitor:
         return float((off[-1] + 1) * self.dt) if off.size else self.dt
 
     def _reset_diagnosis(self) -> None:
-        self._buf: np.ndarray | None = None
-        self._buf_n = 0
-        self._chunk: list[tuple] = []
+        self._ring = SampleRing(self._buf_len)
         self._detected: float | None = None
         self._k_alarm = -1
         self._next_run = -1
@@ -792,44 +691,11 @@ class Monitor:
 
     def _record(self, t: np.ndarray, vals: dict[str, np.ndarray]) -> None:
         """Keep the block's samples in the ring buffer (for the diagnosis only)."""
-        if not self.diagnose:
-            return
-        self._flush_chunk()
-        L = self._buf_len
-        self._put(np.column_stack([t[-L:], *(vals[s][-L:] for s in self.signals)]), len(t))
+        if self.diagnose:
+            self._ring.put(t, [vals[s] for s in self.signals])
 
     def _record_one(self, t: float, vals: dict[str, float]) -> None:
-        """One sample: kept in a short list, moved into the ring buffer 256 at a time."""
-        self._chunk.append((t, *[vals[s] for s in self.signals]))
-        if len(self._chunk) >= 256:
-            self._flush_chunk()
-
-    def _flush_chunk(self) -> None:
-        if not self._chunk:
-            return
-        rows = np.array(self._chunk, dtype=float)
-        self._chunk = []
-        self._put(rows, rows.shape[0])
-
-    def _put(self, rows: np.ndarray, count: int) -> None:
-        L = self._buf_len
-        rows = rows[-L:]
-        if self._buf is None:
-            self._buf = np.empty((L, rows.shape[1]))
-        pos = self._buf_n % L
-        k = rows.shape[0]
-        first = min(k, L - pos)
-        self._buf[pos : pos + first] = rows[:first]
-        if k > first:
-            self._buf[: k - first] = rows[first:]
-        self._buf_n += count
-
-    def _recent(self, count: int) -> np.ndarray:
-        self._flush_chunk()
-        L = self._buf_len
-        count = min(count, self._buf_n, L)
-        end = self._buf_n % L
-        return self._buf[np.arange(end - count, end) % L]
+        self._ring.put_one((t, *[vals[s] for s in self.signals]))
 
     def _first_alarm(self, block: MonitorBlock) -> int | None:
         if block._cols is None:
@@ -873,7 +739,7 @@ class Monitor:
         first = max(0, self._k_alarm - round(self.history / self.dt))
         span = self.samples - first
         self._final = span >= self._buf_len
-        rows = self._recent(span)
+        rows = self._ring.recent(span)
         data = {"t": rows[:, 0], **{s: rows[:, j + 1] for j, s in enumerate(self.signals)}}
         d = self._diagnoser(data)
         t_now = float(rows[-1, 0])
@@ -922,137 +788,3 @@ class Monitor:
             f"Monitor({self.arrs.model}, {len(self.names)} ARR(s), dt = {self.dt:g} s, "
             f"method {self.method!r}, {self.samples} samples)"
         )
-
-
-def _phi_function(expr: sp.Expr) -> Callable[[dict[str, float]], float]:
-    """A new signal of the derivative-free nonlinear terms, on one sample's values."""
-    atoms = sorted({f for f in expr.atoms(sp.Function) if f.args == (_T,)},
-                   key=str)
-    syms = [sp.Symbol(f"_y{i}") for i in range(len(atoms))]
-    f = compile_scalar([expr.xreplace(dict(zip(atoms, syms, strict=True)))], syms)
-    names = [str(a.func) for a in atoms]
-
-    def value(vals: dict[str, float]) -> float:
-        return float(f(*[vals[n] for n in names])[0])
-
-    return value
-
-
-def _generate_sample(mon: Monitor, subs) -> Callable[..., tuple]:
-    """One sample after the start (sample 2 on) as one straight-line Python function.
-
-    ``f(S, E, C, t, *raw)``: the filters' update (:func:`_generate_filter_step`'s lines),
-    the sampling bounds' update (``E``, as :meth:`Monitor._eps_update`), the expressions
-    (common subexpressions once), the start-up term (``C``: the static bounds) and the
-    alarm rule; returns the row of :class:`MonitorBlock`.  The same arithmetic as the
-    general path, without a function call or a list per step.
-    """
-    es = mon._es
-    Ad, b0, b1 = mon._coef
-    orders = [len(es.signals[n]) - 1 for n in mon._channels] + [0]
-    r = repr
-    args = [f"y{c}" for c in range(len(mon._channels))]
-    lines = [f"def _sample(S, E, C, t, {', '.join(args)}):"]
-    lines += _filter_lines(len(mon._channels) + 1, Ad, b0, b1, mon._est.tau, orders, args)
-    for i, name in enumerate(mon._samp):
-        b = 4 * i
-        y = args[mon._channels.index(name)]
-        lines += [
-            f"    d2 = abs({y} - 2 * E[{b + 1}] + E[{b}])",
-            f"    if d2 > E[{b + 2}]:",
-            f"        E[{b + 2}] = d2",
-            f"    E[{b}] = E[{b + 1}]",
-            f"    E[{b + 1}] = {y}",
-            f"    ay = abs({y})",
-            f"    if ay > E[{b + 3}]:",
-            f"        E[{b + 3}] = ay",
-            f"    e{i} = {r(float(SAMPLING_SAFETY))} * E[{b + 2}] / 8.0",
-            f"    if not e{i} > {r(float(_FLOOR))} * E[{b + 3}]:",
-            f"        e{i} = 0.0",
-        ]
-    local: dict[sp.Symbol, sp.Symbol] = {}
-    c = 0
-    for ci, name in enumerate(mon._channels):
-        for k, sym in enumerate(es.signals[name]):
-            local[sym] = sp.Symbol(f"o{ci}_{k}")
-            c += 1
-    for i, sym in enumerate(mon._eps_syms):
-        local[sym] = sp.Symbol(f"e{i}")
-    exprs = [es.expressions[n].xreplace(subs).xreplace(local) for n in mon._exprs]
-    printer = PythonCodePrinter({"fully_qualified_modules": True})
-    steps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_c"))
-    lines += [f"    {s} = {printer.doprint(e)}" for s, e in steps]
-    lines += [f"    v{i} = {printer.doprint(e)}" for i, e in enumerate(reduced)]
-    step_out = f"o{len(mon._channels)}_0"
-    lines.append(f"    phi = 1.0 - {step_out}")
-    cols: list[list[str]] = [[], [], [], [], []]
-    for j, (ir, ilo, ihi, ia) in enumerate(mon._iout):
-        lines += [
-            f"    x = C[{j}] * phi",
-            f"    lo{j} = v{ilo} - x",
-            f"    hi{j} = v{ihi} + x",
-            f"    a{j} = v{ia} + x",
-            f"    tol = {r(float(ALARM_RTOL))} * max(abs(lo{j}), abs(hi{j}))",
-            f"    al{j} = v{ir} < lo{j} - tol or v{ir} > hi{j} + tol",
-        ]
-        for q, name in enumerate((f"v{ir}", f"lo{j}", f"hi{j}", f"a{j}", f"al{j}")):
-            cols[q].append(name)
-    out = ["t", *(x for col in cols for x in col), *cols[4]]
-    lines.append(f"    return ({', '.join(out)})")
-    namespace: dict[str, Any] = {"math": math}
-    exec(compile("\n".join(lines), "<bondgraph.monitor.sample>", "exec"), namespace)
-    return namespace["_sample"]
-
-
-def _filter_lines(
-    channels: int, Ad: np.ndarray, b0: np.ndarray, b1: np.ndarray, tau: float,
-    orders: Sequence[int], args: Sequence[str],
-) -> list[str]:
-    """The lines of the filters' update on one sample; the step's raw value is 1."""
-    m = Ad.shape[0]
-    r = repr
-    lines = []
-    for c in range(channels):
-        base = c * (m + 1)
-        y = args[c] if c < channels - 1 else "1.0"
-        lines.append(f"    y = {y}; yp = S[{base + m}]")
-        lines += [f"    x{j} = S[{base + j}]" for j in range(m)]
-        for j in range(m):
-            f = f"{r(float(b0[j]))} * yp + {r(float(b1[j]))} * y"
-            for q in range(j):
-                f = f"({f}) + {r(float(Ad[j, q]))} * x{q}"
-            lines.append(f"    n{j} = ({f}) + {r(float(Ad[0, 0]))} * x{j}")
-        lines += [f"    S[{base + j}] = n{j}" for j in range(m)]
-        lines.append(f"    S[{base + m}] = y")
-        for k in range(orders[c] + 1):
-            w = svf_output_weights(m, k)
-            acc = "0.0"
-            for j in range(m):
-                if w[j] != 0.0:
-                    acc = f"({acc} + {r(float(w[j]))} * n{j})"
-            if k:
-                acc = f"{acc} * {r(1.0 / tau**k)}"
-            lines.append(f"    o{c}_{k} = {acc}")
-    return lines
-
-
-def _generate_filter_step(
-    channels: int, Ad: np.ndarray, b0: np.ndarray, b1: np.ndarray, tau: float,
-    orders: Sequence[int],
-) -> Callable[[list[float], list[float]], list[float]]:
-    """The filters' update on one sample as straight-line Python (no numpy overhead).
-
-    ``f(S, Y)``: the state ``S`` holds, per channel, the ``n`` lag states and the previous
-    raw sample, ``Y`` the raw samples; the last channel is the unit step behind the
-    start-up term.  The arithmetic is the batch filter's, in the same order:
-    ``x_j = (b0_j y_prev + b1_j y + sum_{m<j} Ad_jm x_m) + p x_j``.  Returns every
-    channel's outputs ``s^k F y`` (k up to its order), then the step's order-0 output.
-    """
-    args = [f"Y[{c}]" for c in range(channels - 1)]
-    lines = ["def _filter_step(S, Y):"]
-    lines += _filter_lines(channels, Ad, b0, b1, tau, orders, args)
-    outs = [f"o{c}_{k}" for c in range(channels) for k in range(orders[c] + 1)]
-    lines.append(f"    return [{', '.join(outs)}]")
-    namespace: dict[str, Any] = {}
-    exec(compile("\n".join(lines), "<bondgraph.monitor.filter_step>", "exec"), namespace)
-    return namespace["_filter_step"]
