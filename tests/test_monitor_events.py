@@ -119,3 +119,23 @@ def test_scara_events_match_batch_diagnosis(scara, fault, isolated):
     if isolated:
         assert est.bound is not None and est.bound[0] <= fault.magnitude <= est.bound[1]
     assert np.isfinite(est.estimate)
+
+
+def test_blocks_longer_than_the_window():
+    """Blocks of 2000 samples, longer than the 1.31 s buffer: the diagnosis still reads the
+    last samples in order (the buffer once wrote a long block at the wrong place)."""
+    fault = DC_FAULTS[0]
+    bg = dc_motor_joint()
+    run = simulate(bg, 3.0, {"U": 24.0 * (1 + sp.sin(3 * t) / 4)}, 1000.0, faults=[fault],
+                   seed=1)
+    data = {"t": run.t, **run.signals()}
+    mon = Monitor(bg.arrs(), dt=1e-3)
+    assert mon.window * 1000 < 2000
+    events = stream(mon, data, 2000)
+    last, _ = check_events(bg.arrs(), data, fault, events, rel=1e-3)
+    # the verdict's window starts `history` before the alarm (the onset inside it), and
+    # the final estimate came at the end of the last block
+    alarm = next(e.t for e in events if isinstance(e, Detected))
+    assert last.window[0] == pytest.approx(alarm - mon.history, abs=1e-9)
+    assert last.window[1] - last.window[0] <= mon.window + 1e-9
+    assert [e.t for e in events if isinstance(e, Estimate)][-1] == data["t"][-1]

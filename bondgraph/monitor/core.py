@@ -737,12 +737,14 @@ class Monitor:
                 **self._diag_options,
             )
         first = max(0, self._k_alarm - round(self.history / self.dt))
-        span = self.samples - first
-        self._final = span >= self._buf_len
-        rows = self._ring.recent(span)
+        # the window from alarm - history on, at most `window` long (it may end inside the
+        # block just received: the ring holds the samples of that block too)
+        stop = min(self.samples, first + self._buf_len)
+        self._final = self.samples - first >= self._buf_len
+        rows = self._ring.slice(first, stop)
         data = {"t": rows[:, 0], **{s: rows[:, j + 1] for j, s in enumerate(self.signals)}}
         d = self._diagnoser(data)
-        t_now = float(rows[-1, 0])
+        t_now = float(block.t[-1]) if len(block) else float(rows[-1, 0])
         cands = tuple(c.to_json() for c in d.consistent)
         status = "unexplained" if d.status == "healthy" else d.status
         new = self._verdict is None or (self._verdict.status, self._verdict.faults) != (
@@ -751,7 +753,7 @@ class Monitor:
         if new:
             self._verdict = Verdict(
                 status, t_now, d.first_alarm_time, d.onset_estimate,
-                (float(rows[0, 0]), t_now), cands,
+                (float(rows[0, 0]), float(rows[-1, 0])), cands,
             )
             block.events.append(self._verdict)
         best = d.best
