@@ -758,7 +758,7 @@ def filter_plan(
     (0.01, ('U', 'i', 'omega'), 'eps_U')
     """
     max_order = max((k for a in arrs for (_, k) in _orders(a.residual)), default=0)
-    est = _estimator("filter", tau, None, max_order, dt, arrs.model)
+    est = derivative_estimator("filter", tau, None, max_order, dt, arrs.model)
     gains = {k: est.noise_gain(k, dt) for k in range(0, max_order + 1)}
     phis: dict[str, sp.Expr] = {}
     if commute:
