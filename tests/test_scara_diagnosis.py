@@ -34,8 +34,8 @@ def _diagnose(system, fault):
         # derivative is its signature, and no other hypothesis makes it
         (SensorBias("q2", 1e-3, at=6.0), "q2"),
         (SensorBias("q2", 1e-4, at=6.0), "q2"),
-        # the controller of joint 1 jumps with the biased encoder: ARR1 fires for a few
-        # samples though it does not read q1 (the filter reads the jump as a ramp)
+        # likewise ARR5 = dq1/dt - omega1/N1 alone (80 alarm samples, measured); the
+        # controller's jump with the biased encoder stays inside ARR1's band
         (SensorBias("q1", 1e-3, at=3.0), "q1"),
         # omega2 enters ARR6 (-b/N2) and ARR10 (through fm2 and the Coriolis terms)
         (SensorBias("omega2", 0.05, at=6.0), "omega2"),
