@@ -35,7 +35,7 @@ Examples
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -79,10 +79,12 @@ __all__ = [
     "MIN_TAU_SAMPLES",
     "ROUNDING_RTOL",
     "TAU_SAMPLES",
+    "DerivedSignal",
     "Evaluation",
     "compile_arrs",
     "default_tau",
     "derivative_estimator",
+    "derived_signals",
     "evaluate",
     "evaluate_expressions",
     "exceeds",
@@ -225,6 +227,157 @@ class Evaluation:
         )
 
 
+@dataclass(frozen=True)
+class DerivedSignal:
+    """Signals of the ARRs computed numerically from the filtered signals (the hook).
+
+    An element of the graph may leave in its ARRs placeholder signals ``names`` (say the
+    port forces of a rigid arm, :class:`robots.rigid_body.NumericIField`) that no sensor
+    measures: the element's ``derived_signals()`` returns one of these per group.  Before
+    the compiled residuals run, the evaluation computes the ``inputs`` (expressions of the
+    measured signals and their derivatives, linear in them) on the filtered signals, with
+    the same derivative estimator as the ARRs, and their error bounds ``zeta`` (the sensor
+    bounds times the estimator's noise gains, plus the interpolation bounds of exact
+    signals), then calls ``function(values, zetas)`` with two ``(n, len(inputs))`` arrays.
+    It returns ``(value, deviation)``, two ``(n, len(names))`` arrays: the placeholders'
+    samples and a bound of their error (uncertain parameters and sensors), which enters
+    every bound of an ARR as ``|dr/d placeholder| deviation``.  The placeholders go to
+    the compiled set as they are (not filtered again): the residual is the relation
+    applied to the filtered signals, as for every ARR whose nonlinear terms hold
+    derivatives (``commute`` does not apply to them).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> x = sp.Function("x")(t_sym)
+    >>> d = DerivedSignal(("y",), (x,), lambda v, z: (2 * v, 2 * z))
+    >>> d.function(np.ones((3, 1)), np.zeros((3, 1)))[0].ravel().tolist()
+    [2.0, 2.0, 2.0]
+    """
+
+    names: tuple[str, ...]
+    inputs: tuple[sp.Expr, ...]
+    function: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+    owner: str = ""
+
+    @property
+    def deviations(self) -> tuple[str, ...]:
+        """The raw inputs carrying the deviation bounds: ``<name>_dev``."""
+        return tuple(f"{n}_dev" for n in self.names)
+
+
+def derived_signals(arrs: ARRSet) -> list[DerivedSignal]:
+    """The derived signals the ARRs read, from the graph's elements' ``derived_signals()``.
+
+    Examples
+    --------
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
+    >>> derived_signals(dc_motor_joint().arrs())
+    []
+    """
+    read = {n for a in arrs for n in a.signals}
+    out = []
+    for el in arrs.graph.elements.values():
+        hook = getattr(el, "derived_signals", None)
+        if hook is None:
+            continue
+        out.extend(d for d in hook() if read & set(d.names))
+    return out
+
+
+def _derived_samples(
+    arrs: ARRSet,
+    t: np.ndarray,
+    signals: Mapping[str, np.ndarray],
+    est,
+    gains: Mapping[int, float],
+    samp: Mapping[str, np.ndarray | float],
+    derived: Sequence[DerivedSignal],
+    exact: Mapping[str, np.ndarray] | None = None,
+) -> dict[str, np.ndarray]:
+    """The samples of the derived signals and of their deviation bounds (see DerivedSignal).
+
+    ``est`` None: method ``"exact"``, the inputs from the data and its ``exact``
+    derivatives.
+    """
+    values: dict[sp.Symbol, float] = {}
+    for a in arrs:
+        values.update(a.values)
+    nums = {k: sp.Float(v) for k, v in values.items() if not isinstance(v, Uncertain)}
+    bounds = {s.name: s.bound for s in arrs.graph.of_type(_sensor_type()) if s.bound}
+    out: dict[str, np.ndarray] = {}
+    n = t.shape[0]
+    for d in derived:
+        inputs = [sp.sympify(e).xreplace(nums) for e in d.inputs]
+        exprs = {f"in{k}": e for k, e in enumerate(inputs)}
+        plain, sigs = _sampled_symbols(exprs, {str(s) for s in values})
+        for sname in sigs:
+            if sname not in signals:
+                raise DataError(
+                    f"{arrs.model}: signal {sname!r} (read by {d.owner or d.names[0]}) is "
+                    "missing from the data"
+                )
+        es_in = ExpressionSet(f"{arrs.model}_derived", plain, sigs, {})
+        raw = {s: signals[s] for s in sigs}
+        if est is None:
+            feed = {}
+            for sname, syms in sigs.items():
+                feed[syms[0].name] = raw[sname]
+                for k, sym in enumerate(syms[1:], start=1):
+                    if k > 1 or exact is None or sname not in exact:
+                        raise DataError(
+                            f"{arrs.model}: method 'exact' needs derivative {k} of {sname!r}"
+                        )
+                    feed[sym.name] = np.asarray(exact[sname], dtype=float)
+        elif isinstance(est, StateVariableFilter):
+            feed = compile_raw(es_in, est).filtered(check_time(t), raw)
+        else:
+            feed = filtered_signals(es_in, t, raw, est)
+        res = es_in.compile()(feed)
+        vals = np.column_stack([np.broadcast_to(np.asarray(res[k], float), (n,)) for k in exprs])
+        # the inputs' error bounds: sum over their signals |coefficient| gain (bound + eps)
+        zetas = np.zeros_like(vals)
+        for k, e in enumerate(inputs):
+            for (sig, order), atom in signal_atoms(e).items():
+                c = real_diff(e, atom)
+                if signal_atoms(c):
+                    raise DataError(
+                        f"{arrs.model}: input {e} of derived signal {d.names[0]!r} is not "
+                        f"linear in {sig!r}"
+                    )
+                gain = gains.get(order, 1.0 if order == 0 else 0.0)
+                err = bounds.get(sig, 0.0) + np.asarray(samp.get(sig, 0.0), dtype=float)
+                zetas[:, k] += abs(float(c)) * gain * err
+        value, dev = d.function(vals, zetas)
+        for j, name in enumerate(d.names):
+            out[name] = np.ascontiguousarray(value[:, j], dtype=float)
+            out[d.deviations[j]] = np.ascontiguousarray(dev[:, j], dtype=float)
+    return out
+
+
+def _derived_term(arrs: ARRSet, arr, derived: Mapping[str, str]):
+    """``sum_d |dr/dd| dev_d(t)`` over the derived signals ``d`` the ARR reads."""
+    params = arrs.graph.parameters()
+    term = sp.S.Zero
+    for (sig, k), atom in sorted(signal_atoms(arr.residual).items()):
+        if sig not in derived:
+            continue
+        if k:
+            raise DataError(f"{arrs.model}: {arr.name} reads a derivative of {sig!r}")
+        g = real_diff(arr.residual, atom)
+        if signal_atoms(g):
+            coeff = positive_abs(g, _POSITIVE)
+        else:
+            unc = sorted((s for s in g.free_symbols if isinstance(params.get(s), Uncertain)),
+                         key=str)
+            fixed = {s: sp.Float(arr.values[s]) for s in g.free_symbols - set(unc)}
+            box = {s: params[s].interval for s in unc}
+            lo, hi, _ = range_of(g.xreplace(fixed), unc, box, f"{arrs.model}: {arr.name}")
+            coeff = sp.Float(max(abs(lo), abs(hi)))
+        term += sp.Function(derived[sig])(t_sym) * coeff
+    return term
+
+
 def derivative_estimator(
     method: str, tau: float | None, window: int | None, max_order: int, dt: float, model: str
 ) -> StateVariableFilter | SavitzkyGolay | FiniteDifference:
@@ -264,6 +417,7 @@ def compile_arrs(
     params: Mapping[str, float] | None = None,
     extra: Mapping[str, sp.Expr] | None = None,
     sampling: Sequence[str] | None = None,
+    derived: Mapping[str, str] | None = None,
 ) -> ExpressionSet:
     """The ARR set as one :class:`codegen.expressions.ExpressionSet`.
 
@@ -276,6 +430,10 @@ def compile_arrs(
     adds a raw input ``eps_<signal>`` (see :func:`sampling_bounds`, named by
     :func:`sampling_inputs`) and the term ``eps sum_k zeta_gains[k] max|dr/dy^(k)|`` to every
     ARR that reads the signal.
+
+    ``derived`` maps each derived signal (:class:`DerivedSignal`) to the raw input of its
+    deviation bound: both are taken unfiltered and every ARR reading one gets the term
+    ``|dr/d signal| deviation`` in its bounds.
 
     Examples
     --------
@@ -295,7 +453,8 @@ def compile_arrs(
                 gain = gains.get(meaning.order, 1.0 if meaning.order == 0 else 0.0)
                 values[sym] = gain * bounds[meaning.sensor]
     samp = sampling_inputs(arrs, sampling or ())
-    exprs = dict(_bound_expressions(arrs, samp, gains))
+    derived = dict(derived or {})
+    exprs = dict(_bound_expressions(arrs, samp, gains, derived))
     exprs.update(extra or {})
     for name, v in (params or {}).items():
         sym = sp.Symbol(name)
@@ -313,6 +472,7 @@ def compile_arrs(
         tuple((n, sp.srepr(e)) for n, e in (extra or {}).items()),
         tuple(samp.items()),
         tuple(sorted(gains.items())) if samp else (),
+        tuple(sorted(derived.items())),
     )
     cache = arrs.cache.setdefault("exprsets", {})
     if key not in cache:
@@ -335,7 +495,10 @@ def compile_arrs(
             # the interpolation bounds are raw inputs the raw path takes unfiltered
             cache[key] = ExpressionSet(
                 arrs.model, plain, signals, values, startup=startup, alarms=alarms,
-                alarm_rtol=ALARM_RTOL, unfiltered=tuple(n for n in samp.values() if n in signals),
+                alarm_rtol=ALARM_RTOL,
+                unfiltered=tuple(
+                    n for n in (*samp.values(), *derived, *derived.values()) if n in signals
+                ),
             )
         except CodegenError as exc:
             raise DataError(f"{arrs.model}: {exc}") from exc
@@ -347,9 +510,19 @@ def compile_arrs(
 _POSITIVE: dict = {}  # |term| with real signals; the parameters' signs are in the numbers
 
 
-def _bound_expressions(arrs: ARRSet, samp: Mapping[str, str], gains: Mapping[int, float]):
-    """r, lo, hi and a of every ARR with the rounding and sampling terms (cached per set)."""
-    key = (tuple(samp.items()), tuple(sorted(gains.items())) if samp else ())
+def _bound_expressions(
+    arrs: ARRSet,
+    samp: Mapping[str, str],
+    gains: Mapping[int, float],
+    derived: Mapping[str, str] | None = None,
+):
+    """r, lo, hi and a of every ARR with the rounding, sampling and derived terms (cached)."""
+    derived = dict(derived or {})
+    key = (
+        tuple(samp.items()),
+        tuple(sorted(gains.items())) if samp else (),
+        tuple(sorted(derived.items())),
+    )
     cache = arrs.cache.setdefault("bound_exprs", {})
     if key in cache:
         return cache[key]
@@ -360,6 +533,8 @@ def _bound_expressions(arrs: ARRSet, samp: Mapping[str, str], gains: Mapping[int
         extra = sp.Float(ROUNDING_RTOL) * sp.Add(*[positive_abs(x, _POSITIVE) for x in terms])
         if samp:
             extra += _sampling_term(arrs, a, samp, gains)
+        if derived:
+            extra += _derived_term(arrs, a, derived)
         exprs[f"r_{a.name}"] = a.residual
         exprs[f"lo_{a.name}"] = a.threshold_low - extra
         exprs[f"hi_{a.name}"] = a.threshold_high + extra
@@ -770,7 +945,7 @@ def filter_plan(
     >>> plan.estimator.tau, plan.sampled, plan.eps["U"]
     (0.01, ('U', 'i', 'omega'), 'eps_U')
     """
-    max_order = max((k for a in arrs for (_, k) in _orders(a.residual)), default=0)
+    max_order = _max_order(arrs)
     est = derivative_estimator("filter", tau, None, max_order, dt, arrs.model)
     gains = {k: est.noise_gain(k, dt) for k in range(0, max_order + 1)}
     phis: dict[str, sp.Expr] = {}
@@ -807,9 +982,13 @@ def _raw_inputs(
         samp = sampling_bounds(arrs, t, signals, causal=sampling == "causal")
         samp = {k: v for k, v in samp.items() if _needs_sampling(k, phis, arrs)}
     eps = sampling_inputs(arrs, list(samp))
+    derived = derived_signals(arrs)
+    dnames = {n: dv for d in derived for n, dv in zip(d.names, d.deviations, strict=True)}
     # the order-0 noise bounds scale by the estimator's own gain too (gains[0])
-    es = compile_arrs(arrs, gains, params, extra, sampling=list(samp))
+    es = compile_arrs(arrs, gains, params, extra, sampling=list(samp), derived=dnames)
     raw = {eps[s]: np.full(t.shape, v) for s, v in samp.items()}
+    if derived:
+        raw.update(_derived_samples(arrs, t, signals, est, gains, samp, derived))
     for sname in es.signals:
         if sname not in signals and sname not in raw:
             raise DataError(f"{arrs.model}: signal {sname!r} is missing from the data")
@@ -851,7 +1030,7 @@ def raw_inputs(
     (0.001, 0.01, ['U', 'i', 'omega'])
     """
     t, signals, _, _ = _split_data(arrs, data)
-    max_order = max((k for a in arrs for (_, k) in _orders(a.residual)), default=0)
+    max_order = _max_order(arrs)
     try:
         return _raw_inputs(
             arrs, t, signals, "filter", tau, None, max_order, params, None, sampling_bound,
@@ -899,11 +1078,18 @@ def evaluate_expressions(
     if method == "auto":
         noisy = run is None or any(b > 0 for b in run.sensor_bounds.values())
         method = "filter" if noisy or exact_d is None else "exact"
-    exprs_all = [a.residual for a in arrs] + list((extra or {}).values())
-    max_order = max((k for e in exprs_all for (_, k) in _orders(e)), default=0)
+    max_order = _max_order(arrs, (extra or {}).values())
     try:
         if method == "exact":
-            es = compile_arrs(arrs, {k: 0.0 for k in range(1, max_order + 1)}, params, extra)
+            derived = derived_signals(arrs)
+            dnames = {n: dv for d in derived for n, dv in zip(d.names, d.deviations, strict=True)}
+            gains0 = {k: 0.0 for k in range(1, max_order + 1)}
+            es = compile_arrs(arrs, gains0, params, extra, derived=dnames)
+            if derived:
+                signals = {
+                    **signals,
+                    **_derived_samples(arrs, t, signals, None, gains0, {}, derived, exact_d),
+                }
             feed = {}
             for sname, syms in es.signals.items():
                 if sname not in signals:
@@ -950,6 +1136,13 @@ def evaluate_expressions(
 
 def _orders(expr: sp.Expr):
     return signal_atoms(expr)
+
+
+def _max_order(arrs: ARRSet, extra=()) -> int:
+    """The highest derivative the residuals, ``extra`` and the derived signals' inputs read."""
+    exprs = [a.residual for a in arrs] + list(extra)
+    exprs += [sp.sympify(e) for d in derived_signals(arrs) for e in d.inputs]
+    return max((k for e in exprs for (_, k) in _orders(e)), default=0)
 
 
 def evaluate(

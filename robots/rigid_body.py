@@ -1,0 +1,379 @@
+"""Rigid-body dynamics evaluated numerically (Pinocchio) inside the ARRs.
+
+A serial arm of more than three coupled revolute joints has a symbolic mass matrix too
+large to derive or compile.  :class:`NumericIField` is an I-field whose port relation is
+not written in sympy: in the ARRs each port's generalised force is a placeholder signal
+``tau_<field>_<coordinate>`` that the evaluation computes from the filtered signals with
+Pinocchio's recursive Newton-Euler algorithm (RNEA), through the derived-signal hook of
+:mod:`bondgraph.evaluation` (:class:`bondgraph.evaluation.DerivedSignal`).  The motor side
+of every ARR stays symbolic.
+
+The port relation is Lagrange's equation as the symbolic I-field writes it, with the
+velocities ``v`` of the ports (the flows the ARR computes, say ``omega_k / N_k``) and the
+rates ``qd`` of the coordinates (the derivatives of the displacements, the encoders)::
+
+    tau = d/dt (M(q) v) - 1/2 v^T dM/dq v + g(q)
+        = RNEA(q, v, vd) + (dM/dt along qd - v) v
+        = RNEA(q, v, vd) + K(q, v) (qd - v),     K[:, j] = dM/dq_j v,
+
+so that on the same filtered data both paths give the same residual to rounding.
+
+Thresholds: the dynamics are linear in the inertial parameters, ``tau = Y(q, v, vd) pi``
+(Pinocchio's ``computeJointTorqueRegressor``), so an uncertain link mass or payload
+``pi in [pi0 - dpi, pi0 + dpi]`` moves tau by at most ``|Y| dpi``, exactly.  Sensor errors
+enter to first order, ``sum_j |dtau/dx_j| zeta_j`` over the inputs x (q, v, vd, qd), with
+``dtau/dq`` and ``dtau/dv`` from ``computeRNEADerivatives`` and ``dtau/dvd = M(q)``: a
+linearisation (the symbolic path adds the second-order products of sensor bounds).
+
+Examples
+--------
+>>> import numpy as np
+>>> rb = RigidBody.from_dh([(0.0, 0.0, 1.0, 0.0, "revolute")], [point_link(1, 2.0)])
+>>> tau = rb.torques(np.zeros((1, 1)), np.zeros((1, 1)), np.ones((1, 1)))
+>>> float(tau[0, 0])   # m l^2 qdd = 2 x 1 x 1
+2.0
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+import sympy as sp
+
+from bondgraph.elements import IField
+from bondgraph.elements import t as t_sym
+from bondgraph.errors import ModelError
+from bondgraph.evaluation import DerivedSignal
+from bondgraph.uncertainty import Uncertain
+from robots.dh import DHChain, Link
+
+__all__ = [
+    "NumericIField",
+    "RigidBody",
+    "payload_half_width",
+    "point_link",
+]
+
+
+def point_link(frame: int, mass: float, com=(0.0, 0.0, 0.0), izz: float = 0.0) -> Link:
+    """A lumped mass ``mass`` at ``com`` of DH frame ``frame`` (inertia ``izz`` about z).
+
+    Examples
+    --------
+    >>> point_link(2, 0.5).mass
+    0.5
+    """
+    return Link(frame, mass, tuple(com), ((0, 0, 0), (0, 0, 0), (0, 0, izz)))
+
+
+def _pin():
+    try:
+        import pinocchio
+    except ImportError as exc:  # pragma: no cover - pin is a dependency of the [robots] extra
+        raise ModelError(
+            "numeric rigid-body dynamics need Pinocchio: pip install 'bondgraph-fdi[robots]'"
+        ) from exc
+    return pinocchio
+
+
+@dataclass
+class RigidBody:
+    """A Pinocchio model of a serial arm, with the bounds of its inertial parameters.
+
+    Parameters
+    ----------
+    model : pinocchio.Model
+        One 1-dof joint per coordinate (revolute or prismatic), in coordinate order.
+    gravity : bool
+        Whether the arm's weight is part of the port relation (a URDF arm: yes; an arm
+        whose weight the graph carries as effort sources: no).
+    dpi : ndarray, optional
+        Half-width of every inertial parameter (``10 x njoints``, Pinocchio's order
+        ``m, m c, I`` per joint body): the uncertainty of masses, centres of mass,
+        inertias and payload, as ``|Y| dpi`` in the thresholds.
+
+    Examples
+    --------
+    >>> rb = RigidBody.from_dh([(0.0, 0.0, 0.5, 0.0)], [point_link(1, 1.0)])
+    >>> rb.nv, rb.gravity
+    (1, False)
+    """
+
+    model: Any
+    gravity: bool = False
+    dpi: np.ndarray | None = None
+    names: tuple[str, ...] = ()
+    _data: Any = field(default=None, repr=False)
+    _flat: Any = field(default=None, repr=False)  # the same model without gravity
+
+    def __post_init__(self) -> None:
+        pin = _pin()
+        m = self.model
+        if not self.gravity:
+            m.gravity.linear = np.zeros(3)
+        if m.nq != m.nv:
+            raise ModelError(f"rigid body {m.name!r}: every joint must have one coordinate")
+        if self.dpi is None:
+            self.dpi = np.zeros(10 * self.nv)
+        self.dpi = np.abs(np.asarray(self.dpi, dtype=float))
+        if self.dpi.shape != (10 * self.nv,):
+            raise ModelError(f"rigid body {m.name!r}: dpi must have {10 * self.nv} entries")
+        if not self.names:
+            self.names = tuple(m.names[1:])
+        self._data = m.createData()
+        flat = pin.Model(m)
+        flat.gravity.linear = np.zeros(3)
+        self._flat = (flat, flat.createData())
+
+    @property
+    def nv(self) -> int:
+        return int(self.model.nv)
+
+    @property
+    def uncertain(self) -> bool:
+        """True when some inertial parameter has a nonzero half-width."""
+        return bool(np.any(self.dpi > 0))
+
+    @classmethod
+    def from_dh(
+        cls,
+        rows: Sequence[Sequence[object]] | DHChain,
+        links: Sequence[Link],
+        *,
+        gravity: float | None = None,
+        uncertain: Mapping[int, float] | None = None,
+    ) -> RigidBody:
+        """The Pinocchio model of a DH chain carrying ``links``.
+
+        Joint i turns (or slides) about z of DH frame i-1; the fixed part of its row
+        ``Tz(d) Tx(a) Rx(alpha)`` places the next joint and the links on frame i.
+        ``gravity`` (m/s^2, along -z of the base) puts the weight into the port relation;
+        ``uncertain`` maps a link's index in ``links`` to the half-width of its mass (kg),
+        the link's centre of mass and inertia per kg kept (a payload of uncertain mass).
+
+        Examples
+        --------
+        >>> rb = RigidBody.from_dh([(0.0, 0.0, 1.0, 0.0)], [point_link(1, 2.0)],
+        ...                        uncertain={0: 0.5})
+        >>> rb.dpi[:4].tolist()   # dm and dm c (the mass at x = 1 of the joint frame)
+        [0.5, 0.5, 0.0, 0.0]
+        """
+        pin = _pin()
+        chain = rows if isinstance(rows, DHChain) else DHChain(rows)
+        model = pin.Model()
+        model.name = chain.name or "dh_arm"
+        post = pin.SE3.Identity()  # the fixed part of the previous row
+        parent = 0
+        posts = []
+        for k, j in enumerate(chain.joints):
+            axis = np.array([0.0, 0.0, j.sign])
+            place = post * pin.SE3(_rz(j.theta), np.zeros(3))
+            if j.kind == "revolute":
+                jm = pin.JointModelRZ() if j.sign > 0 else pin.JointModelRevoluteUnaligned(axis)
+                fixed = pin.SE3(np.eye(3), np.array([0.0, 0.0, j.d]))
+            else:
+                place = place * pin.SE3(np.eye(3), np.array([0.0, 0.0, j.d]))
+                jm = pin.JointModelPZ() if j.sign > 0 else pin.JointModelPrismaticUnaligned(axis)
+                fixed = pin.SE3.Identity()
+            parent = model.addJoint(parent, jm, place, j.name or f"q{k + 1}")
+            post = fixed * pin.SE3(np.eye(3), np.array([j.a, 0.0, 0.0])) * pin.SE3(
+                _rx(j.alpha), np.zeros(3)
+            )
+            posts.append(post)
+        dpi = np.zeros(10 * chain.ndof)
+        for idx, link in enumerate(links):
+            if not 1 <= link.frame <= chain.ndof:
+                raise ModelError(f"link {idx}: frame {link.frame} is not a frame of the chain")
+            try:
+                mass = float(link.mass)
+                inertia = np.array(link.inertia, dtype=float)
+            except TypeError:
+                raise ModelError(
+                    f"link {idx}: the numeric path needs numbers (mass {link.mass!r}); give "
+                    "an uncertain mass as its nominal value and its half-width in `uncertain`"
+                ) from None
+            com = np.array(link.com, dtype=float)
+            body = pin.Inertia(mass, com, inertia)
+            model.appendBodyToJoint(link.frame, body, posts[link.frame - 1])
+            if uncertain and idx in uncertain:
+                per_kg = pin.Inertia(1.0, com, inertia / mass if mass else np.zeros((3, 3)))
+                unit = posts[link.frame - 1].act(per_kg).toDynamicParameters()
+                lo = 10 * (link.frame - 1)
+                dpi[lo : lo + 10] += abs(float(uncertain[idx])) * np.abs(unit)
+        if gravity is not None:
+            model.gravity.linear = np.array([0.0, 0.0, -float(gravity)])
+        return cls(model, gravity=gravity is not None, dpi=dpi)
+
+    # -- numerics ------------------------------------------------------------------------
+    def torques(self, q: np.ndarray, v: np.ndarray, vd: np.ndarray, qd: np.ndarray | None = None):
+        """The port forces at every sample: RNEA(q, v, vd) (+ K(q, v)(qd - v)), (n, nv).
+
+        Examples
+        --------
+        >>> rb = RigidBody.from_dh([(0.0, 0.0, 1.0, 0.0)], [point_link(1, 3.0)])
+        >>> rb.torques(np.zeros((2, 1)), np.zeros((2, 1)), np.array([[1.0], [2.0]])).ravel()
+        array([3., 6.])
+        """
+        pin = _pin()
+        m, d = self.model, self._data
+        out = np.empty((q.shape[0], self.nv))
+        rnea = pin.rnea
+        for s in range(q.shape[0]):
+            out[s] = rnea(m, d, q[s], v[s], vd[s])
+        if qd is not None:
+            fm, fd = self._flat
+            zero = np.zeros(self.nv)
+            for s in range(q.shape[0]):
+                K = pin.computeRNEADerivatives(fm, fd, q[s], zero, v[s])[0]
+                out[s] += K @ (qd[s] - v[s])
+        return out
+
+    def evaluate(self, values: np.ndarray, zetas: np.ndarray, mixed: bool):
+        """Port forces and their deviation bounds from the inputs ``(q, v, vd[, qd])``.
+
+        ``values`` and ``zetas`` are (n, 3 nv) or (n, 4 nv) (``mixed``: the coordinates'
+        rates ``qd`` differ from the ports' velocities ``v`` as expressions).  Returns
+        ``(tau, dev)``, each (n, nv): ``dev = |Y| dpi + sum_x |dtau/dx| zeta_x`` (the
+        inertial parameters exactly, the sensors to first order).
+        """
+        pin = _pin()
+        n, nv = values.shape[0], self.nv
+        q, v, vd = values[:, :nv], values[:, nv : 2 * nv], values[:, 2 * nv : 3 * nv]
+        qd = values[:, 3 * nv :] if mixed else None
+        tau = self.torques(q, v, vd, qd)
+        dev = np.zeros((n, nv))
+        sensors = bool(np.any(zetas > 0))
+        if not (self.uncertain or sensors):
+            return tau, dev
+        m, d = self.model, self._data
+        fm, fd = self._flat
+        zero = np.zeros(nv)
+        absdpi = self.dpi
+        for s in range(n):
+            if self.uncertain:
+                Y = pin.computeJointTorqueRegressor(m, d, q[s], v[s], vd[s])
+                dev[s] = np.abs(Y) @ absdpi
+            if not sensors:
+                continue
+            dq, dv, M = pin.computeRNEADerivatives(m, d, q[s], v[s], vd[s])
+            M = np.triu(M) + np.triu(M, 1).T
+            z = zetas[s]
+            if mixed:
+                K = pin.computeRNEADerivatives(fm, fd, q[s], zero, v[s])[0]
+                dv = dv - K  # tau = rnea + K (qd - v): d/dv gets -K (K's own v-term: 2nd order)
+                dev[s] += np.abs(K) @ z[3 * nv :]
+            dev[s] += np.abs(dq) @ z[:nv] + np.abs(dv) @ z[nv : 2 * nv]
+            dev[s] += np.abs(M) @ z[2 * nv : 3 * nv]
+        return tau, dev
+
+
+def _rz(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _rx(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+@dataclass(frozen=True)
+class NumericIField(IField):
+    """An I-field whose port relation Pinocchio evaluates on the samples (see module).
+
+    In the ARRs port k's force is the placeholder signal ``tau_<name>_<coordinate>``
+    (a suffix ``_v2``... when an ARR reads the ports' velocities through other sensors);
+    :meth:`derived_signals` tells :func:`bondgraph.evaluation.evaluate` how to compute
+    it.  The bond-graph :class:`~bondgraph.Simulator` cannot run this element (its mass
+    matrix is a placeholder identity): simulate with the rigid body itself
+    (:mod:`robots.six_axis` uses ``pinocchio.aba``).
+
+    Parameters
+    ----------
+    name : str
+    coordinates : sequence of str
+    dynamics : RigidBody
+
+    Examples
+    --------
+    >>> rb = RigidBody.from_dh([(0.0, 0.0, 1.0, 0.0)], [point_link(1, 2.0)])
+    >>> arm = NumericIField("arm", ("q1",), dynamics=rb)
+    >>> arm.lagrange_forces([sp.Function("w")(t_sym)], [sp.Function("q1")(t_sym)])
+    [tau_arm_q1(t)]
+    """
+
+    mass_matrix: sp.ImmutableMatrix = field(default=None)  # type: ignore[assignment]
+    dynamics: RigidBody | None = field(default=None, kw_only=True, compare=False)
+    _variants: dict = field(default_factory=dict, kw_only=True, compare=False, repr=False)
+    kind: ClassVar[str] = "IField"
+
+    def __post_init__(self) -> None:
+        n = len(tuple(self.coordinates))
+        object.__setattr__(self, "mass_matrix", sp.ImmutableMatrix(sp.eye(n)))
+        super().__post_init__()
+        if not isinstance(self.dynamics, RigidBody):
+            raise ModelError(f"NumericIField {self.name!r} needs dynamics=RigidBody(...)")
+        if self.dynamics.nv != n:
+            raise ModelError(
+                f"NumericIField {self.name!r}: {n} coordinates but the rigid body has "
+                f"{self.dynamics.nv} joints"
+            )
+
+    def _names(self, idx: int) -> tuple[str, ...]:
+        tail = "" if idx == 0 else f"_v{idx + 1}"
+        return tuple(f"tau_{self.name}_{c}{tail}" for c in self.coordinates)
+
+    def lagrange_forces(self, v, q, time: sp.Symbol = t_sym) -> list[sp.Expr]:
+        """The placeholder signals of the port forces for these velocities and coordinates."""
+        key = (tuple(sp.sympify(x) for x in q), tuple(sp.sympify(x) for x in v))
+        idx = self._variants.setdefault(key, len(self._variants))
+        return [sp.Function(name)(time) for name in self._names(idx)]
+
+    def mass(self, q, nominal: bool = True) -> sp.Matrix:
+        """M(q) by Pinocchio's CRBA at numeric ``q`` (a float matrix)."""
+        pin = _pin()
+        rb = self.dynamics
+        M = pin.crba(rb.model, rb._data, np.asarray(q, dtype=float))
+        return sp.Matrix(np.triu(M) + np.triu(M, 1).T)
+
+    def derived_signals(self) -> list[DerivedSignal]:
+        """One :class:`~bondgraph.evaluation.DerivedSignal` per velocity variant met."""
+        out = []
+        for (q, v), idx in sorted(self._variants.items(), key=lambda kv: kv[1]):
+            qd = tuple(sp.diff(x, t_sym) for x in q)
+            vd = tuple(sp.diff(x, t_sym) for x in v)
+            mixed = any(sp.simplify(a - b) != 0 for a, b in zip(qd, v, strict=True))
+            inputs = (*q, *v, *vd, *(qd if mixed else ()))
+
+            def fn(values, zetas, mixed=mixed):
+                return self.dynamics.evaluate(values, zetas, mixed)
+
+            out.append(DerivedSignal(self._names(idx), inputs, fn, owner=self.name))
+        return out
+
+    def renamed(self, names: Mapping[str, str]) -> NumericIField:
+        return NumericIField(
+            names.get(self.name, self.name),
+            tuple(names.get(c, c) for c in self.coordinates),
+            params=tuple(sorted((names.get(k, k), val) for k, val in self.params)),
+            dynamics=self.dynamics,
+        )
+
+    def __repr__(self) -> str:
+        return f"NumericIField({self.name!r}, coordinates={self.coordinates})"
+
+
+def payload_half_width(payload: Uncertain | float) -> float:
+    """The half-width of an uncertain payload (kg), the larger side.
+
+    Examples
+    --------
+    >>> payload_half_width(Uncertain(0.75, 0.75))
+    0.75
+    """
+    if isinstance(payload, Uncertain):
+        return float(max(payload.nominal - payload.lower, payload.upper - payload.nominal))
+    return 0.0
