@@ -418,7 +418,7 @@ def from_urdf(
             table = _load(table)
         table = {**table, "sensors": dict(sensors)}
     drives = read_drive_table(table, names)
-    dpi = np.zeros(10 * model.nv)
+    dirs, halves = np.zeros((0, 10 * model.nv)), np.zeros(0)
     if drives.payload is not None:
         mass = drives.payload["mass"]
         nom = float(getattr(mass, "nominal", mass))
@@ -427,10 +427,13 @@ def from_urdf(
         model.appendBodyToJoint(last, pin.Inertia(nom, com, np.zeros((3, 3))), pin.SE3.Identity())
         if isinstance(mass, Uncertain):
             half = max(mass.nominal - mass.lower, mass.upper - mass.nominal)
-            unit = pin.Inertia(1.0, com, np.zeros((3, 3))).toDynamicParameters()
-            dpi[10 * (last - 1) : 10 * last] = half * np.abs(unit)
+            dirs = np.zeros((1, 10 * model.nv))
+            dirs[0, 10 * (last - 1) : 10 * last] = pin.Inertia(
+                1.0, com, np.zeros((3, 3))
+            ).toDynamicParameters()
+            halves = np.array([half])
     model.armature[:] = 0.0
-    rb = RigidBody(model, gravity=True, dpi=dpi, names=tuple(names))
+    rb = RigidBody(model, gravity=True, directions=dirs, halfwidths=halves, names=tuple(names))
     coords = tuple(f"q{k}" for k in range(1, len(names) + 1))
     label = name or (model.name or "urdf_robot")
     arm = NumericIField("arm", coords, dynamics=rb)

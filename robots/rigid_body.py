@@ -19,8 +19,11 @@ rates ``qd`` of the coordinates (the derivatives of the displacements, the encod
 so that on the same filtered data both paths give the same residual to rounding.
 
 Thresholds: the dynamics are linear in the inertial parameters, ``tau = Y(q, v, vd) pi``
-(Pinocchio's ``computeJointTorqueRegressor``), so an uncertain link mass or payload
-``pi in [pi0 - dpi, pi0 + dpi]`` moves tau by at most ``|Y| dpi``, exactly.  Sensor errors
+(Pinocchio's ``computeJointTorqueRegressor``).  An uncertain physical parameter (a link's
+mass, a payload) moves pi along a direction ``u`` by at most ``delta``, ``pi = pi0 + u
+theta`` with ``|theta| <= delta``, so tau moves by at most ``|Y u| delta``, exactly.  The
+term ``K(q, v)(qd - v)`` is linear in pi too; its regressor is the derivative of that of
+``M(q) v`` along ``qd - v``, taken by a central difference (relative error ~1e-10).  Sensor errors
 enter to first order, ``sum_j |dtau/dx_j| zeta_j`` over the inputs x (q, v, vd, qd), with
 ``dtau/dq`` and ``dtau/dv`` from ``computeRNEADerivatives`` and ``dtau/dvd = M(q)``: a
 linearisation (the symbolic path adds the second-order products of sensor bounds).
@@ -90,10 +93,13 @@ class RigidBody:
     gravity : bool
         Whether the arm's weight is part of the port relation (a URDF arm: yes; an arm
         whose weight the graph carries as effort sources: no).
-    dpi : ndarray, optional
-        Half-width of every inertial parameter (``10 x njoints``, Pinocchio's order
-        ``m, m c, I`` per joint body): the uncertainty of masses, centres of mass,
-        inertias and payload, as ``|Y| dpi`` in the thresholds.
+    directions : ndarray, optional
+        (p, 10 njoints): how each uncertain parameter moves the inertial parameters
+        (Pinocchio's order ``m, m c, I`` per joint body, about the joint frame), per unit.
+        Independent uncertain entries of pi are rows of the identity.
+    halfwidths : ndarray, optional
+        (p,): each uncertain parameter's half-width; in the thresholds as
+        ``sum_j |Y u_j| delta_j``.
 
     Examples
     --------
@@ -104,7 +110,8 @@ class RigidBody:
 
     model: Any
     gravity: bool = False
-    dpi: np.ndarray | None = None
+    directions: np.ndarray | None = None
+    halfwidths: np.ndarray | None = None
     names: tuple[str, ...] = ()
     _data: Any = field(default=None, repr=False)
     _flat: Any = field(default=None, repr=False)  # the same model without gravity
@@ -116,11 +123,15 @@ class RigidBody:
             m.gravity.linear = np.zeros(3)
         if m.nq != m.nv:
             raise ModelError(f"rigid body {m.name!r}: every joint must have one coordinate")
-        if self.dpi is None:
-            self.dpi = np.zeros(10 * self.nv)
-        self.dpi = np.abs(np.asarray(self.dpi, dtype=float))
-        if self.dpi.shape != (10 * self.nv,):
-            raise ModelError(f"rigid body {m.name!r}: dpi must have {10 * self.nv} entries")
+        U = np.zeros((0, 10 * self.nv)) if self.directions is None else self.directions
+        self.directions = np.atleast_2d(np.asarray(U, dtype=float)).reshape(-1, 10 * self.nv)
+        h = np.zeros(0) if self.halfwidths is None else self.halfwidths
+        self.halfwidths = np.abs(np.asarray(h, dtype=float)).ravel()
+        if self.halfwidths.shape != (self.directions.shape[0],):
+            raise ModelError(
+                f"rigid body {m.name!r}: {self.directions.shape[0]} uncertain directions "
+                f"but {self.halfwidths.size} half-widths"
+            )
         if not self.names:
             self.names = tuple(m.names[1:])
         self._data = m.createData()
@@ -135,7 +146,7 @@ class RigidBody:
     @property
     def uncertain(self) -> bool:
         """True when some inertial parameter has a nonzero half-width."""
-        return bool(np.any(self.dpi > 0))
+        return bool(np.any(self.halfwidths > 0))
 
     @classmethod
     def from_dh(
@@ -158,8 +169,8 @@ class RigidBody:
         --------
         >>> rb = RigidBody.from_dh([(0.0, 0.0, 1.0, 0.0)], [point_link(1, 2.0)],
         ...                        uncertain={0: 0.5})
-        >>> rb.dpi[:4].tolist()   # dm and dm c (the mass at x = 1 of the joint frame)
-        [0.5, 0.5, 0.0, 0.0]
+        >>> rb.directions[0, :4].tolist(), rb.halfwidths.tolist()  # m, m c: x = 1 in the joint
+        ([1.0, 1.0, 0.0, 0.0], [0.5])
         """
         pin = _pin()
         chain = rows if isinstance(rows, DHChain) else DHChain(rows)
@@ -183,7 +194,7 @@ class RigidBody:
                 _rx(j.alpha), np.zeros(3)
             )
             posts.append(post)
-        dpi = np.zeros(10 * chain.ndof)
+        dirs, halves = [], []
         for idx, link in enumerate(links):
             if not 1 <= link.frame <= chain.ndof:
                 raise ModelError(f"link {idx}: frame {link.frame} is not a frame of the chain")
@@ -200,12 +211,15 @@ class RigidBody:
             model.appendBodyToJoint(link.frame, body, posts[link.frame - 1])
             if uncertain and idx in uncertain:
                 per_kg = pin.Inertia(1.0, com, inertia / mass if mass else np.zeros((3, 3)))
-                unit = posts[link.frame - 1].act(per_kg).toDynamicParameters()
+                u = np.zeros(10 * chain.ndof)
                 lo = 10 * (link.frame - 1)
-                dpi[lo : lo + 10] += abs(float(uncertain[idx])) * np.abs(unit)
+                u[lo : lo + 10] = posts[link.frame - 1].act(per_kg).toDynamicParameters()
+                dirs.append(u)
+                halves.append(abs(float(uncertain[idx])))
         if gravity is not None:
             model.gravity.linear = np.array([0.0, 0.0, -float(gravity)])
-        return cls(model, gravity=gravity is not None, dpi=dpi)
+        return cls(model, gravity=gravity is not None, directions=np.array(dirs),
+                   halfwidths=np.array(halves))
 
     # -- numerics ------------------------------------------------------------------------
     def torques(self, q: np.ndarray, v: np.ndarray, vd: np.ndarray, qd: np.ndarray | None = None):
@@ -236,8 +250,8 @@ class RigidBody:
 
         ``values`` and ``zetas`` are (n, 3 nv) or (n, 4 nv) (``mixed``: the coordinates'
         rates ``qd`` differ from the ports' velocities ``v`` as expressions).  Returns
-        ``(tau, dev)``, each (n, nv): ``dev = |Y| dpi + sum_x |dtau/dx| zeta_x`` (the
-        inertial parameters exactly, the sensors to first order).
+        ``(tau, dev)``, each (n, nv): ``dev = sum_j |Y u_j| delta_j + sum_x |dtau/dx|
+        zeta_x`` (the inertial parameters exactly, the sensors to first order).
         """
         pin = _pin()
         n, nv = values.shape[0], self.nv
@@ -251,11 +265,13 @@ class RigidBody:
         m, d = self.model, self._data
         fm, fd = self._flat
         zero = np.zeros(nv)
-        absdpi = self.dpi
+        UT, half = self.directions.T, self.halfwidths
         for s in range(n):
             if self.uncertain:
-                Y = pin.computeJointTorqueRegressor(m, d, q[s], v[s], vd[s])
-                dev[s] = np.abs(Y) @ absdpi
+                Y = pin.computeJointTorqueRegressor(m, d, q[s], v[s], vd[s]) @ UT
+                if mixed:
+                    Y += self._mixed_regressor(q[s], v[s], qd[s] - v[s]) @ UT
+                dev[s] = np.abs(Y) @ half
             if not sensors:
                 continue
             dq, dv, M = pin.computeRNEADerivatives(m, d, q[s], v[s], vd[s])
@@ -268,6 +284,20 @@ class RigidBody:
             dev[s] += np.abs(dq) @ z[:nv] + np.abs(dv) @ z[nv : 2 * nv]
             dev[s] += np.abs(M) @ z[2 * nv : 3 * nv]
         return tau, dev
+
+
+    def _mixed_regressor(self, q: np.ndarray, v: np.ndarray, delta: np.ndarray) -> np.ndarray:
+        """The regressor of ``K(q, v) delta = d/de M(q + e delta) v`` (central difference)."""
+        pin = _pin()
+        size = float(np.max(np.abs(delta)))
+        if size == 0.0:
+            return np.zeros((self.nv, 10 * self.nv))
+        fm, fd = self._flat
+        h = 1e-5 / size
+        zero = np.zeros(self.nv)
+        up = pin.computeJointTorqueRegressor(fm, fd, q + h * delta, zero, v).copy()
+        down = pin.computeJointTorqueRegressor(fm, fd, q - h * delta, zero, v)
+        return (up - down) / (2 * h)
 
 
 def _rz(a: float) -> np.ndarray:
