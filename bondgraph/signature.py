@@ -23,6 +23,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import sympy as sp
+from sympy.core.function import AppliedUndef
 
 from bondgraph.elements import Sensor, Source
 from bondgraph.errors import UnknownNameError
@@ -75,8 +76,17 @@ class FaultSignatureMatrix:
                 for sym in el.parameters:
                     faults.append(FaultCandidate(sym.name, "parameter", el.name))
         rows = []
+        # a derived signal (bondgraph.evaluation.DerivedSignal) reads the sensors of its inputs
+        from bondgraph.evaluation import derived_signals
+
+        reads = {
+            n: {f.func.__name__ for e in d.inputs for f in sp.sympify(e).atoms(AppliedUndef)}
+            for d in derived_signals(arrset)
+            for n in d.names
+        }
         for a in arrset:
             funcs = {f.func.__name__ for f in a.residual.atoms(sp.core.function.AppliedUndef)}
+            funcs |= {s for f in funcs & set(reads) for s in reads[f]}
             symbols = {s.name for s in a.residual.free_symbols}
             support = set(a.support)
             row = []

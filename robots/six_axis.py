@@ -1,0 +1,436 @@
+"""A six-axis arm diagnosed end to end: the UR5 from its URDF, motors, a pick-and-place.
+
+The arm is Universal Robots' UR5 as shipped by the ``example-robot-data`` wheel (its URDF,
+parsed by Pinocchio), driven by six servo joints of :data:`UR5_DRIVES` (two motor sizes
+behind 100:1 gears), carrying an uncertain payload of 0 to 1 kg.  The diagnosis model
+is :func:`robots.from_urdf`: 18 ARRs (per joint an electrical, a kinematic and a
+mechanical one), the rigid body numeric (Pinocchio's RNEA on the filtered signals).
+
+The plant is simulated with the same rigid-body library: forward dynamics
+``pinocchio.aba`` with the rotors' reflected inertia ``N^2 Jm`` as armature, the motors'
+electrical mesh and viscous friction, each joint under a computed-torque position loop
+(RNEA feed-forward on the reference, PD on the joint, a proportional current loop, the
+supply clipped); sensors as declared: currents and motor speeds within their bounds,
+encoders quantised.
+
+Examples
+--------
+>>> arm = SixAxisArm()                                      # doctest: +SKIP
+>>> run = arm.run(seed=0)                                   # doctest: +SKIP
+>>> arm.diagnose(run).alarms                                # doctest: +SKIP
+[]
+>>> len(UR5_DRIVES["motors"]), UR5_DRIVES["joints"]["default"]["gear"]
+(2, 100.0)
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from importlib import metadata
+from itertools import pairwise
+
+import numpy as np
+
+from bondgraph.errors import ModelError
+from bondgraph.evaluation import Evaluation
+from bondgraph.faults import Fault, ParameterChange
+from bondgraph.simulate import Trajectory
+from bondgraph.uncertainty import Uncertain
+from robots.describe import DescriptionError, Robot, from_urdf
+
+__all__ = [
+    "FAULT_TIME",
+    "UR5_DRIVES",
+    "UR5_WAYPOINTS",
+    "ArmDiagnosis",
+    "SixAxisArm",
+    "pick_and_place",
+    "ur5_urdf",
+]
+
+#: The drive table of the UR5 example.  The numbers are plausible for the class of drive,
+#: not a datasheet: a 48 V frameless servomotor of about 0.6 N m continuous torque for the
+#: base, shoulder and elbow (UR5: 150 N m joints) and of about 0.15 N m for the wrists
+#: (28 N m joints), each behind a 100:1 strain-wave gear (the ratio class of such arms);
+#: torque constants and resistances of the order of maxon EC-i / Kollmorgen KBM catalogue
+#: entries of that size, friction and rotor inertia rounded.  Every motor parameter is
+#: known to 2 % (K, Ra, La, Jm) or 10 % (fm); the gears are exact.  Sensors: current to
+#: 20 mA, motor speed to 0.2 rad/s, a 2^18-count encoder at each joint.
+UR5_DRIVES: dict = {
+    "motors": {
+        "large": {
+            "K": 0.125, "Ra": 0.4, "La": 6e-4, "Jm": 4e-5,
+            "fm": {"nominal": 1e-4, "delta": 1e-5}, "tolerance": 0.02,
+        },
+        "small": {
+            "K": 0.06, "Ra": 1.0, "La": 5e-4, "Jm": 1e-5,
+            "fm": {"nominal": 3e-5, "delta": 3e-6}, "tolerance": 0.02,
+        },
+    },
+    "joints": {
+        "1": {"motor": "large", "gear": 100.0},
+        "2": {"motor": "large", "gear": 100.0},
+        "3": {"motor": "large", "gear": 100.0},
+        "default": {"motor": "small", "gear": 100.0},
+    },
+    "sensors": {"current": 0.02, "speed": 0.2, "resolution": 2 * math.pi / 2**18},
+    "payload": {"mass": {"nominal": 0.5, "delta": 0.5}, "com": [0.0, 0.1, 0.0]},
+}
+
+#: Joint-space poses of the task (rad): home, pick (above the part), place.
+UR5_WAYPOINTS = (
+    (0.0, -1.2, 1.4, -1.77, -1.57, 0.0),
+    (0.6, -0.9, 1.5, -2.2, -1.2, 0.6),
+    (-0.6, -1.0, 1.2, -1.8, -1.9, -0.4),
+)
+#: The task: rest, to pick, dwell, to place, dwell (s).
+_SEGMENTS = (("rest", 0.1), ("move", 0.6), ("rest", 0.1), ("move", 0.8), ("rest", 0.1))
+#: Faults start here (s), in the move from pick to place.
+FAULT_TIME = 0.9
+SUPPLY = 48.0
+
+
+def ur5_urdf() -> str:
+    """The path of the UR5's URDF in the ``example-robot-data`` wheel.
+
+    Raises
+    ------
+    DescriptionError
+        The wheel is not installed (``pip install 'bondgraph-fdi[robots]'``).
+    """
+    try:
+        files = metadata.files("example-robot-data") or []
+    except metadata.PackageNotFoundError:
+        files = []
+    for f in files:
+        if str(f).endswith("ur_description/urdf/ur5_robot.urdf"):
+            return str(f.locate())
+    raise DescriptionError(
+        "the UR5 URDF comes from the example-robot-data wheel: "
+        "pip install 'bondgraph-fdi[robots]'"
+    )
+
+
+def pick_and_place(t, waypoints: Sequence[Sequence[float]] = UR5_WAYPOINTS):
+    """Joint references ``(q, qd, qdd)`` of the task, quintic moves between the poses.
+
+    Each array has shape ``t.shape + (6,)``; at rest before, between and after the moves.
+
+    Examples
+    --------
+    >>> q, qd, qdd = pick_and_place(np.array([0.0, 0.4, 2.0]))
+    >>> q[0].tolist() == list(UR5_WAYPOINTS[0]), abs(qd[2]).max(), q.shape
+    (True, 0.0, (3, 6))
+    """
+    t = np.asarray(t, dtype=float)
+    w = np.asarray(waypoints, dtype=float)
+    q = np.broadcast_to(w[0], (*t.shape, w.shape[1])).copy()
+    qd = np.zeros_like(q)
+    qdd = np.zeros_like(q)
+    t0, k = 0.0, 0
+    for kind, dur in _SEGMENTS:
+        if kind == "move":
+            s = np.clip((t - t0) / dur, 0.0, 1.0)[..., None]
+            inside = (s > 0) & (s < 1)
+            step = w[k + 1] - w[k]
+            q += step * (10 * s**3 - 15 * s**4 + 6 * s**5)
+            qd += np.where(inside, step * 30 * s**2 * (1 - s) ** 2 / dur, 0.0)
+            qdd += np.where(inside, step * 60 * s * (1 - s) * (1 - 2 * s) / dur**2, 0.0)
+            k += 1
+        t0 += dur
+    return q, qd, qdd
+
+
+def task_duration() -> float:
+    """The task's length (s)."""
+    return float(sum(d for _, d in _SEGMENTS))
+
+
+@dataclass
+class ArmDiagnosis:
+    """Alarms, fault candidates and the joints they point to."""
+
+    evaluation: Evaluation
+    alarms: list[str]
+    candidates: list[str]
+    joints: list[int] = field(default_factory=list)
+    first_alarm: float | None = None
+
+    def to_dict(self) -> dict:
+        """A JSON-ready summary."""
+        return {
+            "alarms": self.alarms,
+            "candidates": self.candidates,
+            "joints": self.joints,
+            "first_alarm": self.first_alarm,
+            "max_ratio": {n: self.evaluation.max_ratio(n) for n in self.evaluation.names},
+        }
+
+
+class SixAxisArm:
+    """A described serial arm (the UR5 by default) running a task, with its diagnosis.
+
+    Parameters
+    ----------
+    urdf : str, optional
+        A URDF path (default :func:`ur5_urdf`).
+    drives : mapping or path
+        The drive table (:mod:`robots.describe`), default :data:`UR5_DRIVES`.
+    rate : float
+        Sensor sampling rate (Hz).
+    waypoints : sequence of poses, optional
+        The task's poses (default :data:`UR5_WAYPOINTS`; one per joint each).
+    """
+
+    def __init__(
+        self,
+        urdf: str | None = None,
+        drives: Mapping | str = UR5_DRIVES,
+        rate: float = 1000.0,
+        waypoints: Sequence[Sequence[float]] | None = None,
+    ) -> None:
+        self.robot: Robot = from_urdf(urdf or ur5_urdf(), motors=drives)
+        self.rate = float(rate)
+        n = len(self.robot.joints)
+        if waypoints is None:
+            if n != 6:
+                raise ModelError(f"{self.robot.name}: give waypoints for its {n} joints")
+            waypoints = UR5_WAYPOINTS
+        self.waypoints = np.asarray(waypoints, dtype=float)
+        if self.waypoints.ndim != 2 or self.waypoints.shape[1] != n:
+            raise ModelError(f"{self.robot.name}: waypoints must be poses of {n} joints")
+        self.n = n
+
+    # -- the model -------------------------------------------------------------------------
+    @cached_property
+    def arrs(self):
+        """The robot's ARRs (numeric rigid body)."""
+        return self.robot.arrs()
+
+    def reference(self, t):
+        """``(q, qd, qdd)`` of the task at ``t``."""
+        return pick_and_place(t, self.waypoints)
+
+    @property
+    def duration(self) -> float:
+        return task_duration()
+
+    def nominal_params(self) -> dict[str, float]:
+        """Every motor parameter and the payload at its nominal value."""
+        out = {}
+        for k, j in enumerate(self.robot.joints, start=1):
+            m = self.robot.drives.motors[j]
+            for key in ("K", "Ra", "La", "Jm", "fm"):
+                out[f"{key}{k}"] = float(getattr(getattr(m, key), "nominal", getattr(m, key)))
+            out[f"N{k}"] = self.robot.gear(k)
+        out["m_payload"] = self._payload()[0]
+        return out
+
+    def _payload(self) -> tuple[float, float, float]:
+        """(nominal, lower, upper) of the payload mass (kg)."""
+        p = self.robot.drives.payload
+        if p is None:
+            return 0.0, 0.0, 0.0
+        m = p["mass"]
+        if isinstance(m, Uncertain):
+            return float(m.nominal), float(m.lower), float(m.upper)
+        return float(m), float(m), float(m)
+
+    def draw_params(self, seed: int) -> dict[str, float]:
+        """Plant parameters drawn uniformly inside their declared bounds (and the payload).
+
+        Examples
+        --------
+        >>> arm = SixAxisArm()                       # doctest: +SKIP
+        >>> 0.0 <= arm.draw_params(1)["m_payload"] <= 1.0   # doctest: +SKIP
+        True
+        """
+        rng = np.random.default_rng(seed)
+        out = self.nominal_params()
+        for k, j in enumerate(self.robot.joints, start=1):
+            m = self.robot.drives.motors[j]
+            for key in ("K", "Ra", "La", "Jm", "fm"):
+                v = getattr(m, key)
+                if isinstance(v, Uncertain):
+                    out[f"{key}{k}"] = float(rng.uniform(v.lower, v.upper))
+        _, lo, hi = self._payload()
+        out["m_payload"] = float(rng.uniform(lo, hi))
+        return out
+
+    # -- the plant -------------------------------------------------------------------------
+    def _plant_model(self, params: Mapping[str, float]):
+        """The rigid body with the run's payload and the rotors' reflected inertia."""
+        import pinocchio as pin
+
+        model = pin.Model(self.robot.rigid_body.model)
+        nom = self._payload()[0]
+        p = self.robot.drives.payload
+        if p is not None and params["m_payload"] != nom:
+            last = model.njoints - 1
+            extra = pin.Inertia(1.0, np.array(p["com"], float), np.zeros((3, 3)))
+            pi = model.inertias[last].toDynamicParameters()
+            pi = pi + (params["m_payload"] - nom) * extra.toDynamicParameters()
+            model.inertias[last] = pin.Inertia.FromDynamicParameters(pi)
+        return model
+
+    def _gains(self):
+        """PD gains per joint: 12 Hz bandwidth, damping 0.9, on M_kk + N^2 Jm at home."""
+        import pinocchio as pin
+
+        model = self.robot.rigid_body.model
+        M = pin.crba(model, model.createData(), self.waypoints[0])
+        p = self.nominal_params()
+        J = np.array([M[k, k] + p[f"N{k + 1}"] ** 2 * p[f"Jm{k + 1}"] for k in range(self.n)])
+        w = 2 * math.pi * 12.0
+        return J * w**2, 2 * 0.9 * J * w
+
+    def run(
+        self,
+        faults: Sequence[Fault] = (),
+        seed: int | None = 0,
+        params: Mapping[str, float] | None = None,
+        t_end: float | None = None,
+    ) -> Trajectory:
+        """Simulate the task with ``faults`` (parameter changes of the plant) and sample it.
+
+        ``params`` are the plant's parameters (default nominal; :meth:`draw_params` for a
+        healthy plant inside its bounds); ``seed`` draws the sensor noise (None: exact).
+        """
+        import pinocchio as pin
+        from scipy.integrate import solve_ivp
+
+        n = self.n
+        p = {**self.nominal_params(), **dict(params or {})}
+        for f in faults:
+            if not isinstance(f, ParameterChange) or f.parameter not in p:
+                raise ModelError(
+                    f"{self.robot.name}: fault {f!r} is not a change of a plant parameter "
+                    f"({', '.join(sorted(p))})"
+                )
+        model = self._plant_model(p)
+        data = model.createData()
+        ctrl = self.robot.rigid_body.model  # the controller's nominal model
+        cdata = ctrl.createData()
+        kp, kd = self._gains()
+        nom = self.nominal_params()
+        N = np.array([p[f"N{k}"] for k in range(1, n + 1)])
+
+        def values(t):
+            v = dict(p)
+            for f in faults:
+                if t >= f.at:
+                    v[f.parameter] = f.applied_to(v[f.parameter])
+            return {key: np.array([v[f"{key}{k}"] for k in range(1, n + 1)])
+                    for key in ("K", "Ra", "La", "Jm", "fm")}
+
+        nK = np.array([nom[f"K{k}"] for k in range(1, n + 1)])
+        nRa = np.array([nom[f"Ra{k}"] for k in range(1, n + 1)])
+        nJm = np.array([nom[f"Jm{k}"] for k in range(1, n + 1)])
+        nfm = np.array([nom[f"fm{k}"] for k in range(1, n + 1)])
+        kc = 4.0 * nRa  # the current loop's gain (V/A)
+
+        def control(t, q, qd, i):
+            qr, qdr, qddr = (x.reshape(-1) for x in self.reference(np.array(t)))
+            tau = pin.rnea(ctrl, cdata, qr, qdr, qddr) + kp * (qr - q) + kd * (qdr - qd)
+            i_ref = tau / (N * nK) + (nJm * N * qddr + nfm * N * qdr) / nK
+            u = nRa * i_ref + nK * N * qd + kc * (i_ref - i)
+            return np.clip(u, -SUPPLY, SUPPLY)
+
+        def rhs(t, x, par):
+            q, qd, i = x[:n], x[n : 2 * n], x[2 * n :]
+            u = control(t, q, qd, i)
+            model.armature[:] = N**2 * par["Jm"]
+            tau = N * par["K"] * i - N**2 * par["fm"] * qd
+            qdd = pin.aba(model, data, q, qd, tau)
+            di = (u - par["Ra"] * i - par["K"] * N * qd) / par["La"]
+            return np.concatenate([qd, qdd, di]), u
+
+        t_end = float(t_end or self.duration)
+        ts = np.arange(0.0, t_end + 0.5 / self.rate, 1.0 / self.rate)
+        ts = ts[ts <= t_end + 1e-12]
+        q0 = self.waypoints[0]
+        # at rest on the first pose, the currents holding the arm against gravity
+        g0 = pin.computeGeneralizedGravity(model, data, q0)
+        par0 = values(0.0)
+        x = np.concatenate([q0, np.zeros(n), g0 / (N * par0["K"])])
+        cuts = sorted({0.0, t_end, *(f.at for f in faults if 0 < f.at < t_end)})
+        X = np.empty((ts.size, 3 * n))
+        for a, b in pairwise(cuts):
+            par = values(a)
+            sel = (ts >= a) & ((ts < b) if b < t_end else (ts <= b))
+            t_eval = np.append(ts[sel], b) if not sel.any() or ts[sel][-1] < b else ts[sel]
+            sol = solve_ivp(lambda t, y, par=par: rhs(t, y, par)[0], (a, b), x,
+                            method="LSODA", t_eval=t_eval, rtol=1e-8, atol=1e-10, max_step=2e-3)
+            if not sol.success:
+                raise ModelError(f"{self.robot.name}: simulation failed at t = {sol.t[-1]}: "
+                                 f"{sol.message}")
+            X[sel] = sol.y.T[: int(sel.sum())]
+            x = sol.y[:, -1]
+        return self._sample(ts, X, faults, p, values, rhs, seed)
+
+    def _sample(self, ts, X, faults, p, values, rhs, seed) -> Trajectory:
+        n = self.n
+        N = np.array([p[f"N{k}"] for k in range(1, n + 1)])
+        U = np.empty((ts.size, n))
+        dX = np.empty_like(X)
+        for s, t in enumerate(ts):
+            dX[s], U[s] = rhs(t, X[s], values(t))
+        true, deriv = {}, {}
+        for k in range(1, n + 1):
+            true[f"i{k}"], deriv[f"i{k}"] = X[:, 2 * n + k - 1], dX[:, 2 * n + k - 1]
+            true[f"omega{k}"] = N[k - 1] * X[:, n + k - 1]
+            deriv[f"omega{k}"] = N[k - 1] * dX[:, n + k - 1]
+            true[f"q{k}"], deriv[f"q{k}"] = X[:, k - 1], X[:, n + k - 1]
+        bounds = {s.name: float(s.bound or 0.0) for s in self.robot.graph.of_type(_df())}
+        rng = None if seed is None else np.random.default_rng(seed)
+        measured = {}
+        for name, y in true.items():
+            sensor = self.robot.graph[name]
+            if rng is None:
+                measured[name] = y.copy()
+            elif sensor.resolution:
+                measured[name] = np.round(y / sensor.resolution) * sensor.resolution
+            else:
+                b = bounds[name]
+                measured[name] = y + rng.uniform(-b, b, y.shape)
+        inputs = {f"U{k}": U[:, k - 1].copy() for k in range(1, n + 1)}
+        states = {f"x{k}": X[:, k] for k in range(3 * n)}
+        return Trajectory(ts, states, inputs, measured, true, deriv, tuple(faults), dict(p),
+                          bounds if rng is not None else dict.fromkeys(bounds, 0.0),
+                          self.robot.name)
+
+    # -- the diagnosis ---------------------------------------------------------------------
+    def evaluate(self, run: Trajectory, **options) -> Evaluation:
+        """The ARRs on the run's measurements (derivative-free filter)."""
+        options.setdefault("method", "filter")
+        return self.arrs.evaluate(run, **options)
+
+    def diagnose(self, run: Trajectory, after: float = 0.0) -> ArmDiagnosis:
+        """Alarms after ``after``, the candidates of their signature, and their joints."""
+        ev = self.evaluate(run)
+        fired = ev.fired(start=after)
+        alarms = [k for k, v in fired.items() if v]
+        if not alarms:
+            return ArmDiagnosis(ev, [], [], [], None)
+        candidates = list(self.arrs.signature.isolate(fired))
+        joints = sorted({int(_digits(c)) for c in candidates if _digits(c)})
+        first = min(ev.first_alarm(a, after=after) for a in alarms)
+        return ArmDiagnosis(ev, alarms, candidates, joints, first)
+
+
+def _digits(name: str) -> str:
+    tail = ""
+    for ch in reversed(name):
+        if not ch.isdigit():
+            break
+        tail = ch + tail
+    return tail
+
+
+def _df():
+    from bondgraph.elements import Df
+
+    return Df
