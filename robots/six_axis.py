@@ -9,7 +9,7 @@ mechanical one), the rigid body numeric (Pinocchio's RNEA on the filtered signal
 The plant is simulated with the same rigid-body library: forward dynamics
 ``pinocchio.aba`` with the rotors' reflected inertia ``N^2 Jm`` as armature, the motors'
 electrical mesh and viscous friction, each joint under a computed-torque position loop
-(RNEA feed-forward on the reference, PD on the joint, a proportional current loop, the
+(RNEA feed-forward on the reference, PD on the joint, the voltage from the motor model, the
 supply clipped); sensors as declared: currents and motor speeds within their bounds,
 encoders quantised.
 
@@ -30,7 +30,6 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from importlib import metadata
-from itertools import pairwise
 
 import numpy as np
 
@@ -44,10 +43,14 @@ from robots.describe import DescriptionError, Robot, from_urdf
 __all__ = [
     "FAULT_TIME",
     "UR5_DRIVES",
+    "UR5_FAULTS",
     "UR5_WAYPOINTS",
     "ArmDiagnosis",
     "SixAxisArm",
+    "default_waypoints",
+    "parse_fault",
     "pick_and_place",
+    "task_duration",
     "ur5_urdf",
 ]
 
@@ -91,6 +94,45 @@ _SEGMENTS = (("rest", 0.1), ("move", 0.6), ("rest", 0.1), ("move", 0.8), ("rest"
 #: Faults start here (s), in the move from pick to place.
 FAULT_TIME = 0.9
 SUPPLY = 48.0
+#: The example's faults: the torque constant of joint 2's motor down 30 % (demagnetised
+#: magnets), the friction of joint 5's drive up 20-fold (a gear losing its lubricant).
+UR5_FAULTS = {
+    "joint 2": ParameterChange("K2", factor=0.7, at=FAULT_TIME),
+    "joint 5": ParameterChange("fm5", factor=20.0, at=FAULT_TIME),
+}
+
+
+def parse_fault(spec: str, at: float = FAULT_TIME) -> ParameterChange:
+    """A fault from ``PARAM*FACTOR[@TIME]`` or ``PARAM+DELTA[@TIME]`` (``-DELTA`` too).
+
+    Examples
+    --------
+    >>> parse_fault("K2*0.7@0.5")
+    ParameterChange(parameter='K2', delta=0.0, at=0.5, factor=0.7)
+    >>> parse_fault("fm5+0.001").delta
+    0.001
+    """
+    text = spec.strip()
+    when = at
+    if "@" in text:
+        text, _, t = text.partition("@")
+        when = _float(t, spec, "time")
+    for op in ("*", "+", "-"):
+        name, sep, value = text.partition(op)
+        if sep and name.strip():
+            v = _float(value, spec, "value")
+            name = name.strip()
+            if op == "*":
+                return ParameterChange(name, factor=v, at=when)
+            return ParameterChange(name, delta=v if op == "+" else -v, at=when)
+    raise ModelError(f"fault {spec!r}: expected PARAM*FACTOR[@TIME] or PARAM+DELTA[@TIME]")
+
+
+def _float(text: str, spec: str, what: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise ModelError(f"fault {spec!r}: the {what} {text!r} is not a number") from None
 
 
 def ur5_urdf() -> str:
@@ -142,6 +184,28 @@ def pick_and_place(t, waypoints: Sequence[Sequence[float]] = UR5_WAYPOINTS):
             k += 1
         t0 += dur
     return q, qd, qdd
+
+
+def default_waypoints(robot: Robot, swing: float = 0.4) -> np.ndarray:
+    """Poses for any arm: the middle of each joint's range (0 if it holds), then +-swing.
+
+    Examples
+    --------
+    >>> from robots.describe import EXAMPLE_TABLE, from_dh, point_link
+    >>> r = from_dh([(0.0, 0.0, 0.4, 0.0)], links=[point_link(1, 1.0)], motors=EXAMPLE_TABLE)
+    >>> default_waypoints(r).round(2).tolist()
+    [[0.0], [0.4], [-0.4]]
+    """
+    n = len(robot.joints)
+    home = np.zeros(n)
+    if robot.limits is not None:
+        lo, hi = robot.limits[:, 0], robot.limits[:, 1]
+        home = np.where((lo <= 0) & (hi >= 0), 0.0, (lo + hi) / 2)
+        up = np.minimum(home + swing, hi)
+        down = np.maximum(home - swing, lo)
+    else:
+        up, down = home + swing, home - swing
+    return np.array([home, up, down])
 
 
 def task_duration() -> float:
@@ -196,9 +260,7 @@ class SixAxisArm:
         self.rate = float(rate)
         n = len(self.robot.joints)
         if waypoints is None:
-            if n != 6:
-                raise ModelError(f"{self.robot.name}: give waypoints for its {n} joints")
-            waypoints = UR5_WAYPOINTS
+            waypoints = UR5_WAYPOINTS if urdf is None else default_waypoints(self.robot)
         self.waypoints = np.asarray(waypoints, dtype=float)
         if self.waypoints.ndim != 2 or self.waypoints.shape[1] != n:
             raise ModelError(f"{self.robot.name}: waypoints must be poses of {n} joints")
@@ -293,14 +355,18 @@ class SixAxisArm:
         seed: int | None = 0,
         params: Mapping[str, float] | None = None,
         t_end: float | None = None,
+        substeps: int = 4,
     ) -> Trajectory:
         """Simulate the task with ``faults`` (parameter changes of the plant) and sample it.
 
         ``params`` are the plant's parameters (default nominal; :meth:`draw_params` for a
         healthy plant inside its bounds); ``seed`` draws the sensor noise (None: exact).
+        The integrator is the classical Runge-Kutta scheme with ``substeps`` steps per
+        sample (0.25 ms at 1 kHz: a tenth of the fastest electrical time constant, where
+        its error per step is ~1e-5 of the fast mode; a fault changes the plant at the
+        step where it starts).
         """
         import pinocchio as pin
-        from scipy.integrate import solve_ivp
 
         n = self.n
         p = {**self.nominal_params(), **dict(params or {})}
@@ -321,63 +387,70 @@ class SixAxisArm:
         def values(t):
             v = dict(p)
             for f in faults:
-                if t >= f.at:
+                if t >= f.at - 1e-12:
                     v[f.parameter] = f.applied_to(v[f.parameter])
             return {key: np.array([v[f"{key}{k}"] for k in range(1, n + 1)])
                     for key in ("K", "Ra", "La", "Jm", "fm")}
 
-        nK = np.array([nom[f"K{k}"] for k in range(1, n + 1)])
-        nRa = np.array([nom[f"Ra{k}"] for k in range(1, n + 1)])
-        nJm = np.array([nom[f"Jm{k}"] for k in range(1, n + 1)])
-        nfm = np.array([nom[f"fm{k}"] for k in range(1, n + 1)])
-        kc = 4.0 * nRa  # the current loop's gain (V/A)
+        nK, nRa, nJm, nfm = (
+            np.array([nom[f"{key}{k}"] for k in range(1, n + 1)]) for key in ("K", "Ra", "Jm", "fm")
+        )
+        t_end = float(t_end or self.duration)
+        steps = round(t_end * self.rate) * substeps
+        h = 1.0 / (self.rate * substeps)
+        # the reference at every half step, at once
+        half = np.arange(2 * steps + 1) * (h / 2)
+        R = [np.ascontiguousarray(x) for x in self.reference(half)]
 
-        def control(t, q, qd, i):
-            qr, qdr, qddr = (x.reshape(-1) for x in self.reference(np.array(t)))
+        def rhs(j, x, par):
+            """State derivative and voltage at half step j."""
+            q, qd, i = x[:n], x[n : 2 * n], x[2 * n :]
+            qr, qdr, qddr = R[0][j], R[1][j], R[2][j]
             tau = pin.rnea(ctrl, cdata, qr, qdr, qddr) + kp * (qr - q) + kd * (qdr - qd)
             i_ref = tau / (N * nK) + (nJm * N * qddr + nfm * N * qdr) / nK
-            u = nRa * i_ref + nK * N * qd + kc * (i_ref - i)
-            return np.clip(u, -SUPPLY, SUPPLY)
-
-        def rhs(t, x, par):
-            q, qd, i = x[:n], x[n : 2 * n], x[2 * n :]
-            u = control(t, q, qd, i)
-            model.armature[:] = N**2 * par["Jm"]
-            tau = N * par["K"] * i - N**2 * par["fm"] * qd
-            qdd = pin.aba(model, data, q, qd, tau)
+            u = np.clip(nRa * i_ref + nK * N * qd, -SUPPLY, SUPPLY)
+            tq = N * par["K"] * i - N**2 * par["fm"] * qd
+            qdd = pin.aba(model, data, q, qd, tq)
             di = (u - par["Ra"] * i - par["K"] * N * qd) / par["La"]
             return np.concatenate([qd, qdd, di]), u
 
-        t_end = float(t_end or self.duration)
-        ts = np.arange(0.0, t_end + 0.5 / self.rate, 1.0 / self.rate)
-        ts = ts[ts <= t_end + 1e-12]
         q0 = self.waypoints[0]
+        par = values(0.0)
+        model.armature[:] = N**2 * par["Jm"]
         # at rest on the first pose, the currents holding the arm against gravity
         g0 = pin.computeGeneralizedGravity(model, data, q0)
-        par0 = values(0.0)
-        x = np.concatenate([q0, np.zeros(n), g0 / (N * par0["K"])])
-        cuts = sorted({0.0, t_end, *(f.at for f in faults if 0 < f.at < t_end)})
-        X = np.empty((ts.size, 3 * n))
-        for a, b in pairwise(cuts):
-            par = values(a)
-            sel = (ts >= a) & ((ts < b) if b < t_end else (ts <= b))
-            t_eval = np.append(ts[sel], b) if not sel.any() or ts[sel][-1] < b else ts[sel]
-            sol = solve_ivp(lambda t, y, par=par: rhs(t, y, par)[0], (a, b), x,
-                            method="LSODA", t_eval=t_eval, rtol=1e-8, atol=1e-10, max_step=2e-3)
-            if not sol.success:
-                raise ModelError(f"{self.robot.name}: simulation failed at t = {sol.t[-1]}: "
-                                 f"{sol.message}")
-            X[sel] = sol.y.T[: int(sel.sum())]
-            x = sol.y[:, -1]
-        return self._sample(ts, X, faults, p, values, rhs, seed)
+        x = np.concatenate([q0, np.zeros(n), g0 / (N * par["K"])])
+        X = np.empty((steps // substeps + 1, 3 * n))
+        X[0] = x
+        changes = sorted({f.at for f in faults})
+        for s in range(steps):
+            if changes and s * h >= changes[0] - 1e-12:
+                changes.pop(0)
+                par = values(s * h)
+                model.armature[:] = N**2 * par["Jm"]
+            k1 = rhs(2 * s, x, par)[0]
+            k2 = rhs(2 * s + 1, x + h / 2 * k1, par)[0]
+            k3 = rhs(2 * s + 1, x + h / 2 * k2, par)[0]
+            k4 = rhs(2 * s + 2, x + h * k3, par)[0]
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            if (s + 1) % substeps == 0:
+                X[(s + 1) // substeps] = x
+        ts = np.arange(X.shape[0]) / self.rate
 
-    def _sample(self, ts, X, faults, p, values, rhs, seed) -> Trajectory:
+        def sample_rhs(m, x):
+            par_m = values(ts[m])
+            model.armature[:] = N**2 * par_m["Jm"]
+            return rhs(2 * substeps * m, x, par_m)
+
+        return self._sample(ts, X, faults, p, sample_rhs, seed)
+
+    def _sample(self, ts, X, faults, p, rhs, seed) -> Trajectory:
         n = self.n
         N = np.array([p[f"N{k}"] for k in range(1, n + 1)])
         U = np.empty((ts.size, n))
         dX = np.empty_like(X)
-        for s, t in enumerate(ts):
-            dX[s], U[s] = rhs(t, X[s], values(t))
+        for s in range(ts.size):
+            dX[s], U[s] = rhs(s, X[s])
         true, deriv = {}, {}
         for k in range(1, n + 1):
             true[f"i{k}"], deriv[f"i{k}"] = X[:, 2 * n + k - 1], dX[:, 2 * n + k - 1]
