@@ -442,6 +442,16 @@ def compile_arrs(
     >>> list(es.expressions)[:2], sorted(es.signals)
     (['r_ARR1', 'lo_ARR1'], ['U', 'i', 'omega'])
     """
+    if derived is None and (pending := derived_signals(arrs)):
+        names = ", ".join(n for d in pending for n in d.names)
+        owners = ", ".join(sorted({repr(d.owner) for d in pending}))
+        raise DataError(
+            f"{arrs.model}: the ARRs read derived signals ({names}) that {owners} computes "
+            "numerically from the filtered samples: evaluate() and raw_inputs() compute them, "
+            "but the online monitor and code generated from the ARR set alone (C, Octave) "
+            "cannot; use the symbolic rigid body there (robots.from_dh(..., "
+            "dynamics='symbolic'), or feed the signals from raw_inputs()"
+        )
     gains = dict(zeta_gains or {})
     values: dict[sp.Symbol, float] = {}
     bounds = {s.name: s.bound for s in arrs.graph.of_type(_sensor_type()) if s.bound}

@@ -222,6 +222,8 @@ class ArmDiagnosis:
     candidates: list[str]
     joints: list[int] = field(default_factory=list)
     first_alarm: float | None = None
+    estimates: dict = field(default_factory=dict)
+    isolated: str | None = None
 
     def to_dict(self) -> dict:
         """A JSON-ready summary."""
@@ -230,6 +232,8 @@ class ArmDiagnosis:
             "candidates": self.candidates,
             "joints": self.joints,
             "first_alarm": self.first_alarm,
+            "isolated": self.isolated,
+            "estimates": {k: {"delta": e.value, "fit": e.fit} for k, e in self.estimates.items()},
             "max_ratio": {n: self.evaluation.max_ratio(n) for n in self.evaluation.names},
         }
 
@@ -481,8 +485,15 @@ class SixAxisArm:
         options.setdefault("method", "filter")
         return self.arrs.evaluate(run, **options)
 
-    def diagnose(self, run: Trajectory, after: float = 0.0) -> ArmDiagnosis:
-        """Alarms after ``after``, the candidates of their signature, and their joints."""
+    def diagnose(
+        self, run: Trajectory, after: float = 0.0, estimate: bool = False
+    ) -> ArmDiagnosis:
+        """Alarms after ``after``, the candidates of their signature, and their joints.
+
+        With ``estimate``, every candidate but an input's offset is estimated from the
+        residuals after the first alarm (:func:`bondgraph.estimation.estimate`) and the
+        best fit is the isolated fault.
+        """
         ev = self.evaluate(run)
         fired = ev.fired(start=after)
         alarms = [k for k, v in fired.items() if v]
@@ -491,7 +502,18 @@ class SixAxisArm:
         candidates = list(self.arrs.signature.isolate(fired))
         joints = sorted({int(_digits(c)) for c in candidates if _digits(c)})
         first = min(ev.first_alarm(a, after=after) for a in alarms)
-        return ArmDiagnosis(ev, alarms, candidates, joints, first)
+        out = ArmDiagnosis(ev, alarms, candidates, joints, first)
+        if estimate:
+            from bondgraph.estimation import estimate as fit
+
+            kinds = {f.name: f.kind for f in self.arrs.signature.faults}
+            for c in candidates:
+                if kinds[c] != "actuator":
+                    out.estimates[c] = fit(self.arrs, run, c, start=first + 0.05,
+                                           method="filter")
+            if out.estimates:
+                out.isolated = min(out.estimates.values(), key=lambda e: e.fit).fault
+        return out
 
 
 def _digits(name: str) -> str:

@@ -187,11 +187,19 @@ def test_faults_on_joints_2_and_5_are_detected_and_isolated(ur5, joint):
     from robots.six_axis import FAULT_TIME, UR5_FAULTS
 
     fault = UR5_FAULTS[joint]
-    d = ur5.diagnose(ur5.run([fault], seed=5, params=ur5.draw_params(8)))
+    params = ur5.draw_params(8)
+    d = ur5.diagnose(ur5.run([fault], seed=5, params=params), estimate=True)
     assert d.alarms, f"{fault} not detected"
     assert d.first_alarm >= FAULT_TIME  # over the whole run: nothing before the fault
     assert d.joints == [int(joint[-1])], d.candidates
     assert fault.parameter in d.candidates
+    # the best-fitting candidate is the fault, its size within its guaranteed interval of
+    # the truth: the faulty plant's value minus the nominal one the ARRs use
+    assert d.isolated == fault.parameter, {k: e.fit for k, e in d.estimates.items()}
+    e = d.estimates[fault.parameter]
+    truth = fault.applied_to(params[fault.parameter]) - ur5.nominal_params()[fault.parameter]
+    print(f"{joint}: {e}; true change {truth:.4g}")
+    assert abs(e.value - truth) <= e.bound, (e.value, truth)
 
 
 def test_the_cli_runs_the_main_job(capsys, monkeypatch, ur5):
