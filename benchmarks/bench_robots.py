@@ -1,0 +1,166 @@
+"""Any serial robot: the six-axis arm's ARRs, the numeric rigid-body term, the main job.
+
+Run ``python benchmarks/bench_robots.py [--write-docs]`` (about a minute).  Measured:
+
+* the UR5's bond graph from its URDF and its 18 ARRs (``robots.from_urdf``, ``arrs()``),
+  sympy's cache cleared first, best of 3 (target: < 2 s);
+* the numeric term alone, per sample and per joint, against Pinocchio's own RNEA loop
+  over the same samples (the floor of a per-sample Python loop over Pinocchio): the port
+  forces only (``RigidBody.torques``), and with the deviation bounds (regressor and RNEA
+  derivatives) as the evaluation computes them (target: >= 1e6 joint samples/s);
+* one evaluation of the 18 ARRs on a run, the simulation of the task, the whole
+  ``robot-fdi ur5`` job in a subprocess.
+
+With ``--write-docs`` the section ``## Any serial robot: the six-axis arm`` of
+``docs/benchmarks.md`` is replaced.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import sympy as sp
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from robots import from_urdf  # noqa: E402
+from robots.six_axis import UR5_DRIVES, SixAxisArm, ur5_urdf  # noqa: E402
+
+SECTION = "## Any serial robot: the six-axis arm"
+
+
+def _best(fn, repeat: int = 3) -> float:
+    out = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return min(out)
+
+
+def arrs_seconds() -> float:
+    def once():
+        sp.core.cache.clear_cache()
+        from_urdf(ur5_urdf(), motors=UR5_DRIVES).arrs()
+
+    return _best(once)
+
+
+def numeric_term(n: int = 20000) -> dict[str, float]:
+    """Samples per second of each way of computing the rigid body on n samples."""
+    rb = from_urdf(ur5_urdf(), motors=UR5_DRIVES).rigid_body
+    rng = np.random.default_rng(0)
+    q, v, a = (rng.uniform(-1, 1, (n, rb.nv)) for _ in range(3))
+    model, data = rb.model, rb.model.createData()
+
+    def pinocchio_loop():
+        for s in range(n):
+            pin.rnea(model, data, q[s], v[s], a[s])
+
+    vals = np.hstack([q, v, a])
+    zetas = np.full_like(vals, 1e-3)
+    m = 2000  # the bounds are slower: fewer samples
+    return {
+        "Pinocchio's RNEA loop": n / _best(pinocchio_loop),
+        "port forces (RigidBody.torques)": n / _best(lambda: rb.torques(q, v, a)),
+        "port forces, mixed velocities (+ K(q, v)(qd - v))": m / _best(
+            lambda: rb.torques(q[:m], v[:m], a[:m], v[:m] + 1e-3)
+        ),
+        "forces and bounds (payload regressor, sensor terms)": m / _best(
+            lambda: rb.evaluate(vals[:m], zetas[:m], mixed=False)
+        ),
+    }
+
+
+def job() -> dict[str, float]:
+    arm = SixAxisArm()
+    _ = arm.arrs
+    t0 = time.perf_counter()
+    run = arm.run(seed=0)
+    sim = time.perf_counter() - t0
+    first = _best(lambda: arm.evaluate(run), repeat=1)  # compiles the set
+    ev = _best(lambda: arm.evaluate(run))
+    t0 = time.perf_counter()
+    exe = Path(sys.executable).with_name("robot-fdi")
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "robots.robot_cli"]
+    subprocess.run([*cmd, "ur5", "--fault", "K2*0.7", "--json"], capture_output=True)
+    whole = time.perf_counter() - t0
+    return {"sim": sim, "duration": arm.duration, "samples": run.t.size, "eval": ev,
+            "first": first, "job": whole}
+
+
+def report() -> str:
+    t_arrs = arrs_seconds()
+    rates = numeric_term()
+    j = job()
+    base = rates["Pinocchio's RNEA loop"]
+    lines = [SECTION, ""]
+    lines.append(
+        "Measured by `python benchmarks/bench_robots.py --write-docs` on "
+        f"{platform.processor() or platform.machine()}, Python {platform.python_version()}, "
+        f"Pinocchio {pin.__version__}, sympy {sp.__version__}; a shared 2-core machine, "
+        "best of 3."
+    )
+    lines += [
+        "",
+        f"The UR5 (URDF of `example-robot-data`, 6 joints) to its bond graph and 18 ARRs: "
+        f"{t_arrs:.2f} s (target < 2 s: {'met' if t_arrs < 2 else 'not met'}).  The "
+        "rigid body is a placeholder per joint in the ARRs, so the derivation does not grow "
+        "with the arm's dynamics.",
+        "",
+        "The numeric term (Pinocchio inside a Python loop over the samples):",
+        "",
+        "| computation | samples/s | joint samples/s | ratio to the RNEA loop |",
+        "| --- | ---: | ---: | ---: |",
+    ]
+    for k, r in rates.items():
+        lines.append(f"| {k} | {r:,.0f} | {6 * r:,.0f} | {r / base:.2f} |")
+    per_joint = 6 * rates["port forces (RigidBody.torques)"]
+    lines += [
+        "",
+        f"Port forces alone: {per_joint / 1e6:.2f} million joint samples per second (target "
+        f">= 1: {'met' if per_joint >= 1e6 else 'not met'}), at the speed of Pinocchio's own "
+        "loop.  The mixed-velocity term (the ARRs read the ports' velocities from the motor "
+        "speeds and the coordinates' rates from the encoders) adds one RNEA-derivative call "
+        "a sample; the bounds (the regressor for the payload, the RNEA derivatives for the "
+        "sensors, a central difference of the regressor for the mixed term) several more, "
+        f"{base / rates['forces and bounds (payload regressor, sensor terms)']:.0f} times "
+        "the RNEA loop's time: still far faster than real time at 1 kHz.",
+        "",
+        f"The task ({j['duration']:g} s, {j['samples']} samples at 1 kHz): simulated in "
+        f"{j['sim']:.2f} s (RK4, 4 steps a sample, `pinocchio.aba`); the 18 ARRs evaluated "
+        f"with the filter in {j['first']:.2f} s the first time (compiling the set), "
+        f"{j['eval']:.2f} s after; the whole `robot-fdi ur5 --fault K2*0.7` "
+        f"job (import, ARRs, simulation, diagnosis) in {j['job']:.1f} s.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def _write(section: str) -> None:
+    path = ROOT / "docs" / "benchmarks.md"
+    text = path.read_text()
+    pattern = re.compile(re.escape(SECTION) + r"\n.*?(?=\n## |\Z)", flags=re.S)
+    if pattern.search(text):
+        text = pattern.sub(lambda _m: section.rstrip("\n"), text)
+    else:
+        text = text.rstrip("\n") + "\n\n" + section
+    path.write_text(text)
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--write-docs", action="store_true")
+    args = ap.parse_args()
+    section = report()
+    print(section)
+    if args.write_docs:
+        _write(section)
