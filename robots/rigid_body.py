@@ -16,7 +16,9 @@ rates ``qd`` of the coordinates (the derivatives of the displacements, the encod
         = RNEA(q, v, vd) + (dM/dt along qd - v) v
         = RNEA(q, v, vd) + K(q, v) (qd - v),     K[:, j] = dM/dq_j v,
 
-so that on the same filtered data both paths give the same residual to rounding.
+the last term computed as ``(C(q, qd - v) + C(q, qd - v)^T) v`` with Pinocchio's
+Coriolis matrix C (``dM/dt = C + C^T``), so that on the same filtered data both paths
+give the same residual to rounding.
 
 Thresholds: the dynamics are linear in the inertial parameters, ``tau = Y(q, v, vd) pi``
 (Pinocchio's ``computeJointTorqueRegressor``).  An uncertain physical parameter (a link's
@@ -238,11 +240,14 @@ class RigidBody:
         for s in range(q.shape[0]):
             out[s] = rnea(m, d, q[s], v[s], vd[s])
         if qd is not None:
+            # K(q, v) delta = dM/dt along delta, times v = (C(q, delta) + C(q, delta)^T) v
+            # with Pinocchio's Coriolis matrix (dM/dt = C + C^T): one call, no derivatives
             fm, fd = self._flat
-            zero = np.zeros(self.nv)
+            coriolis = pin.computeCoriolisMatrix
+            delta = qd - v
             for s in range(q.shape[0]):
-                K = pin.computeRNEADerivatives(fm, fd, q[s], zero, v[s])[0]
-                out[s] += K @ (qd[s] - v[s])
+                C = coriolis(fm, fd, q[s], delta[s])
+                out[s] += C @ v[s] + v[s] @ C
         return out
 
     def evaluate(self, values: np.ndarray, zetas: np.ndarray, mixed: bool):
