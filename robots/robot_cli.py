@@ -5,7 +5,8 @@ and drive table (:func:`robots.from_urdf`), derives its ARRs, simulates a pick-a
 task (the UR5's own poses for ``ur5``, else the middle of each joint's range and +-0.4 rad),
 with the faults given as ``PARAM*FACTOR[@TIME]`` or ``PARAM+DELTA[@TIME]`` (default time
 :data:`robots.six_axis.FAULT_TIME`), and diagnoses it: the alarms, the candidates of
-their signature and the joints they point to.  ``URDF`` may be ``ur5``: the UR5 of the
+their signature, the joints they point to, and the best-fitting candidate with its
+estimated change (:func:`bondgraph.estimation.estimate`).  ``URDF`` may be ``ur5``: the UR5 of the
 ``example-robot-data`` wheel, whose drive table :data:`robots.six_axis.UR5_DRIVES` is then
 the default.  Exit status 0 when no alarm, 1 with alarms, 2 on a bad description.
 
@@ -74,7 +75,7 @@ def run_job(urdf: str, motors: str | None, faults: Sequence[str] = (), seed: int
     run = arm.run(changes, seed=seed)
     simulated = time.perf_counter()
     after = min((f.at for f in changes), default=0.0)
-    d = arm.diagnose(run, after=after if changes else 0.0)
+    d = arm.diagnose(run, after=after if changes else 0.0, estimate=True)
     done = time.perf_counter()
     return {
         "robot": urdf if urdf == "ur5" else arm.robot.name,
@@ -106,6 +107,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if out["alarms"]:
             print(f"  alarms: {', '.join(out['alarms'])} (first at t = {out['first_alarm']} s)")
             print(f"  candidates: {', '.join(out['candidates'])}; joints {out['joints']}")
+            if out["isolated"]:
+                e = out["estimates"][out["isolated"]]
+                print(f"  isolated (best fit): {out['isolated']}, change {e['delta']:.4g}")
         else:
             print("  no alarm")
         print(f"  times (s): {out['seconds']}")
