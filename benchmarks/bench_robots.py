@@ -125,15 +125,19 @@ def report() -> str:
     for k, r in rates.items():
         lines.append(f"| {k} | {r:,.0f} | {6 * r:,.0f} | {r / base:.2f} |")
     per_joint = 6 * rates["port forces (RigidBody.torques)"]
+    mixed = rates["port forces, mixed velocities (+ K(q, v)(qd - v))"]
+    bounded = rates["forces and bounds (payload regressor, sensor terms)"]
     lines += [
         "",
         f"Port forces alone: {per_joint / 1e6:.2f} million joint samples per second (target "
         f">= 1: {'met' if per_joint >= 1e6 else 'not met'}), at the speed of Pinocchio's own "
         "loop.  The mixed-velocity term (the ARRs read the ports' velocities from the motor "
-        "speeds and the coordinates' rates from the encoders) adds one RNEA-derivative call "
-        "a sample; the bounds (the regressor for the payload, the RNEA derivatives for the "
-        "sensors, a central difference of the regressor for the mixed term) several more, "
-        f"{base / rates['forces and bounds (payload regressor, sensor terms)']:.0f} times "
+        "speeds and the coordinates' rates from the encoders, as the UR5's do) adds one "
+        f"Coriolis-matrix call and two products a sample, {base / mixed:.1f} times the RNEA "
+        f"loop's time ({6 * mixed / 1e6:.2f} million joint samples/s: target "
+        f"{'met' if 6 * mixed >= 1e6 else 'not met'}); the bounds (the regressor for the "
+        "payload, the RNEA derivatives for the sensors, a central difference of the regressor "
+        f"for the mixed term) several more calls, {base / bounded:.0f} times "
         "the RNEA loop's time: still far faster than real time at 1 kHz.",
         "",
         f"The task ({j['duration']:g} s, {j['samples']} samples at 1 kHz): simulated in "

@@ -237,17 +237,17 @@ class RigidBody:
         m, d = self.model, self._data
         out = np.empty((q.shape[0], self.nv))
         rnea = pin.rnea
-        for s in range(q.shape[0]):
-            out[s] = rnea(m, d, q[s], v[s], vd[s])
-        if qd is not None:
-            # K(q, v) delta = dM/dt along delta, times v = (C(q, delta) + C(q, delta)^T) v
-            # with Pinocchio's Coriolis matrix (dM/dt = C + C^T): one call, no derivatives
-            fm, fd = self._flat
-            coriolis = pin.computeCoriolisMatrix
-            delta = qd - v
-            for s in range(q.shape[0]):
-                C = coriolis(fm, fd, q[s], delta[s])
-                out[s] += C @ v[s] + v[s] @ C
+        if qd is None:
+            for s, (qs, vs, ws) in enumerate(zip(q, v, vd, strict=True)):
+                out[s] = rnea(m, d, qs, vs, ws)
+            return out
+        # K(q, v) delta = dM/dt along delta, times v = (C(q, delta) + C(q, delta)^T) v
+        # with Pinocchio's Coriolis matrix (dM/dt = C + C^T): one call, no derivatives
+        fm, fd = self._flat
+        coriolis = pin.computeCoriolisMatrix
+        for s, (qs, vs, ws, ds) in enumerate(zip(q, v, vd, qd - v, strict=True)):
+            C = coriolis(fm, fd, qs, ds)
+            out[s] = rnea(m, d, qs, vs, ws) + (C + C.T) @ vs
         return out
 
     def evaluate(self, values: np.ndarray, zetas: np.ndarray, mixed: bool):
