@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import platform
-import re
 import subprocess
 import sys
 import time
@@ -31,6 +30,8 @@ import sympy as sp
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from bench_codegen import write_section  # noqa: E402  (the same section writer)
 
 from robots import from_urdf  # noqa: E402
 from robots.six_axis import UR5_DRIVES, SixAxisArm, ur5_urdf  # noqa: E402
@@ -149,17 +150,6 @@ def report() -> str:
     return "\n".join(lines) + "\n"
 
 
-def _write(section: str) -> None:
-    path = ROOT / "docs" / "benchmarks.md"
-    text = path.read_text()
-    pattern = re.compile(re.escape(SECTION) + r"\n.*?(?=\n## |\Z)", flags=re.S)
-    if pattern.search(text):
-        text = pattern.sub(lambda _m: section.rstrip("\n"), text)
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    path.write_text(text)
-
-
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--write-docs", action="store_true")
@@ -167,4 +157,4 @@ if __name__ == "__main__":
     section = report()
     print(section)
     if args.write_docs:
-        _write(section)
+        write_section(ROOT / "docs" / "benchmarks.md", section, SECTION)

@@ -38,19 +38,23 @@ def planar_body() -> RigidBody:
     return RigidBody.from_dh(PLANAR_ROWS, links)
 
 
-def scara_body(gravity: bool) -> RigidBody:
-    """The SCARA's links on its DH chain; the payload (index 5) of 0.5 +- 0.5 kg."""
+def scara_links(payload: float) -> list[Link]:
+    """The SCARA's links on its DH chain (robots.scara.ARM), the payload last."""
     r = Scara()
-    links = [
+    return [
         Link.rod(1, ARM["m1"], r.r1),
         Link.rod(2, ARM["m2"], r.r2),
         Link.point(2, ARM["m_wrist"]),
         Link.point(3, 0.0, ARM["I_tool"]),
         Link.point(4, ARM["m_quill"], ARM["I_quill"]),
-        Link.point(4, 0.5),
+        Link.point(4, payload),
     ]
-    return RigidBody.from_dh(r.chain, links, gravity=GRAVITY if gravity else None,
-                             uncertain={5: 0.5})
+
+
+def scara_body(gravity: bool) -> RigidBody:
+    """The SCARA's rigid body; the payload (index 5) of 0.5 +- 0.5 kg."""
+    return RigidBody.from_dh(Scara().chain, scara_links(0.5),
+                             gravity=GRAVITY if gravity else None, uncertain={5: 0.5})
 
 
 def exact_sensors(bg: BondGraph, drop=()) -> BondGraph:
@@ -199,13 +203,9 @@ def test_the_payload_term_is_the_change_between_the_payloads_extremes():
     vals = rng.uniform(-1, 1, (5, 12))
     vals[:, 3] = 0.1
     _, dev = rb.evaluate(vals, np.zeros_like(vals), mixed=False)
-    r = Scara()
     ends = []
     for m in (0.0, 1.0):
-        links = [Link.rod(1, ARM["m1"], r.r1), Link.rod(2, ARM["m2"], r.r2),
-                 Link.point(2, ARM["m_wrist"]), Link.point(3, 0.0, ARM["I_tool"]),
-                 Link.point(4, ARM["m_quill"], ARM["I_quill"]), Link.point(4, m)]
-        body = RigidBody.from_dh(r.chain, links, gravity=GRAVITY)
+        body = RigidBody.from_dh(Scara().chain, scara_links(m), gravity=GRAVITY)
         ends.append(body.torques(vals[:, :4], vals[:, 4:8], vals[:, 8:]))
     np.testing.assert_allclose(dev, np.abs(ends[1] - ends[0]) / 2, rtol=1e-12, atol=1e-12)
 
