@@ -31,6 +31,10 @@ The motors, gears and sensors come from a *drive table*, a Python dict or a TOML
     mass = { nominal = 1.0, delta = 1.0 }
     com = [0.0, 0.0, 0.05]       # in the last joint's frame, m
 
+    [links]                      # optional (URDF): the bodies' inertial parameters
+    tolerance = 0.05             # known to 5 % (mass, first moment, inertia scaled)
+    wrist_3_joint = { tolerance = 0.2 }   # the body moved by that joint, to 20 %
+
 Every key is checked; a bad entry raises :class:`DescriptionError` naming the joint, the
 motor and the key.
 
@@ -146,6 +150,7 @@ class DriveTable:
     sensors: dict[str, SensorSpec]
     motor_names: dict[str, str] = field(default_factory=dict)
     payload: dict[str, Any] | None = None
+    link_tolerances: dict[str, float] = field(default_factory=dict)
 
 
 def read_drive_table(source: Mapping | str | os.PathLike, joints: Sequence[str]) -> DriveTable:
@@ -166,7 +171,7 @@ def read_drive_table(source: Mapping | str | os.PathLike, joints: Sequence[str])
             raise DescriptionError(f"drive table {os.fspath(source)!r}: {exc}") from None
         except tomllib.TOMLDecodeError as exc:
             raise DescriptionError(f"drive table {os.fspath(source)!r}: {exc}") from None
-    unknown = set(source) - {"motors", "joints", "sensors", "payload"}
+    unknown = set(source) - {"motors", "joints", "sensors", "payload", "links"}
     if unknown:
         raise DescriptionError(f"drive table: unknown section(s) {sorted(unknown)}")
     motors = {}
@@ -236,7 +241,21 @@ def read_drive_table(source: Mapping | str | os.PathLike, joints: Sequence[str])
             "mass": _value(payload["mass"], "payload.mass", positive=False),
             "com": tuple(_coordinate(c, "payload.com") for c in com),
         }
-    return DriveTable(out_m, out_g, out_s, names, payload)
+    links = dict(source.get("links", {}))
+    tolerances = {}
+    for key, val in links.items():
+        if key == "tolerance":
+            tolerances.update({j: _number(val, "links.tolerance", False) for j in joints})
+    for key, val in links.items():
+        if key == "tolerance":
+            continue
+        if key not in joints:
+            raise DescriptionError(f"links.{key}: not a joint of the robot ({', '.join(joints)})")
+        if not isinstance(val, Mapping) or set(val) != {"tolerance"}:
+            raise DescriptionError(f"links.{key}: expected {{ tolerance = ... }}")
+        tolerances[key] = _number(val["tolerance"], f"links.{key}.tolerance", False)
+    return DriveTable(out_m, out_g, out_s, names, payload,
+                      {j: v for j, v in tolerances.items() if v > 0})
 
 
 @dataclass
@@ -373,7 +392,8 @@ def from_urdf(
     Every 1-dof revolute or prismatic joint of the URDF is actuated (or those named in
     ``joints``, in the URDF's order; the others are refused: lock them in the URDF);
     the arm is a :class:`~robots.rigid_body.NumericIField` with gravity, and a ``payload``
-    of the drive table is a lumped mass on the last link, its mass range in the thresholds.
+    of the drive table is a lumped mass on the last link, its mass range in the thresholds;
+    ``[links]`` tolerances scale a body's inertial parameters by ``1 +- tolerance`` in them.
     ``sensors`` overrides the table's ``[sensors]``.
 
     Examples
@@ -419,6 +439,13 @@ def from_urdf(
         table = {**table, "sensors": dict(sensors)}
     drives = read_drive_table(table, names)
     dirs, halves = np.zeros((0, 10 * model.nv)), np.zeros(0)
+    # an uncertain body: all its inertial parameters scaled by 1 +- tolerance (a density)
+    for i, jn in enumerate(names, start=1):
+        if jn in drives.link_tolerances:
+            u = np.zeros((1, 10 * model.nv))
+            u[0, 10 * (i - 1) : 10 * i] = model.inertias[i].toDynamicParameters()
+            dirs = np.vstack([dirs, u])
+            halves = np.append(halves, drives.link_tolerances[jn])
     if drives.payload is not None:
         mass = drives.payload["mass"]
         nom = float(getattr(mass, "nominal", mass))
@@ -427,11 +454,12 @@ def from_urdf(
         model.appendBodyToJoint(last, pin.Inertia(nom, com, np.zeros((3, 3))), pin.SE3.Identity())
         if isinstance(mass, Uncertain):
             half = max(mass.nominal - mass.lower, mass.upper - mass.nominal)
-            dirs = np.zeros((1, 10 * model.nv))
-            dirs[0, 10 * (last - 1) : 10 * last] = pin.Inertia(
+            u = np.zeros((1, 10 * model.nv))
+            u[0, 10 * (last - 1) : 10 * last] = pin.Inertia(
                 1.0, com, np.zeros((3, 3))
             ).toDynamicParameters()
-            halves = np.array([half])
+            dirs = np.vstack([dirs, u])
+            halves = np.append(halves, half)
     model.armature[:] = 0.0
     rb = RigidBody(model, gravity=True, directions=dirs, halfwidths=halves, names=tuple(names))
     coords = tuple(f"q{k}" for k in range(1, len(names) + 1))

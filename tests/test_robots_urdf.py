@@ -25,6 +25,7 @@ from bondgraph.evaluation import evaluate_expressions
 from robots import from_dh, from_urdf
 from robots.describe import EXAMPLE_TABLE, DescriptionError, read_drive_table
 from robots.dh import Link
+from robots.rigid_body import RigidBody
 
 if os.environ.get("CI") == "true":
     import example_robot_data  # noqa: F401  (CI installs the [robots] extra: run, never skip)
@@ -124,6 +125,26 @@ def test_symbolic_dh_and_numeric_urdf_agree_on_a_horizontal_arm():
     assert np.abs(x["r_ARR5"]).max() > 0.1
 
 
+def test_a_link_tolerance_bounds_the_torques_by_the_scaled_bodys_change():
+    """[links] joint2 = 10 %: the bound is the change of the torques when that body's
+    inertial parameters are scaled by 1.1, computed with a second, scaled model."""
+    import pinocchio as pin
+
+    table = {**EXAMPLE_TABLE, "links": {"joint2": {"tolerance": 0.1}}}
+    rb = from_urdf(spatial_urdf(), motors=table).rigid_body
+    rng = np.random.default_rng(3)
+    vals = rng.uniform(-1, 1, (4, 9))
+    _, dev = rb.evaluate(vals, np.zeros_like(vals), mixed=False)
+    scaled = pin.buildModelFromXML(spatial_urdf())
+    scaled.inertias[2] = pin.Inertia.FromDynamicParameters(
+        1.1 * scaled.inertias[2].toDynamicParameters()
+    )
+    big = RigidBody(scaled, gravity=True).torques(vals[:, :3], vals[:, 3:6], vals[:, 6:])
+    nominal = rb.torques(vals[:, :3], vals[:, 3:6], vals[:, 6:])
+    np.testing.assert_allclose(dev, np.abs(big - nominal), rtol=1e-10, atol=1e-12)
+    assert dev.max() > 0.1
+
+
 # -- drive tables ----------------------------------------------------------------------
 
 
@@ -138,6 +159,7 @@ def test_symbolic_dh_and_numeric_urdf_agree_on_a_horizontal_arm():
         (lambda t: t["sensors"].update(torque=0.1), "joints.a: joint torque sensors"),
         (lambda t: t["motors"]["m24"].update(fm={"nominal": 1.0, "lower": 2.0}),
          "motors.m24.fm: needs lower <= nominal"),
+        (lambda t: t.update(links={"elbow": {"tolerance": 0.1}}), "links.elbow: not a joint"),
     ],
 )
 def test_a_bad_drive_table_names_the_entry(change, message):
