@@ -164,7 +164,7 @@ def pick_and_place(t, waypoints: Sequence[Sequence[float]] = UR5_WAYPOINTS):
     Examples
     --------
     >>> q, qd, qdd = pick_and_place(np.array([0.0, 0.4, 2.0]))
-    >>> q[0].tolist() == list(UR5_WAYPOINTS[0]), abs(qd[2]).max(), q.shape
+    >>> q[0].tolist() == list(UR5_WAYPOINTS[0]), float(abs(qd[2]).max()), q.shape
     (True, 0.0, (3, 6))
     """
     t = np.asarray(t, dtype=float)
