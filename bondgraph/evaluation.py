@@ -21,6 +21,10 @@ the filter's time constant defaults to :data:`TAU_SAMPLES` sample periods.  Ever
 bound carries the rounding bound of its residual (:data:`ROUNDING_RTOL`), and an alarm is a
 residual outside its bounds by more than :data:`ALARM_RTOL` of them (:func:`exceeds`).
 
+Signals that no sensor measures but an element of the graph computes numerically from the
+filtered ones (a rigid arm's port forces by Pinocchio, :class:`DerivedSignal`) are computed
+before the compiled set runs, and their error bounds enter the ARRs' bounds.
+
 Examples
 --------
 >>> from bondgraph.examples.dc_motor import dc_motor_joint
@@ -1021,7 +1025,9 @@ def raw_inputs(
     """What ``evaluate(arrs, data, method="filter", tau=tau, params=params)`` runs on.
 
     The options as for :func:`evaluate_expressions`; with ``commute`` the raw inputs
-    include the derivative-free nonlinear terms computed from the samples (``phi<k>``).
+    include the derivative-free nonlinear terms computed from the samples (``phi<k>``),
+    and always the derived signals and their bounds (:class:`DerivedSignal`: ``<name>``
+    and ``<name>_dev``, which the set takes unfiltered).
 
     The sample time, the derivative filter, the compiled :class:`ExpressionSet` (generate
     C, Octave or Python from it: :func:`codegen.write_target`) and its raw inputs by

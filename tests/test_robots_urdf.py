@@ -195,6 +195,16 @@ def test_the_ur5_has_18_arrs_with_the_rigid_body_numeric(ur5):
     assert len(mech) == 6
 
 
+def test_an_encoder_fault_reaches_every_mechanical_arr_through_the_rigid_body(ur5):
+    """The arm couples the joints: every joint's torque reads q2 (M(q), g(q) depend on the
+    shoulder's angle), so the signature of an encoder fault on q2 holds its kinematic ARR
+    and all six mechanical ones, though no residual names q2 itself."""
+    sig = ur5.arrs.signature
+    hit = {n for n, x in zip(sig.arrs, sig.column("q2"), strict=True) if x}
+    mech = {a.name for a in ur5.arrs if any(s.startswith("tau_arm") for s in a.signals)}
+    assert hit == mech | {"ARR8"}, sorted(hit)
+
+
 def test_a_healthy_run_inside_the_bounds_raises_no_alarm(ur5):
     run = ur5.run(seed=4, params=ur5.draw_params(7))
     d = ur5.diagnose(run)
