@@ -164,13 +164,7 @@ def read_drive_table(source: Mapping | str | os.PathLike, joints: Sequence[str])
     robots.describe.DescriptionError: joints.elbow: no drive for joint 'elbow' (and no 'default')
     """
     if not isinstance(source, Mapping):
-        try:
-            with open(source, "rb") as fh:
-                source = tomllib.load(fh)
-        except OSError as exc:
-            raise DescriptionError(f"drive table {os.fspath(source)!r}: {exc}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise DescriptionError(f"drive table {os.fspath(source)!r}: {exc}") from None
+        source = _load(source)
     unknown = set(source) - {"motors", "joints", "sensors", "payload", "links"}
     if unknown:
         raise DescriptionError(f"drive table: unknown section(s) {sorted(unknown)}")
