@@ -40,10 +40,10 @@ import types
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import sympy as sp
-from scipy.integrate import BDF, DOP853, LSODA, RK23, RK45, ODEintWarning, OdeSolver, Radau, odeint
 
 from bondgraph.controllers import ControlLaw, Controller, Discrete
 from bondgraph.elements import Element, Sensor, Source, ValuedElement, t
@@ -53,6 +53,9 @@ from bondgraph.faults import ActuatorFault, Fault, ParameterChange, SensorBias
 from bondgraph.graph import Graph
 from bondgraph.uncertainty import Uncertain
 from codegen import compile_expressions, compile_scalar
+
+if TYPE_CHECKING:  # scipy.integrate is imported when a run needs it (~0.4 s at start-up)
+    from scipy.integrate import OdeSolver
 
 __all__ = [
     "ENGINES",
@@ -92,14 +95,8 @@ ENGINES = {
     ),
 }
 
-_METHODS: dict[str, type[OdeSolver]] = {
-    "RK23": RK23,
-    "RK45": RK45,
-    "DOP853": DOP853,
-    "Radau": Radau,
-    "BDF": BDF,
-    "LSODA": LSODA,
-}
+#: scipy.integrate's solvers by name (looked up in scipy.integrate when a run needs one)
+_METHODS = ("RK23", "RK45", "DOP853", "Radau", "BDF", "LSODA")
 # functions whose laws jump or kink: where a run stalls, they are the usual suspects
 _DISCONTINUOUS = (sp.sign, sp.Abs, sp.Heaviside, sp.Piecewise, sp.Min, sp.Max, sp.floor, sp.ceiling)
 
@@ -432,6 +429,8 @@ class Simulator:
         segments = [(a, b, *self._active(faults, a, healthy)) for a, b in itertools.pairwise(cuts)]
         for a, _b, pvals, _bias, _act in segments:  # before integrating anything
             self._check_physical(pvals, faults, a, params)
+        from scipy.integrate import LSODA
+
         solver_cls = _solver_class(method, name)
         native = fused is not None and solver_cls is LSODA
         deadline = None
@@ -608,6 +607,8 @@ class Simulator:
         (``watch``); on any failure the piece is integrated again by :meth:`_integrate`,
         whose error message (or result) is the reference engine's.
         """
+        from scipy.integrate import ODEintWarning, odeint
+
         a, b = span
         inner = ts[ts > a]
         tout = np.concatenate(([a], inner, [] if inner.size and inner[-1] == b else [b]))
@@ -987,14 +988,15 @@ class _Chained:
 
 
 def _solver_class(method: str | type[OdeSolver], graph: str) -> type[OdeSolver]:
-    if isinstance(method, type) and issubclass(method, OdeSolver):
+    import scipy.integrate
+
+    if isinstance(method, type) and issubclass(method, scipy.integrate.OdeSolver):
         return method
-    try:
-        return _METHODS[method]
-    except (KeyError, TypeError):
-        raise SimulationError(
-            f"{graph}: unknown integration method {method!r} (one of {', '.join(_METHODS)})"
-        ) from None
+    if isinstance(method, str) and method in _METHODS:
+        return getattr(scipy.integrate, method)
+    raise SimulationError(
+        f"{graph}: unknown integration method {method!r} (one of {', '.join(_METHODS)})"
+    )
 
 
 def _budget(max_evaluations: int | None, n_samples: int, graph: str) -> int:

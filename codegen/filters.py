@@ -38,7 +38,6 @@ from dataclasses import dataclass
 from typing import Literal, Protocol, runtime_checkable
 
 import numpy as np
-from scipy.signal import lfilter, savgol_coeffs, savgol_filter
 
 from codegen.errors import DataError, ExpressionError
 from codegen.expressions import ExpressionSet
@@ -313,6 +312,8 @@ class StateVariableFilter:
         array([[2., 2., 2., 2.],
                [2., 2., 2., 2.]])
         """
+        from scipy.signal import lfilter  # lazy: scipy.signal costs ~0.7 s to import
+
         dt = check_time(t)
         y = _check_signal(y, len(t), name)
         Ad, b0, b1 = self.coefficients(dt)
@@ -468,6 +469,8 @@ class SavitzkyGolay:
         >>> [round(float(v[50]), 6) for v in SavitzkyGolay(11, 2).derivatives(t, 2 * t, 1)]
         [0.1, 2.0]
         """
+        from scipy.signal import savgol_filter  # lazy, like lfilter in states
+
         if max_order > self.polyorder:
             raise ExpressionError(f"polyorder {self.polyorder} < derivative order {max_order}")
         dt = check_time(t)
@@ -503,6 +506,8 @@ class SavitzkyGolay:
         >>> round(SavitzkyGolay(5, 1).noise_gain(0), 3)   # an edge fit; 1.0 inside
         1.4
         """
+        from scipy.signal import savgol_coeffs, savgol_filter  # lazy, as in states
+
         if order > 0 and dt is None:
             raise ExpressionError("SavitzkyGolay.noise_gain needs dt for derivatives")
         delta = 1.0 if dt is None else dt

@@ -42,7 +42,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.signal import lfilter
 
 from codegen.c import generate_c
 from codegen.cbuild import build_c
@@ -258,6 +257,8 @@ class RawEvaluator:
         loses digits: 6e-12 relative at n = 3, tau = 50 dt.)  The arrays yielded are
         reused by the next block.
         """
+        from scipy.signal import lfilter  # lazy: scipy.signal costs ~0.7 s to import
+
         Ad, b0, b1 = self.filt.coefficients(dt)
         N, p = self.filt.order, Ad[0, 0]
         es = self.exprset

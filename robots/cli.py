@@ -53,8 +53,6 @@ import numpy as np
 from bondgraph.cliutil import ArgumentParser, UsageError, report_error, run_command
 from bondgraph.errors import BondGraphError
 from bondgraph.faults import ActuatorFault, Fault, ParameterChange, SensorBias
-from robots.campaign import campaign_text, run_default_campaign, run_honest_study
-from robots.figures import write_figures
 from robots.report import format_expression, main_report, scenario_json, scenario_report
 from robots.scenarios import FAULT_TIME, SCENARIOS, ScenarioResult, run_faults, run_scenario
 from robots.system import ScaraSystem
@@ -557,6 +555,8 @@ def _main_job(args: argparse.Namespace, err: TextIO | None, out: TextIO) -> int:
             f"scenario {name}: simulating and diagnosing",
             lambda name=name: run_scenario(system, name, seed=args.seed, healthy=healthy.run),
         )
+    from robots.figures import write_figures  # lazy: matplotlib costs ~0.3 s to import
+
     paths = progress(
         f"writing the figures to {out_dir}/", lambda: write_figures(results, system, out_dir)
     )
@@ -591,6 +591,8 @@ def campaign_main(args: argparse.Namespace) -> int:
     >>> campaign_main(args)
     2
     """
+    from robots.campaign import campaign_text, run_default_campaign, run_honest_study
+
     try:
         if args.runs < 1:
             raise ValueError(f"--runs must be >= 1, got {args.runs}")
