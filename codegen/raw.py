@@ -314,7 +314,7 @@ class RawEvaluator:
             first[syms[0].name] = float(y[0])
             for s in syms[1:]:
                 first[s.name] = 0.0
-        static = es.compile()(first)
+        static = es.compile(threads=self.threads)(first)  # the compile _run_numpy made
         phi = self._decay(dt, ys[0].shape[0])
         m = phi.shape[0]
         for bound, (r, a, side) in es.startup.items():
