@@ -33,6 +33,7 @@ from bondgraph.symbols import (
     BoundNamer,
     Max,
     Min,
+    frozen_abs,
     positive_abs,
     real_diff,
     real_gradient,
@@ -771,6 +772,8 @@ def robust_arr(
     )
     a = sp.Add(*sym_terms) + meas
     low, high = sp.Add(*low_terms) - meas, sp.Add(*high_terms) + meas
+    # the same thresholds, whose |.| no longer re-simplify at each later substitution
+    a, low, high = frozen_abs(a), frozen_abs(low), frozen_abs(high)
     return ARR(
         name=name,
         junction=junction,

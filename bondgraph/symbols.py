@@ -28,11 +28,13 @@ from bondgraph.graph import Graph
 from bondgraph.uncertainty import Uncertain
 
 __all__ = [
+    "Abs",
     "BoundNamer",
     "Max",
     "Min",
     "ParameterBound",
     "SensorBound",
+    "frozen_abs",
     "graph_namer",
     "positive_abs",
     "positive_parameters",
@@ -82,6 +84,31 @@ def positive_abs(expr: sp.Expr, positive: Mapping[sp.Symbol, sp.Symbol]) -> sp.E
     back = {v: k for k, v in positive.items()}
     back.update({d: a for a, d in real.items()})
     return sp.Abs(e).xreplace(back)
+
+
+def frozen_abs(e: sp.Expr) -> sp.Expr:
+    """``e`` with every sympy ``Abs`` made an :class:`Abs`, which rebuilds unevaluated.
+
+    The same expression (the same text, equal); only its later substitutions differ,
+    which no longer redo sympy's sign simplification of each ``|.|``.
+
+    Examples
+    --------
+    >>> x, k = sp.symbols("x k")
+    >>> e = frozen_abs(k * sp.Abs(x - 1))
+    >>> e == k * sp.Abs(x - 1), e.xreplace({k: 2.0, x: sp.Symbol("y")})
+    (True, 2.0*Abs(y - 1))
+    """
+    if not e.has(sp.Abs):
+        return e
+    if isinstance(e, sp.Abs) and not isinstance(e, Abs):
+        return Abs(frozen_abs(e.args[0]))
+    args = [frozen_abs(a) for a in e.args]
+    if all(a is b for a, b in zip(args, e.args, strict=True)):
+        return e
+    if isinstance(e, sp.Add | sp.Mul | sp.Pow):  # the same node: its arguments are its own
+        return e.func(*args, evaluate=False)
+    return e.func(*args)
 
 
 def real_diff(r: sp.Expr, atom: sp.Expr) -> sp.Expr:
@@ -206,6 +233,36 @@ class Max(sp.Max):
             return sp.Max(*args)
         assumptions["evaluate"] = False
         return super().__new__(cls, *args, **assumptions)
+
+
+class Abs(sp.Abs):
+    """sympy's Abs, left unevaluated when rebuilt (``xreplace``, ``subs``, CSE).
+
+    :func:`positive_abs` simplifies ``|e|`` once; sympy's own ``Abs`` would redo that sign
+    simplification, with its assumption queries, at every later substitution of the
+    expression (the vertices of a box, the parameter values bound at compile time, the
+    signals made symbols), which is most of the time those take.  Numbers still evaluate.
+
+    Examples
+    --------
+    >>> x = sp.Symbol("x")
+    >>> Abs(-x).xreplace({x: 2 * x}).func is Abs, Abs(-x).subs(x, -2)
+    (True, 2)
+    """
+
+    def __new__(cls, arg, **assumptions):
+        arg = sp.sympify(arg)
+        if arg.is_number:  # numbers: the plain value
+            return sp.Abs(arg)
+        assumptions["evaluate"] = False
+        return super().__new__(cls, arg, **assumptions)
+
+    def __eq__(self, other):  # equal to sympy's Abs of the same argument
+        if isinstance(other, sp.Abs):
+            return self.args == other.args
+        return super().__eq__(other)
+
+    __hash__ = sp.Abs.__hash__
 
 
 class Min(sp.Min):
