@@ -45,7 +45,7 @@ from matplotlib.patches import Patch
 
 from robots.scenarios import ESTIMATION_DELAY, ScenarioResult
 from robots.system import ScaraSystem
-from robots.trajectory_plots import band_decimate, columns_of, peak_indices
+from robots.trajectory_plots import band_decimate, columns_of, peak_indices, save_png
 
 __all__ = [
     "FIGURES",
@@ -826,6 +826,5 @@ def write_figures(
     paths = []
     for number, build in builders.items():
         path = out / FIGURES[number]
-        build().savefig(path, dpi=_DPI)
-        paths.append(path)
+        paths.append(save_png(build(), path, _DPI))
     return paths

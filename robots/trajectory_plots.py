@@ -33,7 +33,42 @@ __all__ = [
     "plot_cartesian_path",
     "plot_joints",
     "plot_positions",
+    "save_png",
 ]
+
+
+def save_png(fig: Figure, path: str | Path, dpi: float) -> Path:
+    """Write ``fig`` (on its Agg canvas) to ``path`` as PNG at ``dpi``, drawn once.
+
+    A path that does not end in ``.png`` is written by ``Figure.savefig`` in its format.
+
+    ``Figure.savefig`` draws a figure with a layout engine twice (once to lay it out,
+    once to render it); drawing it once on its canvas lays it out and renders it in the
+    same pass, and writes the same pixels with the same metadata (``matplotlib.image.imsave``,
+    as the Agg backend's own PNG writer does, byte for byte) in less time.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> fig = _figure((2.0, 1.5))
+    >>> _ = fig.subplots().plot([0, 1], [1, 0])
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     out = save_png(fig, Path(tmp) / "f.png", 100)
+    ...     from matplotlib.image import imread
+    ...     imread(out).shape
+    (150, 200, 4)
+    """
+    from matplotlib.image import imsave
+
+    out = Path(path)
+    if out.suffix.lower() != ".png":  # another format: matplotlib's own writer
+        fig.savefig(out, dpi=dpi)
+        return out
+    canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
+    fig.dpi = dpi
+    canvas.draw()
+    imsave(out, np.asarray(canvas.buffer_rgba()), format="png", origin="upper", dpi=dpi)
+    return out
 
 
 def columns_of(fig: Figure, dpi: float) -> int:
@@ -205,9 +240,7 @@ def plot_cartesian_path(traj: ScaraTrajectory, path: str | Path, samples: int = 
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
     ax.set_title("End-effector Cartesian trajectory")
-    out = Path(path)
-    fig.savefig(out, dpi=120)
-    return out
+    return save_png(fig, path, 120)
 
 
 def plot_positions(traj: ScaraTrajectory, path: str | Path, samples: int = 2001) -> Path:
@@ -287,6 +320,4 @@ def _stacked(
         ax.grid(True, alpha=0.3)
     axes[-1].set_xlabel("t (s)")
     axes[0].set_title(title)
-    out = Path(path)
-    fig.savefig(out, dpi=120)
-    return out
+    return save_png(fig, path, 120)
