@@ -44,15 +44,17 @@ import sympy as sp
 
 from bondgraph.bounds import BOUNDS, first_order_arr, robust_arr
 from bondgraph.causality import Causality, assign_causality
-from bondgraph.elements import Sensor
+from bondgraph.elements import Sensor, t
 from bondgraph.errors import DerivationError
 from bondgraph.evaluation import Evaluation, evaluate
 from bondgraph.graph import Graph
 from bondgraph.relation import ARR, ParameterGroup, measure_conservativeness
 from bondgraph.signature import FaultSignatureMatrix
 from bondgraph.symbols import (
+    BoundNamer,
     ParameterBound,
     SensorBound,
+    frozen_abs,
     graph_namer,
     positive_parameters,
     signal_atoms,
@@ -225,6 +227,7 @@ def derive_arrs(bg: Graph, *, bounds: str = "exact") -> ARRSet:
     tears = list(caus.tears)
     arrs: list[ARR] = []
     supports: list[set[str]] = []
+    derived = _Derived(params, positive, bounded, namer)
     for k in prop.redundant:
         eq = prop.equations[k]
         r = eq.residual(prop.values)
@@ -255,7 +258,7 @@ def derive_arrs(bg: Graph, *, bounds: str = "exact") -> ARRSet:
         if isinstance(bg[owner], Sensor):  # a redundant measurement: report its junction
             owner = bg.bonds_of(owner)[0].other(owner)
         robust = robust_arr if bounds == "exact" else first_order_arr
-        arrs.append(robust(name, owner, r, params, positive, bounded, supports[-1], namer, bg))
+        arrs.append(derived(robust, name, owner, r, supports[-1], bg))
     if not arrs:
         raise DerivationError(
             f"{bg.name}: the sensors {', '.join(s.name for s in sensors)} add no redundancy "
@@ -278,3 +281,147 @@ def derive_arrs(bg: Graph, *, bounds: str = "exact") -> ARRSet:
         object.__setattr__(a, "sensitive_to", result.signature.sensitive_to(a.name))
         result.arrs[i] = a
     return result
+
+
+class _Derived:
+    """The ARRs derived so far, by the form of their residual with names taken out.
+
+    Independent copies of one sub-system (the joints of a robot, ``BondGraph.include``
+    with suffixes) give residuals that differ only in their names: the parameters and
+    signals of one copy for the other's, with the same values, boxes and sensor bounds.
+    Such a residual's ARR is the first copy's with the names put back (its bound symbols
+    registered in the namer as its own derivation would), not derived again.  The key
+    renames the residual's parameters and signals by rank in name order (which the
+    derivation's name-sorted choices depend on), so that the two derivations make the
+    same choices; a derivation that warns is never reused (its message names the copy).
+    """
+
+    def __init__(self, params, positive, bounded, namer: BoundNamer) -> None:
+        self.params, self.positive, self.bounded, self.namer = params, positive, bounded, namer
+        self.seen: dict[Any, tuple[ARR, list[sp.Symbol], list[str]]] = {}
+
+    def _key(self, robust, r: sp.Expr) -> tuple[Any, list[sp.Symbol], list[str]]:
+        syms = sorted((s for s in r.free_symbols if s in self.params), key=lambda s: s.name)
+        sigs = sorted({n for n, _ in signal_atoms(r)})
+        rule: dict[sp.Expr, sp.Expr] = {s: sp.Symbol(f"_p{k:04d}") for k, s in enumerate(syms)}
+        rule.update({_signal(n): _signal(f"_s{k:04d}") for k, n in enumerate(sigs)})
+        key = (
+            robust,
+            r.xreplace(rule),
+            tuple((self.params[s], s in self.positive) for s in syms),
+            tuple(self.bounded.get(n) for n in sigs),
+        )
+        return key, syms, sigs
+
+    def __call__(self, robust, name: str, owner: str, r: sp.Expr, support, bg) -> ARR:
+        import warnings
+
+        try:
+            key, syms, sigs = self._key(robust, r)
+            hash(key)
+        except TypeError:  # a parameter value that cannot be a key: derive it
+            key = None
+        if key is not None and key in self.seen:
+            first, fsyms, fsigs = self.seen[key]
+            return self._renamed(first, fsyms, fsigs, syms, sigs, name, owner, r, support)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            arr = robust(
+                name, owner, r, self.params, self.positive, self.bounded, support, self.namer, bg
+            )
+        for w in caught:  # as they came, to the caller's filters
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno, source=w.source)
+        if key is not None and not caught:
+            self.seen[key] = (arr, syms, sigs)
+        return arr
+
+    def _renamed(self, first, fsyms, fsigs, syms, sigs, name, owner, r, support) -> ARR:
+        """``first`` with its parameters ``fsyms`` and signals ``fsigs`` renamed."""
+        rule: dict[sp.Expr, sp.Expr] = dict(zip(fsyms, syms, strict=True))
+        rule.update(
+            {sp.Symbol(f"delta_{a.name}"): sp.Symbol(f"delta_{b.name}") for a, b in rule.items()}
+        )
+        rule.update({_signal(a): _signal(b) for a, b in zip(fsigs, sigs, strict=True)})
+        names = {a.name: b.name for a, b in zip(fsyms, syms, strict=True)}
+        signals = dict(zip(fsigs, sigs, strict=True))
+        mine = signal_atoms(r)
+        for (n, k), atom in signal_atoms(first.residual).items():
+            if k:  # the derivatives as atoms too: rebuilding a Derivative is costly
+                rule[atom] = mine[(signals[n], k)]
+        # the bound symbols, registered in the order the first copy's were
+        for sym, meaning in list(self.namer.meaning.items()):
+            if sym not in first.bounds:
+                continue
+            if isinstance(meaning, SensorBound):
+                new = self.namer.zeta(signals.get(meaning.sensor, meaning.sensor), meaning.order)
+            else:
+                g = _rename(meaning.function, rule, {})
+                params = tuple(names.get(n, n) for n in meaning.parameters)
+                new = self.namer.delta(params, g, meaning.side)
+            if new != sym:
+                rule[sym] = new
+
+        memo: dict[sp.Expr, sp.Expr] = {}
+
+        def ren(e):
+            return _rename(e, rule, memo)
+
+        values = {rule.get(k, k): v for k, v in first.values.items()}
+        a, low, high = (
+            frozen_abs(ren(e)) for e in (first.threshold, first.threshold_low, first.threshold_high)
+        )
+        used = set(values).union(a.free_symbols, low.free_symbols, high.free_symbols)
+        return ARR(
+            name=name,
+            junction=owner,
+            residual=r,
+            threshold=a,
+            threshold_low=low,
+            threshold_high=high,
+            parameter_terms={rule.get(k, k): ren(v) for k, v in first.parameter_terms.items()},
+            measurement_terms={
+                (signals.get(n, n), k): ren(v) for (n, k), v in first.measurement_terms.items()
+            },
+            values=values,
+            support=tuple(sorted(support)),
+            first_order=first.first_order,
+            uncertain_part=ren(first.uncertain_part),
+            bounds={s: m for s, m in self.namer.meaning.items() if s in used},
+            groups=tuple(
+                ParameterGroup(
+                    tuple(names.get(n, n) for n in g.parameters),
+                    g.method,
+                    ren(g.part),
+                    ren(g.threshold),
+                    tuple((names.get(n, n), *rest) for n, *rest in g.box),
+                )
+                for g in first.groups
+            ),
+        )
+
+
+def _signal(name: str) -> sp.Expr:
+    return sp.Function(name)(t)
+
+
+def _rename(e: sp.Expr, rule: dict, memo: dict) -> sp.Expr:
+    """``e.xreplace(rule)``, with every ``|.|`` rebuilt by sympy's Abs (its sign choice is
+    by name, so that the renamed expression is the one a derivation under the new names
+    gives); ``memo`` holds the subexpressions already renamed under the same rule."""
+    if e in rule:
+        return rule[e]
+    if not e.args:
+        return e
+    done = memo.get(e)
+    if done is not None:
+        return done
+    args = [_rename(a, rule, memo) for a in e.args]
+    if isinstance(e, sp.Abs):
+        out = sp.Abs(args[0])
+    elif all(a is b for a, b in zip(args, e.args, strict=True)):
+        out = e
+    else:
+        out = e.func(*args)
+    memo[e] = out
+    return out
+
