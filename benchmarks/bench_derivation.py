@@ -18,6 +18,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import statistics
 import sys
@@ -95,6 +96,7 @@ def main(argv=None) -> str:
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args(argv)
     lines = [SECTION, ""]
+    load_before = os.getloadavg()
     lines.append(
         "Measured by `python benchmarks/bench_derivation.py --write-docs`: CPU seconds of "
         f"the process (min / median of {args.repeat}; min wall time beside it, which on a "
@@ -128,10 +130,13 @@ def main(argv=None) -> str:
             t1, tn, th = times[(1, warm)], times[(n, warm)], times[(n // 2, warm)]
             row += [f"{tn / (n * t1):.2f}", f"{tn / th:.2f}"]
         lines.append("| " + " | ".join(row) + " |")
+    load_after = os.getloadavg()
     lines += [
         "",
         f"Thresholds (`robust_arr`) are {100 * share:.0f} % of the SCARA's cold "
-        "derivation (CPU time).",
+        "derivation (CPU time). Load average (1, 5, 15 min) on this 2-core machine: "
+        + "/".join(f"{x:.1f}" for x in load_before) + " before, "
+        + "/".join(f"{x:.1f}" for x in load_after) + " after.",
     ]
     text = "\n".join(lines) + "\n"
     print(text)
