@@ -35,7 +35,7 @@ Delta_K*Abs(omega(t)) + Delta_La*Abs(Derivative(i(t), t)) + Delta_Ra*Abs(i(t))
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -296,11 +296,19 @@ class _Derived:
     same choices; a derivation that warns is never reused (its message names the copy).
     """
 
-    def __init__(self, params, positive, bounded, namer: BoundNamer) -> None:
+    def __init__(
+        self,
+        params: Mapping[sp.Symbol, object],
+        positive: Mapping[sp.Symbol, sp.Symbol],
+        bounded: Mapping[str, float],
+        namer: BoundNamer,
+    ) -> None:
         self.params, self.positive, self.bounded, self.namer = params, positive, bounded, namer
         self.seen: dict[Any, tuple[ARR, list[sp.Symbol], list[str]]] = {}
 
-    def _key(self, robust, r: sp.Expr) -> tuple[Any, list[sp.Symbol], list[str]]:
+    def _key(
+        self, robust: Callable[..., ARR], r: sp.Expr
+    ) -> tuple[Any, list[sp.Symbol], list[str]]:
         syms = sorted((s for s in r.free_symbols if s in self.params), key=lambda s: s.name)
         sigs = sorted({n for n, _ in signal_atoms(r)})
         rule: dict[sp.Expr, sp.Expr] = {s: sp.Symbol(f"_p{k:04d}") for k, s in enumerate(syms)}
@@ -313,7 +321,15 @@ class _Derived:
         )
         return key, syms, sigs
 
-    def __call__(self, robust, name: str, owner: str, r: sp.Expr, support, bg) -> ARR:
+    def __call__(
+        self,
+        robust: Callable[..., ARR],
+        name: str,
+        owner: str,
+        r: sp.Expr,
+        support: set[str],
+        bg: Graph,
+    ) -> ARR:
         import warnings
 
         try:
@@ -335,7 +351,18 @@ class _Derived:
             self.seen[key] = (arr, syms, sigs)
         return arr
 
-    def _renamed(self, first, fsyms, fsigs, syms, sigs, name, owner, r, support) -> ARR:
+    def _renamed(
+        self,
+        first: ARR,
+        fsyms: list[sp.Symbol],
+        fsigs: list[str],
+        syms: list[sp.Symbol],
+        sigs: list[str],
+        name: str,
+        owner: str,
+        r: sp.Expr,
+        support: set[str],
+    ) -> ARR:
         """``first`` with its parameters ``fsyms`` and signals ``fsigs`` renamed."""
         rule: dict[sp.Expr, sp.Expr] = dict(zip(fsyms, syms, strict=True))
         rule.update(
