@@ -555,8 +555,7 @@ def _main_job(args: argparse.Namespace, err: TextIO | None, out: TextIO) -> int:
             f"scenario {name}: simulating and diagnosing",
             lambda name=name: run_scenario(system, name, seed=args.seed, healthy=healthy.run),
         )
-    from robots.figures import write_figures  # lazy: matplotlib costs ~0.3 s to import
-
+    write_figures = _lazy("write_figures")
     paths = progress(
         f"writing the figures to {out_dir}/", lambda: write_figures(results, system, out_dir)
     )
@@ -591,8 +590,9 @@ def campaign_main(args: argparse.Namespace) -> int:
     >>> campaign_main(args)
     2
     """
-    from robots.campaign import campaign_text, run_default_campaign, run_honest_study
-
+    campaign_text, run_default_campaign, run_honest_study = map(
+        _lazy, ("campaign_text", "run_default_campaign", "run_honest_study")
+    )
     try:
         if args.runs < 1:
             raise ValueError(f"--runs must be >= 1, got {args.runs}")
@@ -697,3 +697,29 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+# imported on first use, not with this module (matplotlib alone costs ~0.3 s at start-up);
+# still this module's attributes, as they were: robots.cli.write_figures and the rest
+_LAZY = {
+    "write_figures": "robots.figures",
+    "campaign_text": "robots.campaign",
+    "run_default_campaign": "robots.campaign",
+    "run_honest_study": "robots.campaign",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _LAZY:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(_LAZY[name]), name)
+    globals()[name] = value
+    return value
+
+
+def _lazy(name: str) -> Any:
+    """This module's ``name`` (a test may have replaced it), imported on first use."""
+    return getattr(sys.modules[__name__], name)
+
