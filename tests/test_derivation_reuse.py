@@ -28,10 +28,10 @@ def _copies(joints, name="copies"):
     return bg
 
 
-def _direct(monkeypatch, build):
+def _direct(monkeypatch, derive):
     with monkeypatch.context() as m:  # no key: every residual derived on its own
         m.setattr(arr_module._Derived, "_key", lambda *a: (_ for _ in ()).throw(TypeError))
-        return build().arrs()
+        return derive()
 
 
 def _derivations(monkeypatch, build):
@@ -56,7 +56,7 @@ def three_joints():
 def test_copies_give_the_arrs_of_their_own_derivation(monkeypatch, three_joints):
     reused, calls = _derivations(monkeypatch, three_joints)
     assert len(calls) == 2 and len(reused) == 6  # one joint's two ARRs; the rest renamed
-    direct = _direct(monkeypatch, three_joints)
+    direct = _direct(monkeypatch, lambda: three_joints().arrs())
     assert json.dumps(snapshot(reused)) == json.dumps(snapshot(direct))
     # and each renamed ARR names its own joint's parameters, bounds and sensors only
     for a in reused:
@@ -73,7 +73,7 @@ def test_copies_with_other_values_are_derived_again(monkeypatch):
     # the second joint's current bound differs: its electrical ARR is its own derivation
     assert len(calls) > 2
     bg_other = _copies([dc_motor_joint(0.005, 0.01), dc_motor_joint(0.002, 0.01)])
-    direct = _direct(monkeypatch, lambda: bg_other)
+    direct = _direct(monkeypatch, bg_other.arrs)
     assert json.dumps(snapshot(reused)) == json.dumps(snapshot(direct))
 
 
@@ -89,3 +89,13 @@ def test_a_warning_is_raised_for_every_copy(monkeypatch):
         _copies([dc_motor_joint()] * 2).arrs()
     # a derivation that warns is not reused: each copy warns with its own ARR's name
     assert sorted(str(w.message) for w in caught) == [f"ARR{k}: first order" for k in (1, 2, 3, 4)]
+
+
+def test_first_order_copies_give_their_own_derivation(monkeypatch):
+    def build():
+        return arr_module.derive_arrs(
+            _copies([dc_motor_joint(0.005, 0.01)] * 2), bounds="first-order"
+        )
+
+    direct = _direct(monkeypatch, build)
+    assert json.dumps(snapshot(build())) == json.dumps(snapshot(direct))
