@@ -51,6 +51,7 @@ from bondgraph.graph import Graph
 from bondgraph.relation import ARR, ParameterGroup, measure_conservativeness
 from bondgraph.signature import FaultSignatureMatrix
 from bondgraph.symbols import (
+    Abs,
     BoundNamer,
     ParameterBound,
     SensorBound,
@@ -394,8 +395,11 @@ class _Derived:
             return _rename(e, rule, memo)
 
         values = {rule.get(k, k): v for k, v in first.values.items()}
+        # |.| unevaluated when substituted later where the first copy's are (robust_arr's)
+        frozen = any(isinstance(x, Abs) for x in first.threshold.atoms(sp.Abs))
         a, low, high = (
-            frozen_abs(ren(e)) for e in (first.threshold, first.threshold_low, first.threshold_high)
+            frozen_abs(ren(e)) if frozen else ren(e)
+            for e in (first.threshold, first.threshold_low, first.threshold_high)
         )
         used = set(values).union(a.free_symbols, low.free_symbols, high.free_symbols)
         return ARR(

@@ -438,15 +438,13 @@ def first_order_arr(
     a = sp.Add(*sym_terms) + meas
     if first_order:
         groups = [dataclasses.replace(gr, method="first-order") for gr in groups]
-    # the |.| unevaluated when substituted later, as robust_arr's
-    low, high = frozen_abs(sp.Add(*low_terms) - meas), frozen_abs(sp.Add(*high_terms) + meas)
     return ARR(
         name=name,
         junction=junction,
         residual=r,
-        threshold=frozen_abs(a),
-        threshold_low=low,
-        threshold_high=high,
+        threshold=a,
+        threshold_low=sp.Add(*low_terms) - meas,
+        threshold_high=sp.Add(*high_terms) + meas,
         parameter_terms=h_terms,
         measurement_terms=meas_terms,
         values=values,
