@@ -3,10 +3,11 @@
 ``robot-fdi URDF --motors FILE [--fault SPEC]... [--json]`` builds the robot from its URDF
 and drive table (:func:`robots.from_urdf`), derives its ARRs, simulates a pick-and-place
 task (the UR5's own poses for ``ur5``, else the middle of each joint's range and +-0.4 rad),
-with the faults given as ``PARAM*FACTOR[@TIME]`` or ``PARAM+DELTA[@TIME]`` (default time
-:data:`robots.six_axis.FAULT_TIME`), and diagnoses it: the alarms, the candidates of
-their signature, the joints they point to, and the best-fitting candidate with its
-estimated change (:func:`bondgraph.estimation.estimate`).  ``URDF`` may be ``ur5``: the UR5 of the
+with the faults given as ``PARAM*FACTOR[@TIME]``, ``PARAM+DELTA[@TIME]`` (default time
+:data:`robots.six_axis.FAULT_TIME`) or a ``scara-fdi --fault`` SPEC (sensor biases and drive
+faults too), and diagnoses it from the data alone (:class:`bondgraph.diagnosis.Diagnoser`):
+the alarms, the consistent candidates, the joints they point to, and the isolated fault
+with its estimate and guaranteed interval.  ``URDF`` may be ``ur5``: the UR5 of the
 ``example-robot-data`` wheel, whose drive table :data:`robots.six_axis.UR5_DRIVES` is then
 the default.  Exit status 0 when no alarm, 1 with alarms, 2 on a bad description.
 
@@ -45,7 +46,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--motors", help="drive table (TOML): motors, gears, sensors, payload")
     p.add_argument(
         "--fault", action="append", default=[],
-        help="PARAM*FACTOR[@TIME] or PARAM+DELTA[@TIME], e.g. K2*0.7@0.9 (repeatable)",
+        help="PARAM*FACTOR[@TIME], PARAM+DELTA[@TIME] (e.g. K2*0.7@0.9) or a scara-fdi SPEC "
+        "(bias:q5:0.002@0.9, actuator:U2:-3@0.9, factor:K2:0.7@0.9; repeatable)",
     )
     p.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -106,10 +108,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{out['robot']}: {out['arrs']} ARRs, faults: {', '.join(out['faults']) or 'none'}")
         if out["alarms"]:
             print(f"  alarms: {', '.join(out['alarms'])} (first at t = {out['first_alarm']} s)")
-            print(f"  candidates: {', '.join(out['candidates'])}; joints {out['joints']}")
-            if out["isolated"]:
-                e = out["estimates"][out["isolated"]]
-                print(f"  isolated (best fit): {out['isolated']}, change {e['delta']:.4g}")
+            print(f"  {out['status']}: {', '.join(out['candidates']) or 'no consistent fault'}"
+                  f"; joints {out['joints']}")
+            best = (out["diagnosis"] or {}).get("candidates") or [None]
+            if out["isolated"] and best[0] is not None:
+                c = best[0]
+                lo_hi = c["bound"]
+                bound = "" if lo_hi is None else f", guaranteed in [{lo_hi[0]:.4g}, {lo_hi[1]:.4g}]"
+                print(f"  estimate: {c['fault']} {c['estimate']:+.4g}{bound}")
         else:
             print("  no alarm")
         print(f"  times (s): {out['seconds']}")

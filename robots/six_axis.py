@@ -33,9 +33,10 @@ from importlib import metadata
 
 import numpy as np
 
-from bondgraph.errors import ModelError
+from bondgraph.diagnosis import Diagnoser, Diagnosis
+from bondgraph.errors import DataError, ModelError
 from bondgraph.evaluation import Evaluation
-from bondgraph.faults import Fault, ParameterChange
+from bondgraph.faults import ActuatorFault, Fault, ParameterChange, SensorBias
 from bondgraph.simulate import Trajectory
 from bondgraph.uncertainty import Uncertain
 from robots.describe import DescriptionError, Robot, from_urdf
@@ -102,8 +103,10 @@ UR5_FAULTS = {
 }
 
 
-def parse_fault(spec: str, at: float = FAULT_TIME) -> ParameterChange:
-    """A fault from ``PARAM*FACTOR[@TIME]`` or ``PARAM+DELTA[@TIME]`` (``-DELTA`` too).
+def parse_fault(spec: str, at: float = FAULT_TIME) -> Fault:
+    """A fault from ``PARAM*FACTOR[@TIME]`` or ``PARAM+DELTA[@TIME]`` (``-DELTA`` too), or
+    from a SPEC of ``scara-fdi --fault`` (``bias:SENSOR:VALUE@T``, ``change:PARAM:DELTA@T``,
+    ``factor:PARAM:FACTOR@T``, ``actuator:INPUT:OFFSET@T``, ``actuator-gain:INPUT:GAIN@T``).
 
     Examples
     --------
@@ -111,8 +114,19 @@ def parse_fault(spec: str, at: float = FAULT_TIME) -> ParameterChange:
     ParameterChange(parameter='K2', delta=0.0, at=0.5, factor=0.7)
     >>> parse_fault("fm5+0.001").delta
     0.001
+    >>> parse_fault("bias:q5:0.002@0.9")
+    SensorBias(sensor='q5', bias=0.002, at=0.9)
     """
     text = spec.strip()
+    if ":" in text:
+        import argparse
+
+        from robots.cli import parse_fault as parse_spec
+
+        try:
+            return parse_spec(text)
+        except argparse.ArgumentTypeError as exc:
+            raise ModelError(str(exc)) from None
     when = at
     if "@" in text:
         text, _, t = text.partition("@")
@@ -215,7 +229,13 @@ def task_duration() -> float:
 
 @dataclass
 class ArmDiagnosis:
-    """Alarms, fault candidates and the joints they point to."""
+    """Alarms, the consistent fault candidates and the joints they point to.
+
+    ``status``, ``candidates`` and ``isolated`` are the verdict of
+    :class:`bondgraph.diagnosis.Diagnoser` (kept whole in ``diagnosis``): the candidates
+    are the faults consistent with every residual over the window after the estimated
+    onset, best fit first; ``isolated`` is set only when one alone is consistent.
+    """
 
     evaluation: Evaluation
     alarms: list[str]
@@ -224,15 +244,19 @@ class ArmDiagnosis:
     first_alarm: float | None = None
     estimates: dict = field(default_factory=dict)
     isolated: str | None = None
+    status: str = "healthy"
+    diagnosis: Diagnosis | None = None
 
     def to_dict(self) -> dict:
         """A JSON-ready summary."""
         return {
+            "status": self.status,
             "alarms": self.alarms,
             "candidates": self.candidates,
             "joints": self.joints,
             "first_alarm": self.first_alarm,
             "isolated": self.isolated,
+            "diagnosis": None if self.diagnosis is None else self.diagnosis.to_json(),
             "estimates": {k: {"delta": e.value, "fit": e.fit} for k, e in self.estimates.items()},
             "max_ratio": {n: self.evaluation.max_ratio(n) for n in self.evaluation.names},
         }
@@ -374,12 +398,23 @@ class SixAxisArm:
 
         n = self.n
         p = {**self.nominal_params(), **dict(params or {})}
+        sensors = {s.name for s in self.robot.graph.of_type(_df())}
         for f in faults:
-            if not isinstance(f, ParameterChange) or f.parameter not in p:
-                raise ModelError(
-                    f"{self.robot.name}: fault {f!r} is not a change of a plant parameter "
-                    f"({', '.join(sorted(p))})"
-                )
+            if isinstance(f, ParameterChange) and f.parameter in p:
+                continue
+            if isinstance(f, SensorBias) and f.sensor in sensors:
+                continue
+            if isinstance(f, ActuatorFault) and f.input in {f"U{k}" for k in range(1, n + 1)}:
+                continue
+            raise ModelError(
+                f"{self.robot.name}: fault {f!r} is not a change of a plant parameter "
+                f"({', '.join(sorted(p))}), a bias of a sensor ({', '.join(sorted(sensors))}) "
+                f"or a fault on a drive input (U1..U{n})"
+            )
+        params_faults = [f for f in faults if isinstance(f, ParameterChange)]
+        drive_faults = [
+            (int(f.input[1:]) - 1, f) for f in faults if isinstance(f, ActuatorFault)
+        ]
         model = self._plant_model(p)
         data = model.createData()
         ctrl = self.robot.rigid_body.model  # the controller's nominal model
@@ -390,7 +425,7 @@ class SixAxisArm:
 
         def values(t):
             v = dict(p)
-            for f in faults:
+            for f in params_faults:
                 if t >= f.at - 1e-12:
                     v[f.parameter] = f.applied_to(v[f.parameter])
             return {key: np.array([v[f"{key}{k}"] for k in range(1, n + 1)])
@@ -413,9 +448,15 @@ class SixAxisArm:
             tau = pin.rnea(ctrl, cdata, qr, qdr, qddr) + kp * (qr - q) + kd * (qdr - qd)
             i_ref = tau / (N * nK) + (nJm * N * qddr + nfm * N * qdr) / nK
             u = np.clip(nRa * i_ref + nK * N * qd, -SUPPLY, SUPPLY)
+            applied = u
+            if drive_faults:  # the drive delivers gain * u + offset of the commanded u
+                applied = u.copy()
+                for k, f in drive_faults:
+                    if j * h / 2 >= f.at - 1e-12:
+                        applied[k] = f.applied_to(applied[k])
             tq = N * par["K"] * i - N**2 * par["fm"] * qd
             qdd = pin.aba(model, data, q, qd, tq)
-            di = (u - par["Ra"] * i - par["K"] * N * qd) / par["La"]
+            di = (applied - par["Ra"] * i - par["K"] * N * qd) / par["La"]
             return np.concatenate([qd, qdd, di]), u
 
         q0 = self.waypoints[0]
@@ -426,7 +467,7 @@ class SixAxisArm:
         x = np.concatenate([q0, np.zeros(n), g0 / (N * par["K"])])
         X = np.empty((steps // substeps + 1, 3 * n))
         X[0] = x
-        changes = sorted({f.at for f in faults})
+        changes = sorted({f.at for f in params_faults})
         for s in range(steps):
             if changes and s * h >= changes[0] - 1e-12:
                 changes.pop(0)
@@ -473,6 +514,11 @@ class SixAxisArm:
             else:
                 b = bounds[name]
                 measured[name] = y + rng.uniform(-b, b, y.shape)
+        for f in faults:  # a biased sensor reports its value + bias from the onset
+            if isinstance(f, SensorBias):
+                measured[f.sensor] = np.where(
+                    ts >= f.at - 1e-12, measured[f.sensor] + f.bias, measured[f.sensor]
+                )
         inputs = {f"U{k}": U[:, k - 1].copy() for k in range(1, n + 1)}
         states = {f"x{k}": X[:, k] for k in range(3 * n)}
         return Trajectory(ts, states, inputs, measured, true, deriv, tuple(faults), dict(p),
@@ -485,34 +531,53 @@ class SixAxisArm:
         options.setdefault("method", "filter")
         return self.arrs.evaluate(run, **options)
 
+    @cached_property
+    def diagnoser(self) -> Diagnoser:
+        """The diagnosis from the data alone (:class:`bondgraph.diagnosis.Diagnoser`):
+        onset estimate, consistency of every fault hypothesis, guaranteed intervals."""
+        return Diagnoser(self.arrs, method="filter")
+
     def diagnose(
         self, run: Trajectory, after: float = 0.0, estimate: bool = False
     ) -> ArmDiagnosis:
-        """Alarms after ``after``, the candidates of their signature, and their joints.
+        """Alarms after ``after`` and, when there are some, the verdict of :attr:`diagnoser`.
 
-        With ``estimate``, every candidate but an input's offset is estimated from the
-        residuals after the first alarm (:func:`bondgraph.estimation.estimate`) and the
-        best fit is the isolated fault.
+        The candidates are the faults consistent with the residuals (not an exact match of
+        the fired ARRs with the signature, which a fault whose effect stays inside some of
+        its ARRs' bands would miss); ``isolated`` is the one consistent candidate, or None
+        when the verdict is ambiguous or unexplained.  With ``estimate``, every consistent
+        candidate but an input's offset is also fitted by
+        :func:`bondgraph.estimation.estimate` on the residuals after the first alarm
+        (``estimates``: value, fit and guaranteed half-width); a candidate that leaves no
+        trace there is left out of ``estimates``.
         """
         ev = self.evaluate(run)
         fired = ev.fired(start=after)
         alarms = [k for k, v in fired.items() if v]
         if not alarms:
             return ArmDiagnosis(ev, [], [], [], None)
-        candidates = list(self.arrs.signature.isolate(fired))
-        joints = sorted({int(_digits(c)) for c in candidates if _digits(c)})
+        verdict = self.diagnoser(run)
+        candidates = [c.fault for c in verdict.consistent]
+        joints = sorted({int(_digits(c.split(":")[0])) for c in candidates
+                         if _digits(c.split(":")[0])})
         first = min(ev.first_alarm(a, after=after) for a in alarms)
-        out = ArmDiagnosis(ev, alarms, candidates, joints, first)
+        isolated = verdict.isolated[0] if verdict.status == "isolated" else None
+        out = ArmDiagnosis(ev, alarms, candidates, joints, first, isolated=isolated,
+                           status=verdict.status, diagnosis=verdict)
         if estimate:
             from bondgraph.estimation import estimate as fit
 
             kinds = {f.name: f.kind for f in self.arrs.signature.faults}
             for c in candidates:
-                if kinds[c] != "actuator":
+                if kinds.get(c) in (None, "actuator"):
+                    continue
+                try:
                     out.estimates[c] = fit(self.arrs, run, c, start=first + 0.05,
                                            method="filter")
-            if out.estimates:
-                out.isolated = min(out.estimates.values(), key=lambda e: e.fit).fault
+                except DataError:
+                    # no trace after the first alarm (a constant encoder bias once the
+                    # filter has settled): the diagnosis' own estimate stands
+                    continue
         return out
 
 

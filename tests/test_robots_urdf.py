@@ -274,6 +274,32 @@ def test_the_notebook_runs_and_shows_the_diagnosis(tmp_path):
     assert not [o for o in outputs if o.output_type == "error"]
     text = "".join(o.text for o in outputs if o.output_type == "stream")
     assert "healthy: alarms none" in text
-    assert "joint 2: alarms ['ARR2', 'ARR14']; candidates ['K2', 'i2']; joints [2]" in text
-    assert "joint 5: alarms ['ARR17']; candidates ['Jm5', 'fm5']; joints [5]" in text
+    # the consistency test rules out i2 and Jm5, which the fired ARRs' signature allowed
+    assert "joint 2: alarms ['ARR2', 'ARR14']; candidates ['K2']; joints [2]" in text
+    assert "joint 5: alarms ['ARR17']; candidates ['fm5']; joints [5]" in text
     assert any("image/png" in o.get("data", {}) for o in outputs)
+
+
+@pytest.mark.parametrize(
+    ("spec", "name", "magnitude"),
+    [
+        # the drive delivers 3 V less than commanded: before the Diagnoser took the verdict,
+        # the best fit among the signature's parameter candidates named Ra2 (wrong)
+        ("actuator:U2:-3@0.9", "U2", -3.0),
+        # a 2 mrad encoder bias shows in joint 5's kinematic ARR only: an exact signature
+        # match (q5 reaches all six mechanical ARRs) found no candidate
+        ("bias:q5:0.002@0.9", "q5", 0.002),
+    ],
+)
+def test_sensor_and_drive_faults_are_isolated_with_a_guaranteed_interval(ur5, spec, name,
+                                                                           magnitude):
+    from robots.six_axis import parse_fault
+
+    fault = parse_fault(spec)
+    d = ur5.diagnose(ur5.run([fault], seed=5, params=ur5.draw_params(8)))
+    assert d.status == "isolated" and d.isolated == name, d.candidates
+    assert d.first_alarm >= fault.at
+    best = d.diagnosis.best
+    lo, hi = best.bound
+    assert lo <= magnitude <= hi
+    assert d.joints == [int(name[-1])]
