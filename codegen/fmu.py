@@ -61,6 +61,7 @@ from codegen.fmu_package import (
     FmuVariable,
     build_fmu_archive,
     c_string,
+    check_fmi_version,
     fmi2_skeleton,
     model_description,
     new_guid,
@@ -422,8 +423,7 @@ def write_fmu(
     >>> write_fmu(ExpressionSet("sq", {"y": x**2}, {"x": [x]}), tempfile.mkdtemp()).name
     'sq.fmu'
     """
-    if fmi != 2:
-        raise FmuError(f"{exprset.name}: FMI {fmi} export is not implemented (use --fmi 2)")
+    check_fmi_version(fmi, exprset.name)
     files = generate_fmu(exprset, estimator, dt=dt, scaled=scaled)
     xml = files.pop("modelDescription.xml")
     return build_fmu_archive(exprset.name, Path(out_dir) / f"{exprset.name}.fmu", xml, files)

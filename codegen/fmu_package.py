@@ -37,6 +37,7 @@ __all__ = [
     "FmuVariable",
     "build_fmu_archive",
     "c_string",
+    "check_fmi_version",
     "fmi2_skeleton",
     "fmi_headers",
     "model_description",
@@ -293,6 +294,19 @@ def fmi_headers(fmi: int = 2) -> dict[str, str]:
     return out
 
 
+def check_fmi_version(fmi: int, what: str) -> None:
+    """Raise :class:`FmuError` unless *fmi* is an FMI version this package builds (2).
+
+    Examples
+    --------
+    >>> check_fmi_version(2, "m")
+    """
+    if fmi == 3:
+        raise FmuError(f"{what}: FMI 3.0 export is not implemented yet; use --fmi 2")
+    if fmi != 2:
+        raise FmuError(f"{what}: FMI version must be 2 or 3, got {fmi!r}")
+
+
 def c_string(text: str) -> str:
     """*text* as a C string literal (ASCII; quotes, backslashes and controls escaped).
 
@@ -322,6 +336,8 @@ def _kinds(variables: Sequence[FmuVariable], type_: str) -> str:
             codes.append("1")
         elif v.causality == "parameter" and v.variability != "constant":
             codes.append("2" if v.variability == "fixed" else "3")
+        elif v.causality == "local" and v.initial == "exact":  # a state's start value
+            codes.append("2")
         else:
             codes.append("0")
     return ", ".join(codes or ["0"])
@@ -605,7 +621,7 @@ static int settable_(Instance *c, unsigned char kind, const char *name)
 static fmi2Status refresh_(Instance *c)
 {
 #if IS_ME_
-    if (c->mode == M_RUN || c->mode == M_EVENT) return model_outputs(c);
+    if (c->mode == M_INIT || c->mode == M_RUN || c->mode == M_EVENT) return model_outputs(c);
 #else
     UNUSED_(c);
 #endif
@@ -662,7 +678,7 @@ fmi2Status fmi2SetReal(fmi2Component c_, const fmi2ValueReference vr[], size_t n
     Instance *c = (Instance *)c_;
     for (size_t k = 0; k < n; ++k) {
         if (vr[k] >= NR_) {
-            log_error(c, "no Real variable has value reference %g%.0s", (double)vr[k], 0.0);
+            log_error(c, "no Real variable has value reference %g", (double)vr[k], 0.0);
             return fmi2Error;
         }
         if (!settable_(c, kind_r_[vr[k]], names_r_[vr[k]])) return fmi2Error;
@@ -677,7 +693,7 @@ fmi2Status fmi2SetInteger(fmi2Component c_, const fmi2ValueReference vr[], size_
     Instance *c = (Instance *)c_;
     for (size_t k = 0; k < n; ++k) {
         if (vr[k] < NR_ || vr[k] >= NR_ + NI_) {
-            log_error(c, "no Integer variable has value reference %g%.0s", (double)vr[k], 0.0);
+            log_error(c, "no Integer variable has value reference %g", (double)vr[k], 0.0);
             return fmi2Error;
         }
         if (!settable_(c, kind_i_[vr[k] - NR_], names_i_[vr[k] - NR_])) return fmi2Error;
@@ -692,7 +708,7 @@ fmi2Status fmi2SetBoolean(fmi2Component c_, const fmi2ValueReference vr[], size_
     Instance *c = (Instance *)c_;
     for (size_t k = 0; k < n; ++k) {
         if (vr[k] < NR_ + NI_ || vr[k] >= NR_ + NI_ + NB_) {
-            log_error(c, "no Boolean variable has value reference %g%.0s", (double)vr[k], 0.0);
+            log_error(c, "no Boolean variable has value reference %g", (double)vr[k], 0.0);
             return fmi2Error;
         }
         const size_t j = vr[k] - NR_ - NI_;

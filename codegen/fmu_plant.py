@@ -1,0 +1,285 @@
+"""A bond graph's state equations as a Model-Exchange FMU (FMI 2.0): the plant the
+diagnosis was derived from, for other tools to simulate.
+
+Model Exchange, not Co-Simulation: the importing tool integrates the equations with its own
+solver (fmpy with CVode, a Modelica tool with DASSL, ...), as :func:`bondgraph.simulate`
+integrates them with LSODA, so that the two agree to the solvers' tolerances and no second
+integrator is written in C here.
+
+Variables (:func:`plant_variables`):
+
+* states: the integral-causality energy variables (``local``, ``continuous``, start 0 as in
+  ``simulate``; settable before initialisation) and their derivatives ``der(<state>)``;
+* inputs: the sources (MSe/MSf signals), and the switchable faults: ``delta_<p>`` added to
+  parameter ``p`` (a :class:`~bondgraph.faults.ParameterChange` ``value * factor + delta``
+  is ``delta_p = p (factor - 1) + delta``), ``bias_<sensor>`` added to a sensor's report
+  (a :class:`~bondgraph.faults.SensorBias`); switch them as inputs, with an event;
+* parameters (``fixed``): the model's parameters (nominal values), each sensor's error bound
+  ``bound_<sensor>``, and the noise switch ``noise`` (Boolean, default off), its seed
+  ``noise_seed`` (Integer) and period ``noise_period`` (s);
+* outputs: the sensors' reported values: the true value, plus the bias, plus (with
+  ``noise``) a uniform noise in ``[-bound, bound]`` that is constant on each sample
+  interval ``[k T, (k+1) T)`` of the noise period ``T``.
+
+The noise is counter based: sample k of sensor j is ``splitmix64`` of the seed, j and k
+(no state, so any solver's order of calls gives the same values); its stream is not
+numpy's, so a noisy FMU run differs from ``simulate(seed=...)`` sample by sample while
+staying within the same bounds.
+
+Controllers are not exported (the inputs are the sources; close the loop in the importing
+tool).
+
+Examples
+--------
+>>> from bondgraph.examples.dc_motor import dc_motor_joint
+>>> names = [v.name for v in plant_variables(dc_motor_joint(0.005, 0.01))[0]]
+>>> names[:4], "bias_i" in names
+(['p_La', 'p_Jm', 'der(p_La)', 'der(p_Jm)'], True)
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import sympy as sp
+
+from codegen.ckernel import c_statements
+from codegen.fmu_package import (
+    FmuError,
+    FmuVariable,
+    build_fmu_archive,
+    check_fmi_version,
+    fmi2_skeleton,
+    model_description,
+    new_guid,
+    numbered,
+)
+
+__all__ = ["generate_plant_fmu", "plant_variables", "write_plant_fmu"]
+
+
+def plant_variables(bg: Any) -> tuple[list[FmuVariable], dict[str, Any]]:
+    """The plant FMU's variables for the bond graph *bg*, and what the C is written from.
+
+    Returns
+    -------
+    (list of FmuVariable, dict)
+        The numbered variables, and ``{"equations": StateEquations, "params": [names],
+        "sensors": [names], "values": {parameter: value}}``.
+
+    Examples
+    --------
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
+    >>> info = plant_variables(dc_motor_joint())[1]
+    >>> info["sensors"], info["params"][:3]
+    (['i', 'omega'], ['Jm', 'Jz', 'K'])
+    """
+    from bondgraph.simulate import Simulator, _param_values
+
+    sim = Simulator(bg)
+    se = sim.equations
+    values = _param_values(se, None)
+    params = [s.name for s in sim.param_symbols]
+    missing = [p for p in params if p not in values]
+    if missing:
+        raise FmuError(f"{bg.name}: parameter(s) {', '.join(missing)} have no value")
+    sensors = list(se.outputs)
+    v: list[FmuVariable] = []
+    for x in se.states:
+        v.append(FmuVariable(str(x), "Real", "local", "continuous", start=0.0, initial="exact",
+                             description=f"state of {se.state_elements.get(str(x), x)}"))
+    for x in se.states:
+        v.append(FmuVariable(f"der({x})", "Real", "local", "continuous", derivative=str(x),
+                             initial="calculated", description=f"time derivative of {x}"))
+    for u in se.inputs:
+        v.append(FmuVariable(u, "Real", "input", "continuous", start=0.0,
+                             description=f"source {u}"))
+    for p in params:
+        v.append(FmuVariable(f"delta_{p}", "Real", "input", "continuous", start=0.0,
+                             description=f"fault: added to parameter {p}"))
+    for s in sensors:
+        v.append(FmuVariable(f"bias_{s}", "Real", "input", "continuous", start=0.0,
+                             description=f"fault: added to what sensor {s} reports"))
+    for p in params:
+        v.append(FmuVariable(p, "Real", "parameter", "fixed", start=values[p], initial="exact",
+                             description=f"parameter {p} (nominal value)"))
+    for s in sensors:
+        bound = float(sim.sensors[s].bound or 0.0) if s in sim.sensors else 0.0
+        v.append(FmuVariable(f"bound_{s}", "Real", "parameter", "fixed", start=bound,
+                             initial="exact", description=f"error bound of sensor {s}"))
+    v.append(FmuVariable("noise_period", "Real", "parameter", "fixed", start=1e-3,
+                         initial="exact", unit="s",
+                         description="the noise is constant on intervals of this length"))
+    for s in sensors:
+        v.append(FmuVariable(s, "Real", "output", "continuous", initial="calculated",
+                             description=f"what sensor {s} reports"))
+    v.append(FmuVariable("noise_seed", "Integer", "parameter", "fixed", start=0,
+                         initial="exact", description="seed of the sensor noise"))
+    v.append(FmuVariable("noise", "Boolean", "parameter", "fixed", start=False,
+                         initial="exact", description="add bounded uniform sensor noise"))
+    info = {"equations": se, "params": params, "sensors": sensors, "values": values}
+    return numbered(v), info
+
+
+def generate_plant_fmu(bg: Any, guid: str | None = None) -> dict[str, str]:
+    """``{file name: text}`` of the plant FMU of *bg*: ``fmu_<name>_plant.c`` and
+    ``modelDescription.xml``; the model identifier is ``<name>_plant``.
+
+    Examples
+    --------
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
+    >>> sorted(generate_plant_fmu(dc_motor_joint()))
+    ['fmu_dc_motor_joint_plant.c', 'modelDescription.xml']
+    """
+    variables, info = plant_variables(bg)
+    name = f"{bg.name}_plant"
+    guid = guid or new_guid()
+    model = _plant_c(name, variables, info)
+    n_x = len(info["equations"].states)
+    return {
+        f"fmu_{name}.c": fmi2_skeleton(name, variables, guid, "me", model, n_states=n_x),
+        "modelDescription.xml": model_description(
+            name, variables, kind="me", guid=guid, stop_time=1.0,
+            description=f"{bg.name}: the bond graph's state equations and sensors "
+            "(bondgraph-fdi)",
+        ),
+    }
+
+
+def _plant_c(name: str, variables: list[FmuVariable], info: dict[str, Any]) -> tuple[str, ...]:
+    """(includes, instance members, hooks) of the plant FMU."""
+    from bondgraph.elements import t as time_symbol
+
+    se = info["equations"]
+    vr = {v.name: v.vr for v in variables}
+    n_real = sum(v.type == "Real" for v in variables)
+    n_int = sum(v.type == "Integer" for v in variables)
+    subs: dict[sp.Symbol, str] = {time_symbol: "c->time"}
+    for k, x in enumerate(se.states):
+        subs[x] = f"c->x[{k}]"
+    for u in se.inputs:
+        subs[se.input_symbols[u]] = f"c->r[{vr[u]}]"
+    for p in info["params"]:
+        subs[sp.Symbol(p)] = f"(c->r[{vr[p]}] + c->r[{vr['delta_' + p]}])"
+    taken = {"c", "dx", "k", "j", "z", "u"}
+    exprs = [sp.sympify(e) for e in se.rhs]
+    extra = set().union(*(e.free_symbols for e in exprs)) - set(subs) if exprs else set()
+    outs = [sp.sympify(e) for e in se.outputs.values()]
+    extra |= set().union(*(e.free_symbols for e in outs)) - set(subs) if outs else set()
+    if extra:
+        raise FmuError(f"{name}: symbols {sorted(map(str, extra))} are neither states, inputs "
+                       "nor parameters")
+    rhs = c_statements(exprs, subs, [f"dx[{k}]" for k in range(len(exprs))], taken, "    ")
+    ys = c_statements(outs, subs, [f"y[{k}]" for k in range(len(outs))], taken, "    ")
+    n_y = max(1, len(outs))
+    seed = f"c->i[{vr['noise_seed'] - n_real}]"
+    noise_on = f"c->b[{vr['noise'] - n_real - n_int}]"
+    publish = []
+    for j, s in enumerate(info["sensors"]):
+        publish.append(
+            f"    c->r[{vr[s]}] = y[{j}] + c->r[{vr['bias_' + s]}]"
+            f" + ({noise_on} ? noise_(c, {seed}, {j}, c->r[{vr['bound_' + s]}]) : 0.0);"
+        )
+    state_copy = [f"    c->r[{vr[str(x)]}] = c->x[{k}];" for k, x in enumerate(se.states)]
+    der_copy = [f"    c->r[{vr[f'der({x})']}] = d[{k}];" for k, x in enumerate(se.states)]
+    init_x = [f"    c->x[{k}] = c->r[{vr[str(x)]}];" for k, x in enumerate(se.states)]
+    start = [f"    c->r[{v.vr}] = {float(v.start)!r};"
+             for v in variables if v.type == "Real" and v.start is not None]
+    start += [f"    c->i[{v.vr - n_real}] = {int(v.start)};"
+              for v in variables if v.type == "Integer"]
+    start += [f"    c->b[{v.vr - n_real - n_int}] = {int(bool(v.start))};"
+              for v in variables if v.type == "Boolean"]
+    start += [f"    c->x[{k}] = 0.0;" for k in range(len(se.states))]
+    checks = []
+    for p in info["params"]:
+        checks.append(f"    if (!isfinite(c->r[{vr[p]}])) {{ log_text(c, fmi2Error, "
+                      f"\"{name}: parameter is not finite: \", \"{p}\"); return fmi2Error; }}")
+    nx = max(1, len(se.states))
+    nl = "\n"
+    hooks = f"""
+static uint64_t splitmix_(uint64_t z)
+{{
+    z += 0x9E3779B97F4A7C15ULL;
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+    return z ^ (z >> 31);
+}}
+
+/* the noise of sensor j on the sample interval of the current time: uniform in [-b, b] */
+static double noise_(Instance *c, int seed, int j, double bound)
+{{
+    const double T = c->r[{vr['noise_period']}];
+    const double kf = floor(c->time / T + 1e-9);
+    const uint64_t k = (uint64_t)(int64_t)kf;
+    const uint64_t z = splitmix_(splitmix_(splitmix_((uint64_t)(uint32_t)seed) ^ (uint64_t)j) ^ k);
+    const double u = (double)(z >> 11) * (1.0 / 9007199254740992.0);
+    return bound * (2.0 * u - 1.0);
+}}
+
+static void model_start(Instance *c)
+{{
+{nl.join(start)}
+}}
+
+static fmi2Status model_exit_init(Instance *c)
+{{
+{nl.join(checks)}
+    if (!(c->r[{vr['noise_period']}] > 0.0)) {{
+        log_error(c, "{name}: noise_period must be positive, got %g",
+                  c->r[{vr['noise_period']}], 0.0);
+        return fmi2Error;
+    }}
+{nl.join(init_x)}
+    return fmi2OK;
+}}
+
+static fmi2Status rhs_(Instance *c, double *dx)
+{{
+{nl.join(rhs)}
+    for (int k = 0; k < {len(exprs)}; ++k)
+        if (!isfinite(dx[k])) {{
+            log_error(c, "{name}: the state derivatives are not finite at t = %g", c->time,
+                      0.0);
+            return fmi2Error;
+        }}
+    return fmi2OK;
+}}
+
+static fmi2Status model_derivatives(Instance *c, double *dx)
+{{
+    return rhs_(c, dx);
+}}
+
+static fmi2Status model_outputs(Instance *c)
+{{
+    double y[{n_y}], d[{nx}];
+    fmi2Status st = rhs_(c, d);
+    if (st != fmi2OK) return st;
+{nl.join(ys)}
+{nl.join(state_copy)}
+{nl.join(der_copy)}
+{nl.join(publish)}
+    return fmi2OK;
+}}
+"""
+    return "#include <stdint.h>", "", hooks
+
+
+def write_plant_fmu(bg: Any, out_dir: str | Path, *, fmi: int = 2) -> Path:
+    """Build ``<out_dir>/<name>_plant.fmu``, the Model-Exchange FMU of *bg*'s plant.
+
+    Needs gcc and fmpy (the FMI headers).  Only FMI 2.0 is built.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
+    >>> write_plant_fmu(dc_motor_joint(), tempfile.mkdtemp()).name
+    'dc_motor_joint_plant.fmu'
+    """
+    check_fmi_version(fmi, bg.name)
+    files = generate_plant_fmu(bg)
+    xml = files.pop("modelDescription.xml")
+    name = f"{bg.name}_plant"
+    return build_fmu_archive(name, Path(out_dir) / f"{name}.fmu", xml, files)
