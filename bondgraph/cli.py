@@ -9,7 +9,7 @@ current directory (which is put on ``sys.path``) or the path of a ``.py`` file, 
     The ARRs (residual r, threshold a), the fault signature matrix with Mb and Ib, and the
     elements no ARR monitors.  ``--json`` prints the stable JSON schema (see
     :func:`arrs_to_json`); :func:`parse_expression` reads its expression strings back.
-``bondgraph codegen MODULE:FACTORY --target {c,octave,python} --out DIR [--tau T]``
+``bondgraph codegen MODULE:FACTORY --target {c,octave,python,fmu,fmu-plant} --out DIR [--tau T]``
     The residuals and thresholds as C99, Octave/MATLAB or standalone Python source, carrying
     the state-variable derivative filter of time constant ``T``.
 ``bondgraph simulate MODULE:FACTORY --t-end T --input NAME=VALUE ... [--out FILE.csv]``
@@ -361,6 +361,11 @@ def _cmd_arrs(args: argparse.Namespace) -> int:
 def _cmd_codegen(args: argparse.Namespace) -> int:
     from codegen import write_target
 
+    if args.target in ("fmu", "fmu-plant"):  # FMI export: codegen/fmu_bondgraph.py
+        from codegen.fmu_bondgraph import run_fmu_target
+
+        return run_fmu_target(args)
+
     if args.tau is not None and not args.tau > 0:
         raise CLIError(f"--tau must be positive, got {args.tau}")
     arrs = load_factory(args.model).arrs()
@@ -595,7 +600,14 @@ def _parser() -> argparse.ArgumentParser:
         formatter_class=fmt,
     )
     c.add_argument("model", metavar="MODULE:FACTORY", help=_MODEL_HELP)
-    c.add_argument("--target", required=True, choices=["c", "octave", "python"])
+    c.add_argument(
+        "--target", required=True, choices=["c", "octave", "python", "fmu", "fmu-plant"],
+        help="fmu: the residual generator as a Co-Simulation FMU; fmu-plant: the bond graph's "
+        "state equations as a Model-Exchange FMU (docs/fmi.md)",
+    )
+    c.add_argument("--fmi", type=int, choices=[2, 3], default=2, help="FMI version (fmu targets)")
+    c.add_argument("--dt", type=float, default=1e-3, metavar="DT",
+                   help="sample time of the fmu target in seconds (default 0.001)")
     c.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     c.add_argument(
         "--tau",

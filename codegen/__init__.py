@@ -4,7 +4,9 @@
 over raw signals (and the symbols of their derivatives) and parameters; it compiles into
 vectorised evaluators (:func:`compile_expressions`), is evaluated derivative-free on raw
 samples (:func:`evaluate_filtered` with a :class:`StateVariableFilter`), and is written
-out as C99, Octave/MATLAB or standalone Python (:func:`write_target`, :data:`TARGETS`).
+out as C99, Octave/MATLAB or standalone Python (:func:`write_target`, :data:`TARGETS`), or
+built into an FMI 2.0 FMU (:func:`write_fmu`, ``write_target("fmu", ...)``; the bond graph's
+plant: :func:`write_plant_fmu`).
 
 Layers
 ------
@@ -13,7 +15,8 @@ functions alike, so there is no import cycle (``tests/test_codegen_layers.py`` c
 
 1. ``errors`` (the exceptions), ``cse`` (CSE with temporaries clear of taken names),
    ``pyruntime`` (the numpy-only runtime a generated Python module carries)
-2. ``threads`` (the thread pool), ``ckernel`` (C99 printing and the kernel of the C backend)
+2. ``threads`` (the thread pool), ``ckernel`` (C99 printing and the kernel of the C backend),
+   ``fmu_package`` (FMU variables, modelDescription.xml, the FMI 2.0 C skeleton, gcc, zip)
 3. ``numpy_backend`` (the numpy kernel and its linear layer), ``cbuild`` (gcc, the on-disk
    cache of built kernels, the ctypes call)
 4. ``numeric`` (the evaluator: :class:`CompiledExpressions`, :func:`compile_expressions`)
@@ -22,8 +25,10 @@ functions alike, so there is no import cycle (``tests/test_codegen_layers.py`` c
 7. ``_source`` (what the source generators share: header, filter, names, the writer)
 8. ``c``, ``octave``, ``python`` (the source generators)
 9. ``raw`` (the raw-sample path: filter, expressions, start-up term and alarms fused, in
-   numpy or through the generated C)
-10. ``codegen`` itself (this module: the public names, :data:`TARGETS`)
+   numpy or through the generated C), ``fmu`` (the residual generator's Co-Simulation FMU),
+   ``fmu_plant`` (a bond graph's state equations as a Model-Exchange FMU)
+10. ``fmu_bondgraph`` (an ARR set's FMU with its sensor bounds; the CLI's FMU targets)
+11. ``codegen`` itself (this module: the public names, :data:`TARGETS`)
 
 Examples
 --------
@@ -55,6 +60,9 @@ from codegen.filters import (
     evaluate_filtered,
     filtered_signals,
 )
+from codegen.fmu import FMU_TARGETS, generate_fmu, write_fmu
+from codegen.fmu_package import FmuError
+from codegen.fmu_plant import write_plant_fmu
 from codegen.numeric import (
     BACKENDS,
     CompiledExpressions,
@@ -70,6 +78,7 @@ from codegen.raw import RAW_BACKENDS, RawEvaluator, compile_raw
 __all__ = [
     "BACKENDS",
     "DEFAULT_TAU",
+    "FMU_TARGETS",
     "RAW_BACKENDS",
     "TARGETS",
     "CodegenError",
@@ -79,6 +88,7 @@ __all__ = [
     "ExpressionError",
     "ExpressionSet",
     "FiniteDifference",
+    "FmuError",
     "RawEvaluator",
     "SavitzkyGolay",
     "StateVariableFilter",
@@ -89,7 +99,10 @@ __all__ = [
     "default_threads",
     "evaluate_filtered",
     "filtered_signals",
+    "generate_fmu",
     "generate_target",
+    "write_fmu",
+    "write_plant_fmu",
     "write_target",
 ]
 
@@ -142,6 +155,9 @@ def write_target(
 ) -> list[Path]:
     """Write the files of *target* for *exprset* into *out_dir* (created if absent).
 
+    *target* ``"fmu"`` builds ``<out_dir>/<name>.fmu`` instead (:func:`write_fmu`, with its
+    default sample time; needs gcc and fmpy): the returned list is that one file.
+
     Parameters
     ----------
     target, exprset, estimator
@@ -162,4 +178,6 @@ def write_target(
     >>> [p.name for p in write_target("python", es, tempfile.mkdtemp())]
     ['sq.py']
     """
+    if target == "fmu":
+        return [write_fmu(exprset, out_dir, estimator)]
     return write_files(generate_target(target, exprset, estimator), out_dir)
