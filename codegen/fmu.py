@@ -62,7 +62,7 @@ from codegen.fmu_package import (
     build_fmu_archive,
     c_string,
     check_fmi_version,
-    fmi2_skeleton,
+    fmi_skeleton,
     model_description,
     new_guid,
     numbered,
@@ -239,7 +239,7 @@ def generate_fmu(
     guid = guid or new_guid()
     model = _model_c(exprset, ces, ratio, variables, factors)
     name = exprset.name
-    files[f"fmu_{name}.c"] = fmi2_skeleton(name, variables, guid, "cs", model)
+    files[f"fmu_{name}.c"] = fmi_skeleton(name, variables, guid, "cs", model)
     files["modelDescription.xml"] = model_description(
         name, variables, kind="cs", guid=guid, step_size=dt,
         description=f"{name}: residuals, thresholds and alarms (bondgraph-fdi)",
@@ -319,58 +319,58 @@ static void publish_(Instance *c, const double *out)
 }}
 
 /* -2 of init or step: name the raw signal (input or parameter) that is not finite */
-static fmi2Status not_finite_(Instance *c, const char *when)
+static status_t not_finite_(Instance *c, const char *when)
 {{
     for (int j = 0; j < {P}_N_RAW; ++j)
         if (!isfinite(c->raw[j])) {{
             char msg[256];
             snprintf(msg, sizeof msg, "{n}: %s: %s is not finite (%g) at t = %g", when,
                      raw_names_[j], c->raw[j], c->time);
-            log_text(c, fmi2Error, "", msg);
-            return fmi2Error;
+            log_text(c, "", msg);
+            return ST_ERROR;
         }}
-    log_text(c, fmi2Error, "{n}: a raw sample is not finite at ", when);
-    return fmi2Error;
+    log_text(c, "{n}: a raw sample is not finite at ", when);
+    return ST_ERROR;
 }}
 
 /* init on the current inputs: the filter at steady state, the coefficients for tau */
-static fmi2Status start_filter_(Instance *c)
+static status_t start_filter_(Instance *c)
 {{
     const double dt = c->r[{vr['dt']}], tau = c->r[{vr['tau']}];
     if (!(dt > 0.0 && tau > 0.0 && dt / tau <= 700.0)) {{
         log_error(c, "{n}: dt = %g and tau = %g must be positive with dt/tau <= 700", dt, tau);
-        return fmi2Error;
+        return ST_ERROR;
     }}
     fill_raw_(c);
     const int rc = {n}_init(&c->s, dt * {P}_FILTER_TAU / tau, c->raw);
     if (rc == -2) return not_finite_(c, "initialisation");
     if (rc != 0) {{
         log_error(c, "{n}: the filter cannot be discretised for dt = %g, tau = %g", dt, tau);
-        return fmi2Error;
+        return ST_ERROR;
     }}
-    return fmi2OK;
+    return ST_OK;
 }}
 
-static fmi2Status model_exit_init(Instance *c)
+static status_t model_exit_init(Instance *c)
 {{
 {chr(10).join(derived)}
-    fmi2Status st = start_filter_(c);
-    if (st != fmi2OK) return st;
+    status_t st = start_filter_(c);
+    if (st != ST_OK) return st;
     /* the outputs at the start time: the first sample, the state not advanced */
     {n}_state peek = c->s;
     double out[{P}_N_OUT];
     if ({n}_step(&peek, c->raw, out) != 0) return not_finite_(c, "initialisation");
     publish_(c, out);
-    return fmi2OK;
+    return ST_OK;
 }}
 
-static fmi2Status model_do_step(Instance *c, double t, double h)
+static status_t model_do_step(Instance *c, double t, double h)
 {{
     const double dt = c->r[{vr['dt']}];
     if (!(fabs(h - dt) <= 1e-9 * dt)) {{
         log_error(c, "{n}: the communication step size %.17g is not the sample time "
                   "dt = %.17g (one step per sample)", h, dt);
-        return fmi2Error;
+        return ST_ERROR;
     }}
     c->time = t;
     fill_raw_(c);
@@ -378,8 +378,8 @@ static fmi2Status model_do_step(Instance *c, double t, double h)
         int same = 1;
         for (int j = 0; j < {P}_N_RAW; ++j) same &= c->raw[j] == c->s.raw0[j];
         if (!same) {{  /* the inputs changed after initialisation: start on them */
-            fmi2Status st = start_filter_(c);
-            if (st != fmi2OK) return st;
+            status_t st = start_filter_(c);
+            if (st != ST_OK) return st;
         }}
         c->started = 1;
     }}
@@ -388,10 +388,10 @@ static fmi2Status model_do_step(Instance *c, double t, double h)
     if (rc == -2) return not_finite_(c, "fmi2DoStep");
     if (rc != 0) {{
         log_error(c, "{n}: the state machine returned %g at t = %g", (double)rc, t);
-        return fmi2Error;
+        return ST_ERROR;
     }}
     publish_(c, out);
-    return fmi2OK;
+    return ST_OK;
 }}
 """
     return f'#include "{n}.h"', members, hooks

@@ -3,7 +3,7 @@ skeleton, the FMI headers taken from the installed fmpy, gcc and the zip archive
 
 An FMU is described by a list of :class:`FmuVariable` (value references are assigned here,
 unique over all types: the Reals first, then the Integers, then the Booleans) and a piece of
-model C that defines the hooks the skeleton (:func:`fmi2_skeleton`) calls.  The FMI headers
+model C that defines the hooks the skeleton (:func:`fmi_skeleton`) calls.  The FMI headers
 are copied at build time from ``fmpy/c-code`` of the installed fmpy package (2-clause BSD,
 Modelica Association; fmpy's own licence file is copied next to them), never kept in this
 repository.
@@ -38,8 +38,8 @@ __all__ = [
     "build_fmu_archive",
     "c_string",
     "check_fmi_version",
-    "fmi2_skeleton",
     "fmi_headers",
+    "fmi_skeleton",
     "model_description",
     "new_guid",
     "numbered",
@@ -343,44 +343,55 @@ def _kinds(variables: Sequence[FmuVariable], type_: str) -> str:
     return ", ".join(codes or ["0"])
 
 
-def fmi2_skeleton(
+def fmi_skeleton(
     name: str,
     variables: Sequence[FmuVariable],
     guid: str,
     kind: str,
     model: tuple[str, str, str],
     n_states: int = 0,
+    version: tuple[str, str, str, str] | None = None,
 ) -> str:
-    """The C source of an FMI 2.0 FMU: the FMI functions around the model's hooks.
+    """The C source of an FMU: the FMI functions around the model's hooks.
 
     *model* is ``(includes, members, hooks)``: ``#include`` lines, the members the model
     adds to the instance struct, and the C of the hooks ``model_start`` (the start values
-    into ``c->r``, ``c->i``, ``c->b``),
-    ``model_exit_init`` (parameters checked, the model started) and, for Co-Simulation,
-    ``model_do_step(c, t, h)``, or for Model Exchange ``model_derivatives(c, dx)`` and
-    ``model_outputs(c)``; each returns an ``fmi2Status`` and logs its errors with
-    ``log_error``.  Reals, Integers and Booleans live in ``c->r``, ``c->i``, ``c->b``
-    indexed by value reference (minus the Reals' count for Integers, and so on).
+    into ``c->r``, ``c->i``, ``c->b``), ``model_exit_init`` (parameters checked, the model
+    started) and, for Co-Simulation, ``model_do_step(c, t, h)``, or for Model Exchange
+    ``model_derivatives(c, dx)`` and ``model_outputs(c)``; each returns a ``status_t``
+    (``ST_OK``, ``ST_ERROR``: the FMI version's status) and logs its errors with
+    ``log_error`` or ``log_text``.  Reals, Integers and Booleans live in ``c->r``,
+    ``c->i``, ``c->b`` indexed by value reference (minus the Reals' count for Integers, and
+    so on).  The same hooks serve FMI 2.0 and FMI 3.0.
+
+    *version* is ``(head, logger members, emit function, FMI functions)`` of the FMI
+    version (default FMI 2.0; :mod:`codegen.fmu_fmi3` passes FMI 3.0's).
 
     Setting a variable is checked: inputs at any time before termination, fixed parameters
-    before ``fmi2ExitInitializationMode``, tunable ones also in event mode (Model Exchange);
-    anything else, or an unknown value reference, is ``fmi2Error`` with a logged message.
+    before the end of initialisation, tunable ones also in event mode (Model Exchange);
+    anything else, or an unknown value reference, is an error status with a logged message.
 
     Examples
     --------
     >>> hooks = ("", "", "/* model_start, model_exit_init, model_do_step */")
-    >>> src = fmi2_skeleton("m", numbered([FmuVariable("u", "Real", "input", "continuous",
-    ...                                                  start=0.0)]), "{0}", "cs", hooks)
+    >>> src = fmi_skeleton("m", numbered([FmuVariable("u", "Real", "input", "continuous",
+    ...                                                 start=0.0)]), "{0}", "cs", hooks)
     >>> "fmi2Status fmi2DoStep(" in src
     True
     """
+    head, logger, emit, body = version or (_FMI2_HEAD, _FMI2_LOGGER, _FMI2_EMIT, _FMI2_BODY)
     nr = sum(v.type == "Real" for v in variables)
     ni = sum(v.type == "Integer" for v in variables)
     nb = sum(v.type == "Boolean" for v in variables)
     names = {t: [v.name for v in variables if v.type == t] for t in _TYPES}
     table = {t: ", ".join(c_string(n) for n in names[t]) or '""' for t in _TYPES}
+    text = (
+        _HEAD.replace("@VERSION_HEAD@", head).replace("@LOGGER@", logger)
+        .replace("@EMIT@", emit).replace("@HOOKS@", model[2]).replace("@MODEL_DATA@", model[1])
+        .replace("@INCLUDES@", model[0]) + body
+    )
     return (
-        _SKELETON.replace("@NR@", str(nr)).replace("@NI@", str(ni)).replace("@NB@", str(nb))
+        text.replace("@NR@", str(nr)).replace("@NI@", str(ni)).replace("@NB@", str(nb))
         .replace("@NX@", str(n_states)).replace("@GUID@", c_string(guid))
         .replace("@KIND_R@", _kinds(variables, "Real"))
         .replace("@KIND_I@", _kinds(variables, "Integer"))
@@ -388,8 +399,6 @@ def fmi2_skeleton(
         .replace("@NAMES_R@", table["Real"]).replace("@NAMES_I@", table["Integer"])
         .replace("@NAMES_B@", table["Boolean"])
         .replace("@ME@", "1" if kind == "me" else "0").replace("@NAME@", name)
-        .replace("@INCLUDES@", model[0]).replace("@MODEL_DATA@", model[1])
-        .replace("@HOOKS@", model[2])
     )
 
 
@@ -448,12 +457,12 @@ def new_guid() -> str:
     return "{" + str(uuid.uuid4()) + "}"
 
 
-_SKELETON = r"""/* @NAME@: generated by bondgraph-fdi codegen; do not edit. */
+_HEAD = r"""/* @NAME@: generated by bondgraph-fdi codegen; do not edit. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include "fmi2Functions.h"
+@VERSION_HEAD@
 @INCLUDES@
 typedef struct Instance_ Instance;
 #define NR_ @NR@
@@ -471,8 +480,7 @@ static const char *const names_b_[] = {@NAMES_B@};
 enum { M_INSTANTIATED, M_INIT, M_RUN, M_EVENT, M_TERMINATED, M_ERROR };
 
 struct Instance_ {
-    fmi2CallbackLogger logger;
-    fmi2ComponentEnvironment env;
+@LOGGER@
     char *name;
     int logging;
     int mode;
@@ -484,24 +492,70 @@ struct Instance_ {
 @MODEL_DATA@
 };
 
+@EMIT@
+
+/* an error message with up to two numbers (fmt has at most two %g-like conversions) */
 static void log_error(Instance *c, const char *fmt, double a, double b_)
 {
     char msg[512];
     snprintf(msg, sizeof msg, fmt, a, b_);
-    if (c->logger) c->logger(c->env, c->name, fmi2Error, "error", "%s", msg);
+    emit_(c, msg);
 }
 
-static void log_text(Instance *c, fmi2Status st, const char *prefix, const char *what)
+static void log_text(Instance *c, const char *prefix, const char *what)
 {
-    if (c->logger) c->logger(c->env, c->name, st, "error", "%s%s", prefix, what);
+    char msg[512];
+    snprintf(msg, sizeof msg, "%s%s", prefix, what);
+    emit_(c, msg);
+}
+
+/* 0: the value may not be set now (logged), 1: it may */
+static int settable_(Instance *c, unsigned char kind, const char *name)
+{
+    if (c->mode == M_ERROR || c->mode == M_TERMINATED) {
+        log_text(c, "cannot set a variable after an error or termination: ", name);
+        return 0;
+    }
+    if (kind == 1) return 1;
+    if (kind == 2 && (c->mode == M_INSTANTIATED || c->mode == M_INIT)) return 1;
+    if (kind == 3 && (c->mode == M_INSTANTIATED || c->mode == M_INIT || c->mode == M_EVENT))
+        return 1;
+    if (kind == 0) log_text(c, "not an input or parameter, cannot be set: ", name);
+    else log_text(c, "parameter can be set only before the end of initialisation: ", name);
+    return 0;
+}
+
+/* a copy of a C string (strdup is not C99) */
+static char *copy_name_(const char *s)
+{
+    size_t len = strlen(s);
+    char *out = (char *)malloc(len + 1);
+    if (out) memcpy(out, s, len + 1);
+    return out;
 }
 
 #define UNUSED_(x) (void)(x)
 
 /* ------------------------------------------------------------------- the model */
 @HOOKS@
+"""
 
-/* ------------------------------------------------------------- FMI 2.0 functions */
+_FMI2_HEAD = r"""#include "fmi2Functions.h"
+typedef fmi2Status status_t;
+#define ST_OK fmi2OK
+#define ST_WARNING fmi2Warning
+#define ST_ERROR fmi2Error
+"""
+
+_FMI2_LOGGER = """    fmi2CallbackLogger logger;
+    fmi2ComponentEnvironment env;"""
+
+_FMI2_EMIT = r"""static void emit_(Instance *c, const char *msg)
+{
+    if (c->logger) c->logger(c->env, c->name, fmi2Error, "error", "%s", msg);
+}"""
+
+_FMI2_BODY = r"""/* ------------------------------------------------------ FMI 2.0 functions */
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
@@ -536,13 +590,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     }
     Instance *c = (Instance *)calloc(1, sizeof(Instance));
     if (!c) return NULL;
-    size_t len = strlen(instanceName);
-    c->name = (char *)malloc(len + 1);
+    c->name = copy_name_(instanceName);
     if (!c->name) {
         free(c);
         return NULL;
     }
-    memcpy(c->name, instanceName, len + 1);
     c->logger = logger;
     c->env = env;
     c->logging = loggingOn;
@@ -582,7 +634,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c_)
 {
     Instance *c = (Instance *)c_;
     if (c->mode != M_INIT) return fmi2Error;
-    fmi2Status st = model_exit_init(c);
+    status_t st = model_exit_init(c);
     c->mode = st <= fmi2Warning ? (IS_ME_ ? M_EVENT : M_RUN) : M_ERROR;
     return st;
 }
@@ -599,23 +651,6 @@ fmi2Status fmi2Reset(fmi2Component c_)
     c->mode = M_INSTANTIATED;
     model_start(c);
     return fmi2OK;
-}
-
-/* 0: the value may not be set now (logged), 1: it may */
-static int settable_(Instance *c, unsigned char kind, const char *name)
-{
-    if (c->mode == M_ERROR || c->mode == M_TERMINATED) {
-        log_text(c, fmi2Error, "cannot set a variable after an error or termination: ", name);
-        return 0;
-    }
-    if (kind == 1) return 1;
-    if (kind == 2 && (c->mode == M_INSTANTIATED || c->mode == M_INIT)) return 1;
-    if (kind == 3 && (c->mode == M_INSTANTIATED || c->mode == M_INIT || c->mode == M_EVENT))
-        return 1;
-    if (kind == 0) log_text(c, fmi2Error, "not an input or parameter, cannot be set: ", name);
-    else log_text(c, fmi2Error, "parameter can be set only before the end of "
-                  "initialisation: ", name);
-    return 0;
 }
 
 static fmi2Status refresh_(Instance *c)
@@ -892,10 +927,10 @@ fmi2Status fmi2DoStep(fmi2Component c_, fmi2Real t, fmi2Real h, fmi2Boolean noSe
     Instance *c = (Instance *)c_;
     UNUSED_(noSetPrior);
     if (c->mode != M_RUN) {
-        log_text(c, fmi2Error, "fmi2DoStep outside step mode", "");
+        log_text(c, "fmi2DoStep outside step mode", "");
         return fmi2Error;
     }
-    fmi2Status st = model_do_step(c, t, h);
+    status_t st = model_do_step(c, t, h);
     if (st > fmi2Warning) c->mode = M_ERROR;
     else c->time = t + h;
     return st;

@@ -50,7 +50,7 @@ from codegen.fmu_package import (
     FmuVariable,
     build_fmu_archive,
     check_fmi_version,
-    fmi2_skeleton,
+    fmi_skeleton,
     model_description,
     new_guid,
     numbered,
@@ -138,7 +138,7 @@ def generate_plant_fmu(bg: Any, guid: str | None = None) -> dict[str, str]:
     model = _plant_c(name, variables, info)
     n_x = len(info["equations"].states)
     return {
-        f"fmu_{name}.c": fmi2_skeleton(name, variables, guid, "me", model, n_states=n_x),
+        f"fmu_{name}.c": fmi_skeleton(name, variables, guid, "me", model, n_states=n_x),
         "modelDescription.xml": model_description(
             name, variables, kind="me", guid=guid, stop_time=1.0,
             description=f"{bg.name}: the bond graph's state equations and sensors "
@@ -193,8 +193,8 @@ def _plant_c(name: str, variables: list[FmuVariable], info: dict[str, Any]) -> t
     start += [f"    c->x[{k}] = 0.0;" for k in range(len(se.states))]
     checks = []
     for p in info["params"]:
-        checks.append(f"    if (!isfinite(c->r[{vr[p]}])) {{ log_text(c, fmi2Error, "
-                      f"\"{name}: parameter is not finite: \", \"{p}\"); return fmi2Error; }}")
+        checks.append(f"    if (!isfinite(c->r[{vr[p]}])) {{ log_text(c, "
+                      f"\"{name}: parameter is not finite: \", \"{p}\"); return ST_ERROR; }}")
     nx = max(1, len(se.states))
     nl = "\n"
     hooks = f"""
@@ -222,45 +222,45 @@ static void model_start(Instance *c)
 {nl.join(start)}
 }}
 
-static fmi2Status model_exit_init(Instance *c)
+static status_t model_exit_init(Instance *c)
 {{
 {nl.join(checks)}
     if (!(c->r[{vr['noise_period']}] > 0.0)) {{
         log_error(c, "{name}: noise_period must be positive, got %g",
                   c->r[{vr['noise_period']}], 0.0);
-        return fmi2Error;
+        return ST_ERROR;
     }}
 {nl.join(init_x)}
-    return fmi2OK;
+    return ST_OK;
 }}
 
-static fmi2Status rhs_(Instance *c, double *dx)
+static status_t rhs_(Instance *c, double *dx)
 {{
 {nl.join(rhs)}
     for (int k = 0; k < {len(exprs)}; ++k)
         if (!isfinite(dx[k])) {{
             log_error(c, "{name}: the state derivatives are not finite at t = %g", c->time,
                       0.0);
-            return fmi2Error;
+            return ST_ERROR;
         }}
-    return fmi2OK;
+    return ST_OK;
 }}
 
-static fmi2Status model_derivatives(Instance *c, double *dx)
+static status_t model_derivatives(Instance *c, double *dx)
 {{
     return rhs_(c, dx);
 }}
 
-static fmi2Status model_outputs(Instance *c)
+static status_t model_outputs(Instance *c)
 {{
     double y[{n_y}], d[{nx}];
-    fmi2Status st = rhs_(c, d);
-    if (st != fmi2OK) return st;
+    status_t st = rhs_(c, d);
+    if (st != ST_OK) return st;
 {nl.join(ys)}
 {nl.join(state_copy)}
 {nl.join(der_copy)}
 {nl.join(publish)}
-    return fmi2OK;
+    return ST_OK;
 }}
 """
     return "#include <stdint.h>", "", hooks
