@@ -18,7 +18,8 @@ functions alike, so there is no import cycle (``tests/test_codegen_layers.py`` c
 2. ``threads`` (the thread pool), ``ckernel`` (C99 printing and the kernel of the C backend),
    ``fmu_package`` (FMU variables, modelDescription.xml, the FMI 2.0 C skeleton, gcc, zip)
 3. ``numpy_backend`` (the numpy kernel and its linear layer), ``cbuild`` (gcc, the on-disk
-   cache of built kernels, the ctypes call)
+   cache of built kernels, the ctypes call), ``fmu_fmi3`` (FMI 3.0: its functions around
+   the FMI 2.0 skeleton's model hooks, its model description)
 4. ``numeric`` (the evaluator: :class:`CompiledExpressions`, :func:`compile_expressions`)
 5. ``expressions`` (:class:`ExpressionSet`, which compiles itself through the layer below)
 6. ``filters`` (the derivative estimators, :func:`evaluate_filtered`)
@@ -27,8 +28,8 @@ functions alike, so there is no import cycle (``tests/test_codegen_layers.py`` c
 9. ``raw`` (the raw-sample path: filter, expressions, start-up term and alarms fused, in
    numpy or through the generated C), ``fmu`` (the residual generator's Co-Simulation FMU),
    ``fmu_plant`` (a bond graph's state equations as a Model-Exchange FMU)
-10. ``fmu_bondgraph`` (an ARR set's FMU with its sensor bounds; the CLI's FMU targets)
-11. ``codegen`` itself (this module: the public names, :data:`TARGETS`)
+10. ``codegen`` itself (this module: the public names, :data:`TARGETS`), ``fmu_bondgraph``
+    (an ARR set's FMU with its sensor bounds; the CLI's FMU targets; not imported here)
 
 Examples
 --------

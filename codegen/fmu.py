@@ -56,6 +56,7 @@ from codegen.c import generate_c
 from codegen.errors import ExpressionError
 from codegen.expressions import ExpressionSet
 from codegen.filters import StateVariableFilter
+from codegen.fmu_fmi3 import fmi3_skeleton, model_description3
 from codegen.fmu_package import (
     FmuError,
     FmuVariable,
@@ -132,6 +133,7 @@ def _variables(
     filt: StateVariableFilter,
     dt: float,
     scaled: Mapping[str, tuple[str, int]],
+    fmi: int = 2,
 ) -> tuple[list[FmuVariable], dict[str, tuple[str, float, int]]]:
     """The FMU's variables and, per scaled parameter, (its base, gain * tau^k, k)."""
     params = {p.name: v for p, v in exprset.params.items()}
@@ -150,10 +152,13 @@ def _variables(
             raise FmuError(f"{exprset.name}: base {base!r} of scaled parameters has two values")
         bases.setdefault(base, value)
     taken = set(exprset.signals) | set(params) | set(exprset.names)
-    for name in ("tau", "dt", *bases, "alarm_count", "first_alarm"):
+    for name in ("tau", "dt", *bases, "alarm_count", "first_alarm", "time"):
         if name in taken:
             raise FmuError(f"{exprset.name}: FMU variable {name!r} is also a signal or output")
     v: list[FmuVariable] = []
+    if fmi == 3:  # FMI 3.0 requires the independent variable: value reference 0
+        v.append(FmuVariable("time", "Real", "independent", "continuous",
+                             description="simulation time", unit="s"))
     for s in exprset.signals:
         v.append(FmuVariable(s, "Real", "input", "continuous", start=0.0,
                              description=f"raw signal {s}"))
@@ -197,6 +202,7 @@ def generate_fmu(
     dt: float = 1e-3,
     scaled: Mapping[str, tuple[str, int]] | None = None,
     guid: str | None = None,
+    fmi: int = 2,
 ) -> dict[str, str]:
     """The sources and ``modelDescription.xml`` of the residual generator's FMU.
 
@@ -213,7 +219,10 @@ def generate_fmu(
         Parameters that are a base value times the filter's noise gain of order k (the
         sensor bounds of derivative order k): ``{parameter: (base name, k)}``.
     guid : str, optional
-        The FMU's GUID (default: a fresh one).
+        The FMU's GUID (FMI 3.0: instantiation token; default: a fresh one).
+    fmi : {2, 3}
+        The FMI version: the same model C, the FMI functions and model description of
+        FMI 2.0 or of FMI 3.0 (Reals as Float64, Integers as Int32).
 
     Returns
     -------
@@ -231,18 +240,25 @@ def generate_fmu(
     """
     if not (dt > 0):
         raise FmuError(f"{exprset.name}: dt must be positive, got {dt}")
+    check_fmi_version(fmi, exprset.name)
     filt = default_filter(exprset, estimator)
     scaled = dict(scaled or {})
-    variables, factors = _variables(exprset, filt, dt, scaled)
+    variables, factors = _variables(exprset, filt, dt, scaled, fmi)
     ces, ratio = fmu_exprset(exprset, filt)
     files = generate_c(ces, filt)
     guid = guid or new_guid()
     model = _model_c(exprset, ces, ratio, variables, factors)
     name = exprset.name
+    what = f"{name}: residuals, thresholds and alarms (bondgraph-fdi)"
+    if fmi == 3:
+        files[f"fmu_{name}.c"] = fmi3_skeleton(name, variables, guid, model)
+        files["modelDescription.xml"] = model_description3(
+            name, variables, token=guid, step_size=dt, description=what
+        )
+        return files
     files[f"fmu_{name}.c"] = fmi_skeleton(name, variables, guid, "cs", model)
     files["modelDescription.xml"] = model_description(
-        name, variables, kind="cs", guid=guid, step_size=dt,
-        description=f"{name}: residuals, thresholds and alarms (bondgraph-fdi)",
+        name, variables, kind="cs", guid=guid, step_size=dt, description=what
     )
     return files
 
@@ -385,7 +401,7 @@ static status_t model_do_step(Instance *c, double t, double h)
     }}
     double out[{P}_N_OUT];
     const int rc = {n}_step(&c->s, c->raw, out);
-    if (rc == -2) return not_finite_(c, "fmi2DoStep");
+    if (rc == -2) return not_finite_(c, "doStep");
     if (rc != 0) {{
         log_error(c, "{n}: the state machine returned %g at t = %g", (double)rc, t);
         return ST_ERROR;
@@ -408,8 +424,8 @@ def write_fmu(
 ) -> Path:
     """Build ``<out_dir>/<name>.fmu``, the residual generator's Co-Simulation FMU.
 
-    Parameters as :func:`generate_fmu`; *fmi* is the FMI version (2; 3 is not built yet:
-    :class:`~codegen.fmu_package.FmuError`).  Needs gcc and fmpy (the FMI headers).
+    Parameters as :func:`generate_fmu`; *fmi* is the FMI version, 2 or 3.  Needs gcc and
+    fmpy (the FMI headers).
 
     Returns
     -------
@@ -423,7 +439,7 @@ def write_fmu(
     >>> write_fmu(ExpressionSet("sq", {"y": x**2}, {"x": [x]}), tempfile.mkdtemp()).name
     'sq.fmu'
     """
-    check_fmi_version(fmi, exprset.name)
-    files = generate_fmu(exprset, estimator, dt=dt, scaled=scaled)
+    files = generate_fmu(exprset, estimator, dt=dt, scaled=scaled, fmi=fmi)
     xml = files.pop("modelDescription.xml")
-    return build_fmu_archive(exprset.name, Path(out_dir) / f"{exprset.name}.fmu", xml, files)
+    return build_fmu_archive(exprset.name, Path(out_dir) / f"{exprset.name}.fmu", xml, files,
+                             fmi=fmi)

@@ -294,16 +294,17 @@ def fmi_headers(fmi: int = 2) -> dict[str, str]:
     return out
 
 
-def check_fmi_version(fmi: int, what: str) -> None:
-    """Raise :class:`FmuError` unless *fmi* is an FMI version this package builds (2).
+def check_fmi_version(fmi: int, what: str, versions: tuple[int, ...] = (2, 3)) -> None:
+    """Raise :class:`FmuError` unless *fmi* is one of *versions* (the FMI versions built).
 
     Examples
     --------
     >>> check_fmi_version(2, "m")
     """
-    if fmi == 3:
-        raise FmuError(f"{what}: FMI 3.0 export is not implemented yet; use --fmi 2")
-    if fmi != 2:
+    if fmi in (2, 3) and fmi not in versions:
+        raise FmuError(f"{what}: FMI {fmi}.0 export is not implemented for this FMU; use "
+                       f"--fmi {versions[0]}")
+    if fmi not in (2, 3):
         raise FmuError(f"{what}: FMI version must be 2 or 3, got {fmi!r}")
 
 
@@ -409,7 +410,8 @@ def build_fmu_archive(
     sources: Mapping[str, str],
     fmi: int = 2,
 ) -> Path:
-    """Compile *sources* with gcc into ``binaries/linux64/<name>.so`` and zip the FMU.
+    """Compile *sources* with gcc into ``binaries/linux64/<name>.so`` (FMI 3.0:
+    ``binaries/x86_64-linux/``) and zip the FMU.
 
     The archive holds ``modelDescription.xml``, ``sources/`` (*sources*, the FMI headers
     and their licence, :func:`fmi_headers`) and the binary.  gcc runs with
@@ -437,7 +439,8 @@ def build_fmu_archive(
         src.mkdir()
         for fname, text in {**sources, **headers}.items():
             (src / fname).write_text(text)
-        binary = d / "binaries" / "linux64" / f"{name}.so"
+        platform = "linux64" if fmi == 2 else "x86_64-linux"  # FMI 3.0's platform tuple
+        binary = d / "binaries" / platform / f"{name}.so"
         binary.parent.mkdir(parents=True)
         c_files = [str(src / f) for f in sources if f.endswith(".c")]
         cmd = [gcc, *CFLAGS, f"-I{src}", "-o", str(binary), *c_files, "-lm"]
@@ -448,7 +451,7 @@ def build_fmu_archive(
             zf.writestr("modelDescription.xml", model_xml)
             for f in sorted(os.listdir(src)):
                 zf.write(src / f, f"sources/{f}")
-            zf.write(binary, f"binaries/linux64/{name}.so")
+            zf.write(binary, f"binaries/{platform}/{name}.so")
     return fmu_path
 
 

@@ -269,7 +269,8 @@ static status_t model_outputs(Instance *c)
 def write_plant_fmu(bg: Any, out_dir: str | Path, *, fmi: int = 2) -> Path:
     """Build ``<out_dir>/<name>_plant.fmu``, the Model-Exchange FMU of *bg*'s plant.
 
-    Needs gcc and fmpy (the FMI headers).  Only FMI 2.0 is built.
+    Needs gcc and fmpy (the FMI headers).  Only FMI 2.0 is built (*fmi* 3 raises
+    :class:`~codegen.fmu_package.FmuError`).
 
     Examples
     --------
@@ -278,7 +279,7 @@ def write_plant_fmu(bg: Any, out_dir: str | Path, *, fmi: int = 2) -> Path:
     >>> write_plant_fmu(dc_motor_joint(), tempfile.mkdtemp()).name
     'dc_motor_joint_plant.fmu'
     """
-    check_fmi_version(fmi, bg.name)
+    check_fmi_version(fmi, f"{bg.name} plant", versions=(2,))
     files = generate_plant_fmu(bg)
     xml = files.pop("modelDescription.xml")
     name = f"{bg.name}_plant"

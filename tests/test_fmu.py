@@ -106,6 +106,15 @@ def motor(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
+def motor3(motor, tmp_path_factory):
+    """The same residual generator as an FMI 3.0 FMU (the same model C)."""
+    arrs, _run, dt, es, _raw, _ = motor
+    return write_fmu(es, tmp_path_factory.mktemp("motor3"), dt=dt, fmi=3,
+                     scaled=scaled_bounds(arrs, es),
+                     estimator=raw_inputs(arrs, motor[1])[1])
+
+
+@pytest.fixture(scope="module")
 def scara(tmp_path_factory):
     from robots.campaign import scara_system
 
@@ -183,7 +192,7 @@ def test_bad_input_and_step_are_error_status(motor, capfd):
     bad["i"][300] = np.nan
     with pytest.raises(FMICallException, match="fmi2DoStep"):
         run_fmu(path, es, dt, bad)
-    assert "fmi2DoStep: i is not finite (nan) at t = 0.3" in capfd.readouterr().out
+    assert "doStep: i is not finite (nan) at t = 0.3" in capfd.readouterr().out
     with pytest.raises(FMICallException, match="fmi2DoStep"):
         fmpy.simulate_fmu(str(path), stop_time=0.01, output_interval=2 * dt,
                           input=input_signal(es, dt, raw)[:20])
@@ -219,6 +228,23 @@ def test_fixed_parameter_after_initialisation_is_refused(motor):
     shutil.rmtree(unzipped, ignore_errors=True)
 
 
+def test_fmi3_is_fmi2(motor, motor3, capfd):
+    arrs, run, dt, es, raw, _ = motor
+    assert validate_fmu(str(motor3)) == []
+    md = fmpy.read_model_description(str(motor3))
+    assert md.fmiVersion == "3.0"
+    assert [v.name for v in md.modelVariables if v.causality == "input"] == list(es.signals)
+    start = {"tau": 0.02, "Ra": 8.5}
+    rows, _ = run_fmu(motor3, es, dt, raw, start_values=start)
+    options = {"method": "filter", "tau": 0.02, "params": {"Ra": 8.5}}
+    _, full, _ = evaluate_expressions(arrs, run, **options)
+    check_outputs(es, rows, full, evaluate(arrs, run, **options).alarms)
+    bad = {k: np.array(v, dtype=float) for k, v in raw.items()}
+    bad["omega"][10] = np.inf
+    with pytest.raises(FMICallException, match="fmi3DoStep"):
+        run_fmu(motor3, es, dt, bad)
+
+
 def test_scara_residuals_are_evaluate(scara):
     arrs, run, dt, es, raw, path = scara
     assert validate_fmu(str(path)) == []
@@ -228,7 +254,7 @@ def test_scara_residuals_are_evaluate(scara):
                   evaluate(arrs, run, method="filter", sampling="causal").alarms)
 
 
-def test_cli_targets(tmp_path):
+def test_cli_targets(tmp_path, capsys):
     out = tmp_path / "gen"
     model = "examples/dc_motor.py:dc_motor_joint"
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -236,6 +262,11 @@ def test_cli_targets(tmp_path):
     assert main(["codegen", spec, "--target", "fmu", "--out", str(out), "--dt", "0.002"]) == 0
     assert main(["codegen", spec, "--target", "fmu-plant", "--out", str(out)]) == 0
     assert (out / "dc_motor_joint.fmu").is_file() and (out / "dc_motor_joint_plant.fmu").is_file()
+    out3 = tmp_path / "gen3"
+    assert main(["codegen", spec, "--target", "fmu", "--fmi", "3", "--out", str(out3)]) == 0
+    assert fmpy.read_model_description(str(out3 / "dc_motor_joint.fmu")).fmiVersion == "3.0"
+    assert main(["codegen", spec, "--target", "fmu-plant", "--fmi", "3", "--out", str(out3)]) == 2
+    assert "FMI 3.0 export is not implemented" in capsys.readouterr().err
     # the CLI's set: exact sensors, no sampling-bound inputs, the ARRs as derived; a
     # parameter change at 0.2 s raises alarms (evaluate's rule on evaluate's outputs)
     bg = dc_motor_joint()
