@@ -20,13 +20,19 @@ True
 
 from __future__ import annotations
 
-import re
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 
-from codegen.fmu_package import FmuError, FmuVariable, fmi_headers, fmi_skeleton
+from codegen.fmu_package import (
+    FmuError,
+    FmuVariable,
+    fmi_accessors,
+    fmi_headers,
+    fmi_skeleton,
+    fmi_stubs,
+)
 
-__all__ = ["fmi3_skeleton", "fmi3_stubs", "model_description3"]
+__all__ = ["fmi3_skeleton", "model_description3"]
 
 _TYPE3 = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 
@@ -105,48 +111,6 @@ def model_description3(
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode")
 
 
-def _strip_comments(text: str) -> str:
-    text = re.sub(r"/\*.*?\*/", " ", text, flags=re.S)
-    return re.sub(r"//[^\n]*", " ", text)
-
-
-def fmi3_stubs(header: str, implemented: set[str]) -> str:
-    """C stubs for every function of ``fmi3FunctionTypes.h`` (*header*) not *implemented*.
-
-    Each stub takes the typedef's parameters, marks them unused, and returns ``fmi3Error``
-    (``NULL`` for a pointer, nothing for ``void``).
-
-    Examples
-    --------
-    >>> h = "typedef fmi3Status fmi3ResetTYPE(fmi3Instance instance);"
-    >>> print(fmi3_stubs(h, set()).strip().splitlines()[0])
-    fmi3Status fmi3Reset(fmi3Instance instance)
-    """
-    out = []
-    for ret, fname, params in re.findall(
-        r"typedef\s+([\w\s\*]+?)\s*(fmi3\w+)TYPE\s*\((.*?)\)\s*;", _strip_comments(header),
-        flags=re.S,
-    ):
-        if fname in implemented:
-            continue
-        params = " ".join(params.split())
-        names = []
-        if params != "void":
-            for p in params.split(","):
-                m = re.search(r"(\w+)\s*(\[\s*\])?\s*$", p.strip())
-                if not m:  # pragma: no cover - a header of another shape
-                    raise FmuError(f"cannot read the parameters of {fname} in fmi3FunctionTypes.h")
-                names.append(m.group(1))
-        ret = " ".join(ret.split())
-        body = [f"    (void){n};" for n in names]
-        if ret == "fmi3Status":
-            body.append("    return fmi3Error;")
-        elif ret != "void":
-            body.append("    return NULL;")
-        out += [f"{ret} {fname}({params})", "{", *body, "}", ""]
-    return "\n".join(out)
-
-
 _IMPLEMENTED = {
     "fmi3GetVersion", "fmi3SetDebugLogging", "fmi3InstantiateCoSimulation", "fmi3FreeInstance",
     "fmi3EnterInitializationMode", "fmi3ExitInitializationMode", "fmi3Terminate", "fmi3Reset",
@@ -170,8 +134,9 @@ def fmi3_skeleton(
     """
     if not variables or variables[0].causality != "independent" or variables[0].vr != 0:
         raise FmuError(f"{name}: an FMI 3.0 FMU's first variable is the independent time")
-    stubs = fmi3_stubs(fmi_headers(3)["fmi3FunctionTypes.h"], _IMPLEMENTED)
-    version = (_FMI3_HEAD, _FMI3_LOGGER, _FMI3_EMIT, _FMI3_BODY + "\n" + stubs)
+    stubs = fmi_stubs(fmi_headers(3)["fmi3FunctionTypes.h"], _IMPLEMENTED)
+    body = _FMI3_BODY + "\n" + fmi_accessors(3) + "\n" + stubs
+    version = (_FMI3_HEAD, _FMI3_LOGGER, _FMI3_EMIT, body)
     return fmi_skeleton(name, variables, token, "cs", model, version=version)
 
 
@@ -225,27 +190,16 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String tok
                                    "@NAME@: the instantiation token does not match the FMU's");
         return NULL;
     }
-    Instance *c = (Instance *)calloc(1, sizeof(Instance));
+    Instance *c = new_instance_(instanceName, loggingOn);
     if (!c) return NULL;
-    c->name = copy_name_(instanceName);
-    if (!c->name) {
-        free(c);
-        return NULL;
-    }
     c->logger = logMessage;
     c->env = env;
-    c->logging = loggingOn;
-    c->mode = M_INSTANTIATED;
-    model_start(c);
     return c;
 }
 
 void fmi3FreeInstance(fmi3Instance c_)
 {
-    Instance *c = (Instance *)c_;
-    if (!c) return;
-    free(c->name);
-    free(c);
+    free_instance_((Instance *)c_);
 }
 
 fmi3Status fmi3EnterInitializationMode(fmi3Instance c_, fmi3Boolean tolDefined,
@@ -289,91 +243,6 @@ fmi3Status fmi3Reset(fmi3Instance c_)
     Instance *c = (Instance *)c_;
     c->mode = M_INSTANTIATED;
     model_start(c);
-    return fmi3OK;
-}
-
-fmi3Status fmi3GetFloat64(fmi3Instance c_, const fmi3ValueReference vr[], size_t n,
-                          fmi3Float64 v[], size_t nv)
-{
-    Instance *c = (Instance *)c_;
-    if (nv != n) return fmi3Error;
-    for (size_t k = 0; k < n; ++k) {
-        if (vr[k] >= NR_) return fmi3Error;
-        v[k] = c->r[vr[k]];
-    }
-    return fmi3OK;
-}
-
-fmi3Status fmi3GetInt32(fmi3Instance c_, const fmi3ValueReference vr[], size_t n,
-                        fmi3Int32 v[], size_t nv)
-{
-    Instance *c = (Instance *)c_;
-    if (nv != n) return fmi3Error;
-    for (size_t k = 0; k < n; ++k) {
-        if (vr[k] < NR_ || vr[k] >= NR_ + NI_) return fmi3Error;
-        v[k] = c->i[vr[k] - NR_];
-    }
-    return fmi3OK;
-}
-
-fmi3Status fmi3GetBoolean(fmi3Instance c_, const fmi3ValueReference vr[], size_t n,
-                          fmi3Boolean v[], size_t nv)
-{
-    Instance *c = (Instance *)c_;
-    if (nv != n) return fmi3Error;
-    for (size_t k = 0; k < n; ++k) {
-        if (vr[k] < NR_ + NI_ || vr[k] >= NR_ + NI_ + NB_) return fmi3Error;
-        v[k] = c->b[vr[k] - NR_ - NI_] != 0;
-    }
-    return fmi3OK;
-}
-
-fmi3Status fmi3SetFloat64(fmi3Instance c_, const fmi3ValueReference vr[], size_t n,
-                          const fmi3Float64 v[], size_t nv)
-{
-    Instance *c = (Instance *)c_;
-    if (nv != n) return fmi3Error;
-    for (size_t k = 0; k < n; ++k) {
-        if (vr[k] >= NR_) {
-            log_error(c, "no Float64 variable has value reference %g", (double)vr[k], 0.0);
-            return fmi3Error;
-        }
-        if (!settable_(c, kind_r_[vr[k]], names_r_[vr[k]])) return fmi3Error;
-        c->r[vr[k]] = v[k];
-    }
-    return fmi3OK;
-}
-
-fmi3Status fmi3SetInt32(fmi3Instance c_, const fmi3ValueReference vr[], size_t n,
-                        const fmi3Int32 v[], size_t nv)
-{
-    Instance *c = (Instance *)c_;
-    if (nv != n) return fmi3Error;
-    for (size_t k = 0; k < n; ++k) {
-        if (vr[k] < NR_ || vr[k] >= NR_ + NI_) {
-            log_error(c, "no Int32 variable has value reference %g", (double)vr[k], 0.0);
-            return fmi3Error;
-        }
-        if (!settable_(c, kind_i_[vr[k] - NR_], names_i_[vr[k] - NR_])) return fmi3Error;
-        c->i[vr[k] - NR_] = v[k];
-    }
-    return fmi3OK;
-}
-
-fmi3Status fmi3SetBoolean(fmi3Instance c_, const fmi3ValueReference vr[], size_t n,
-                          const fmi3Boolean v[], size_t nv)
-{
-    Instance *c = (Instance *)c_;
-    if (nv != n) return fmi3Error;
-    for (size_t k = 0; k < n; ++k) {
-        if (vr[k] < NR_ + NI_ || vr[k] >= NR_ + NI_ + NB_) {
-            log_error(c, "no Boolean variable has value reference %g", (double)vr[k], 0.0);
-            return fmi3Error;
-        }
-        const size_t j = vr[k] - NR_ - NI_;
-        if (!settable_(c, kind_b_[j], names_b_[j])) return fmi3Error;
-        c->b[j] = v[k] ? 1 : 0;
-    }
     return fmi3OK;
 }
 

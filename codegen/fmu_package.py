@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import re
 import shutil
 import subprocess
 import tempfile
@@ -38,8 +39,10 @@ __all__ = [
     "build_fmu_archive",
     "c_string",
     "check_fmi_version",
+    "fmi_accessors",
     "fmi_headers",
     "fmi_skeleton",
+    "fmi_stubs",
     "model_description",
     "new_guid",
     "numbered",
@@ -344,6 +347,127 @@ def _kinds(variables: Sequence[FmuVariable], type_: str) -> str:
     return ", ".join(codes or ["0"])
 
 
+def _strip_comments(text: str) -> str:
+    text = re.sub(r"/\*.*?\*/", " ", text, flags=re.S)
+    return re.sub(r"//[^\n]*", " ", text)
+
+
+def fmi_stubs(header: str, implemented: set[str]) -> str:
+    """C stubs for every function of an FMI ``*FunctionTypes.h`` (*header*) not *implemented*.
+
+    Each stub takes the typedef's parameters, marks them unused, and returns the error
+    status (``NULL`` for a pointer, nothing for ``void``), so that the binary exports the
+    whole API of the header.
+
+    Examples
+    --------
+    >>> h = "typedef fmi3Status fmi3ResetTYPE(fmi3Instance instance);"
+    >>> print(fmi_stubs(h, set()).strip().splitlines()[0])
+    fmi3Status fmi3Reset(fmi3Instance instance)
+    """
+    out = []
+    for ret, fname, params in re.findall(
+        r"typedef\s+([\w\s\*]+?)\s*(fmi[23]\w+)TYPE\s*\((.*?)\)\s*;", _strip_comments(header),
+        flags=re.S,
+    ):
+        if fname in implemented:
+            continue
+        params = " ".join(params.split())
+        names: list[str] = []
+        if params != "void":
+            typed = []
+            for k, p in enumerate(params.split(",")):
+                p = p.strip()
+                words = [w for w in re.findall(r"\w+", p) if w != "const"]
+                if len(words) == 1:  # a type without a name (fmi2Byte[]): name it
+                    m = re.match(r"(.*?)\s*(\[\s*\])?$", p)
+                    p = f"{m.group(1)} p{k}_{m.group(2) or ''}" if m else p
+                m = re.search(r"(\w+)\s*(\[\s*\])?\s*$", p)
+                if not m:  # pragma: no cover - a header of another shape
+                    raise FmuError(f"cannot read the parameters of {fname} in the FMI header")
+                names.append(m.group(1))
+                typed.append(p)
+            params = ", ".join(typed)
+        ret = " ".join(ret.split())
+        body = [f"    (void){n};" for n in names]
+        if ret.endswith("Status"):
+            body.append(f"    return {fname[:4]}Error;")
+        elif ret != "void":
+            body.append("    return NULL;")
+        out += [f"{ret} {fname}({params})", "{", *body, "}", ""]
+    return "\n".join(out)
+
+
+#: (FMI name, C element type, array of the instance, type tag, value into the array)
+_ACCESS = {
+    2: [("Real", "fmi2Real", "r", "T_REAL", "v[k]"),
+        ("Integer", "fmi2Integer", "i", "T_INT", "v[k]"),
+        ("Boolean", "fmi2Boolean", "b", "T_BOOL", "v[k] != fmi2False")],
+    3: [("Float64", "fmi3Float64", "r", "T_REAL", "v[k]"),
+        ("Int32", "fmi3Int32", "i", "T_INT", "v[k]"),
+        ("Boolean", "fmi3Boolean", "b", "T_BOOL", "v[k] ? 1 : 0")],
+}
+
+
+def fmi_accessors(fmi: int) -> str:
+    """The C getters and setters of Reals, Integers and Booleans of FMI version *fmi*.
+
+    They index ``c->r``, ``c->i``, ``c->b`` by value reference (``slot_``) and check that a
+    variable may be set now (``set_slot_``); FMI 2.0 getters first refresh a Model
+    Exchange FMU's outputs (``refresh_``), FMI 3.0 ones check ``nValues``.
+
+    Examples
+    --------
+    >>> "fmi3Status fmi3SetInt32(" in fmi_accessors(3)
+    True
+    """
+    f = f"fmi{fmi}"
+    inst = "fmi2Component" if fmi == 2 else "fmi3Instance"
+    extra = "" if fmi == 2 else ", size_t nv"
+    check = (f"    if (n > 0 && refresh_(c) > {f}Warning) return {f}Error;" if fmi == 2
+             else f"    if (nv != n) return {f}Error;")
+    out = []
+    for name, ctype, arr, tag, value in _ACCESS[fmi]:
+        for get in (True, False):
+            const = "" if get else "const "
+            lhs, rhs = ("v[k]", f"c->{arr}[j]") if get else (f"c->{arr}[j]", value)
+            if get and name == "Boolean":
+                rhs = f"c->{arr}[j] != 0"
+            out += [
+                f"{f}Status {f}{'Get' if get else 'Set'}{name}({inst} c_, const "
+                f"{f}ValueReference vr[],",
+                f"    size_t n, {const}{ctype} v[]{extra})",
+                "{",
+                "    Instance *c = (Instance *)c_;",
+                *([check] if get or fmi == 3 else []),
+                "    for (size_t k = 0; k < n; ++k) {",
+                f"        const long j = {'slot_' if get else 'set_slot_'}(c, vr[k], {tag});",
+                f"        if (j < 0) return {f}Error;",
+                f"        {lhs} = {rhs};",
+                "    }",
+                f"    return {f}OK;",
+                "}",
+                "",
+            ]
+    return "\n".join(out)
+
+
+#: The FMI 2.0 functions written in the skeleton; the others of the header are stubs.
+_FMI2_IMPLEMENTED = {
+    "fmi2GetTypesPlatform", "fmi2GetVersion", "fmi2SetDebugLogging", "fmi2Instantiate",
+    "fmi2FreeInstance", "fmi2SetupExperiment", "fmi2EnterInitializationMode",
+    "fmi2ExitInitializationMode", "fmi2Terminate", "fmi2Reset", "fmi2GetReal",
+    "fmi2GetInteger", "fmi2GetBoolean", "fmi2SetReal", "fmi2SetInteger", "fmi2SetBoolean",
+}
+_FMI2_KIND = {
+    "me": {"fmi2EnterEventMode", "fmi2NewDiscreteStates", "fmi2EnterContinuousTimeMode",
+           "fmi2CompletedIntegratorStep", "fmi2SetTime", "fmi2SetContinuousStates",
+           "fmi2GetDerivatives", "fmi2GetEventIndicators", "fmi2GetContinuousStates",
+           "fmi2GetNominalsOfContinuousStates"},
+    "cs": {"fmi2DoStep", "fmi2GetRealStatus"},
+}
+
+
 def fmi_skeleton(
     name: str,
     variables: Sequence[FmuVariable],
@@ -380,7 +504,12 @@ def fmi_skeleton(
     >>> "fmi2Status fmi2DoStep(" in src
     True
     """
-    head, logger, emit, body = version or (_FMI2_HEAD, _FMI2_LOGGER, _FMI2_EMIT, _FMI2_BODY)
+    if version is None:
+        stubs = fmi_stubs(fmi_headers(2)["fmi2FunctionTypes.h"],
+                          _FMI2_IMPLEMENTED | _FMI2_KIND[kind])
+        version = (_FMI2_HEAD, _FMI2_LOGGER, _FMI2_EMIT,
+                   _FMI2_BODY + "\n" + fmi_accessors(2) + "\n" + stubs)
+    head, logger, emit, body = version
     nr = sum(v.type == "Real" for v in variables)
     ni = sum(v.type == "Integer" for v in variables)
     nb = sum(v.type == "Boolean" for v in variables)
@@ -541,6 +670,54 @@ static char *copy_name_(const char *s)
 
 /* ------------------------------------------------------------------- the model */
 @HOOKS@
+
+/* ------------------------------------------------ what both FMI versions share */
+/* a new instance in the instantiated state, its start values set; NULL if out of memory */
+static Instance *new_instance_(const char *name, int logging)
+{
+    Instance *c = (Instance *)calloc(1, sizeof(Instance));
+    if (!c) return NULL;
+    c->name = copy_name_(name);
+    if (!c->name) {
+        free(c);
+        return NULL;
+    }
+    c->logging = logging;
+    c->mode = M_INSTANTIATED;
+    model_start(c);
+    return c;
+}
+
+static void free_instance_(Instance *c)
+{
+    if (!c) return;
+    free(c->name);
+    free(c);
+}
+
+enum { T_REAL, T_INT, T_BOOL };
+
+/* the index of value reference vr in c->r, c->i or c->b (by type), or -1 (logged) */
+static long slot_(Instance *c, unsigned long vr, int type)
+{
+    const unsigned long first = type == T_REAL ? 0UL : type == T_INT ? NR_ : NR_ + NI_;
+    const unsigned long count = type == T_REAL ? NR_ : type == T_INT ? NI_ : NB_;
+    if (vr < first || vr - first >= count) {
+        log_error(c, "no variable of this type has value reference %g", (double)vr, 0.0);
+        return -1;
+    }
+    return (long)(vr - first);
+}
+
+/* the index of a variable that may be set now, or -1 (logged) */
+static long set_slot_(Instance *c, unsigned long vr, int type)
+{
+    const long j = slot_(c, vr, type);
+    if (j < 0) return -1;
+    const unsigned char *kinds = type == T_REAL ? kind_r_ : type == T_INT ? kind_i_ : kind_b_;
+    const char *const *names = type == T_REAL ? names_r_ : type == T_INT ? names_i_ : names_b_;
+    return settable_(c, kinds[j], names[j]) ? j : -1;
+}
 """
 
 _FMI2_HEAD = r"""#include "fmi2Functions.h"
@@ -591,27 +768,16 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                            "@NAME@: GUID %s does not match the FMU's", guid ? guid : "(null)");
         return NULL;
     }
-    Instance *c = (Instance *)calloc(1, sizeof(Instance));
+    Instance *c = new_instance_(instanceName, loggingOn);
     if (!c) return NULL;
-    c->name = copy_name_(instanceName);
-    if (!c->name) {
-        free(c);
-        return NULL;
-    }
     c->logger = logger;
     c->env = env;
-    c->logging = loggingOn;
-    c->mode = M_INSTANTIATED;
-    model_start(c);
     return c;
 }
 
 void fmi2FreeInstance(fmi2Component c_)
 {
-    Instance *c = (Instance *)c_;
-    if (!c) return;
-    free(c->name);
-    free(c);
+    free_instance_((Instance *)c_);
 }
 
 fmi2Status fmi2SetupExperiment(fmi2Component c_, fmi2Boolean tolDefined, fmi2Real tol,
@@ -664,167 +830,6 @@ static fmi2Status refresh_(Instance *c)
     UNUSED_(c);
 #endif
     return fmi2OK;
-}
-
-fmi2Status fmi2GetReal(fmi2Component c_, const fmi2ValueReference vr[], size_t n, fmi2Real v[])
-{
-    Instance *c = (Instance *)c_;
-    if (n > 0 && refresh_(c) > fmi2Warning) return fmi2Error;
-    for (size_t k = 0; k < n; ++k) {
-        if (vr[k] >= NR_) return fmi2Error;
-        v[k] = c->r[vr[k]];
-    }
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetInteger(fmi2Component c_, const fmi2ValueReference vr[], size_t n,
-                          fmi2Integer v[])
-{
-    Instance *c = (Instance *)c_;
-    if (n > 0 && refresh_(c) > fmi2Warning) return fmi2Error;
-    for (size_t k = 0; k < n; ++k) {
-        if (vr[k] < NR_ || vr[k] >= NR_ + NI_) return fmi2Error;
-        v[k] = c->i[vr[k] - NR_];
-    }
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetBoolean(fmi2Component c_, const fmi2ValueReference vr[], size_t n,
-                          fmi2Boolean v[])
-{
-    Instance *c = (Instance *)c_;
-    if (n > 0 && refresh_(c) > fmi2Warning) return fmi2Error;
-    for (size_t k = 0; k < n; ++k) {
-        if (vr[k] < NR_ + NI_ || vr[k] >= NR_ + NI_ + NB_) return fmi2Error;
-        v[k] = c->b[vr[k] - NR_ - NI_];
-    }
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetString(fmi2Component c_, const fmi2ValueReference vr[], size_t n,
-                         fmi2String v[])
-{
-    UNUSED_(c_);
-    UNUSED_(vr);
-    UNUSED_(v);
-    return n == 0 ? fmi2OK : fmi2Error;
-}
-
-fmi2Status fmi2SetReal(fmi2Component c_, const fmi2ValueReference vr[], size_t n,
-                       const fmi2Real v[])
-{
-    Instance *c = (Instance *)c_;
-    for (size_t k = 0; k < n; ++k) {
-        if (vr[k] >= NR_) {
-            log_error(c, "no Real variable has value reference %g", (double)vr[k], 0.0);
-            return fmi2Error;
-        }
-        if (!settable_(c, kind_r_[vr[k]], names_r_[vr[k]])) return fmi2Error;
-        c->r[vr[k]] = v[k];
-    }
-    return fmi2OK;
-}
-
-fmi2Status fmi2SetInteger(fmi2Component c_, const fmi2ValueReference vr[], size_t n,
-                          const fmi2Integer v[])
-{
-    Instance *c = (Instance *)c_;
-    for (size_t k = 0; k < n; ++k) {
-        if (vr[k] < NR_ || vr[k] >= NR_ + NI_) {
-            log_error(c, "no Integer variable has value reference %g", (double)vr[k], 0.0);
-            return fmi2Error;
-        }
-        if (!settable_(c, kind_i_[vr[k] - NR_], names_i_[vr[k] - NR_])) return fmi2Error;
-        c->i[vr[k] - NR_] = v[k];
-    }
-    return fmi2OK;
-}
-
-fmi2Status fmi2SetBoolean(fmi2Component c_, const fmi2ValueReference vr[], size_t n,
-                          const fmi2Boolean v[])
-{
-    Instance *c = (Instance *)c_;
-    for (size_t k = 0; k < n; ++k) {
-        if (vr[k] < NR_ + NI_ || vr[k] >= NR_ + NI_ + NB_) {
-            log_error(c, "no Boolean variable has value reference %g", (double)vr[k], 0.0);
-            return fmi2Error;
-        }
-        const size_t j = vr[k] - NR_ - NI_;
-        if (!settable_(c, kind_b_[j], names_b_[j])) return fmi2Error;
-        c->b[j] = v[k] != fmi2False;
-    }
-    return fmi2OK;
-}
-
-fmi2Status fmi2SetString(fmi2Component c_, const fmi2ValueReference vr[], size_t n,
-                         const fmi2String v[])
-{
-    UNUSED_(c_);
-    UNUSED_(vr);
-    UNUSED_(v);
-    return n == 0 ? fmi2OK : fmi2Error;
-}
-
-fmi2Status fmi2GetFMUstate(fmi2Component c_, fmi2FMUstate *s)
-{
-    UNUSED_(c_);
-    UNUSED_(s);
-    return fmi2Error;
-}
-
-fmi2Status fmi2SetFMUstate(fmi2Component c_, fmi2FMUstate s)
-{
-    UNUSED_(c_);
-    UNUSED_(s);
-    return fmi2Error;
-}
-
-fmi2Status fmi2FreeFMUstate(fmi2Component c_, fmi2FMUstate *s)
-{
-    UNUSED_(c_);
-    UNUSED_(s);
-    return fmi2Error;
-}
-
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component c_, fmi2FMUstate s, size_t *n)
-{
-    UNUSED_(c_);
-    UNUSED_(s);
-    UNUSED_(n);
-    return fmi2Error;
-}
-
-fmi2Status fmi2SerializeFMUstate(fmi2Component c_, fmi2FMUstate s, fmi2Byte b[], size_t n)
-{
-    UNUSED_(c_);
-    UNUSED_(s);
-    UNUSED_(b);
-    UNUSED_(n);
-    return fmi2Error;
-}
-
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component c_, const fmi2Byte b[], size_t n,
-                                   fmi2FMUstate *s)
-{
-    UNUSED_(c_);
-    UNUSED_(s);
-    UNUSED_(b);
-    UNUSED_(n);
-    return fmi2Error;
-}
-
-fmi2Status fmi2GetDirectionalDerivative(fmi2Component c_, const fmi2ValueReference u[],
-                                        size_t nu, const fmi2ValueReference z[], size_t nz,
-                                        const fmi2Real dv[], fmi2Real dz[])
-{
-    UNUSED_(c_);
-    UNUSED_(u);
-    UNUSED_(nu);
-    UNUSED_(z);
-    UNUSED_(nz);
-    UNUSED_(dv);
-    UNUSED_(dz);
-    return fmi2Error;
 }
 
 #if IS_ME_
@@ -905,26 +910,6 @@ fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c_, fmi2Real x[], siz
     return n == NX_ ? fmi2OK : fmi2Error;
 }
 #else
-fmi2Status fmi2SetRealInputDerivatives(fmi2Component c_, const fmi2ValueReference vr[],
-                                       size_t n, const fmi2Integer o[], const fmi2Real v[])
-{
-    UNUSED_(c_);
-    UNUSED_(vr);
-    UNUSED_(o);
-    UNUSED_(v);
-    return n == 0 ? fmi2OK : fmi2Error;
-}
-
-fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c_, const fmi2ValueReference vr[],
-                                        size_t n, const fmi2Integer o[], fmi2Real v[])
-{
-    UNUSED_(c_);
-    UNUSED_(vr);
-    UNUSED_(o);
-    UNUSED_(v);
-    return n == 0 ? fmi2OK : fmi2Error;
-}
-
 fmi2Status fmi2DoStep(fmi2Component c_, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior)
 {
     Instance *c = (Instance *)c_;
@@ -939,20 +924,6 @@ fmi2Status fmi2DoStep(fmi2Component c_, fmi2Real t, fmi2Real h, fmi2Boolean noSe
     return st;
 }
 
-fmi2Status fmi2CancelStep(fmi2Component c_)
-{
-    UNUSED_(c_);
-    return fmi2Error;
-}
-
-fmi2Status fmi2GetStatus(fmi2Component c_, const fmi2StatusKind s, fmi2Status *v)
-{
-    UNUSED_(c_);
-    UNUSED_(s);
-    UNUSED_(v);
-    return fmi2Discard;
-}
-
 fmi2Status fmi2GetRealStatus(fmi2Component c_, const fmi2StatusKind s, fmi2Real *v)
 {
     Instance *c = (Instance *)c_;
@@ -961,28 +932,5 @@ fmi2Status fmi2GetRealStatus(fmi2Component c_, const fmi2StatusKind s, fmi2Real 
     return fmi2OK;
 }
 
-fmi2Status fmi2GetIntegerStatus(fmi2Component c_, const fmi2StatusKind s, fmi2Integer *v)
-{
-    UNUSED_(c_);
-    UNUSED_(s);
-    UNUSED_(v);
-    return fmi2Discard;
-}
-
-fmi2Status fmi2GetBooleanStatus(fmi2Component c_, const fmi2StatusKind s, fmi2Boolean *v)
-{
-    UNUSED_(c_);
-    UNUSED_(s);
-    UNUSED_(v);
-    return fmi2Discard;
-}
-
-fmi2Status fmi2GetStringStatus(fmi2Component c_, const fmi2StatusKind s, fmi2String *v)
-{
-    UNUSED_(c_);
-    UNUSED_(s);
-    UNUSED_(v);
-    return fmi2Discard;
-}
 #endif
 """
