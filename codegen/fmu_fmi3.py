@@ -219,11 +219,7 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance c_, fmi3Boolean tolDefined,
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance c_)
 {
-    Instance *c = (Instance *)c_;
-    if (c->mode != M_INIT) return fmi3Error;
-    status_t st = model_exit_init(c);
-    c->mode = st <= fmi3Warning ? M_RUN : M_ERROR;
-    return st;
+    return exit_init_((Instance *)c_, M_RUN);
 }
 
 fmi3Status fmi3EnterStepMode(fmi3Instance c_)
@@ -240,9 +236,7 @@ fmi3Status fmi3Terminate(fmi3Instance c_)
 
 fmi3Status fmi3Reset(fmi3Instance c_)
 {
-    Instance *c = (Instance *)c_;
-    c->mode = M_INSTANTIATED;
-    model_start(c);
+    reset_((Instance *)c_);
     return fmi3OK;
 }
 

@@ -688,6 +688,25 @@ static Instance *new_instance_(const char *name, int logging)
     return c;
 }
 
+/* the end of initialisation: the model started, then step (or event) mode, or error */
+static status_t exit_init_(Instance *c, int next_mode)
+{
+    if (c->mode != M_INIT) {
+        log_text(c, "not in initialisation mode", "");
+        return ST_ERROR;
+    }
+    status_t st = model_exit_init(c);
+    c->mode = st <= ST_WARNING ? next_mode : M_ERROR;
+    return st;
+}
+
+/* back to the instantiated state, the start values again */
+static void reset_(Instance *c)
+{
+    c->mode = M_INSTANTIATED;
+    model_start(c);
+}
+
 static void free_instance_(Instance *c)
 {
     if (!c) return;
@@ -801,11 +820,7 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c_)
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c_)
 {
-    Instance *c = (Instance *)c_;
-    if (c->mode != M_INIT) return fmi2Error;
-    status_t st = model_exit_init(c);
-    c->mode = st <= fmi2Warning ? (IS_ME_ ? M_EVENT : M_RUN) : M_ERROR;
-    return st;
+    return exit_init_((Instance *)c_, IS_ME_ ? M_EVENT : M_RUN);
 }
 
 fmi2Status fmi2Terminate(fmi2Component c_)
@@ -816,9 +831,7 @@ fmi2Status fmi2Terminate(fmi2Component c_)
 
 fmi2Status fmi2Reset(fmi2Component c_)
 {
-    Instance *c = (Instance *)c_;
-    c->mode = M_INSTANTIATED;
-    model_start(c);
+    reset_((Instance *)c_);
     return fmi2OK;
 }
 
