@@ -105,7 +105,7 @@ def plant_variables(bg: Any) -> tuple[list[FmuVariable], dict[str, Any]]:
         v.append(FmuVariable(p, "Real", "parameter", "fixed", start=values[p], initial="exact",
                              description=f"parameter {p} (nominal value)"))
     for s in sensors:
-        bound = float(sim.sensors[s].bound or 0.0) if s in sim.sensors else 0.0
+        bound = float(getattr(sim.sensors.get(s), "bound", None) or 0.0)
         v.append(FmuVariable(f"bound_{s}", "Real", "parameter", "fixed", start=bound,
                              initial="exact", description=f"error bound of sensor {s}"))
     v.append(FmuVariable("noise_period", "Real", "parameter", "fixed", start=1e-3,
@@ -147,7 +147,9 @@ def generate_plant_fmu(bg: Any, guid: str | None = None) -> dict[str, str]:
     }
 
 
-def _plant_c(name: str, variables: list[FmuVariable], info: dict[str, Any]) -> tuple[str, ...]:
+def _plant_c(
+    name: str, variables: list[FmuVariable], info: dict[str, Any]
+) -> tuple[str, str, str]:
     """(includes, instance members, hooks) of the plant FMU."""
     from bondgraph.elements import t as time_symbol
 
@@ -186,7 +188,7 @@ def _plant_c(name: str, variables: list[FmuVariable], info: dict[str, Any]) -> t
     init_x = [f"    c->x[{k}] = c->r[{vr[str(x)]}];" for k, x in enumerate(se.states)]
     start = [f"    c->r[{v.vr}] = {float(v.start)!r};"
              for v in variables if v.type == "Real" and v.start is not None]
-    start += [f"    c->i[{v.vr - n_real}] = {int(v.start)};"
+    start += [f"    c->i[{v.vr - n_real}] = {int(v.start or 0)};"
               for v in variables if v.type == "Integer"]
     start += [f"    c->b[{v.vr - n_real - n_int}] = {int(bool(v.start))};"
               for v in variables if v.type == "Boolean"]

@@ -343,3 +343,18 @@ def test_plant_noise_is_the_documented_stream(plant):
         expected = bound * (2.0 * np.array([(x >> 11) * 2.0**-53 for x in z]) - 1.0)
         np.testing.assert_allclose(noisy[s] - clean[s], expected, rtol=0, atol=1e-9)
         assert np.max(np.abs(noisy[s] - clean[s])) <= bound
+
+
+def test_scara_plant_open_loop_is_simulate(tmp_path):
+    from robots.campaign import scara_system
+
+    sim = scara_system("paper").simulator  # the plant the campaign simulates (cached)
+    path = write_plant_fmu(sim.graph, tmp_path)
+    assert validate_fmu(str(path)) == []
+    volts = {u: 1.0 for u in sim.input_names}  # open loop: the motor voltages held
+    run = sim.run(t_end=0.2, inputs=volts, rate=1000.0, noise=False)
+    res = fmpy.simulate_fmu(str(path), stop_time=0.2, output_interval=1e-3, start_values=volts,
+                            relative_tolerance=1e-10, output=list(run.true))
+    np.testing.assert_allclose(res["time"], run.t, rtol=0, atol=1e-12)
+    for s, y in run.true.items():
+        assert np.max(np.abs(res[s] - y)) <= 1e-6 * np.max(np.abs(y)), s
