@@ -358,3 +358,20 @@ def test_scara_plant_open_loop_is_simulate(tmp_path):
     np.testing.assert_allclose(res["time"], run.t, rtol=0, atol=1e-12)
     for s, y in run.true.items():
         assert np.max(np.abs(res[s] - y)) <= 1e-6 * np.max(np.abs(y)), s
+
+
+def test_write_target_fmu_and_the_square_by_hand(tmp_path):
+    import sympy as sp
+
+    from codegen import ExpressionSet, write_target
+
+    x, k = sp.symbols("x k")
+    es = ExpressionSet("sq", {"y": k * x**2}, {"x": [x]}, {k: 2.0})
+    (path,) = write_target("fmu", es, tmp_path)
+    assert path.name == "sq.fmu" and validate_fmu(str(path)) == []
+    sig = np.zeros(4, dtype=[("time", float), ("x", float)])
+    sig["time"] = np.arange(4) * 1e-3
+    sig["x"] = 3.0  # a constant signal: the filter at steady state passes it as it is
+    res = fmpy.simulate_fmu(str(path), stop_time=4e-3, output_interval=1e-3, input=sig,
+                            start_values={"k": 0.5})
+    np.testing.assert_allclose(res["y"], 0.5 * 9.0, rtol=1e-15)
