@@ -361,10 +361,10 @@ def _cmd_arrs(args: argparse.Namespace) -> int:
 def _cmd_codegen(args: argparse.Namespace) -> int:
     from codegen import write_target
 
-    if args.target in ("fmu", "fmu-plant"):  # FMI export: codegen/fmu_bondgraph.py
-        from codegen.fmu_bondgraph import run_fmu_target
+    if args.target in ("fmu", "fmu-plant"):  # FMI export: bondgraph/fmi.py
+        from bondgraph.fmi import run_fmu_target
 
-        return run_fmu_target(args)
+        return run_fmu_target(args, load_factory(args.model), compile_codegen)
 
     if args.tau is not None and not args.tau > 0:
         raise CLIError(f"--tau must be positive, got {args.tau}")

@@ -5,8 +5,8 @@ over raw signals (and the symbols of their derivatives) and parameters; it compi
 vectorised evaluators (:func:`compile_expressions`), is evaluated derivative-free on raw
 samples (:func:`evaluate_filtered` with a :class:`StateVariableFilter`), and is written
 out as C99, Octave/MATLAB or standalone Python (:func:`write_target`, :data:`TARGETS`), or
-built into an FMI 2.0 FMU (:func:`write_fmu`, ``write_target("fmu", ...)``; the bond graph's
-plant: :func:`write_plant_fmu`).
+built into an FMI 2.0 or 3.0 FMU (:func:`write_fmu`, ``write_target("fmu", ...)``; state
+equations as a plant FMU: :func:`write_plant_fmu`; a bond graph's: :mod:`bondgraph.fmi`).
 
 Layers
 ------
@@ -28,8 +28,7 @@ functions alike, so there is no import cycle (``tests/test_codegen_layers.py`` c
 9. ``raw`` (the raw-sample path: filter, expressions, start-up term and alarms fused, in
    numpy or through the generated C), ``fmu`` (the residual generator's Co-Simulation FMU),
    ``fmu_plant`` (a bond graph's state equations as a Model-Exchange FMU)
-10. ``codegen`` itself (this module: the public names, :data:`TARGETS`), ``fmu_bondgraph``
-    (an ARR set's FMU with its sensor bounds; the CLI's FMU targets; not imported here)
+10. ``codegen`` itself (this module: the public names, :data:`TARGETS`)
 
 Examples
 --------
@@ -63,7 +62,7 @@ from codegen.filters import (
 )
 from codegen.fmu import FMU_TARGETS, generate_fmu, write_fmu
 from codegen.fmu_package import FmuError
-from codegen.fmu_plant import write_plant_fmu
+from codegen.fmu_plant import PlantEquations, write_plant_fmu
 from codegen.numeric import (
     BACKENDS,
     CompiledExpressions,
@@ -90,6 +89,7 @@ __all__ = [
     "ExpressionSet",
     "FiniteDifference",
     "FmuError",
+    "PlantEquations",
     "RawEvaluator",
     "SavitzkyGolay",
     "StateVariableFilter",

@@ -1,5 +1,9 @@
-"""A bond graph's state equations as a Model-Exchange FMU (FMI 2.0): the plant the
-diagnosis was derived from, for other tools to simulate.
+"""State equations ``dx/dt = f(t, x, u, p)``, ``y = h(t, x, u, p)`` as a Model-Exchange FMU
+(FMI 2.0): the plant a diagnosis was derived from, for other tools to simulate.
+
+:class:`PlantEquations` holds the equations as sympy expressions; codegen knows nothing of
+bond graphs (:func:`bondgraph.fmi.plant_equations` reads them off a bond graph, and
+:func:`bondgraph.fmi.write_plant_fmu` builds a graph's plant FMU).
 
 Model Exchange, not Co-Simulation: the importing tool integrates the equations with its own
 solver (fmpy with CVode, a Modelica tool with DASSL, ...), as :func:`bondgraph.simulate`
@@ -31,16 +35,19 @@ tool).
 
 Examples
 --------
->>> from bondgraph.examples.dc_motor import dc_motor_joint
->>> names = [v.name for v in plant_variables(dc_motor_joint(0.005, 0.01))[0]]
->>> names[:4], "bias_i" in names
-(['p_La', 'p_Jm', 'der(p_La)', 'der(p_Jm)'], True)
+>>> import sympy as sp
+>>> x, U, R, L = sp.symbols("x U R L")
+>>> rl = PlantEquations("rl", [x], [U - R * x / L], {"i": x / L}, {"U": U},
+...                     {"R": 2.0, "L": 0.1}, {"i": 0.01})
+>>> [v.name for v in plant_variables(rl)][:4]
+['x', 'der(x)', 'U', 'delta_R']
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import sympy as sp
 
@@ -56,43 +63,79 @@ from codegen.fmu_package import (
     numbered,
 )
 
-__all__ = ["generate_plant_fmu", "plant_variables", "write_plant_fmu"]
+__all__ = ["PlantEquations", "generate_plant_fmu", "plant_variables", "write_plant_fmu"]
 
 
-def plant_variables(bg: Any) -> tuple[list[FmuVariable], dict[str, Any]]:
-    """The plant FMU's variables for the bond graph *bg*, and what the C is written from.
+@dataclass(frozen=True)
+class PlantEquations:
+    """State equations and sensors, the content of a plant FMU.
 
-    Returns
-    -------
-    (list of FmuVariable, dict)
-        The numbered variables, and ``{"equations": StateEquations, "params": [names],
-        "sensors": [names], "values": {parameter: value}}``.
+    Parameters
+    ----------
+    name : str
+        The plant's name; the FMU's model identifier is ``<name>_plant``.
+    states : sequence of sympy.Symbol
+        The states ``x``, in order (each starts at 0 unless set).
+    rhs : sequence of sympy.Expr
+        ``dx/dt``, one per state.
+    outputs : mapping of str to sympy.Expr
+        The sensors' true values ``y`` by sensor name.
+    inputs : mapping of str to sympy.Symbol
+        The inputs (sources) by name, and the symbol each is in the equations.
+    params : mapping of str to float
+        Every parameter the equations read, by symbol name, with its nominal value.
+    bounds : mapping of str to float
+        Each sensor's error bound (0 or absent: exact).
+    labels : mapping of str to str
+        What each state belongs to (for the descriptions), optional.
+    time : sympy.Symbol, optional
+        The time symbol, if the equations read it.
 
     Examples
     --------
-    >>> from bondgraph.examples.dc_motor import dc_motor_joint
-    >>> info = plant_variables(dc_motor_joint())[1]
-    >>> info["sensors"], info["params"][:3]
-    (['i', 'omega'], ['Jm', 'Jz', 'K'])
+    >>> import sympy as sp
+    >>> x, U = sp.symbols("x U")
+    >>> PlantEquations("lag", [x], [U - x], {"y": x}, {"U": U}, {}).name
+    'lag'
     """
-    from bondgraph.simulate import Simulator, _param_values
 
-    sim = Simulator(bg)
-    se = sim.equations
-    values = _param_values(se, None)
-    params = [s.name for s in sim.param_symbols]
-    missing = [p for p in params if p not in values]
-    if missing:
-        raise FmuError(f"{bg.name}: parameter(s) {', '.join(missing)} have no value")
-    sensors = list(se.outputs)
+    name: str
+    states: Sequence[sp.Symbol]
+    rhs: Sequence[sp.Expr]
+    outputs: Mapping[str, sp.Expr]
+    inputs: Mapping[str, sp.Symbol]
+    params: Mapping[str, float]
+    bounds: Mapping[str, float] = field(default_factory=dict)
+    labels: Mapping[str, str] = field(default_factory=dict)
+    time: sp.Symbol | None = None
+
+    def __post_init__(self) -> None:
+        if len(self.states) != len(self.rhs):
+            raise FmuError(f"{self.name}: {len(self.states)} states but {len(self.rhs)} "
+                           "right-hand sides")
+
+
+def plant_variables(plant: PlantEquations) -> list[FmuVariable]:
+    """The plant FMU's variables (numbered), in the order of ``modelDescription.xml``.
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> x, U = sp.symbols("x U")
+    >>> [v.causality for v in plant_variables(
+    ...     PlantEquations("lag", [x], [U - x], {"y": x}, {"U": U}, {}))][:3]
+    ['local', 'local', 'input']
+    """
+    params = list(plant.params)
+    sensors = list(plant.outputs)
     v: list[FmuVariable] = []
-    for x in se.states:
+    for x in plant.states:
         v.append(FmuVariable(str(x), "Real", "local", "continuous", start=0.0, initial="exact",
-                             description=f"state of {se.state_elements.get(str(x), x)}"))
-    for x in se.states:
+                             description=f"state of {plant.labels.get(str(x), x)}"))
+    for x in plant.states:
         v.append(FmuVariable(f"der({x})", "Real", "local", "continuous", derivative=str(x),
                              initial="calculated", description=f"time derivative of {x}"))
-    for u in se.inputs:
+    for u in plant.inputs:
         v.append(FmuVariable(u, "Real", "input", "continuous", start=0.0,
                              description=f"source {u}"))
     for p in params:
@@ -102,10 +145,11 @@ def plant_variables(bg: Any) -> tuple[list[FmuVariable], dict[str, Any]]:
         v.append(FmuVariable(f"bias_{s}", "Real", "input", "continuous", start=0.0,
                              description=f"fault: added to what sensor {s} reports"))
     for p in params:
-        v.append(FmuVariable(p, "Real", "parameter", "fixed", start=values[p], initial="exact",
+        v.append(FmuVariable(p, "Real", "parameter", "fixed", start=float(plant.params[p]),
+                             initial="exact",
                              description=f"parameter {p} (nominal value)"))
     for s in sensors:
-        bound = float(getattr(sim.sensors.get(s), "bound", None) or 0.0)
+        bound = float(plant.bounds.get(s) or 0.0)
         v.append(FmuVariable(f"bound_{s}", "Real", "parameter", "fixed", start=bound,
                              initial="exact", description=f"error bound of sensor {s}"))
     v.append(FmuVariable("noise_period", "Real", "parameter", "fixed", start=1e-3,
@@ -118,56 +162,58 @@ def plant_variables(bg: Any) -> tuple[list[FmuVariable], dict[str, Any]]:
                          initial="exact", description="seed of the sensor noise"))
     v.append(FmuVariable("noise", "Boolean", "parameter", "fixed", start=False,
                          initial="exact", description="add bounded uniform sensor noise"))
-    info = {"equations": se, "params": params, "sensors": sensors, "values": values}
-    return numbered(v), info
+    return numbered(v)
 
 
-def generate_plant_fmu(bg: Any, guid: str | None = None) -> dict[str, str]:
-    """``{file name: text}`` of the plant FMU of *bg*: ``fmu_<name>_plant.c`` and
+def generate_plant_fmu(plant: PlantEquations, guid: str | None = None) -> dict[str, str]:
+    """``{file name: text}`` of the plant FMU: ``fmu_<name>_plant.c`` and
     ``modelDescription.xml``; the model identifier is ``<name>_plant``.
 
     Examples
     --------
-    >>> from bondgraph.examples.dc_motor import dc_motor_joint
-    >>> sorted(generate_plant_fmu(dc_motor_joint()))
-    ['fmu_dc_motor_joint_plant.c', 'modelDescription.xml']
+    >>> import sympy as sp
+    >>> x, U = sp.symbols("x U")
+    >>> sorted(generate_plant_fmu(PlantEquations("lag", [x], [U - x], {"y": x}, {"U": U}, {})))
+    ['fmu_lag_plant.c', 'modelDescription.xml']
     """
-    variables, info = plant_variables(bg)
-    name = f"{bg.name}_plant"
+    variables = plant_variables(plant)
+    name = f"{plant.name}_plant"
     guid = guid or new_guid()
-    model = _plant_c(name, variables, info)
-    n_x = len(info["equations"].states)
+    model = _plant_c(name, variables, plant)
     return {
-        f"fmu_{name}.c": fmi_skeleton(name, variables, guid, "me", model, n_states=n_x),
+        f"fmu_{name}.c": fmi_skeleton(name, variables, guid, "me", model,
+                                      n_states=len(plant.states)),
         "modelDescription.xml": model_description(
             name, variables, kind="me", guid=guid, stop_time=1.0,
-            description=f"{bg.name}: the bond graph's state equations and sensors "
-            "(bondgraph-fdi)",
+            description=f"{plant.name}: state equations and sensors (bondgraph-fdi)",
         ),
     }
 
 
 def _plant_c(
-    name: str, variables: list[FmuVariable], info: dict[str, Any]
+    name: str, variables: list[FmuVariable], plant: PlantEquations
 ) -> tuple[str, str, str]:
     """(includes, instance members, hooks) of the plant FMU."""
-    from bondgraph.elements import t as time_symbol
-
-    se = info["equations"]
     vr = {v.name: v.vr for v in variables}
     n_real = sum(v.type == "Real" for v in variables)
     n_int = sum(v.type == "Integer" for v in variables)
-    subs: dict[sp.Symbol, str] = {time_symbol: "c->time"}
-    for k, x in enumerate(se.states):
+    subs: dict[sp.Symbol, str] = {}
+    if plant.time is not None:
+        subs[plant.time] = "c->time"
+    for k, x in enumerate(plant.states):
         subs[x] = f"c->x[{k}]"
-    for u in se.inputs:
-        subs[se.input_symbols[u]] = f"c->r[{vr[u]}]"
-    for p in info["params"]:
-        subs[sp.Symbol(p)] = f"(c->r[{vr[p]}] + c->r[{vr['delta_' + p]}])"
-    taken = {"c", "dx", "k", "j", "z", "u"}
-    exprs = [sp.sympify(e) for e in se.rhs]
+    for u, usym in plant.inputs.items():
+        subs[usym] = f"c->r[{vr[u]}]"
+    taken = {"c", "dx", "k", "j", "z", "u", "y", "d", "st"}
+    exprs = [sp.sympify(e) for e in plant.rhs]
+    outs = [sp.sympify(e) for e in plant.outputs.values()]
+    # a parameter by its symbol in the equations (any assumptions), matched by name
+    for e in [*exprs, *outs]:
+        for sym in e.free_symbols:
+            if sym.name in plant.params and sym not in subs:
+                p = sym.name
+                subs[sym] = f"(c->r[{vr[p]}] + c->r[{vr['delta_' + p]}])"
     extra = set().union(*(e.free_symbols for e in exprs)) - set(subs) if exprs else set()
-    outs = [sp.sympify(e) for e in se.outputs.values()]
     extra |= set().union(*(e.free_symbols for e in outs)) - set(subs) if outs else set()
     if extra:
         raise FmuError(f"{name}: symbols {sorted(map(str, extra))} are neither states, inputs "
@@ -178,26 +224,26 @@ def _plant_c(
     seed = f"c->i[{vr['noise_seed'] - n_real}]"
     noise_on = f"c->b[{vr['noise'] - n_real - n_int}]"
     publish = []
-    for j, s in enumerate(info["sensors"]):
+    for j, s in enumerate(plant.outputs):
         publish.append(
             f"    c->r[{vr[s]}] = y[{j}] + c->r[{vr['bias_' + s]}]"
             f" + ({noise_on} ? noise_(c, {seed}, {j}, c->r[{vr['bound_' + s]}]) : 0.0);"
         )
-    state_copy = [f"    c->r[{vr[str(x)]}] = c->x[{k}];" for k, x in enumerate(se.states)]
-    der_copy = [f"    c->r[{vr[f'der({x})']}] = d[{k}];" for k, x in enumerate(se.states)]
-    init_x = [f"    c->x[{k}] = c->r[{vr[str(x)]}];" for k, x in enumerate(se.states)]
+    state_copy = [f"    c->r[{vr[str(x)]}] = c->x[{k}];" for k, x in enumerate(plant.states)]
+    der_copy = [f"    c->r[{vr[f'der({x})']}] = d[{k}];" for k, x in enumerate(plant.states)]
+    init_x = [f"    c->x[{k}] = c->r[{vr[str(x)]}];" for k, x in enumerate(plant.states)]
     start = [f"    c->r[{v.vr}] = {float(v.start)!r};"
              for v in variables if v.type == "Real" and v.start is not None]
     start += [f"    c->i[{v.vr - n_real}] = {int(v.start or 0)};"
               for v in variables if v.type == "Integer"]
     start += [f"    c->b[{v.vr - n_real - n_int}] = {int(bool(v.start))};"
               for v in variables if v.type == "Boolean"]
-    start += [f"    c->x[{k}] = 0.0;" for k in range(len(se.states))]
+    start += [f"    c->x[{k}] = 0.0;" for k in range(len(plant.states))]
     checks = []
-    for p in info["params"]:
+    for p in plant.params:
         checks.append(f"    if (!isfinite(c->r[{vr[p]}])) {{ log_text(c, "
                       f"\"{name}: parameter is not finite: \", \"{p}\"); return ST_ERROR; }}")
-    nx = max(1, len(se.states))
+    nx = max(1, len(plant.states))
     nl = "\n"
     hooks = f"""
 static uint64_t splitmix_(uint64_t z)
@@ -268,21 +314,23 @@ static status_t model_outputs(Instance *c)
     return "#include <stdint.h>", "", hooks
 
 
-def write_plant_fmu(bg: Any, out_dir: str | Path, *, fmi: int = 2) -> Path:
-    """Build ``<out_dir>/<name>_plant.fmu``, the Model-Exchange FMU of *bg*'s plant.
+def write_plant_fmu(plant: PlantEquations, out_dir: str | Path, *, fmi: int = 2) -> Path:
+    """Build ``<out_dir>/<name>_plant.fmu``, the Model-Exchange FMU of *plant*.
 
     Needs gcc and fmpy (the FMI headers).  Only FMI 2.0 is built (*fmi* 3 raises
-    :class:`~codegen.fmu_package.FmuError`).
+    :class:`~codegen.fmu_package.FmuError`).  For a bond graph:
+    :func:`bondgraph.fmi.write_plant_fmu`.
 
     Examples
     --------
-    >>> import tempfile
-    >>> from bondgraph.examples.dc_motor import dc_motor_joint
-    >>> write_plant_fmu(dc_motor_joint(), tempfile.mkdtemp()).name
-    'dc_motor_joint_plant.fmu'
+    >>> import sympy as sp, tempfile
+    >>> x, U = sp.symbols("x U")
+    >>> lag = PlantEquations("lag", [x], [U - x], {"y": x}, {"U": U}, {})
+    >>> write_plant_fmu(lag, tempfile.mkdtemp()).name
+    'lag_plant.fmu'
     """
-    check_fmi_version(fmi, f"{bg.name} plant", versions=(2,))
-    files = generate_plant_fmu(bg)
+    check_fmi_version(fmi, f"{plant.name} plant", versions=(2,))
+    files = generate_plant_fmu(plant)
     xml = files.pop("modelDescription.xml")
-    name = f"{bg.name}_plant"
+    name = f"{plant.name}_plant"
     return build_fmu_archive(name, Path(out_dir) / f"{name}.fmu", xml, files)

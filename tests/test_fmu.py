@@ -30,9 +30,9 @@ from bondgraph.evaluation import (
     raw_inputs,
 )
 from bondgraph.examples.dc_motor import dc_motor_joint
-from codegen import FmuError, write_fmu, write_plant_fmu
+from bondgraph.fmi import sensor_bound_scaling, write_arrs_fmu, write_plant_fmu
+from codegen import FmuError, write_fmu
 from codegen._source import step_layout
-from codegen.fmu_bondgraph import sensor_bound_scaling, write_arrs_fmu
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None and os.environ.get("CI") != "true",
                                 reason="gcc is needed to build an FMU")
@@ -282,7 +282,7 @@ def test_cli_targets(tmp_path, capsys):
     assert alarms["ARR1"].any()
     check_outputs(es, rows, full, alarms)
     with pytest.raises(FmuError, match="FMI version"):
-        write_arrs_fmu(arrs, tmp_path, fmi=4)
+        write_arrs_fmu(arrs, es, tmp_path, fmi=4)
 
 
 # ------------------------------------------------------------------------------ plant
@@ -375,3 +375,22 @@ def test_write_target_fmu_and_the_square_by_hand(tmp_path):
     res = fmpy.simulate_fmu(str(path), stop_time=4e-3, output_interval=1e-3, input=sig,
                             start_values={"k": 0.5})
     np.testing.assert_allclose(res["y"], 0.5 * 9.0, rtol=1e-15)
+
+
+def test_plant_equations_fmu_is_the_analytic_rl_circuit(tmp_path):
+    import sympy as sp
+
+    from codegen import PlantEquations
+    from codegen import write_plant_fmu as write_equations_fmu
+
+    # dx/dt = U - R x / L, i = x / L: i(t) = U/R (1 - exp(-R t / L)) from rest
+    x, U, R, L = sp.symbols("x U R L")
+    rl = PlantEquations("rl", [x], [U - R * x / L], {"i": x / L}, {"U": U},
+                        {"R": 2.0, "L": 0.1}, {"i": 0.0})
+    path = write_equations_fmu(rl, tmp_path)
+    assert validate_fmu(str(path)) == []
+    res = fmpy.simulate_fmu(str(path), stop_time=0.3, output_interval=1e-3,
+                            start_values={"U": 5.0, "R": 4.0}, relative_tolerance=1e-10,
+                            output=["i"])
+    exact = 5.0 / 4.0 * (1.0 - np.exp(-4.0 * res["time"] / 0.1))
+    np.testing.assert_allclose(res["i"], exact, rtol=0, atol=1e-7)
