@@ -55,7 +55,13 @@ _TYPES = ("Real", "Integer", "Boolean")
 
 
 class FmuError(CodegenError):
-    """An FMU could not be written or built (fmpy or gcc missing, a compile error)."""
+    """An FMU could not be written or built (fmpy or gcc missing, a compile error).
+
+    Examples
+    --------
+    >>> issubclass(FmuError, CodegenError)
+    True
+    """
 
 
 @dataclass(frozen=True)
@@ -254,7 +260,7 @@ def fmi_headers(fmi: int = 2) -> dict[str, str]:
 
     Examples
     --------
-    >>> sorted(fmi_headers(2))  # doctest: +SKIP
+    >>> sorted(fmi_headers(2))
     ['LICENSE-fmpy.txt', 'fmi2FunctionTypes.h', 'fmi2Functions.h', 'fmi2TypesPlatform.h']
     """
     try:
@@ -585,7 +591,14 @@ def build_fmu_archive(
 
 
 def new_guid() -> str:
-    """A fresh GUID in braces, as FMI 2.0 writes it."""
+    """A fresh GUID in braces, as FMI 2.0 writes it.
+
+    Examples
+    --------
+    >>> g = new_guid()
+    >>> g[0], g[-1], len(g)
+    ('{', '}', 38)
+    """
     return "{" + str(uuid.uuid4()) + "}"
 
 
