@@ -46,7 +46,7 @@ from bondgraph.errors import DataError
 from bondgraph.monitor.core import Monitor, MonitorBlock
 from codegen.filters import UNIFORM_RTOL
 
-__all__ = ["BLOCK", "Gap", "bag_field", "read_blocks", "sample_time", "stream"]
+__all__ = ["BLOCK", "Feeder", "Gap", "bag_field", "read_blocks", "sample_time", "stream"]
 
 #: Samples per block read from a file.
 BLOCK = 1000
@@ -339,6 +339,88 @@ def _first_bad(t: np.ndarray, block: Mapping[str, np.ndarray], signals, last: fl
     return worst
 
 
+class Feeder:
+    """The engine of :func:`stream`: checks blocks and feeds them, restarting after a gap.
+
+    ``feed(k0, block)`` takes a block whose first sample is sample ``k0`` of the source,
+    ``gap(g)`` reports a gap the source itself saw (a lost connection) and restarts the
+    monitor, ``close()`` releases the held sample at the end.  Live sources
+    (:mod:`bondgraph.monitor.opcua`) keep one across their blocks.
+
+    Examples
+    --------
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
+    >>> mon = Monitor(dc_motor_joint().arrs(), dt=1.0, diagnose=False)
+    >>> f = Feeder(mon, gaps="skip")
+    >>> f.feed(0, {"t": np.arange(3.0), "U": np.ones(3), "i": np.zeros(3),
+    ...            "omega": np.zeros(3)})
+    >>> f.close(); f.fed
+    3
+    """
+
+    def __init__(
+        self,
+        monitor: Monitor,
+        *,
+        gaps: str = "error",
+        on_block: Callable[[MonitorBlock], None] | None = None,
+        on_event: Callable[[Any], None] | None = None,
+    ) -> None:
+        if gaps not in ("error", "skip"):
+            raise DataError(f"gaps must be 'error' or 'skip', got {gaps!r}")
+        self.monitor = monitor
+        self.gaps = gaps
+        self.on_block = on_block
+        self.on_event = on_event
+        #: the number of samples fed
+        self.fed = 0
+        self._last: float | None = None
+
+    def _emit(self, out: MonitorBlock) -> None:
+        if self.on_block is not None and len(out):
+            self.on_block(out)
+        if self.on_event is not None:
+            for e in out.events:
+                self.on_event(e)
+
+    def feed(self, k0: int, block: Mapping[str, np.ndarray]) -> None:
+        """Check and feed one block (``t`` and every signal of the monitor as arrays)."""
+        monitor = self.monitor
+        signals = monitor.signals
+        t = block["t"]
+        i = 0
+        while i < t.shape[0]:
+            part = {s: block[s][i:] for s in ("t", *signals)}
+            bad = _first_bad(part["t"], part, signals, self._last, monitor.dt)
+            stop = part["t"].shape[0] if bad is None else bad[0]
+            if stop:
+                self._emit(monitor.update({s: v[:stop] for s, v in part.items()}))
+                self.fed += stop
+                self._last = float(part["t"][stop - 1])
+            if bad is None:
+                break
+            j, signal, reason = bad
+            k = k0 + i + j
+            if self.gaps == "error":
+                what = "time stamps 't'" if signal == "t" else f"signal {signal!r}"
+                raise DataError(f"{monitor.arrs.model}: {what}: {reason} at sample {k}")
+            self.gap(Gap(float(part["t"][j]), k, signal, reason))
+            nan = not reason.startswith("time stamps")
+            i += j + (1 if nan else 0)
+
+    def gap(self, gap: Gap) -> None:
+        """Report ``gap`` and restart the monitor: the next sample starts the filters."""
+        self._emit(self.monitor.flush())
+        if self.on_event is not None:
+            self.on_event(gap)
+        self.monitor.reset()
+        self._last = None
+
+    def close(self) -> None:
+        """The end of the record: release the held sample, if any."""
+        self._emit(self.monitor.flush())
+
+
 def stream(
     monitor: Monitor,
     blocks: Iterator[tuple[int, dict[str, np.ndarray]]],
@@ -366,43 +448,8 @@ def stream(
     not finite (nan)
     3
     """
-    if gaps not in ("error", "skip"):
-        raise DataError(f"gaps must be 'error' or 'skip', got {gaps!r}")
-    signals = monitor.signals
-    fed = 0
-    last: float | None = None
-
-    def emit(out: MonitorBlock) -> None:
-        if on_block is not None and len(out):
-            on_block(out)
-        if on_event is not None:
-            for e in out.events:
-                on_event(e)
-
+    feeder = Feeder(monitor, gaps=gaps, on_block=on_block, on_event=on_event)
     for k0, block in blocks:
-        t = block["t"]
-        i = 0
-        while i < t.shape[0]:
-            part = {s: block[s][i:] for s in ("t", *signals)}
-            bad = _first_bad(part["t"], part, signals, last, monitor.dt)
-            stop = part["t"].shape[0] if bad is None else bad[0]
-            if stop:
-                emit(monitor.update({s: v[:stop] for s, v in part.items()}))
-                fed += stop
-                last = float(part["t"][stop - 1])
-            if bad is None:
-                break
-            j, signal, reason = bad
-            k = k0 + i + j
-            if gaps == "error":
-                what = "time stamps 't'" if signal == "t" else f"signal {signal!r}"
-                raise DataError(f"{monitor.arrs.model}: {what}: {reason} at sample {k}")
-            emit(monitor.flush())
-            if on_event is not None:
-                on_event(Gap(float(part["t"][j]), k, signal, reason))
-            monitor.reset()
-            nan = not reason.startswith("time stamps")
-            last = None
-            i += j + (1 if nan else 0)
-    emit(monitor.flush())
-    return fed
+        feeder.feed(k0, block)
+    feeder.close()
+    return feeder.fed
