@@ -17,7 +17,8 @@ current directory (which is put on ``sys.path``) or the path of a ``.py`` file, 
 ``bondgraph monitor MODULE:FACTORY --input FILE [--rate HZ] [--map SIGNAL=COLUMN ...]``
     A robot log (CSV, Parquet, ROS 2 bag) streamed through the online monitor
     (:mod:`bondgraph.monitor`): residuals, bounds and alarms to ``--out``, events as JSON
-    lines on stdout.
+    lines on stdout.  ``--opcua opc.tcp://HOST:PORT --nodes map.toml`` reads a live OPC UA
+    server instead (:mod:`bondgraph.monitor.opcua`).
 
 Errors (a bad command line, an unusable ``MODULE:FACTORY``, a factory that does not
 return a bond graph, any :class:`~bondgraph.errors.BondGraphError` or
@@ -448,6 +449,12 @@ def _parse_persistence(text: str | None):
 
 
 def _cmd_monitor(args: argparse.Namespace) -> int:
+    if args.opcua is not None:
+        from bondgraph.monitor.opcua import run_cli
+
+        return run_cli(args)
+    if args.nodes is not None or args.duration is not None:
+        raise CLIError("--nodes and --duration go with --opcua")
     from bondgraph.monitor import Monitor
     from bondgraph.monitor.sources import read_blocks, sample_time, stream
 
@@ -656,8 +663,16 @@ def _parser() -> argparse.ArgumentParser:
         formatter_class=fmt,
     )
     m.add_argument("model", metavar="MODULE:FACTORY", help=_MODEL_HELP)
-    m.add_argument("--input", required=True, metavar="FILE",
-                   help="the log: .csv, .parquet, or a ROS 2 bag (directory, .db3, .mcap)")
+    src = m.add_mutually_exclusive_group(required=True)
+    src.add_argument("--input", metavar="FILE",
+                     help="the log: .csv, .parquet, or a ROS 2 bag (directory, .db3, .mcap)")
+    src.add_argument("--opcua", metavar="opc.tcp://HOST:PORT",
+                     help="a live OPC UA server (the [opcua] extra): subscribe to the "
+                     "signals' variables, publish the results (docs/monitor.md)")
+    m.add_argument("--nodes", metavar="MAP.toml",
+                   help="with --opcua: the node id of every signal, where to publish")
+    m.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="with --opcua: stop after S seconds (default: run until interrupted)")
     m.add_argument("--rate", type=float, default=None, metavar="HZ",
                    help="sampling rate (default: from the first two time stamps)")
     m.add_argument("--map", action="append", metavar="SIGNAL=COLUMN",

@@ -1,0 +1,443 @@
+"""The live OPC UA source: a real asyncua server on 127.0.0.1 fed from the simulator.
+
+The test plays the controller: it serves the DC-motor joint's signals (a healthy run and a
+current-sensor bias) as OPC UA variables, writing each sample with its source time stamp,
+while :class:`~bondgraph.monitor.opcua.OpcuaMonitor` subscribes to them.  What the monitor
+gives (and publishes back) is compared with batch ``arrs.evaluate`` of the same samples, a
+second implementation on the arrays in memory; the server is stopped mid-run and started
+again to check the reconnection.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import socket
+import threading
+from datetime import UTC, datetime, timedelta
+
+import numpy as np
+import pytest
+
+if os.environ.get("CI") == "true":
+    import asyncua  # CI installs the [test] extra, which holds [opcua]: a hard import there
+else:
+    asyncua = pytest.importorskip("asyncua")
+from asyncua import Server, ua
+
+from bondgraph import SensorBias, simulate
+from bondgraph.cli import main
+from bondgraph.examples.dc_motor import dc_motor_joint
+from bondgraph.monitor import Monitor
+from bondgraph.monitor.opcua import (
+    NodeMap,
+    OpcuaError,
+    OpcuaMonitor,
+    SampleAssembler,
+    _Outputs,
+    load_map,
+    parse_map,
+)
+
+TOL = 1e-12
+EPOCH = datetime(2026, 1, 1, tzinfo=UTC)
+PLANT = "urn:test:plant"
+SIGNALS = ("U", "i", "omega")
+MODEL = "examples/dc_motor.py:dc_motor_joint"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def runs():
+    bg = dc_motor_joint()
+    healthy = simulate(bg, 0.6, {"U": 24.0}, 1000.0)
+    fault = simulate(bg, 1.2, {"U": 24.0}, 1000.0, faults=[SensorBias("i", 0.5, at=0.9)])
+    return bg.arrs(), {"healthy": healthy, "fault": fault}
+
+
+def data_of(run) -> dict[str, np.ndarray]:
+    return {"t": run.t, **{s: run.signals()[s] for s in SIGNALS}}
+
+
+def stamp(k: int) -> datetime:
+    return EPOCH + timedelta(milliseconds=k)
+
+
+class Plant:
+    """The controller's server: per motor, the signals and t as ``ns=2;s=<motor>.<name>``."""
+
+    def __init__(self, url: str, motors: dict[str, dict[str, np.ndarray]]) -> None:
+        self.url, self.motors = url, motors
+        self.server: Server | None = None
+        self.ids: dict[tuple[str, str], ua.NodeId] = {}
+
+    def value(self, motor: str, name: str, k: int) -> ua.DataValue:
+        v = ua.Variant(float(self.motors[motor][name][k]), ua.VariantType.Double)
+        return ua.DataValue(v, SourceTimestamp=stamp(k), ServerTimestamp=stamp(k))
+
+    async def start(self, k: int) -> None:
+        """Serve, every variable holding sample ``k`` (a controller already running)."""
+        self.server = Server()
+        await self.server.init()
+        self.server.set_endpoint(self.url)
+        idx = await self.server.register_namespace(PLANT)
+        for motor in self.motors:
+            obj = await self.server.nodes.objects.add_object(ua.NodeId(motor, idx), motor)
+            for name in ("t", *SIGNALS):
+                nid = ua.NodeId(f"{motor}.{name}", idx)
+                await obj.add_variable(nid, name, 0.0, ua.VariantType.Double)
+                await self.server.write_attribute_value(nid, self.value(motor, name, k))
+                self.ids[motor, name] = nid
+        await self.server.start()
+
+    async def provision(self, arrs, folder: str) -> None:
+        """The plant's engineer declares the monitor's output variables, writable (a
+        client may neither add nodes nor write the NamespaceArray of this server)."""
+        out = _Outputs(node_map("Motor", folder=folder), arrs.names)
+        await out.create(self.server)
+        for nid in out._ids:
+            await self.server.get_node(nid).set_writable()
+
+    async def write(self, ks) -> None:
+        for j, k in enumerate(ks):
+            for (motor, name), nid in self.ids.items():
+                if k < len(self.motors[motor]["t"]):
+                    await self.server.write_attribute_value(nid, self.value(motor, name, k))
+            if j % 25 == 24:
+                await asyncio.sleep(0.002)  # let the subscription publish
+
+    async def stop(self) -> None:
+        # the server's clock task sleeps 1 s before stop() returns: end it now
+        iserver = self.server.iserver
+        task, iserver.time_task = iserver.time_task, None
+        if task is not None:
+            task.cancel()
+        await self.server.stop()
+
+
+def node_map(motor: str, *, with_t: bool = True, server: str = "source",
+             folder: str = "Monitor") -> NodeMap:
+    nodes = {s: f"ns=2;s={motor}.{s}" for s in SIGNALS}
+    return NodeMap(nodes, f"ns=2;s={motor}.t" if with_t else None, server=server,
+                   folder=folder, publishing_interval=10.0)
+
+
+async def wait_for(cond, timeout: float = 5.0, task=None) -> None:
+    for _ in range(int(timeout / 0.005)):
+        if cond():
+            return
+        if task is not None and task.done():
+            task.result()  # its exception
+        await asyncio.sleep(0.005)
+    raise AssertionError("timed out waiting")
+
+
+def columns(blocks, names):
+    out = {"t": np.concatenate([b.t for b in blocks])}
+    for q in ("residuals", "lower", "upper", "alarms"):
+        out[q] = {a: np.concatenate([getattr(b, q)[a] for b in blocks]) for a in names}
+    return out
+
+
+def check_against_batch(got, ev) -> None:
+    np.testing.assert_allclose(got["t"], ev.t, rtol=0, atol=TOL)
+    for a in ev.names:
+        scale = TOL * (1 + float(np.max(np.abs(ev.thresholds[a]))))
+        for q in ("residuals", "lower", "upper"):
+            assert np.max(np.abs(got[q][a] - getattr(ev, q)[a])) <= scale, (a, q)
+        np.testing.assert_array_equal(got["alarms"][a], ev.alarms[a])
+
+
+class Recorder:
+    """Every value written to the published variables, from a server-side subscription."""
+
+    def __init__(self) -> None:
+        self.values: dict[str, list[tuple[datetime, object]]] = {}
+        self.names: dict[int, str] = {}
+
+    def datachange_notification(self, node, val, data) -> None:
+        name = self.names[data.monitored_item.ClientHandle]
+        self.values.setdefault(name, []).append((data.monitored_item.Value.SourceTimestamp, val))
+
+    async def watch(self, server: Server, ns: int, folder: str, names) -> None:
+        sub = await server.create_subscription(5, self)
+        flt = ua.DataChangeFilter(Trigger=ua.DataChangeTrigger.StatusValueTimestamp)
+        reqs = []
+        for h, name in enumerate(names):
+            self.names[h + 1] = name
+            p = ua.MonitoringParameters(ClientHandle=h + 1, SamplingInterval=0.0,
+                                        QueueSize=100000, DiscardOldest=True, Filter=flt)
+            rv = ua.ReadValueId(NodeId=ua.NodeId(f"{folder}.{name}", ns),
+                                AttributeId=ua.AttributeIds.Value)
+            reqs.append(ua.MonitoredItemCreateRequest(
+                ItemToMonitor=rv, MonitoringMode=ua.MonitoringMode.Reporting,
+                RequestedParameters=p))
+        await sub.create_monitored_items(reqs)
+
+
+# ------------------------------------------------------------------- a whole run, published
+def test_live_monitor_equals_batch_and_publishes_it(runs):
+    arrs, rs = runs
+    cases = {"healthy": "Motor", "fault": "Faulty"}
+    datas = {c: data_of(rs[c]) for c in cases}
+    url = f"opc.tcp://127.0.0.1:{free_port()}"
+    blocks = {c: [] for c in cases}
+    recs = {c: Recorder() for c in cases}
+
+    async def scenario():
+        plant = Plant(url, {m: datas[c] for c, m in cases.items()})
+        await plant.start(0)
+        try:
+            # a node the server does not hold: an error naming the signal and the node
+            bad = node_map("Motor")
+            bad = NodeMap({**bad.nodes, "omega": "ns=2;s=Motor.speed"}, bad.time)
+            live = OpcuaMonitor(Monitor(arrs, dt=1e-3, diagnose=False), url, bad, timeout=2.0)
+            with pytest.raises(OpcuaError, match=r"signal 'omega'.*no node 'ns=2;s=Motor.speed'"):
+                await live.run(duration=2.0)
+            lives, tasks, stop = {}, {}, asyncio.Event()
+            for c, motor in cases.items():
+                await plant.provision(arrs, f"Monitor{motor}")
+                mon = Monitor(arrs, dt=1e-3, diagnose=False)
+                lives[c] = OpcuaMonitor(mon, url, node_map(motor, folder=f"Monitor{motor}"),
+                                        on_block=blocks[c].append, timeout=2.0)
+                tasks[c] = asyncio.create_task(lives[c].run(stop=stop))
+            ns = await plant.server.get_namespace_index("urn:bondgraph-fdi:monitor")
+            for c, motor in cases.items():
+                await wait_for(lives[c].connected.is_set, task=tasks[c])
+                await recs[c].watch(plant.server, ns, f"Monitor{motor}", lives[c].outputs.names)
+            n = max(len(d["t"]) for d in datas.values())
+            await plant.write(range(1, n))
+            for c in cases:
+                await wait_for(lambda c=c: lives[c].received == len(datas[c]["t"]))
+            await asyncio.sleep(0.03)
+            stop.set()
+            summaries = {c: await tasks[c] for c in cases}
+            await asyncio.sleep(0.02)  # the recorder's last publish
+            last = {}
+            for c, motor in cases.items():
+                last[c] = {
+                    q: await plant.server.get_node(
+                        ua.NodeId(f"Monitor{motor}.{q}", ns)).read_value()
+                    for q in ("samples", "events", "verdict", "gaps")
+                }
+        finally:
+            await plant.stop()
+        return lives, summaries, last
+
+    lives, summaries, last = asyncio.run(scenario())
+    for case in cases:
+        check_case(case, arrs, datas[case], lives[case], summaries[case], last[case],
+                   blocks[case], recs[case])
+
+
+def check_case(case, arrs, data, live, summary, last, blocks, rec) -> None:
+    n = len(data["t"])
+    ev = arrs.evaluate(data, method="filter", sampling="causal")
+    check_against_batch(columns(blocks, arrs.names), ev)
+    hits = [x for x in (ev.first_alarm(a) for a in ev.names) if x is not None]
+    events = [e.to_json() for e in live.events]
+    if case == "healthy":
+        assert not hits and events == [] and summary["verdict"] == "healthy"
+    else:
+        t0 = min(hits)
+        assert 0.9 <= t0 < 0.95
+        fired = [a for a in ev.names if ev.alarms[a][round(t0 * 1000)]]
+        assert events == [{"event": "detected", "t": t0, "arrs": fired}]
+        assert summary["verdict"] == "detected"
+    assert summary["samples"] == n and summary["gaps"] == 0 and summary["dropped"] == 0
+    assert summary["alarms"] == {a: int(ev.alarms[a].sum()) for a in ev.names}
+    # what was published: each value at its sample (the source time stamp), from batch
+    assert last["samples"] == n and last["gaps"] == 0 and last["events"] == len(events)
+    assert last["verdict"] == summary["verdict"]
+    assert [json.loads(v) for _, v in rec.values.get("event", []) if v] == events
+
+    def sample(s):
+        return round((s - EPOCH) / timedelta(milliseconds=1))
+
+    for a in ev.names:
+        ks = [sample(s) for s, v in rec.values[f"{a}.r"] if not np.isnan(v)]
+        assert len(ks) >= 3 and ks[-1] == n - 1
+        scale = TOL * (1 + float(np.max(np.abs(ev.thresholds[a]))))
+        for q, attr in (("r", "residuals"), ("lo", "lower"), ("hi", "upper")):
+            got = {sample(s): v for s, v in rec.values[f"{a}.{q}"]}
+            ref = getattr(ev, attr)[a]
+            assert all(abs(got[k] - ref[k]) <= scale for k in ks), (a, q)
+        # the alarm flag: any alarm among the samples since the previous publication
+        prev = -1
+        for s, flag in rec.values[f"{a}.alarm"][1:]:  # the first is the initial False
+            k = sample(s)
+            assert flag == bool(ev.alarms[a][prev + 1 : k + 1].any()), (a, k)
+            prev = k
+        assert prev == n - 1
+
+
+# ------------------------------------------------------------ the server goes away, comes back
+def test_server_restart_is_a_gap_and_the_monitor_restarts(runs):
+    arrs, rs = runs
+    data = data_of(rs["fault"])
+    n = len(data["t"])
+    cut, back = 400, 430  # the server stops after sample 400, comes back holding sample 430
+    url = f"opc.tcp://127.0.0.1:{free_port()}"
+    out_url = f"opc.tcp://127.0.0.1:{free_port()}"
+    blocks = []
+
+    async def scenario():
+        plant = Plant(url, {"Motor": data})
+        await plant.start(0)
+        mon = Monitor(arrs, dt=1e-3, diagnose=False)
+        live = OpcuaMonitor(mon, url, node_map("Motor", with_t=False, server=out_url),
+                            on_block=blocks.append, backoff=(0.05, 0.2), timeout=1.0)
+        stop = asyncio.Event()
+        task = asyncio.create_task(live.run(stop=stop))
+        await wait_for(live.connected.is_set, task=task)
+        await plant.write(range(1, cut + 1))
+        await wait_for(lambda: live.received == cut + 1)
+        await plant.stop()
+        await wait_for(lambda: any(e.kind == "gap" for e in live.events))
+        assert not task.done()
+        plant = Plant(url, {"Motor": data})
+        await plant.start(back)
+        await wait_for(live.connected.is_set, task=task)
+        await plant.write(range(back + 1, n))
+        await wait_for(lambda: mon.samples == n - back)
+        await asyncio.sleep(0.03)
+        # the monitor's own server: read back what it published
+        client = asyncua.Client(out_url)
+        async with client:
+            ns = await client.get_namespace_index("urn:bondgraph-fdi:monitor")
+            pub = {name: await client.get_node(ua.NodeId(f"Monitor.{name}", ns)).read_value()
+                   for name in ("gaps", "events", "event", "verdict", "samples", "ARR1.r")}
+        stop.set()
+        summary = await task
+        await plant.stop()
+        return live, summary, pub
+
+    live, summary, pub = asyncio.run(scenario())
+    got = columns(blocks, arrs.names)
+    t = got["t"]
+    before = t < (cut + 0.5) * 1e-3
+    assert t[before].shape[0] == cut + 1 and t[~before][0] == pytest.approx(back * 1e-3, abs=TOL)
+    part = {k: v[: cut + 1] for k, v in data.items()}
+    for sel, sub in ((before, part), (~before, {k: v[back:] for k, v in data.items()})):
+        ev = arrs.evaluate(sub, method="filter", sampling="causal")
+        check_against_batch({"t": t[sel], **{q: {a: got[q][a][sel] for a in arrs.names}
+                                             for q in ("residuals", "lower", "upper",
+                                                       "alarms")}}, ev)
+    kinds = [e.kind for e in live.events]
+    assert kinds == ["gap", "detected"]
+    gap = live.events[0].to_json()
+    assert gap["t"] == pytest.approx(cut * 1e-3) and gap["reason"].startswith("connection lost")
+    ev2 = arrs.evaluate({k: v[back:] for k, v in data.items()}, method="filter")
+    t0 = min(x for x in (ev2.first_alarm(a) for a in ev2.names) if x is not None)
+    assert live.events[1].t == pytest.approx(t0, abs=TOL) and t0 >= 0.9
+    assert summary["gaps"] == 1 and summary["reconnects"] == 1
+    assert summary["samples"] == cut + 1 + n - back
+    assert pub["gaps"] == 1 and pub["events"] == 2 and pub["verdict"] == "detected"
+    assert json.loads(pub["event"]) == live.events[1].to_json()
+    assert pub["samples"] == summary["samples"]
+    assert pub["ARR1.r"] == got["residuals"]["ARR1"][-1]
+
+
+# ------------------------------------------------------------------------ mapping and errors
+def test_mapping_file_and_its_errors(tmp_path):
+    path = tmp_path / "map.toml"
+    path.write_text(
+        '[signals]\nU = "ns=2;s=Motor.U"\ni = "ns=2;s=Motor.i"\nomega = "ns=2;i=17"\n'
+        't = "ns=2;s=Motor.t"\n[outputs]\nnamespace = "urn:plant:fdi"\nfolder = "FDI"\n'
+        'server = "opc.tcp://127.0.0.1:4841"\n[subscription]\npublishing_interval = 20\n'
+        'rate = 1000\n'
+    )
+    m = load_map(path, SIGNALS)
+    assert m.nodes == {"U": "ns=2;s=Motor.U", "i": "ns=2;s=Motor.i", "omega": "ns=2;i=17"}
+    assert (m.time, m.namespace, m.folder, m.rate, m.publishing_interval) == (
+        "ns=2;s=Motor.t", "urn:plant:fdi", "FDI", 1000.0, 20.0)
+    good = {"signals": {"U": "ns=2;s=U", "i": "ns=2;s=i", "omega": "ns=2;s=w"}}
+    bad = [
+        ({"signals": {**good["signals"], "torque": "ns=2;s=T"}}, "'torque', not a signal"),
+        ({"signals": {"U": "ns=2;s=U", "i": "ns=2;s=i"}}, "signal 'omega' has no node"),
+        ({"signals": {**good["signals"], "i": "Motor.i"}}, "signal 'i': 'Motor.i' is not a "),
+        ({**good, "outputs": {"colour": "red"}}, r"\[outputs\] has no key 'colour'"),
+        ({**good, "outputs": {"server": "http://x"}}, "must be \"source\" or an opc.tcp"),
+        ({**good, "subscription": {"rate": -1}}, "rate must be positive"),
+        ({**good, "extra": {}}, r"unknown table \[extra\]"),
+    ]
+    for data, message in bad:
+        with pytest.raises(OpcuaError, match=message):
+            parse_map(data, SIGNALS)
+    path.write_text("[signals\n")
+    with pytest.raises(OpcuaError, match="is not TOML"):
+        load_map(path, SIGNALS)
+
+
+def test_a_server_that_is_not_there_is_named(runs):
+    arrs, _ = runs
+    dead = f"opc.tcp://127.0.0.1:{free_port()}"
+    live = OpcuaMonitor(Monitor(arrs, dt=1e-3, diagnose=False), dead, node_map("Motor"),
+                        timeout=0.5)
+    with pytest.raises(OpcuaError, match=f"cannot connect to the OPC UA server {dead}"):
+        asyncio.run(live.run(duration=1.0))
+
+
+def test_assembler_drops_incomplete_samples_and_stale_values():
+    a = SampleAssembler(["x", "y"])
+    a.add("x", 1, 1.0)
+    a.add("y", 1, 2.0)
+    a.add("x", 2, 3.0)  # y's value of stamp 2 never comes
+    a.add("x", 3, 5.0)
+    a.add("y", 3, 6.0)
+    assert a.take() == [(1, {"x": 1.0, "y": 2.0}), (3, {"x": 5.0, "y": 6.0})]
+    assert a.dropped == 1
+    a.add("x", 3, 9.0)  # at or before what was released: stale
+    assert a.stale == 1 and a.take() == []
+
+
+# ------------------------------------------------------------------------------------ the CLI
+def test_cli_runs_against_a_live_server(runs, tmp_path, capsys):
+    arrs, rs = runs
+    data = data_of(rs["healthy"])
+    url = f"opc.tcp://127.0.0.1:{free_port()}"
+    ready, done = threading.Event(), threading.Event()
+
+    def serve():
+        async def plant_loop():
+            plant = Plant(url, {"Motor": data})
+            await plant.start(0)
+            ready.set()
+            k = 1
+            while not done.is_set():  # the controller's loop, at about 1 kHz, around
+                await plant.write(range(k, k + 25))
+                k = k + 25 if k + 50 < len(data["t"]) else 1  # (restarts: gaps are fine)
+                await asyncio.sleep(0.02)
+            await plant.stop()
+
+        asyncio.run(plant_loop())
+
+    th = threading.Thread(target=serve, daemon=True)
+    th.start()
+    assert ready.wait(10)
+    nodes = tmp_path / "map.toml"
+    out_port = free_port()
+    nodes.write_text("[signals]\n" + "".join(f'{s} = "ns=2;s=Motor.{s}"\n' for s in SIGNALS)
+                     + f'[outputs]\nserver = "opc.tcp://127.0.0.1:{out_port}"\n'
+                     "[subscription]\nrate = 1000\npublishing_interval = 20\n")
+    try:
+        code = main(["monitor", MODEL, "--opcua", url, "--nodes", str(nodes), "--duration",
+                     "1.0", "--json", "--no-diagnosis"])
+    finally:
+        done.set()
+        th.join(10)
+    assert code == 0
+    lines = [json.loads(x) for x in capsys.readouterr().out.splitlines() if x.strip()]
+    end = lines[-1]
+    assert end["event"] == "end" and end["samples"] > 0 and end["reconnects"] == 0
+    assert all(x["event"] == "gap" for x in lines[:-1])  # the plant's loop restarts only
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[signals]\nU = "ns=2;s=U"\n')
+    assert main(["monitor", MODEL, "--opcua", url, "--nodes", str(bad)]) == 2
+    assert "signal 'i' has no node" in capsys.readouterr().err
