@@ -61,6 +61,40 @@ def runs():
     return bg.arrs(), {"healthy": healthy, "fault": fault}
 
 
+MOTORS = {"Motor": "healthy", "Faulty": "fault", "Restart": "fault", "Cli": "healthy"}
+
+
+@pytest.fixture(scope="module")
+def plant(runs):
+    """One controller server for the module (an asyncua server takes seconds to start),
+    serving a motor per test, in an event loop of its own thread; ``plant.run(coro)`` runs
+    a test's coroutine there."""
+    loop = asyncio.new_event_loop()
+    th = threading.Thread(target=loop.run_forever, daemon=True)
+    th.start()
+    p = Plant(f"opc.tcp://127.0.0.1:{free_port()}",
+              {m: data_of(runs[1][c]) for m, c in MOTORS.items()})
+
+    def run(coro, timeout: float = 60.0):
+        return asyncio.run_coroutine_threadsafe(coro, loop).result(timeout)
+
+    p.run, p.loop = run, loop
+    run(p.start(0))
+    yield p
+    run(p.stop())
+
+    async def cancel_rest():
+        rest = [t for t in asyncio.all_tasks() if t is not asyncio.current_task()]
+        for t in rest:
+            t.cancel()
+        await asyncio.gather(*rest, return_exceptions=True)
+
+    run(cancel_rest())
+    loop.call_soon_threadsafe(loop.stop)
+    th.join(10)
+    loop.close()
+
+
 def data_of(run) -> dict[str, np.ndarray]:
     return {"t": run.t, **{s: run.signals()[s] for s in SIGNALS}}
 
@@ -75,6 +109,7 @@ class Plant:
     def __init__(self, url: str, motors: dict[str, dict[str, np.ndarray]]) -> None:
         self.url, self.motors = url, motors
         self.server: Server | None = None
+        self.running = False
         self.ids: dict[tuple[str, str], ua.NodeId] = {}
 
     def value(self, motor: str, name: str, k: int) -> ua.DataValue:
@@ -95,6 +130,15 @@ class Plant:
                 await self.server.write_attribute_value(nid, self.value(motor, name, k))
                 self.ids[motor, name] = nid
         await self.server.start()
+        self.running = True
+
+    async def restart(self, k: int, motors) -> None:
+        """Start the stopped server again, the motors' variables holding sample ``k``."""
+        for (motor, name), nid in self.ids.items():
+            if motor in motors:
+                await self.server.write_attribute_value(nid, self.value(motor, name, k))
+        await self.server.start()
+        self.running = True
 
     async def provision(self, arrs, folder: str) -> None:
         """The plant's engineer declares the monitor's output variables, writable (a
@@ -104,15 +148,18 @@ class Plant:
         for nid in out._ids:
             await self.server.get_node(nid).set_writable()
 
-    async def write(self, ks) -> None:
+    async def write(self, ks, motors=None) -> None:
         for j, k in enumerate(ks):
             for (motor, name), nid in self.ids.items():
-                if k < len(self.motors[motor]["t"]):
+                if (motors is None or motor in motors) and k < len(self.motors[motor]["t"]):
                     await self.server.write_attribute_value(nid, self.value(motor, name, k))
             if j % 25 == 24:
                 await asyncio.sleep(0.002)  # let the subscription publish
 
     async def stop(self) -> None:
+        if not self.running:
+            return
+        self.running = False
         # the server's clock task sleeps 1 s before stop() returns: end it now
         iserver = self.server.iserver
         task, iserver.time_task = iserver.time_task, None
@@ -182,18 +229,16 @@ class Recorder:
 
 
 # ------------------------------------------------------------------- a whole run, published
-def test_live_monitor_equals_batch_and_publishes_it(runs):
+def test_live_monitor_equals_batch_and_publishes_it(runs, plant):
     arrs, rs = runs
     cases = {"healthy": "Motor", "fault": "Faulty"}
     datas = {c: data_of(rs[c]) for c in cases}
-    url = f"opc.tcp://127.0.0.1:{free_port()}"
+    url = plant.url
     blocks = {c: [] for c in cases}
     recs = {c: Recorder() for c in cases}
 
     async def scenario():
-        plant = Plant(url, {m: datas[c] for c, m in cases.items()})
-        await plant.start(0)
-        try:
+        if True:
             # a node the server does not hold: an error naming the signal and the node
             bad = node_map("Motor")
             bad = NodeMap({**bad.nodes, "omega": "ns=2;s=Motor.speed"}, bad.time)
@@ -212,7 +257,7 @@ def test_live_monitor_equals_batch_and_publishes_it(runs):
                 await wait_for(lives[c].connected.is_set, task=tasks[c])
                 await recs[c].watch(plant.server, ns, f"Monitor{motor}", lives[c].outputs.names)
             n = max(len(d["t"]) for d in datas.values())
-            await plant.write(range(1, n))
+            await plant.write(range(1, n), cases.values())
             for c in cases:
                 await wait_for(lambda c=c: lives[c].received == len(datas[c]["t"]))
             await asyncio.sleep(0.03)
@@ -226,11 +271,9 @@ def test_live_monitor_equals_batch_and_publishes_it(runs):
                         ua.NodeId(f"Monitor{motor}.{q}", ns)).read_value()
                     for q in ("samples", "events", "verdict", "gaps")
                 }
-        finally:
-            await plant.stop()
         return lives, summaries, last
 
-    lives, summaries, last = asyncio.run(scenario())
+    lives, summaries, last = plant.run(scenario())
     for case in cases:
         check_case(case, arrs, datas[case], lives[case], summaries[case], last[case],
                    blocks[case], recs[case])
@@ -278,47 +321,44 @@ def check_case(case, arrs, data, live, summary, last, blocks, rec) -> None:
 
 
 # ------------------------------------------------------------ the server goes away, comes back
-def test_server_restart_is_a_gap_and_the_monitor_restarts(runs):
+def test_server_restart_is_a_gap_and_the_monitor_restarts(runs, plant):
     arrs, rs = runs
     data = data_of(rs["fault"])
     n = len(data["t"])
     cut, back = 400, 430  # the server stops after sample 400, comes back holding sample 430
-    url = f"opc.tcp://127.0.0.1:{free_port()}"
-    out_url = f"opc.tcp://127.0.0.1:{free_port()}"
+    url = plant.url
     blocks = []
 
     async def scenario():
-        plant = Plant(url, {"Motor": data})
-        await plant.start(0)
+        await plant.provision(arrs, "Monitor")
         mon = Monitor(arrs, dt=1e-3, diagnose=False)
-        live = OpcuaMonitor(mon, url, node_map("Motor", with_t=False, server=out_url),
+        live = OpcuaMonitor(mon, url, node_map("Restart", with_t=False),
                             on_block=blocks.append, backoff=(0.05, 0.2), timeout=1.0)
         stop = asyncio.Event()
         task = asyncio.create_task(live.run(stop=stop))
-        await wait_for(live.connected.is_set, task=task)
-        await plant.write(range(1, cut + 1))
-        await wait_for(lambda: live.received == cut + 1)
-        await plant.stop()
-        await wait_for(lambda: any(e.kind == "gap" for e in live.events))
-        assert not task.done()
-        plant = Plant(url, {"Motor": data})
-        await plant.start(back)
-        await wait_for(live.connected.is_set, task=task)
-        await plant.write(range(back + 1, n))
-        await wait_for(lambda: mon.samples == n - back)
-        await asyncio.sleep(0.03)
-        # the monitor's own server: read back what it published
-        client = asyncua.Client(out_url)
-        async with client:
-            ns = await client.get_namespace_index("urn:bondgraph-fdi:monitor")
-            pub = {name: await client.get_node(ua.NodeId(f"Monitor.{name}", ns)).read_value()
-                   for name in ("gaps", "events", "event", "verdict", "samples", "ARR1.r")}
-        stop.set()
-        summary = await task
-        await plant.stop()
+        try:
+            await wait_for(live.connected.is_set, task=task)
+            await plant.write(range(1, cut + 1), ["Restart"])
+            await wait_for(lambda: live.received == cut + 1)
+            await plant.stop()  # the controller restarts: its address space is kept
+            await wait_for(lambda: any(e.kind == "gap" for e in live.events))
+            assert not task.done()
+            await plant.restart(back, ["Restart"])
+            await wait_for(live.connected.is_set, task=task)
+            await plant.write(range(back + 1, n), ["Restart"])
+            await wait_for(lambda: mon.samples == n - back)
+            await asyncio.sleep(0.03)
+            stop.set()
+            summary = await task
+            ns = await plant.server.get_namespace_index("urn:bondgraph-fdi:monitor")
+            pub = {q: await plant.server.get_node(ua.NodeId(f"Monitor.{q}", ns)).read_value()
+                   for q in ("gaps", "events", "event", "verdict", "samples", "ARR1.r")}
+        finally:
+            if not plant.running:
+                await plant.restart(0, [])
         return live, summary, pub
 
-    live, summary, pub = asyncio.run(scenario())
+    live, summary, pub = plant.run(scenario())
     got = columns(blocks, arrs.names)
     t = got["t"]
     before = t < (cut + 0.5) * 1e-3
@@ -398,32 +438,21 @@ def test_assembler_drops_incomplete_samples_and_stale_values():
 
 
 # ------------------------------------------------------------------------------------ the CLI
-def test_cli_runs_against_a_live_server(runs, tmp_path, capsys):
-    arrs, rs = runs
-    data = data_of(rs["healthy"])
-    url = f"opc.tcp://127.0.0.1:{free_port()}"
-    ready, done = threading.Event(), threading.Event()
+def test_cli_runs_against_a_live_server(plant, tmp_path, capsys):
+    url = plant.url
+    done = threading.Event()
 
-    def serve():
-        async def plant_loop():
-            plant = Plant(url, {"Motor": data})
-            await plant.start(0)
-            ready.set()
-            k = 1
-            while not done.is_set():  # the controller's loop, at about 1 kHz, around
-                await plant.write(range(k, k + 25))
-                k = k + 25 if k + 50 < len(data["t"]) else 1  # (restarts: gaps are fine)
-                await asyncio.sleep(0.02)
-            await plant.stop()
+    async def controller():
+        k = 1
+        while not done.is_set():  # the controller's loop, at about 1 kHz, around
+            await plant.write(range(k, k + 25), ["Cli"])
+            k = k + 25 if k + 50 < len(plant.motors["Cli"]["t"]) else 1  # (restarts: gaps)
+            await asyncio.sleep(0.02)
 
-        asyncio.run(plant_loop())
-
-    th = threading.Thread(target=serve, daemon=True)
-    th.start()
-    assert ready.wait(10)
+    feeding = asyncio.run_coroutine_threadsafe(controller(), plant.loop)
     nodes = tmp_path / "map.toml"
     out_port = free_port()
-    nodes.write_text("[signals]\n" + "".join(f'{s} = "ns=2;s=Motor.{s}"\n' for s in SIGNALS)
+    nodes.write_text("[signals]\n" + "".join(f'{s} = "ns=2;s=Cli.{s}"\n' for s in SIGNALS)
                      + f'[outputs]\nserver = "opc.tcp://127.0.0.1:{out_port}"\n'
                      "[subscription]\nrate = 1000\npublishing_interval = 20\n")
     try:
@@ -431,7 +460,7 @@ def test_cli_runs_against_a_live_server(runs, tmp_path, capsys):
                      "1.0", "--json", "--no-diagnosis"])
     finally:
         done.set()
-        th.join(10)
+        feeding.result(10)
     assert code == 0
     lines = [json.loads(x) for x in capsys.readouterr().out.splitlines() if x.strip()]
     end = lines[-1]

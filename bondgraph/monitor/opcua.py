@@ -40,6 +40,7 @@ Examples
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import math
 import tomllib
@@ -120,7 +121,7 @@ class NodeMap:
 
         Examples
         --------
-        >>> NodeMap({})  .output_names(["ARR1"])[:5]
+        >>> NodeMap({}).output_names(["ARR1"])[:5]
         ['t', 'samples', 'ARR1.r', 'ARR1.lo', 'ARR1.hi']
         """
         names = ["t", "samples"]
@@ -572,7 +573,7 @@ class OpcuaMonitor:
                 ("verdict", ua.Variant(self._state["verdict"], ua.VariantType.String)),
                 ("gaps", ua.Variant(self._state["gaps"], ua.VariantType.Int64)),
             ], stamp)
-        except (OSError, ConnectionError, asyncio.TimeoutError) as exc:
+        except (TimeoutError, OSError, ConnectionError) as exc:
             if self.map.server != "source":
                 raise
             out.ready = False  # the controller went away: publish again on reconnection
@@ -677,7 +678,7 @@ class OpcuaMonitor:
                 client.connection_lost_callback = on_lost
                 try:
                     await asyncio.wait_for(client.connect(), self.timeout)
-                except (OSError, asyncio.TimeoutError, ConnectionError) as exc:
+                except (TimeoutError, OSError, ConnectionError) as exc:
                     if first:
                         raise OpcuaError(f"cannot connect to the OPC UA server {self.url}: "
                                          f"{exc!r}") from None
@@ -707,7 +708,7 @@ class OpcuaMonitor:
                         stopper.cancel()
                         self._drain()
                         await self._publish()
-                except (OSError, ConnectionError, asyncio.TimeoutError) as exc:
+                except (TimeoutError, OSError, ConnectionError) as exc:
                     if first:
                         raise OpcuaError(f"the OPC UA server {self.url} failed: {exc!r}") \
                             from None
@@ -768,20 +769,16 @@ def _concat(blocks: list[MonitorBlock]) -> MonitorBlock:
 async def _sleep_until(delay: float, stop: asyncio.Event, end: float | None, loop) -> None:
     if end is not None:
         delay = max(0.0, min(delay, end - loop.time()))
-    try:
+    with contextlib.suppress(asyncio.TimeoutError):
         await asyncio.wait_for(stop.wait(), delay)
-    except asyncio.TimeoutError:
-        pass
 
 
 async def _quiet_disconnect(client: Any) -> None:
     try:
         await asyncio.wait_for(client.disconnect(), 1.0)
     except Exception:  # the server is gone: nothing to close
-        try:
+        with contextlib.suppress(Exception):
             client.disconnect_socket()
-        except Exception:
-            pass
 
 
 def run_cli(args: Any) -> int:
