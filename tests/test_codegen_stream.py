@@ -190,6 +190,58 @@ def test_c_under_address_and_undefined_behaviour_sanitizers(bounded_motor, tmp_p
     check_against_evaluate(arrs, run, steps, es)
 
 
+@pytest.fixture(scope="module")
+def tanks():
+    """A nonlinear model: two tanks, valve laws sqrt(|dp|) sign(dp) (the phi terms)."""
+    from box_models import two_tanks
+
+    from bondgraph import Simulator
+    from bondgraph import t as time
+
+    bg = two_tanks(outlet_sensor=False)
+    pump = {"Qp": 1.5e-4 * (1 + sp.sin(0.05 * time) / 2)}
+    run = Simulator(bg).run(60.0, pump, 10.0, x0={"q_C1": 0.025, "q_C2": 0.075})
+    return bg.arrs(), run
+
+
+SANITIZE = ("-fsanitize=address,undefined", "-fno-omit-frame-pointer",
+            "-fno-sanitize-recover=all")
+
+
+@needs_gcc
+@pytest.mark.parametrize("model", ["bounded_motor", "tanks"])
+def test_c_step_is_the_python_monitor_sample_by_sample(model, request, tmp_path):
+    # the same samples, one at a time, to the generated C (strict flags, sanitizers) and to
+    # Monitor.update (straight-line Python, its own filter and sampling-bound recurrences)
+    from bondgraph.monitor import Monitor
+
+    arrs, run = request.getfixturevalue(model)
+    dt, est, es, raw = raw_inputs(arrs, run)
+    steps, _outs, _flags = run_driver(build_driver(es, est, tmp_path, SANITIZE), es, dt, raw)
+    mon = Monitor(arrs, dt=dt, diagnose=False)
+    signals = run.signals()
+    blocks = [mon.update({"t": float(tk), **{s: float(signals[s][k]) for s in mon.signals}})
+              for k, tk in enumerate(run.t)]
+    blocks.append(mon.flush())
+    col = {key: k for k, key in enumerate(step_layout(es))}
+    n = len(run.t)
+    for a in arrs.names:
+        got = {q: np.concatenate([getattr(b, q)[a] for b in blocks])
+               for q in ("residuals", "lower", "upper", "alarms")}
+        assert got["residuals"].shape == (n,)
+        r, lo, hi = (steps[:, col["output", f"{q}_{a}"]] for q in ("r", "lo", "hi"))
+        scale = max(1.0, float(np.max(np.abs(lo))), float(np.max(np.abs(hi))))
+        for mine, ref in ((got["residuals"], r), (got["lower"], lo), (got["upper"], hi)):
+            np.testing.assert_allclose(mine, ref, rtol=RTOL, atol=RTOL * scale)
+        flag = steps[:, col["alarm", a]].astype(bool)
+        margin = np.minimum(np.abs(r - lo), np.abs(r - hi))
+        clear = margin > 1e-9 * np.maximum(1.0, np.maximum(np.abs(lo), np.abs(hi)))
+        np.testing.assert_array_equal(got["alarms"][clear], flag[clear])
+    if model == "bounded_motor":  # the bias shows in both, from 0.8 s on
+        alarms = steps[:, col["alarm", "ARR1"]]
+        assert alarms[900:].any() and not alarms[:700].any()
+
+
 RETURN_CODES = r"""
 #include <math.h>
 #include <stdio.h>
