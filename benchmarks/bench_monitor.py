@@ -8,11 +8,15 @@ input), in one process:
   samples, the diagnosis on (its ring buffer filled) as in use;
 - memory over 10^7 samples: the record fed again and again (time stamps continuing) in
   blocks of 1000, tracemalloc's current and peak after 10^6 and after 10^7 samples, and
-  the process' maximum resident size.
+  the process' maximum resident size;
+- the generated C ``<name>_step`` (``codegen.c``, ``gcc -O2``): a small C driver calls
+  ``_init`` once and ``_step`` in a loop over the record preloaded in memory, the record
+  repeated to 10^7 steps, timed inside the driver (``clock_gettime``).
 
 Each streamed result is checked against batch (residuals and bounds to 1e-12 of the
-thresholds, alarms equal), so a broken monitor cannot look fast.  Targets (issue 12):
-1-sample updates >= 50 k samples/s, blocks of 1000 >= 0.5x batch, memory flat.
+thresholds, alarms equal), the C step's first pass over the record too, so a broken
+monitor cannot look fast.  Targets (issue 12): 1-sample updates >= 50 k samples/s, blocks
+of 1000 >= 0.5x batch, memory flat, C ``_step`` >= 10 M samples/s.
 
 Usage::
 
@@ -26,8 +30,11 @@ import argparse
 import platform
 import re
 import resource
+import shutil
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 import tracemalloc
 from pathlib import Path
@@ -45,6 +52,85 @@ SECTION = "## Online monitor"
 DOC = Path(__file__).resolve().parent.parent / "docs" / "benchmarks.md"
 RECORD = 20.0  # seconds at 1 kHz
 LONG = 10**7
+C_STEPS = 10**7
+
+# init on the first sample, one pass of step over the record (written out for the check),
+# then the timed loop: the record again and again, C_STEPS steps in all
+C_DRIVER = r"""
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+#include "@name@.h"
+int main(int argc, char **argv) {
+    if (argc != 4) return 90;
+    size_t n = (size_t)atol(argv[2]), steps = (size_t)atol(argv[3]);
+    double dt;
+    FILE *f = fopen(argv[1], "rb");
+    double *raw = malloc(n * @P@_N_RAW * sizeof(double));
+    if (!f || !raw || fread(&dt, sizeof dt, 1, f) != 1
+        || fread(raw, sizeof(double), n * @P@_N_RAW, f) != n * @P@_N_RAW) return 91;
+    fclose(f);
+    @name@_state s;
+    double out[@P@_N_OUT], sum = 0.0;
+    if (@name@_init(&s, dt, raw) != 0) return 92;
+    for (size_t k = 0; k < n; ++k) {
+        if (@name@_step(&s, raw + k * @P@_N_RAW, out) != 0) return 93;
+        fwrite(out, sizeof(double), @P@_N_OUT, stdout);
+    }
+    if (@name@_init(&s, dt, raw) != 0) return 94;
+    struct timespec a, b;
+    clock_gettime(CLOCK_MONOTONIC, &a);
+    size_t k = 0;
+    for (size_t j = 0; j < steps; ++j) {
+        if (@name@_step(&s, raw + k * @P@_N_RAW, out) != 0) return 95;
+        sum += out[0];
+        if (++k == n) k = 0;
+    }
+    clock_gettime(CLOCK_MONOTONIC, &b);
+    fprintf(stderr, "%.9f %.17g\n", (double)(b.tv_sec - a.tv_sec) + 1e-9 * (b.tv_nsec - a.tv_nsec),
+            sum);
+    free(raw);
+    return 0;
+}
+"""
+
+
+def c_step_rate(arrs, data, ev) -> tuple[float, str]:
+    """Samples/s of the generated C ``_step`` (gcc -O2), its first pass checked."""
+    from bondgraph.evaluation import raw_inputs
+    from codegen._source import step_layout
+    from codegen.c import generate_c
+
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        return float("nan"), "gcc not found"
+    dt, est, es, raw = raw_inputs(arrs, data)
+    n = len(data["t"])
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        for fname, text in generate_c(es, est).items():
+            (d / fname).write_text(text)
+        src = C_DRIVER.replace("@name@", es.name).replace("@P@", es.name.upper())
+        (d / "drive.c").write_text(src)
+        cmd = [gcc, "-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror",
+               "-D_POSIX_C_SOURCE=199309L", "-o", str(d / "drive"), str(d / "drive.c"),
+               str(d / f"{es.name}.c"), "-lm"]
+        subprocess.run(cmd, check=True, capture_output=True, text=True)
+        R = np.column_stack([np.asarray(raw[k], dtype=float) for k in es.signals])
+        (d / "raw.bin").write_bytes(np.float64(dt).tobytes() + R.tobytes())
+        res = subprocess.run([str(d / "drive"), str(d / "raw.bin"), str(n), str(C_STEPS)],
+                             capture_output=True, check=True)
+    layout = step_layout(es)
+    out = np.frombuffer(res.stdout, dtype=np.float64).reshape(n, len(layout))
+    col = {key: k for k, key in enumerate(layout)}
+    for a in ev.names:
+        scale = 1e-12 * (1 + float(np.max(np.abs(ev.thresholds[a]))))
+        for q, attr in (("r", "residuals"), ("lo", "lower"), ("hi", "upper")):
+            got = out[:, col["output", f"{q}_{a}"]]
+            assert np.max(np.abs(got - getattr(ev, attr)[a])) <= scale, (a, q)
+    seconds = float(res.stderr.split()[0])
+    version = subprocess.run([gcc, "-dumpfullversion"], capture_output=True, text=True)
+    return C_STEPS / seconds, f"gcc {version.stdout.strip()} -O2"
 
 
 def _check(out, ev) -> None:
@@ -111,6 +197,7 @@ def run_all() -> list[str]:
     t_long = time.perf_counter() - t0
     tracemalloc.stop()
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    rc, compiler = c_step_rate(arrs, data, ev)
 
     r1, rk, rb = n / t1, n / tk, n / tb
     (c6, p6), (c7, p7) = marks[10**6], marks[LONG]
@@ -135,6 +222,12 @@ def run_all() -> list[str]:
         f"| batch `arrs.evaluate` (whole record) | {rb:,.0f} | 1.00 |",
         f"| `Monitor.update`, 1 sample per call (dict of floats) | {r1:,.0f} | {r1 / rb:.2f} |",
         f"| `Monitor.update`, blocks of 1000 | {rk:,.0f} | {rk / rb:.2f} |",
+        f"| generated C `_step`, 1 sample per call ({compiler}) | {rc:,.0f} | {rc / rb:.2f} |",
+        "",
+        f"The C `_step` is {rc / r1:,.0f} times the Python monitor's 1-sample `update` and "
+        f"{rc / rb:.1f} times batch evaluation ({C_STEPS:.0e} steps over the record "
+        "preloaded in memory, timed in the driver with `clock_gettime`; its first pass "
+        "checked against batch to 1e-12 of the thresholds).",
         "",
         f"Memory over {LONG:.0e} samples (blocks of 1000, the record repeated; "
         f"{LONG / t_long:,.0f} samples/s with tracemalloc on): traced current / peak "
@@ -145,7 +238,8 @@ def run_all() -> list[str]:
         f"({'met' if r1 >= 5e4 else 'NOT met'}); blocks of 1000 >= 0.5x batch: "
         f"{rk / rb:.2f}x ({'met' if rk >= 0.5 * rb else 'NOT met'}); memory flat: peak "
         f"{p7 / max(p6, 1):.2f}x from 1e6 to 1e7 samples "
-        f"({'met' if p7 <= 1.1 * p6 + 65536 else 'NOT met'}).",
+        f"({'met' if p7 <= 1.1 * p6 + 65536 else 'NOT met'}); C `_step` >= 10 M samples/s: "
+        f"{rc / 1e6:.1f} M ({'met' if rc >= 1e7 else 'NOT met'}).",
     ]
 
 
