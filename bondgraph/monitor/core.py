@@ -379,19 +379,38 @@ class Monitor:
             return self._update({**values, "t": t})
         if not abs(t - self._t_last - self.dt) <= UNIFORM_RTOL * self.dt:
             return self._update({**values, "t": t})  # the checks and their messages
-        vals = {}
-        for name in self.signals:
-            y = values.get(name)
-            if type(y) is not float:
+        try:
+            vals = {name: values[name] for name in self.signals}
+        except (KeyError, TypeError):
+            return self._update({**values, "t": t})
+        for name, y in vals.items():
+            # y - y is 0.0 for a finite float only (inf - inf and nan - nan are nan)
+            if type(y) is not float or y - y != 0.0:
                 if not isinstance(y, (int, float, np.floating)) or isinstance(y, bool):
                     return self._update({**values, "t": t})
                 y = float(y)
-            if not math.isfinite(y):
-                return self._update({**values, "t": t})
-            vals[name] = y
+                if not math.isfinite(y):
+                    return self._update({**values, "t": t})
+                vals[name] = y
         if self.diagnose:
-            self._record_one(t, vals)
-        return self._emit(self._sample(t, vals))
+            self._ring.put_one((t, *vals.values()))
+        # the generated straight-line sample (as _sample's first branch), inlined
+        for name, f in self._phi_scalar.items():
+            vals[name] = f(vals)
+        self.samples += 1
+        self._t_last = t
+        row = self._fast(self._state, self._eps_state, self._static, t,
+                         *[vals[c] for c in self._channels])
+        if self.persistence:
+            row = self._persisted(row)
+        out = MonitorBlock(self.names, [row], [])
+        if self._detected is None:
+            lo, hi = self._alarm_cols
+            if True in row[lo:hi]:
+                self._events_of(out)
+        elif self.diagnose and not self._final and self.samples - 1 >= self._next_run:
+            self._events_of(out)
+        return out
 
     def flush(self) -> MonitorBlock:
         """The held sample, if any (a record that ends at sample 1).

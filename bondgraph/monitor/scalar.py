@@ -140,10 +140,19 @@ def _filter_lines(
         lines.append(f"    S[{base + m}] = y")
         for k in range(orders[c] + 1):
             w = svf_output_weights(m, k)
-            acc = "0.0"
+            # the sum 0.0 + w_0 n_0 + w_1 n_1 + ... in order, with the exact identities
+            # 0.0 + x = x, 1.0 * x = x, x + -1.0 * y = x - y (IEEE 754; a zero's sign aside)
+            acc = None
             for j in range(m):
-                if w[j] != 0.0:
-                    acc = f"({acc} + {r(float(w[j]))} * n{j})"
+                wj = float(w[j])
+                if wj == 0.0:
+                    continue
+                term = f"n{j}" if wj in (1.0, -1.0) else f"{r(abs(wj))} * n{j}"
+                if acc is None:
+                    acc = term if wj > 0 else f"-({term})" if wj != -1.0 else f"-n{j}"
+                else:
+                    acc = f"({acc} {'+' if wj > 0 else '-'} {term})"
+            acc = acc or "0.0"
             if k:
                 acc = f"{acc} * {r(1.0 / tau**k)}"
             lines.append(f"    o{c}_{k} = {acc}")
