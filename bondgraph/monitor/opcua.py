@@ -77,6 +77,17 @@ class OpcuaError(DataError):
     """A bad mapping file, a node the server does not hold, a server that cannot be reached."""
 
 
+def _asyncua() -> Any:
+    """The asyncua package (the ``[opcua]`` extra), or an :class:`OpcuaError` saying so."""
+    try:
+        import asyncua
+    except ImportError:  # pragma: no cover - the extra
+        raise OpcuaError(
+            "the OPC UA source needs asyncua: pip install 'bondgraph-fdi[opcua]'"
+        ) from None
+    return asyncua
+
+
 @dataclass(frozen=True)
 class NodeMap:
     """The mapping file: where each signal is read, where the outputs are published.
@@ -146,7 +157,7 @@ def parse_map(data: Mapping[str, Any], signals: Sequence[str], source: str = "ma
     ...
     bondgraph.monitor.opcua.OpcuaError: map: [signals] names 'x', not a signal of the model (i)
     """
-    from asyncua import ua
+    ua = _asyncua().ua
 
     unknown = sorted(set(data) - {"signals", "outputs", "subscription"})
     if unknown:
@@ -323,7 +334,7 @@ class _Outputs:
 
     async def create(self, target: Any) -> None:
         """The namespace, the folder and the variables on ``target`` (server or client)."""
-        from asyncua import ua
+        ua = _asyncua().ua
 
         try:
             idx = await target.register_namespace(self.map.namespace)
@@ -347,7 +358,7 @@ class _Outputs:
 
     @staticmethod
     def _initial(name: str) -> Any:
-        from asyncua import ua
+        ua = _asyncua().ua
 
         if name.endswith(".alarm"):
             return ua.Variant(False, ua.VariantType.Boolean)
@@ -358,7 +369,7 @@ class _Outputs:
         return ua.Variant(math.nan, ua.VariantType.Double)
 
     async def _node(self, target: Any, parent: Any, nid: Any, name: str, value: Any) -> None:
-        from asyncua import ua
+        ua = _asyncua().ua
 
         node = target.get_node(nid)
         try:
@@ -381,7 +392,7 @@ class _Outputs:
 
     def values(self, monitor: Monitor, block: MonitorBlock | None, state: dict) -> list[Any]:
         """The variables' values after ``block`` (the last sample; alarms over the block)."""
-        from asyncua import ua
+        ua = _asyncua().ua
 
         d = ua.VariantType.Double
         out: list[Any] = []
@@ -401,20 +412,20 @@ class _Outputs:
 
     async def write(self, values: Sequence[Any], stamp: datetime) -> None:
         """Write the first ``len(values)`` variables (one request through a client)."""
-        from asyncua import ua
+        ua = _asyncua().ua
 
         dvs = [ua.DataValue(v, SourceTimestamp=stamp) for v in values]
         ids = self._ids[: len(dvs)]
         await self._write(ids, dvs)
 
     async def write_named(self, items: Sequence[tuple[str, Any]], stamp: datetime) -> None:
-        from asyncua import ua
+        ua = _asyncua().ua
 
         ids = [self._ids[self.names.index(n)] for n, _ in items]
         await self._write(ids, [ua.DataValue(v, SourceTimestamp=stamp) for _, v in items])
 
     async def _write(self, ids: list[Any], dvs: list[Any]) -> None:
-        from asyncua import Server, ua
+        Server, ua = _asyncua().Server, _asyncua().ua
 
         if isinstance(self._target, Server):
             for nid, dv in zip(ids, dvs, strict=True):
@@ -559,7 +570,7 @@ class OpcuaMonitor:
         try:
             if block is not None:
                 await out.write(out.values(self.monitor, block, self._state), stamp)
-            from asyncua import ua
+            ua = _asyncua().ua
 
             while self._unpublished:
                 e = self._unpublished[0]
@@ -573,7 +584,7 @@ class OpcuaMonitor:
                 ("verdict", ua.Variant(self._state["verdict"], ua.VariantType.String)),
                 ("gaps", ua.Variant(self._state["gaps"], ua.VariantType.Int64)),
             ], stamp)
-        except (TimeoutError, OSError, ConnectionError) as exc:
+        except _link_errors() as exc:
             if self.map.server != "source":
                 raise
             out.ready = False  # the controller went away: publish again on reconnection
@@ -582,7 +593,7 @@ class OpcuaMonitor:
     # ------------------------------------------------------------------ the loop
     async def _resolve(self, client: Any) -> dict[int, str]:
         """The signals' nodes on the server: each must exist and be a variable."""
-        from asyncua import ua
+        ua = _asyncua().ua
 
         handles = {}
         nodes = {**self.map.nodes, **({"t": self.map.time} if self.map.time else {})}
@@ -600,7 +611,7 @@ class OpcuaMonitor:
         return handles
 
     async def _subscribe(self, client: Any, handles: dict[int, str], lost) -> Any:
-        from asyncua import ua
+        ua = _asyncua().ua
 
         sub = await client.create_subscription(self.map.publishing_interval,
                                                _Handler(self.assembler, handles, lost))
@@ -638,7 +649,7 @@ class OpcuaMonitor:
         reconnections, samples dropped (incomplete).  The first connection failing is an
         :class:`OpcuaError`; later losses are gaps, followed by reconnection attempts.
         """
-        from asyncua import Client, Server
+        Client, Server = _asyncua().Client, _asyncua().Server
 
         loop = asyncio.get_running_loop()
         stop = stop or asyncio.Event()
@@ -678,7 +689,7 @@ class OpcuaMonitor:
                 client.connection_lost_callback = on_lost
                 try:
                     await asyncio.wait_for(client.connect(), self.timeout)
-                except (TimeoutError, OSError, ConnectionError) as exc:
+                except _link_errors() as exc:
                     if first:
                         raise OpcuaError(f"cannot connect to the OPC UA server {self.url}: "
                                          f"{exc!r}") from None
@@ -708,7 +719,7 @@ class OpcuaMonitor:
                         stopper.cancel()
                         self._drain()
                         await self._publish()
-                except (TimeoutError, OSError, ConnectionError) as exc:
+                except _link_errors() as exc:
                     if first:
                         raise OpcuaError(f"the OPC UA server {self.url} failed: {exc!r}") \
                             from None
@@ -750,6 +761,11 @@ class OpcuaMonitor:
     def __repr__(self) -> str:
         return (f"OpcuaMonitor({self.url}, {len(self.map.nodes)} signals, "
                 f"{self._feeder.fed} samples)")
+
+
+def _link_errors() -> tuple[type[BaseException], ...]:
+    """What a lost or broken connection raises (a refused request too: ``UaError``)."""
+    return (TimeoutError, OSError, ConnectionError, _asyncua().ua.UaError)
 
 
 def _seconds(delta: timedelta) -> float:
