@@ -443,10 +443,17 @@ def test_cli_runs_against_a_live_server(plant, tmp_path, capsys):
     done = threading.Event()
 
     async def controller():
-        k = 1
-        while not done.is_set():  # the controller's loop, at about 1 kHz, around
-            await plant.write(range(k, k + 25), ["Cli"])
-            k = k + 25 if k + 50 < len(plant.motors["Cli"]["t"]) else 1  # (restarts: gaps)
+        # the motor at its steady state, sampled at about 1 kHz, time stamps going on
+        last = {name: float(v[-1]) for name, v in plant.motors["Cli"].items()}
+        k = len(plant.motors["Cli"]["t"])
+        while not done.is_set():
+            for _ in range(25):
+                for name in ("t", *SIGNALS):
+                    value = k * 1e-3 if name == "t" else last[name]
+                    dv = ua.DataValue(ua.Variant(value, ua.VariantType.Double),
+                                      SourceTimestamp=stamp(k))
+                    await plant.server.write_attribute_value(plant.ids["Cli", name], dv)
+                k += 1
             await asyncio.sleep(0.02)
 
     feeding = asyncio.run_coroutine_threadsafe(controller(), plant.loop)
@@ -464,8 +471,8 @@ def test_cli_runs_against_a_live_server(plant, tmp_path, capsys):
     assert code == 0
     lines = [json.loads(x) for x in capsys.readouterr().out.splitlines() if x.strip()]
     end = lines[-1]
-    assert end["event"] == "end" and end["samples"] > 0 and end["reconnects"] == 0
-    assert all(x["event"] == "gap" for x in lines[:-1])  # the plant's loop restarts only
+    assert end["event"] == "end" and end["samples"] > 100 and end["reconnects"] == 0
+    assert lines[:-1] == [] and end["verdict"] == "healthy" and end["gaps"] == 0
     bad = tmp_path / "bad.toml"
     bad.write_text('[signals]\nU = "ns=2;s=U"\n')
     assert main(["monitor", MODEL, "--opcua", url, "--nodes", str(bad)]) == 2
