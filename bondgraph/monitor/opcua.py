@@ -803,9 +803,13 @@ def run_cli(args: Any) -> int:
     Events are JSON lines on stdout as they come, then the summary (``--json``) or one
     line on stderr.
     """
+    import logging
     import sys
 
     from bondgraph.cli import _parse_persistence, load_factory
+
+    # asyncua logs a lost connection with tracebacks: the gap event reports it here
+    logging.getLogger("asyncua").setLevel(logging.CRITICAL)
     from bondgraph.cliutil import CLIError
 
     if args.nodes is None:
