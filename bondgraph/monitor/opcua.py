@@ -74,7 +74,13 @@ _STATUSES = ("isolated", "ambiguous", "unexplained")
 
 
 class OpcuaError(DataError):
-    """A bad mapping file, a node the server does not hold, a server that cannot be reached."""
+    """A bad mapping file, a node the server does not hold, a server that cannot be reached.
+
+    Examples
+    --------
+    >>> issubclass(OpcuaError, DataError)
+    True
+    """
 
 
 def _asyncua() -> Any:
@@ -802,6 +808,14 @@ def run_cli(args: Any) -> int:
 
     Events are JSON lines on stdout as they come, then the summary (``--json``) or one
     line on stderr.
+
+    Examples
+    --------
+    >>> import argparse
+    >>> run_cli(argparse.Namespace(nodes=None))
+    Traceback (most recent call last):
+    ...
+    bondgraph.cliutil.CLIError: --opcua needs the mapping file --nodes map.toml
     """
     import logging
     import sys
