@@ -87,23 +87,41 @@ int main(int argc, char **argv) {
         if (++k == n) k = 0;
     }
     clock_gettime(CLOCK_MONOTONIC, &b);
-    fprintf(stderr, "%.9f %.17g\n", (double)(b.tv_sec - a.tv_sec) + 1e-9 * (b.tv_nsec - a.tv_nsec),
-            sum);
-    free(raw);
+    double t_step = (double)(b.tv_sec - a.tv_sec) + 1e-9 * (b.tv_nsec - a.tv_nsec);
+    /* _run over the record's columns, again and again (the state carried on) */
+    double *col = malloc(n * @P@_N_RAW * sizeof(double));
+    double *res = malloc(n * @P@_N_OUTPUTS * sizeof(double));
+    unsigned char *fl = malloc(n * (@P@_N_ALARMS + 1));
+    if (!col || !res || !fl) return 96;
+    for (size_t q = 0; q < n; ++q)
+        for (size_t j = 0; j < @P@_N_RAW; ++j) col[j * n + q] = raw[q * @P@_N_RAW + j];
+    if (@name@_init(&s, dt, raw) != 0) return 97;
+    size_t done = 0;
+    clock_gettime(CLOCK_MONOTONIC, &a);
+    while (done < steps) {
+        if (@name@_run(&s, n, @cols@, @res@@flags@) != 0) return 98;
+        sum += res[n - 1];
+        done += n;
+    }
+    clock_gettime(CLOCK_MONOTONIC, &b);
+    double t_run = (double)(b.tv_sec - a.tv_sec) + 1e-9 * (b.tv_nsec - a.tv_nsec);
+    fprintf(stderr, "%.9f %.9f %zu %.17g\n", t_step, t_run, done, sum);
+    free(raw); free(col); free(res); free(fl);
     return 0;
 }
 """
 
 
-def c_step_rate(arrs, data, ev) -> tuple[float, str]:
-    """Samples/s of the generated C ``_step`` (gcc -O2), its first pass checked."""
+def c_step_rate(arrs, data, ev) -> tuple[float, float, str]:
+    """Samples/s of the generated C ``_step`` and ``_run`` (gcc -O2); ``_step``'s first
+    pass over the record checked against batch."""
     from bondgraph.evaluation import raw_inputs
     from codegen._source import step_layout
     from codegen.c import generate_c
 
     gcc = shutil.which("gcc")
     if gcc is None:
-        return float("nan"), "gcc not found"
+        return float("nan"), float("nan"), "gcc not found"
     dt, est, es, raw = raw_inputs(arrs, data)
     n = len(data["t"])
     with tempfile.TemporaryDirectory() as tmp:
@@ -111,6 +129,9 @@ def c_step_rate(arrs, data, ev) -> tuple[float, str]:
         for fname, text in generate_c(es, est).items():
             (d / fname).write_text(text)
         src = C_DRIVER.replace("@name@", es.name).replace("@P@", es.name.upper())
+        src = src.replace("@cols@", ", ".join(f"col + {j} * n" for j in range(len(es.signals))))
+        src = src.replace("@res@", ", ".join(f"res + {k} * n" for k in range(len(es.names))))
+        src = src.replace("@flags@", "".join(f", fl + {k} * n" for k in range(len(es.alarms))))
         (d / "drive.c").write_text(src)
         cmd = [gcc, "-std=c99", "-O2", "-Wall", "-Wextra", "-Wpedantic", "-Werror",
                "-D_POSIX_C_SOURCE=199309L", "-o", str(d / "drive"), str(d / "drive.c"),
@@ -128,9 +149,9 @@ def c_step_rate(arrs, data, ev) -> tuple[float, str]:
         for q, attr in (("r", "residuals"), ("lo", "lower"), ("hi", "upper")):
             got = out[:, col["output", f"{q}_{a}"]]
             assert np.max(np.abs(got - getattr(ev, attr)[a])) <= scale, (a, q)
-    seconds = float(res.stderr.split()[0])
+    t_step, t_run, done = res.stderr.split()[:3]
     version = subprocess.run([gcc, "-dumpfullversion"], capture_output=True, text=True)
-    return C_STEPS / seconds, f"gcc {version.stdout.strip()} -O2"
+    return C_STEPS / float(t_step), int(done) / float(t_run), f"gcc {version.stdout.strip()} -O2"
 
 
 def _check(out, ev) -> None:
@@ -197,7 +218,7 @@ def run_all() -> list[str]:
     t_long = time.perf_counter() - t0
     tracemalloc.stop()
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    rc, compiler = c_step_rate(arrs, data, ev)
+    rc, rr, compiler = c_step_rate(arrs, data, ev)
 
     r1, rk, rb = n / t1, n / tk, n / tb
     (c6, p6), (c7, p7) = marks[10**6], marks[LONG]
@@ -223,11 +244,15 @@ def run_all() -> list[str]:
         f"| `Monitor.update`, 1 sample per call (dict of floats) | {r1:,.0f} | {r1 / rb:.2f} |",
         f"| `Monitor.update`, blocks of 1000 | {rk:,.0f} | {rk / rb:.2f} |",
         f"| generated C `_step`, 1 sample per call ({compiler}) | {rc:,.0f} | {rc / rb:.2f} |",
+        f"| generated C `_run` over the record ({compiler}) | {rr:,.0f} | {rr / rb:.2f} |",
         "",
         f"The C `_step` is {rc / r1:,.0f} times the Python monitor's 1-sample `update` and "
         f"{rc / rb:.1f} times batch evaluation ({C_STEPS:.0e} steps over the record "
         "preloaded in memory, timed in the driver with `clock_gettime`; its first pass "
-        "checked against batch to 1e-12 of the thresholds).",
+        "checked against batch to 1e-12 of the thresholds); `_run` over the whole record "
+        f"(its columns, {len(data['t'])} samples a call, the state carried on) is "
+        f"{rr / rc:.1f} times `_step`: `_step` is `_run` on one sample, and pays the "
+        "block set-up (the state into locals and back) at every sample.",
         "",
         f"Memory over {LONG:.0e} samples (blocks of 1000, the record repeated; "
         f"{LONG / t_long:,.0f} samples/s with tracemalloc on): traced current / peak "
