@@ -678,6 +678,7 @@ class OpcuaMonitor:
         user_block = self.on_block
         self.on_block = (lambda b: (count(b), user_block(b))) if user_block else count
         first = True
+        live = False  # subscribed, since the last gap
         delay = self.backoff[0]
         try:
             while not stop.is_set() and (end is None or loop.time() < end):
@@ -699,6 +700,7 @@ class OpcuaMonitor:
                     if first:
                         raise OpcuaError(f"cannot connect to the OPC UA server {self.url}: "
                                          f"{exc!r}") from None
+                    await _quiet_disconnect(client)
                     await _sleep_until(delay, stop, end, loop)
                     delay = min(2 * delay, self.backoff[1])
                     continue
@@ -710,6 +712,7 @@ class OpcuaMonitor:
                     if not first:
                         self.reconnects += 1
                     first = False
+                    live = True
                     delay = self.backoff[0]
                     self.connected.set()
                     await self._publish()
@@ -719,10 +722,12 @@ class OpcuaMonitor:
                         if left is not None and left <= 0:
                             break
                         wait = tick if left is None else min(tick, left)
-                        stopper = asyncio.ensure_future(stop.wait())
-                        await asyncio.wait([stopper, asyncio.ensure_future(lost_evt.wait())],
-                                           timeout=wait, return_when=asyncio.FIRST_COMPLETED)
-                        stopper.cancel()
+                        waiters = [asyncio.ensure_future(stop.wait()),
+                                   asyncio.ensure_future(lost_evt.wait())]
+                        await asyncio.wait(waiters, timeout=wait,
+                                           return_when=asyncio.FIRST_COMPLETED)
+                        for w in waiters:  # none left pending: memory stays flat
+                            w.cancel()
                         self._drain()
                         await self._publish()
                 except _link_errors() as exc:
@@ -732,7 +737,8 @@ class OpcuaMonitor:
                     lost(f"{exc.__class__.__name__}: {exc}")
                 self.connected.clear()
                 self._drain()
-                if lost_evt.is_set():
+                if lost_evt.is_set() and live:  # one gap per lost subscription
+                    live = False
                     self._lost(reason[0] if reason else "unknown")
                     if server is None:
                         self.outputs.ready = False
