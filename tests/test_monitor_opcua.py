@@ -437,6 +437,28 @@ def test_assembler_drops_incomplete_samples_and_stale_values():
     assert a.stale == 1 and a.take() == []
 
 
+def test_a_bad_status_or_a_value_that_is_not_a_number_is_nan():
+    from types import SimpleNamespace
+
+    from bondgraph.monitor.opcua import _Handler
+
+    a = SampleAssembler(["x", "y"])
+    lost = []
+    h = _Handler(a, {1: "x", 2: "y"}, lost.append)
+
+    def note(handle, value, status=None):
+        dv = ua.DataValue(ua.Variant(value), StatusCode=status, SourceTimestamp=stamp(0))
+        h.datachange_notification(None, value, SimpleNamespace(
+            monitored_item=SimpleNamespace(Value=dv, ClientHandle=handle)))
+
+    note(1, 2.5, ua.StatusCode(ua.StatusCodes.BadSensorFailure))
+    note(2, "n/a")
+    ((_, vals),) = a.take()
+    assert np.isnan(vals["x"]) and np.isnan(vals["y"])
+    h.status_change_notification(SimpleNamespace(Status=ua.StatusCode(ua.StatusCodes.BadTimeout)))
+    assert lost == ["subscription status BadTimeout"]
+
+
 # ------------------------------------------------------------------------------------ the CLI
 def test_cli_runs_against_a_live_server(plant, tmp_path, capsys):
     url = plant.url
