@@ -452,7 +452,8 @@ def _cmd_monitor(args: argparse.Namespace) -> int:
     if args.opcua is not None:
         from bondgraph.monitor.opcua import run_cli
 
-        return run_cli(args)
+        return run_cli(args, load_factory(args.model).arrs(),
+                       _parse_persistence(args.persistence))
     if args.nodes is not None or args.duration is not None:
         raise CLIError("--nodes and --duration go with --opcua")
     from bondgraph.monitor import Monitor

@@ -52,6 +52,7 @@ from typing import Any
 
 import numpy as np
 
+from bondgraph.arr import ARRSet
 from bondgraph.errors import DataError
 from bondgraph.monitor.core import Monitor, MonitorBlock
 from bondgraph.monitor.sources import Feeder, Gap
@@ -809,16 +810,18 @@ async def _quiet_disconnect(client: Any) -> None:
             client.disconnect_socket()
 
 
-def run_cli(args: Any) -> int:
+def run_cli(args: Any, arrs: ARRSet, persistence: tuple[int, int] | None = None) -> int:
     """``bondgraph monitor MODULE:FACTORY --opcua URL --nodes map.toml`` (:mod:`bondgraph.cli`).
 
-    Events are JSON lines on stdout as they come, then the summary (``--json``) or one
-    line on stderr.
+    ``args`` are the command line's (``opcua``, ``nodes``, ``rate``, ``duration``, ``tau``,
+    ``no_diagnosis``, ``json``), ``arrs`` the model's ARRs.  Events are JSON lines on
+    stdout as they come, then the summary (``--json``) or one line on stderr.
 
     Examples
     --------
     >>> import argparse
-    >>> run_cli(argparse.Namespace(nodes=None))
+    >>> from bondgraph.examples.dc_motor import dc_motor_joint
+    >>> run_cli(argparse.Namespace(nodes=None), dc_motor_joint().arrs())
     Traceback (most recent call last):
     ...
     bondgraph.cliutil.CLIError: --opcua needs the mapping file --nodes map.toml
@@ -826,15 +829,12 @@ def run_cli(args: Any) -> int:
     import logging
     import sys
 
-    from bondgraph.cli import _parse_persistence, load_factory
+    from bondgraph.cliutil import CLIError
 
     # asyncua logs a lost connection with tracebacks: the gap event reports it here
     logging.getLogger("asyncua").setLevel(logging.CRITICAL)
-    from bondgraph.cliutil import CLIError
-
     if args.nodes is None:
         raise CLIError("--opcua needs the mapping file --nodes map.toml")
-    arrs = load_factory(args.model).arrs()
     signals = sorted({n for a in arrs for n in a.signals})
     node_map = load_map(args.nodes, signals)
     rate = args.rate if args.rate is not None else node_map.rate
@@ -845,7 +845,7 @@ def run_cli(args: Any) -> int:
     if args.duration is not None and not args.duration > 0:
         raise CLIError(f"--duration must be positive, got {args.duration}")
     mon = Monitor(arrs, dt=1.0 / rate, tau=args.tau,
-                  persistence=_parse_persistence(args.persistence),
+                  persistence=persistence,
                   diagnose=not args.no_diagnosis)
 
     def on_event(e: Any) -> None:
