@@ -658,6 +658,8 @@ def _parser() -> argparse.ArgumentParser:
         "--map i=current --map omega=speed\n"
         "  bondgraph monitor examples/dc_motor.py:dc_motor_joint --input bag/ "
         "--map U=/cmd.data --map i=/motor.effort[0] --map omega=/motor.velocity[0]\n"
+        "  bondgraph monitor examples/dc_motor.py:dc_motor_joint --opcua "
+        "opc.tcp://plc:4840 --nodes map.toml --json\n"
         "\nCSV and Parquet: a column t (or --rate) and one column per signal (named as "
         "the signal, or\n--map SIGNAL=COLUMN); ROS 2 bags (sqlite3, MCAP): --map "
         "SIGNAL=/topic.field for every signal.",

@@ -499,3 +499,7 @@ def test_cli_runs_against_a_live_server(plant, tmp_path, capsys):
     bad.write_text('[signals]\nU = "ns=2;s=U"\n')
     assert main(["monitor", MODEL, "--opcua", url, "--nodes", str(bad)]) == 2
     assert "signal 'i' has no node" in capsys.readouterr().err
+    assert main(["monitor", MODEL, "--opcua", url, "--nodes", str(nodes), "--out", "r.csv"]) == 2
+    assert "--out goes with --input" in capsys.readouterr().err
+    assert main(["monitor", MODEL, "--input", "run.csv", "--nodes", str(nodes)]) == 2
+    assert "--nodes and --duration go with --opcua" in capsys.readouterr().err

@@ -835,6 +835,10 @@ def run_cli(args: Any, arrs: ARRSet, persistence: tuple[int, int] | None = None)
     logging.getLogger("asyncua").setLevel(logging.CRITICAL)
     if args.nodes is None:
         raise CLIError("--opcua needs the mapping file --nodes map.toml")
+    for flag in ("out", "map"):
+        if getattr(args, flag, None):
+            raise CLIError(f"--{flag} goes with --input: with --opcua the results are "
+                           "published as OPC UA variables (--nodes map.toml, [outputs])")
     signals = sorted({n for a in arrs for n in a.signals})
     node_map = load_map(args.nodes, signals)
     rate = args.rate if args.rate is not None else node_map.rate
