@@ -165,14 +165,24 @@ def _check(out, ev) -> None:
 
 
 def _timed(mon: Monitor, feeds: list[dict], reps: int, ev) -> float:
-    """Median time of streaming ``feeds`` from a reset; the last result checked."""
+    """Median time of streaming ``feeds`` from a reset, then an untimed pass checked.
+
+    The timed passes handle each block as a consumer in a control room would (its alarms
+    read) and keep none: keeping 20001 result objects alive makes the interpreter's
+    garbage collector walk the whole heap (sympy's objects included) again and again,
+    which the monitor does not cost.  The checked pass keeps them all.
+    """
     times = []
     for _ in range(reps):
         mon.reset()
         t0 = time.perf_counter()
-        out = [mon.update(b) for b in feeds]
-        out.append(mon.flush())
+        for b in feeds:
+            mon.update(b).alarms  # noqa: B018 - read, as a consumer would
+        mon.flush()
         times.append(time.perf_counter() - t0)
+    mon.reset()
+    out = [mon.update(b) for b in feeds]
+    out.append(mon.flush())
     _check(out, ev)
     return statistics.median(times)
 

@@ -17,6 +17,8 @@ from bondgraph.errors import DataError
 
 __all__ = ["MonitorBlock", "Persistence"]
 
+_KEYS = ("r", "lo", "hi", "a", "alarm", "raw")  # the row's columns after t, m each
+
 
 @dataclass(frozen=True)
 class Persistence:
@@ -67,13 +69,14 @@ class MonitorBlock:
         self.events = events
         self._rows = rows
         self._cols: dict[str, Any] | None = columns
+        self._one: dict[str, Any] = {}
 
     def _columns(self) -> dict[str, Any]:
         if self._cols is None:
             m = len(self.names)
             arr = np.array(self._rows, dtype=float).reshape(len(self._rows), 1 + 6 * m)
             cols: dict[str, Any] = {"t": arr[:, 0]}
-            for q, key in enumerate(("r", "lo", "hi", "a", "alarm", "raw")):
+            for q, key in enumerate(_KEYS):
                 part = arr[:, 1 + q * m : 1 + (q + 1) * m]
                 if key in ("alarm", "raw"):
                     part = part.astype(bool)
@@ -81,36 +84,54 @@ class MonitorBlock:
             self._cols = cols
         return self._cols
 
+    def _column(self, key: str) -> Any:
+        """One column (``"t"`` or a dict by ARR) of the block."""
+        if self._cols is None and len(self._rows) == 1:
+            # one sample (the 1-sample update's block): only the column asked for, without
+            # the 2-D array, its slices and copies
+            one = self._one
+            if key not in one:
+                row, m = self._rows[0], len(self.names)
+                if key == "t":
+                    one[key] = np.array([row[0]], dtype=float)
+                else:
+                    q = _KEYS.index(key)
+                    kind = bool if q >= 4 else float
+                    one[key] = {n: np.array([row[1 + q * m + j]], dtype=kind)
+                                for j, n in enumerate(self.names)}
+            return one[key]
+        return self._columns()[key]
+
     def __len__(self) -> int:
         return len(self._rows) if self._cols is None else len(self._cols["t"])
 
     @property
     def t(self) -> np.ndarray:
-        return self._columns()["t"]
+        return self._column("t")
 
     @property
     def residuals(self) -> dict[str, np.ndarray]:
-        return self._columns()["r"]
+        return self._column("r")
 
     @property
     def lower(self) -> dict[str, np.ndarray]:
-        return self._columns()["lo"]
+        return self._column("lo")
 
     @property
     def upper(self) -> dict[str, np.ndarray]:
-        return self._columns()["hi"]
+        return self._column("hi")
 
     @property
     def thresholds(self) -> dict[str, np.ndarray]:
-        return self._columns()["a"]
+        return self._column("a")
 
     @property
     def alarms(self) -> dict[str, np.ndarray]:
-        return self._columns()["alarm"]
+        return self._column("alarm")
 
     @property
     def raw_alarms(self) -> dict[str, np.ndarray]:
-        return self._columns()["raw"]
+        return self._column("raw")
 
     def __repr__(self) -> str:
         return f"MonitorBlock({len(self)} samples, {len(self.events)} event(s))"
