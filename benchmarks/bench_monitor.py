@@ -27,6 +27,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import re
 import resource
@@ -189,6 +190,7 @@ def _timed(mon: Monitor, feeds: list[dict], reps: int, ev) -> float:
 
 def run_all() -> list[str]:
     t_start = time.perf_counter()
+    load0 = os.getloadavg()
     bg = dc_motor_joint()
     arrs = bg.arrs()
     run = simulate(bg, RECORD, {"U": 24.0 * (1 + sp.sin(3 * t) / 4)}, 1000.0)
@@ -233,8 +235,10 @@ def run_all() -> list[str]:
     r1, rk, rb = n / t1, n / tk, n / tb
     (c6, p6), (c7, p7) = marks[10**6], marks[LONG]
     info = (
-        f"Machine: {platform.processor() or platform.machine()}; Python "
-        f"{platform.python_version()}, numpy {np.__version__}. Script run time "
+        f"Machine: {platform.processor() or platform.machine()} ({os.cpu_count()} cores, "
+        "load average over 1, 5, 15 min {:.1f}/{:.1f}/{:.1f} before, ".format(*load0)
+        + "{:.1f}/{:.1f}/{:.1f} after); Python ".format(*os.getloadavg())
+        + f"{platform.python_version()}, numpy {np.__version__}. Script run time "
         f"{time.perf_counter() - t_start:.0f} s."
     )
     return [
