@@ -140,10 +140,10 @@ class Plant:
         await self.server.start()
         self.running = True
 
-    async def provision(self, arrs, folder: str) -> None:
+    async def provision(self, arrs, folder: str, names=None) -> None:
         """The plant's engineer declares the monitor's output variables, writable (a
         client may neither add nodes nor write the NamespaceArray of this server)."""
-        out = _Outputs(node_map("Motor", folder=folder), arrs.names)
+        out = _Outputs(node_map("Motor", folder=folder, names=names), arrs.names)
         await out.create(self.server)
         for nid in out._ids:
             await self.server.get_node(nid).set_writable()
@@ -169,10 +169,10 @@ class Plant:
 
 
 def node_map(motor: str, *, with_t: bool = True, server: str = "source",
-             folder: str = "Monitor") -> NodeMap:
+             folder: str = "Monitor", names=None) -> NodeMap:
     nodes = {s: f"ns=2;s={motor}.{s}" for s in SIGNALS}
     return NodeMap(nodes, f"ns=2;s={motor}.t" if with_t else None, server=server,
-                   folder=folder, publishing_interval=10.0)
+                   folder=folder, publishing_interval=10.0, names=names or {})
 
 
 async def wait_for(cond, timeout: float = 5.0, task=None) -> None:
@@ -212,7 +212,7 @@ class Recorder:
         name = self.names[data.monitored_item.ClientHandle]
         self.values.setdefault(name, []).append((data.monitored_item.Value.SourceTimestamp, val))
 
-    async def watch(self, server: Server, ns: int, folder: str, names) -> None:
+    async def watch(self, server: Server, ns: int, folder: str, names, rename) -> None:
         sub = await server.create_subscription(5, self)
         flt = ua.DataChangeFilter(Trigger=ua.DataChangeTrigger.StatusValueTimestamp)
         reqs = []
@@ -220,12 +220,16 @@ class Recorder:
             self.names[h + 1] = name
             p = ua.MonitoringParameters(ClientHandle=h + 1, SamplingInterval=0.0,
                                         QueueSize=100000, DiscardOldest=True, Filter=flt)
-            rv = ua.ReadValueId(NodeId=ua.NodeId(f"{folder}.{name}", ns),
+            rv = ua.ReadValueId(NodeId=ua.NodeId(f"{folder}.{rename.get(name, name)}", ns),
                                 AttributeId=ua.AttributeIds.Value)
             reqs.append(ua.MonitoredItemCreateRequest(
                 ItemToMonitor=rv, MonitoringMode=ua.MonitoringMode.Reporting,
                 RequestedParameters=p))
         await sub.create_monitored_items(reqs)
+
+
+# the faulty motor's monitor publishes two outputs under names of the plant's choosing
+RENAME = {"healthy": {}, "fault": {"ARR1.r": "ARR1_residual", "verdict": "diagnosis"}}
 
 
 # ------------------------------------------------------------------- a whole run, published
@@ -247,15 +251,17 @@ def test_live_monitor_equals_batch_and_publishes_it(runs, plant):
                 await live.run(duration=2.0)
             lives, tasks, stop = {}, {}, asyncio.Event()
             for c, motor in cases.items():
-                await plant.provision(arrs, f"Monitor{motor}")
+                await plant.provision(arrs, f"Monitor{motor}", RENAME[c])
                 mon = Monitor(arrs, dt=1e-3, diagnose=False)
-                lives[c] = OpcuaMonitor(mon, url, node_map(motor, folder=f"Monitor{motor}"),
+                nmap = node_map(motor, folder=f"Monitor{motor}", names=RENAME[c])
+                lives[c] = OpcuaMonitor(mon, url, nmap,
                                         on_block=blocks[c].append, timeout=2.0)
                 tasks[c] = asyncio.create_task(lives[c].run(stop=stop))
             ns = await plant.server.get_namespace_index("urn:bondgraph-fdi:monitor")
             for c, motor in cases.items():
                 await wait_for(lives[c].connected.is_set, task=tasks[c])
-                await recs[c].watch(plant.server, ns, f"Monitor{motor}", lives[c].outputs.names)
+                await recs[c].watch(plant.server, ns, f"Monitor{motor}", lives[c].outputs.names,
+                                    RENAME[c])
             n = max(len(d["t"]) for d in datas.values())
             await plant.write(range(1, n), cases.values())
             for c in cases:
@@ -268,7 +274,7 @@ def test_live_monitor_equals_batch_and_publishes_it(runs, plant):
             for c, motor in cases.items():
                 last[c] = {
                     q: await plant.server.get_node(
-                        ua.NodeId(f"Monitor{motor}.{q}", ns)).read_value()
+                        ua.NodeId(f"Monitor{motor}.{RENAME[c].get(q, q)}", ns)).read_value()
                     for q in ("samples", "events", "verdict", "gaps")
                 }
         return lives, summaries, last
@@ -390,10 +396,11 @@ def test_mapping_file_and_its_errors(tmp_path):
     path.write_text(
         '[signals]\nU = "ns=2;s=Motor.U"\ni = "ns=2;s=Motor.i"\nomega = "ns=2;i=17"\n'
         't = "ns=2;s=Motor.t"\n[outputs]\nnamespace = "urn:plant:fdi"\nfolder = "FDI"\n'
-        'server = "opc.tcp://127.0.0.1:4841"\n[subscription]\npublishing_interval = 20\n'
-        'rate = 1000\n'
+        'server = "opc.tcp://127.0.0.1:4841"\n[outputs.names]\n"ARR2.alarm" = "J1_alarm"\n'
+        '[subscription]\npublishing_interval = 20\nrate = 1000\n'
     )
     m = load_map(path, SIGNALS)
+    assert m.names == {"ARR2.alarm": "J1_alarm"} and m.published("ARR2.alarm") == "J1_alarm"
     assert m.nodes == {"U": "ns=2;s=Motor.U", "i": "ns=2;s=Motor.i", "omega": "ns=2;i=17"}
     assert (m.time, m.namespace, m.folder, m.rate, m.publishing_interval) == (
         "ns=2;s=Motor.t", "urn:plant:fdi", "FDI", 1000.0, 20.0)
@@ -410,6 +417,13 @@ def test_mapping_file_and_its_errors(tmp_path):
     for data, message in bad:
         with pytest.raises(OpcuaError, match=message):
             parse_map(data, SIGNALS)
+    with pytest.raises(OpcuaError, match=r"\[outputs.names\] 'ARR1.r' must be a name"):
+        parse_map({**good, "outputs": {"names": {"ARR1.r": "a.b"}}}, SIGNALS)
+    mon = Monitor(dc_motor_joint().arrs(), dt=1e-3, diagnose=False)
+    for names, message in (({"ARR3.r": "x"}, "names 'ARR3.r', not an output"),
+                           ({"ARR1.r": "r", "ARR2.r": "r"}, "published as 'r'")):
+        with pytest.raises(OpcuaError, match=message):
+            OpcuaMonitor(mon, "opc.tcp://127.0.0.1:1", NodeMap(m.nodes, names=names))
     path.write_text("[signals\n")
     with pytest.raises(OpcuaError, match="is not TOML"):
         load_map(path, SIGNALS)

@@ -45,7 +45,7 @@ import json
 import math
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import datetime, timedelta
 from pathlib import Path
 from typing import Any
@@ -118,6 +118,9 @@ class NodeMap:
         Of each monitored item (0: the server's maximum).
     rate : float or None
         The sampling rate (Hz), when the file gives it.
+    names : dict of str to str
+        Outputs published under another name (``[outputs.names]``: ``"ARR1.r" =
+        "Joint1_residual"``); the others keep theirs (:meth:`output_names`).
 
     Examples
     --------
@@ -133,6 +136,17 @@ class NodeMap:
     publishing_interval: float = 50.0
     queue_size: int = 0
     rate: float | None = None
+    names: Mapping[str, str] = field(default_factory=dict)
+
+    def published(self, name: str) -> str:
+        """The browse name (and node id after ``<folder>.``) of output ``name``.
+
+        Examples
+        --------
+        >>> NodeMap({}, names={"ARR1.r": "Joint1_residual"}).published("ARR1.r")
+        'Joint1_residual'
+        """
+        return self.names.get(name, name)
 
     def output_names(self, arrs: Sequence[str]) -> list[str]:
         """The published variables' names (after ``<folder>.``), in publishing order.
@@ -198,9 +212,11 @@ def parse_map(data: Mapping[str, Any], signals: Sequence[str], source: str = "ma
     for tab, keys in (("outputs", {"namespace": str, "folder": str, "server": str}),
                       ("subscription", {"publishing_interval": float, "queue_size": int,
                                         "rate": float})):
-        part = data.get(tab, {})
-        if not isinstance(part, Mapping):
+        part = dict(data.get(tab, {})) if isinstance(data.get(tab, {}), Mapping) else None
+        if part is None:
             raise OpcuaError(f"{source}: [{tab}] must be a table")
+        if tab == "outputs" and "names" in part:
+            kw["names"] = _renames(part.pop("names"), source)
         for key, value in part.items():
             if key not in keys:
                 raise OpcuaError(f"{source}: [{tab}] has no key {key!r} "
@@ -221,6 +237,18 @@ def parse_map(data: Mapping[str, Any], signals: Sequence[str], source: str = "ma
         raise OpcuaError(f"{source}: [outputs] server must be \"source\" or an "
                          f"opc.tcp:// endpoint, got {server!r}")
     return NodeMap(nodes, time_node, **kw)
+
+
+def _renames(table: Any, source: str) -> dict[str, str]:
+    if not isinstance(table, Mapping):
+        raise OpcuaError(f"{source}: [outputs.names] must be a table (output = \"name\")")
+    out: dict[str, str] = {}
+    for key, value in table.items():
+        if not isinstance(value, str) or not value or "." in value:
+            raise OpcuaError(f"{source}: [outputs.names] {key!r} must be a name without "
+                             f"'.', got {value!r}")
+        out[key] = value
+    return out
 
 
 def load_map(path: str | Path, signals: Sequence[str]) -> NodeMap:
@@ -357,8 +385,9 @@ class _Outputs:
         folder = target.get_node(folder_id)
         self._ids = []
         for name in self.names:
-            nid = ua.NodeId(f"{self.map.folder}.{name}", idx)
-            await self._node(target, folder, nid, name, self._initial(name))
+            shown = self.map.published(name)
+            nid = ua.NodeId(f"{self.map.folder}.{shown}", idx)
+            await self._node(target, folder, nid, shown, self._initial(name))
             self._ids.append(nid)
         self._target = target
         self.ready = True
@@ -496,6 +525,15 @@ class OpcuaMonitor:
         missing = [s for s in monitor.signals if s not in node_map.nodes]
         if missing:
             raise OpcuaError(f"signal {missing[0]!r} has no node in the mapping")
+        outputs = node_map.output_names(monitor.names)
+        unknown = sorted(set(node_map.names) - set(outputs))
+        if unknown:
+            raise OpcuaError(f"[outputs.names] names {unknown[0]!r}, not an output (outputs: "
+                             f"{', '.join(outputs)})")
+        published = [node_map.published(n) for n in outputs]
+        twice = sorted({n for n in published if published.count(n) > 1})
+        if twice:
+            raise OpcuaError(f"[outputs.names]: two outputs would be published as {twice[0]!r}")
         self.monitor = monitor
         self.url = url
         self.map = node_map
