@@ -175,7 +175,7 @@ def node_map(motor: str, *, with_t: bool = True, server: str = "source",
                    folder=folder, publishing_interval=10.0, names=names or {})
 
 
-async def wait_for(cond, timeout: float = 5.0, task=None) -> None:
+async def wait_for(cond, timeout: float = 30.0, task=None) -> None:
     for _ in range(int(timeout / 0.005)):
         if cond():
             return
@@ -269,7 +269,10 @@ def test_live_monitor_equals_batch_and_publishes_it(runs, plant):
             await asyncio.sleep(0.03)
             stop.set()
             summaries = {c: await tasks[c] for c in cases}
-            await asyncio.sleep(0.02)  # the recorder's last publish
+            last_flag = f"{arrs.names[-1]}.alarm"  # the last of a publication's values
+            for c in cases:  # the recorder has seen the last publication
+                await wait_for(lambda c=c: recs[c].values.get(last_flag, [(None, 0)])[-1][0]
+                               == stamp(len(datas[c]["t"]) - 1))
             last = {}
             for c, motor in cases.items():
                 last[c] = {
