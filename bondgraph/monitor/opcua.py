@@ -426,7 +426,7 @@ class _Outputs:
                 "\"opc.tcp://HOST:PORT\")"
             ) from None
 
-    def values(self, monitor: Monitor, block: MonitorBlock | None, state: dict) -> list[Any]:
+    def values(self, block: MonitorBlock | None, state: dict) -> list[Any]:
         """The variables' values after ``block`` (the last sample; alarms over the block)."""
         ua = _asyncua().ua
 
@@ -614,7 +614,7 @@ class OpcuaMonitor:
         stamp = self._stamp or datetime.now().astimezone()
         try:
             if block is not None:
-                await out.write(out.values(self.monitor, block, self._state), stamp)
+                await out.write(out.values(block, self._state), stamp)
             ua = _asyncua().ua
 
             while self._unpublished:
