@@ -18,11 +18,16 @@ Examples
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from bondgraph.arr import ARRSet, derive_arrs
 from bondgraph.causality import Causality, assign_causality
 from bondgraph.equations import StateEquations, state_equations
 from bondgraph.graph import Bond, Graph
 from bondgraph.lft import LFTGraph, lft
+
+if TYPE_CHECKING:
+    from bondgraph.bank import ARRBank
 
 __all__ = ["Bond", "BondGraph"]
 
@@ -64,6 +69,15 @@ class BondGraph(Graph):
         See :func:`bondgraph.arr.derive_arrs` for ``bounds``.
         """
         return derive_arrs(self, bounds=bounds)
+
+    def arr_bank(self, *, limit: int = 200) -> ARRBank:
+        """Every ARR the graph admits, one per MSO set, to select sets from.
+
+        See :func:`bondgraph.bank.arr_bank` for ``limit``.
+        """
+        from bondgraph.bank import arr_bank
+
+        return arr_bank(self, limit=limit)
 
     def lft(self) -> LFTGraph:
         """The BG-LFT expanded graph (see :func:`bondgraph.lft.lft`)."""
