@@ -55,6 +55,7 @@ from bondgraph.elements import Junction, Sensor, Source, t
 from bondgraph.errors import DerivationError, UnknownNameError
 from bondgraph.graph import Graph
 from bondgraph.relation import ARR
+from bondgraph.signature import FaultSignatureMatrix
 from bondgraph.symbols import graph_namer, positive_parameters, signal_atoms
 
 __all__ = [
@@ -416,8 +417,9 @@ def _realise(sm: StructuralModel, mso: frozenset[int]):
     reason = ""
     for k in sorted(mso, key=lambda k: (_preference(sm, k), k)):
         eq = sm.equations[k]
-        if len(sm.variables[k]) == 1 and not sm.faults[k] and eq.role == "no-power":
-            continue  # 0 = 0 once the rest is solved: never the best reading
+        if eq.role in ("common", "no-power") and len(mso) > 2:
+            continue  # an identity of the junction: the same relation as its neighbours'
+
         try:
             values, storages = _solve_mso(sm, [e for e in mso if e != k])
         except _Unrealisable as exc:
@@ -438,7 +440,7 @@ def _realise(sm: StructuralModel, mso: frozenset[int]):
 # --------------------------------------------------------------------------- the bank
 
 
-@dataclass(frozen=True)
+@dataclass(eq=False)
 class BankEntry:
     """One MSO set of the bank and the ARR it gives.
 
@@ -458,19 +460,23 @@ class BankEntry:
     order : int
         The highest derivative order of a measured signal in the residual (-1 if not
         realised).
-    arr : ARR or None
-        The relation with its BG-LFT threshold.
+    junction : str
+        The element whose equation is kept as the residual ("" if not realised).
+    residual : sympy.Expr or None
+        The nominal residual.
     default : str or None
         The name of the ARR of :meth:`BondGraph.arrs` it equals (up to a factor).
     reason : str
         Why an ``"integral"`` entry has no ARR.
+    faults : tuple of str
+        The faults the residual is sensitive to (the signature's rules).
 
     Examples
     --------
     >>> from bondgraph.examples.dc_motor import dc_motor_joint
     >>> e = dc_motor_joint().arr_bank()["B1"]
-    >>> e.causality, e.order, e.default
-    ('derivative', 1, 'ARR1')
+    >>> e.causality, e.order, e.default, e.junction
+    ('derivative', 1, 'ARR1', 'je')
     """
 
     name: str
@@ -478,46 +484,67 @@ class BankEntry:
     elements: tuple[str, ...]
     causality: str
     order: int
-    arr: ARR | None = field(default=None, repr=False)
+    junction: str = ""
+    residual: sp.Expr | None = None
     default: str | None = None
     reason: str = ""
+    faults: tuple[str, ...] = ()
+    _build: Any = field(default=None, repr=False)
 
     @property
     def realised(self) -> bool:
-        """True when the entry has its ARR (derivative-free filter evaluation works)."""
-        return self.arr is not None
+        """True when the entry has a residual (the derivative-free filter evaluates it)."""
+        return self.residual is not None
 
-    @property
-    def faults(self) -> tuple[str, ...]:
-        """The faults the ARR is sensitive to (its signature column)."""
-        return self.arr.sensitive_to if self.arr is not None else ()
+    @cached_property
+    def arr(self) -> ARR | None:
+        """The relation with its BG-LFT threshold (bounded on first use)."""
+        return None if self._build is None else self._build(self)
+
+
+class _Rows:
+    """The few attributes :meth:`FaultSignatureMatrix.from_arrs` reads, for raw residuals."""
+
+    def __init__(self, graph: Graph, rows: Sequence[tuple[str, sp.Expr, tuple[str, ...]]]):
+        self.graph = graph
+        self.names = tuple(n for n, _, _ in rows)
+        self._rows = [
+            type("Row", (), {"residual": r, "support": sup})() for _, r, sup in rows
+        ]
+
+    def __iter__(self):
+        return iter(self._rows)
 
 
 def _same_relation(a: sp.Expr, b: sp.Expr, seed: int = 0) -> bool:
-    """True when ``a = c b`` for a constant c (checked at random points)."""
-    atoms = {**signal_atoms(a), **signal_atoms(b)}
+    """True when ``a = c(theta) b``, a factor of parameters only (checked at random points)."""
     if set(signal_atoms(a)) != set(signal_atoms(b)):
         return False
+    atoms = signal_atoms(a)
     order = sorted(atoms.values(), key=lambda x: not isinstance(x, sp.Derivative))
     syms = sorted((a.free_symbols | b.free_symbols) - {t}, key=str)
     rng = np.random.default_rng(seed)
-    ratios = []
-    for _ in range(3):
+    for _ in range(2):
         rep = {s: sp.Float(rng.uniform(0.5, 2.0)) for s in syms}
-        va, vb = a.xreplace(rep), b.xreplace(rep)
-        for x in order:
-            val = sp.Float(rng.uniform(-2.0, 2.0))
-            va, vb = va.xreplace({x.xreplace(rep): val}), vb.xreplace({x.xreplace(rep): val})
-        try:
-            fa, fb = complex(va), complex(vb)
-        except TypeError:
-            return False
-        if abs(fb) < 1e-12:
-            if abs(fa) > 1e-12:
+        pa, pb = a.xreplace(rep), b.xreplace(rep)
+        ratios = []
+        for _ in range(3):
+            va, vb = pa, pb
+            for x in order:
+                val = sp.Float(rng.uniform(-2.0, 2.0))
+                va, vb = va.xreplace({x: val}), vb.xreplace({x: val})
+            try:
+                fa, fb = complex(va), complex(vb)
+            except TypeError:
                 return False
-            continue
-        ratios.append(fa / fb)
-    return bool(ratios) and all(abs(r - ratios[0]) <= 1e-9 * abs(ratios[0]) for r in ratios)
+            if abs(fb) < 1e-12:
+                if abs(fa) > 1e-12:
+                    return False
+                continue
+            ratios.append(fa / fb)
+        if not ratios or any(abs(r - ratios[0]) > 1e-9 * abs(ratios[0]) for r in ratios):
+            return False
+    return True
 
 
 @dataclass
@@ -661,8 +688,10 @@ class ARRBank(Sequence):
             return _hitting_set(pool, needs, [1000 + e.order for e in pool])
         for cap in sorted({e.order for e in pool}):
             sub = [e for e in pool if e.order <= cap]
-            if all(any(e.name in need for e in sub) for need in needs):
-                return _hitting_set(sub, needs, [1000 + e.order for e in sub])
+            names_in = {e.name for e in sub}
+            cut = [need & names_in for need in needs]
+            if all(cut):
+                return _hitting_set(sub, cut, [1000 + e.order for e in sub])
         return list(pool)  # pragma: no cover - the whole pool always meets its needs
 
     def __str__(self) -> str:
@@ -675,8 +704,8 @@ class ARRBank(Sequence):
             tag = f" = {e.default}" if e.default else ""
             if e.realised:
                 lines.append(
-                    f"  {e.name}{tag} (on {e.arr.junction}, {e.causality}, order {e.order}): "
-                    f"r = {e.arr.residual}"
+                    f"  {e.name}{tag} (on {e.junction}, {e.causality}, order {e.order}): "
+                    f"r = {e.residual}"
                 )
             else:
                 lines.append(f"  {e.name} ({e.causality}): {e.reason}")
@@ -728,7 +757,7 @@ def _hitting_set(
 
 def _arrset(bank: ARRBank, chosen: Sequence[BankEntry]) -> ARRSet:
     bg = bank.graph
-    arrs = [dataclasses.replace(e.arr, name=e.name) for e in chosen]
+    arrs = [e.arr for e in chosen]
     monitored = set().union(*(set(a.support) for a in arrs)) if arrs else set()
     unmonitored = tuple(el.name for el in bg if el.name not in monitored)
     read = {n for a in arrs for n in a.signals}
@@ -795,56 +824,57 @@ def arr_bank(bg: Graph, *, limit: int = 200) -> ARRBank:
     positive = positive_parameters(params)
     bounded = {s.name: s.bound for s in bg.of_type(Sensor) if s.bound}
     namer = graph_namer(bg)
+
+    def build(entry: BankEntry) -> ARR:
+        arr = robust_arr(
+            entry.name, entry.junction, entry.residual, params, positive, bounded,
+            set(entry.elements), namer, bg,
+        )
+        return dataclasses.replace(arr, sensitive_to=entry.faults)
+
     found = []
     for mso in msos:
         got, reason = _realise(sm, mso)
         elements = tuple(sorted({sm.equations[k].owner for k in mso}))
-        if got is None:
-            found.append((mso, elements, None, None, reason))
-            continue
-        r, k, storages = got
-        found.append((mso, elements, r, (k, storages), ""))
-    # the default ARRs through a cut coupling are kept as they are
-    extra = [a for a in defaults if set(a.support) & set(cut)]
+        found.append((mso, elements, got, reason))
     realised = [f for f in found if f[2] is not None]
-    realised.sort(key=lambda f: (_order(f[2]), len(f[0]), sorted(f[1])))
-    entries: list[BankEntry] = []
-    taken: set[str] = set()
-    for n, (mso, elements, r, (k, storages), _) in enumerate(realised, start=1):
-        name = f"B{n}"
+    realised.sort(key=lambda f: (_order(f[2][0]), len(f[0]), f[1]))
+    rows = []
+    for mso, elements, (r, k, storages), _ in realised:
         owner = sm.equations[k].owner
         if isinstance(bg[owner], Sensor):
             owner = bg.bonds_of(owner)[0].other(owner)
-        arr = robust_arr(name, owner, r, params, positive, bounded, set(elements), namer, bg)
-        default = next(
-            (a.name for a in defaults if a.name not in taken and _same_relation(r, a.residual)),
-            None,
-        )
-        if default:
-            taken.add(default)
         kind = "derivative" if storages or _order(r) else "algebraic"
-        entries.append(BankEntry(name, mso, elements, kind, _order(r), arr, default))
-    for a in extra:
-        name = f"B{len(entries) + 1}"
-        arr = dataclasses.replace(a, name=name)
-        kind = "derivative" if _order(a.residual) else "algebraic"
-        entries.append(
-            BankEntry(name, frozenset(), a.support, kind, _order(a.residual), arr, a.name)
-        )
-    for mso, elements, _, _, reason in (f for f in found if f[2] is None):
-        name = f"B{len(entries) + 1}"
-        entries.append(BankEntry(name, mso, elements, "integral", -1, None, None, reason))
-    bank = ARRBank(bg, sm, entries, tuple(cut), defaults)
-    # sensitivity over the whole bank's set
-    whole = bank.arrset
-    for i, e in enumerate(bank.entries):
-        if e.realised:
-            sens = whole.signature.sensitive_to(e.name)
-            bank.entries[i] = dataclasses.replace(
-                e, arr=dataclasses.replace(e.arr, sensitive_to=sens)
+        rows.append((mso, elements, kind, _order(r), owner, r, None))
+    # the default ARRs through a cut coupling are kept as they are
+    for a in defaults:
+        if set(a.support) & set(cut):
+            kind = "derivative" if _order(a.residual) else "algebraic"
+            rows.append((frozenset(), a.support, kind, _order(a.residual), a.junction,
+                         a.residual, a.name))
+    names = [f"B{n}" for n in range(1, len(rows) + 1)]
+    signature = FaultSignatureMatrix.from_arrs(
+        _Rows(bg, [(n, row[5], row[1]) for n, row in zip(names, rows, strict=True)])
+    )
+    entries: list[BankEntry] = []
+    taken: set[str] = {row[6] for row in rows if row[6]}
+    for name, (mso, elements, kind, order, owner, r, default) in zip(names, rows, strict=True):
+        if default is None:
+            default = next(
+                (a.name for a in defaults
+                 if a.name not in taken and _same_relation(r, a.residual)),
+                None,
             )
-    bank.__dict__.pop("arrset", None)
-    return bank
+            if default:
+                taken.add(default)
+        entries.append(
+            BankEntry(name, mso, elements, kind, order, owner, r, default, "",
+                      signature.sensitive_to(name), build)
+        )
+    for mso, elements, _, reason in (f for f in found if f[2] is None):
+        name = f"B{len(entries) + 1}"
+        entries.append(BankEntry(name, mso, elements, "integral", -1, reason=reason))
+    return ARRBank(bg, sm, entries, tuple(cut), defaults)
 
 
 def _derive_default(bg: Graph) -> ARRSet:
