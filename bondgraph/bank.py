@@ -516,6 +516,10 @@ class _Rows:
         return iter(self._rows)
 
 
+def _signature(bg: Graph, rows) -> FaultSignatureMatrix:
+    return FaultSignatureMatrix.from_arrs(_Rows(bg, rows))
+
+
 def _same_relation(a: sp.Expr, b: sp.Expr, seed: int = 0) -> bool:
     """True when ``a = c(theta) b``, a factor of parameters only (checked at random points)."""
     if set(signal_atoms(a)) != set(signal_atoms(b)):
@@ -606,6 +610,11 @@ class ARRBank(Sequence):
     def unrealised(self) -> list[BankEntry]:
         """The MSO sets that need an integration (no ARR in derivative causality)."""
         return [e for e in self.entries if not e.realised]
+
+    @cached_property
+    def signature(self) -> FaultSignatureMatrix:
+        """The fault signature of the realised entries (no threshold needed)."""
+        return _signature(self.graph, [(e.name, e.residual, e.elements) for e in self.realised])
 
     @cached_property
     def arrset(self) -> ARRSet:
@@ -774,7 +783,7 @@ def _coupling_elements(sm: StructuralModel, comp: set[int]) -> list[str]:
     return sorted(o for o in owners if len(sm.graph.bonds_of(o)) > 1)
 
 
-def arr_bank(bg: Graph, *, limit: int = 200) -> ARRBank:
+def arr_bank(bg: Graph, *, limit: int = 100) -> ARRBank:
     """The bank of every ARR ``bg`` admits: one per MSO set of its diagnostic equations.
 
     Parameters
@@ -853,9 +862,7 @@ def arr_bank(bg: Graph, *, limit: int = 200) -> ARRBank:
             rows.append((frozenset(), a.support, kind, _order(a.residual), a.junction,
                          a.residual, a.name))
     names = [f"B{n}" for n in range(1, len(rows) + 1)]
-    signature = FaultSignatureMatrix.from_arrs(
-        _Rows(bg, [(n, row[5], row[1]) for n, row in zip(names, rows, strict=True)])
-    )
+    signature = _signature(bg, [(n, row[5], row[1]) for n, row in zip(names, rows, strict=True)])
     entries: list[BankEntry] = []
     taken: set[str] = {row[6] for row in rows if row[6]}
     for name, (mso, elements, kind, order, owner, r, default) in zip(names, rows, strict=True):

@@ -677,7 +677,53 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("--block", type=int, default=1000, metavar="N",
                    help="samples per block read (default 1000)")
     m.set_defaults(run=_cmd_monitor)
+
+    iso = sub.add_parser(
+        "isolability",
+        help="detectability and isolability of the faults (ARRs, bank or structure)",
+        description="The isolability matrix (x: the row's fault can be told from the "
+        "column's), detectability and isolability of each fault, over the default ARRs, "
+        "the whole ARR bank (--bank) or the equations' structure (--structural).",
+        formatter_class=fmt,
+    )
+    iso.add_argument("model", metavar="MODULE:FACTORY", help=_MODEL_HELP)
+    iso.add_argument("--faults", nargs="+", metavar="FAULT", help="the faults to compare")
+    which = iso.add_mutually_exclusive_group()
+    which.add_argument("--bank", action="store_true", help="over every ARR of the bank")
+    which.add_argument("--structural", action="store_true", help="from the structure alone")
+    iform = iso.add_mutually_exclusive_group()
+    iform.add_argument("--json", action="store_true", help="print JSON")
+    iform.add_argument("--latex", action="store_true", help="print LaTeX")
+    iso.set_defaults(run=_cmd_isolability)
+
+    sen = sub.add_parser(
+        "sensors",
+        help="the cheapest sets of added sensors that make the faults isolable",
+        description="Exact minimal-cost sensor placement: the candidate sensors (a JSON "
+        "or TOML file), the sets of least cost that detect and isolate the faults.",
+        formatter_class=fmt,
+    )
+    sen.add_argument("model", metavar="MODULE:FACTORY", help=_MODEL_HELP)
+    sen.add_argument("--candidates", required=True, metavar="FILE",
+                     help="candidate sensors: JSON or TOML (docs/isolability.md)")
+    sen.add_argument("--faults", nargs="+", metavar="FAULT",
+                     help="the faults to detect and isolate (default all)")
+    sen.add_argument("--detect-only", action="store_true", help="detection only")
+    sen.add_argument("--json", action="store_true", help="print JSON")
+    sen.set_defaults(run=_cmd_sensors)
     return p
+
+
+def _cmd_isolability(args: argparse.Namespace) -> int:
+    from bondgraph.isolability import isolability_command
+
+    return isolability_command(args, load_factory)
+
+
+def _cmd_sensors(args: argparse.Namespace) -> int:
+    from bondgraph.placement import sensors_command
+
+    return sensors_command(args, load_factory)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -70,7 +70,7 @@ class BondGraph(Graph):
         """
         return derive_arrs(self, bounds=bounds)
 
-    def arr_bank(self, *, limit: int = 200) -> ARRBank:
+    def arr_bank(self, *, limit: int = 100) -> ARRBank:
         """Every ARR the graph admits, one per MSO set, to select sets from.
 
         See :func:`bondgraph.bank.arr_bank` for ``limit``.
