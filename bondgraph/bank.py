@@ -614,7 +614,7 @@ class ARRBank(Sequence):
     @cached_property
     def signature(self) -> FaultSignatureMatrix:
         """The fault signature of the realised entries (no threshold needed)."""
-        return _signature(self.graph, [(e.name, e.residual, e.elements) for e in self.realised])
+        return self.signature_of(self.realised)
 
     @cached_property
     def arrset(self) -> ARRSet:
@@ -662,21 +662,42 @@ class ARRBank(Sequence):
         >>> dc_motor_joint().arr_bank().select(["ARR1", "B3"]).names
         ('B1', 'B3')
         """
+        return _arrset(self, self.choose(names, rule=rule, faults=faults))
+
+    def choose(
+        self,
+        names: Sequence[str] | None = None,
+        *,
+        rule: str | None = None,
+        faults: Sequence[str] | None = None,
+    ) -> list[BankEntry]:
+        """The entries :meth:`select` takes, without bounding their thresholds.
+
+        Examples
+        --------
+        >>> from bondgraph.examples.dc_motor import dc_motor_joint
+        >>> [e.name for e in dc_motor_joint().arr_bank().choose(rule="lowest_order")]
+        ['B1', 'B2', 'B3', 'B4']
+        """
         if (names is None) == (rule is None):
             raise DerivationError(f"{self.graph.name}: give either names or a rule to select")
         if rule is not None:
-            chosen = self._by_rule(rule, faults)
-        else:
-            chosen = []
-            for n in names:
-                by_default = [e for e in self.entries if e.default == n]
-                e = by_default[0] if by_default else self[n]
-                if not e.realised:
-                    raise DerivationError(
-                        f"{self.graph.name}: bank entry {e.name} has no ARR ({e.reason})"
-                    )
-                chosen.append(e)
-        return _arrset(self, chosen)
+            return self._by_rule(rule, faults)
+        chosen = []
+        for n in names:
+            by_default = [e for e in self.entries if e.default == n]
+            e = by_default[0] if by_default else self[n]
+            if not e.realised:
+                raise DerivationError(
+                    f"{self.graph.name}: bank entry {e.name} has no ARR ({e.reason})"
+                )
+            chosen.append(e)
+        return chosen
+
+    def signature_of(self, entries: Sequence[BankEntry | str]) -> FaultSignatureMatrix:
+        """The fault signature of some realised entries (no threshold needed)."""
+        picked = [self[e] if isinstance(e, str) else e for e in entries]
+        return _signature(self.graph, [(e.name, e.residual, e.elements) for e in picked])
 
     def _by_rule(self, rule: str, faults: Sequence[str] | None) -> list[BankEntry]:
         if rule not in RULES:
