@@ -66,7 +66,7 @@ def motor_equations(position: bool, k_fault: bool) -> tuple[list, list, list, li
     return rels, x, f, z
 
 
-def shaft_equations() -> tuple[list, list, list, list]:
+def shaft_equations(k_fault: bool = True) -> tuple[list, list, list, list]:
     """The DC motor with a flexible shaft, by hand: motor, shaft compliance Cs
     (d ts/dt = (wm - wl) / Cs), load inertia Jl and friction fl; sensors i, wm, wl."""
     rels = [
@@ -74,8 +74,8 @@ def shaft_equations() -> tuple[list, list, list, list]:
         ["uR", "I", "fRa"],
         ["uL", "dI", "fLa"],
         _diff("dI", "I"),
-        ["uK", "wm", "fK"],
-        ["T", "I", "fK"],
+        ["uK", "wm", *(["fK"] if k_fault else [])],
+        ["T", "I", *(["fK"] if k_fault else [])],
         ["T", "tJm", "tfm", "ts"],
         ["tJm", "dwm", "fJm"],
         _diff("dwm", "wm"),
@@ -92,7 +92,8 @@ def shaft_equations() -> tuple[list, list, list, list]:
     ]
     x = ["I", "dI", "wm", "dwm", "wl", "dwl", "uR", "uL", "uK", "T", "tJm", "tfm", "ts",
          "dts", "tJl", "tfl"]
-    f = ["fU", "fRa", "fLa", "fK", "fJm", "ffm", "fCs", "fJl", "ffl", "fi", "fwm", "fwl"]
+    f = ["fU", "fRa", "fLa", *(["fK"] if k_fault else []), "fJm", "ffm", "fCs", "fJl", "ffl",
+         "fi", "fwm", "fwl"]
     return rels, x, f, ["U", "yi", "ywm", "ywl"]
 
 
