@@ -30,10 +30,10 @@ Examples
 --------
 >>> from bondgraph.examples.dc_motor import dc_motor_joint
 >>> bank = dc_motor_joint().arr_bank()
->>> len(bank), bank.names
-(3, ('B1', 'B2', 'B3'))
->>> bank.select(rule="isolability").names
-('B1', 'B2')
+>>> len(bank), [e.default for e in bank]
+(4, ['ARR1', 'ARR2', None, None])
+>>> bank.select(rule="isolability").names  # B3, B4: each without one sensor
+('B1', 'B2', 'B3', 'B4')
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ import sympy as sp
 
 from bondgraph.arr import ARRSet
 from bondgraph.bounds import robust_arr
-from bondgraph.causality import Equation, assign_causality, build_equations
+from bondgraph.causality import Equation, build_equations
 from bondgraph.elements import Junction, Sensor, Source, t
 from bondgraph.errors import DerivationError, UnknownNameError
 from bondgraph.graph import Graph
@@ -221,9 +221,9 @@ def overdetermined_part(struct: Mapping[Any, frozenset[str]]) -> set[Any]:
 
     Examples
     --------
-    >>> sorted(overdetermined_part({1: {"x"}, 2: {"x"}, 3: {"x", "y"}}))
+    >>> sorted(overdetermined_part({1: {"x"}, 2: {"x", "y"}, 3: {"y"}}))
     [1, 2, 3]
-    >>> sorted(overdetermined_part({1: {"x"}, 2: {"x"}, 3: {"y"}}))
+    >>> sorted(overdetermined_part({1: {"x"}, 2: {"x"}, 3: {"x", "y"}}))
     [1, 2]
     """
     match = _matching(struct)
@@ -280,14 +280,14 @@ def find_msos(
         lumped = {frozenset([e]): full[e] for e in comp}
         try:
             _find(lumped, set(lumped), out, limit)
-        except _TooMany:
+        except _TooManyError:
             raise DerivationError(
                 f"more than {limit} MSO sets (a part of {len(comp)} equations)"
             ) from None
     return out
 
 
-class _TooMany(Exception):
+class _TooManyError(Exception):
     """More MSO sets than the enumeration's limit."""
 
 
@@ -298,7 +298,7 @@ def _find(
     limit: int | None = None,
 ) -> None:
     if limit is not None and len(out) > limit:
-        raise _TooMany
+        raise _TooManyError
     nvars = len(frozenset().union(*model.values()))
     if len(model) - nvars == 1:
         out.append(frozenset().union(*model))
@@ -337,7 +337,7 @@ def _find(
 # --------------------------------------------------------------------------- residuals
 
 
-class _Unrealisable(Exception):
+class _UnrealisableError(Exception):
     """The kept equations cannot be solved without an integration (or an inverse)."""
 
 
@@ -345,12 +345,12 @@ def _solve_mso(sm: StructuralModel, rest: Sequence[int]) -> tuple[dict[str, sp.E
     """Solve the just-determined equations ``rest`` for their unknowns, block by block.
 
     Returns the values and the storages used in derivative causality; raises
-    :class:`_Unrealisable` naming the element that needs an integration or an inverse.
+    :class:`_UnrealisableError` naming the element that needs an integration or an inverse.
     """
     struct = {k: sm.variables[k] for k in rest}
     match = _matching(struct)
     if len(match) != len(rest):
-        raise _Unrealisable("the kept equations are not just determined")
+        raise _UnrealisableError("the kept equations are not just determined")
     solves = {e: v for v, e in match.items()}
     g = nx.DiGraph()
     g.add_nodes_from(rest)
@@ -368,11 +368,11 @@ def _solve_mso(sm: StructuralModel, rest: Sequence[int]) -> tuple[dict[str, sp.E
             eq, v = sm.equations[e], solves[e]
             if v not in eq.solvers:
                 what = "integration" if eq.role == "storage" else "inverse"
-                raise _Unrealisable(f"{eq.owner} ({eq.role}) would need an {what}")
+                raise _UnrealisableError(f"{eq.owner} ({eq.role}) would need an {what}")
             try:
                 values[v] = eq.solvers[v](values)
             except (ArithmeticError, ValueError, TypeError, DerivationError) as exc:
-                raise _Unrealisable(f"{eq.owner}: {exc}") from None
+                raise _UnrealisableError(f"{eq.owner}: {exc}") from None
             if eq.role == "storage":
                 storages.append(eq.owner)
             continue
@@ -381,7 +381,7 @@ def _solve_mso(sm: StructuralModel, rest: Sequence[int]) -> tuple[dict[str, sp.E
         res = [sm.equations[e].residual({**values, **ph}) for e in members]
         if any(r.has(sp.Derivative(f, t)) for r in res for f in ph.values()):
             owners = ", ".join(sorted({sm.equations[e].owner for e in members}))
-            raise _Unrealisable(f"the loop through {owners} is differential (an integration)")
+            raise _UnrealisableError(f"the loop through {owners} is differential (an integration)")
         syms = [sp.Dummy(f"u{i}") for i in range(len(unknowns))]
         rep = {ph[v]: s for v, s in zip(unknowns, syms, strict=True)}
         try:
@@ -390,7 +390,8 @@ def _solve_mso(sm: StructuralModel, rest: Sequence[int]) -> tuple[dict[str, sp.E
                 raise ValueError("singular")
         except (sp.matrices.exceptions.NonlinearError, ValueError):
             owners = ", ".join(sorted({sm.equations[e].owner for e in members}))
-            raise _Unrealisable(f"the loop through {owners} is nonlinear or singular") from None
+            msg = f"the loop through {owners} is nonlinear or singular"
+            raise _UnrealisableError(msg) from None
         sol = A.LUsolve(b)
         for v, x in zip(unknowns, sol, strict=True):
             values[v] = x
@@ -422,7 +423,7 @@ def _realise(sm: StructuralModel, mso: frozenset[int]):
 
         try:
             values, storages = _solve_mso(sm, [e for e in mso if e != k])
-        except _Unrealisable as exc:
+        except _UnrealisableError as exc:
             reason = str(exc)
             continue
         r = eq.residual(values)
@@ -830,7 +831,7 @@ def arr_bank(bg: Graph, *, limit: int = 100) -> ARRBank:
     --------
     >>> from bondgraph.examples.dc_motor import dc_motor_joint
     >>> print(arr_bank(dc_motor_joint()))  # doctest: +ELLIPSIS
-    ARR bank of dc_motor_joint: 3 ARR(s)
+    ARR bank of dc_motor_joint: 4 ARR(s)
       B1 = ARR1 (on je, derivative, order 1): r = -K*omega(t) - La*Derivative(i(t), t) ...
     """
     defaults = bg.arrs() if hasattr(bg, "arrs") else _derive_default(bg)

@@ -232,8 +232,8 @@ def isolability(
     Examples
     --------
     >>> from bondgraph.examples.dc_motor import dc_motor_joint
-    >>> isolability(dc_motor_joint().arrs(), faults=["K", "i"]).isolable
-    {'K': True, 'i': True}
+    >>> isolability(dc_motor_joint().arrs(), faults=["Ra", "Jm", "K", "i"]).isolable
+    {'Ra': True, 'Jm': True, 'K': False, 'i': False}
     """
     if isinstance(arrs, ARRBank):
         sig, source, model = arrs.signature, "bank", arrs.graph.name
