@@ -388,7 +388,7 @@ def _solve_mso(sm: StructuralModel, rest: Sequence[int]) -> tuple[dict[str, sp.E
             A, b = sp.linear_eq_to_matrix([r.xreplace(rep) for r in res], syms)
             if A.det() == 0:
                 raise ValueError("singular")
-        except (sp.matrices.exceptions.NonlinearError, ValueError):
+        except ValueError:  # NonlinearError is one, and "singular"
             owners = ", ".join(sorted({sm.equations[e].owner for e in members}))
             msg = f"the loop through {owners} is nonlinear or singular"
             raise _UnrealisableError(msg) from None

@@ -54,7 +54,8 @@ __all__ = [
     "with_sensors",
 ]
 
-#: Most candidates the exact search takes (2**16 subsets at worst).
+#: Most candidates, besides those every solution needs, the exact search takes (2**16
+#: subsets at worst).
 MAX_CANDIDATES = 16
 
 
@@ -346,7 +347,8 @@ def place_sensors(
     UnknownNameError
         A fault that is no candidate of the graph, a junction or bond it does not hold.
     ModelError
-        More than :data:`MAX_CANDIDATES` candidates, a malformed candidate.
+        More than :data:`MAX_CANDIDATES` candidates besides the necessary ones, a
+        malformed candidate.
 
     Examples
     --------
@@ -357,11 +359,6 @@ def place_sensors(
     """
     if minimal not in ("cheapest", "all"):
         raise ModelError(f"{bg.name}: minimal must be 'cheapest' or 'all', got {minimal!r}")
-    if len(candidates) > MAX_CANDIDATES:
-        raise ModelError(
-            f"{bg.name}: {len(candidates)} candidate sensors, the exact search takes at most "
-            f"{MAX_CANDIDATES}"
-        )
     names = [c.name for c in candidates]
     if len(set(names)) != len(names):
         raise ModelError(f"{bg.name}: two candidate sensors share a name")
@@ -397,6 +394,11 @@ def place_sensors(
     ]
     evaluated = len(candidates)
     order = sorted((c for c in candidates if c not in necessary), key=lambda c: (c.cost, c.name))
+    if len(order) > MAX_CANDIDATES:
+        raise ModelError(
+            f"{bg.name}: {len(order)} candidate sensors besides the {len(necessary)} every "
+            f"solution needs; the exact search takes at most {MAX_CANDIDATES}"
+        )
     subsets = sorted(
         (
             (*necessary, *s)
