@@ -217,3 +217,28 @@ def test_scara_bank_cuts_the_arm():
     for k, e in enumerate(sorted(new, key=lambda e: e.junction), start=1):
         assert e.junction == f"je{k}"
         assert {f"q{k}", f"i{k}", f"U{k}"} <= set(e.faults) and f"omega{k}" not in e.faults
+
+
+def test_detectability_map_matches_an_injected_fault():
+    """The smallest detectable Ra change along a run: by hand a / (|i| Ra) on the voltage
+    ARR (dr/dRa = -i).  With Ra 40 % up in the plant, r is linear in Ra, so on the exact
+    faulty data r = 0.4 Ra i: ARR1 alarms exactly where the map is below 0.4."""
+    from bondgraph.detectability import detectability_map
+    from bondgraph.faults import ParameterChange
+
+    bg = dc_motor_joint()
+    arrs = bg.arrs()
+    sim = Simulator(bg)
+    run = sim.run(0.3, {"U": COMMAND}, 500.0, seed=0, faults=[ParameterChange("Ra", factor=1.4)])
+    ev = arrs.evaluate({"t": run.t, **run.signals("true")}, method="exact",
+                       derivatives=run.true_derivatives)
+    m = detectability_map(arrs, run, faults=["Ra", "i"], evaluation=ev)
+    assert set(m.per_arr["Ra"]) == {"ARR1"} and m.units == {"Ra": "relative", "i": "absolute"}
+    moving = np.abs(run.true["i"]) > 1e-6
+    by_hand = ev.thresholds["ARR1"][moving] / (np.abs(run.true["i"][moving]) * 8.13)
+    assert np.allclose(m.minimum["Ra"][moving], by_hand, rtol=1e-9)
+    clear = moving & (np.abs(m.minimum["Ra"] / 0.4 - 1) > 1e-6)
+    assert clear.sum() > 100
+    assert np.array_equal(ev.alarms["ARR1"][clear], m.minimum["Ra"][clear] < 0.4)
+    # a bias of i moves both ARRs: the smaller of the two thresholds over |dr/di| wins
+    assert np.all(m.minimum["i"] <= m.per_arr["i"]["ARR1"])
