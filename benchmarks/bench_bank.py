@@ -9,7 +9,10 @@ the sympy cache cleared before each repetition (a first derivation in a process)
 * sensor placement on the SCARA: every motor fault of the four joints (Ra, La, K, Jm, fm)
   with 5 candidate sensors per joint (20), cheapest sets and every minimal set;
 * the bank of n independent DC-motor joints with current, speed and position sensors
-  (11 MSO sets each), n = 1 ... 16, and the growth ``t(n) / (n t(1))``.
+  (11 MSO sets each), n = 1 ... 16, and the growth ``t(n) / (n t(1))``;
+* with ``--maps``: the detectability maps of the SCARA's motor faults along its healthy
+  drilling task (12 ARRs, derivative-free filter), one figure per joint written to
+  ``docs/figures/detectability_joint<k>.png``, and the map's own time.
 
 Each result is checked (entry counts, the placement's cheapest cost), so that a broken
 run cannot look fast.
@@ -18,6 +21,7 @@ Usage::
 
     python benchmarks/bench_bank.py               # print the figures
     python benchmarks/bench_bank.py --write-docs  # and write them to docs/benchmarks.md
+    python benchmarks/bench_bank.py --maps        # only the SCARA's detectability maps
 """
 
 from __future__ import annotations
@@ -88,11 +92,55 @@ def _candidates() -> list[Candidate]:
     return out
 
 
+def maps(out: Path = DOC.parent / "figures") -> list[str]:
+    """The SCARA's detectability maps: one figure per joint; returns report lines."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from bondgraph.detectability import detectability_map
+    from robots.system import ScaraSystem
+
+    system = ScaraSystem("paper")
+    run = system.run(noise=False)
+    ev = system.arrs.evaluate(run, method="filter")
+    motor = ("Ra", "La", "K", "Jm", "fm")
+    faults = [f"{x}{k}" for k in (1, 2, 3, 4) for x in (*motor, "i", "omega")]
+    c0, w0 = time.process_time(), time.perf_counter()
+    m = detectability_map(system.arrs, run, faults, evaluation=ev)
+    cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+    lines = [f"Detectability maps of {len(faults)} faults along the 12-s healthy task: "
+             f"{cpu:.2f} s CPU ({wall:.2f} s wall) for the map alone, after the evaluation.\n",
+             "| fault | median while its joint moves | median while it rests | time at rest |",
+             "| --- | ---: | ---: | ---: |"]
+    for k in (1, 2, 3, 4):
+        rest = np.abs(run.true[f"omega{k}"]) < 1e-3
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        m.plot([f"{x}{k}" for x in motor], ax=ax,
+               title=f"SCARA joint {k}: smallest detectable relative change (healthy task)")
+        ax.set_ylim(1e-3, 1e3)
+        fig.tight_layout()
+        fig.savefig(out / f"detectability_joint{k}.png", dpi=110)
+        plt.close(fig)
+        for x in ("Ra", "Jm"):
+            v = m.minimum[f"{x}{k}"]
+            moving = float(np.median(v[~rest])) if (~rest).any() else float("nan")
+            still = float(np.median(v[rest])) if rest.any() else float("nan")
+            lines.append(f"| {x}{k} | {moving:.3g} | {still:.3g} | {rest.mean():.0%} |")
+    return lines
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--write-docs", action="store_true")
+    ap.add_argument("--maps", action="store_true", help="only the detectability maps")
     args = ap.parse_args(argv)
+    if args.maps:
+        print("\n".join(maps()))
+        return 0
     start = time.perf_counter()
     load0 = os.getloadavg()
     lines: list[str] = []
