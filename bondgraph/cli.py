@@ -18,6 +18,11 @@ current directory (which is put on ``sys.path``) or the path of a ``.py`` file, 
     A robot log (CSV, Parquet, ROS 2 bag) streamed through the online monitor
     (:mod:`bondgraph.monitor`): residuals, bounds and alarms to ``--out``, events as JSON
     lines on stdout.
+``bondgraph isolability MODULE:FACTORY [--faults F ...] [--bank | --structural] [--json]``
+    The isolability matrix over the ARRs, the ARR bank or the structure
+    (:mod:`bondgraph.isolability`).
+``bondgraph sensors MODULE:FACTORY --candidates FILE [--faults F ...] [--json]``
+    The cheapest added sensors that isolate the faults (:mod:`bondgraph.placement`).
 
 Errors (a bad command line, an unusable ``MODULE:FACTORY``, a factory that does not
 return a bond graph, any :class:`~bondgraph.errors.BondGraphError` or
