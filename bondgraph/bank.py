@@ -39,6 +39,7 @@ Examples
 from __future__ import annotations
 
 import dataclasses
+from collections import deque
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -412,11 +413,18 @@ def _preference(sm: StructuralModel, k: int) -> int:
     return 1 if eq.role in ("storage", "law") else 2
 
 
+#: Above this many equations an MSO set's residual is kept on a junction balance only.
+_LARGE = 20
+
+
 def _realise(sm: StructuralModel, mso: frozenset[int]):
     """The best residual of one MSO: (r, kept equation, storages) or the reason it fails."""
     best = None
     reason = ""
-    for k in sorted(mso, key=lambda k: (_preference(sm, k), k)):
+    order = sorted(mso, key=lambda k: (_preference(sm, k), k))
+    if len(mso) > _LARGE:  # a large set: the junction balances only, as bg.arrs() keeps
+        order = [k for k in order if _preference(sm, k) == 0] or order
+    for k in order:
         eq = sm.equations[k]
         if eq.role in ("common", "no-power") and len(mso) > 2:
             continue  # an identity of the junction: the same relation as its neighbours'
@@ -799,6 +807,71 @@ def _arrset(bank: ARRBank, chosen: Sequence[BankEntry]) -> ARRSet:
     return out
 
 
+def _distances(struct: Mapping[int, frozenset[str]], start: set[int]) -> dict[int, int]:
+    """Breadth-first distance of each equation from ``start`` through shared unknowns."""
+    by_var: dict[str, list[int]] = {}
+    for k, vs in struct.items():
+        for v in vs:
+            by_var.setdefault(v, []).append(k)
+    dist = {k: 0 for k in start}
+    queue = deque(dist)
+    while queue:
+        e = queue.popleft()
+        for v in struct[e]:
+            for n in by_var[v]:
+                if n not in dist:
+                    dist[n] = dist[e] + 1
+                    queue.append(n)
+    return dist
+
+
+def _one_mso(struct: Mapping[int, frozenset[str]], keep: frozenset[int]) -> frozenset[int] | None:
+    """An MSO subset of ``M+`` of ``struct`` that holds an equation of ``keep``.
+
+    Every equation of a PSO set lies in one of its MSO subsets, so removing, one at a
+    time, each equation whose removal leaves an equation of ``keep`` in ``M+`` ends on an
+    MSO set; the farthest equations from ``keep`` go first, which leaves a set close
+    around it.
+    """
+    cur = overdetermined_part(struct)
+    if not cur & keep:
+        return None
+    dist = _distances({k: struct[k] for k in cur}, set(cur & keep))
+    for e in sorted(cur, key=lambda k: (-dist.get(k, len(struct)), k)):
+        if e not in cur or (e in keep and len(cur & keep) == 1):
+            continue
+        rest = overdetermined_part({k: struct[k] for k in cur if k != e})
+        if rest & keep:
+            cur = rest
+    return frozenset(cur)
+
+
+def _isolating_msos(
+    sm: StructuralModel, covered: Sequence[set[str]]
+) -> list[frozenset[int]]:
+    """MSO sets for the isolations the structure allows and ``covered`` misses.
+
+    For each ordered pair (f, g) that no fault set of ``covered`` tells apart (f in it, g
+    not) but the structure does, one MSO set of the model without g's equations that
+    holds an equation of f (:func:`_one_mso`); each new set counts for the next pairs.
+    """
+    sets = [set(c) for c in covered]
+    faults = [f for f in sm.all_faults if sm.fault_equations(f)]
+    out: list[frozenset[int]] = []
+    for g in faults:
+        ge = sm.fault_equations(g)
+        kept = {k: v for k, v in enumerate(sm.variables) if k not in ge}
+        for f in faults:
+            if f == g or any(f in c and g not in c for c in sets):
+                continue
+            mso = _one_mso(kept, sm.fault_equations(f))
+            if mso is None or mso in out:
+                continue
+            out.append(mso)
+            sets.append(set().union(*(sm.faults[k] for k in mso)))
+    return out
+
+
 def _coupling_elements(sm: StructuralModel, comp: set[int]) -> list[str]:
     """Multi-port storages of a part: what couples its sub-systems."""
     owners = {sm.equations[k].owner for k in comp if sm.equations[k].role == "storage"}
@@ -850,7 +923,11 @@ def arr_bank(bg: Graph, *, limit: int = 100) -> ARRBank:
                 raise
             cut.extend(coupling)
             kept = {e: v for e, v in part.items() if sm.equations[e].owner not in coupling}
-            msos.extend(find_msos(kept, limit))
+            local = find_msos(kept, limit)
+            covered = [set().union(*(sm.faults[k] for k in m)) for m in local]
+            covered += [set(a.sensitive_to) for a in defaults if set(a.support) & set(coupling)]
+            msos.extend(local)
+            msos.extend(_isolating_msos(sm, covered))
     params = bg.parameters()
     positive = positive_parameters(params)
     bounded = {s.name: s.bound for s in bg.of_type(Sensor) if s.bound}

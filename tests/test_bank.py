@@ -202,7 +202,9 @@ def test_structural_model_faults(motor):
 
 def test_scara_bank_cuts_the_arm():
     """The coupled arm gives the SCARA 340 748 MSO sets (FDT's count): the bank is
-    enumerated without the arm and keeps the default ARRs through it."""
+    enumerated without the arm, keeps the default ARRs through it, and adds one MSO set
+    through the arm for each isolation the structure allows and the rest misses."""
+    from bondgraph.isolability import structural_isolability
     from robots.scara_kinematics import Scara
     from robots.scara_plant import scara_bond_graph
 
@@ -211,12 +213,20 @@ def test_scara_bank_cuts_the_arm():
     assert sorted(e.default for e in bank if e.default) == sorted(
         f"ARR{k}" for k in range(1, 13)
     )
-    # one new ARR per joint: the voltage balance with the speed from the encoder
-    new = [e for e in bank if not e.default]
-    assert len(new) == 4
-    for k, e in enumerate(sorted(new, key=lambda e: e.junction), start=1):
-        assert e.junction == f"je{k}"
+    # one new local ARR per joint: the voltage balance with the speed from the encoder
+    local = [e for e in bank.realised if not e.default and "arm" not in e.elements]
+    assert sorted(e.junction for e in local) == ["je1", "je2", "je3", "je4"]
+    for e in local:
+        k = e.junction[-1]
         assert {f"q{k}", f"i{k}", f"U{k}"} <= set(e.faults) and f"omega{k}" not in e.faults
+    # the structure (FDT's analysis gives the same matrix on small models) isolates 20
+    # faults, the default ARRs 12; the bank reaches the structure's 20
+    structural = structural_isolability(bank.structure)
+    assert structural.n_isolable == 20
+    assert isolability(bank.defaults).n_isolable == 12
+    iso = isolability(bank)
+    assert iso.isolable == structural.isolable
+    assert structural.at_least(iso)
 
 
 def test_detectability_map_matches_an_injected_fault():
