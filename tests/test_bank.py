@@ -111,15 +111,14 @@ def test_every_bank_arr_holds_on_a_healthy_run(request, which):
 def test_shaft_bank_holds_the_load_side_alternative(shaft):
     """The issue: the shaft torque from the load side, Cs (Jl wl'' + fl wl') = wm - wl."""
     bg, bank = shaft
-    defaults = bg.arrs()
     # every default ARR is in the bank
-    assert sorted(e.default for e in bank if e.default) == sorted(defaults.names)
+    assert sorted(e.default for e in bank if e.default) == sorted(bank.defaults.names)
     Cs, Jl, fl = sp.symbols("Cs Jl fl")
     wm, wl = sp.Function("wm")(t), sp.Function("wl")(t)
     by_hand = Cs * (Jl * wl.diff(t, 2) + fl * wl.diff(t)) - wm + wl
     load_side = [
-        e for e in bank.realised if sp.simplify(sp.expand(e.residual + by_hand)) == 0
-        or sp.simplify(sp.expand(e.residual - by_hand)) == 0
+        e for e in bank.realised
+        if sp.expand(e.residual + by_hand) == 0 or sp.expand(e.residual - by_hand) == 0
     ]
     assert len(load_side) == 1
     e = load_side[0]
