@@ -110,7 +110,7 @@ def test_every_bank_arr_holds_on_a_healthy_run(request, which):
 
 def test_shaft_bank_holds_the_load_side_alternative(shaft):
     """The issue: the shaft torque from the load side, Cs (Jl wl'' + fl wl') = wm - wl."""
-    bg, bank = shaft
+    _, bank = shaft
     # every default ARR is in the bank
     assert sorted(e.default for e in bank if e.default) == sorted(bank.defaults.names)
     Cs, Jl, fl = sp.symbols("Cs Jl fl")
