@@ -157,8 +157,8 @@ def main(argv: list[str] | None = None) -> int:
     say("### The SCARA (`paper`, 4 joints, 12 sensors)\n")
     say("| job | min CPU (s) | median CPU (s) | min wall (s) |")
     say("| --- | ---: | ---: | ---: |")
-    say(f"| bank: {len(bank)} ARRs (enumeration cut at `{', '.join(bank.cut)}`), "
-        f"default ARRs included | {c:.2f} | {med:.2f} | {w:.2f} |")
+    say(f"| bank: {len(bank)} MSO sets, {len(bank.realised)} ARRs (enumeration cut at "
+        f"`{', '.join(bank.cut)}`), default ARRs included | {c:.2f} | {med:.2f} | {w:.2f} |")
     say(f"| bank and the thresholds of every entry | {c_thr:.2f} | | {w_thr:.2f} |")
     faults = [f"{x}{k}" for k in (1, 2, 3, 4) for x in ("Ra", "La", "K", "Jm", "fm")]
     cands = _candidates()
