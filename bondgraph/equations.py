@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import networkx as nx
 import sympy as sp
+from sympy.solvers.solveset import NonlinearError
 
 from bondgraph.causality import Causality, assign_causality
 from bondgraph.elements import Source, TwoPort, diff_real, t
@@ -157,7 +158,7 @@ def _solve_state_derivatives(dx: dict[sp.Expr, sp.Expr], graph_name: str) -> dic
         eqs = [s - dx[x].xreplace(rep) for x, s in zip(members, syms, strict=True)]
         try:
             A, b = sp.linear_eq_to_matrix(eqs, syms)
-        except sp.matrices.exceptions.NonlinearError as exc:
+        except NonlinearError as exc:
             names = ", ".join(str(x.func) for x in members)
             raise DerivationError(
                 f"{graph_name}: the state derivatives of {names} enter nonlinearly"

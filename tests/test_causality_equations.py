@@ -200,3 +200,16 @@ def test_gy_without_gear_power_is_conserved():
     rhs = dict(zip(se.states, se.rhs, strict=True))
     assert sp.simplify(rhs[pL] - (U - Rw * pL / Lw - K * pJ / J)) == 0
     assert sp.simplify(rhs[pJ] - (K * pL / Lw - b * pJ / J)) == 0
+
+
+def test_state_derivatives_entering_nonlinearly_are_a_derivation_error():
+    # dx/dt = sin(dx/dt) + u has no linear solution for dx/dt: a clear error naming the
+    # state, not sympy's exception (which lives in sympy.solvers.solveset)
+    from bondgraph.elements import t
+    from bondgraph.equations import _solve_state_derivatives
+    from bondgraph.errors import DerivationError
+
+    x = sp.Function("p_J")(t)
+    dx = {x: sp.sin(sp.Derivative(x, t)) + sp.Symbol("u")}
+    with pytest.raises(DerivationError, match="p_J enter nonlinearly"):
+        _solve_state_derivatives(dx, "g")
