@@ -511,15 +511,25 @@ class BankEntry:
         return None if self._build is None else self._build(self)
 
 
+@dataclass(frozen=True)
+class _Row:
+    """A raw residual with what the signature reads of an ARR (residual, support, signals)."""
+
+    residual: sp.Expr
+    support: tuple[str, ...]
+
+    @property
+    def signals(self) -> tuple[str, ...]:
+        return tuple(sorted({n for n, _ in signal_atoms(self.residual)}))
+
+
 class _Rows:
     """The few attributes :meth:`FaultSignatureMatrix.from_arrs` reads, for raw residuals."""
 
     def __init__(self, graph: Graph, rows: Sequence[tuple[str, sp.Expr, tuple[str, ...]]]):
         self.graph = graph
         self.names = tuple(n for n, _, _ in rows)
-        self._rows = [
-            type("Row", (), {"residual": r, "support": sup})() for _, r, sup in rows
-        ]
+        self._rows = [_Row(r, sup) for _, r, sup in rows]
 
     def __iter__(self):
         return iter(self._rows)
