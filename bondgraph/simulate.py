@@ -509,9 +509,10 @@ class Simulator:
                     piece_options = {**options, "first_step": min(last_step, b2 - a2)}
                 if fused is None:
                     fun = lambda tt, x, args=(pvals, bias, act): rhs(tt, x, *args)  # noqa: E731
-                    watch = None
+                    watch = jac = None
                 else:
-                    fun, watch = fused.rhs(open_loop, pvals, bias, act, calls)
+                    scale = atol / rtol if rtol > 0 else 1.0
+                    fun, watch, jac = fused.rhs(open_loop, pvals, bias, act, calls, scale)
                 stepped = (
                     fun,
                     solver_cls,
@@ -526,7 +527,7 @@ class Simulator:
                     culprit,
                 )
                 if native:
-                    X, last_step = self._integrate_native(*stepped, watch)
+                    X, last_step = self._integrate_native(*stepped, watch, jac)
                 else:
                     X, last_step = self._integrate(*stepped)
                 for k, z in zd.items():
@@ -597,11 +598,26 @@ class Simulator:
         return solver.y, solver.step_size
 
     def _integrate_native(
-        self, fun, solver_cls, span, X, ts, out, options, calls, budget, deadline, culprit, watch
+        self,
+        fun,
+        solver_cls,
+        span,
+        X,
+        ts,
+        out,
+        options,
+        calls,
+        budget,
+        deadline,
+        culprit,
+        watch,
+        jac=None,
     ) -> tuple[np.ndarray, float | None]:
-        """:meth:`_integrate` with LSODA stepped in Fortran (scipy's odeint): the same steps
-        (same Fortran code, same tolerances, step bounds and critical time), sampled by
-        LSODA's own interpolation, with no Python between the evaluations.
+        """:meth:`_integrate` with LSODA stepped in Fortran (scipy's odeint): the same
+        Fortran code, tolerances, step bounds and critical time, sampled by LSODA's own
+        interpolation, with no Python between the evaluations.  ``jac`` (the Jacobian of
+        :meth:`_Fused.rhs`, one Python call instead of LSODA's one evaluation per state)
+        serves LSODA's stiff steps.
 
         The right-hand side watches the budget, the timeout and the states' finiteness
         (``watch``); on any failure the piece is integrated again by :meth:`_integrate`,
@@ -629,6 +645,8 @@ class Simulator:
                     h0=options.get("first_step") or 0.0,
                     hmax=options["max_step"],
                     mxstep=int(min(budget, 2**31 - 1)),
+                    Dfun=jac,
+                    col_deriv=jac is not None,
                 )
             ok = info["message"] == "Integration successful."
         except (_AbortError, ArithmeticError, ValueError):
@@ -871,6 +889,12 @@ class _Fused:
     Arguments of :attr:`fn`: t, the states (plant then controllers), the open-loop inputs,
     the controllers' references, the parameters, the controllers' gains, the biases of the
     sensors they read, and the actuator faults' gains and offsets of the inputs they drive.
+
+    :attr:`groups` are the states grouped for the Jacobian by differences (Curtis, Powell
+    and Reid): no two states of a group appear in one derivative, so one evaluation with
+    every state of a group moved gives all their columns (the SCARA: 16 states, 51
+    nonzeros, a handful of groups).  Each group is ``(columns, rows, cols)``: its states,
+    and the Jacobian's nonzeros they own as row and column indices.
     """
 
     fn: Callable[..., list[float]]
@@ -881,6 +905,7 @@ class _Fused:
     biased: tuple[str, ...]
     gain_values: tuple[float, ...] = ()
     signal_fns: tuple[Callable[[float], float], ...] = ()
+    groups: tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...] = ()
 
     @classmethod
     def compile(cls, sim: Simulator, controllers, laws: dict[int, ControlLaw], n_states: int):
@@ -892,7 +917,8 @@ class _Fused:
         signals = tuple(s for law in laws.values() for s in law.signals)
         biased = tuple(sorted({m for _k, c, _o in controllers for m in c.measures}))
         if not laws:  # the plant alone: the simulator's own compiled right-hand side
-            return cls(sim._rhs, (), open_inputs, (), (), ())
+            groups = _column_groups(se.rhs, se.states)
+            return cls(sim._rhs, (), open_inputs, (), (), (), groups=groups)
         gain_of = {k: sp.Symbol(f"_gain{k}") for k in controlled}
         offset_of = {k: sp.Symbol(f"_offset{k}") for k in controlled}
         reported = {
@@ -917,7 +943,9 @@ class _Fused:
             *gain_of.values(),
             *offset_of.values(),
         ]
-        return cls(compile_scalar(exprs, args), controlled, open_inputs, gains, signals, biased)
+        groups = _column_groups(exprs, args[1 : 1 + n_states])
+        fn = compile_scalar(exprs, args)
+        return cls(fn, controlled, open_inputs, gains, signals, biased, groups=groups)
 
     def bind(self, laws: dict[int, ControlLaw]) -> _Fused:
         """The same code with one run's gains and references."""
@@ -932,13 +960,18 @@ class _Fused:
             self.biased,
             tuple(values[s] for s in self.gains),
             tuple(fns[s] for s in self.signals),
+            self.groups,
         )
 
-    def rhs(self, open_loop, pvals, bias, act, calls):
-        """The right-hand side ``f(t, x)`` of one piece of a run, and its watch.
+    def rhs(self, open_loop, pvals, bias, act, calls, scale: float = 1.0):
+        """The right-hand side ``f(t, x)`` of one piece of a run, its watch, and its
+        Jacobian ``jac(t, x)`` (transposed, for odeint's ``col_deriv``).
 
         The open-loop inputs and the references are evaluated once per time asked for
         (a solver evaluates several times at one time: corrector iterations, Jacobian).
+        The Jacobian is by forward differences, one evaluation per group of
+        :attr:`groups`, each state moved by ``sqrt(eps) max(|x|, scale)`` (``scale`` =
+        atol / rtol: the size below which a state is noise to the solver).
         """
         factors, offsets = [], []
         for k in self.controlled:
@@ -954,7 +987,8 @@ class _Fused:
             *offsets,
         )
         open_fns = [(open_loop[k], act.get(k)) for k in self.open_inputs]
-        signal_fns, fn = self.signal_fns, self.fn
+        fn = self.fn
+        rows, picks = _signal_rows(self.signal_fns)
         watch = _Watch()
         memo: list = [None, ()]
         isfinite, clock = math.isfinite, time.perf_counter
@@ -969,11 +1003,85 @@ class _Fused:
                 raise _AbortError
             if tt != memo[0]:
                 vals = [u(tt) if a is None else a.applied_to(u(tt)) for u, a in open_fns]
-                vals.extend([r(tt) for r in signal_fns])
+                got = [r(tt) for r in rows]
+                vals.extend([got[a] if b is None else got[a][b] for a, b in picks])
                 memo[0], memo[1] = tt, vals
             return fn(tt, *xs, *memo[1], *tail)
 
-        return f, watch
+        n = sum(len(cols) for cols, _r, _c in self.groups)
+        groups = [(cols.tolist(), rows, cc) for cols, rows, cc in self.groups]
+        root = math.sqrt(np.finfo(float).eps)
+        steps = np.empty(n)
+        zeros, asarray, fabs = np.zeros, np.asarray, math.fabs
+
+        def jac(tt, X):
+            # the evaluations of f that LSODA's own difference Jacobian would have spent
+            calls[0] += 1 + len(groups)
+            xs = X.tolist()
+            if tt != memo[0]:
+                f(tt, X)
+                calls[0] -= 1
+            rest = (*memo[1], *tail)
+            f0 = asarray(fn(tt, *xs, *rest))
+            out = zeros((n, n))  # out[j, i] = df_i / dx_j: the transpose, C order
+            for cols, rows, cc in groups:
+                moved = list(xs)
+                for j in cols:
+                    x = xs[j]
+                    moved[j] = x + root * max(fabs(x), scale)
+                    steps[j] = moved[j] - x  # the step as represented
+                df = asarray(fn(tt, *moved, *rest)) - f0
+                out[cc, rows] = df[rows] / steps[cc]
+            return out
+
+        return f, watch, jac
+
+
+def _signal_rows(fns) -> tuple[list[Callable], list[tuple[int, int | None]]]:
+    """The references evaluated once per time: a reference with a ``source`` whose
+    ``row(t)`` gives several signals at once (and its ``index`` in it) shares that call
+    with the others of its source; any other is called alone.  Returns the calls, and for
+    each reference (call, index in its row or None)."""
+    calls: list[Callable] = []
+    where: dict[int, int] = {}
+    picks: list[tuple[int, int | None]] = []
+    for r in fns:
+        source = getattr(r, "source", None)
+        if callable(getattr(source, "row", None)) and isinstance(getattr(r, "index", None), int):
+            if id(source) not in where:
+                where[id(source)] = len(calls)
+                calls.append(source.row)
+            picks.append((where[id(source)], r.index))
+        else:
+            picks.append((len(calls), None))
+            calls.append(r)
+    return calls, picks
+
+
+def _column_groups(exprs, states) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...]:
+    """The states grouped greedily so that no two of a group appear in one expression,
+    with the nonzeros each group owns (see :class:`_Fused`)."""
+    index = {s: j for j, s in enumerate(states)}
+    rows_of: list[list[int]] = [[] for _ in states]
+    for i, e in enumerate(exprs):
+        for s in e.free_symbols:
+            if s in index:
+                rows_of[index[s]].append(i)
+    groups: list[tuple[list[int], set[int]]] = []
+    for j in range(len(states)):
+        for cols, taken in groups:
+            if taken.isdisjoint(rows_of[j]):
+                cols.append(j)
+                taken.update(rows_of[j])
+                break
+        else:
+            groups.append(([j], set(rows_of[j])))
+    out = []
+    for cols, _taken in groups:
+        rows = [i for j in cols for i in sorted(rows_of[j])]
+        owner = [j for j in cols for _i in rows_of[j]]
+        out.append((np.array(cols), np.array(rows, dtype=int), np.array(owner, dtype=int)))
+    return tuple(out)
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,7 @@ Examples
 
 from __future__ import annotations
 
+import bisect
 import math
 import re
 from collections.abc import Sequence
@@ -101,6 +102,12 @@ class _Reference:
     costs about 0.2 ms a call, the spline a few microseconds.  Through 1 ms samples of the
     quintic segments the spline's error is below 1e-9 rad, far inside the encoders'
     resolution.  Vector calls (sampling the run) use the exact trajectory.
+
+    :meth:`row` gives q and qdot of every joint at a scalar time as one list of floats:
+    the simulator evaluates it once per time the solver asks for, for all the controllers
+    (through :class:`_Column`).  Inside the task it evaluates the spline's piece by hand,
+    with the operations of scipy's ``PPoly`` in the same order (the same floating-point
+    result without its argument checks): ``c3 + c2 s + c1 s^2 + c0 s^3``, ``s = t - x_i``.
     """
 
     def __init__(self, trajectory, step: float = 1e-3) -> None:
@@ -113,11 +120,36 @@ class _Reference:
         # one spline over q and qdot side by side: each column is its own cubic, one call
         self._n = joints.q.shape[1]
         self._spline = CubicSpline(ts, np.hstack([joints.q, joints.qdot]), axis=0)
+        # the pieces' coefficients, piece first: (pieces, 4, columns), and the knots
+        self._coefficients = np.ascontiguousarray(np.moveaxis(self._spline.c, 1, 0))
+        self._knots = self._spline.x.tolist()
+        self._last = len(self._knots) - 2
+        self._row_key = None
+        self._row: list[float] = []
         self._end = trajectory.duration
         self._key = None
         self._value = None
         self._times = None  # the last vector of times asked for, and its answer
         self._values = None
+
+    def row(self, t: float) -> list[float]:
+        """q then qdot of every joint at the scalar time ``t``, as floats."""
+        if t != self._row_key:
+            if 0.0 <= t <= self._end:
+                i = min(max(bisect.bisect_right(self._knots, t) - 1, 0), self._last)
+                c = self._coefficients[i]
+                s = t - self._knots[i]
+                s2 = s * s
+                v = c[3] + c[2] * s
+                v += c[1] * s2
+                v += c[0] * (s2 * s)
+                self._row = v.tolist()
+            else:
+                j = self.trajectory.joints(t)
+                self._row = [*np.asarray(j.q, dtype=float), *np.asarray(j.qdot, dtype=float)]
+                self._row = [float(x) for x in self._row]
+            self._row_key = t
+        return self._row
 
     def __call__(self, t):
         if np.ndim(t) == 0:
@@ -137,6 +169,21 @@ class _Reference:
             j = self.trajectory.joints(t)
             self._times, self._values = np.array(t, copy=True), (j.q, j.qdot)
         return self._values
+
+
+class _Column:
+    """One joint's reference (``which`` 0: q, 1: qdot) as a function of time.
+
+    ``source`` and ``index`` let the simulator evaluate every joint's reference in one
+    call per time (``source.row(t)[index]``) instead of one call per controller.
+    """
+
+    def __init__(self, source: _Reference, which: int, joint: int) -> None:
+        self.source, self.which, self.joint = source, which, joint
+        self.index = which * source._n + joint
+
+    def __call__(self, t):
+        return self.source(t)[self.which][..., self.joint]
 
 
 class ScaraSystem:
@@ -252,8 +299,8 @@ class ScaraSystem:
         out = {}
         for k in (1, 2, 3, 4):
             g = self.gains[k]
-            ref = lambda t, k=k: self._reference(t)[0][..., k - 1]  # noqa: E731
-            dref = lambda t, k=k: self._reference(t)[1][..., k - 1]  # noqa: E731
+            ref = _Column(self._reference, 0, k - 1)
+            dref = _Column(self._reference, 1, k - 1)
             if self.preset.controller == "PI":
                 out[f"U{k}"] = PI(f"q{k}", ref, g.kp, g.ki, limit=self.preset.supply)
             else:
