@@ -126,6 +126,7 @@ class _Reference:
         self._last = len(self._knots) - 2
         self._row_key = None
         self._row: list[float] = []
+        self._pieces: dict[int, list[tuple[float, ...]]] = {}  # (c0, c1, c2, c3) per column
         self._end = trajectory.duration
         self._key = None
         self._value = None
@@ -137,13 +138,13 @@ class _Reference:
         if t != self._row_key:
             if 0.0 <= t <= self._end:
                 i = min(max(bisect.bisect_right(self._knots, t) - 1, 0), self._last)
-                c = self._coefficients[i]
+                piece = self._pieces.get(i)
+                if piece is None:  # plain floats: a few columns are cheaper than numpy
+                    piece = self._pieces[i] = list(zip(*self._coefficients[i].tolist()))
                 s = t - self._knots[i]
                 s2 = s * s
-                v = c[3] + c[2] * s
-                v += c[1] * s2
-                v += c[0] * (s2 * s)
-                self._row = v.tolist()
+                s3 = s2 * s
+                self._row = [c3 + c2 * s + c1 * s2 + c0 * s3 for c0, c1, c2, c3 in piece]
             else:
                 j = self.trajectory.joints(t)
                 self._row = [*np.asarray(j.q, dtype=float), *np.asarray(j.qdot, dtype=float)]
