@@ -1005,11 +1005,11 @@ class _Fused:
                 vals = [u(tt) if a is None else a.applied_to(u(tt)) for u, a in open_fns]
                 got = [r(tt) for r in rows]
                 vals.extend([got[a] if b is None else got[a][b] for a, b in picks])
-                memo[0], memo[1] = tt, vals
-            return fn(tt, *xs, *memo[1], *tail)
+                memo[0], memo[1] = tt, (*vals, *tail)  # every argument after the states
+            return fn(tt, *xs, *memo[1])
 
         n = sum(len(cols) for cols, _r, _c in self.groups)
-        groups = [(cols.tolist(), rows, cc) for cols, rows, cc in self.groups]
+        groups = [(cols.tolist(), nz, cc) for cols, nz, cc in self.groups]
         root = math.sqrt(np.finfo(float).eps)
         steps = np.empty(n)
         zeros, asarray, fabs = np.zeros, np.asarray, math.fabs
@@ -1021,17 +1021,17 @@ class _Fused:
             if tt != memo[0]:
                 f(tt, X)
                 calls[0] -= 1
-            rest = (*memo[1], *tail)
+            rest = memo[1]
             f0 = asarray(fn(tt, *xs, *rest))
             out = zeros((n, n))  # out[j, i] = df_i / dx_j: the transpose, C order
-            for cols, rows, cc in groups:
+            for cols, nz, cc in groups:
                 moved = list(xs)
                 for j in cols:
                     x = xs[j]
                     moved[j] = x + root * max(fabs(x), scale)
                     steps[j] = moved[j] - x  # the step as represented
                 df = asarray(fn(tt, *moved, *rest)) - f0
-                out[cc, rows] = df[rows] / steps[cc]
+                out[cc, nz] = df[nz] / steps[cc]
             return out
 
         return f, watch, jac

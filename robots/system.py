@@ -126,7 +126,7 @@ class _Reference:
         self._last = len(self._knots) - 2
         self._row_key = None
         self._row: list[float] = []
-        self._pieces: dict[int, list[tuple[float, ...]]] = {}  # (c0, c1, c2, c3) per column
+        self._pieces: dict[int, list[list[float]]] = {}  # [c0, c1, c2, c3] per column
         self._end = trajectory.duration
         self._key = None
         self._value = None
@@ -140,7 +140,7 @@ class _Reference:
                 i = min(max(bisect.bisect_right(self._knots, t) - 1, 0), self._last)
                 piece = self._pieces.get(i)
                 if piece is None:  # plain floats: a few columns are cheaper than numpy
-                    piece = self._pieces[i] = list(zip(*self._coefficients[i].tolist()))
+                    piece = self._pieces[i] = self._coefficients[i].T.tolist()
                 s = t - self._knots[i]
                 s2 = s * s
                 s3 = s2 * s
