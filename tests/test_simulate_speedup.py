@@ -67,3 +67,40 @@ def test_scara_task_matches_the_stored_trajectory(scara, golden, tag):
         ref = golden[f"{tag}/states/x_jl{k}"]
         np.testing.assert_allclose(run.states[f"x_jl{k}"][::STEP], ref, rtol=RTOL, atol=0.0)
         np.testing.assert_allclose(run.true[f"q{k}"][::STEP], ref, rtol=RTOL, atol=0.0)
+
+
+def test_the_grouped_jacobian_matches_central_differences(scara, monkeypatch):
+    """The Jacobian given to LSODA (one evaluation per group of states) against central
+    differences of the right-hand side, one state at a time, where LSODA asked for it."""
+    from bondgraph.simulate import _Fused
+
+    original = _Fused.rhs
+    seen = []
+
+    def recording(self, *args):
+        f, watch, jac = original(self, *args)
+
+        def recorded(tt, X):
+            seen.append((tt, np.array(X)))
+            return jac(tt, X)
+
+        seen.append((f, jac))
+        return f, watch, recorded
+
+    monkeypatch.setattr(_Fused, "rhs", recording)
+    scara.run(seed=1, t_end=2.0)
+    (f, jac), asked = seen[0], seen[1:]
+    assert len(asked) > 3  # LSODA took its stiff steps and asked for Jacobians
+    tt, x = asked[len(asked) // 2]
+    got = jac(tt, x).T  # jac gives df_i/dx_j transposed (odeint's col_deriv)
+    n = len(x)
+    expected = np.zeros((n, n))
+    for j in range(n):
+        h = 1e-6 * max(abs(x[j]), 1e-3)
+        up, down = x.copy(), x.copy()
+        up[j] += h
+        down[j] -= h
+        expected[:, j] = (np.asarray(f(tt, up)) - np.asarray(f(tt, down))) / (2 * h)
+    assert n == 16 and np.count_nonzero(expected) > 2 * n  # coupled, not a diagonal
+    scale = np.max(np.abs(expected), axis=0) + 1e-300
+    assert np.max(np.abs(got - expected) / scale) < 1e-4
