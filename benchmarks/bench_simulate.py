@@ -294,6 +294,26 @@ def report(repeats: int, runs: int) -> str:
         f"on the 12001 samples from the exact trajectory, noise) {sim['t_sampling']:.3f} s; "
         "the rest is odeint, the Python call per evaluation and the run's set-up.",
         "",
+        "What changed (CPU time of the task, min of 5-9 runs, measured while writing it at "
+        "load 3-6): LSODA "
+        "takes stiff (BDF) steps on the SCARA, and its own difference Jacobian spent one "
+        "evaluation per state, 16 of them, about half of every evaluation of the run; it is "
+        "now given a Jacobian (`Dfun`) by forward differences with the states grouped "
+        "(Curtis, Powell and Reid), one evaluation per group in one Python call: 77 -> 66 "
+        "ms. The four controllers' references are one call per time for all the joints "
+        "(`robots.system._Reference.row`, the spline's piece evaluated on plain floats, the "
+        "same bits as scipy's `PPoly`), where they were a call each through scipy's "
+        "spline returning numpy scalars, which also made the compiled right-hand side "
+        "compute in numpy scalars: 66 -> 36 ms. Tried and left: the spline's piece "
+        "evaluated by hand alone (no Python call saved) gained nothing measurable; a "
+        "symbolic Jacobian of the fused right-hand side takes 1.3 s of sympy (25,000 "
+        "operations, 51 nonzeros) once per process: it could save at most the Jacobians' "
+        "~8 ms a run, so it would pay only after some 160 runs in one process and add "
+        "1.3 s to the main job. Not tried: one C call for the right-hand "
+        "side and the references (odeint calls a Python function per evaluation whatever "
+        "it does; what is left per evaluation is the compiled right-hand side's own "
+        "arithmetic, about 4 us, and the call, about 4 us).",
+        "",
         f"### One campaign run (`ScaraWorker('paper')`, {camp['runs']} default specs: "
         "healthy, current-sensor and resistance faults)",
         "",
