@@ -84,9 +84,11 @@ RESTART_EVALUATIONS = 100
 ENGINES = {
     "compiled": (
         "the default: PI/PIV controllers compiled with the plant into one right-hand side, "
-        "each reference evaluated once per time the solver asks for, and LSODA stepped in "
-        "Fortran (scipy's odeint) between the sample times; any failure is re-run with "
-        "scipy's step loop, so that the error message is the reference engine's"
+        "each reference evaluated once per time the solver asks for (one call for the "
+        "references that share a source), and LSODA stepped in Fortran (scipy's odeint) "
+        "between the sample times, its stiff steps given a Jacobian by grouped differences "
+        "(one call); any failure is re-run with scipy's step loop, so that the error "
+        "message is the reference engine's"
     ),
     "reference": (
         "the plant compiled alone, every controller called in Python at every evaluation, "

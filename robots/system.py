@@ -146,9 +146,8 @@ class _Reference:
                 s3 = s2 * s
                 self._row = [c3 + c2 * s + c1 * s2 + c0 * s3 for c0, c1, c2, c3 in piece]
             else:
-                j = self.trajectory.joints(t)
-                self._row = [*np.asarray(j.q, dtype=float), *np.asarray(j.qdot, dtype=float)]
-                self._row = [float(x) for x in self._row]
+                j = self.trajectory.joints(t)  # outside the task: the exact trajectory
+                self._row = [float(x) for x in (*np.ravel(j.q), *np.ravel(j.qdot))]
             self._row_key = t
         return self._row
 
