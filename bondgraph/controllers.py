@@ -42,7 +42,10 @@ class ControlLaw:
     :meth:`Controller.law`), for its gains (``values``: one number each) and for its
     references (``signals``: a function of time each, evaluated once per time the solver
     asks for).  Expressions of the same structure share one compiled function: the
-    numbers are arguments, not constants.
+    numbers are arguments, not constants.  References that are entries of one vector
+    signal (a callable with a ``source`` whose ``row(t)`` gives every entry as a list of
+    floats at a scalar time, and its ``index`` in that list) cost one call per time for
+    all of them.
 
     Attributes
     ----------
