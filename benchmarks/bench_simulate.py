@@ -7,7 +7,7 @@ interleaved repeat by repeat, so that their ratio compares like with like on a m
 whose load varies; the load average is printed with the figures.  Measured:
 
 - the SCARA's 12-s drilling task (``paper`` preset, 4 PI joints, 12 sensors at 1 kHz):
-  ``engine="compiled"`` (the default), the same engine as it was before session 5 (no
+  ``engine="compiled"`` (the default), the same engine as it was before the grouped Jacobian (no
   Jacobian given to LSODA, one Python call per controller's reference, through scipy's
   spline) and ``engine="reference"``, min and median of the repeats (wall and CPU), and
   where the compiled run's time goes (the controllers' references, the compiled
@@ -16,7 +16,7 @@ whose load varies; the load average is printed with the figures.  Measured:
   evaluate, diagnose, with the diagnosis also timed on its reference path, and the
   projection of a 10^4-run campaign on 2 cores.
 
-With ``--write-docs`` the section ``## Simulator speed (session 5)`` of
+With ``--write-docs`` the section ``## Simulator speed: grouped Jacobian and shared references`` of
 ``docs/benchmarks.md`` is replaced (the earlier section, ``## Simulator and campaign
 runs``, stays as it was measured).
 """
@@ -43,7 +43,7 @@ import bondgraph.simulate  # noqa: E402, F401  (the module, shadowed by the func
 from bondgraph.diagnosis import Diagnoser  # noqa: E402
 from robots.campaign import ScaraWorker, default_specs, scara_system  # noqa: E402
 
-SECTION = "## Simulator speed (session 5)"
+SECTION = "## Simulator speed: grouped Jacobian and shared references"
 DOC = ROOT / "docs" / "benchmarks.md"
 TARGET_SECONDS = 0.060  # the 12-s task at >= 200x real time
 CAMPAIGN_RUNS, CAMPAIGN_SECONDS, CORES = 10_000, 600.0, 2
@@ -72,7 +72,7 @@ def _task(system, engine: str):
 
 
 def _as_before(system):
-    """The compiled engine as it was before session 5: LSODA's own difference Jacobian
+    """The compiled engine as it was before the grouped Jacobian: LSODA's own difference Jacobian
     (no ``Dfun``), and every controller's reference a Python call of its own through
     scipy's ``CubicSpline`` (numpy scalars in the right-hand side)."""
     original_rhs = simulate_module._Fused.rhs
@@ -268,7 +268,7 @@ def report(repeats: int, runs: int) -> str:
         "| --- | ---: | ---: | ---: | ---: |",
         f"| `reference` (Python step loop, Python controllers) | {r_min:.3f} | {r_med:.3f} "
         f"| {r_cpu:.3f} | {dur / r_cpu:.0f}x |",
-        f"| `compiled` before session 5 (LSODA's own difference Jacobian, one call per "
+        f"| `compiled` before the grouped Jacobian (LSODA's own difference Jacobian, one call per "
         f"reference) | {b_min:.3f} | {b_med:.3f} | {b_cpu:.3f} | {dur / b_cpu:.0f}x |",
         f"| `compiled` (the default) | {c_min:.3f} | {c_med:.3f} | {c_cpu:.3f} "
         f"| {dur / c_cpu:.0f}x |",
