@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import math
 import os
+from importlib import metadata
 from pathlib import Path
 
 import numpy as np
@@ -27,10 +28,19 @@ from robots.describe import EXAMPLE_TABLE, DescriptionError, read_drive_table
 from robots.dh import Link
 from robots.rigid_body import RigidBody
 
+# the UR5's URDF is a data file of the example-robot-data wheel (no Python module in 6.x)
 if os.environ.get("CI") == "true":
-    import example_robot_data  # noqa: F401  (CI installs the [robots] extra: run, never skip)
+    # CI installs the [robots] extra through the test extra: run, never skip
+    import pinocchio  # noqa: F401
+
+    metadata.distribution("example-robot-data")
 else:
     pytest.importorskip("pinocchio")
+    try:
+        metadata.distribution("example-robot-data")
+    except metadata.PackageNotFoundError:
+        pytest.skip("needs the example-robot-data wheel: pip install -e '.[robots]'",
+                    allow_module_level=True)
 
 ROOT = Path(__file__).resolve().parent.parent
 
