@@ -13,8 +13,8 @@ the default.  Exit status 0 when no alarm, 1 with alarms, 2 on a bad description
 
 Examples
 --------
->>> main(["ur5", "--fault", "K2*0.7", "--json"])          # doctest: +SKIP
-{"robot": "ur5", "arrs": 18, ... "joints": [2], ...}
+>>> build_parser().parse_args(["ur5", "--fault", "K2*0.7@0.9", "--json"]).fault
+['K2*0.7@0.9']
 """
 
 from __future__ import annotations
@@ -59,8 +59,10 @@ def run_job(urdf: str, motors: str | None, faults: Sequence[str] = (), seed: int
 
     Examples
     --------
-    >>> run_job("ur5", None)["alarms"]                       # doctest: +SKIP
-    []
+    >>> run_job("arm.urdf", None)
+    Traceback (most recent call last):
+    ...
+    bondgraph.errors.ModelError: --motors FILE is needed for a URDF other than 'ur5'
     """
     from robots.six_axis import FAULT_TIME, UR5_DRIVES, SixAxisArm, parse_fault
 

@@ -15,10 +15,8 @@ encoders quantised.
 
 Examples
 --------
->>> arm = SixAxisArm()                                      # doctest: +SKIP
->>> run = arm.run(seed=0)                                   # doctest: +SKIP
->>> arm.diagnose(run).alarms                                # doctest: +SKIP
-[]
+>>> ur5_urdf().endswith("ur5_robot.urdf")     # simulate and diagnose: docs/robots.md
+True
 >>> len(UR5_DRIVES["motors"]), UR5_DRIVES["joints"]["default"]["gear"]
 (2, 100.0)
 """
@@ -334,8 +332,8 @@ class SixAxisArm:
 
         Examples
         --------
-        >>> arm = SixAxisArm()                       # doctest: +SKIP
-        >>> 0.0 <= arm.draw_params(1)["m_payload"] <= 1.0   # doctest: +SKIP
+        >>> arm = SixAxisArm()
+        >>> 0.0 <= arm.draw_params(1)["m_payload"] <= 1.0
         True
         """
         rng = np.random.default_rng(seed)
