@@ -25,6 +25,7 @@ from collections.abc import Mapping
 
 import numpy as np
 import sympy as sp
+from sympy.core.cache import cacheit
 
 from bondgraph.errors import DerivationError
 from bondgraph.graph import Graph
@@ -213,6 +214,23 @@ def power_deviation(x: sp.Expr, p: sp.Expr, odd: bool, spread: sp.Expr) -> sp.Ex
     return Max((A + spread) ** p - A**p, A**p - Max(A - spread, 0) ** p)
 
 
+@cacheit
+def _vertex_dummy(name: str, positive: bool) -> sp.Dummy:
+    """One dummy per name and sign for a vertex's parameter, the same at each call.
+
+    Fresh dummies would make every ``|e|`` at a vertex a new expression: with this one
+    the memo of :func:`~bondgraph.symbols.positive_abs` and sympy's cache recognise the
+    terms that recur across the ARRs and derivations of a model.
+    """
+    return sp.Dummy(name, positive=True) if positive else sp.Dummy(name)
+
+
+@cacheit
+def _xreplace(e: sp.Expr, rule: tuple[tuple[sp.Expr, sp.Expr], ...]) -> sp.Expr:
+    """``e.xreplace(dict(rule))``, memoised (a vertex substituted into its ``|e|``)."""
+    return e.xreplace(dict(rule))
+
+
 class SensorBox:
     """Bounds over the parameter box and the sensor intervals ``[y_m - zeta, y_m + zeta]``.
 
@@ -265,17 +283,14 @@ class SensorBox:
                     for p, k in zip(ps, idx, strict=True)
                 )
                 if signs not in by_signs:
-                    dums = [
-                        sp.Dummy(p.name, positive=True) if pos else sp.Dummy(p.name)
-                        for p, pos in zip(ps, signs, strict=True)
-                    ]
+                    dums = [_vertex_dummy(p.name, pos) for p, pos in zip(ps, signs, strict=True)]
                     absolute = positive_abs(
                         e.xreplace(dict(zip(ps, dums, strict=True))), self.positive
                     )
                     by_signs[signs] = absolute, dums
                 absolute, dums = by_signs[signs]
                 back = {d: ends[j][k] for j, (d, k) in enumerate(zip(dums, idx, strict=True))}
-                cands.append(absolute.xreplace(back))
+                cands.append(_xreplace(absolute, tuple(back.items())))
             if not signal_atoms(e):  # the worst vertex by its number
                 nums = {k: sp.Float(v) for k, v in self.values.items()}
                 try:

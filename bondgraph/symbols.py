@@ -22,6 +22,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import sympy as sp
+from sympy.core.cache import cacheit
 
 from bondgraph.elements import Sensor, t
 from bondgraph.graph import Graph
@@ -73,7 +74,27 @@ def signal_atoms(expr: sp.Expr) -> dict[tuple[str, int], sp.Expr]:
 
 
 def positive_abs(expr: sp.Expr, positive: Mapping[sp.Symbol, sp.Symbol]) -> sp.Expr:
-    """|expr| simplified: the mapped parameters are positive and signals are real."""
+    """|expr| simplified: the mapped parameters are positive and signals are real.
+
+    The result depends only on ``expr`` and on which of its symbols are mapped (the
+    dummies of ``positive`` are all positive), so it is memoised on those: the same terms
+    recur across the ARRs of one model and across derivations.  The memo is one of
+    sympy's caches (:func:`sympy.core.cache.clear_cache` empties it).
+
+    Examples
+    --------
+    >>> from bondgraph.elements import signal
+    >>> R = sp.Symbol("R")
+    >>> positive_abs(-R * signal("i"), {R: sp.Dummy("R", positive=True)})
+    R*Abs(i(t))
+    """
+    mapped = tuple(sorted((s for s in expr.free_symbols if s in positive), key=str))
+    return _positive_abs(expr, mapped)
+
+
+@cacheit
+def _positive_abs(expr: sp.Expr, mapped: tuple[sp.Symbol, ...]) -> sp.Expr:
+    positive = {s: sp.Dummy(s.name, positive=True) for s in mapped}
     real = {
         atom: sp.Dummy(f"s{k}", real=True) for k, atom in enumerate(signal_atoms(expr).values())
     }
@@ -130,19 +151,26 @@ def real_gradient(r: sp.Expr, atoms) -> dict[sp.Expr, sp.Expr]:
     >>> real_gradient(i * w + sp.sign(w), [i, w]) == {i: w, w: i}
     True
     """
+    atoms = tuple(atoms)
+    return dict(zip(atoms, _real_gradient(r, atoms), strict=True))
+
+
+@cacheit
+def _real_gradient(r: sp.Expr, atoms: tuple[sp.Expr, ...]) -> tuple[sp.Expr, ...]:
+    """:func:`real_gradient` memoised per residual and atoms (one of sympy's caches)."""
     real = {a: sp.Dummy(f"y{k}", real=True) for k, a in enumerate(signal_atoms(r).values())}
     ders = {a: d for a, d in real.items() if isinstance(a, sp.Derivative)}
     plain = {a: d for a, d in real.items() if not isinstance(a, sp.Derivative)}
     e = r.xreplace(ders).xreplace(plain)
     back = {d: a for a, d in real.items()}
-    out = {}
+    out = []
     for atom in atoms:
         if atom not in real:
-            out[atom] = sp.S.Zero
+            out.append(sp.S.Zero)
             continue
         g = sp.diff(e, real[atom]).replace(sp.DiracDelta, lambda *args: sp.S.Zero)
-        out[atom] = g.xreplace(back)
-    return out
+        out.append(g.xreplace(back))
+    return tuple(out)
 
 
 @dataclass(frozen=True)
