@@ -247,6 +247,15 @@ class SensorBox:
         self.zetas = zetas
         self.namer = namer
         self.values = values
+        # each bound per expression, once: deviation and widest call each other and
+        # magnitude on the same factors (what they add to values is the same each time)
+        self._memo: dict[tuple[str, sp.Expr], sp.Expr | None] = {}
+
+    def _once(self, kind: str, e: sp.Expr, bound) -> sp.Expr | None:
+        key = (kind, e)
+        if key not in self._memo:
+            self._memo[key] = bound(e)
+        return self._memo[key]
 
     def uncertain(self, e: sp.Expr) -> list[sp.Symbol]:
         return sorted(
@@ -265,6 +274,9 @@ class SensorBox:
 
     def sup(self, e: sp.Expr) -> sp.Expr | None:
         """``max over the box of |e(theta, y_m)|``, a closed form in the signals."""
+        return self._once("sup", e, self._sup)
+
+    def _sup(self, e: sp.Expr) -> sp.Expr | None:
         ps = self.uncertain(e)
         if not ps:
             return positive_abs(e, self.positive)
@@ -306,6 +318,11 @@ class SensorBox:
 
     def magnitude(self, e: sp.Expr, split: bool = False) -> sp.Expr | None:
         """A bound on ``|e(theta, y_m)|`` over the box, by sums and products of bounds."""
+        if split:
+            return self._magnitude(e, True)
+        return self._once("magnitude", e, self._magnitude)
+
+    def _magnitude(self, e: sp.Expr, split: bool = False) -> sp.Expr | None:
         if not self.uncertain(e):
             return positive_abs(e, self.positive)
         if not signal_atoms(e) and not split:
@@ -326,6 +343,9 @@ class SensorBox:
 
     def widest(self, e: sp.Expr) -> sp.Expr | None:
         """A bound on ``|e(theta, y)|`` over the box and the sensor intervals."""
+        return self._once("widest", e, self._widest)
+
+    def _widest(self, e: sp.Expr) -> sp.Expr | None:
         if isinstance(e, sp.sin | sp.cos | sp.sign | sp.tanh):
             return sp.S.One
         m, d = self.magnitude(e), self.deviation(e)
@@ -337,6 +357,9 @@ class SensorBox:
 
     def deviation(self, e: sp.Expr) -> sp.Expr | None:
         """A bound on ``|e(theta, y) - e(theta, y_m)|`` over the sensor intervals."""
+        return self._once("deviation", e, self._deviation)
+
+    def _deviation(self, e: sp.Expr) -> sp.Expr | None:
         if not any(a in self.zetas for a in signal_atoms(e).values()):
             return sp.S.Zero
         if e in self.zetas:

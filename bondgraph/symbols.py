@@ -120,6 +120,11 @@ def frozen_abs(e: sp.Expr) -> sp.Expr:
     >>> e == k * sp.Abs(x - 1), e.xreplace({k: 2.0, x: sp.Symbol("y")})
     (True, 2.0*Abs(y - 1))
     """
+    return _frozen_abs(e)
+
+
+@cacheit
+def _frozen_abs(e: sp.Expr) -> sp.Expr:
     if not e.has(sp.Abs):
         return e
     if isinstance(e, sp.Abs) and not isinstance(e, Abs):
