@@ -1,7 +1,9 @@
 """ARR derivation with thresholds: the SCARA's 12 ARRs and n independent DC-motor joints.
 
 Times ``derive_arrs`` with a cold sympy cache (cleared before each repetition: a first
-derivation in a process) and a warm one (the cache kept: a repeated derivation), as the
+derivation in a process; the memos of the thresholds, :func:`bondgraph.symbols.positive_abs`
+and the others, are sympy caches and are cleared with it) and a warm one (the caches kept:
+a repeated derivation), as the
 min and median of the repetitions, in CPU seconds of this process (``time.process_time``,
 less sensitive to other work on a shared machine than wall time; wall time beside it).
 Growth is reported as ratios measured in the same run: ``t(n) / (n t(1))`` and
@@ -101,8 +103,9 @@ def main(argv=None) -> str:
         "Measured by `python benchmarks/bench_derivation.py --write-docs`: CPU seconds of "
         f"the process (min / median of {args.repeat}; min wall time beside it, which on a "
         "shared machine includes waiting for a core). Cold: sympy's cache cleared before "
-        "each derivation; warm: kept. Every derivation is checked (12 SCARA ARRs; 2n ARRs "
-        "for n joints)."
+        "each derivation (with it the memos of the thresholds: `|e|` of each term, the "
+        "gradients, the vertex substitutions); warm: kept. Every derivation is checked "
+        "(12 SCARA ARRs; 2n ARRs for n joints)."
     )
     lines += ["", "| model | cache | CPU s (min / median) | wall s (min) |", "|---|---|---:|---:|"]
     for preset in ("paper", "catalog"):
