@@ -25,6 +25,7 @@ from collections.abc import Mapping
 
 import numpy as np
 import sympy as sp
+from sympy.core.cache import cacheit
 
 from bondgraph.errors import DerivationError
 from bondgraph.graph import Graph
@@ -213,6 +214,23 @@ def power_deviation(x: sp.Expr, p: sp.Expr, odd: bool, spread: sp.Expr) -> sp.Ex
     return Max((A + spread) ** p - A**p, A**p - Max(A - spread, 0) ** p)
 
 
+@cacheit
+def _vertex_dummy(name: str, positive: bool) -> sp.Dummy:
+    """One dummy per name and sign for a vertex's parameter, the same at each call.
+
+    Fresh dummies would make every ``|e|`` at a vertex a new expression: with this one
+    the memo of :func:`~bondgraph.symbols.positive_abs` and sympy's cache recognise the
+    terms that recur across the ARRs and derivations of a model.
+    """
+    return sp.Dummy(name, positive=True) if positive else sp.Dummy(name)
+
+
+@cacheit
+def _xreplace(e: sp.Expr, rule: tuple[tuple[sp.Expr, sp.Expr], ...]) -> sp.Expr:
+    """``e.xreplace(dict(rule))``, memoised (a vertex substituted into its ``|e|``)."""
+    return e.xreplace(dict(rule))
+
+
 class SensorBox:
     """Bounds over the parameter box and the sensor intervals ``[y_m - zeta, y_m + zeta]``.
 
@@ -229,6 +247,15 @@ class SensorBox:
         self.zetas = zetas
         self.namer = namer
         self.values = values
+        # each bound per expression, once: deviation and widest call each other and
+        # magnitude on the same factors (what they add to values is the same each time)
+        self._memo: dict[tuple[str, sp.Expr], sp.Expr | None] = {}
+
+    def _once(self, kind: str, e: sp.Expr, bound) -> sp.Expr | None:
+        key = (kind, e)
+        if key not in self._memo:
+            self._memo[key] = bound(e)
+        return self._memo[key]
 
     def uncertain(self, e: sp.Expr) -> list[sp.Symbol]:
         return sorted(
@@ -247,6 +274,9 @@ class SensorBox:
 
     def sup(self, e: sp.Expr) -> sp.Expr | None:
         """``max over the box of |e(theta, y_m)|``, a closed form in the signals."""
+        return self._once("sup", e, self._sup)
+
+    def _sup(self, e: sp.Expr) -> sp.Expr | None:
         ps = self.uncertain(e)
         if not ps:
             return positive_abs(e, self.positive)
@@ -265,17 +295,14 @@ class SensorBox:
                     for p, k in zip(ps, idx, strict=True)
                 )
                 if signs not in by_signs:
-                    dums = [
-                        sp.Dummy(p.name, positive=True) if pos else sp.Dummy(p.name)
-                        for p, pos in zip(ps, signs, strict=True)
-                    ]
+                    dums = [_vertex_dummy(p.name, pos) for p, pos in zip(ps, signs, strict=True)]
                     absolute = positive_abs(
                         e.xreplace(dict(zip(ps, dums, strict=True))), self.positive
                     )
                     by_signs[signs] = absolute, dums
                 absolute, dums = by_signs[signs]
                 back = {d: ends[j][k] for j, (d, k) in enumerate(zip(dums, idx, strict=True))}
-                cands.append(absolute.xreplace(back))
+                cands.append(_xreplace(absolute, tuple(back.items())))
             if not signal_atoms(e):  # the worst vertex by its number
                 nums = {k: sp.Float(v) for k, v in self.values.items()}
                 try:
@@ -291,6 +318,11 @@ class SensorBox:
 
     def magnitude(self, e: sp.Expr, split: bool = False) -> sp.Expr | None:
         """A bound on ``|e(theta, y_m)|`` over the box, by sums and products of bounds."""
+        if split:
+            return self._magnitude(e, True)
+        return self._once("magnitude", e, self._magnitude)
+
+    def _magnitude(self, e: sp.Expr, split: bool = False) -> sp.Expr | None:
         if not self.uncertain(e):
             return positive_abs(e, self.positive)
         if not signal_atoms(e) and not split:
@@ -311,6 +343,9 @@ class SensorBox:
 
     def widest(self, e: sp.Expr) -> sp.Expr | None:
         """A bound on ``|e(theta, y)|`` over the box and the sensor intervals."""
+        return self._once("widest", e, self._widest)
+
+    def _widest(self, e: sp.Expr) -> sp.Expr | None:
         if isinstance(e, sp.sin | sp.cos | sp.sign | sp.tanh):
             return sp.S.One
         m, d = self.magnitude(e), self.deviation(e)
@@ -322,6 +357,9 @@ class SensorBox:
 
     def deviation(self, e: sp.Expr) -> sp.Expr | None:
         """A bound on ``|e(theta, y) - e(theta, y_m)|`` over the sensor intervals."""
+        return self._once("deviation", e, self._deviation)
+
+    def _deviation(self, e: sp.Expr) -> sp.Expr | None:
         if not any(a in self.zetas for a in signal_atoms(e).values()):
             return sp.S.Zero
         if e in self.zetas:
