@@ -518,11 +518,17 @@ class _Rows:
         self.graph = graph
         self.names = tuple(n for n, _, _ in rows)
         self._rows = [
-            type("Row", (), {"residual": r, "support": sup})() for _, r, sup in rows
+            type("Row", (), {"residual": r, "support": sup, "signals": _signals(r)})()
+            for _, r, sup in rows
         ]
 
     def __iter__(self):
         return iter(self._rows)
+
+
+def _signals(residual: sp.Expr | None) -> tuple[str, ...]:
+    """The measured signals and inputs a raw residual reads (as :attr:`ARR.signals`)."""
+    return () if residual is None else tuple(sorted({n for n, _ in signal_atoms(residual)}))
 
 
 def _signature(bg: Graph, rows) -> FaultSignatureMatrix:
