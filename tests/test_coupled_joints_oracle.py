@@ -16,7 +16,7 @@ import os
 
 import pytest
 
-from bondgraph.bank import find_msos
+from bondgraph.bank import find_msos, structural_model
 from bondgraph.examples.planar_arm import planar_arm
 from bondgraph.isolability import isolability, structural_isolability
 from bondgraph.placement import Candidate, place_sensors
@@ -89,6 +89,11 @@ def fdt_isolable(model) -> dict[tuple[str, str], bool]:
 
 
 @pytest.fixture(scope="module")
+def structure():
+    return structural_model(planar_arm())
+
+
+@pytest.fixture(scope="module")
 def bank():
     """The whole bank (every MSO set: the limit is raised past the 294 the arm has)."""
     return planar_arm().arr_bank(limit=400)
@@ -99,22 +104,20 @@ def oracles() -> dict[bool, dict[tuple[str, str], bool]]:
     return {b: fdt_isolable(fdt_model(b)) for b in (False, True)}
 
 
-def test_mso_count(bank):
+def test_mso_count(structure):
     """As the bond graph writes it, FDT finds as many MSO sets as our structure; the
     physical writing has more (its separate acceleration and position variables admit
     more minimal sets, e.g. an acceleration eliminated between the arm's two equations)."""
-    ours = find_msos(dict(enumerate(bank.structure.variables)))
-    assert len(bank) == len(ours)
+    ours = find_msos(dict(enumerate(structure.variables)))
     assert len(fdt_model(True).MSO()) == len(ours)
     assert len(fdt_model(False).MSO()) > len(ours)
-    assert not bank.cut  # every set enumerated, none from the cut-at-the-coupling path
 
 
 @pytest.mark.parametrize("as_bond_graph", [False, True], ids=["physical", "as_bond_graph"])
-def test_structural_isolability_equals_fdt(bank, oracles, as_bond_graph):
+def test_structural_isolability_equals_fdt(structure, oracles, as_bond_graph):
     oracle = oracles[as_bond_graph]
     faults = sorted({a for a, _ in oracle})
-    structural = structural_isolability(bank.structure, faults=faults)
+    structural = structural_isolability(structure, faults=faults)
     assert {p: structural.isolable_from(*p) for p in oracle} == oracle
     assert sum(oracle.values()) > 0
 
@@ -126,6 +129,7 @@ def test_bank_isolability_at_least_fdt_but_integral_msos(bank, oracles):
     faults = sorted({a for a, _ in oracle})
     ours = isolability(bank, faults=faults)
     sm = bank.structure
+    assert not bank.cut and len(bank) == len(find_msos(dict(enumerate(sm.variables))))
 
     def faults_of(entry) -> set[str]:
         return set().union(*(sm.faults[k] for k in entry.equations))
@@ -144,6 +148,10 @@ def test_bank_isolability_at_least_fdt_but_integral_msos(bank, oracles):
     # the pairs as measured: the velocity of joint 2 from its encoder is needed wherever
     # the motor parameters are told from q2, and every such MSO integrates the arm
     assert missed == {("Jm1", "q2"), ("fm1", "q2"), ("Jm2", "q2"), ("fm2", "q2"), ("N2", "q2")}
+    # the default bank, cut at the arm (more than 100 sets), isolates as much
+    cut = planar_arm().arr_bank()
+    assert cut.cut == ("arm",)
+    assert isolability(cut, faults=faults).to_json()["matrix"] == ours.to_json()["matrix"]
 
 
 def test_placement_against_fdt():
