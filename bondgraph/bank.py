@@ -515,12 +515,12 @@ class BankEntry:
 class _Row:
     """A raw residual with what the signature reads of an ARR (residual, support, signals)."""
 
-    residual: sp.Expr
+    residual: sp.Expr | None
     support: tuple[str, ...]
 
     @property
     def signals(self) -> tuple[str, ...]:
-        return tuple(sorted({n for n, _ in signal_atoms(self.residual)}))
+        return _signals(self.residual)
 
 
 class _Rows:
@@ -533,6 +533,11 @@ class _Rows:
 
     def __iter__(self):
         return iter(self._rows)
+
+
+def _signals(residual: sp.Expr | None) -> tuple[str, ...]:
+    """The measured signals and inputs a raw residual reads (as :attr:`ARR.signals`)."""
+    return () if residual is None else tuple(sorted({n for n, _ in signal_atoms(residual)}))
 
 
 def _signature(bg: Graph, rows) -> FaultSignatureMatrix:
