@@ -41,7 +41,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import sympy as sp
@@ -304,24 +304,18 @@ def _derived_samples(
     ``est`` None: method ``"exact"``, the inputs from the data and its ``exact``
     derivatives.
     """
-    values: dict[sp.Symbol, float] = {}
-    for a in arrs:
-        values.update(a.values)
-    nums = {k: sp.Float(v) for k, v in values.items() if not isinstance(v, Uncertain)}
     bounds = {s.name: s.bound for s in arrs.graph.of_type(_sensor_type()) if s.bound}
     out: dict[str, np.ndarray] = {}
     n = t.shape[0]
     for d in derived:
-        inputs = [sp.sympify(e).xreplace(nums) for e in d.inputs]
-        exprs = {f"in{k}": e for k, e in enumerate(inputs)}
-        plain, sigs = _sampled_symbols(exprs, {str(s) for s in values})
+        inputs, es_in = _derived_inputs(arrs, d)
+        sigs = es_in.signals
         for sname in sigs:
             if sname not in signals:
                 raise DataError(
                     f"{arrs.model}: signal {sname!r} (read by {d.owner or d.names[0]}) is "
                     "missing from the data"
                 )
-        es_in = ExpressionSet(f"{arrs.model}_derived", plain, sigs, {})
         raw = {s: signals[s] for s in sigs}
         if est is None:
             feed = {}
@@ -337,25 +331,54 @@ def _derived_samples(
             feed = compile_raw(es_in, est).filtered(check_time(t), raw)
         else:
             feed = filtered_signals(es_in, t, raw, est)
-        res = es_in.compile()(feed)
-        vals = np.column_stack([np.broadcast_to(np.asarray(res[k], float), (n,)) for k in exprs])
-        # the inputs' error bounds: sum over their signals |coefficient| gain (bound + eps)
-        zetas = np.zeros_like(vals)
-        for k, e in enumerate(inputs):
-            for (sig, order), atom in signal_atoms(e).items():
-                c = real_diff(e, atom)
-                if signal_atoms(c):
-                    raise DataError(
-                        f"{arrs.model}: input {e} of derived signal {d.names[0]!r} is not "
-                        f"linear in {sig!r}"
-                    )
-                gain = gains.get(order, 1.0 if order == 0 else 0.0)
-                err = bounds.get(sig, 0.0) + np.asarray(samp.get(sig, 0.0), dtype=float)
-                zetas[:, k] += abs(float(c)) * gain * err
-        value, dev = d.function(vals, zetas)
-        for j, name in enumerate(d.names):
-            out[name] = np.ascontiguousarray(value[:, j], dtype=float)
-            out[d.deviations[j]] = np.ascontiguousarray(dev[:, j], dtype=float)
+        out.update(_derived_apply(arrs, d, inputs, es_in.compile()(feed), n, gains, samp, bounds))
+    return out
+
+
+def _derived_inputs(arrs: ARRSet, d: DerivedSignal) -> tuple[list[sp.Expr], ExpressionSet]:
+    """The inputs of ``d`` with the nominal parameters in, and their set ``in<k>``."""
+    values: dict[sp.Symbol, float] = {}
+    for a in arrs:
+        values.update(a.values)
+    nums = {k: sp.Float(v) for k, v in values.items() if not isinstance(v, Uncertain)}
+    inputs = [sp.sympify(e).xreplace(nums) for e in d.inputs]
+    exprs = {f"in{k}": e for k, e in enumerate(inputs)}
+    plain, sigs = _sampled_symbols(exprs, {str(s) for s in values})
+    return inputs, ExpressionSet(f"{arrs.model}_derived", plain, sigs, {})
+
+
+def _derived_apply(
+    arrs: ARRSet,
+    d: DerivedSignal,
+    inputs: Sequence[sp.Expr],
+    res: Mapping[str, Any],
+    n: int,
+    gains: Mapping[int, float],
+    samp: Mapping[str, np.ndarray | float],
+    bounds: Mapping[str, float],
+) -> dict[str, np.ndarray]:
+    """``d``'s samples and deviations from its inputs' values ``res`` (``in<k>``, n samples)."""
+    vals = np.column_stack(
+        [np.broadcast_to(np.asarray(res[f"in{k}"], float), (n,)) for k in range(len(inputs))]
+    )
+    # the inputs' error bounds: sum over their signals |coefficient| gain (bound + eps)
+    zetas = np.zeros_like(vals)
+    for k, e in enumerate(inputs):
+        for (sig, order), atom in signal_atoms(e).items():
+            c = real_diff(e, atom)
+            if signal_atoms(c):
+                raise DataError(
+                    f"{arrs.model}: input {e} of derived signal {d.names[0]!r} is not "
+                    f"linear in {sig!r}"
+                )
+            gain = gains.get(order, 1.0 if order == 0 else 0.0)
+            err = bounds.get(sig, 0.0) + np.asarray(samp.get(sig, 0.0), dtype=float)
+            zetas[:, k] += abs(float(c)) * gain * err
+    value, dev = d.function(vals, zetas)
+    out: dict[str, np.ndarray] = {}
+    for j, name in enumerate(d.names):
+        out[name] = np.ascontiguousarray(value[:, j], dtype=float)
+        out[d.deviations[j]] = np.ascontiguousarray(dev[:, j], dtype=float)
     return out
 
 
@@ -930,6 +953,8 @@ class FilterPlan:
     phis: Mapping[str, sp.Expr]
     sampled: tuple[str, ...]
     eps: Mapping[str, str]
+    derived: tuple[DerivedSignal, ...] = ()
+    gains: Mapping[int, float] = dataclasses.field(default_factory=dict)
 
     def phi_samples(self, signals: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         """The raw samples of the new signals ``phis`` from the data's signals."""
@@ -943,6 +968,7 @@ def filter_plan(
     tau: float | None = None,
     params: Mapping[str, float] | None = None,
     commute: bool = True,
+    derived: bool = False,
 ) -> FilterPlan:
     """The compiled set, filter and sampling inputs of method ``"filter"`` at sample time dt.
 
@@ -950,7 +976,10 @@ def filter_plan(
     set compiled (with ``commute``, the derivative-free nonlinear terms as signals
     ``phis``), ``exprset`` compiled with the filter's noise gains and a sampling input
     ``eps[signal]`` for every signal in ``sampled`` (those :func:`sampling_bounds` may
-    bound: without a sensor bound; the record decides which get a nonzero one).
+    bound: without a sensor bound; the record decides which get a nonzero one).  With
+    ``derived``, a set reading derived signals (:class:`DerivedSignal`) compiles with them
+    and their ``<name>_dev`` as unfiltered inputs (``plan.derived``, the caller computes
+    them); without, such a set raises :class:`DataError`.
 
     Examples
     --------
@@ -966,10 +995,13 @@ def filter_plan(
     if commute:
         arrs, phis = _lti_form(arrs)
     bounded = {s.name for s in arrs.graph.of_type(_sensor_type()) if s.bound}
-    read = sorted({n for a in arrs for n in a.signals} - bounded)
+    ds = tuple(derived_signals(arrs)) if derived else ()
+    dnames = {n: dv for d in ds for n, dv in zip(d.names, d.deviations, strict=True)}
+    read = sorted({n for a in arrs for n in a.signals} - bounded - set(dnames))
     sampled = tuple(n for n in read if _needs_sampling(n, phis, arrs))
-    es = compile_arrs(arrs, gains, params, None, sampling=list(sampled))
-    return FilterPlan(arrs, es, est, phis, sampled, sampling_inputs(arrs, sampled))
+    es = compile_arrs(arrs, gains, params, None, sampling=list(sampled),
+                      derived=dnames if ds else None)
+    return FilterPlan(arrs, es, est, phis, sampled, sampling_inputs(arrs, sampled), ds, gains)
 
 
 def _raw_inputs(

@@ -60,6 +60,9 @@ from bondgraph.evaluation import (
     ALARM_RTOL,
     SAMPLING_SAFETY,
     Evaluation,
+    _derived_apply,
+    _derived_inputs,
+    _sensor_type,
     compile_arrs,
     filter_plan,
 )
@@ -170,16 +173,24 @@ class Monitor:
             self._es, self._phis, self._samp, self._eps = es, {}, [], {}
             self._est = None
             self._plan = None
+            self._derived: tuple = ()
         else:
-            plan = filter_plan(arrs, self.dt, tau=tau, params=self.params, commute=commute)
+            plan = filter_plan(
+                arrs, self.dt, tau=tau, params=self.params, commute=commute, derived=True
+            )
             self._plan = plan
             self._es, self._est, self._phis = plan.exprset, plan.estimator, plan.phis
             self._samp, self._eps = list(plan.sampled), plan.eps
             self.tau = plan.estimator.tau
+            self._derived = plan.derived
         es = self._es
         eps_names = set(self._eps.values())
+        # the derived signals and their bounds: computed here, fed unfiltered (as batch)
+        self._dnames = [n for d in self._derived for n in (*d.names, *d.deviations)]
+        eps_names |= set(self._dnames)
         # the signals every block must carry: the raw ones, and those the new signals read
         needed = {n for n in es.signals if n not in eps_names and n not in self._phis}
+        self._build_derived(needed)
         for expr in self._phis.values():
             needed |= {str(f.func) for f in expr.atoms(sp.Function) if f.args == (time_symbol,)}
         #: the signals every block must carry
@@ -191,9 +202,10 @@ class Monitor:
         self._exprs = list(es.expressions)
         self._vector = es.compile()
         subs = {k: sp.Float(v) for k, v in es.params.items()}
+        self._dsyms = [es.signals[n][0] for n in self._dnames]
         self._scalar = compile_scalar(
             [es.expressions[n].xreplace(subs) for n in self._exprs],
-            [*self._syms, *self._eps_syms],
+            [*self._syms, *self._eps_syms, *self._dsyms],
         )
         self._phi_scalar = {
             name: phi_function(expr) for name, expr in self._phis.items()
@@ -216,8 +228,25 @@ class Monitor:
         self._iout = [
             (idx[f"r_{a}"], idx[f"lo_{a}"], idx[f"hi_{a}"], idx[f"a_{a}"]) for a in self.names
         ]
-        if self._est is not None:
-            self._fast = generate_sample(self, subs)
+        # a set with derived signals takes the general path sample by sample (no _fast)
+        general = self._est is None or bool(self._derived)
+        self._fast = None if general else generate_sample(self, subs)
+
+    def _build_derived(self, needed: set[str]) -> None:
+        """The derived signals' inputs (their sets, filtered channels); adds their signals."""
+        self._dsets = []
+        orders: dict[str, int] = {}
+        for d in self._derived:
+            inputs, es_in = _derived_inputs(self._plan.arrs, d)
+            self._dsets.append((d, inputs, es_in.signals, es_in.compile()))
+            for name, syms in es_in.signals.items():
+                orders[name] = max(orders.get(name, 0), len(syms) - 1)
+        needed |= set(orders)
+        #: the signals the derived signals' inputs read, filtered on their own channels
+        self._dchannels = sorted(orders)
+        self._dbounds = {
+            s.name: s.bound for s in self.arrs.graph.of_type(_sensor_type()) if s.bound
+        }
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
@@ -238,6 +267,7 @@ class Monitor:
         # per sampled signal: the samples two and one before, max |2nd difference|, max |y|
         self._eps_state = [0.0] * (4 * len(self._samp))
         self._pending: tuple | None = None
+        self._dstate: np.ndarray | None = None  # the derived inputs' filter states
         self._pers = [deque(maxlen=self.persistence.n) for _ in self.names] \
             if self.persistence else []
         self._pers_count = [0] * len(self.names)
@@ -353,16 +383,20 @@ class Monitor:
         self._record(t, vals)
         if self.method == "exact":
             return self._finish(t, self._exact_block(t, vals), [])
+        # the derived signals' inputs: their filters run over the whole block at once
+        dout = self._dfilter(vals, n) if self._derived else None
         rows: list[tuple] = []
         start = 0
         # the first samples one by one (the start, the held sample 1), short blocks too
         while start < n and (self.samples < 3 or n - start < _VECTOR_MIN):
             one = {k: float(v[start]) for k, v in vals.items()}
-            rows.extend(self._sample(float(t[start]), one))
+            dcol = None if dout is None else dout[:, :, start : start + 1]
+            rows.extend(self._sample(float(t[start]), one, dcol))
             start += 1
         if start < n:
             sub = {k: v[start:] for k, v in vals.items()}
-            return self._finish(t[start:], self._vector_block(t[start:], sub), rows)
+            dsub = None if dout is None else dout[:, :, start:]
+            return self._finish(t[start:], self._vector_block(t[start:], sub, dsub), rows)
         return self._emit(rows)
 
     def step(self, t: float, values: Mapping[str, float]) -> MonitorBlock:
@@ -375,7 +409,7 @@ class Monitor:
         >>> mon.step(0.0, {"U": 24.0, "i": 0.0, "omega": 0.0}).alarms
         {'ARR1': array([False]), 'ARR2': array([False])}
         """
-        if self.method == "exact" or self.samples < 3 or self._pending is not None:
+        if self._fast is None or self.samples < 3 or self._pending is not None:
             return self._update({**values, "t": t})
         if not abs(t - self._t_last - self.dt) <= UNIFORM_RTOL * self.dt:
             return self._update({**values, "t": t})  # the checks and their messages
@@ -425,36 +459,39 @@ class Monitor:
         """
         rows: list[tuple] = []
         if self._pending is not None:
-            rows.append(self._row(self._pending[0], self._pending[1], [0.0] * len(self._samp)))
+            rows.append(self._row(*self._pending[:2], [0.0] * len(self._samp), self._pending[2]))
             self._pending = None
         return self._emit(rows)
 
     # ------------------------------------------------------------------ scalar path
-    def _sample(self, t: float, vals: dict[str, float]) -> list[tuple]:
-        """One sample through the generated scalar recurrences: the rows it releases."""
+    def _sample(self, t: float, vals: dict[str, float], dcol=None) -> list[tuple]:
+        """One sample through the generated scalar recurrences: the rows it releases.
+
+        ``dcol``: the derived signals' filtered inputs at this sample (see _dfilter).
+        """
         for name, f in self._phi_scalar.items():
             vals[name] = f(vals)
         raw = [vals[c] for c in self._channels]
         k = self.samples
-        if k >= 2 and self._pending is None:
+        if k >= 2 and self._pending is None and self._fast is not None:
             self.samples = k + 1
             self._t_last = t
             row = self._fast(self._state, self._eps_state, self._static, t, *raw)
             return [self._persisted(row) if self.persistence else row]
-        feed = self._start(raw) if k == 0 else self._step(self._state, raw)
+        feed = self._start(raw, dcol) if k == 0 else self._step(self._state, raw)
         self.samples = k + 1
         self._t_last = t
         eps = self._eps_update(vals, k) if self._samp else []
         if self._samp and k == 1:
-            self._pending = (t, feed)  # its sampling bound is known at sample 2
+            self._pending = (t, feed, dcol)  # its sampling bound is known at sample 2
             return []
         if self._pending is not None:
-            held = self._row(self._pending[0], self._pending[1], eps)
+            held = self._row(*self._pending[:2], eps, self._pending[2])
             self._pending = None
-            return [held, self._row(t, feed, eps)]
-        return [self._row(t, feed, eps)]
+            return [held, self._row(t, feed, eps, dcol)]
+        return [self._row(t, feed, eps, dcol)]
 
-    def _start(self, raw: list[float]) -> list[float]:
+    def _start(self, raw: list[float], dcol=None) -> list[float]:
         """Steady state on the first sample, the static residuals of the start-up term;
         returns the first sample's filter outputs (the sample itself, zero derivatives)."""
         m = self._order
@@ -469,6 +506,10 @@ class Monitor:
         first = {s.name: v for s, v in zip(self._syms, feed, strict=False)}
         for s in self._eps_syms:
             first[s.name] = 0.0
+        if self._derived:
+            dv = self._derived_values(dcol, {})
+            for name, s in zip(self._dnames, self._dsyms, strict=True):
+                first[s.name] = float(dv[name][0])
         static = self._vector(first)
         self._static = [
             abs(float(static[f"r_{a}"])) + float(static[f"a_{a}"]) for a in self.names
@@ -494,9 +535,13 @@ class Monitor:
             out.append(eps if eps > FLOOR * st[b + 3] else 0.0)
         return out
 
-    def _row(self, t: float, feed: list[float], eps: list[float]) -> tuple:
+    def _row(self, t: float, feed: list[float], eps: list[float], dcol=None) -> tuple:
         """(t, r..., lo..., hi..., a..., alarm..., raw alarm...) of one sample."""
-        v = self._scalar(*feed[:-1], *eps)
+        dv: list[float] = []
+        if self._derived:
+            got = self._derived_values(dcol, dict(zip(self._samp, eps, strict=True)))
+            dv = [float(got[name][0]) for name in self._dnames]
+        v = self._scalar(*feed[:-1], *eps, *dv)
         phi = 1.0 - feed[-1]
         r_, lo_, hi_, a_, al_, raw_ = [], [], [], [], [], []
         for j, (ir, ilo, ihi, ia) in enumerate(self._iout):
@@ -532,25 +577,20 @@ class Monitor:
         return self._pers_count[j] >= p.k
 
     # ------------------------------------------------------------------ vector path
-    def _vector_block(self, t: np.ndarray, vals: dict[str, np.ndarray]) -> dict[str, Any]:
-        """A block of samples (the filters started, sample 2 passed) in numpy."""
-        n = t.shape[0]
-        if self._phis:
-            plain = {k: v for k, v in vals.items() if k not in self._phis}
-            vals = {**vals, **self._plan.phi_samples(plain)}
+    def _svf(self, s0: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """The filters' states (m, channels, n) after each of ``y``'s samples (rows).
+
+        Every channel at once (one row each): the batch filter's arithmetic element by
+        element, one lfilter per lag over all rows; ``s0`` (channels, m + 1: the states
+        and the last input) is updated in place.
+        """
         m = self._order
         Ad, b0, b1 = self._coef
         p = Ad[0, 0]
-        feed: dict[str, np.ndarray] = {}
-        # every channel at once (one row each, the unit step last): the batch filter's
-        # arithmetic element by element, one lfilter per lag over all rows
-        nc = len(self._channels) + 1
-        s0 = np.array(self._state).reshape(nc, m + 1)
+        nc, n = y.shape
         y_ext = np.empty((nc, n + 1))
         y_ext[:, 0] = s0[:, m]
-        for c, name in enumerate(self._channels):
-            y_ext[c, 1:] = vals[name]
-        y_ext[-1, 1:] = 1.0
+        y_ext[:, 1:] = y
         x = np.empty((m, nc, n + 1))
         x[:, :, 0] = s0[:, :m].T
         for j in range(m):
@@ -560,17 +600,77 @@ class Monitor:
             x[j, :, 1:] = lfilter([1.0], [1.0, -p], f, axis=1, zi=p * x[j, :, :1])[0]
         s0[:, :m] = x[:, :, -1].T
         s0[:, m] = y_ext[:, -1]
+        return x[:, :, 1:]
+
+    def _output(self, xs: np.ndarray, c: int, k: int) -> np.ndarray:
+        """Derivative k of channel c from the filters' states ``xs``."""
+        w = self._weights[k]
+        acc = np.zeros(xs.shape[2])
+        for j in range(self._order):
+            if w[j] != 0.0:
+                acc += w[j] * xs[j, c]
+        return acc * (1.0 / self._est.tau**k) if k else acc
+
+    def _dfilter(self, vals: dict[str, np.ndarray], n: int) -> np.ndarray:
+        """The derived signals' input channels filtered: (channels, filter order, n).
+
+        Their own filters, started in steady state on the first sample (as batch
+        evaluation filters the inputs of a derived signal on their own).
+        """
+        m = self._order
+        ys = np.array([vals[c] for c in self._dchannels], dtype=float).reshape(-1, n)
+        out = np.zeros((ys.shape[0], m, n))
+        i0 = 0
+        if self._dstate is None:
+            self._dstate = np.repeat(ys[:, :1], m + 1, axis=1)
+            out[:, 0, 0] = ys[:, 0]  # the first sample: itself, zero derivatives
+            i0 = 1
+        if n > i0:
+            xs = self._svf(self._dstate, ys[:, i0:])
+            for c in range(ys.shape[0]):
+                for k in range(m):
+                    out[c, k, i0:] = self._output(xs, c, k)
+        return out
+
+    def _derived_values(self, dout: np.ndarray, eps: Mapping[str, Any]) -> dict[str, Any]:
+        """The derived signals and their ``_dev`` from their filtered inputs ``dout`` and
+        the sampling bounds ``eps`` by signal: batch's ``_derived_samples`` arithmetic."""
+        n = dout.shape[2]
+        out: dict[str, np.ndarray] = {}
+        for d, inputs, sigs, f in self._dsets:
+            feed = {}
+            for name, syms in sigs.items():
+                c = self._dchannels.index(name)
+                for k, sym in enumerate(syms):
+                    feed[sym.name] = dout[c, k]
+            plan = self._plan
+            out.update(_derived_apply(plan.arrs, d, inputs, f(feed), n, plan.gains, eps,
+                                      self._dbounds))
+        return out
+
+    def _vector_block(
+        self, t: np.ndarray, vals: dict[str, np.ndarray], dout: np.ndarray | None = None
+    ) -> dict[str, Any]:
+        """A block of samples (the filters started, sample 2 passed) in numpy."""
+        n = t.shape[0]
+        if self._phis:
+            plain = {k: v for k, v in vals.items() if k not in self._phis}
+            vals = {**vals, **self._plan.phi_samples(plain)}
+        m = self._order
+        feed: dict[str, np.ndarray] = {}
+        # every channel at once, the unit step last
+        nc = len(self._channels) + 1
+        s0 = np.array(self._state).reshape(nc, m + 1)
+        y = np.empty((nc, n))
+        for c, name in enumerate(self._channels):
+            y[c] = vals[name]
+        y[-1] = 1.0
+        xs = self._svf(s0, y)
         self._state[:] = s0.ravel().tolist()
-        xs = x[:, :, 1:]
         phi = 1.0 - xs[m - 1, -1]
         for c, name in enumerate(self._channels):
             for k, sym in enumerate(self._es.signals[name]):
-                w = self._weights[k]
-                acc = np.zeros(n)
-                for j in range(m):
-                    if w[j] != 0.0:
-                        acc += w[j] * xs[j, c]
-                feed[sym.name] = acc * (1.0 / self._est.tau**k) if k else acc
+                feed[sym.name] = self._output(xs, c, k)
         k0 = self.samples
         ne = len(self._samp)
         if ne:
@@ -590,6 +690,11 @@ class Monitor:
                 feed[sym.name] = eps[i]
             st = np.column_stack([y_ext[:, -2], y_ext[:, -1], mx[:, -1], ay[:, -1]])
             self._eps_state[:] = st.ravel().tolist()
+        if self._derived:
+            epsd = {name: eps[i] for i, name in enumerate(self._samp)} if ne else {}
+            got = self._derived_values(dout, epsd)
+            for name, sym in zip(self._dnames, self._dsyms, strict=True):
+                feed[sym.name] = got[name]
         self.samples = k0 + n
         self._t_last = float(t[-1])
         out = self._vector(feed)
