@@ -474,9 +474,10 @@ def compile_arrs(
         owners = ", ".join(sorted({repr(d.owner) for d in pending}))
         raise DataError(
             f"{arrs.model}: the ARRs read derived signals ({names}) that {owners} computes "
-            "numerically from the filtered samples: evaluate() and raw_inputs() compute them, "
-            "but the online monitor and code generated from the ARR set alone (C, Octave) "
-            "cannot; use the symbolic rigid body there (robots.from_dh(..., "
+            "numerically from the filtered samples: evaluate(), raw_inputs() and the online "
+            "monitor (method 'filter') compute them, but code generated from the ARR set "
+            "alone (C, Octave) and the monitor's method 'exact' cannot; use the symbolic "
+            "rigid body there (robots.from_dh(..., "
             "dynamics='symbolic'), or feed the signals from raw_inputs()"
         )
     gains = dict(zeta_gains or {})

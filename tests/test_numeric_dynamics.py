@@ -229,10 +229,11 @@ def test_a_numeric_field_needs_a_rigid_body_of_its_size():
         NumericIField("arm", ("a", "b", "c"), dynamics=planar_body())
 
 
-def test_code_from_the_set_alone_and_the_monitor_refuse_a_numeric_field(planar_pair):
-    """C, Octave and the online monitor compile the ARR set alone: they cannot compute the
-    rigid body, and say so (naming the signals and the field) instead of filtering a
-    placeholder as if it were measured."""
+def test_code_from_the_set_alone_and_the_exact_monitor_refuse_a_numeric_field(planar_pair):
+    """C, Octave and the online monitor's method 'exact' compile the ARR set alone: they
+    cannot compute the rigid body, and say so (naming the signals and the field) instead
+    of filtering a placeholder as if it were measured (the monitor's method 'filter'
+    computes it: tests/test_monitor_numeric.py)."""
     from bondgraph.errors import DataError
     from bondgraph.evaluation import compile_arrs
     from bondgraph.monitor import Monitor
@@ -241,5 +242,5 @@ def test_code_from_the_set_alone_and_the_monitor_refuse_a_numeric_field(planar_p
     with pytest.raises(DataError, match=r"tau_arm_q1, tau_arm_q2\) that 'arm' computes"):
         compile_arrs(num)
     with pytest.raises(DataError, match="symbolic rigid body"):
-        Monitor(num, dt=1e-3)
+        Monitor(num, dt=1e-3, method="exact")
     compile_arrs(planar_pair[0])  # the symbolic set compiles as before
