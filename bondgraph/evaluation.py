@@ -331,7 +331,8 @@ def _derived_samples(
             feed = compile_raw(es_in, est).filtered(check_time(t), raw)
         else:
             feed = filtered_signals(es_in, t, raw, est)
-        out.update(_derived_apply(arrs, d, inputs, es_in.compile()(feed), n, gains, samp, bounds))
+        coefs = _derived_coefficients(arrs, d, inputs)
+        out.update(_derived_apply(d, coefs, es_in.compile()(feed), n, gains, samp, bounds))
     return out
 
 
@@ -347,22 +348,11 @@ def _derived_inputs(arrs: ARRSet, d: DerivedSignal) -> tuple[list[sp.Expr], Expr
     return inputs, ExpressionSet(f"{arrs.model}_derived", plain, sigs, {})
 
 
-def _derived_apply(
-    arrs: ARRSet,
-    d: DerivedSignal,
-    inputs: Sequence[sp.Expr],
-    res: Mapping[str, Any],
-    n: int,
-    gains: Mapping[int, float],
-    samp: Mapping[str, np.ndarray | float],
-    bounds: Mapping[str, float],
-) -> dict[str, np.ndarray]:
-    """``d``'s samples and deviations from its inputs' values ``res`` (``in<k>``, n samples)."""
-    vals = np.column_stack(
-        [np.broadcast_to(np.asarray(res[f"in{k}"], float), (n,)) for k in range(len(inputs))]
-    )
-    # the inputs' error bounds: sum over their signals |coefficient| gain (bound + eps)
-    zetas = np.zeros_like(vals)
+def _derived_coefficients(
+    arrs: ARRSet, d: DerivedSignal, inputs: Sequence[sp.Expr]
+) -> list[tuple[int, str, int, float]]:
+    """``(input k, signal, derivative order, |d input / d signal|)`` of ``d``'s inputs."""
+    out = []
     for k, e in enumerate(inputs):
         for (sig, order), atom in signal_atoms(e).items():
             c = real_diff(e, atom)
@@ -371,9 +361,29 @@ def _derived_apply(
                     f"{arrs.model}: input {e} of derived signal {d.names[0]!r} is not "
                     f"linear in {sig!r}"
                 )
-            gain = gains.get(order, 1.0 if order == 0 else 0.0)
-            err = bounds.get(sig, 0.0) + np.asarray(samp.get(sig, 0.0), dtype=float)
-            zetas[:, k] += abs(float(c)) * gain * err
+            out.append((k, sig, order, abs(float(c))))
+    return out
+
+
+def _derived_apply(
+    d: DerivedSignal,
+    coefficients: Sequence[tuple[int, str, int, float]],
+    res: Mapping[str, Any],
+    n: int,
+    gains: Mapping[int, float],
+    samp: Mapping[str, np.ndarray | float],
+    bounds: Mapping[str, float],
+) -> dict[str, np.ndarray]:
+    """``d``'s samples and deviations from its inputs' values ``res`` (``in<k>``, n samples)."""
+    vals = np.column_stack(
+        [np.broadcast_to(np.asarray(res[f"in{k}"], float), (n,)) for k in range(len(d.inputs))]
+    )
+    # the inputs' error bounds: sum over their signals |coefficient| gain (bound + eps)
+    zetas = np.zeros_like(vals)
+    for k, sig, order, c in coefficients:
+        gain = gains.get(order, 1.0 if order == 0 else 0.0)
+        err = bounds.get(sig, 0.0) + np.asarray(samp.get(sig, 0.0), dtype=float)
+        zetas[:, k] += c * gain * err
     value, dev = d.function(vals, zetas)
     out: dict[str, np.ndarray] = {}
     for j, name in enumerate(d.names):

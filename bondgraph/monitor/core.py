@@ -61,6 +61,7 @@ from bondgraph.evaluation import (
     SAMPLING_SAFETY,
     Evaluation,
     _derived_apply,
+    _derived_coefficients,
     _derived_inputs,
     _sensor_type,
     compile_arrs,
@@ -238,7 +239,8 @@ class Monitor:
         orders: dict[str, int] = {}
         for d in self._derived:
             inputs, es_in = _derived_inputs(self._plan.arrs, d)
-            self._dsets.append((d, inputs, es_in.signals, es_in.compile()))
+            coefs = _derived_coefficients(self._plan.arrs, d, inputs)
+            self._dsets.append((d, coefs, es_in.signals, es_in.compile()))
             for name, syms in es_in.signals.items():
                 orders[name] = max(orders.get(name, 0), len(syms) - 1)
         needed |= set(orders)
@@ -637,14 +639,13 @@ class Monitor:
         the sampling bounds ``eps`` by signal: batch's ``_derived_samples`` arithmetic."""
         n = dout.shape[2]
         out: dict[str, np.ndarray] = {}
-        for d, inputs, sigs, f in self._dsets:
+        for d, coefs, sigs, f in self._dsets:
             feed = {}
             for name, syms in sigs.items():
                 c = self._dchannels.index(name)
                 for k, sym in enumerate(syms):
                     feed[sym.name] = dout[c, k]
-            plan = self._plan
-            out.update(_derived_apply(plan.arrs, d, inputs, f(feed), n, plan.gains, eps,
+            out.update(_derived_apply(d, coefs, f(feed), n, self._plan.gains, eps,
                                       self._dbounds))
         return out
 
