@@ -26,6 +26,12 @@ handles them so:
   record; the monitor uses the maximum so far.  The two differ only where the bound is
   below 1.5e-14 of the signal's magnitude (a rounding-level term of the thresholds).
 
+ARR sets with derived signals (:class:`~bondgraph.evaluation.DerivedSignal`, a numeric
+rigid body) run too: per block the monitor filters the signals their inputs read on
+channels of their own, calls the derived signal's function and feeds its values and
+``<name>_dev`` to the compiled set unfiltered, as batch does; such sets take the general
+path for single samples (no generated one-sample function).
+
 Methods ``"savgol"`` and ``"diff"`` read samples after each one (a centred window, central
 differences): the monitor refuses them.  Method ``"exact"`` takes the derivatives with
 each block (``update(block, derivatives=...)``).
