@@ -41,7 +41,7 @@ from bondgraph.elements import t as time_symbol
 from bondgraph.errors import DataError, UnknownNameError
 from bondgraph.symbols import real_gradient, signal_atoms
 
-__all__ = ["DetectabilityMap", "detectability_map"]
+__all__ = ["DetectabilityMap", "DetectionOverlay", "detectability_map", "overlay_detections"]
 
 
 @dataclass
@@ -213,3 +213,138 @@ def detectability_map(
             best = np.minimum(best, m)
         minimum[f] = best
     return DetectabilityMap(t_arr, tuple(faults), units, per_arr, minimum)
+
+
+def _after(t: np.ndarray, curve: np.ndarray, onset: np.ndarray) -> np.ndarray:
+    """``min(curve[t >= onset])`` for each onset (inf past the last sample)."""
+    tail = np.append(np.minimum.accumulate(curve[::-1])[::-1], np.inf)
+    return tail[np.searchsorted(t, onset, side="left")]
+
+
+@dataclass
+class DetectionOverlay:
+    """Measured detections against a detectability map's prediction.
+
+    A fault of magnitude m starting at ``onset`` and persisting to the end of the run is
+    predicted visible when m exceeds the map somewhere after its onset, i.e. when it lies
+    above the curve ``m*(onset) = min over t >= onset of m(t)``.
+
+    Attributes
+    ----------
+    onset, magnitude : ndarray
+        The runs' fault onsets and magnitudes (in the curve's unit).
+    detected : ndarray of bool
+        Measured: the run alarmed.
+    predicted : ndarray of bool
+        The map's prediction: ``magnitude > m*(onset)``.
+    bound : ndarray
+        ``m*(onset)`` for each run.
+    ax : matplotlib Axes or None
+        Where it was drawn.
+
+    Examples
+    --------
+    >>> o = overlay_detections([0.0, 1.0, 2.0], [np.inf, 1.0, np.inf], [0.5, 1.5],
+    ...                        [2.0, 2.0], [True, False], plot=False)
+    >>> o.predicted.tolist(), o.counts()["above, detected"], o.counts()["below, missed"]
+    ([True, False], 1, 1)
+    """
+
+    onset: np.ndarray
+    magnitude: np.ndarray
+    detected: np.ndarray
+    predicted: np.ndarray
+    bound: np.ndarray
+    ax: Any = None
+
+    def counts(self) -> dict[str, int]:
+        """Runs by prediction (above/below the curve) and outcome (detected/missed)."""
+        p, d = self.predicted, self.detected
+        return {
+            "above, detected": int((p & d).sum()),
+            "above, missed": int((p & ~d).sum()),
+            "below, detected": int((~p & d).sum()),
+            "below, missed": int((~p & ~d).sum()),
+        }
+
+
+def overlay_detections(
+    t: Sequence[float],
+    curve: Sequence[float],
+    onset: Sequence[float],
+    magnitude: Sequence[float],
+    detected: Sequence[bool],
+    *,
+    ax: Any = None,
+    plot: bool = True,
+    label: str = "smallest detectable fault",
+) -> DetectionOverlay:
+    """Lay measured detections (onset, magnitude, detected) over a detectability curve.
+
+    Parameters
+    ----------
+    t, curve : sequence of float
+        A map's time and smallest detectable magnitude (``DetectabilityMap.minimum[f]``,
+        scaled to the runs' unit; inf where nothing is visible), t increasing.
+    onset, magnitude, detected : sequence
+        One entry per run: its fault's onset time, magnitude (its absolute value is
+        compared) and whether it was detected.
+    ax : matplotlib Axes, optional
+        Where to draw (a new pyplot figure when None and ``plot``).
+    plot : bool
+        Draw ``curve`` (thin), ``m*`` (the smallest fault visible after each onset,
+        thick), and each run as a point, filled if detected, open if missed.
+    label : str
+        The curve's legend label.
+
+    Returns
+    -------
+    DetectionOverlay
+        The prediction and the counts (its ``ax`` the axes when drawn).
+
+    Raises
+    ------
+    DataError
+        Mismatched lengths, or a time axis that does not increase.
+
+    Examples
+    --------
+    >>> o = overlay_detections([0.0, 1.0], [0.5, 0.5], [0.0], [1.0], [False], plot=False)
+    >>> o.counts()["above, missed"]
+    1
+    """
+    t_arr, m_arr = np.asarray(t, dtype=float), np.asarray(curve, dtype=float)
+    on, mag = np.asarray(onset, dtype=float), np.abs(np.asarray(magnitude, dtype=float))
+    det = np.asarray(detected, dtype=bool)
+    if t_arr.shape != m_arr.shape or t_arr.ndim != 1:
+        raise DataError(f"overlay_detections: t {t_arr.shape} and curve {m_arr.shape} differ")
+    if not on.shape == mag.shape == det.shape:
+        raise DataError(
+            f"overlay_detections: onset {on.shape}, magnitude {mag.shape} and detected "
+            f"{det.shape} differ"
+        )
+    if np.any(np.diff(t_arr) <= 0):
+        raise DataError("overlay_detections: the curve's time does not increase")
+    m_arr = np.where(np.isnan(m_arr), np.inf, m_arr)
+    bound = _after(t_arr, m_arr, on)
+    out = DetectionOverlay(on, mag, det, mag > bound, bound)
+    if not plot:
+        return out
+    if ax is None:
+        import matplotlib.pyplot as plt
+
+        _, ax = plt.subplots(figsize=(7, 3.5))
+    finite = lambda y: np.where(np.isfinite(y), y, np.nan)  # noqa: E731
+    ax.semilogy(t_arr, finite(m_arr), lw=0.8, color="0.55", label=label)
+    star = np.minimum.accumulate(m_arr[::-1])[::-1]
+    ax.semilogy(t_arr, finite(star), lw=1.8, color="C0",
+                label="smallest fault visible after its onset")
+    ax.scatter(on[det], mag[det], s=14, color="C3", zorder=3,
+               label=f"detected ({int(det.sum())})")
+    ax.scatter(on[~det], mag[~det], s=14, facecolors="none", edgecolors="C3", zorder=3,
+               label=f"missed ({int((~det).sum())})")
+    ax.set_xlabel("t (s)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7)
+    out.ax = ax
+    return out
