@@ -20,6 +20,9 @@ Fig. 12    the Ra fault estimate, drawn as Fig. 9; where the sliding window hold
            current near the sensor noise) the time is shaded and the note says why
 Fig. 13    beyond the paper: all ARRs normalised r/a on the healthy run, and beside them the
            paper's decoupled mechanical ARRs on the same data
+map k      beyond the paper, one per joint k: the detectability map of the joint's motor
+           faults (the smallest relative change of Ra, La, K, Jm, fm each ARR sees, along
+           the healthy run; :mod:`bondgraph.detectability`)
 =========  ==================================================================================
 
 The running estimates of Figs. 9 and 12 use the least-squares estimator of
@@ -42,15 +45,19 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
+from matplotlib.ticker import FuncFormatter, NullLocator
 
+from bondgraph.detectability import DetectabilityMap, detectability_map
 from robots.scenarios import ESTIMATION_DELAY, ScenarioResult
 from robots.system import ScaraSystem
 from robots.trajectory_plots import band_decimate, columns_of, peak_indices, save_png
 
 __all__ = [
+    "DETECTABILITY_FIGURES",
     "FIGURES",
     "RunningEstimate",
     "fig_cartesian_path",
+    "fig_detectability",
     "fig_estimate",
     "fig_joint_positions",
     "fig_normalised_residuals",
@@ -74,6 +81,12 @@ FIGURES: dict[int, str] = {
     12: "fig12_estimate_resistance.png",
     13: "fig13_normalised_residuals.png",
 }
+
+#: The detectability maps :func:`write_figures` writes, by joint.
+DETECTABILITY_FIGURES: dict[int, str] = {k: f"detectability_joint{k}.png" for k in (1, 2, 3, 4)}
+
+#: The motor faults of a joint drawn on its detectability map.
+_MOTOR_FAULTS = ("Ra", "La", "K", "Jm", "fm")
 
 _DPI = 120
 _JOINT_LABELS = (r"$\theta_1$ (rad)", r"$\theta_2$ (rad)", r"$\theta_3$ (rad)", r"$d_4$ (mm)")
@@ -121,6 +134,11 @@ def _band(ax, x, low, high, **style):
 def _caption(fig: Figure, number: int, caption: str, note: str) -> None:
     title = textwrap.fill(f"Fig. {number}. {caption}", width=int(9 * fig.get_figwidth()))
     fig.suptitle(title, fontsize=12, fontweight="bold")
+    _note(fig, note)
+
+
+def _note(fig: Figure, note: str) -> None:
+    """The small grey note below a figure, with room made for it."""
     lines = textwrap.wrap(note, width=int(15.5 * fig.get_figwidth()))
     fig.text(0.5, 0.006, "\n".join(lines), ha="center", va="bottom", fontsize=8, color="0.25")
     bottom = (0.16 * len(lines) + 0.06) / fig.get_figheight()
@@ -782,10 +800,73 @@ def fig_normalised_residuals(system: ScaraSystem, healthy: ScenarioResult) -> Fi
     return fig
 
 
+def fig_detectability(
+    system: ScaraSystem, healthy: ScenarioResult, joint: int, dmap: DetectabilityMap | None = None
+) -> Figure:
+    """The detectability map of joint ``joint``'s motor faults along the healthy run.
+
+    Parameters
+    ----------
+    system : ScaraSystem
+    healthy : ScenarioResult
+        The healthy scenario: its run and its evaluation's thresholds are used (nothing is
+        simulated again).
+    joint : int
+        1 to 4.
+    dmap : DetectabilityMap, optional
+        A map holding the joint's faults (``Ra<k>``, ``La<k>``, ...), computed once for
+        all joints by :func:`write_figures`; by default computed here.
+
+    Returns
+    -------
+    Figure
+
+    Examples
+    --------
+    >>> from robots.scenarios import run_scenario
+    >>> system = ScaraSystem("paper")
+    >>> fig = fig_detectability(system, run_scenario(system, "healthy"), 2)
+    >>> fig.axes[0].get_yscale()
+    'log'
+    """
+    faults = [f"{x}{joint}" for x in _MOTOR_FAULTS]
+    if dmap is None:
+        dmap = detectability_map(system.arrs, healthy.run, faults, evaluation=healthy.evaluation)
+    # fixed margins, no layout engine and no minor log ticks: the four maps are drawn in the
+    # main job, where their time counts
+    fig = Figure(figsize=(7.0, 3.8))
+    FigureCanvasAgg(fig)
+    ax = fig.add_axes((0.11, 0.25, 0.86, 0.66))
+    ax.set_yscale("log")
+    for f in faults:  # inf (nothing visible) drawn above the axes, off the plot
+        _line(ax, dmap.t, np.minimum(dmap.minimum[f], 1e4), lw=1, label=f)
+    ax.set_ylim(1e-3, 1e3)
+    ax.yaxis.set_minor_locator(NullLocator())
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))  # no mathtext
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("min. detectable (relative)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, ncol=5, loc="upper left")
+    rest = np.abs(healthy.run.true[f"omega{joint}"]) < 1e-3
+    for a, b in _spans(healthy.run.t, rest):
+        ax.axvspan(a, b, color="0.9", lw=0, zorder=0)
+    ax.set_title(f"Detectability map, joint {joint} (healthy task)", fontsize=12,
+                 fontweight="bold")
+    note = (f"{_preset_note(system)}; first order in the fault, nominal parameters, "
+            "thresholds of the healthy run's evaluation; a fault is visible where its "
+            "relative size is above its curve; shaded: the joint at rest (|omega| < 1e-3 rad/s)")
+    lines = textwrap.wrap(note, width=int(15.5 * fig.get_figwidth()))
+    fig.text(0.5, 0.01, "\n".join(lines), ha="center", va="bottom", fontsize=8, color="0.25")
+    return fig
+
+
 def write_figures(
     results: Mapping[str, ScenarioResult], system: ScaraSystem, out_dir: str | Path
 ) -> list[Path]:
-    """Write Figs. 4-13 as PNG files into ``out_dir`` (created if needed).
+    """Write Figs. 4-13 and the joints' detectability maps as PNG files into ``out_dir``.
+
+    The folder is created if needed; the maps (:data:`DETECTABILITY_FIGURES`) come from
+    the healthy scenario's run and evaluation.
 
     Parameters
     ----------
@@ -798,7 +879,7 @@ def write_figures(
     Returns
     -------
     list of Path
-        The files written, in figure order.
+        The files written, in figure order, then the maps by joint.
 
     Raises
     ------
@@ -827,4 +908,8 @@ def write_figures(
     for number, build in builders.items():
         path = out / FIGURES[number]
         paths.append(save_png(build(), path, _DPI))
+    faults = [f"{x}{k}" for k in DETECTABILITY_FIGURES for x in _MOTOR_FAULTS]
+    dmap = detectability_map(system.arrs, h.run, faults, evaluation=h.evaluation)
+    for joint, name in DETECTABILITY_FIGURES.items():
+        paths.append(save_png(fig_detectability(system, h, joint, dmap), out / name, _DPI))
     return paths

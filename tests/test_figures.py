@@ -1,4 +1,5 @@
-"""The estimate figures' running estimates against a second method, and Fig. 12's note."""
+"""The estimate figures' running estimates against a second method, Fig. 12's note, and
+the detectability map's rest shading against the trajectory."""
 
 from __future__ import annotations
 
@@ -6,7 +7,13 @@ import numpy as np
 import pytest
 
 from bondgraph.estimation import estimate
-from robots.figures import _spans, _uninformative, fig_estimate, running_estimate
+from robots.figures import (
+    _spans,
+    _uninformative,
+    fig_detectability,
+    fig_estimate,
+    running_estimate,
+)
 from robots.scenarios import run_scenario
 from robots.system import ScaraSystem
 
@@ -55,3 +62,17 @@ def test_fig12_shades_where_joint_2_rests_and_says_why(resistance):
     fig = fig_estimate(system, res, 12, "Estimated parameter fault magnitude.")
     note = " ".join(t.get_text() for t in fig.texts)
     assert "Joint 2 rests" in note and "sliding window" in note
+
+
+def test_detectability_map_of_joint_2_shades_its_rest(resistance):
+    """The main job's map of joint 2 (here on the resistance run, whose motion is the same
+    task): its motor faults' curves, and the last shaded span (joint 2 at rest) from about
+    10 s to the end, where the reference trajectory itself says joint 2 does not move."""
+    system, res = resistance
+    fig = fig_detectability(system, res, 2)
+    ax = fig.axes[0]
+    assert [line.get_label() for line in ax.get_lines()][:5] == ["Ra2", "La2", "K2", "Jm2", "fm2"]
+    x0, x1 = ax.patches[-1].get_x(), ax.patches[-1].get_x() + ax.patches[-1].get_width()
+    assert 9.9 <= x0 < 10.5 and x1 == pytest.approx(res.run.t[-1])
+    still = system.trajectory.joints(np.linspace(x0 + 0.01, x1, 101)).qdot[:, 1]
+    assert np.all(np.abs(still) < 1e-3)

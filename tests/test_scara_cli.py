@@ -14,7 +14,7 @@ import pytest
 from estimate_bounds import bias_tolerance, resistance_tolerance
 
 from robots.cli import main
-from robots.figures import FIGURES
+from robots.figures import DETECTABILITY_FIGURES, FIGURES
 from robots.scenarios import SCENARIOS
 from robots.system import ScaraSystem
 
@@ -163,6 +163,9 @@ def test_main_job_writes_the_figures(tmp_path, monkeypatch, capsys):
     assert "[7/7]" in captured.err and "[7/7]" not in text
     for number in range(4, 14):
         _check_png(out / FIGURES[number])
+    for joint in (1, 2, 3, 4):  # the detectability maps, listed in the report
+        _check_png(out / DETECTABILITY_FIGURES[joint])
+        assert DETECTABILITY_FIGURES[joint] in text
     # the default folder is ./scara-fdi-out/, created in the working directory
     monkeypatch.chdir(tmp_path)
     assert not (tmp_path / "scara-fdi-out").exists()
@@ -170,6 +173,8 @@ def test_main_job_writes_the_figures(tmp_path, monkeypatch, capsys):
     assert capsys.readouterr().err == ""
     for number in range(4, 14):
         assert (tmp_path / "scara-fdi-out" / FIGURES[number]).stat().st_size > 10_000
+    for name in DETECTABILITY_FIGURES.values():
+        assert (tmp_path / "scara-fdi-out" / name).stat().st_size > 10_000
 
 
 @pytest.mark.parametrize(
