@@ -35,6 +35,7 @@ follow from cumulative sums.  At the end of the run they equal the batch estimat
 
 from __future__ import annotations
 
+import csv
 import textwrap
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -47,7 +48,12 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from matplotlib.ticker import FuncFormatter, NullLocator
 
-from bondgraph.detectability import DetectabilityMap, detectability_map
+from bondgraph.detectability import (
+    DetectabilityMap,
+    DetectionOverlay,
+    detectability_map,
+    overlay_detections,
+)
 from robots.scenarios import ESTIMATION_DELAY, ScenarioResult
 from robots.system import ScaraSystem
 from robots.trajectory_plots import band_decimate, columns_of, peak_indices, save_png
@@ -56,6 +62,7 @@ __all__ = [
     "DETECTABILITY_FIGURES",
     "FIGURES",
     "RunningEstimate",
+    "fig_campaign_resistance",
     "fig_cartesian_path",
     "fig_detectability",
     "fig_estimate",
@@ -858,6 +865,77 @@ def fig_detectability(
     lines = textwrap.wrap(note, width=int(15.5 * fig.get_figwidth()))
     fig.text(0.5, 0.01, "\n".join(lines), ha="center", va="bottom", fontsize=8, color="0.25")
     return fig
+
+
+def fig_campaign_resistance(
+    system: ScaraSystem, healthy: ScenarioResult, runs: str | Path
+) -> tuple[Figure, dict[str, DetectionOverlay]]:
+    """Joint 2's Ra map in ohm with a campaign's resistance runs laid over it.
+
+    Two panels: each run at (onset, injected ohm), and at (onset, injected ohm plus the
+    drawn plant's offset ``param.Ra2 - nominal``), the plant's actual deviation from the
+    nominal value the map assumes.
+
+    Parameters
+    ----------
+    system : ScaraSystem
+    healthy : ScenarioResult
+        The healthy scenario (the map's run and thresholds, at nominal parameters).
+    runs : str or Path
+        A campaign's per-run CSV (``scara-fdi campaign``): the rows of family
+        ``resistance`` give ``onset``, ``magnitude`` (ohm), ``param.Ra2`` and ``detected``.
+
+    Returns
+    -------
+    Figure
+    dict of str to DetectionOverlay
+        ``"injected"`` and ``"effective"``: the map's prediction against the measured
+        detections (:func:`bondgraph.detectability.overlay_detections`).
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from robots.scenarios import run_scenario
+    >>> system = ScaraSystem("paper")
+    >>> csv_path = pathlib.Path(tempfile.mkdtemp()) / "runs.csv"
+    >>> _ = csv_path.write_text("family,onset,magnitude,param.Ra2,detected\\n"
+    ...                         "resistance,5.0,2.0,8.13,True\\nresistance,11.0,0.2,8.13,False\\n")
+    >>> fig, o = fig_campaign_resistance(system, run_scenario(system, "healthy"), csv_path)
+    >>> o["injected"].predicted.tolist(), o["injected"].detected.tolist()
+    ([True, False], [True, False])
+    """
+    with open(runs, newline="") as fh:
+        rows = [r for r in csv.DictReader(fh) if r["family"] == "resistance"]
+    nominal = system.preset.motor.Ra.nominal
+    dmap = detectability_map(system.arrs, healthy.run, ["Ra2"], evaluation=healthy.evaluation)
+    onset = [float(r["onset"]) for r in rows]
+    injected = np.array([float(r["magnitude"]) for r in rows])
+    offset = np.array([float(r["param.Ra2"]) for r in rows]) - nominal
+    detected = [r["detected"] == "True" for r in rows]
+    fig = _figure((7.5, 6.4))
+    axes = fig.subplots(2, 1, sharex=True)
+    out, counts = {}, []
+    for ax, key, mag, what in (
+        (axes[0], "injected", injected, "injected Ra2 fault (ohm)"),
+        (axes[1], "effective", injected + offset, "injected + plant's Ra2 offset (ohm)"),
+    ):
+        out[key] = o = overlay_detections(
+            dmap.t, dmap.minimum["Ra2"] * nominal, onset, mag, detected, ax=ax,
+            label=f"Ra2 map x nominal {nominal:g} ohm",
+        )
+        ax.set_ylabel(what, fontsize=9)
+        ax.set_ylim(1e-2, 1e2)
+        c = o.counts()
+        counts.append(f"{key}: above the thick curve {c['above, detected']} detected, "
+                      f"{c['above, missed']} missed; below {c['below, missed']} missed, "
+                      f"{c['below, detected']} detected")
+    axes[0].set_xlabel("")
+    fig.suptitle("Ra2's smallest detectable change and the campaign's resistance runs",
+                 fontsize=12, fontweight="bold")
+    _note(fig, f"{_preset_note(system)}, map of the healthy task at nominal parameters (first "
+          "order); each point a campaign run at its onset, filled detected, open missed; "
+          + "; ".join(counts))
+    return fig, out
 
 
 def write_figures(

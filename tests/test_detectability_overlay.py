@@ -26,7 +26,7 @@ RUNS = [  # onset, magnitude, detected, above m* (by hand)
 
 
 def test_points_above_and_below_a_known_curve():
-    on, mag, det, above = (np.array(c) for c in zip(*RUNS))
+    on, mag, det, above = (np.array(c) for c in zip(*RUNS, strict=True))
     o = overlay_detections(T, CURVE, on, mag, det, plot=False)
     assert o.predicted.tolist() == above.astype(bool).tolist()
     assert o.bound.tolist() == [1.0, 1.0, 3.0, 3.0, 3.0, 3.0]
@@ -37,7 +37,7 @@ def test_points_above_and_below_a_known_curve():
 
 
 def test_the_plot_draws_filled_detected_and_open_missed_points():
-    on, mag, det, _ = zip(*RUNS)
+    on, mag, det, _ = zip(*RUNS, strict=True)
     ax = Figure().subplots()
     o = overlay_detections(T, CURVE, on, mag, det, ax=ax)
     assert o.ax is ax and ax.get_yscale() == "log"
