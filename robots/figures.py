@@ -816,8 +816,8 @@ def fig_detectability(
     ----------
     system : ScaraSystem
     healthy : ScenarioResult
-        The healthy scenario: its run and its evaluation's thresholds are used (nothing is
-        simulated again).
+        The healthy scenario: its ``run`` and its ``evaluation``'s thresholds are used
+        (nothing is simulated again).
     joint : int
         1 to 4.
     dmap : DetectabilityMap, optional
@@ -830,11 +830,15 @@ def fig_detectability(
 
     Examples
     --------
-    >>> from robots.scenarios import run_scenario
+    A short noise-free run stands in for the healthy scenario here:
+
+    >>> from types import SimpleNamespace
     >>> system = ScaraSystem("paper")
-    >>> fig = fig_detectability(system, run_scenario(system, "healthy"), 2)
-    >>> fig.axes[0].get_yscale()
-    'log'
+    >>> run = system.run(t_end=0.5, noise=False)
+    >>> healthy = SimpleNamespace(run=run, evaluation=system.arrs.evaluate(run, method="filter"))
+    >>> fig = fig_detectability(system, healthy, 2)
+    >>> fig.axes[0].get_yscale(), len(fig.axes[0].get_lines())
+    ('log', 5)
     """
     faults = [f"{x}{joint}" for x in _MOTOR_FAULTS]
     if dmap is None:
@@ -868,22 +872,28 @@ def fig_detectability(
 
 
 def fig_campaign_resistance(
-    system: ScaraSystem, healthy: ScenarioResult, runs: str | Path
+    dmap: DetectabilityMap, runs: str | Path, nominal: float, *, fault: str = "Ra2",
+    note: str = "",
 ) -> tuple[Figure, dict[str, DetectionOverlay]]:
-    """Joint 2's Ra map in ohm with a campaign's resistance runs laid over it.
+    """A resistance map in ohm with a campaign's resistance runs laid over it.
 
     Two panels: each run at (onset, injected ohm), and at (onset, injected ohm plus the
-    drawn plant's offset ``param.Ra2 - nominal``), the plant's actual deviation from the
+    drawn plant's offset ``param.<fault> - nominal``), the plant's actual deviation from the
     nominal value the map assumes.
 
     Parameters
     ----------
-    system : ScaraSystem
-    healthy : ScenarioResult
-        The healthy scenario (the map's run and thresholds, at nominal parameters).
+    dmap : DetectabilityMap
+        A map holding ``fault`` (relative), e.g. of the healthy task at nominal parameters.
     runs : str or Path
         A campaign's per-run CSV (``scara-fdi campaign``): the rows of family
-        ``resistance`` give ``onset``, ``magnitude`` (ohm), ``param.Ra2`` and ``detected``.
+        ``resistance`` give ``onset``, ``magnitude`` (ohm), ``param.<fault>`` and
+        ``detected``.
+    nominal : float
+        The fault's nominal value (ohm), converting the map's relative change to ohm.
+    fault : str
+    note : str
+        Prefixed to the note below the figure (the preset, the run).
 
     Returns
     -------
@@ -895,33 +905,32 @@ def fig_campaign_resistance(
     Examples
     --------
     >>> import tempfile, pathlib
-    >>> from robots.scenarios import run_scenario
-    >>> system = ScaraSystem("paper")
+    >>> t = np.linspace(0.0, 12.0, 121)
+    >>> dmap = DetectabilityMap(t, ("Ra2",), {"Ra2": "relative"}, {},
+    ...                         {"Ra2": np.where(t < 6.0, 0.1, np.inf)})
     >>> csv_path = pathlib.Path(tempfile.mkdtemp()) / "runs.csv"
     >>> _ = csv_path.write_text("family,onset,magnitude,param.Ra2,detected\\n"
-    ...                         "resistance,5.0,2.0,8.13,True\\nresistance,11.0,0.2,8.13,False\\n")
-    >>> fig, o = fig_campaign_resistance(system, run_scenario(system, "healthy"), csv_path)
+    ...                         "resistance,5.0,2.0,8.0,True\\nresistance,7.0,2.0,8.0,False\\n")
+    >>> fig, o = fig_campaign_resistance(dmap, csv_path, 8.0)
     >>> o["injected"].predicted.tolist(), o["injected"].detected.tolist()
     ([True, False], [True, False])
     """
     with open(runs, newline="") as fh:
         rows = [r for r in csv.DictReader(fh) if r["family"] == "resistance"]
-    nominal = system.preset.motor.Ra.nominal
-    dmap = detectability_map(system.arrs, healthy.run, ["Ra2"], evaluation=healthy.evaluation)
     onset = [float(r["onset"]) for r in rows]
     injected = np.array([float(r["magnitude"]) for r in rows])
-    offset = np.array([float(r["param.Ra2"]) for r in rows]) - nominal
+    offset = np.array([float(r[f"param.{fault}"]) for r in rows]) - nominal
     detected = [r["detected"] == "True" for r in rows]
     fig = _figure((7.5, 6.4))
     axes = fig.subplots(2, 1, sharex=True)
     out, counts = {}, []
     for ax, key, mag, what in (
-        (axes[0], "injected", injected, "injected Ra2 fault (ohm)"),
-        (axes[1], "effective", injected + offset, "injected + plant's Ra2 offset (ohm)"),
+        (axes[0], "injected", injected, f"injected {fault} fault (ohm)"),
+        (axes[1], "effective", injected + offset, f"injected + plant's {fault} offset (ohm)"),
     ):
         out[key] = o = overlay_detections(
-            dmap.t, dmap.minimum["Ra2"] * nominal, onset, mag, detected, ax=ax,
-            label=f"Ra2 map x nominal {nominal:g} ohm",
+            dmap.t, dmap.minimum[fault] * nominal, onset, mag, detected, ax=ax,
+            label=f"{fault} map x nominal {nominal:g} ohm",
         )
         ax.set_ylabel(what, fontsize=9)
         ax.set_ylim(1e-2, 1e2)
@@ -930,10 +939,10 @@ def fig_campaign_resistance(
                       f"{c['above, missed']} missed; below {c['below, missed']} missed, "
                       f"{c['below, detected']} detected")
     axes[0].set_xlabel("")
-    fig.suptitle("Ra2's smallest detectable change and the campaign's resistance runs",
+    fig.suptitle(f"{fault}'s smallest detectable change and the campaign's resistance runs",
                  fontsize=12, fontweight="bold")
-    _note(fig, f"{_preset_note(system)}, map of the healthy task at nominal parameters (first "
-          "order); each point a campaign run at its onset, filled detected, open missed; "
+    _note(fig, f"{note}{'; ' if note else ''}map first order in the fault, at nominal "
+          "parameters; each point a campaign run at its onset, filled detected, open missed; "
           + "; ".join(counts))
     return fig, out
 
