@@ -20,6 +20,9 @@ Fig. 12    the Ra fault estimate, drawn as Fig. 9; where the sliding window hold
            current near the sensor noise) the time is shaded and the note says why
 Fig. 13    beyond the paper: all ARRs normalised r/a on the healthy run, and beside them the
            paper's decoupled mechanical ARRs on the same data
+map k      beyond the paper, one per joint k: the detectability map of the joint's motor
+           faults (the smallest relative change of Ra, La, K, Jm, fm each ARR sees, along
+           the healthy run; :mod:`bondgraph.detectability`)
 =========  ==================================================================================
 
 The running estimates of Figs. 9 and 12 use the least-squares estimator of
@@ -32,6 +35,7 @@ follow from cumulative sums.  At the end of the run they equal the batch estimat
 
 from __future__ import annotations
 
+import csv
 import textwrap
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -42,15 +46,25 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
+from matplotlib.ticker import FuncFormatter, NullLocator
 
+from bondgraph.detectability import (
+    DetectabilityMap,
+    DetectionOverlay,
+    detectability_map,
+    overlay_detections,
+)
 from robots.scenarios import ESTIMATION_DELAY, ScenarioResult
 from robots.system import ScaraSystem
 from robots.trajectory_plots import band_decimate, columns_of, peak_indices, save_png
 
 __all__ = [
+    "DETECTABILITY_FIGURES",
     "FIGURES",
     "RunningEstimate",
+    "fig_campaign_resistance",
     "fig_cartesian_path",
+    "fig_detectability",
     "fig_estimate",
     "fig_joint_positions",
     "fig_normalised_residuals",
@@ -74,6 +88,12 @@ FIGURES: dict[int, str] = {
     12: "fig12_estimate_resistance.png",
     13: "fig13_normalised_residuals.png",
 }
+
+#: The detectability maps :func:`write_figures` writes, by joint.
+DETECTABILITY_FIGURES: dict[int, str] = {k: f"detectability_joint{k}.png" for k in (1, 2, 3, 4)}
+
+#: The motor faults of a joint drawn on its detectability map.
+_MOTOR_FAULTS = ("Ra", "La", "K", "Jm", "fm")
 
 _DPI = 120
 _JOINT_LABELS = (r"$\theta_1$ (rad)", r"$\theta_2$ (rad)", r"$\theta_3$ (rad)", r"$d_4$ (mm)")
@@ -121,6 +141,11 @@ def _band(ax, x, low, high, **style):
 def _caption(fig: Figure, number: int, caption: str, note: str) -> None:
     title = textwrap.fill(f"Fig. {number}. {caption}", width=int(9 * fig.get_figwidth()))
     fig.suptitle(title, fontsize=12, fontweight="bold")
+    _note(fig, note)
+
+
+def _note(fig: Figure, note: str) -> None:
+    """The small grey note below a figure, with room made for it."""
     lines = textwrap.wrap(note, width=int(15.5 * fig.get_figwidth()))
     fig.text(0.5, 0.006, "\n".join(lines), ha="center", va="bottom", fontsize=8, color="0.25")
     bottom = (0.16 * len(lines) + 0.06) / fig.get_figheight()
@@ -782,10 +807,153 @@ def fig_normalised_residuals(system: ScaraSystem, healthy: ScenarioResult) -> Fi
     return fig
 
 
+def fig_detectability(
+    system: ScaraSystem, healthy: ScenarioResult, joint: int, dmap: DetectabilityMap | None = None
+) -> Figure:
+    """The detectability map of joint ``joint``'s motor faults along the healthy run.
+
+    Parameters
+    ----------
+    system : ScaraSystem
+    healthy : ScenarioResult
+        The healthy scenario: its ``run`` and its ``evaluation``'s thresholds are used
+        (nothing is simulated again).
+    joint : int
+        1 to 4.
+    dmap : DetectabilityMap, optional
+        A map holding the joint's faults (``Ra<k>``, ``La<k>``, ...), computed once for
+        all joints by :func:`write_figures`; by default computed here.
+
+    Returns
+    -------
+    Figure
+
+    Examples
+    --------
+    A short noise-free run stands in for the healthy scenario here:
+
+    >>> from types import SimpleNamespace
+    >>> system = ScaraSystem("paper")
+    >>> run = system.run(t_end=0.5, noise=False)
+    >>> healthy = SimpleNamespace(run=run, evaluation=system.arrs.evaluate(run, method="filter"))
+    >>> fig = fig_detectability(system, healthy, 2)
+    >>> fig.axes[0].get_yscale(), len(fig.axes[0].get_lines())
+    ('log', 5)
+    """
+    faults = [f"{x}{joint}" for x in _MOTOR_FAULTS]
+    if dmap is None:
+        dmap = detectability_map(system.arrs, healthy.run, faults, evaluation=healthy.evaluation)
+    # fixed margins, no layout engine and no minor log ticks: the four maps are drawn in the
+    # main job, where their time counts
+    fig = Figure(figsize=(7.0, 3.8))
+    FigureCanvasAgg(fig)
+    ax = fig.add_axes((0.11, 0.25, 0.86, 0.66))
+    ax.set_yscale("log")
+    for f in faults:  # inf (nothing visible) drawn above the axes, off the plot
+        _line(ax, dmap.t, np.minimum(dmap.minimum[f], 1e4), lw=1, label=f)
+    ax.set_ylim(1e-3, 1e3)
+    ax.yaxis.set_minor_locator(NullLocator())
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))  # no mathtext
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("min. detectable (relative)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, ncol=5, loc="upper left")
+    rest = np.abs(healthy.run.true[f"omega{joint}"]) < 1e-3
+    for a, b in _spans(healthy.run.t, rest):
+        ax.axvspan(a, b, color="0.9", lw=0, zorder=0)
+    ax.set_title(f"Detectability map, joint {joint} (healthy task)", fontsize=12,
+                 fontweight="bold")
+    note = (f"{_preset_note(system)}; first order in the fault, nominal parameters, "
+            "thresholds of the healthy run's evaluation; a fault is visible where its "
+            "relative size is above its curve; shaded: the joint at rest (|omega| < 1e-3 rad/s)")
+    lines = textwrap.wrap(note, width=int(15.5 * fig.get_figwidth()))
+    fig.text(0.5, 0.01, "\n".join(lines), ha="center", va="bottom", fontsize=8, color="0.25")
+    return fig
+
+
+def fig_campaign_resistance(
+    dmap: DetectabilityMap, runs: str | Path, nominal: float, *, fault: str = "Ra2",
+    note: str = "",
+) -> tuple[Figure, dict[str, DetectionOverlay]]:
+    """A resistance map in ohm with a campaign's resistance runs laid over it.
+
+    Two panels: each run at (onset, injected ohm), and at (onset, injected ohm plus the
+    drawn plant's offset ``param.<fault> - nominal``), the plant's actual deviation from the
+    nominal value the map assumes.
+
+    Parameters
+    ----------
+    dmap : DetectabilityMap
+        A map holding ``fault`` (relative), e.g. of the healthy task at nominal parameters.
+    runs : str or Path
+        A campaign's per-run CSV (``scara-fdi campaign``): the rows of family
+        ``resistance`` give ``onset``, ``magnitude`` (ohm), ``param.<fault>`` and
+        ``detected``.
+    nominal : float
+        The fault's nominal value (ohm), converting the map's relative change to ohm.
+    fault : str
+    note : str
+        Prefixed to the note below the figure (the preset, the run).
+
+    Returns
+    -------
+    Figure
+    dict of str to DetectionOverlay
+        ``"injected"`` and ``"effective"``: the map's prediction against the measured
+        detections (:func:`bondgraph.detectability.overlay_detections`).
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> t = np.linspace(0.0, 12.0, 121)
+    >>> dmap = DetectabilityMap(t, ("Ra2",), {"Ra2": "relative"}, {},
+    ...                         {"Ra2": np.where(t < 6.0, 0.1, np.inf)})
+    >>> csv_path = pathlib.Path(tempfile.mkdtemp()) / "runs.csv"
+    >>> _ = csv_path.write_text("family,onset,magnitude,param.Ra2,detected\\n"
+    ...                         "resistance,5.0,2.0,8.0,True\\nresistance,7.0,2.0,8.0,False\\n")
+    >>> fig, o = fig_campaign_resistance(dmap, csv_path, 8.0)
+    >>> o["injected"].predicted.tolist(), o["injected"].detected.tolist()
+    ([True, False], [True, False])
+    """
+    with open(runs, newline="") as fh:
+        rows = [r for r in csv.DictReader(fh) if r["family"] == "resistance"]
+    onset = [float(r["onset"]) for r in rows]
+    injected = np.array([float(r["magnitude"]) for r in rows])
+    offset = np.array([float(r[f"param.{fault}"]) for r in rows]) - nominal
+    detected = [r["detected"] == "True" for r in rows]
+    fig = _figure((7.5, 6.4))
+    axes = fig.subplots(2, 1, sharex=True)
+    out, counts = {}, []
+    for ax, key, mag, what in (
+        (axes[0], "injected", injected, f"injected {fault} fault (ohm)"),
+        (axes[1], "effective", injected + offset, f"injected + plant's {fault} offset (ohm)"),
+    ):
+        out[key] = o = overlay_detections(
+            dmap.t, dmap.minimum[fault] * nominal, onset, mag, detected, ax=ax,
+            label=f"{fault} map x nominal {nominal:g} ohm",
+        )
+        ax.set_ylabel(what, fontsize=9)
+        ax.set_ylim(1e-2, 1e2)
+        c = o.counts()
+        counts.append(f"{key}: above the thick curve {c['above, detected']} detected, "
+                      f"{c['above, missed']} missed; below {c['below, missed']} missed, "
+                      f"{c['below, detected']} detected")
+    axes[0].set_xlabel("")
+    fig.suptitle(f"{fault}'s smallest detectable change and the campaign's resistance runs",
+                 fontsize=12, fontweight="bold")
+    _note(fig, f"{note}{'; ' if note else ''}map first order in the fault, at nominal "
+          "parameters; each point a campaign run at its onset, filled detected, open missed; "
+          + "; ".join(counts))
+    return fig, out
+
+
 def write_figures(
     results: Mapping[str, ScenarioResult], system: ScaraSystem, out_dir: str | Path
 ) -> list[Path]:
-    """Write Figs. 4-13 as PNG files into ``out_dir`` (created if needed).
+    """Write Figs. 4-13 and the joints' detectability maps as PNG files into ``out_dir``.
+
+    The folder is created if needed; the maps (:data:`DETECTABILITY_FIGURES`) come from
+    the healthy scenario's run and evaluation.
 
     Parameters
     ----------
@@ -798,7 +966,7 @@ def write_figures(
     Returns
     -------
     list of Path
-        The files written, in figure order.
+        The files written, in figure order, then the maps by joint.
 
     Raises
     ------
@@ -827,4 +995,8 @@ def write_figures(
     for number, build in builders.items():
         path = out / FIGURES[number]
         paths.append(save_png(build(), path, _DPI))
+    faults = [f"{x}{k}" for k in DETECTABILITY_FIGURES for x in _MOTOR_FAULTS]
+    dmap = detectability_map(system.arrs, h.run, faults, evaluation=h.evaluation)
+    for joint, name in DETECTABILITY_FIGURES.items():
+        paths.append(save_png(fig_detectability(system, h, joint, dmap), out / name, _DPI))
     return paths
