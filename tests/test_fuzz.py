@@ -72,10 +72,11 @@ from fuzz_models import GraphPlan, broken_graphs, graph_plans, small_valid_graph
 #: Examples per property; ``FUZZ_EXAMPLES`` raises it for a longer local run.
 N_EXAMPLES = int(os.environ.get("FUZZ_EXAMPLES", "0")) or None
 #: Hard wall-clock limit per generated case (s), enforced with SIGALRM.
-CASE_TIMEOUT = int(os.environ.get("FUZZ_CASE_TIMEOUT", "30"))
+CASE_TIMEOUT = int(os.environ.get("FUZZ_CASE_TIMEOUT", "90"))
 #: Limit per pipeline stage (s): a stage slower than this on these small graphs is a hang
-#: (derivation with the enclosing sensor terms takes seconds on a loaded 2-core machine).
-STAGE_TIMEOUT = int(os.environ.get("FUZZ_STAGE_TIMEOUT", "20"))
+#: (derivation with the enclosing sensor terms takes seconds on a loaded 2-core machine;
+#: with twice as many test workers as cores a stage took over 20 s once, a false "hang").
+STAGE_TIMEOUT = int(os.environ.get("FUZZ_STAGE_TIMEOUT", "60"))
 
 _common: dict[str, Any] = dict(
     deadline=None,  # the hard per-case timeout below is what bounds a case
