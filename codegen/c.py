@@ -49,7 +49,8 @@ from codegen.errors import ExpressionError
 from codegen.expressions import ExpressionSet
 from codegen.filters import StateVariableFilter
 
-__all__ = ["c_kernel_source", "generate_c", "write_c"]
+__all__ = ["FUSED_STREAM_MIN", "FUSED_TILE", "c_kernel_source", "generate_c",
+           "generate_fused_c", "write_c"]
 
 #: Samples per block of ``<name>_run``: the filtered signals of a block stay in L1.
 RUN_BLOCK = 128
@@ -436,16 +437,7 @@ def generate_c(
         "}",
         "",
     ]
-    rtol = repr(float(exprset.alarm_rtol))
-    alarm_rule = [
-        f"static unsigned char {name}_alarm(double r, double lo, double hi)",
-        "{",
-        "    const double l_ = fabs(lo), h_ = fabs(hi);  /* fmax is a libm call */",
-        f"    const double tol_ = {rtol} * (l_ > h_ ? l_ : h_);",
-        "    return (r < lo - tol_) | (r > hi + tol_);  /* no branch: vectorised */",
-        "}",
-        "",
-    ] if alarms else []
+    alarm_rule = _alarm_function(exprset)
 
     init = [
         sig["init"],
@@ -513,6 +505,22 @@ def generate_c(
     return {f"{name}.h": "\n".join(h), f"{name}.c": "\n".join(c)}
 
 
+def _alarm_function(exprset: ExpressionSet) -> list[str]:
+    """``static unsigned char <name>_alarm(r, lo, hi)``: the rule of ``exceeds`` ([] without
+    alarms)."""
+    if not exprset.alarms:
+        return []
+    return [
+        f"static unsigned char {exprset.name}_alarm(double r, double lo, double hi)",
+        "{",
+        "    const double l_ = fabs(lo), h_ = fabs(hi);  /* fmax is a libm call */",
+        f"    const double tol_ = {float(exprset.alarm_rtol)!r} * (l_ > h_ ? l_ : h_);",
+        "    return (r < lo - tol_) | (r > hi + tol_);  /* no branch: vectorised */",
+        "}",
+        "",
+    ]
+
+
 def _filter_function(exprset: ExpressionSet, filt: StateVariableFilter, signature: str):
     """``<name>_filter``: the filtered signal symbols of raw arrays (the lag update of run)."""
     name = exprset.name
@@ -558,3 +566,238 @@ def write_c(
     ['sq.h', 'sq.c']
     """
     return write_files(generate_c(exprset, estimator), out_dir)
+
+
+#: Samples per tile of the fused kernel (:func:`generate_fused_c`): the tile's filtered
+#: signals and outputs stay in L1 (a few kB), the expressions over a tile are vectorised.
+FUSED_TILE = 64
+
+#: Samples from which the fused kernel writes its outputs with non-temporal stores: a
+#: record this long does not fit in cache anyway, and the stores skip the read of every
+#: output line before it is written (on x86-64, where SSE2 gives them).
+FUSED_STREAM_MIN = 1 << 15
+
+
+def _fused_tile(
+    exprset: ExpressionSet, filt: StateVariableFilter, bound: list, taken: set[str],
+    startup: dict[str, int], phi: bool,
+) -> list[str]:
+    """One tile of the fused kernel: the recursion over the tile's samples, then the
+    expressions, start-up term (if *phi*) and alarm rule over the tile, then the stores."""
+    name, T = exprset.name, "T_"
+    N, raws = filt.order, [f"raw_{s}" for s in exprset.signals]
+    direct = {j for j, s in enumerate(exprset.signals) if s in exprset.unfiltered}
+    read = set().union(*(e.free_symbols for e in bound))
+    xs = {j: f"x{j}_{{}}_" for j in range(len(raws))}
+    tiles, first, now = [], [], []
+    for j, syms_s in enumerate(exprset.signals.values()):
+        for k, sym in enumerate(syms_s):
+            if sym in read:
+                f = f"f{len(tiles)}_"
+                tiles.append((f, sym.name))
+                if j in direct:
+                    first.append(f"{f}[0] = {raws[j]}[0];")
+                    now.append(f"{f}[j_] = v{j}_;")
+                else:
+                    value = _outputs_of_states(filt, xs[j], k)
+                    first.append(f"{f}[0] = {value};")
+                    now.append(f"{f}[j_] = {value};")
+    rec = [f"const double v{j}_ = {r}[k_ + j_];" for j, r in enumerate(raws)]
+    for j in range(len(raws)):
+        rec += _lag_update(N, xs[j], f"u{j}_", f"v{j}_", "") if j not in direct else [
+            f"chk_ += v{j}_;"]
+    if phi:  # the unit chain at rest on 1, its input 0 from the second sample on
+        rec.append("const double w_ = k_ + j_ == 1 ? 1.0 : 0.0;")
+        rec += _lag_update(N, "p{}_", "w_", "0.0", "")
+    rec += [f"u{j}_ = v{j}_;" for j in range(len(raws)) if j not in direct] + now
+    if phi:
+        rec.append(f"ph_[j_] = {_outputs_of_states(filt, 'p{}_', 0)};")
+        first.append("ph_[0] = 1.0;")
+    bufs = [f for f, _ in tiles] + (["ph_"] if phi else [])
+    ev = [f"const double {n} = {f}[j_];" for f, n in tiles]
+    ev.append("double " + ", ".join(f"e{k}_" for k in range(len(bound))) + ";")
+    ev += c_statements(bound, {s_: s_.name for s_ in exprset.symbols},
+                       [f"e{k}_" for k in range(len(bound))], taken, "")
+    index = {o: k for k, o in enumerate(exprset.names)}
+    if phi:
+        ev.append("const double phi_ = ph_[j_];")
+        ev += [f"e{index[b]}_ += {'-' if side < 0 else ''}c{startup[b]}_ * phi_;"
+               for b, (_, _, side) in exprset.startup.items()]
+    ev += [f"o{k}_[j_] = e{k}_;" for k in range(len(bound))]
+    ev += [f"fl{k}_[j_] = {name}_alarm(" + ", ".join(f"e{index[v]}_" for v in spec) + ");"
+           for k, spec in enumerate(exprset.alarms.values())]
+    i8, i12 = " " * 8, " " * 12
+    lines = [
+        f"{i8}const size_t m_ = n_ - k_ < {T} ? n_ - k_ : {T};",
+        f"{i8}double {', '.join(f'{b}[{T}]' for b in bufs)};",
+        f"{i8}double {', '.join(f'o{k}_[{T}]' for k in range(len(bound)))};",
+    ]
+    if exprset.alarms:
+        lines.append(f"{i8}unsigned char "
+                     + ", ".join(f"fl{k}_[{T}]" for k in range(len(exprset.alarms))) + ";")
+    lines += [f"{i8}size_t j0_ = 0;", f"{i8}if (k_ == 0) {{  /* the state is the first sample's */"]
+    lines += [i12 + x for x in first] + [f"{i12}j0_ = 1;", f"{i8}}}"]
+    lines += [f"{i8}for (size_t j_ = j0_; j_ < m_; ++j_) {{", *[i12 + x for x in rec], f"{i8}}}"]
+    lines += [f"{i8}for (size_t j_ = 0; j_ < m_; ++j_) {{", *[i12 + x for x in ev], f"{i8}}}"]
+    lines += [f"{i8}{name}_put({o} + k_, o{k}_, m_, nt_);" for k, o in enumerate(exprset.names)]
+    lines += [f"{i8}for (size_t j_ = 0; j_ < m_; ++j_) alarm_{a}[k_ + j_] = fl{k}_[j_];"
+              for k, a in enumerate(exprset.alarms)]
+    return [*lines, f"{i8}k_ += m_;"]
+
+
+def generate_fused_c(exprset: ExpressionSet, estimator: StateVariableFilter | None = None) -> str:
+    """C99 source of ``<name>_fused``: raw samples to outputs and alarm flags in one pass.
+
+    ``int <name>_fused(size_t n_, const double *raw_<signal>..., double dt,
+    double *<output>..., unsigned char *alarm_<alarm>...)`` (the arrays must not overlap)
+    starts every filter at steady state on the first sample and goes through the samples
+    once, by tiles of :data:`FUSED_TILE`: the exact discretised recursion of the filters
+    (every derivative order from one state vector per signal) over the tile's samples,
+    then the expressions, the start-up term (while the decay ``phi = 1 - F[step]``, run as
+    the unit chain decaying from rest on 1, is above 1e-300) and the alarm rule over the
+    tile, written straight to the outputs (non-temporal stores from
+    :data:`FUSED_STREAM_MIN` samples on, where SSE2 has them).  Nothing of the record's
+    length but the outputs is written.  Returns 0; -1 for a bad ``dt``; -2 when a state
+    (or the sum of an unfiltered signal) is not finite at the end: a non-finite raw sample
+    stays in the recursion, so one check at the end finds it (the caller looks for it).
+
+    Parameters
+    ----------
+    exprset : ExpressionSet
+        The expressions, start-up term and alarms.
+    estimator : StateVariableFilter, optional
+        Default as :func:`codegen._source.default_filter`.
+
+    Returns
+    -------
+    str
+        The source (``<math.h>`` and, on x86-64, ``<emmintrin.h>``; clean under
+        ``gcc -std=c99 -Wall -Wextra -Wpedantic -Werror``).
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> x, dx = sp.symbols("x dx")
+    >>> src = generate_fused_c(ExpressionSet("d", {"r": dx}, {"x": [x, dx]}))
+    >>> "int d_fused(size_t n_, const double *restrict raw_x, double dt," in src
+    True
+    """
+    filt, name, _, raws, outs = target_names(exprset, estimator)
+    P, N, alarms = name.upper(), filt.order, list(exprset.alarms)
+    exprset_signals = list(exprset.signals)
+    local = {"Ad", "b0", "b1", "n_", "k_", "j_", "j0_", "m_", "nt_", "live_", "chk_", "w_",
+             "ph_", "phi_", "d", "t", "nt", "isfinite", "fabs", "exp"}
+    local |= {f"{n}{k}_" for k in range(max(len(outs), len(exprset.symbols)) + 1)
+              for n in ("e", "o", "f", "fl", "c", "st", "p", "p")}
+    local |= {f"p{i}_n" for i in range(N)} | _scalar_locals(exprset, N)
+    local |= set(raws) | {f"alarm_{a}" for a in alarms}
+    used = {s.name for s in exprset.symbols} | set(outs)
+    clash = used & (local - set(outs))
+    if clash:
+        raise ExpressionError(f"names {sorted(clash)} clash with locals of the fused C kernel")
+    bound = list(exprset.bound_expressions().values())
+    taken = used | local
+    index = {o: k for k, o in enumerate(outs)}
+    # the start-up constants: |r| + a on the first samples, every derivative zero
+    pairs = sorted({(r, a) for r, a, _ in exprset.startup.values()}, key=lambda p: index[p[0]])
+    startup = {b: pairs.index((r, a)) for b, (r, a, _) in exprset.startup.items()}
+    used_st = sorted({o for p in pairs for o in p}, key=index.get)
+    first = {}
+    for j, ssyms in enumerate(exprset.signals.values()):
+        first[ssyms[0]] = f"{raws[j]}[0]"
+        first.update({sym: "0.0" for sym in ssyms[1:]})
+    st = [f"st{m}_" for m in range(len(used_st))]
+    init_st = [f"    double {', '.join(st)};"] if st else []
+    init_st += c_statements([bound[index[o]] for o in used_st], first, st, taken, "    ")
+    init_st += [f"    const double c{m}_ = fabs(st{used_st.index(r)}_) + st{used_st.index(a)}_;"
+                for m, (r, a) in enumerate(pairs)]
+    args = ", ".join(
+        ["size_t n_", *[f"const double *restrict {r}" for r in raws], "double dt"]
+        + [f"double *restrict {o}" for o in outs]
+        + [f"unsigned char *restrict alarm_{a}" for a in alarms]
+    )
+    aligned = " | ".join(f"(size_t){o}" for o in outs)
+    # a non-finite raw sample stays in its chain's states (or the sum of an unfiltered one)
+    states = [f"x{j}_{i}_" for j, s in enumerate(exprset.signals) if s not in exprset.unfiltered
+              for i in range(N)]
+    body = [
+        f"int {name}_fused({args})",
+        "{",
+        f"    double Ad[{P}_FILTER_ORDER][{P}_FILTER_ORDER], b0[{P}_FILTER_ORDER], "
+        f"b1[{P}_FILTER_ORDER];",
+        f"    if ({name}_filter_coefficients(dt, Ad, b0, b1) != 0) return -1;",
+        "    if (n_ == 0) return 0;",
+    ]
+    body += [f"    const double A{i}_{l_}_ = Ad[{i}][{l_}];"
+             for i in range(N) for l_ in range(i + 1)]
+    body += [f"    const double B0{i}_ = b0[{i}], B1{i}_ = b1[{i}];" for i in range(N)]
+    for j, r in enumerate(raws):
+        if exprset_signals[j] in exprset.unfiltered:
+            continue
+        body.append(f"    double u{j}_ = {r}[0];")
+        body += [f"    double x{j}_{i}_ = {r}[0];" for i in range(N)]
+    body += [*init_st, "    double chk_ = 0.0;"]
+    if exprset.startup:
+        body += [f"    double p{i}_ = 1.0;" for i in range(N)]
+    body += [
+        "#if defined(__SSE2__)",
+        f"    const int nt_ = n_ >= {FUSED_STREAM_MIN} && (({aligned}) & 15) == 0;",
+        "#else",
+        "    const int nt_ = 0;",
+        "#endif",
+        "    size_t k_ = 0;",
+    ]
+    if exprset.startup:
+        body += [
+            "    int live_ = 1;  /* the start-up term: while phi's chain is above 1e-300 */",
+            "    while (live_ && k_ < n_) {",
+            *_fused_tile(exprset, filt, bound, taken, startup, True),
+            "        live_ = " + " || ".join(f"fabs(p{i}_) >= 1e-300" for i in range(N)) + ";",
+            "    }",
+        ]
+    body += [
+        "    while (k_ < n_) {",
+        *_fused_tile(exprset, filt, bound, taken, startup, False),
+        "    }",
+        "#if defined(__SSE2__)",
+        "    if (nt_) _mm_sfence();",
+        "#endif",
+        *[f"    chk_ += {s_};" for s_ in states],
+        "    return isfinite(chk_) ? 0 : -2;",
+        "}",
+        "",
+    ]
+    put = [
+        f"static void {name}_put(double *restrict d, const double *restrict t, size_t m, "
+        "int nt)",
+        "{",
+        "#if defined(__SSE2__)",
+        "    if (nt && m == T_) {  /* a whole tile, 16-byte aligned: stream it */",
+        "        for (size_t j = 0; j < T_; j += 2) _mm_stream_pd(d + j, _mm_load_pd(t + j));",
+        "        return;",
+        "    }",
+        "#else",
+        "    (void)nt;",
+        "#endif",
+        "    for (size_t j = 0; j < m; ++j) d[j] = t[j];",
+        "}",
+        "",
+    ]
+    return "\n".join([
+        f"/* {name}: raw samples to outputs and alarm flags in one pass (codegen.c."
+        "generate_fused_c) */",
+        "#include <stddef.h>",
+        "#include <math.h>",
+        "#if defined(__SSE2__)",
+        "#include <emmintrin.h>",
+        "#endif",
+        "",
+        f"#define {P}_FILTER_ORDER {N}",
+        f"#define {P}_FILTER_TAU {filt.tau!r}",
+        f"#define T_ {FUSED_TILE}",
+        "",
+        *_coefficients_function(name),
+        *_alarm_function(exprset),
+        *put,
+        *body,
+    ])

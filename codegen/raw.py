@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from codegen.c import generate_c
+from codegen.c import generate_c, generate_fused_c
 from codegen.cbuild import build_c
 from codegen.errors import DataError, ExpressionError
 from codegen.expressions import ExpressionSet
@@ -180,7 +180,8 @@ class RawEvaluator:
         a = dt / self.filt.tau
         if not (0.0 < a <= 700.0):
             raise DataError(f"{self.exprset.name}: dt/tau must be in (0, 700], got {a}")
-        ys = self._inputs(raw)
+        # the C kernel finds a non-finite sample itself (it stays in the filter's state)
+        ys = self._inputs(raw, check=self.backend != "c")
         n = ys[0].shape[0]
         es = self.exprset
         outs = {o: _dest(out, o, n, np.float64) for o in es.names}
@@ -190,7 +191,9 @@ class RawEvaluator:
         return self._run_numpy(dt, ys, startup, outs, flags if alarms else {})
 
     # -- inputs ------------------------------------------------------------------------
-    def _inputs(self, raw: Mapping[str, np.ndarray | float]) -> list[np.ndarray]:
+    def _inputs(
+        self, raw: Mapping[str, np.ndarray | float], check: bool = True
+    ) -> list[np.ndarray]:
         arrays: list[np.ndarray | float] = []
         n = None
         for s in self.exprset.signals:
@@ -207,11 +210,18 @@ class RawEvaluator:
         if n is None or n == 0:
             raise DataError(f"{self.exprset.name}: the raw samples hold no array of samples")
         ys = [y if isinstance(y, np.ndarray) else np.full(n, y) for y in arrays]
-        for s, y in zip(self.exprset.signals, ys, strict=True):
-            if not math.isfinite(float(np.sum(y))):
-                k = int(np.flatnonzero(~np.isfinite(y))[0])
-                raise DataError(f"signal {s!r} is not finite ({y[k]}) at sample {k}")
+        if check:
+            self._check_finite(ys)
         return ys
+
+    def _check_finite(self, ys: list[np.ndarray]) -> None:
+        """Raise :class:`DataError` at the first non-finite sample, naming its signal."""
+        bad = [(int(np.flatnonzero(~np.isfinite(y))[0]), j) for j, y in enumerate(ys)
+               if not math.isfinite(float(np.sum(y))) and not np.isfinite(y).all()]
+        if bad:
+            k, j = min(bad)
+            s = list(self.exprset.signals)[j]
+            raise DataError(f"signal {s!r} is not finite ({ys[j][k]}) at sample {k}")
 
     # -- numpy -------------------------------------------------------------------------
     def _run_numpy(
@@ -353,13 +363,26 @@ class RawEvaluator:
             n, *[y.ctypes.data for y in ys], dt,
             *[out[o].ctypes.data for o in es.names], *[flags[a].ctypes.data for a in es.alarms],
         )
-        if rc != 0:  # the inputs were checked: only a bad dt is left
+        if rc == -2:  # a state is not finite: find the sample (an overflow of finite ones
+            self._check_finite(ys)  # passes: the outputs are what the recursion gives)
+        elif rc != 0:  # dt was checked: nothing else is left
             raise DataError(f"{es.name}: the generated C returned {rc} (dt = {dt!r})")
         return out, flags
 
 
 def _build_kernel(es: ExpressionSet, filt: StateVariableFilter):
-    """The generated state machine plus ``<name>_raw_kernel(n, raw..., dt, out..., alarm...)``."""
+    """The fused kernel ``<name>_fused(n, raw..., dt, out..., alarm...)`` of
+    :func:`codegen.c.generate_fused_c`, built and loaded."""
+    # fused multiply-adds: the filter's recursion is a chain of them
+    return build_c(
+        generate_fused_c(es, filt), f"{es.name}_fused", len(es.signals), 1,
+        len(es.names) + len(es.alarms), ("-ffp-contract=fast",),
+    )
+
+
+def _build_run_kernel(es: ExpressionSet, filt: StateVariableFilter):
+    """The previous C path, kept as a reference for the tests and the benchmark: the
+    generated state machine plus ``<name>_raw_kernel(n, raw..., dt, out..., alarm...)``."""
     files = generate_c(es, filt)
     name = es.name
     raws = [f"raw_{s}" for s in es.signals]
