@@ -31,6 +31,7 @@ Examples
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from collections.abc import Mapping
@@ -53,6 +54,7 @@ __all__ = [
     "check_time",
     "evaluate_filtered",
     "filtered_signals",
+    "svf_block_matrices",
     "svf_coefficients",
     "svf_output_weights",
 ]
@@ -225,6 +227,70 @@ def svf_output_weights(order: int, k: int) -> np.ndarray:
     for j in range(k + 1):
         w[order - 1 - j] = math.comb(k, j) * (-1) ** (k - j)
     return w
+
+
+@functools.lru_cache(maxsize=32)
+def svf_block_matrices(
+    filt: StateVariableFilter, dt: float, rows: int, orders: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The filter's recursion over *rows* samples at once, as matrices: ``(W, E, M)``.
+
+    For a row of samples ``y[s0], ..., y[s0 + L]`` (``L = rows``; ``y[s0]`` the sample
+    before the row) and the state ``x[s0]``, the exact recursion of
+    :func:`svf_coefficients` gives, with ``v = [y[s0], ..., y[s0 + L], x[s0]]``::
+
+        output k at s0 + i  =  (v @ W[k])[i - 1]      i = 1..L, k < orders
+        x[s0 + L]           =  y[s0:s0+L+1] @ E  +  M @ x[s0]
+
+    so that rows of samples stacked in a matrix are filtered by one matrix product per
+    order, and only the state at the start of every row (``M``, a recursion ``L`` times
+    shorter) is left to run sample by sample.  The matrices are the recursion run on unit
+    inputs and unit states (float64, cached).
+
+    Parameters
+    ----------
+    filt : StateVariableFilter
+        The filter (order ``n``, time constant ``tau``).
+    dt : float
+        The sample time.
+    rows : int
+        ``L``, the samples of a row.
+    orders : int
+        Outputs ``0..orders-1`` (``s^k F``, as :meth:`StateVariableFilter.derivatives`).
+
+    Returns
+    -------
+    W : ndarray, shape (orders, L + 1 + n, L)
+    E : ndarray, shape (L + 1, n)
+    M : ndarray, shape (n, n)
+        ``Ad^L``.
+
+    Examples
+    --------
+    >>> W, E, M = svf_block_matrices(StateVariableFilter(1.0, 2), 0.1, 4, 1)
+    >>> bool(np.allclose(W[0].sum(axis=0), 1.0))   # unit DC gain at every sample
+    True
+    """
+    Ad, b0, b1 = filt.coefficients(dt)
+    n, L = filt.order, rows
+    c = np.array([svf_output_weights(n, k) / filt.tau**k for k in range(orders)])  # (K, n)
+    # the states at samples 1..L of every unit input y_j (rows j), from zero state
+    x = np.zeros((L + 1, n))
+    resp = np.empty((L, L + 1, n))
+    unit = np.eye(L + 1)
+    for i in range(1, L + 1):
+        x = x @ Ad.T + np.outer(unit[:, i - 1], b0) + np.outer(unit[:, i], b1)
+        resp[i - 1] = x
+    # the states at samples 1..L of every unit state, with zero input: Ad^i
+    free = np.empty((L, n, n))
+    p = np.eye(n)
+    for i in range(L):
+        p = Ad @ p
+        free[i] = p
+    W = np.empty((orders, L + 1 + n, L))
+    W[:, : L + 1] = np.einsum("ijs,ks->kji", resp, c)
+    W[:, L + 1 :] = np.einsum("isl,ks->kli", free, c)
+    return W, resp[L - 1].copy(), free[L - 1].copy()
 
 
 def _lag_chain_derivative_l1(order: int, k: int) -> float:

@@ -47,38 +47,21 @@ from codegen.c import generate_c, generate_fused_c
 from codegen.cbuild import build_c
 from codegen.errors import DataError, ExpressionError
 from codegen.expressions import ExpressionSet
-from codegen.filters import StateVariableFilter, svf_output_weights
+from codegen.filters import StateVariableFilter, svf_block_matrices
 
 __all__ = ["RAW_BACKENDS", "RawEvaluator", "compile_raw"]
 
 #: The backends of :func:`compile_raw`.
 RAW_BACKENDS = ("numpy", "c")
 
-# Samples per block of the numpy filter: a block of every signal and state stays in L2.
-_BLOCK = 16384
+# Samples per chunk of the numpy path: a chunk of every signal and output stays in L2.
+_BLOCK = 1 << 15
+
+# Samples per row of the numpy filter's matrix form (codegen.filters.svf_block_matrices).
+_ROW = 16
 
 # The start-up decay phi is computed until it is below this (then it is zero in double).
 _PHI_FLOOR = 1e-300
-
-
-def _outputs(wanted, dest: dict[str, np.ndarray], x: np.ndarray) -> dict[str, np.ndarray]:
-    """The filter's outputs ``tau^-k sum_j w_j x_j`` into *dest* (x: rows, N, samples).
-
-    The sums in the order of :meth:`StateVariableFilter.derivatives` (from 0, weight by
-    weight), so that the values are the same.
-    """
-    for s, k, name, w, scale in wanted:
-        d = dest[name]
-        terms = [j for j in range(w.shape[0]) if w[j] != 0.0]
-        if len(terms) == 1 and w[terms[0]] == 1.0 and not k:
-            d[:] = x[s, terms[0]]  # 0 + 1.0 x: x itself
-            continue
-        d[:] = 0.0
-        for j in terms:
-            d += w[j] * x[s, j]
-        if k:
-            d *= scale
-    return dest
 
 
 def _dest(out: Mapping[str, np.ndarray] | None, name: str, n: int, dtype: type) -> np.ndarray:
@@ -180,8 +163,8 @@ class RawEvaluator:
         a = dt / self.filt.tau
         if not (0.0 < a <= 700.0):
             raise DataError(f"{self.exprset.name}: dt/tau must be in (0, 700], got {a}")
-        # the C kernel finds a non-finite sample itself (it stays in the filter's state)
-        ys = self._inputs(raw, check=self.backend != "c")
+        # a non-finite sample stays in the filter's state: both paths check it at the end
+        ys = self._inputs(raw, check=False)
         n = ys[0].shape[0]
         es = self.exprset
         outs = {o: _dest(out, o, n, np.float64) for o in es.names}
@@ -229,13 +212,22 @@ class RawEvaluator:
     ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
         es = self.exprset
         ev = es.compile(threads=self.threads)
-        for lo, hi, feed in self._filtered(dt, ys):
-            ev(feed, check=False, out={o: v[lo:hi] for o, v in out.items()})
-        if startup and es.startup:
-            self._add_startup(dt, ys, out)
-        for name, dest in flags.items():
-            r, lo_, hi_ = es.alarms[name]
-            _alarm_rule(out[r], out[lo_], out[hi_], es.alarm_rtol, dest)
+        phi, terms = self._startup_terms(dt, ys, ev) if startup and es.startup else (None, {})
+        end: list[np.ndarray] = []
+        for lo, hi, feed in self._filtered(dt, ys, end):
+            chunk = {o: v[lo:hi] for o, v in out.items()}
+            ev(feed, check=False, out=chunk)
+            if phi is not None and lo < phi.shape[0]:  # the start-up term, while phi > 0
+                e = min(hi, phi.shape[0])
+                for bound, term in terms.items():
+                    out[bound][lo:e] += term * phi[lo:e]
+            for name, dest in flags.items():  # the alarm rule while the chunk is in cache
+                r, lo_, hi_ = es.alarms[name]
+                _alarm_rule(chunk[r], chunk[lo_], chunk[hi_], es.alarm_rtol, dest[lo:hi])
+        # a non-finite sample stays in the filter's state; unfiltered signals are summed
+        direct = [y for y, s in zip(ys, es.signals, strict=True) if s in es.unfiltered]
+        if not all(math.isfinite(float(np.sum(v))) for v in end + direct):
+            self._check_finite(ys)
         return out, flags
 
     def filtered(self, dt: float, raw: Mapping[str, np.ndarray | float]) -> dict[str, np.ndarray]:
@@ -257,79 +249,100 @@ class RawEvaluator:
                 full[k][lo:hi] = v
         return full
 
-    def _filtered(self, dt: float, ys: list[np.ndarray]):
-        """``(lo, hi, filtered symbols of samples lo:hi)`` by blocks, all signals at once.
+    def _filtered(self, dt: float, ys: list[np.ndarray], end: list | None = None):
+        """``(lo, hi, filtered symbols of samples lo:hi)`` by chunks, all signals at once.
 
-        Each lag of the chain is one :func:`scipy.signal.lfilter` call on the block of
-        every signal (one row each), its state carried from block to block: the values of
-        :meth:`StateVariableFilter.derivatives`, bit for bit.  (One transfer function of
-        order n per output would need fewer calls, but its repeated pole in direct form
-        loses digits: 6e-12 relative at n = 3, tau = 50 dt.)  The arrays yielded are
-        reused by the next block.
+        The first sample is the filters' rest (the sample itself, derivatives zero); then
+        chunks of :data:`_BLOCK` samples, each cut into rows of :data:`_ROW` samples: the
+        rows of every signal stacked in one array with the sample before each row and the
+        state at its start (:func:`~codegen.filters.svf_block_matrices`), so that one matrix
+        product per derivative order filters every signal of the chunk; only the states at
+        the rows' starts run as a recursion (one :func:`scipy.signal.lfilter` per state on
+        a chunk ``_ROW`` times shorter), carried from chunk to chunk.  The values of
+        :meth:`StateVariableFilter.derivatives` to rounding (1e-15 relative: sums of
+        ``_ROW + 1 + n`` terms instead of a recursion).  The arrays yielded are reused by
+        the next chunk; the last states go into *end* (a non-finite sample stays in them).
         """
         from scipy.signal import lfilter  # lazy: scipy.signal costs ~0.7 s to import
 
-        Ad, b0, b1 = self.filt.coefficients(dt)
-        N, p = self.filt.order, Ad[0, 0]
+        N, L = self.filt.order, _ROW
         es = self.exprset
         # the signals taken as they are (ExpressionSet.unfiltered) pass by the filter
         direct = {es.signals[u][0].name: ys[list(es.signals).index(u)] for u in es.unfiltered}
-        kept = [(y, syms) for y, (s, syms) in zip(ys, es.signals.items(), strict=True)
-                if s not in es.unfiltered]
-        ys = [y for y, _ in kept]
-        n, rows = (ys or [next(iter(direct.values()))])[0].shape[0], len(ys)
-        wanted = [
-            (s, k, sym.name, svf_output_weights(N, k), 1.0 / self.filt.tau**k)
-            for s, (_, syms) in enumerate(kept)
-            for k, sym in enumerate(syms)
-        ]
-        if not rows:
-            yield 0, n, dict(direct)
-            return
-        B = min(_BLOCK, max(n - 1, 1))
-        buf = {name: np.empty(B) for _, _, name, _, _ in wanted}
-        x_last = np.repeat(np.array([y[0] for y in ys])[:, None], N, axis=1)  # (rows, N)
-        first = _outputs(wanted, {k: v[:1] for k, v in buf.items()}, x_last[:, :, None])
+        kept = sorted(
+            ((y, syms) for y, (s, syms) in zip(ys, es.signals.items(), strict=True)
+             if s not in es.unfiltered),
+            key=lambda p: -len(p[1]),
+        )  # most orders first: order k is wanted by a prefix of the rows
+        n = (kept or [(next(iter(direct.values())), ())])[0][0].shape[0]
+        rows = len(kept)
+        first = {sym.name: np.full(1, y[0] if k == 0 else 0.0)
+                 for y, syms in kept for k, sym in enumerate(syms)}
         yield 0, 1, first | {k: v[:1] for k, v in direct.items()}
-        U = np.empty((rows, B + 1))
-        X = np.empty((N, rows, B + 1))  # column 0: the previous sample
-        F, T = np.empty((rows, B)), np.empty((rows, B))
-        U[:, 0] = x_last[:, 0]
+        if n == 1 or not rows:
+            if n > 1:
+                yield 1, n, {k: v[1:] for k, v in direct.items()}
+            return
+        K = len(kept[0][1])
+        W, E, M = svf_block_matrices(self.filt, dt, L, K)
+        wanted = [sum(len(syms) > k for _, syms in kept) for k in range(K)]
+        B = min(_BLOCK, -(-(n - 1) // L) * L)
+        nb_max = B // L
+        Y = np.empty((rows, nb_max, L + 1 + N))  # sample before, L samples, start state
+        Z = [np.empty((wanted[k], nb_max, L)) for k in range(K)]
+        G = np.empty((rows, nb_max, N))
+        X0 = np.empty((rows, nb_max + 1, N))
+        X0[:, 0] = np.array([y[0] for y, _ in kept])[:, None]
+        prev = X0[:, 0, 0].copy()
+        p = M[0, 0]
         for lo in range(1, n, B):
             hi = min(lo + B, n)
             m = hi - lo
-            for r, y in enumerate(ys):
-                U[r, 1 : m + 1] = y[lo:hi]
-            f, tmp = F[:, :m], T[:, :m]
-            for j in range(N):
-                X[j, :, 0] = x_last[:, j]
-                np.multiply(U[:, :m], b0[j], out=f)
-                np.multiply(U[:, 1 : m + 1], b1[j], out=tmp)
-                f += tmp
-                for l_ in range(j):
-                    np.multiply(X[l_, :, :m], Ad[j, l_], out=tmp)
-                    f += tmp
-                X[j, :, 1 : m + 1] = lfilter([1.0], [1.0, -p], f, axis=1, zi=p * X[j, :, :1])[0]
-            x = X[:, :, 1 : m + 1].transpose(1, 0, 2)
-            feed = _outputs(wanted, {k: v[:m] for k, v in buf.items()}, x)
-            yield lo, hi, feed | {k: v[lo:hi] for k, v in direct.items()}
-            x_last = X[:, :, m].T.copy()
-            U[:, 0] = U[:, m]
+            nb, full = -(-m // L), m // L
+            Yc = Y[:, :nb]
+            for r, (y, _) in enumerate(kept):
+                Yc[r, :full, 1 : L + 1] = y[lo : lo + full * L].reshape(full, L)
+                if full < nb:  # the last row of the record: padded with its last sample
+                    Yc[r, full, 1 : 1 + m - full * L] = y[lo + full * L : hi]
+                    Yc[r, full, 1 + m - full * L : L + 1] = y[hi - 1]
+            Yc[:, 0, 0] = prev
+            Yc[:, 1:, 0] = Yc[:, :-1, L]
+            Gc = G[:, :nb]
+            np.matmul(Yc[:, :, : L + 1], E, out=Gc)
+            for i in range(N):  # the state at each row's start: X0[b+1] = M X0[b] + G[b]
+                f = Gc[:, :, i].copy()
+                for l_ in range(i):
+                    f += M[i, l_] * X0[:, :nb, l_]
+                X0[:, 1 : nb + 1, i] = lfilter([1.0], [1.0, -p], f, axis=1,
+                                               zi=p * X0[:, :1, i])[0]
+            Yc[:, :, L + 1 :] = X0[:, :nb]
+            feed = {k: v[lo:hi] for k, v in direct.items()}
+            for k in range(K):
+                Zk = Z[k][:, :nb]
+                np.matmul(Yc[: wanted[k]], W[k], out=Zk)
+                for r in range(wanted[k]):
+                    feed[kept[r][1][k].name] = Zk[r].reshape(-1)[:m]
+            yield lo, hi, feed
+            prev = Yc[:, nb - 1, L].copy()
+            X0[:, 0] = X0[:, nb]
+        if end is not None:
+            end.append(X0[:, 0].copy())
 
-    def _add_startup(self, dt: float, ys: list[np.ndarray], out: dict[str, np.ndarray]) -> None:
-        """Widen by ``(|r_static| + a_static) phi``, ``phi = 1 - F[step]`` (see startup)."""
+    def _startup_terms(
+        self, dt: float, ys: list[np.ndarray], ev: Any
+    ) -> tuple[np.ndarray, dict[str, float]]:
+        """``phi`` and ``{bound: side (|r_static| + a_static)}``: the start-up term is their
+        product (see :attr:`ExpressionSet.startup`); *ev* the compiled evaluator."""
         es = self.exprset
         first = {}
         for y, syms in zip(ys, es.signals.values(), strict=True):
             first[syms[0].name] = float(y[0])
             for s in syms[1:]:
                 first[s.name] = 0.0
-        static = es.compile(threads=self.threads)(first)  # the compile _run_numpy made
-        phi = self._decay(dt, ys[0].shape[0])
-        m = phi.shape[0]
-        for bound, (r, a, side) in es.startup.items():
-            term = abs(float(static[r])) + float(static[a])
-            out[bound][:m] += side * term * phi
+        static = ev(first)
+        terms = {bound: side * (abs(float(static[r])) + float(static[a]))
+                 for bound, (r, a, side) in es.startup.items()}
+        return self._decay(dt, ys[0].shape[0]), terms
 
     def _decay(self, dt: float, n: int) -> np.ndarray:
         """``phi = 1 - F[step]`` (step 0 at the first sample, 1 after) until it underflows.
