@@ -286,7 +286,7 @@ class RawEvaluator:
         K = len(kept[0][1])
         W, E, M = svf_block_matrices(self.filt, dt, L, K)
         wanted = [sum(len(syms) > k for _, syms in kept) for k in range(K)]
-        B = min(_BLOCK, -(-(n - 1) // L) * L)
+        B = min(max(_BLOCK // L, 1) * L, -(-(n - 1) // L) * L)  # whole rows per chunk
         nb_max = B // L
         Y = np.empty((rows, nb_max, L + 1 + N))  # sample before, L samples, start state
         Z = [np.empty((wanted[k], nb_max, L)) for k in range(K)]
@@ -308,7 +308,8 @@ class RawEvaluator:
             Yc[:, 0, 0] = prev
             Yc[:, 1:, 0] = Yc[:, :-1, L]
             Gc = G[:, :nb]
-            np.matmul(Yc[:, :, : L + 1], E, out=Gc)
+            with np.errstate(invalid="ignore"):  # inf * 0: the end checks the samples
+                np.matmul(Yc[:, :, : L + 1], E, out=Gc)
             for i in range(N):  # the state at each row's start: X0[b+1] = M X0[b] + G[b]
                 f = Gc[:, :, i].copy()
                 for l_ in range(i):
@@ -319,7 +320,8 @@ class RawEvaluator:
             feed = {k: v[lo:hi] for k, v in direct.items()}
             for k in range(K):
                 Zk = Z[k][:, :nb]
-                np.matmul(Yc[: wanted[k]], W[k], out=Zk)
+                with np.errstate(invalid="ignore"):
+                    np.matmul(Yc[: wanted[k]], W[k], out=Zk)
                 for r in range(wanted[k]):
                     feed[kept[r][1][k].name] = Zk[r].reshape(-1)[:m]
             yield lo, hi, feed
