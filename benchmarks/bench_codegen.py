@@ -204,112 +204,180 @@ def before_raw_path(es, est, dt, t, raw) -> None:
         exceeds(out[r], out[lo], out[hi], ALARM_RTOL)
 
 
-def measure_raw(n: int, repeat: int) -> dict[str, float]:
-    """Msamples/s of the raw path's variants, the bandwidth bound, the default threads."""
+# What moving the raw path's bytes costs with nothing computed: 3 arrays read, 8 written
+# (sums, so that nothing is elided) and 2 byte arrays, with plain and non-temporal stores.
+STREAM_C = r"""
+#include <stddef.h>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+int stream_plain(size_t n, const double *restrict a, const double *restrict b,
+                 const double *restrict c, double *restrict o0, double *restrict o1,
+                 double *restrict o2, double *restrict o3, double *restrict o4,
+                 double *restrict o5, double *restrict o6, double *restrict o7,
+                 unsigned char *restrict f0, unsigned char *restrict f1)
+{
+    for (size_t k = 0; k < n; ++k) {
+        const double x = a[k], y = b[k], z = c[k];
+        o0[k] = x; o1[k] = y; o2[k] = z; o3[k] = x + y;
+        o4[k] = y + z; o5[k] = x + z; o6[k] = x - y; o7[k] = y - z;
+        f0[k] = x > y; f1[k] = y > z;
+    }
+    return 0;
+}
+int stream_nt(size_t n, const double *restrict a, const double *restrict b,
+              const double *restrict c, double *restrict o0, double *restrict o1,
+              double *restrict o2, double *restrict o3, double *restrict o4,
+              double *restrict o5, double *restrict o6, double *restrict o7,
+              unsigned char *restrict f0, unsigned char *restrict f1)
+{
+    size_t k = 0;
+#if defined(__SSE2__)
+    for (; k + 2 <= n; k += 2) {
+        const __m128d x = _mm_loadu_pd(a + k), y = _mm_loadu_pd(b + k), z = _mm_loadu_pd(c + k);
+        _mm_stream_pd(o0 + k, x); _mm_stream_pd(o1 + k, y); _mm_stream_pd(o2 + k, z);
+        _mm_stream_pd(o3 + k, _mm_add_pd(x, y)); _mm_stream_pd(o4 + k, _mm_add_pd(y, z));
+        _mm_stream_pd(o5 + k, _mm_add_pd(x, z)); _mm_stream_pd(o6 + k, _mm_sub_pd(x, y));
+        _mm_stream_pd(o7 + k, _mm_sub_pd(y, z));
+        f0[k] = a[k] > b[k]; f1[k] = b[k] > c[k];
+        f0[k + 1] = a[k + 1] > b[k + 1]; f1[k + 1] = b[k + 1] > c[k + 1];
+    }
+    _mm_sfence();
+#endif
+    return stream_plain(n - k, a + k, b + k, c + k, o0 + k, o1 + k, o2 + k, o3 + k, o4 + k,
+                        o5 + k, o6 + k, o7 + k, f0 + k, f1 + k);
+}
+"""
+
+
+def timed(f: Callable[[], object], repeat: int) -> tuple[float, float, float]:
+    """``(min, median)`` wall seconds and min CPU seconds (``process_time``) of *repeat*
+    calls of ``f()``, after one call to warm up."""
+    f()
+    wall, cpu = [], []
+    for _ in range(repeat):
+        c0, t0 = time.process_time(), time.perf_counter()
+        f()
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return min(wall), float(np.median(wall)), min(cpu)
+
+
+def measure_raw(n: int, repeat: int) -> dict:
+    """Msamples/s of the raw path's variants (min, median, CPU), the bounds, the threads.
+
+    Every figure comes from this process and run: the bandwidth bound of the same bytes,
+    a C kernel that only streams those bytes (plain and non-temporal stores), the path as
+    it was before :mod:`codegen.raw` (the baseline), the previous C state machine
+    (``<name>_run``) and the fused C kernel and blocked numpy path of today.
+    """
     import os
 
     from codegen import compile_raw
+    from codegen.cbuild import build_c
+    from codegen.raw import RawEvaluator, _build_run_kernel
     from codegen.threads import idle_cpus
 
+    res: dict = {"load": os.getloadavg()[0], "threads": default_threads()}
     _, es, est, dt, t, raw = raw_case(n)
-    res: dict[str, float] = {"load": os.getloadavg()[0], "threads": default_threads()}
     res["cpus"] = len(os.sched_getaffinity(0))
     res["idle"] = idle_cpus(res["cpus"])
+    rows: dict[str, tuple[float, float, float]] = {}
+
+    def rate(label: str, f: Callable[[], object], m: int = n, rep: int = repeat) -> None:
+        wall, med, cpu = timed(f, rep)
+        rows[label] = (m / wall / 1e6, m / med / 1e6, m / cpu / 1e6 if cpu > 0 else np.inf)
+
     a, b, c = np.ones(n), np.ones(n), np.empty(n)
-    res["bandwidth_GBps"] = 24 * n / best(lambda: np.add(a, b, out=c), repeat) / 1e9
-    res["copy_GBps"] = 16 * n / best(lambda: np.copyto(c, a), repeat) / 1e9
+    res["bandwidth_GBps"] = 24 * n / timed(lambda: np.add(a, b, out=c), repeat)[0] / 1e9
+    res["copy_GBps"] = 16 * n / timed(lambda: np.copyto(c, a), repeat)[0] / 1e9
     # 3 raw signals read, r, lo, hi, a of two ARRs written (8 doubles), two bool flags
     res["bytes_per_sample"] = 8 * len(es.signals) + 8 * len(es.names) + len(es.alarms)
     bw = max(res["bandwidth_GBps"], res["copy_GBps"])
     res["limit"] = bw * 1e3 / res["bytes_per_sample"]
+    ins = [np.ascontiguousarray(raw[s_]) for s_ in es.signals]
+    outs = [np.empty(n) for _ in es.names] + [np.empty(n, np.uint8) for _ in es.alarms]
+    ptrs = [x.ctypes.data for x in ins + outs]
+    if "c" in available_backends():
+        for kind in ("plain", "nt"):
+            k = build_c(STREAM_C, f"stream_{kind}", 3, 0, 10)
+            label = "streaming the same bytes in C, " + (
+                "plain stores" if kind == "plain" else "non-temporal stores")
+            rate(label, lambda k=k: k(n, *ptrs))
     m = min(n, 10**6)  # the old path is slow: timed on fewer samples
     tm, rawm = t[:m], {k: v[:m] for k, v in raw.items()}
-    res["before: filter per signal, then evaluator, start-up, exceeds"] = (
-        m / best(lambda: before_raw_path(es, est, dt, tm, rawm), max(1, repeat // 3)) / 1e6
-    )
-    # what the numpy path cannot go below: its lfilter calls alone, and the evaluator alone
-    from scipy.signal import lfilter
-
-    p = est.coefficients(dt)[0][0, 0]
-    rows = np.stack([raw[s_] for s_ in es.signals])
-    block = 16384
-
-    def lfilters() -> None:
-        for lo in range(0, n, block):
-            for _ in range(est.order):
-                lfilter([1.0], [1.0, -p], rows[:, lo : lo + block], axis=1)
-
-    res["floor of numpy: its lfilter calls alone"] = n / best(lfilters, repeat) / 1e6
-    feed = compile_raw(es, est).filtered(dt, raw)
-    ev1 = es.compile(threads=1)
-    outs = {o: np.empty(n) for o in es.names}
-    res["floor of numpy: the evaluator alone (1 thread, out= reused)"] = (
-        n / best(lambda: ev1(feed, check=False, out=outs), repeat) / 1e6
-    )
+    rate("baseline: before codegen.raw (filter per signal, evaluator, start-up, exceeds)",
+         lambda: before_raw_path(es, est, dt, tm, rawm), m, max(1, repeat // 3))
+    if "c" in available_backends():
+        old = _build_run_kernel(es, est)
+        rate("previous C: the state machine's _run (blocks of 128, plain stores), out= reused",
+             lambda: old(n, *ptrs[:3], dt, *ptrs[3:]))
     for backend in ("numpy", "c"):
         if backend == "c" and "c" not in available_backends():
             continue
         ev = compile_raw(es, est, backend=backend)
         out = {o: np.empty(n) for o in es.names} | {f: np.empty(n, bool) for f in es.alarms}
-        res[f"codegen.raw, {backend}"] = n / best(lambda ev=ev: ev(dt, raw), repeat) / 1e6
-        res[f"codegen.raw, {backend}, out= reused"] = (
-            n / best(lambda ev=ev, out=out: ev(dt, raw, out=out), repeat) / 1e6
-        )
+        rate(f"codegen.raw, {backend}", lambda ev=ev: ev(dt, raw))
+        rate(f"codegen.raw, {backend}, out= reused", lambda ev=ev, out=out: ev(dt, raw, out=out))
+    ev2 = RawEvaluator(es, est, "numpy", threads=2)
+    rate("codegen.raw, numpy, threads=2, out= reused", lambda: ev2(dt, raw, out=out))
+    res["rows"] = rows
     return res
 
 
-def raw_table(res: dict[str, float], n: int) -> str:
+def raw_table(res: dict, n: int) -> str:
     """The markdown section of the raw path."""
-    figures = ("load", "threads", "cpus", "idle", "bandwidth_GBps", "copy_GBps",
-               "bytes_per_sample", "limit")
-    rows = [k for k in res if k not in figures]
-    limit = res["limit"]
+    rows, limit = res["rows"], res["limit"]
+    base = next(v[0] for k, v in rows.items() if k.startswith("baseline"))
     lines = [
         RAW_SECTION,
         "",
         f"`python benchmarks/bench_codegen.py --raw`: raw samples of the DC-motor joint with "
         f"bounded sensors (`bondgraph.examples.dc_motor`, 3 raw signals U, i, omega) to the "
         f"residuals, lower and upper bounds (the filters' start-up term included) and alarm "
-        f"flags of its two ARRs, {n:.0e} samples, one thread, best of several runs, on "
-        f"{platform.machine()}, numpy {np.__version__}; one-minute load average "
-        f"{res['load']:.1f} on {res['cpus']:.0f} CPUs when the run started. The old path "
-        "is timed on 1e6 samples.",
+        f"flags of its two ARRs, {n:.0e} samples, one thread, on {platform.machine()}, numpy "
+        f"{np.__version__}; one-minute load average {res['load']:.1f} on {res['cpus']:.0f} "
+        "CPUs when the run started (other work shares the machine: the figures are noisy, "
+        "the ratios in one run less so). Msamples/s from the fastest of the repeats, from "
+        "their median, and from the least CPU time (`time.process_time`); ratios from the "
+        "fastest. The baseline is timed on 1e6 samples.",
         "",
-        "| variant | Msamples/s | / bandwidth bound |",
-        "|---|---:|---:|",
+        "| variant | Msamples/s | median | CPU | / bandwidth bound | x baseline |",
+        "|---|---:|---:|---:|---:|---:|",
     ]
-    for k in rows:
-        lines.append(f"| {k} | {res[k]:.1f} | {res[k] / limit:.2f} |")
+    for k, (best_, med, cpu) in rows.items():
+        lines.append(f"| {k} | {best_:.1f} | {med:.1f} | {cpu:.1f} | {best_ / limit:.2f} | "
+                     f"{best_ / base:.1f} |")
     lines += [
-        f"| memory-bandwidth bound of the same bytes | {limit:.1f} | 1.00 |",
+        f"| memory-bandwidth bound of the same bytes | {limit:.1f} | | | 1.00 | "
+        f"{limit / base:.1f} |",
         "",
         f"Bound: {res['bytes_per_sample']:.0f} bytes per sample (3 raw doubles read, 8 "
         f"output doubles and 2 flag bytes written) at the faster of a streaming "
         f"`np.add(a, b, out=c)` ({res['bandwidth_GBps']:.1f} GB/s) and `np.copyto` "
-        f"({res['copy_GBps']:.1f} GB/s) over {n:.0e} doubles in the same run.",
+        f"({res['copy_GBps']:.1f} GB/s) over {n:.0e} doubles in the same run. Plain stores "
+        "read every output line before writing it, so a kernel with plain stores moves "
+        "more bytes than it writes; non-temporal stores do not, and can pass the bound.",
+        "",
     ]
-    c, npy = res.get("codegen.raw, c, out= reused"), res["codegen.raw, numpy, out= reused"]
+    c = rows.get("codegen.raw, c, out= reused")
+    npy = rows["codegen.raw, numpy, out= reused"]
     if c is not None:
-        lines += [
-            "",
+        lines.append(
             f"Targets (issue 13 item 1, one thread): C >= 100 Msamples/s and within 2x of the "
-            f"bound: {c:.1f} Msamples/s, {limit / c:.2f}x from the bound"
-            + (" (met)." if c >= 100 and limit / c <= 2 else " (not met)."),
-        ]
-    fl = res["floor of numpy: its lfilter calls alone"]
-    fe = res["floor of numpy: the evaluator alone (1 thread, out= reused)"]
-    floor = 1.0 / (1.0 / fl + 1.0 / fe)
+            f"bound: {c[0]:.1f} Msamples/s, {limit / c[0]:.2f}x from the bound"
+            + (" (met)." if c[0] >= 100 and limit / c[0] <= 2 else " (not met).")
+        )
     lines += [
-        f"The numpy path runs its lfilter calls and then the evaluator: together the two floors "
-        f"measured above allow at most 1/(1/{fl:.1f} + 1/{fe:.1f}) = {floor:.1f} Msamples/s "
-        f"on this run, and the path reaches {npy / floor:.2f} of that.",
+        f"numpy >= 30 Msamples/s and within 6x of the bound: {npy[0]:.1f} Msamples/s, "
+        f"{limit / npy[0]:.2f}x from the bound"
+        + (" (met)." if npy[0] >= 30 and limit / npy[0] <= 6 else " (not met)."),
         "",
-        f"numpy >= 30 Msamples/s and within 6x of the bound: {npy:.1f} Msamples/s, "
-        f"{limit / npy:.2f}x from the bound"
-        + (" (met)." if npy >= 30 and limit / npy <= 6 else " (not met)."),
-        "",
-        f"Default threads (`codegen.default_threads`): {res['threads']:.0f} of "
-        f"{res['cpus']:.0f} CPUs at this load (`idle_cpus`: {res['idle']:.0f}).",
+        f"Threads: the raw path runs on one thread (its chunks of 2^15 samples are below "
+        f"what the evaluator splits over threads), so `threads=2` gives "
+        f"{rows['codegen.raw, numpy, threads=2, out= reused'][0] / npy[0]:.2f}x one thread "
+        f"here; the evaluator's default (`codegen.default_threads`) was {res['threads']:.0f} "
+        f"of {res['cpus']:.0f} CPUs at this load (`idle_cpus`: {res['idle']:.0f}).",
         "",
     ]
     return "\n".join(lines)
