@@ -55,10 +55,14 @@ __all__ = ["RAW_BACKENDS", "RawEvaluator", "compile_raw"]
 RAW_BACKENDS = ("numpy", "c")
 
 # Samples per chunk of the numpy path: a chunk of every signal and output stays in L2.
-_BLOCK = 1 << 15
+_BLOCK = 1 << 14
 
 # Samples per row of the numpy filter's matrix form (codegen.filters.svf_block_matrices).
 _ROW = 16
+
+# The most m n k of one matrix product of the numpy filter: OpenBLAS runs larger ones on
+# several threads (its threshold is 4 x 65536).
+_BLAS_MNK = 240000
 
 # The start-up decay phi is computed until it is below this (then it is zero in double).
 _PHI_FLOOR = 1e-300
@@ -286,7 +290,10 @@ class RawEvaluator:
         K = len(kept[0][1])
         W, E, M = svf_block_matrices(self.filt, dt, L, K)
         wanted = [sum(len(syms) > k for _, syms in kept) for k in range(K)]
-        B = min(max(_BLOCK // L, 1) * L, -(-(n - 1) // L) * L)  # whole rows per chunk
+        # whole rows per chunk, and few enough that OpenBLAS runs each product on one
+        # thread (it splits m n k > 262144; split on a busy machine, a chunk ran 20x slower)
+        rows_max = max(1, min(_BLOCK // L, _BLAS_MNK // ((L + 1 + N) * L)))
+        B = min(rows_max * L, -(-(n - 1) // L) * L)
         nb_max = B // L
         Y = np.empty((rows, nb_max, L + 1 + N))  # sample before, L samples, start state
         Z = [np.empty((wanted[k], nb_max, L)) for k in range(K)]
