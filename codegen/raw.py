@@ -6,20 +6,25 @@ uniform raw samples and returns every output (with the filters' start-up term of
 :attr:`ExpressionSet.startup`) and the alarm flags of :attr:`ExpressionSet.alarms`:
 
 ``backend="numpy"``
-    The filters of all signals at once, by blocks of samples that stay in cache: each lag
-    of the chain is one :func:`scipy.signal.lfilter` call on a 2-D block (one row per
-    signal), the state carried from block to block, so the filtered signals are those of
-    :meth:`StateVariableFilter.derivatives` bit for bit; then the compiled evaluator on
-    the block, into the output arrays; the start-up term over the samples where it is
-    not yet below 1e-300, and the alarm rule by blocks.
+    The filters of all signals at once, by chunks of samples that stay in cache: the
+    chunk of every signal cut into rows of 16 samples, each row with the sample before it
+    and the filter's state at its start, so that one matrix product per derivative order
+    filters every signal (:func:`codegen.filters.svf_block_matrices`); only the states at
+    the rows' starts run as a recursion, carried from chunk to chunk.  Then the compiled
+    evaluator on the chunk, into the output arrays, the start-up term over the samples
+    where it is not yet below 1e-300 and the alarm rule, while the chunk is in cache.
 ``backend="c"``
-    The generated C state machine (:mod:`codegen.c`, ``<name>_init`` and ``<name>_run``)
-    built with ``-O3 -march=native``: filter, expressions, start-up term and alarm flags
-    fused in one pass over the samples, no intermediate array.
+    The fused kernel of :func:`codegen.c.generate_fused_c`, built with ``-O3
+    -march=native``: one pass over the samples, the filters' recursion, expressions,
+    start-up term and alarm flags by tiles of 64 samples in L1, nothing written but the
+    outputs (with non-temporal stores on long records).
 
 Both agree with :func:`codegen.filters.evaluate_filtered` plus the start-up term to
-rounding (tests: 1e-12 relative).  The filter is a recursion, so one call runs on one
-thread.
+rounding (tests: 1e-12 relative; the alarms are the same).  A non-finite raw sample stays
+in the filter's state, so both look for one only when the state at the end is not finite
+(:class:`~codegen.errors.DataError` names the first, as before).  The raw path runs on
+one thread: the filter is a recursion, and the chunks the numpy evaluator is given are
+below the length it splits over threads (``threads`` changes nothing measurable).
 
 Examples
 --------
@@ -451,7 +456,10 @@ def compile_raw(
     backend : {"numpy", "c"}
         See the module docstring; ``"c"`` needs gcc.
     threads : int
-        Threads of the numpy evaluator of the expressions (the filter runs on one).
+        Threads of the numpy evaluator of the expressions; its chunks (2^14 samples) are
+        below what it splits over threads (:data:`codegen.threads.MIN_CHUNKS_PER_THREAD`
+        chunks of :data:`codegen.numpy_backend.PARALLEL_CHUNK`), so the path runs on one
+        thread whatever this says: never slower than one.
 
     Returns
     -------
