@@ -378,10 +378,12 @@ class StateVariableFilter:
         array([[2., 2., 2., 2.],
                [2., 2., 2., 2.]])
         """
+        return self._states(check_time(t), _check_signal(y, len(t), name))
+
+    def _states(self, dt: float, y: np.ndarray) -> np.ndarray:
+        """:meth:`states` of checked samples *y* taken every *dt* seconds."""
         from scipy.signal import lfilter  # lazy: scipy.signal costs ~0.7 s to import
 
-        dt = check_time(t)
-        y = _check_signal(y, len(t), name)
         Ad, b0, b1 = self.coefficients(dt)
         p = Ad[0, 0]
         x = np.empty((self.order, y.shape[0]))
@@ -425,7 +427,11 @@ class StateVariableFilter:
                 f"a filter of order {self.order} gives derivatives up to {self.order - 1}, "
                 f"not {max_order}: use StateVariableFilter(order={max_order + 1})"
             )
-        x = self.states(t, y, name=name)
+        return self._derivatives(check_time(t), _check_signal(y, len(t), name), max_order)
+
+    def _derivatives(self, dt: float, y: np.ndarray, max_order: int) -> list[np.ndarray]:
+        """:meth:`derivatives` of checked samples *y* taken every *dt* seconds."""
+        x = self._states(dt, y)
         out = []
         for k in range(max_order + 1):
             w = svf_output_weights(self.order, k)
@@ -710,12 +716,18 @@ def filtered_signals(
         estimator = StateVariableFilter(order=max(2, exprset.max_order + 1))
     t = np.asarray(t, dtype=np.float64)
     out: dict[str, np.ndarray] = {}
+    # the state-variable filter: the time stamps checked once, not once per signal
+    svf = estimator if isinstance(estimator, StateVariableFilter) else None
+    dt = check_time(t) if svf is not None else 0.0
     for sname, syms in exprset.signals.items():
         if sname not in raw_samples:
             raise DataError(f"signal {sname!r} is missing from the raw samples")
         y = raw_samples[sname]
         y = np.full(t.shape, float(y)) if np.ndim(y) == 0 else np.asarray(y, dtype=np.float64)
-        ders = estimator.derivatives(t, y, len(syms) - 1, name=sname)
+        if svf is not None and len(syms) <= svf.order:
+            ders = svf._derivatives(dt, _check_signal(y, len(t), sname), len(syms) - 1)
+        else:
+            ders = estimator.derivatives(t, y, len(syms) - 1, name=sname)
         for s, d in zip(syms, ders, strict=True):
             out[s.name] = d
     return out

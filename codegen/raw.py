@@ -374,7 +374,7 @@ class RawEvaluator:
             return np.ones(1)
         impulse = np.zeros(m)
         impulse[0] = 1.0
-        phi = self.filt.states(np.arange(m) * dt, impulse, name="step")[N - 1]
+        phi = self.filt._states(dt, impulse)[N - 1]
         big = np.flatnonzero(np.abs(phi) >= _PHI_FLOOR)
         return phi[: int(big[-1]) + 1]
 
