@@ -231,16 +231,21 @@ int stream_nt(size_t n, const double *restrict a, const double *restrict b,
               double *restrict o5, double *restrict o6, double *restrict o7,
               unsigned char *restrict f0, unsigned char *restrict f1)
 {
+    /* by tiles of 64 samples, like the fused kernel: each output's tile is 8 whole cache
+       lines in a row, so the write-combining buffers fill before they are flushed */
     size_t k = 0;
 #if defined(__SSE2__)
-    for (; k + 2 <= n; k += 2) {
-        const __m128d x = _mm_loadu_pd(a + k), y = _mm_loadu_pd(b + k), z = _mm_loadu_pd(c + k);
-        _mm_stream_pd(o0 + k, x); _mm_stream_pd(o1 + k, y); _mm_stream_pd(o2 + k, z);
-        _mm_stream_pd(o3 + k, _mm_add_pd(x, y)); _mm_stream_pd(o4 + k, _mm_add_pd(y, z));
-        _mm_stream_pd(o5 + k, _mm_add_pd(x, z)); _mm_stream_pd(o6 + k, _mm_sub_pd(x, y));
-        _mm_stream_pd(o7 + k, _mm_sub_pd(y, z));
-        f0[k] = a[k] > b[k]; f1[k] = b[k] > c[k];
-        f0[k + 1] = a[k + 1] > b[k + 1]; f1[k + 1] = b[k + 1] > c[k + 1];
+    double *const o[8] = {o0, o1, o2, o3, o4, o5, o6, o7};
+    for (; k + 64 <= n; k += 64) {
+        double t[8][64];
+        for (size_t j = 0; j < 64; ++j) {
+            const double x = a[k + j], y = b[k + j], z = c[k + j];
+            t[0][j] = x; t[1][j] = y; t[2][j] = z; t[3][j] = x + y;
+            t[4][j] = y + z; t[5][j] = x + z; t[6][j] = x - y; t[7][j] = y - z;
+            f0[k + j] = x > y; f1[k + j] = y > z;
+        }
+        for (int m = 0; m < 8; ++m)
+            for (size_t j = 0; j < 64; j += 2) _mm_stream_pd(o[m] + k + j, _mm_load_pd(t[m] + j));
     }
     _mm_sfence();
 #endif
@@ -373,8 +378,8 @@ def raw_table(res: dict, n: int) -> str:
         f"{limit / npy[0]:.2f}x from the bound"
         + (" (met)." if npy[0] >= 30 and limit / npy[0] <= 6 else " (not met)."),
         "",
-        f"Threads: the raw path runs on one thread (its chunks of 2^15 samples are below "
-        f"what the evaluator splits over threads), so `threads=2` gives "
+        f"Threads: the raw path runs on one thread (its chunks, at most 2^14 samples, are "
+        f"below what the evaluator splits over threads), so `threads=2` (the same work) gives "
         f"{rows['codegen.raw, numpy, threads=2, out= reused'][0] / npy[0]:.2f}x one thread "
         f"here; the evaluator's default (`codegen.default_threads`) was {res['threads']:.0f} "
         f"of {res['cpus']:.0f} CPUs at this load (`idle_cpus`: {res['idle']:.0f}).",
