@@ -326,6 +326,19 @@ def measure_raw(n: int, repeat: int) -> dict:
         rate(f"codegen.raw, {backend}, out= reused", lambda ev=ev, out=out: ev(dt, raw, out=out))
     ev2 = RawEvaluator(es, est, "numpy", threads=2)
     rate("codegen.raw, numpy, threads=2, out= reused", lambda: ev2(dt, raw, out=out))
+    # where the numpy path's time goes: its filter alone, the evaluator alone
+    ev1, ys = RawEvaluator(es, est, "numpy"), [np.ascontiguousarray(raw[s_]) for s_ in es.signals]
+
+    def filter_only() -> None:
+        for _ in ev1._filtered(dt, ys):
+            pass
+
+    rate("part of numpy: its filter alone (the chunks' matrix products)", filter_only)
+    feed = ev1.filtered(dt, raw)
+    evaluator = es.compile(threads=1)
+    outs8 = {o: np.empty(n) for o in es.names}
+    rate("part of numpy: the compiled evaluator alone (1 thread, out= reused)",
+         lambda: evaluator(feed, check=False, out=outs8))
     res["rows"] = rows
     return res
 
@@ -367,16 +380,36 @@ def raw_table(res: dict, n: int) -> str:
     ]
     c = rows.get("codegen.raw, c, out= reused")
     npy = rows["codegen.raw, numpy, out= reused"]
-    if c is not None:
-        lines.append(
-            f"Targets (issue 13 item 1, one thread): C >= 100 Msamples/s and within 2x of the "
-            f"bound: {c[0]:.1f} Msamples/s, {limit / c[0]:.2f}x from the bound"
-            + (" (met)." if c[0] >= 100 and limit / c[0] <= 2 else " (not met).")
-        )
+    nt = rows.get("streaming the same bytes in C, non-temporal stores")
+    plain = rows.get("streaming the same bytes in C, plain stores")
+    if c is not None and nt is not None and plain is not None:
+        fast = c[0] >= 100
+        near = limit / c[0] <= 2
+        lines += [
+            f"Targets (issue 13 item 1, one thread). C >= 100 Msamples/s: {c[0]:.1f}"
+            + (" (met)" if fast else " (not met)")
+            + f"; within 2x of the bound: {limit / c[0]:.2f}x"
+            + (" (met)." if near else " (not met).")
+            + f" The fused kernel runs at {c[0] / nt[0]:.2f} of a kernel that only streams "
+            f"the same bytes with the same stores ({nt[0]:.1f} Msamples/s; "
+            f"{plain[0]:.1f} with plain stores) and at {c[0] / c[2]:.2f} of its own CPU-time "
+            f"rate ({c[2]:.1f}): "
+            + ("what is left is the machine's memory, shared with the other work of this run."
+               if not fast else "the memory sets the pace."),
+            "",
+        ]
+    fl = rows["part of numpy: its filter alone (the chunks' matrix products)"]
+    fe = rows["part of numpy: the compiled evaluator alone (1 thread, out= reused)"]
     lines += [
-        f"numpy >= 30 Msamples/s and within 6x of the bound: {npy[0]:.1f} Msamples/s, "
-        f"{limit / npy[0]:.2f}x from the bound"
-        + (" (met)." if npy[0] >= 30 and limit / npy[0] <= 6 else " (not met)."),
+        f"numpy >= 30 Msamples/s: {npy[0]:.1f}"
+        + (" (met)" if npy[0] >= 30 else " (not met)")
+        + f"; within 6x of the bound: {limit / npy[0]:.2f}x"
+        + (" (met)." if limit / npy[0] <= 6 else " (not met).")
+        + f" Its filter alone runs at {fl[0]:.1f} and the evaluator alone (every output "
+        f"written once, out of cache) at {fe[0]:.1f} Msamples/s: together at most "
+        f"1/(1/{fl[0]:.1f} + 1/{fe[0]:.1f}) = {1 / (1 / fl[0] + 1 / fe[0]):.1f}, before the "
+        "start-up term and the alarm rule; numpy has no non-temporal stores, so its ceiling "
+        "is the plain-store streaming above.",
         "",
         f"Threads: the raw path runs on one thread (its chunks, at most 2^14 samples, are "
         f"below what the evaluator splits over threads), so `threads=2` (the same work) gives "
