@@ -411,7 +411,7 @@ def raw_table(res: dict, n: int) -> str:
         "start-up term and the alarm rule; numpy has no non-temporal stores, so its ceiling "
         "is the plain-store streaming above.",
         "",
-        f"Threads: the raw path runs on one thread (its chunks, at most 2^14 samples, are "
+        f"Threads: the raw path runs on one thread (its chunks, at most 2^15 samples, are "
         f"below what the evaluator splits over threads), so `threads=2` (the same work) gives "
         f"{rows['codegen.raw, numpy, threads=2, out= reused'][0] / npy[0]:.2f}x one thread "
         f"here; the evaluator's default (`codegen.default_threads`) was {res['threads']:.0f} "

@@ -59,14 +59,14 @@ __all__ = ["RAW_BACKENDS", "RawEvaluator", "compile_raw"]
 #: The backends of :func:`compile_raw`.
 RAW_BACKENDS = ("numpy", "c")
 
-# Samples per chunk of the numpy path: a chunk of every signal and output stays in L2.
-_BLOCK = 1 << 14
+# Samples per chunk of the numpy path: a chunk of every signal and output stays in cache.
+_BLOCK = 1 << 15
 
 # Samples per row of the numpy filter's matrix form (codegen.filters.svf_block_matrices).
 _ROW = 16
 
 # The most m n k of one matrix product of the numpy filter: OpenBLAS runs larger ones on
-# several threads (its threshold is 4 x 65536).
+# several threads (its threshold is 4 x 65536), see _products.
 _BLAS_MNK = 240000
 
 # The start-up decay phi is computed until it is below this (then it is zero in double).
@@ -87,6 +87,19 @@ def _dest(out: Mapping[str, np.ndarray] | None, name: str, n: int, dtype: type) 
             f"array of shape ({n},)"
         )
     return arr
+
+
+def _products(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """``out[s] = a[s] @ b`` for every ``s``, by products of at most :data:`_BLAS_MNK`.
+
+    OpenBLAS splits a larger product over its threads: on a busy machine a filter chunk so
+    split ran 20x slower than on one thread.  ``inf * 0`` in a product is left to the
+    check of the state at the end (it names the sample).
+    """
+    rows = max(1, _BLAS_MNK // (a.shape[-1] * b.shape[-1]))
+    with np.errstate(invalid="ignore"):
+        for r0 in range(0, a.shape[1], rows):
+            np.matmul(a[:, r0 : r0 + rows], b, out=out[:, r0 : r0 + rows])
 
 
 def _alarm_rule(
@@ -295,10 +308,7 @@ class RawEvaluator:
         K = len(kept[0][1])
         W, E, M = svf_block_matrices(self.filt, dt, L, K)
         wanted = [sum(len(syms) > k for _, syms in kept) for k in range(K)]
-        # whole rows per chunk, and few enough that OpenBLAS runs each product on one
-        # thread (it splits m n k > 262144; split on a busy machine, a chunk ran 20x slower)
-        rows_max = max(1, min(_BLOCK // L, _BLAS_MNK // ((L + 1 + N) * L)))
-        B = min(rows_max * L, -(-(n - 1) // L) * L)
+        B = min(max(1, _BLOCK // L) * L, -(-(n - 1) // L) * L)  # whole rows per chunk
         nb_max = B // L
         Y = np.empty((rows, nb_max, L + 1 + N))  # sample before, L samples, start state
         Z = [np.empty((wanted[k], nb_max, L)) for k in range(K)]
@@ -320,8 +330,7 @@ class RawEvaluator:
             Yc[:, 0, 0] = prev
             Yc[:, 1:, 0] = Yc[:, :-1, L]
             Gc = G[:, :nb]
-            with np.errstate(invalid="ignore"):  # inf * 0: the end checks the samples
-                np.matmul(Yc[:, :, : L + 1], E, out=Gc)
+            _products(Yc[:, :, : L + 1], E, Gc)
             for i in range(N):  # the state at each row's start: X0[b+1] = M X0[b] + G[b]
                 f = Gc[:, :, i].copy()
                 for l_ in range(i):
@@ -332,8 +341,7 @@ class RawEvaluator:
             feed = {k: v[lo:hi] for k, v in direct.items()}
             for k in range(K):
                 Zk = Z[k][:, :nb]
-                with np.errstate(invalid="ignore"):
-                    np.matmul(Yc[: wanted[k]], W[k], out=Zk)
+                _products(Yc[: wanted[k]], W[k], Zk)
                 for r in range(wanted[k]):
                     feed[kept[r][1][k].name] = Zk[r].reshape(-1)[:m]
             yield lo, hi, feed
@@ -456,7 +464,7 @@ def compile_raw(
     backend : {"numpy", "c"}
         See the module docstring; ``"c"`` needs gcc.
     threads : int
-        Threads of the numpy evaluator of the expressions; its chunks (2^14 samples) are
+        Threads of the numpy evaluator of the expressions; its chunks (2^15 samples) are
         below what it splits over threads (:data:`codegen.threads.MIN_CHUNKS_PER_THREAD`
         chunks of :data:`codegen.numpy_backend.PARALLEL_CHUNK`), so the path runs on one
         thread whatever this says: never slower than one.
