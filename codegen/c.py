@@ -614,6 +614,7 @@ def _fused_tile(
         rec.append(f"ph_[j_] = {_outputs_of_states(filt, 'p{}_', 0)};")
         first.append("ph_[0] = 1.0;")
     bufs = [f for f, _ in tiles] + (["ph_"] if phi else [])
+    outs = [f"o{k}_" for k in range(len(bound))]
     ev = [f"const double {n} = {f}[j_];" for f, n in tiles]
     ev.append("double " + ", ".join(f"e{k}_" for k in range(len(bound))) + ";")
     ev += c_statements(bound, {s_: s_.name for s_ in exprset.symbols},
@@ -629,8 +630,7 @@ def _fused_tile(
     i8, i12 = " " * 8, " " * 12
     lines = [
         f"{i8}const size_t m_ = n_ - k_ < {T} ? n_ - k_ : {T};",
-        f"{i8}double {', '.join(f'{b}[{T}]' for b in bufs)};",
-        f"{i8}double {', '.join(f'o{k}_[{T}]' for k in range(len(bound)))};",
+        f"{i8}double {', '.join(f'{b}[{T}]' for b in [*bufs, *outs])};",
     ]
     if exprset.alarms:
         lines.append(f"{i8}unsigned char "
