@@ -360,6 +360,14 @@ def raw_table(res: dict, n: int) -> str:
         "their median, and from the least CPU time (`time.process_time`); ratios from the "
         "fastest. The baseline is timed on 1e6 samples.",
         "",
+        "`codegen.raw, c` is the fused kernel (`codegen.c.generate_fused_c`: the filters' "
+        "recursion, expressions, start-up term and alarm rule in one pass by tiles of 64 "
+        "samples, non-temporal stores on long records); `codegen.raw, numpy` filters every "
+        "signal of a chunk of 2^15 samples with one matrix product per derivative order "
+        "(`codegen.filters.svf_block_matrices`), then runs the evaluator, the start-up term "
+        "and the alarm rule on the chunk. \"out= reused\" writes into preallocated arrays; "
+        "otherwise every call allocates its outputs (fresh pages cost the kernel's zeroing).",
+        "",
         "| variant | Msamples/s | median | CPU | / bandwidth bound | x baseline |",
         "|---|---:|---:|---:|---:|---:|",
     ]
