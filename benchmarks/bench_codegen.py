@@ -245,7 +245,7 @@ int stream_nt(size_t n, const double *restrict a, const double *restrict b,
             f0[k + j] = x > y; f1[k + j] = y > z;
         }
         for (int m = 0; m < 8; ++m)
-            for (size_t j = 0; j < 64; j += 2) _mm_stream_pd(o[m] + k + j, _mm_load_pd(t[m] + j));
+            for (size_t j = 0; j < 64; j += 2) _mm_stream_pd(o[m] + k + j, _mm_loadu_pd(t[m] + j));
     }
     _mm_sfence();
 #endif

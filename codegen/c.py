@@ -773,7 +773,7 @@ def generate_fused_c(exprset: ExpressionSet, estimator: StateVariableFilter | No
         "{",
         "#if defined(__SSE2__)",
         "    if (nt && m == T_) {  /* a whole tile, 16-byte aligned: stream it */",
-        "        for (size_t j = 0; j < T_; j += 2) _mm_stream_pd(d + j, _mm_load_pd(t + j));",
+        "        for (size_t j = 0; j < T_; j += 2) _mm_stream_pd(d + j, _mm_loadu_pd(t + j));",
         "        return;",
         "    }",
         "#else",
