@@ -340,6 +340,7 @@ def measure_raw(n: int, repeat: int) -> dict:
     rate("part of numpy: the compiled evaluator alone (1 thread, out= reused)",
          lambda: evaluator(feed, check=False, out=outs8))
     res["rows"] = rows
+    res["load_end"] = os.getloadavg()[0]
     return res
 
 
@@ -400,10 +401,11 @@ def raw_table(res: dict, n: int) -> str:
             + (" (met)." if near else " (not met).")
             + f" The fused kernel runs at {c[0] / nt[0]:.2f} of a kernel that only streams "
             f"the same bytes with the same stores ({nt[0]:.1f} Msamples/s; "
-            f"{plain[0]:.1f} with plain stores) and at {c[0] / c[2]:.2f} of its own CPU-time "
-            f"rate ({c[2]:.1f}): "
-            + ("what is left is the machine's memory, shared with the other work of this run."
-               if not fast else "the memory sets the pace."),
+            f"{plain[0]:.1f} with plain stores): the memory sets its pace. In CPU time "
+            f"(memory stalls included) it does {c[2]:.1f} Msamples/s; the process held a CPU "
+            f"for {c[0] / c[2]:.2f} of the wall time, the rest went to the other work on the "
+            f"machine (load {res['load']:.1f} at the start, {res['load_end']:.1f} at the end, "
+            f"on {res['cpus']:.0f} CPUs).",
             "",
         ]
     fl = rows["part of numpy: its filter alone (the chunks' matrix products)"]
