@@ -31,6 +31,7 @@ Examples
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from collections.abc import Mapping
@@ -53,6 +54,7 @@ __all__ = [
     "check_time",
     "evaluate_filtered",
     "filtered_signals",
+    "svf_block_matrices",
     "svf_coefficients",
     "svf_output_weights",
 ]
@@ -227,6 +229,70 @@ def svf_output_weights(order: int, k: int) -> np.ndarray:
     return w
 
 
+@functools.lru_cache(maxsize=32)
+def svf_block_matrices(
+    filt: StateVariableFilter, dt: float, rows: int, orders: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The filter's recursion over *rows* samples at once, as matrices: ``(W, E, M)``.
+
+    For a row of samples ``y[s0], ..., y[s0 + L]`` (``L = rows``; ``y[s0]`` the sample
+    before the row) and the state ``x[s0]``, the exact recursion of
+    :func:`svf_coefficients` gives, with ``v = [y[s0], ..., y[s0 + L], x[s0]]``::
+
+        output k at s0 + i  =  (v @ W[k])[i - 1]      i = 1..L, k < orders
+        x[s0 + L]           =  y[s0:s0+L+1] @ E  +  M @ x[s0]
+
+    so that rows of samples stacked in a matrix are filtered by one matrix product per
+    order, and only the state at the start of every row (``M``, a recursion ``L`` times
+    shorter) is left to run sample by sample.  The matrices are the recursion run on unit
+    inputs and unit states (float64, cached).
+
+    Parameters
+    ----------
+    filt : StateVariableFilter
+        The filter (order ``n``, time constant ``tau``).
+    dt : float
+        The sample time.
+    rows : int
+        ``L``, the samples of a row.
+    orders : int
+        Outputs ``0..orders-1`` (``s^k F``, as :meth:`StateVariableFilter.derivatives`).
+
+    Returns
+    -------
+    W : ndarray, shape (orders, L + 1 + n, L)
+    E : ndarray, shape (L + 1, n)
+    M : ndarray, shape (n, n)
+        ``Ad^L``.
+
+    Examples
+    --------
+    >>> W, E, M = svf_block_matrices(StateVariableFilter(1.0, 2), 0.1, 4, 1)
+    >>> bool(np.allclose(W[0].sum(axis=0), 1.0))   # unit DC gain at every sample
+    True
+    """
+    Ad, b0, b1 = filt.coefficients(dt)
+    n, L = filt.order, rows
+    c = np.array([svf_output_weights(n, k) / filt.tau**k for k in range(orders)])  # (K, n)
+    # the states at samples 1..L of every unit input y_j (rows j), from zero state
+    x = np.zeros((L + 1, n))
+    resp = np.empty((L, L + 1, n))
+    unit = np.eye(L + 1)
+    for i in range(1, L + 1):
+        x = x @ Ad.T + np.outer(unit[:, i - 1], b0) + np.outer(unit[:, i], b1)
+        resp[i - 1] = x
+    # the states at samples 1..L of every unit state, with zero input: Ad^i
+    free = np.empty((L, n, n))
+    p = np.eye(n)
+    for i in range(L):
+        p = Ad @ p
+        free[i] = p
+    W = np.empty((orders, L + 1 + n, L))
+    W[:, : L + 1] = np.einsum("ijs,ks->kji", resp, c)
+    W[:, L + 1 :] = np.einsum("isl,ks->kli", free, c)
+    return W, resp[L - 1].copy(), free[L - 1].copy()
+
+
 def _lag_chain_derivative_l1(order: int, k: int) -> float:
     """``tau^k ||h_{s^k F}||_1`` for ``F = 1/(tau s+1)^n``, exactly, via the sign changes.
 
@@ -312,10 +378,12 @@ class StateVariableFilter:
         array([[2., 2., 2., 2.],
                [2., 2., 2., 2.]])
         """
+        return self._states(check_time(t), _check_signal(y, len(t), name))
+
+    def _states(self, dt: float, y: np.ndarray) -> np.ndarray:
+        """:meth:`states` of checked samples *y* taken every *dt* seconds."""
         from scipy.signal import lfilter  # lazy: scipy.signal costs ~0.7 s to import
 
-        dt = check_time(t)
-        y = _check_signal(y, len(t), name)
         Ad, b0, b1 = self.coefficients(dt)
         p = Ad[0, 0]
         x = np.empty((self.order, y.shape[0]))
@@ -359,7 +427,11 @@ class StateVariableFilter:
                 f"a filter of order {self.order} gives derivatives up to {self.order - 1}, "
                 f"not {max_order}: use StateVariableFilter(order={max_order + 1})"
             )
-        x = self.states(t, y, name=name)
+        return self._derivatives(check_time(t), _check_signal(y, len(t), name), max_order)
+
+    def _derivatives(self, dt: float, y: np.ndarray, max_order: int) -> list[np.ndarray]:
+        """:meth:`derivatives` of checked samples *y* taken every *dt* seconds."""
+        x = self._states(dt, y)
         out = []
         for k in range(max_order + 1):
             w = svf_output_weights(self.order, k)
@@ -644,12 +716,18 @@ def filtered_signals(
         estimator = StateVariableFilter(order=max(2, exprset.max_order + 1))
     t = np.asarray(t, dtype=np.float64)
     out: dict[str, np.ndarray] = {}
+    # the state-variable filter: the time stamps checked once, not once per signal
+    svf = estimator if isinstance(estimator, StateVariableFilter) else None
+    dt = check_time(t) if svf is not None else 0.0
     for sname, syms in exprset.signals.items():
         if sname not in raw_samples:
             raise DataError(f"signal {sname!r} is missing from the raw samples")
         y = raw_samples[sname]
         y = np.full(t.shape, float(y)) if np.ndim(y) == 0 else np.asarray(y, dtype=np.float64)
-        ders = estimator.derivatives(t, y, len(syms) - 1, name=sname)
+        if svf is not None and len(syms) <= svf.order:
+            ders = svf._derivatives(dt, _check_signal(y, len(t), sname), len(syms) - 1)
+        else:
+            ders = estimator.derivatives(t, y, len(syms) - 1, name=sname)
         for s, d in zip(syms, ders, strict=True):
             out[s.name] = d
     return out
