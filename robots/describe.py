@@ -62,7 +62,7 @@ from bondgraph import BondGraph
 from bondgraph.errors import ModelError
 from bondgraph.uncertainty import ParamLike, Uncertain
 from robots.dh import DHChain, Link
-from robots.parts import MotorParams, SensorSpec, arm_ifield, servo_joint
+from robots.parts import SENSOR_KINDS, MotorParams, SensorSpec, arm_ifield, servo_joint
 from robots.rigid_body import NumericIField, RigidBody, point_link
 
 __all__ = [
@@ -82,7 +82,7 @@ __all__ = [
 SYMBOLIC_MAX_REVOLUTE = 3
 
 _MOTOR_KEYS = ("K", "Ra", "La", "Jm", "fm")
-_SENSOR_KEYS = ("current", "speed", "position", "resolution")
+_SENSOR_KEYS = ("current", "speed", "position", "resolution", "torque", "fitted")
 
 #: A small drive table (a 24 V class motor behind a 50:1 gear), for examples and tests.
 EXAMPLE_TABLE: dict[str, Any] = {
@@ -153,6 +153,51 @@ class DriveTable:
     link_tolerances: dict[str, float] = field(default_factory=dict)
 
 
+def _sensors(common: Mapping, own: object, j: str) -> SensorSpec:
+    """The sensors of joint ``j``: the table's ``[sensors]`` overridden by the joint's own."""
+    if not isinstance(own, Mapping):
+        raise DescriptionError(f"joints.{j}.sensors: expected a table of {', '.join(_SENSOR_KEYS)}")
+    sens = {**common, **own}
+    bad = set(sens) - set(_SENSOR_KEYS)
+    if bad:
+        raise DescriptionError(f"sensors ({j}): unknown key(s) {sorted(bad)}")
+    fitted = sens.pop("fitted", None)
+    if fitted is None:  # the three of every joint, and a torque sensor where it has a bound
+        fitted = ["current", "speed", "encoder"] + (["torque"] if "torque" in sens else [])
+    if isinstance(fitted, str) or not isinstance(fitted, Sequence) or any(
+        k not in SENSOR_KINDS for k in fitted
+    ):
+        raise DescriptionError(
+            f"sensors.fitted ({j}): expected a list of {', '.join(SENSOR_KINDS)}, got {fitted!r}"
+        )
+    return SensorSpec(
+        **{
+            key: (None if val is None else _number(val, f"sensors.{key} ({j})", False) or None)
+            for key, val in sens.items()
+        },
+        fitted=tuple(fitted),
+    )
+
+
+def _check_observable(joints: Sequence[str], drives: DriveTable, dynamics: str) -> None:
+    """Refuse the sensor subsets whose joint the ARRs cannot watch, naming the joint."""
+    for j in joints:
+        fitted = drives.sensors[j].fitted
+        if "encoder" not in fitted:
+            raise DescriptionError(
+                f"joints.{j}: no encoder (sensors {', '.join(fitted) or 'none'}): the arm's "
+                "dynamics read every joint's angle and the ARRs do not integrate the motor "
+                "speed; fit an encoder"
+            )
+        if dynamics == "numeric" and "current" not in fitted and "torque" not in fitted:
+            raise DescriptionError(
+                f"joints.{j}: neither a current nor a torque sensor (sensors "
+                f"{', '.join(fitted)}): the motor's torque is then the arm's, whose derivative "
+                "would enter the electrical ARR, and the numeric rigid body gives none; fit "
+                "one of them, or use dynamics='symbolic'"
+            )
+
+
 def read_drive_table(source: Mapping | str | os.PathLike, joints: Sequence[str]) -> DriveTable:
     """Read and check a drive table (a dict, or the path of a TOML file) for ``joints``.
 
@@ -208,21 +253,7 @@ def read_drive_table(source: Mapping | str | os.PathLike, joints: Sequence[str])
         out_m[j] = motors[spec["motor"]]
         names[j] = spec["motor"]
         out_g[j] = _value(spec["gear"], f"{where}.gear")
-        sens = {**sensors_all, **dict(spec.get("sensors", {}))}
-        if "torque" in sens:
-            raise DescriptionError(
-                f"{where}: joint torque sensors are not supported by the servo joint "
-                "(current, speed, position, resolution)"
-            )
-        bad = set(sens) - set(_SENSOR_KEYS)
-        if bad:
-            raise DescriptionError(f"sensors ({j}): unknown key(s) {sorted(bad)}")
-        out_s[j] = SensorSpec(
-            **{
-                key: (None if val is None else _number(val, f"sensors.{key} ({j})", False) or None)
-                for key, val in sens.items()
-            }
-        )
+        out_s[j] = _sensors(sensors_all, spec.get("sensors", {}), j)
     payload = source.get("payload")
     if payload is not None:
         bad = set(payload) - {"mass", "com"}
@@ -364,6 +395,7 @@ def from_dh(
     else:
         rb = RigidBody.from_dh(chain, links, gravity=gravity, uncertain=uncertain)
         arm = NumericIField("arm", tuple(coords), dynamics=rb)
+    _check_observable(joints, drives, dynamics)
     return Robot(_graph(name, arm, joints, drives), joints, drives, dynamics, rb, None, name)
 
 
@@ -432,6 +464,7 @@ def from_urdf(
             table = _load(table)
         table = {**table, "sensors": dict(sensors)}
     drives = read_drive_table(table, names)
+    _check_observable(names, drives, "numeric")
     dirs, halves = np.zeros((0, 10 * model.nv)), np.zeros(0)
     # an uncertain body: all its inertial parameters scaled by 1 +- tolerance (a density)
     for i, jn in enumerate(names, start=1):

@@ -23,13 +23,15 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from bondgraph import GY, TF, BondGraph, Df, I, MSe, One, R, Se
-from bondgraph.elements import IField
+from bondgraph import GY, TF, BondGraph, De, Df, I, MSe, One, R, Se, Zero
+from bondgraph.elements import Element, IField
 from bondgraph.errors import ModelError
 from bondgraph.uncertainty import ParamLike, Uncertain, nominal_value
 from robots.dh import DHChain, Link
 
 __all__ = [
+    "SENSOR_KINDS",
+    "SENSOR_NAMES",
     "Link",
     "MotorParams",
     "SensorSpec",
@@ -62,20 +64,44 @@ class MotorParams:
         return K / (Ra * fm + K**2)
 
 
+#: The sensors a servo joint may have, in the graph's order (the element's name).
+SENSOR_KINDS = ("current", "speed", "encoder", "torque")
+#: The element (signal) name of each kind of sensor, before the joint's suffix.
+SENSOR_NAMES = {"current": "i", "speed": "omega", "encoder": "q", "torque": "tau"}
+
+
 @dataclass(frozen=True)
 class SensorSpec:
-    """Error bounds of a joint's sensors (None: exact) and the encoder's resolution.
+    """Error bounds of a joint's sensors (None: exact), the encoder's resolution, and
+    which sensors the joint has.
+
+    ``fitted`` names the joint's sensors among :data:`SENSOR_KINDS`: the motor current
+    ``i``, the motor speed ``omega``, the joint encoder ``q`` and a joint torque sensor
+    ``tau`` (a strain gauge between the gear's output and the link); by default the first
+    three.  A bound of a sensor that is not fitted is ignored.
 
     Examples
     --------
     >>> SensorSpec(current=0.01, speed=0.01, position=1e-4, resolution=2e-4).position
     0.0001
+    >>> SensorSpec(torque=0.2, fitted=("current", "encoder", "torque")).fitted
+    ('current', 'encoder', 'torque')
     """
 
     current: float | None = None
     speed: float | None = None
     position: float | None = None
     resolution: float | None = None
+    torque: float | None = None
+    fitted: tuple[str, ...] = ("current", "speed", "encoder")
+
+    def __post_init__(self) -> None:
+        bad = [k for k in self.fitted if k not in SENSOR_KINDS]
+        if bad:
+            raise ModelError(
+                f"sensor kind(s) {bad} unknown: a servo joint has {', '.join(SENSOR_KINDS)}"
+            )
+        object.__setattr__(self, "fitted", tuple(k for k in SENSOR_KINDS if k in self.fitted))
 
 
 def servo_joint(
@@ -95,6 +121,10 @@ def servo_joint(
     ratio 2 pi / lead, in rad per m); the load junction ``jl`` with the position sensor
     ``q`` (an encoder: ``Df(integral=True)``) and, when ``gravity`` is given, an effort
     source ``G`` of that force or torque on it.  Connect ``jl`` to the arm's I-field.
+    With a joint torque sensor (``"torque"`` in ``sensors.fitted``) the gear's output
+    reaches ``jl`` through a 0-junction ``jt`` carrying the effort sensor ``tau``: the
+    torque between the gear and the link.  Only the sensors in ``sensors.fitted`` are
+    there.
 
     Parameters
     ----------
@@ -118,35 +148,49 @@ def servo_joint(
     >>> j = servo_joint(MotorParams(0.043, 8.13, 0.085, 3e-5, 4e-4), 30.0, screw_lead=0.02)
     >>> round(float(j["S"].value), 3)
     314.159
+    >>> t = servo_joint(MotorParams(0.043, 8.13, 0.085, 3e-5, 4e-4), 30.0,
+    ...                 sensors=SensorSpec(torque=0.1, fitted=("current", "encoder", "torque")))
+    >>> sorted(e.name for e in t if type(e).__name__ in ("De", "Df"))
+    ['i', 'q', 'tau']
     """
     bg = BondGraph("servo_joint")
-    parts = [
+    fitted = set(sensors.fitted)
+    # the order of the elements and bonds is that of the joint with every sensor (the
+    # derivation numbers the ARRs in it); a sensor not fitted is left out in place
+    parts: list[Element | None] = [
         MSe("U"),
         One("je"),
         R("Ra", motor.Ra),
         I("La", motor.La),
-        Df("i", sensors.current),
+        Df("i", sensors.current) if "current" in fitted else None,
         GY("K", motor.K),
         One("jm"),
         I("Jm", motor.Jm),
         R("fm", motor.fm),
-        Df("omega", sensors.speed),
+        Df("omega", sensors.speed) if "speed" in fitted else None,
         TF("N", gear),
         One("jl"),
-        Df("q", sensors.position, True, resolution=sensors.resolution),
+        Df("q", sensors.position, True, resolution=sensors.resolution)
+        if "encoder" in fitted else None,
     ]
-    bonds = [
+    bonds: list[tuple[str, str] | None] = [
         ("U", "je"),
         ("je", "Ra"),
         ("je", "La"),
-        ("je", "i"),
+        ("je", "i") if "current" in fitted else None,
         ("je", "K"),
         ("K", "jm"),
         ("jm", "Jm"),
         ("jm", "fm"),
-        ("jm", "omega"),
+        ("jm", "omega") if "speed" in fitted else None,
         ("jm", "N"),
     ]
+    # the gear's output: through the torque sensor's 0-junction when there is one
+    out = "N"
+    if "torque" in fitted:
+        parts += [Zero("jt"), De("tau", sensors.torque)]
+        bonds += [("N", "jt"), ("jt", "tau")]
+        out = "jt"
     if screw_lead is not None:
         lead = screw_lead
         lo = hi = nominal_value(lead)
@@ -159,17 +203,19 @@ def servo_joint(
             ratio = Uncertain(ratio, lower=2 * math.pi / hi, upper=2 * math.pi / lo)
         parts.append(One("js"))
         parts.append(TF("S", ratio))
-        bonds += [("N", "js"), ("js", "S"), ("S", "jl")]
+        bonds += [(out, "js"), ("js", "S"), ("S", "jl")]
     else:
-        bonds.append(("N", "jl"))
-    bonds.append(("jl", "q"))
+        bonds.append((out, "jl"))
+    bonds.append(("jl", "q") if "encoder" in fitted else None)
     if gravity is not None:
         parts.append(Se("G", float(gravity)))
         bonds.append(("G", "jl"))
     for p in parts:
-        bg.add(p)
-    for a, b in bonds:
-        bg.connect(a, b)
+        if p is not None:
+            bg.add(p)
+    for bond in bonds:
+        if bond is not None:
+            bg.connect(*bond)
     return bg
 
 

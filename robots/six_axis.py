@@ -43,6 +43,7 @@ __all__ = [
     "FAULT_TIME",
     "UR5_DRIVES",
     "UR5_FAULTS",
+    "UR5_TORQUE_SENSORS",
     "UR5_WAYPOINTS",
     "ArmDiagnosis",
     "SixAxisArm",
@@ -51,6 +52,7 @@ __all__ = [
     "pick_and_place",
     "task_duration",
     "ur5_urdf",
+    "with_torque_sensors",
 ]
 
 #: The drive table of the UR5 example.  The numbers are plausible for the class of drive,
@@ -81,6 +83,12 @@ UR5_DRIVES: dict = {
     "sensors": {"current": 0.02, "speed": 0.2, "resolution": 2 * math.pi / 2**18},
     "payload": {"mass": {"nominal": 0.5, "delta": 0.5}, "com": [0.0, 0.1, 0.0]},
 }
+
+#: Joint torque sensors of the UR5 example with them (joint index: error bound, N m):
+#: strain gauges between the gear's output and the link on the shoulder (a 150 N m joint,
+#: 0.2 N m: about 0.15 % of its rating, the class of such sensors) and on the second
+#: wrist joint (28 N m, 0.05 N m).
+UR5_TORQUE_SENSORS = {2: 0.2, 5: 0.05}
 
 #: Joint-space poses of the task (rad): home, pick (above the part), place.
 UR5_WAYPOINTS = (
@@ -145,6 +153,32 @@ def _float(text: str, spec: str, what: str) -> float:
         return float(text)
     except ValueError:
         raise ModelError(f"fault {spec!r}: the {what} {text!r} is not a number") from None
+
+
+def with_torque_sensors(
+    drives: Mapping, bounds: Mapping[int | str, float] | None = None
+) -> dict:
+    """A copy of the drive table ``drives`` with joint torque sensors on some joints.
+
+    ``bounds`` maps a joint (its 1-based index or its name in the table) to the torque
+    sensor's error bound in N m (default :data:`UR5_TORQUE_SENSORS`); the joint keeps its
+    drive (its own entry in ``joints``, else ``default``) and its other sensors.
+
+    Examples
+    --------
+    >>> t = with_torque_sensors(UR5_DRIVES)
+    >>> t["joints"]["5"]
+    {'motor': 'small', 'gear': 100.0, 'sensors': {'torque': 0.05}}
+    >>> "sensors" in UR5_DRIVES["joints"]["2"]
+    False
+    """
+    joints = {k: dict(v) for k, v in drives.get("joints", {}).items()}
+    for key, bound in (UR5_TORQUE_SENSORS if bounds is None else bounds).items():
+        key = str(key)
+        spec = dict(joints.get(key, joints.get("default", {})))
+        spec["sensors"] = {**dict(spec.get("sensors", {})), "torque": float(bound)}
+        joints[key] = spec
+    return {**drives, "joints": joints}
 
 
 def ur5_urdf() -> str:
@@ -348,6 +382,28 @@ class SixAxisArm:
         out["m_payload"] = float(rng.uniform(lo, hi))
         return out
 
+    def corner_params(self, seed: int) -> dict[str, float]:
+        """Plant parameters at a corner of the box: each uncertain one (and the payload) at
+        its lower or its upper bound, the side drawn at random.
+
+        Examples
+        --------
+        >>> arm = SixAxisArm()
+        >>> arm.corner_params(1)["m_payload"] in (0.0, 1.0)
+        True
+        """
+        rng = np.random.default_rng(seed)
+        out = self.nominal_params()
+        for k, j in enumerate(self.robot.joints, start=1):
+            m = self.robot.drives.motors[j]
+            for key in ("K", "Ra", "La", "Jm", "fm"):
+                v = getattr(m, key)
+                if isinstance(v, Uncertain):
+                    out[f"{key}{k}"] = float(v.upper if rng.random() < 0.5 else v.lower)
+        _, lo, hi = self._payload()
+        out["m_payload"] = float(hi if rng.random() < 0.5 else lo)
+        return out
+
     # -- the plant -------------------------------------------------------------------------
     def _plant_model(self, params: Mapping[str, float]):
         """The rigid body with the run's payload and the rotors' reflected inertia."""
@@ -396,7 +452,7 @@ class SixAxisArm:
 
         n = self.n
         p = {**self.nominal_params(), **dict(params or {})}
-        sensors = {s.name for s in self.robot.graph.of_type(_df())}
+        sensors = {s.name for s in self.robot.graph.of_type(_sensor())}
         for f in faults:
             if isinstance(f, ParameterChange) and f.parameter in p:
                 continue
@@ -483,7 +539,12 @@ class SixAxisArm:
         def sample_rhs(m, x):
             par_m = values(ts[m])
             model.armature[:] = N**2 * par_m["Jm"]
-            return rhs(2 * substeps * m, x, par_m)
+            dx, u = rhs(2 * substeps * m, x, par_m)
+            # the torque between each gear's output and its link: the motor's torque at
+            # the gear less the rotor's inertia and friction (= the rigid body's RNEA)
+            i, qd, qdd = x[2 * n :], x[n : 2 * n], dx[n : 2 * n]
+            tq = N * par_m["K"] * i - N**2 * (par_m["Jm"] * qdd + par_m["fm"] * qd)
+            return dx, u, tq
 
         return self._sample(ts, X, faults, p, sample_rhs, seed)
 
@@ -492,19 +553,24 @@ class SixAxisArm:
         N = np.array([p[f"N{k}"] for k in range(1, n + 1)])
         U = np.empty((ts.size, n))
         dX = np.empty_like(X)
+        T = np.empty((ts.size, n))
         for s in range(ts.size):
-            dX[s], U[s] = rhs(s, X[s])
+            dX[s], U[s], T[s] = rhs(s, X[s])
         true, deriv = {}, {}
         for k in range(1, n + 1):
             true[f"i{k}"], deriv[f"i{k}"] = X[:, 2 * n + k - 1], dX[:, 2 * n + k - 1]
             true[f"omega{k}"] = N[k - 1] * X[:, n + k - 1]
             deriv[f"omega{k}"] = N[k - 1] * dX[:, n + k - 1]
             true[f"q{k}"], deriv[f"q{k}"] = X[:, k - 1], X[:, n + k - 1]
-        bounds = {s.name: float(s.bound or 0.0) for s in self.robot.graph.of_type(_df())}
+            true[f"tau{k}"] = T[:, k - 1]  # its derivative needs the jerk: not recorded
+        fitted = {s.name: s for s in self.robot.graph.of_type(_sensor())}
+        true = {name: y for name, y in true.items() if name in fitted}
+        deriv = {name: y for name, y in deriv.items() if name in fitted}
+        bounds = {name: float(s.bound or 0.0) for name, s in fitted.items()}
         rng = None if seed is None else np.random.default_rng(seed)
         measured = {}
         for name, y in true.items():
-            sensor = self.robot.graph[name]
+            sensor = fitted[name]
             if rng is None:
                 measured[name] = y.copy()
             elif sensor.resolution:
@@ -588,7 +654,7 @@ def _digits(name: str) -> str:
     return tail
 
 
-def _df():
-    from bondgraph.elements import Df
+def _sensor():
+    from bondgraph.elements import Sensor
 
-    return Df
+    return Sensor
