@@ -377,6 +377,7 @@ def from_dh(
     if dynamics == "auto":
         revolute = sum(k == "revolute" for k in chain.kinds)
         dynamics = "symbolic" if revolute <= SYMBOLIC_MAX_REVOLUTE else "numeric"
+    _check_observable(joints, drives, dynamics)
     coords = [f"q{k}" for k in range(1, chain.ndof + 1)]
     rb = None
     if dynamics == "symbolic":
@@ -395,7 +396,6 @@ def from_dh(
     else:
         rb = RigidBody.from_dh(chain, links, gravity=gravity, uncertain=uncertain)
         arm = NumericIField("arm", tuple(coords), dynamics=rb)
-    _check_observable(joints, drives, dynamics)
     return Robot(_graph(name, arm, joints, drives), joints, drives, dynamics, rb, None, name)
 
 

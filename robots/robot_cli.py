@@ -7,7 +7,9 @@ with the faults given as ``PARAM*FACTOR[@TIME]``, ``PARAM+DELTA[@TIME]`` (defaul
 :data:`robots.six_axis.FAULT_TIME`) or a ``scara-fdi --fault`` SPEC (sensor biases and drive
 faults too), and diagnoses it from the data alone (:class:`bondgraph.diagnosis.Diagnoser`):
 the alarms, the consistent candidates, the joints they point to, and the isolated fault
-with its estimate and guaranteed interval.  ``URDF`` may be ``ur5``: the UR5 of the
+with its estimate and guaranteed interval.  The sensors are the drive table's: per joint
+any of the current, motor-speed, encoder and joint torque sensors (``tauk``, whose bias
+is ``bias:tauk:VALUE@T``).  ``URDF`` may be ``ur5``: the UR5 of the
 ``example-robot-data`` wheel, whose drive table :data:`robots.six_axis.UR5_DRIVES` is then
 the default.  Exit status 0 when no alarm, 1 with alarms, 2 on a bad description.
 
@@ -25,6 +27,7 @@ import sys
 import time
 from collections.abc import Sequence
 
+from bondgraph.elements import Sensor
 from bondgraph.errors import ModelError
 
 __all__ = ["build_parser", "main", "run_job"]
@@ -85,6 +88,7 @@ def run_job(urdf: str, motors: str | None, faults: Sequence[str] = (), seed: int
         "robot": urdf if urdf == "ur5" else arm.robot.name,
         "joints_named": list(arm.robot.joints),
         "arrs": len(arrs),
+        "sensors": sorted(s.name for s in arm.robot.graph.of_type(Sensor)),
         "faults": [str(f) for f in faults],
         "fault_time": after if changes else FAULT_TIME,
         **d.to_dict(),
@@ -108,6 +112,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(json.dumps(out))
     else:
         print(f"{out['robot']}: {out['arrs']} ARRs, faults: {', '.join(out['faults']) or 'none'}")
+        print(f"  sensors: {', '.join(out['sensors'])}")
         if out["alarms"]:
             print(f"  alarms: {', '.join(out['alarms'])} (first at t = {out['first_alarm']} s)")
             print(f"  {out['status']}: {', '.join(out['candidates']) or 'no consistent fault'}"

@@ -166,7 +166,7 @@ def test_a_link_tolerance_bounds_the_torques_by_the_scaled_bodys_change():
         (lambda t: t["joints"].update(elbow={"motor": "m24", "gear": 5}), "joints.elbow: not a"),
         (lambda t: t["joints"]["default"].update(motor="big"), "joints.a.motor: 'big' is not"),
         (lambda t: t["joints"]["default"].pop("gear"), "joints.a: missing gear"),
-        (lambda t: t["sensors"].update(torque=0.1), "joints.a: joint torque sensors"),
+        (lambda t: t["sensors"].update(fitted=["current", "torq"]), "sensors.fitted"),
         (lambda t: t["motors"]["m24"].update(fm={"nominal": 1.0, "lower": 2.0}),
          "motors.m24.fm: needs lower <= nominal"),
         (lambda t: t.update(links={"elbow": {"tolerance": 0.1}}), "links.elbow: not a joint"),
