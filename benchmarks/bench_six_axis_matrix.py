@@ -457,6 +457,39 @@ def matrix(args) -> None:
         matrix_figure(doc, ROOT / "docs" / "figures")
 
 
+EXAMPLES = ("K2*0.7@0.9", "fm5*20@0.9", "actuator:U2:-3@0.9", "actuator-gain:U5:0.8@0.9",
+            "bias:q5:0.002@0.9", "bias:i5:0.3@0.9", "bias:omega2:0.5@0.9", "Ra3*1.5@0.9",
+            "fm2*20@0.9", "bias:tau2:1@0.9", "bias:tau5:0.3@0.9")
+
+
+def examples(config: str) -> None:
+    """docs/robots.md section 3's table: each fault on the plant draw_params(8), seed 5."""
+    from robots.six_axis import parse_fault
+
+    arm = _arm(config)
+    params = arm.draw_params(8)
+    print(f"{CONFIGS[config]}: healthy (draw_params(7), seed 4): alarms "
+          f"{arm.diagnose(arm.run([], seed=4, params=arm.draw_params(7))).alarms}")
+    print("| fault SPEC | alarms | first alarm (s) | verdict | consistent | estimate "
+          "| guaranteed interval | truth |")
+    print("| --- | --- | ---: | --- | --- | ---: | --- | ---: |")
+    for spec in EXAMPLES:
+        fault = parse_fault(spec)
+        try:
+            run = arm.run([fault], seed=5, params=params)
+        except Exception as exc:  # a sensor the configuration does not have
+            print(f"| `{spec}` | {exc} |")
+            continue
+        d = arm.diagnose(run)
+        _name, truth = _truth(arm, fault, params)
+        best = d.diagnosis.best if d.diagnosis is not None else None
+        est = f"{best.estimate:.4g}" if best is not None else ""
+        bound = (f"[{best.bound[0]:.4g}, {best.bound[1]:.4g}]"
+                 if best is not None and best.bound is not None else "")
+        print(f"| `{spec}` | {', '.join(d.alarms) or 'none'} | {d.first_alarm} | {d.status} | "
+              f"{', '.join(d.candidates)} | {est} | {bound} | {truth:.4g} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workers", type=int, default=2)
@@ -464,8 +497,13 @@ def main() -> None:
     ap.add_argument("--figures", action="store_true", help="draw docs/figures/six_axis_matrix.png")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "out" / "six_axis_matrix.json"))
     ap.add_argument("--report", metavar="JSON", help="only report (and draw) a saved run")
+    ap.add_argument("--examples", action="store_true",
+                    help="only the single-fault examples of docs/robots.md, both arms")
     args = ap.parse_args()
-    if args.report:
+    if args.examples:
+        for c in CONFIGS:
+            examples(c)
+    elif args.report:
         doc = json.loads(Path(args.report).read_text())
         print(matrix_report(doc))
         if args.figures:

@@ -18,6 +18,7 @@ import json
 import os
 import zlib
 from importlib import metadata
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -256,3 +257,17 @@ def test_robot_fdi_takes_the_sensors_from_the_drive_table(ur5t, monkeypatch, cap
     assert [j for j in joints if "torque" in drives.sensors[j].fitted] == ["j2", "j5"]
     assert {"tau2", "tau5"} <= set(out["sensors"]) and out["arrs"] == 20
     assert status == 1 and "tau5" in out["candidates"], out["candidates"]
+
+
+def test_the_tomls_torque_lines_give_the_table_with_torque_sensors(tmp_path):
+    """examples/ur5_drives.toml's commented lines, put in, are with_torque_sensors()."""
+    from robots.six_axis import UR5_DRIVES, with_torque_sensors
+
+    text = (Path(__file__).resolve().parents[1] / "examples" / "ur5_drives.toml").read_text()
+    text = text.replace('2 = { motor = "large", gear = 100.0 }\n', "", 1)
+    text = text.replace("#   2 = {", "2 = {").replace("#   5 = {", "5 = {")
+    (tmp_path / "t.toml").write_text(text)
+    joints = [f"j{k}" for k in range(1, 7)]
+    ours = read_drive_table(tmp_path / "t.toml", joints)
+    assert ours == read_drive_table(with_torque_sensors(UR5_DRIVES), joints)
+    assert ours.sensors["j2"].torque == 0.2 and ours.sensors["j5"].fitted[-1] == "torque"
