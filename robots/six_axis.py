@@ -370,17 +370,7 @@ class SixAxisArm:
         >>> 0.0 <= arm.draw_params(1)["m_payload"] <= 1.0
         True
         """
-        rng = np.random.default_rng(seed)
-        out = self.nominal_params()
-        for k, j in enumerate(self.robot.joints, start=1):
-            m = self.robot.drives.motors[j]
-            for key in ("K", "Ra", "La", "Jm", "fm"):
-                v = getattr(m, key)
-                if isinstance(v, Uncertain):
-                    out[f"{key}{k}"] = float(rng.uniform(v.lower, v.upper))
-        _, lo, hi = self._payload()
-        out["m_payload"] = float(rng.uniform(lo, hi))
-        return out
+        return self._drawn(seed, lambda rng, lo, hi: rng.uniform(lo, hi))
 
     def corner_params(self, seed: int) -> dict[str, float]:
         """Plant parameters at a corner of the box: each uncertain one (and the payload) at
@@ -392,6 +382,10 @@ class SixAxisArm:
         >>> arm.corner_params(1)["m_payload"] in (0.0, 1.0)
         True
         """
+        return self._drawn(seed, lambda rng, lo, hi: hi if rng.random() < 0.5 else lo)
+
+    def _drawn(self, seed: int, pick) -> dict[str, float]:
+        """Every uncertain motor parameter and the payload by ``pick(rng, lower, upper)``."""
         rng = np.random.default_rng(seed)
         out = self.nominal_params()
         for k, j in enumerate(self.robot.joints, start=1):
@@ -399,9 +393,9 @@ class SixAxisArm:
             for key in ("K", "Ra", "La", "Jm", "fm"):
                 v = getattr(m, key)
                 if isinstance(v, Uncertain):
-                    out[f"{key}{k}"] = float(v.upper if rng.random() < 0.5 else v.lower)
+                    out[f"{key}{k}"] = float(pick(rng, v.lower, v.upper))
         _, lo, hi = self._payload()
-        out["m_payload"] = float(hi if rng.random() < 0.5 else lo)
+        out["m_payload"] = float(pick(rng, lo, hi))
         return out
 
     # -- the plant -------------------------------------------------------------------------
