@@ -24,7 +24,7 @@ True
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from importlib import metadata
@@ -384,7 +384,9 @@ class SixAxisArm:
         """
         return self._drawn(seed, lambda rng, lo, hi: hi if rng.random() < 0.5 else lo)
 
-    def _drawn(self, seed: int, pick) -> dict[str, float]:
+    def _drawn(
+        self, seed: int, pick: Callable[[np.random.Generator, float, float], float]
+    ) -> dict[str, float]:
         """Every uncertain motor parameter and the payload by ``pick(rng, lower, upper)``."""
         rng = np.random.default_rng(seed)
         out = self.nominal_params()
