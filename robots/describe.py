@@ -1,8 +1,9 @@
 """Any serial robot as a bond graph: from a DH table or a URDF file, with a motor table.
 
 A robot is one servo joint per actuated joint (:func:`robots.parts.servo_joint`: the
-motor's electrical part, gear, rotor inertia and friction, the current, motor-speed and
-encoder sensors), joined by an I-field carrying the arm's coupled rigid-body dynamics.
+motor's electrical part, gear, rotor inertia and friction, and the sensors the table fits:
+current, motor speed, encoder, joint torque), joined by an I-field carrying the arm's
+coupled rigid-body dynamics.
 The I-field is symbolic (:func:`robots.parts.arm_ifield`, the mass matrix derived from
 the links) for small arms, and numeric (:class:`robots.rigid_body.NumericIField`,
 Pinocchio's RNEA on the samples) for larger ones: by default up to
@@ -20,12 +21,14 @@ The motors, gears and sensors come from a *drive table*, a Python dict or a TOML
 
     [joints]                     # joint name (URDF) or index (1-based, DH) -> drive
     default = { motor = "m48", gear = 100 }
-    wrist_3_joint = { motor = "m24", gear = 100 }
+    wrist_3_joint = { motor = "m24", gear = 100, sensors = { torque = 0.05 } }
 
     [sensors]                    # error bounds (None/absent: exact), encoder step
     current = 0.02               # A
     speed = 0.5                  # rad/s at the motor
     resolution = 4.8e-5          # rad per encoder count
+    # torque = 0.2               # N m: a joint torque sensor (gear to link) on every joint
+    # fitted = ["current", "speed", "encoder"]   # which sensors a joint has (the default)
 
     [payload]                    # optional: a mass at the last link, with its range
     mass = { nominal = 1.0, delta = 1.0 }
@@ -36,7 +39,8 @@ The motors, gears and sensors come from a *drive table*, a Python dict or a TOML
     wrist_3_joint = { tolerance = 0.2 }   # the body moved by that joint, to 20 %
 
 Every key is checked; a bad entry raises :class:`DescriptionError` naming the joint, the
-motor and the key.
+motor and the key, and so does a subset of sensors the ARRs cannot watch (a joint without
+encoder; on the numeric path, a joint with neither a current nor a torque sensor).
 
 Examples
 --------
@@ -290,8 +294,9 @@ class Robot:
     Attributes
     ----------
     graph : BondGraph
-        Joint k (1-based, in ``joints`` order) has the input ``Uk``, the sensors ``ik``,
-        ``omegak`` and ``qk``; the load junctions ``jlk`` drive the I-field ``arm``.
+        Joint k (1-based, in ``joints`` order) has the input ``Uk`` and its fitted sensors
+        among ``ik``, ``omegak``, ``qk`` and ``tauk`` (a torque sensor); the load junctions
+        ``jlk`` drive the I-field ``arm``.
     joints : tuple of str
     drives : DriveTable
     dynamics : {"symbolic", "numeric"}
