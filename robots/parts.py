@@ -2,10 +2,10 @@
 
 A robot is a set of servo joints (motor, gear, optional screw, current / speed / position
 / joint torque sensors, any subset), included into one graph with a suffix each, and one
-I-field carrying the arm's
-coupled rigid-body dynamics, whose mass matrix comes from the links' masses and inertias
-along the arm's Denavit-Hartenberg chain (:class:`robots.dh.DHChain`, the same chain that
-gives its kinematics; :class:`Link` lives there and is re-exported here).
+I-field carrying the arm's coupled rigid-body dynamics, whose mass matrix comes from the
+links' masses and inertias along the arm's Denavit-Hartenberg chain
+(:class:`robots.dh.DHChain`, the same chain that gives its kinematics; :class:`Link` lives
+there and is re-exported here).
 
 Examples
 --------
