@@ -1,8 +1,9 @@
 """Any serial robot as a bond graph: from a DH table or a URDF file, with a motor table.
 
 A robot is one servo joint per actuated joint (:func:`robots.parts.servo_joint`: the
-motor's electrical part, gear, rotor inertia and friction, the current, motor-speed and
-encoder sensors), joined by an I-field carrying the arm's coupled rigid-body dynamics.
+motor's electrical part, gear, rotor inertia and friction, and the sensors the table fits:
+current, motor speed, encoder, joint torque), joined by an I-field carrying the arm's
+coupled rigid-body dynamics.
 The I-field is symbolic (:func:`robots.parts.arm_ifield`, the mass matrix derived from
 the links) for small arms, and numeric (:class:`robots.rigid_body.NumericIField`,
 Pinocchio's RNEA on the samples) for larger ones: by default up to
@@ -20,12 +21,14 @@ The motors, gears and sensors come from a *drive table*, a Python dict or a TOML
 
     [joints]                     # joint name (URDF) or index (1-based, DH) -> drive
     default = { motor = "m48", gear = 100 }
-    wrist_3_joint = { motor = "m24", gear = 100 }
+    wrist_3_joint = { motor = "m24", gear = 100, sensors = { torque = 0.05 } }
 
     [sensors]                    # error bounds (None/absent: exact), encoder step
     current = 0.02               # A
     speed = 0.5                  # rad/s at the motor
     resolution = 4.8e-5          # rad per encoder count
+    # torque = 0.2               # N m: a joint torque sensor (gear to link) on every joint
+    # fitted = ["current", "speed", "encoder"]   # which sensors a joint has (the default)
 
     [payload]                    # optional: a mass at the last link, with its range
     mass = { nominal = 1.0, delta = 1.0 }
@@ -36,7 +39,8 @@ The motors, gears and sensors come from a *drive table*, a Python dict or a TOML
     wrist_3_joint = { tolerance = 0.2 }   # the body moved by that joint, to 20 %
 
 Every key is checked; a bad entry raises :class:`DescriptionError` naming the joint, the
-motor and the key.
+motor and the key, and so does a subset of sensors the ARRs cannot watch (a joint without
+encoder; on the numeric path, a joint with neither a current nor a torque sensor).
 
 Examples
 --------
@@ -62,7 +66,7 @@ from bondgraph import BondGraph
 from bondgraph.errors import ModelError
 from bondgraph.uncertainty import ParamLike, Uncertain
 from robots.dh import DHChain, Link
-from robots.parts import MotorParams, SensorSpec, arm_ifield, servo_joint
+from robots.parts import SENSOR_KINDS, MotorParams, SensorSpec, arm_ifield, servo_joint
 from robots.rigid_body import NumericIField, RigidBody, point_link
 
 __all__ = [
@@ -82,7 +86,7 @@ __all__ = [
 SYMBOLIC_MAX_REVOLUTE = 3
 
 _MOTOR_KEYS = ("K", "Ra", "La", "Jm", "fm")
-_SENSOR_KEYS = ("current", "speed", "position", "resolution")
+_SENSOR_KEYS = ("current", "speed", "position", "resolution", "torque", "fitted")
 
 #: A small drive table (a 24 V class motor behind a 50:1 gear), for examples and tests.
 EXAMPLE_TABLE: dict[str, Any] = {
@@ -153,6 +157,51 @@ class DriveTable:
     link_tolerances: dict[str, float] = field(default_factory=dict)
 
 
+def _sensors(common: Mapping, own: object, j: str) -> SensorSpec:
+    """The sensors of joint ``j``: the table's ``[sensors]`` overridden by the joint's own."""
+    if not isinstance(own, Mapping):
+        raise DescriptionError(f"joints.{j}.sensors: expected a table of {', '.join(_SENSOR_KEYS)}")
+    sens = {**common, **own}
+    bad = set(sens) - set(_SENSOR_KEYS)
+    if bad:
+        raise DescriptionError(f"sensors ({j}): unknown key(s) {sorted(bad)}")
+    fitted = sens.pop("fitted", None)
+    if fitted is None:  # the three of every joint, and a torque sensor where it has a bound
+        fitted = ["current", "speed", "encoder"] + (["torque"] if "torque" in sens else [])
+    if isinstance(fitted, str) or not isinstance(fitted, Sequence) or any(
+        k not in SENSOR_KINDS for k in fitted
+    ):
+        raise DescriptionError(
+            f"sensors.fitted ({j}): expected a list of {', '.join(SENSOR_KINDS)}, got {fitted!r}"
+        )
+    return SensorSpec(
+        **{
+            key: (None if val is None else _number(val, f"sensors.{key} ({j})", False) or None)
+            for key, val in sens.items()
+        },
+        fitted=tuple(fitted),
+    )
+
+
+def _check_observable(joints: Sequence[str], drives: DriveTable, dynamics: str) -> None:
+    """Refuse the sensor subsets whose joint the ARRs cannot watch, naming the joint."""
+    for j in joints:
+        fitted = drives.sensors[j].fitted
+        if "encoder" not in fitted:
+            raise DescriptionError(
+                f"joints.{j}: no encoder (sensors {', '.join(fitted) or 'none'}): the arm's "
+                "dynamics read every joint's angle and the ARRs do not integrate the motor "
+                "speed; fit an encoder"
+            )
+        if dynamics == "numeric" and "current" not in fitted and "torque" not in fitted:
+            raise DescriptionError(
+                f"joints.{j}: neither a current nor a torque sensor (sensors "
+                f"{', '.join(fitted)}): the motor's torque is then the arm's, whose derivative "
+                "would enter the electrical ARR, and the numeric rigid body gives none; fit "
+                "one of them, or use dynamics='symbolic'"
+            )
+
+
 def read_drive_table(source: Mapping | str | os.PathLike, joints: Sequence[str]) -> DriveTable:
     """Read and check a drive table (a dict, or the path of a TOML file) for ``joints``.
 
@@ -208,21 +257,7 @@ def read_drive_table(source: Mapping | str | os.PathLike, joints: Sequence[str])
         out_m[j] = motors[spec["motor"]]
         names[j] = spec["motor"]
         out_g[j] = _value(spec["gear"], f"{where}.gear")
-        sens = {**sensors_all, **dict(spec.get("sensors", {}))}
-        if "torque" in sens:
-            raise DescriptionError(
-                f"{where}: joint torque sensors are not supported by the servo joint "
-                "(current, speed, position, resolution)"
-            )
-        bad = set(sens) - set(_SENSOR_KEYS)
-        if bad:
-            raise DescriptionError(f"sensors ({j}): unknown key(s) {sorted(bad)}")
-        out_s[j] = SensorSpec(
-            **{
-                key: (None if val is None else _number(val, f"sensors.{key} ({j})", False) or None)
-                for key, val in sens.items()
-            }
-        )
+        out_s[j] = _sensors(sensors_all, spec.get("sensors", {}), j)
     payload = source.get("payload")
     if payload is not None:
         bad = set(payload) - {"mass", "com"}
@@ -259,8 +294,9 @@ class Robot:
     Attributes
     ----------
     graph : BondGraph
-        Joint k (1-based, in ``joints`` order) has the input ``Uk``, the sensors ``ik``,
-        ``omegak`` and ``qk``; the load junctions ``jlk`` drive the I-field ``arm``.
+        Joint k (1-based, in ``joints`` order) has the input ``Uk`` and its fitted sensors
+        among ``ik``, ``omegak``, ``qk`` and ``tauk`` (a torque sensor); the load junctions
+        ``jlk`` drive the I-field ``arm``.
     joints : tuple of str
     drives : DriveTable
     dynamics : {"symbolic", "numeric"}
@@ -346,6 +382,7 @@ def from_dh(
     if dynamics == "auto":
         revolute = sum(k == "revolute" for k in chain.kinds)
         dynamics = "symbolic" if revolute <= SYMBOLIC_MAX_REVOLUTE else "numeric"
+    _check_observable(joints, drives, dynamics)
     coords = [f"q{k}" for k in range(1, chain.ndof + 1)]
     rb = None
     if dynamics == "symbolic":
@@ -432,6 +469,7 @@ def from_urdf(
             table = _load(table)
         table = {**table, "sensors": dict(sensors)}
     drives = read_drive_table(table, names)
+    _check_observable(names, drives, "numeric")
     dirs, halves = np.zeros((0, 10 * model.nv)), np.zeros(0)
     # an uncertain body: all its inertial parameters scaled by 1 +- tolerance (a density)
     for i, jn in enumerate(names, start=1):
