@@ -57,6 +57,7 @@ from bondgraph.symbols import (
     SensorBound,
     frozen_abs,
     graph_namer,
+    memo,
     positive_parameters,
     signal_atoms,
     signal_symbol,
@@ -389,17 +390,36 @@ class _Derived:
             if new != sym:
                 rule[sym] = new
 
-        memo: dict[sp.Expr, sp.Expr] = {}
-
-        def ren(e):
-            return _rename(e, rule, memo)
-
-        values = {rule.get(k, k): v for k, v in first.values.items()}
-        # |.| unevaluated when substituted later where the first copy's are (robust_arr's)
+        # every expression of the ARR renamed at once, memoised on them and the rule: a
+        # repeated derivation of many copies renames each copy once, whatever sympy's
+        # own cache (1000 entries) still holds
+        groups = first.groups
+        exprs = (
+            first.threshold,
+            first.threshold_low,
+            first.threshold_high,
+            first.uncertain_part,
+            *first.parameter_terms.values(),
+            *first.measurement_terms.values(),
+            *(e for g in groups for e in (g.part, g.threshold)),
+        )
+        # |.| unevaluated when substituted later where the first copy's are (robust_arr's);
+        # a key of the memo, which equal expressions with the other Abs would share
         frozen = any(isinstance(x, Abs) for x in first.threshold.atoms(sp.Abs))
-        a, low, high = (
-            frozen_abs(ren(e)) if frozen else ren(e)
-            for e in (first.threshold, first.threshold_low, first.threshold_high)
+        out = iter(_rename_all(exprs, tuple(rule.items()), frozen))
+        a, low, high, uncertain = (next(out) for _ in range(4))
+        values = {rule.get(k, k): v for k, v in first.values.items()}
+        parameter_terms = {rule.get(k, k): next(out) for k in first.parameter_terms}
+        measurement_terms = {(signals.get(n, n), k): next(out) for n, k in first.measurement_terms}
+        renamed_groups = tuple(
+            ParameterGroup(
+                tuple(names.get(n, n) for n in g.parameters),
+                g.method,
+                next(out),
+                next(out),
+                tuple((names.get(n, n), *rest) for n, *rest in g.box),
+            )
+            for g in groups
         )
         used = set(values).union(a.free_symbols, low.free_symbols, high.free_symbols)
         return ARR(
@@ -409,30 +429,33 @@ class _Derived:
             threshold=a,
             threshold_low=low,
             threshold_high=high,
-            parameter_terms={rule.get(k, k): ren(v) for k, v in first.parameter_terms.items()},
-            measurement_terms={
-                (signals.get(n, n), k): ren(v) for (n, k), v in first.measurement_terms.items()
-            },
+            parameter_terms=parameter_terms,
+            measurement_terms=measurement_terms,
             values=values,
             support=tuple(sorted(support)),
             first_order=first.first_order,
-            uncertain_part=ren(first.uncertain_part),
+            uncertain_part=uncertain,
             bounds={s: m for s, m in self.namer.meaning.items() if s in used},
-            groups=tuple(
-                ParameterGroup(
-                    tuple(names.get(n, n) for n in g.parameters),
-                    g.method,
-                    ren(g.part),
-                    ren(g.threshold),
-                    tuple((names.get(n, n), *rest) for n, *rest in g.box),
-                )
-                for g in first.groups
-            ),
+            groups=renamed_groups,
         )
 
 
 def _signal(name: str) -> sp.Expr:
     return sp.Function(name)(t)
+
+
+@memo
+def _rename_all(
+    exprs: tuple[sp.Expr, ...], rule: tuple[tuple[sp.Expr, sp.Expr], ...], frozen: bool
+) -> tuple[sp.Expr, ...]:
+    """Each of ``exprs`` renamed by ``rule`` (:func:`_rename`, one memo of sub-expressions),
+    the first three (the thresholds) with :func:`frozen_abs` when ``frozen``."""
+    table = dict(rule)
+    done: dict[sp.Expr, sp.Expr] = {}
+    out = [_rename(e, table, done) for e in exprs]
+    if frozen:
+        out[:3] = [frozen_abs(e) for e in out[:3]]
+    return tuple(out)
 
 
 def _rename(e: sp.Expr, rule: dict, memo: dict) -> sp.Expr:

@@ -25,7 +25,6 @@ from collections.abc import Mapping
 
 import numpy as np
 import sympy as sp
-from sympy.core.cache import cacheit
 
 from bondgraph.errors import DerivationError
 from bondgraph.graph import Graph
@@ -35,6 +34,7 @@ from bondgraph.symbols import (
     Max,
     Min,
     frozen_abs,
+    memo,
     positive_abs,
     real_diff,
     real_gradient,
@@ -214,18 +214,18 @@ def power_deviation(x: sp.Expr, p: sp.Expr, odd: bool, spread: sp.Expr) -> sp.Ex
     return Max((A + spread) ** p - A**p, A**p - Max(A - spread, 0) ** p)
 
 
-@cacheit
+@memo
 def _vertex_dummy(name: str, positive: bool) -> sp.Dummy:
     """One dummy per name and sign for a vertex's parameter, the same at each call.
 
     Fresh dummies would make every ``|e|`` at a vertex a new expression: with this one
-    the memo of :func:`~bondgraph.symbols.positive_abs` and sympy's cache recognise the
-    terms that recur across the ARRs and derivations of a model.
+    the memos of :func:`~bondgraph.symbols.positive_abs` and of the vertices recognise
+    the terms that recur across the ARRs and derivations of a model.
     """
     return sp.Dummy(name, positive=True) if positive else sp.Dummy(name)
 
 
-@cacheit
+@memo
 def _xreplace(e: sp.Expr, rule: tuple[tuple[sp.Expr, sp.Expr], ...]) -> sp.Expr:
     """``e.xreplace(dict(rule))``, memoised (a vertex substituted into its ``|e|``)."""
     return e.xreplace(dict(rule))

@@ -59,6 +59,7 @@ from bondgraph.elements import (
 )
 from bondgraph.errors import CausalityError
 from bondgraph.graph import Bond, Graph
+from bondgraph.symbols import memo
 
 __all__ = ["Causality", "Equation", "assign_causality", "build_equations"]
 
@@ -106,18 +107,52 @@ def _port_sign(bond: Bond, name: str, source: bool = False) -> int:
     return (1 if not into else -1) if source else (1 if into else -1)
 
 
+# The small expressions of the propagation, memoised in the project's own dicts (not in
+# sympy's 1000-entry cache, which a repeated derivation of many joints overflows).
+
+
+@memo
+def _combination(terms: tuple[tuple[sp.Expr, sp.Expr], ...], const: sp.Expr) -> sp.Expr:
+    """``sum c v + const`` over the (c, v) of ``terms``."""
+    return sp.Add(*[c * x for c, x in terms]) + const
+
+
+@memo
+def _solved(rest: sp.Expr, coeff: sp.Expr) -> sp.Expr:
+    """``-rest / coeff``: v from ``coeff v + rest = 0``."""
+    return -rest / coeff
+
+
+@memo
+def _difference(a: sp.Expr, b: sp.Expr) -> sp.Expr:
+    """``a - b``."""
+    return a - b
+
+
+@memo
+def _product(a: sp.Expr, b: sp.Expr) -> sp.Expr:
+    """``a * b``."""
+    return a * b
+
+
+@memo
+def _quotient(a: sp.Expr, b: sp.Expr) -> sp.Expr:
+    """``a / b``."""
+    return a / b
+
+
 def _linear_solvers(coeffs: Mapping[Var, sp.Expr], const: Solver | None = None):
     """Solvers for sum_k c_k v_k + const = 0, solvable for every v_k."""
 
     def residual(v: Mapping[Var, sp.Expr]) -> sp.Expr:
-        total = sp.Add(*[c * v[k] for k, c in coeffs.items()])
-        return total + (const(v) if const else 0)
+        terms = tuple((c, v[k]) for k, c in coeffs.items())
+        return _combination(terms, const(v) if const else sp.S.Zero)
 
     def make(var: Var) -> Solver:
         def solve(v: Mapping[Var, sp.Expr]) -> sp.Expr:
-            rest = sp.Add(*[c * v[k] for k, c in coeffs.items() if k != var])
-            rest += const(v) if const else 0
-            return -rest / coeffs[var]
+            terms = tuple((c, v[k]) for k, c in coeffs.items() if k != var)
+            rest = _combination(terms, const(v) if const else sp.S.Zero)
+            return _solved(rest, coeffs[var])
 
         return solve
 
@@ -130,8 +165,8 @@ def _equality(owner: str, role: str, a: Var, b: Var, scale: sp.Expr = sp.S.One) 
         owner,
         role,
         (a, b),
-        {a: lambda v: scale * v[b], b: lambda v: v[a] / scale},
-        lambda v: v[a] - scale * v[b],
+        {a: lambda v: _product(scale, v[b]), b: lambda v: _quotient(v[a], scale)},
+        lambda v: _difference(v[a], _product(scale, v[b])),
     )
 
 
@@ -143,7 +178,9 @@ PRIORITY = {"source": -1, "sensor": -1, "sensor-derivative": 1, "sensed-balance"
 def _assign(owner: str, role: str, var: Var, value: Solver, deps: tuple[Var, ...] = ()):
     """The equation var = value(deps), solvable for ``var`` only."""
     prio = PRIORITY.get(role, 0)
-    return Equation(owner, role, (var, *deps), {var: value}, lambda v: v[var] - value(v), prio)
+    return Equation(
+        owner, role, (var, *deps), {var: value}, lambda v: _difference(v[var], value(v)), prio
+    )
 
 
 def build_equations(bg: Graph, mode: str) -> tuple[list[Equation], dict[str, list[Equation]]]:

@@ -18,11 +18,13 @@ Examples
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import functools
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import sympy as sp
-from sympy.core.cache import cacheit
+from sympy.core.cache import CACHE
 
 from bondgraph.elements import Sensor, t
 from bondgraph.graph import Graph
@@ -37,6 +39,7 @@ __all__ = [
     "SensorBound",
     "frozen_abs",
     "graph_namer",
+    "memo",
     "positive_abs",
     "positive_parameters",
     "real_diff",
@@ -73,13 +76,67 @@ def signal_atoms(expr: sp.Expr) -> dict[tuple[str, int], sp.Expr]:
     return out
 
 
+#: Most entries of one of the project's memos (:func:`memo`) before the oldest are dropped.
+MEMO_SIZE = 1 << 16
+
+
+def memo(func: Callable) -> Callable:
+    """``func`` memoised in a dict of its own, emptied by sympy's ``clear_cache()``.
+
+    The key is the arguments with their types (as ``functools.lru_cache(typed=True)``, so
+    that sympy's ``Abs`` and :class:`Abs`, equal, stay apart).  Unlike sympy's ``cacheit``
+    (an LRU of ``SYMPY_CACHE_SIZE``, 1000, entries per function), the dict holds up to
+    :data:`MEMO_SIZE` entries and drops the oldest beyond: a derivation of many
+    sub-systems keeps every entry it reuses.  The wrapper has ``cache_info().currsize``,
+    ``cache_clear()`` and ``__wrapped__``, and is registered with sympy's cache registry,
+    so ``sympy.core.cache.clear_cache()`` empties it.
+
+    Examples
+    --------
+    >>> from sympy.core.cache import clear_cache
+    >>> square = memo(lambda e: e**2)
+    >>> square(sp.Symbol("x")), square.cache_info().currsize
+    (x**2, 1)
+    >>> clear_cache(); square.cache_info().currsize
+    0
+    """
+    table: dict[Any, Any] = {}
+
+    @functools.wraps(func)
+    def wrapper(*args):
+        key = (args, tuple(type(a) for a in args))
+        try:
+            return table[key]
+        except KeyError:
+            pass
+        except TypeError:  # an unhashable argument: computed on its own
+            return func(*args)
+        out = func(*args)
+        if len(table) >= MEMO_SIZE:
+            del table[next(iter(table))]
+        table[key] = out
+        return out
+
+    wrapper.cache_info = lambda: _MemoInfo(len(table))  # type: ignore[attr-defined]
+    wrapper.cache_clear = table.clear  # type: ignore[attr-defined]
+    CACHE.append(wrapper)
+    return wrapper
+
+
+@dataclass(frozen=True)
+class _MemoInfo:
+    """What ``cache_info()`` of a :func:`memo` reports."""
+
+    currsize: int
+
+
 def positive_abs(expr: sp.Expr, positive: Mapping[sp.Symbol, sp.Symbol]) -> sp.Expr:
     """|expr| simplified: the mapped parameters are positive and signals are real.
 
     The result depends only on ``expr`` and on which of its symbols are mapped (the
     dummies of ``positive`` are all positive), so it is memoised on those: the same terms
-    recur across the ARRs of one model and across derivations.  The memo is one of
-    sympy's caches (:func:`sympy.core.cache.clear_cache` empties it).
+    recur across the ARRs of one model and across derivations.  The memo is the
+    project's own (:func:`memo`; :func:`sympy.core.cache.clear_cache` empties it).
 
     Examples
     --------
@@ -92,7 +149,7 @@ def positive_abs(expr: sp.Expr, positive: Mapping[sp.Symbol, sp.Symbol]) -> sp.E
     return _positive_abs(expr, mapped)
 
 
-@cacheit
+@memo
 def _positive_abs(expr: sp.Expr, mapped: tuple[sp.Symbol, ...]) -> sp.Expr:
     positive = {s: sp.Dummy(s.name, positive=True) for s in mapped}
     real = {
@@ -123,7 +180,7 @@ def frozen_abs(e: sp.Expr) -> sp.Expr:
     return _frozen_abs(e)
 
 
-@cacheit
+@memo
 def _frozen_abs(e: sp.Expr) -> sp.Expr:
     if not e.has(sp.Abs):
         return e
@@ -160,9 +217,9 @@ def real_gradient(r: sp.Expr, atoms) -> dict[sp.Expr, sp.Expr]:
     return dict(zip(atoms, _real_gradient(r, atoms), strict=True))
 
 
-@cacheit
+@memo
 def _real_gradient(r: sp.Expr, atoms: tuple[sp.Expr, ...]) -> tuple[sp.Expr, ...]:
-    """:func:`real_gradient` memoised per residual and atoms (one of sympy's caches)."""
+    """:func:`real_gradient` memoised per residual and atoms (:func:`memo`)."""
     real = {a: sp.Dummy(f"y{k}", real=True) for k, a in enumerate(signal_atoms(r).values())}
     ders = {a: d for a, d in real.items() if isinstance(a, sp.Derivative)}
     plain = {a: d for a, d in real.items() if not isinstance(a, sp.Derivative)}
