@@ -33,6 +33,7 @@ from bondgraph.symbols import (
     BoundNamer,
     Max,
     Min,
+    abs_xreplace,
     frozen_abs,
     memo,
     positive_abs,
@@ -227,8 +228,12 @@ def _vertex_dummy(name: str, positive: bool) -> sp.Dummy:
 
 @memo
 def _xreplace(e: sp.Expr, rule: tuple[tuple[sp.Expr, sp.Expr], ...]) -> sp.Expr:
-    """``e.xreplace(dict(rule))``, memoised (a vertex substituted into its ``|e|``)."""
-    return e.xreplace(dict(rule))
+    """``e.xreplace(dict(rule))``, memoised (a vertex substituted into its ``|e|``).
+
+    The same expression as sympy's ``xreplace``, each ``|.|`` rebuilt by
+    :func:`~bondgraph.symbols.abs_of` instead of sympy's sign queries.
+    """
+    return abs_xreplace(e, dict(rule))
 
 
 class SensorBox:

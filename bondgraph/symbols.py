@@ -23,10 +23,13 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 import sympy as sp
 from sympy.core.cache import CACHE
+from sympy.simplify.simplify import signsimp
 
 from bondgraph.elements import Sensor, t
+from bondgraph.errors import BondGraphError
 from bondgraph.graph import Graph
 from bondgraph.uncertainty import Uncertain
 
@@ -37,6 +40,8 @@ __all__ = [
     "Min",
     "ParameterBound",
     "SensorBound",
+    "abs_of",
+    "abs_xreplace",
     "frozen_abs",
     "graph_namer",
     "memo",
@@ -130,6 +135,185 @@ class _MemoInfo:
     currsize: int
 
 
+def abs_of(e: sp.Expr) -> sp.Expr:
+    """``sympy.Abs(e)``, the same expression, without most of sympy's assumption queries.
+
+    sympy's ``Abs`` of a sum asks the sign of the sum (``is_zero``, ``is_extended_nonnegative``
+    and the others, then its conjugate), which on the large sums of a sensor term over a
+    box vertex is most of a first derivation's time.  Here ``Abs``'s own steps are taken
+    as sympy takes them (its ``signsimp``, the numerator test, the product rule) and the
+    question it asks of a sum is answered by numbers: where the sum takes both signs at
+    sample points of its symbols (reals, positive where a symbol is), no sound sign
+    query can prove its sign, so sympy's answer is the unevaluated ``Abs`` of the sum
+    and so is this one.  Anything else (a sum whose samples keep one sign, a function or
+    assumption the sampler does not know) is left to sympy's ``Abs``.  Memoised
+    (:func:`memo`).
+
+    Examples
+    --------
+    >>> x, y = sp.Symbol("x", real=True), sp.Symbol("R", positive=True)
+    >>> abs_of(-y * (x - 1)), abs_of(-y * (x - 1)) == sp.Abs(-y * (x - 1))
+    (R*Abs(x - 1), True)
+    """
+    e = sp.sympify(e)
+    if not isinstance(e, sp.Add | sp.Mul):
+        return sp.Abs(e)
+    return _abs_of(e)
+
+
+@memo
+def _abs_of(arg: sp.Expr) -> sp.Expr:
+    """:func:`abs_of` of a sum or product: ``Abs.eval``'s steps, in its order."""
+    b = signsimp(arg, evaluate=False)
+    if not isinstance(b, sp.Add | sp.Mul):
+        return sp.Abs(arg)
+    n, d = b.as_numer_denom()
+    if d.free_symbols and not n.free_symbols:
+        return sp.Abs(arg)
+    if isinstance(b, sp.Mul):  # each factor's |.|, the unknown ones under one Abs
+        known, unk = [], []
+        for f in b.args:
+            if f.is_Pow and f.exp.is_integer and f.exp.is_negative:
+                bnew = abs_of(f.base)
+                if isinstance(bnew, sp.Abs):
+                    unk.append(f)
+                else:
+                    known.append(sp.Pow(bnew, f.exp))
+            else:
+                fnew = abs_of(f)
+                if isinstance(fnew, sp.Abs):
+                    unk.append(f)
+                else:
+                    known.append(fnew)
+        return sp.Mul(*known) * (sp.Abs(sp.Mul(*unk), evaluate=False) if unk else sp.S.One)
+    if _takes_both_signs(b):
+        return sp.Abs(arg, evaluate=False)
+    return sp.Abs(arg)
+
+
+#: Sample points per sign test of :func:`abs_of`.
+_SAMPLES = 24
+
+_NUMERIC = {
+    sp.sin: np.sin,
+    sp.cos: np.cos,
+    sp.tan: np.tan,
+    sp.exp: np.exp,
+    sp.log: np.log,
+    sp.tanh: np.tanh,
+    sp.atan: np.arctan,
+    sp.sinh: np.sinh,
+    sp.cosh: np.cosh,
+    sp.asinh: np.arcsinh,
+    sp.sign: np.sign,
+    sp.Abs: np.abs,
+}
+
+
+class _NotSampledError(BondGraphError):
+    """A node the sampler of :func:`abs_of` does not evaluate."""
+
+
+def _takes_both_signs(b: sp.Expr) -> bool:
+    """True when b is clearly positive at one sample point and negative at another.
+
+    Every symbol, signal and derivative is sampled as a real (positive where it is
+    declared positive): values it can take, so that a sign query, which must hold for all
+    of them, cannot be proved either way.  Also requires what makes sympy's conjugate test
+    give up: every leaf real, or a non-real one outside any ``|.|``.
+    """
+    rng = np.random.default_rng(20261216)
+    leaves: dict[sp.Expr, np.ndarray] = {}
+    flags = {"complex_outside": False, "all_real": True}
+    try:
+        with np.errstate(all="ignore"):
+            v = _sample(b, leaves, rng, {}, False, flags)
+    except _NotSampledError:
+        return False
+    if not (flags["all_real"] or flags["complex_outside"]):
+        return False
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return False
+    tol = 1e-6 * float(np.max(np.abs(v)))
+    return bool(np.any(v > tol) and np.any(v < -tol))
+
+
+def _sample(e, leaves, rng, done, inside_abs, flags) -> np.ndarray:
+    """The values of e at the sample points (leaves drawn as met, in tree order)."""
+    got = done.get(e)
+    if got is not None:
+        return got
+    if isinstance(e, sp.Add):
+        v = sum(_sample(a, leaves, rng, done, inside_abs, flags) for a in e.args)
+    elif isinstance(e, sp.Mul):
+        v = np.ones(_SAMPLES)
+        for a in e.args:
+            v = v * _sample(a, leaves, rng, done, inside_abs, flags)
+    elif isinstance(e, sp.Pow):
+        if not e.exp.is_Number:
+            raise _NotSampledError
+        v = np.power(_sample(e.base, leaves, rng, done, inside_abs, flags), float(e.exp))
+    elif isinstance(e, sp.Number):
+        if not e.is_finite:
+            raise _NotSampledError
+        v = np.full(_SAMPLES, float(e))
+    elif e is sp.pi or e is sp.E:
+        v = np.full(_SAMPLES, float(e))
+    elif isinstance(e, sp.Symbol | sp.Derivative | sp.core.function.AppliedUndef):
+        v = leaves.get(e)
+        if v is None:
+            if isinstance(e, sp.Symbol) and (e.is_integer or e.is_rational or e.is_negative):
+                raise _NotSampledError
+            if e.is_extended_real is not True:
+                flags["all_real"] = False
+            if e.is_positive:
+                v = rng.uniform(0.05, 5.0, _SAMPLES)
+            else:
+                v = rng.normal(0.0, 1.0, _SAMPLES) * np.exp(rng.normal(0.0, 1.0, _SAMPLES))
+            leaves[e] = v
+        if not inside_abs and e.is_extended_real is not True:
+            flags["complex_outside"] = True
+    elif type(e) in _NUMERIC or isinstance(e, sp.Abs):
+        inner = inside_abs or isinstance(e, sp.Abs)
+        fn = _NUMERIC[sp.Abs if isinstance(e, sp.Abs) else type(e)]
+        v = fn(_sample(e.args[0], leaves, rng, done, inner, flags))
+    else:
+        raise _NotSampledError
+    done[e] = v
+    return v
+
+
+def abs_xreplace(e: sp.Expr, rule: Mapping[sp.Expr, sp.Expr]) -> sp.Expr:
+    """``e.xreplace(rule)``, the same expression, each sympy ``Abs`` rebuilt by :func:`abs_of`.
+
+    Examples
+    --------
+    >>> x, m = sp.Symbol("x", real=True), sp.Dummy("m", positive=True)
+    >>> e = sp.Abs(m * x - 1)
+    >>> abs_xreplace(e, {m: sp.Symbol("M")}) == e.xreplace({m: sp.Symbol("M")})
+    True
+    """
+    return _abs_xreplace(e, rule)[0]
+
+
+def _abs_xreplace(e: sp.Expr, rule: Mapping[sp.Expr, sp.Expr]) -> tuple[sp.Expr, bool]:
+    """``Basic._xreplace`` with sympy's ``Abs`` nodes evaluated by :func:`abs_of`."""
+    if e in rule:
+        return rule[e], True
+    if type(e) is sp.Abs:
+        a, changed = _abs_xreplace(e.args[0], rule)
+        return (abs_of(a), True) if changed else (e, False)
+    if isinstance(e, sp.Add | sp.Mul | sp.Pow):
+        args, changed = [], False
+        for a in e.args:
+            x, c = _abs_xreplace(a, rule)
+            args.append(x)
+            changed |= c
+        return (e.func(*args), True) if changed else (e, False)
+    return e._xreplace(rule) if rule else (e, False)
+
+
 def positive_abs(expr: sp.Expr, positive: Mapping[sp.Symbol, sp.Symbol]) -> sp.Expr:
     """|expr| simplified: the mapped parameters are positive and signals are real.
 
@@ -161,7 +345,8 @@ def _positive_abs(expr: sp.Expr, mapped: tuple[sp.Symbol, ...]) -> sp.Expr:
     e = expr.xreplace(ders).xreplace(plain).xreplace(positive)
     back = {v: k for k, v in positive.items()}
     back.update({d: a for a, d in real.items()})
-    return sp.Abs(e).xreplace(back)
+    # sympy's Abs(e).xreplace(back), the same expression (abs_of, abs_xreplace)
+    return abs_xreplace(abs_of(e), back)
 
 
 def frozen_abs(e: sp.Expr) -> sp.Expr:
