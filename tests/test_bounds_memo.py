@@ -1,10 +1,12 @@
 """The memos of the threshold derivation (issue 13) change no result.
 
-``positive_abs``, ``real_gradient``, ``frozen_abs`` and the vertex ``|e|`` of
-``SensorBox.sup`` are memoised in sympy's caches, and a ``SensorBox`` computes each of its
-bounds once per expression.  The reference is the derivation with every memo switched off
-(the undecorated functions), compared as text (``sympy.srepr``) as
-tests/test_derivation_reference.py compares with the stored derivations.
+``positive_abs``, ``real_gradient``, ``frozen_abs``, ``abs_of``, the vertex ``|e|`` of
+``SensorBox.sup``, the renaming of a copy's ARR and the propagation's small expressions are
+memoised in the project's own dicts (``bondgraph.symbols.memo``, emptied by sympy's
+``clear_cache``), and a ``SensorBox`` computes each of its bounds once per expression.
+The reference is the derivation with every memo switched off (the undecorated functions),
+compared as text (``sympy.srepr``) as tests/test_derivation_reference.py compares with the
+stored derivations.
 """
 
 from __future__ import annotations
@@ -17,7 +19,9 @@ import sympy as sp
 from derivation_reference import MODELS, snapshot
 from sympy.core.cache import clear_cache
 
+import bondgraph.arr as arr_module
 import bondgraph.bounds as bounds_module
+import bondgraph.causality as causality_module
 import bondgraph.symbols as symbols_module
 from bondgraph.elements import signal
 from bondgraph.symbols import positive_abs
@@ -28,6 +32,13 @@ _MEMOS = [
     (symbols_module, "_frozen_abs"),
     (bounds_module, "_vertex_dummy"),
     (bounds_module, "_xreplace"),
+    (symbols_module, "_abs_of"),
+    (arr_module, "_rename_all"),
+    (causality_module, "_combination"),
+    (causality_module, "_solved"),
+    (causality_module, "_difference"),
+    (causality_module, "_product"),
+    (causality_module, "_quotient"),
 ]
 
 
