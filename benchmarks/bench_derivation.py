@@ -28,6 +28,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import sympy as sp
 from sympy.core.cache import clear_cache
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -37,7 +38,7 @@ from models import motor_chains
 import bondgraph.arr as arr_module
 from bondgraph.arr import derive_arrs
 
-__all__ = ["main", "measure"]
+__all__ = ["floor", "main", "measure"]
 
 SECTION = "## ARR derivation with thresholds (issue 13)"
 DOC = Path(__file__).resolve().parent.parent / "docs" / "benchmarks.md"
@@ -86,6 +87,54 @@ def _bounds_share(build: Callable) -> float:
     return spent[0] / total
 
 
+def floor(build: Callable, repeat: int) -> tuple[float, float]:
+    """CPU seconds (min over ``repeat``, cold) of what no derivation of ``build()`` avoids.
+
+    (1) The diagnostic causality and the residuals (``assign_causality`` and each redundant
+    equation's residual), (2) the derivatives of each residual the thresholds are derived
+    for (those ``robust_arr`` is called on, copies reused) by its uncertain parameters and
+    its bounded signals, and its expansion: the sympy operations every threshold is made
+    of, before any bound.  Returns (1) and (2).
+    """
+    from bondgraph.bounds import _parameter_derivatives
+    from bondgraph.causality import assign_causality
+    from bondgraph.elements import Sensor
+    from bondgraph.symbols import real_gradient, signal_atoms
+
+    derived: list = []
+    inner = arr_module.robust_arr
+
+    def record(name, junction, r, *args, **kw):
+        derived.append(r)
+        return inner(name, junction, r, *args, **kw)
+
+    arr_module.robust_arr = record
+    try:
+        bg = build()
+        derive_arrs(bg)
+    finally:
+        arr_module.robust_arr = inner
+    params = bg.parameters()
+    bounded = {x.name for x in bg.of_type(Sensor) if x.bound}
+    first, second = [], []
+    for _ in range(repeat):
+        bg = build()
+        clear_cache()
+        c0 = time.process_time()
+        prop = assign_causality(bg, "derivative").propagation
+        for k in prop.redundant:
+            prop.equations[k].residual(prop.values)
+        c1 = time.process_time()
+        for r in derived:
+            _parameter_derivatives(r, params)
+            real_gradient(r, [a for (n, _), a in signal_atoms(r).items() if n in bounded])
+            sp.expand(r)
+        c2 = time.process_time()
+        first.append(c1 - c0)
+        second.append(c2 - c1)
+    return min(first), min(second)
+
+
 def _scara(preset: str) -> Callable:
     from robots.scara import Scara, scara_bond_graph
 
@@ -114,6 +163,7 @@ def main(argv=None) -> str:
             cache = "warm" if warm else "cold"
             lines.append(f"| SCARA {preset}, 12 ARRs | {cache} | {lo:.3f} / {med:.3f} | {w:.3f} |")
     share = _bounds_share(_scara("paper"))
+    floor_c, floor_d = floor(_scara("paper"), args.repeat)
     times: dict[tuple[int, bool], float] = {}
     for n in SIZES:
         for warm in (False, True):
@@ -137,7 +187,13 @@ def main(argv=None) -> str:
     lines += [
         "",
         f"Thresholds (`robust_arr`) are {100 * share:.0f} % of the SCARA's cold "
-        "derivation (CPU time). Load average (1, 5, 15 min) on this 2-core machine: "
+        "derivation (CPU time). What no derivation of the SCARA (paper) avoids, cold, "
+        f"CPU min of {args.repeat} (`floor` in the script): the diagnostic causality and "
+        f"the twelve residuals {floor_c:.3f} s; the derivatives of the seven residuals "
+        "whose thresholds are derived (the other five are copies) by their uncertain "
+        f"parameters and bounded signals, and their expansion, {floor_d:.3f} s; together "
+        f"{floor_c + floor_d:.3f} s, before any bound. Load average (1, 5, 15 min) on this "
+        "2-core machine: "
         + "/".join(f"{x:.1f}" for x in load_before) + " before, "
         + "/".join(f"{x:.1f}" for x in load_after) + " after.",
     ]

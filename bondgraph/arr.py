@@ -55,6 +55,7 @@ from bondgraph.symbols import (
     BoundNamer,
     ParameterBound,
     SensorBound,
+    abs_of,
     frozen_abs,
     graph_namer,
     memo,
@@ -461,7 +462,8 @@ def _rename_all(
 def _rename(e: sp.Expr, rule: dict, memo: dict) -> sp.Expr:
     """``e.xreplace(rule)``, with every ``|.|`` rebuilt by sympy's Abs (its sign choice is
     by name, so that the renamed expression is the one a derivation under the new names
-    gives); ``memo`` holds the subexpressions already renamed under the same rule."""
+    gives; :func:`~bondgraph.symbols.abs_of`, the same expression); ``memo`` holds the
+    subexpressions already renamed under the same rule."""
     if e in rule:
         return rule[e]
     if not e.args:
@@ -471,7 +473,7 @@ def _rename(e: sp.Expr, rule: dict, memo: dict) -> sp.Expr:
         return done
     args = [_rename(a, rule, memo) for a in e.args]
     if isinstance(e, sp.Abs):
-        out = sp.Abs(args[0])
+        out = abs_of(args[0])
     elif all(a is b for a, b in zip(args, e.args, strict=True)):
         out = e
     else:

@@ -28,6 +28,9 @@ from bondgraph.uncertainty import Uncertain
 __all__ = ["diff_real", "invert_law", "round_trip"]
 
 
+#: The time of the signals (``bondgraph.elements.t``, which imports this module).
+_T = sp.Symbol("t", real=True)
+
 # functions whose derivative sympy writes with re/im unless the argument is real
 _NOT_ANALYTIC = (sp.Abs, sp.sign, sp.Heaviside, sp.Min, sp.Max, sp.re, sp.im, sp.arg)
 
@@ -64,6 +67,10 @@ def diff_real(expr: sp.Expr, var: sp.Expr) -> sp.Expr:
     1/(2*sqrt(Abs(y(t))))
     """
     if not expr.has(*_NOT_ANALYTIC):
+        if var == _T:
+            fast = _diff_signals_in_time(expr)
+            if fast is not None:
+                return fast
         return sp.diff(expr, var)
     rep: dict = {}
     if isinstance(var, sp.Derivative | sp.core.function.AppliedUndef):
@@ -94,6 +101,47 @@ def diff_real(expr: sp.Expr, var: sp.Expr) -> sp.Expr:
     for sg in d.atoms(sp.sign):
         d = d.subs(sg.args[0] * sg, sp.Abs(sg.args[0])).subs(sg**2, 1)
     return d.xreplace({v: k for k, v in rep.items()})
+
+
+def _diff_signals_in_time(expr: sp.Expr) -> sp.Expr | None:
+    """``sympy.diff(expr, t)`` for a sum of time-free coefficients times one signal each.
+
+    A signal ``y(t)`` (or its k-th derivative) times factors free of t differentiates to
+    the factors times ``Derivative(y(t), (_T, k + 1))``: the same expression as sympy's
+    product rule gives, without its general machinery (the storage laws of linear
+    elements, differentiated once per element).  None for any other form.
+    """
+    out = []
+    for term in sp.Add.make_args(expr):
+        coeff, signal = [], None
+        for f in sp.Mul.make_args(term):
+            if _T not in f.free_symbols:
+                coeff.append(f)
+            elif signal is None and _is_signal(f):
+                signal = f
+            else:
+                return None
+        if signal is None:
+            continue
+        if isinstance(signal, sp.Derivative):
+            ((_, k),) = signal.variable_count
+            d = sp.Derivative(signal.expr, (_T, k + 1))
+        else:
+            d = sp.Derivative(signal, _T)
+        out.append(sp.Mul(*coeff, d))
+    return sp.Add(*out)
+
+
+def _is_signal(f: sp.Expr) -> bool:
+    """``y(t)`` or a derivative of it by t alone."""
+    if isinstance(f, sp.Derivative):
+        return (
+            isinstance(f.expr, sp.core.function.AppliedUndef)
+            and f.expr.args == (_T,)
+            and len(f.variable_count) == 1
+            and f.variable_count[0][0] == _T
+        )
+    return isinstance(f, sp.core.function.AppliedUndef) and f.args == (_T,)
 
 
 def _odd_power(factors: list[sp.Expr], x: sp.Symbol) -> tuple[sp.Expr, sp.Expr] | None:

@@ -157,8 +157,23 @@ def abs_of(e: sp.Expr) -> sp.Expr:
     """
     e = sp.sympify(e)
     if not isinstance(e, sp.Add | sp.Mul):
+        if _plain_signal(e):  # no sign known: sympy's queries all answer None
+            return sp.Abs(e, evaluate=False)
         return sp.Abs(e)
     return _abs_of(e)
+
+
+def _plain_signal(e: sp.Expr) -> bool:
+    """A signal ``y(t)`` of a function without assumptions, or a derivative of one by t."""
+    if isinstance(e, sp.Derivative):
+        if not all(isinstance(v, sp.Symbol) for v, _ in e.variable_count):
+            return False
+        e = e.expr
+    return (
+        isinstance(e, sp.core.function.AppliedUndef)
+        and not e.func.default_assumptions
+        and e.args == (t,)
+    )
 
 
 @memo

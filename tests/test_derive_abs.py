@@ -113,3 +113,28 @@ def test_memo_drops_the_oldest_and_empties_on_clear_cache(monkeypatch):
     assert square.cache_info().currsize == 2
     clear_cache()
     assert square.cache_info().currsize == 0
+
+
+def test_time_derivative_of_linear_storage_laws_is_sympys():
+    """``diff_real(e, t)``'s shortcut for coefficients times signals is sympy's ``diff``."""
+    from bondgraph.laws import _diff_signals_in_time, diff_real
+
+    L, k = sp.symbols("L k")
+    i, w = signal("i"), signal("w")
+    cases = [
+        L * i,
+        -2 * L * k * i,
+        L / k * sp.Derivative(i, t),
+        L * i + k * w - 3 * sp.Derivative(w, (t, 2)),
+        L * i + 5,
+        sp.Integer(3),
+    ]
+    for e in cases:
+        assert _diff_signals_in_time(e) is not None
+        clear_cache()
+        ref = sp.diff(e, t)
+        clear_cache()
+        assert sp.srepr(diff_real(e, t)) == sp.srepr(ref), e
+    assert diff_real(L * i, t) == L * sp.Derivative(i, t)  # by hand
+    assert _diff_signals_in_time(i * w) is None  # a product of signals: sympy's diff
+    assert _diff_signals_in_time(sp.sin(i)) is None
