@@ -1,14 +1,14 @@
 """ARR derivation with thresholds: the SCARA's 12 ARRs and n independent DC-motor joints.
 
 Times ``derive_arrs`` with a cold sympy cache (cleared before each repetition: a first
-derivation in a process; the memos of the thresholds, :func:`bondgraph.symbols.positive_abs`
-and the others, are sympy caches and are cleared with it) and a warm one (the caches kept:
-a repeated derivation), as the
+derivation in a process; the project's memos, :func:`bondgraph.symbols.memo`, are emptied
+with it) and a warm one (the caches kept: a repeated derivation), as the
 min and median of the repetitions, in CPU seconds of this process (``time.process_time``,
 less sensitive to other work on a shared machine than wall time; wall time beside it).
 Growth is reported as ratios measured in the same run: ``t(n) / (n t(1))`` and
-``t(2n) / t(n)`` over the joints, cold and warm, and the share of ``robust_arr`` (the
-thresholds, :mod:`bondgraph.bounds`) in the SCARA's time.  Each derivation is checked
+``t(2n) / t(n)`` over the joints, cold and warm, the share of ``robust_arr`` (the
+thresholds, :mod:`bondgraph.bounds`) in the SCARA's time, and the floor of a cold SCARA
+derivation (:func:`floor`: the sympy operations no derivation avoids).  Each derivation is checked
 (12 SCARA ARRs; 2n ARRs for n joints), so a broken derivation cannot look fast.
 
 Usage::
@@ -152,9 +152,9 @@ def main(argv=None) -> str:
         "Measured by `python benchmarks/bench_derivation.py --write-docs`: CPU seconds of "
         f"the process (min / median of {args.repeat}; min wall time beside it, which on a "
         "shared machine includes waiting for a core). Cold: sympy's cache cleared before "
-        "each derivation (with it the memos of the thresholds: `|e|` of each term, the "
-        "gradients, the vertex substitutions); warm: kept. Every derivation is checked "
-        "(12 SCARA ARRs; 2n ARRs for n joints)."
+        "each derivation, and with it the project's memos (`bondgraph.symbols.memo`: `|e|` "
+        "of each term, the gradients, the vertex substitutions, the renamed copies); warm: "
+        "kept. Every derivation is checked (12 SCARA ARRs; 2n ARRs for n joints)."
     )
     lines += ["", "| model | cache | CPU s (min / median) | wall s (min) |", "|---|---|---:|---:|"]
     for preset in ("paper", "catalog"):
