@@ -356,6 +356,7 @@ def machine() -> dict[str, str]:
     return {
         "cpu": cpu,
         "cores": str(os.cpu_count()),
+        "load": "/".join(f"{x:.1f}" for x in os.getloadavg()),
         "python": platform.python_version(),
         "sympy": sp.__version__,
         "numpy": np.__version__,
@@ -557,7 +558,8 @@ def render(
         "Measured by `python benchmarks/bench_core.py --write-docs` (one process; every figure "
         "is the median of the repetitions, the min beside it; the models are rebuilt for each "
         "repetition since nothing is cached, and sympy's global cache is cleared before each "
-        "repetition, so the figures are those of a first derivation in a process; the "
+        "repetition (and with it the project's memos, `bondgraph.symbols.memo`), so the "
+        "figures are those of a first derivation in a process; the "
         "'warm cache' column keeps the cache, as a repeated derivation of the same model "
         "would). Models: the DC-motor joint (`bondgraph.examples.dc_motor`) and n "
         "independent copies of it (`benchmarks/models.py`, `BondGraph.include(joint, "
@@ -566,7 +568,8 @@ def render(
         "",
         f"Machine: {info['cpu']}, {info['cores']} cores; Python {info['python']}, "
         f"sympy {info['sympy']}, numpy {info['numpy']}, scipy {info['scipy']}. "
-        f"Script run time {total:.0f} s.",
+        f"Script run time {total:.0f} s; load average (1, 5, 15 min) {info['load']} when "
+        "it started (a busy machine when above the core count).",
         "",
         "### Targets",
         "",
