@@ -18,13 +18,18 @@ Examples
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import functools
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
+import numpy as np
 import sympy as sp
-from sympy.core.cache import cacheit
+from sympy.core.cache import CACHE
+from sympy.simplify.simplify import signsimp
 
 from bondgraph.elements import Sensor, t
+from bondgraph.errors import BondGraphError
 from bondgraph.graph import Graph
 from bondgraph.uncertainty import Uncertain
 
@@ -35,8 +40,11 @@ __all__ = [
     "Min",
     "ParameterBound",
     "SensorBound",
+    "abs_of",
+    "abs_xreplace",
     "frozen_abs",
     "graph_namer",
+    "memo",
     "positive_abs",
     "positive_parameters",
     "real_diff",
@@ -73,13 +81,261 @@ def signal_atoms(expr: sp.Expr) -> dict[tuple[str, int], sp.Expr]:
     return out
 
 
+#: Most entries of one of the project's memos (:func:`memo`) before the oldest are dropped.
+MEMO_SIZE = 1 << 16
+
+
+def memo(func: Callable) -> Callable:
+    """``func`` memoised in a dict of its own, emptied by sympy's ``clear_cache()``.
+
+    The key is the arguments with their types (as ``functools.lru_cache(typed=True)``, so
+    that sympy's ``Abs`` and :class:`Abs`, equal, stay apart).  Unlike sympy's ``cacheit``
+    (an LRU of ``SYMPY_CACHE_SIZE``, 1000, entries per function), the dict holds up to
+    :data:`MEMO_SIZE` entries and drops the oldest beyond: a derivation of many
+    sub-systems keeps every entry it reuses.  The wrapper has ``cache_info().currsize``,
+    ``cache_clear()`` and ``__wrapped__``, and is registered with sympy's cache registry,
+    so ``sympy.core.cache.clear_cache()`` empties it.
+
+    Examples
+    --------
+    >>> from sympy.core.cache import clear_cache
+    >>> square = memo(lambda e: e**2)
+    >>> square(sp.Symbol("x")), square.cache_info().currsize
+    (x**2, 1)
+    >>> clear_cache(); square.cache_info().currsize
+    0
+    """
+    table: dict[Any, Any] = {}
+
+    @functools.wraps(func)
+    def wrapper(*args):
+        key = (args, tuple(type(a) for a in args))
+        try:
+            return table[key]
+        except KeyError:
+            pass
+        except TypeError:  # an unhashable argument: computed on its own
+            return func(*args)
+        out = func(*args)
+        if len(table) >= MEMO_SIZE:
+            del table[next(iter(table))]
+        table[key] = out
+        return out
+
+    wrapper.cache_info = lambda: _MemoInfo(len(table))  # type: ignore[attr-defined]
+    wrapper.cache_clear = table.clear  # type: ignore[attr-defined]
+    CACHE.append(wrapper)
+    return wrapper
+
+
+@dataclass(frozen=True)
+class _MemoInfo:
+    """What ``cache_info()`` of a :func:`memo` reports."""
+
+    currsize: int
+
+
+def abs_of(e: sp.Expr) -> sp.Expr:
+    """``sympy.Abs(e)``, the same expression, without most of sympy's assumption queries.
+
+    sympy's ``Abs`` of a sum asks the sign of the sum (``is_zero``, ``is_extended_nonnegative``
+    and the others, then its conjugate), which on the large sums of a sensor term over a
+    box vertex is most of a first derivation's time.  Here ``Abs``'s own steps are taken
+    as sympy takes them (its ``signsimp``, the numerator test, the product rule) and the
+    question it asks of a sum is answered by numbers: where the sum takes both signs at
+    sample points of its symbols (reals, positive where a symbol is), no sound sign
+    query can prove its sign, so sympy's answer is the unevaluated ``Abs`` of the sum
+    and so is this one.  Anything else (a sum whose samples keep one sign, a function or
+    assumption the sampler does not know) is left to sympy's ``Abs``.  Memoised
+    (:func:`memo`).
+
+    Examples
+    --------
+    >>> x, y = sp.Symbol("x", real=True), sp.Symbol("R", positive=True)
+    >>> abs_of(-y * (x - 1)), abs_of(-y * (x - 1)) == sp.Abs(-y * (x - 1))
+    (R*Abs(x - 1), True)
+    """
+    e = sp.sympify(e)
+    if not isinstance(e, sp.Add | sp.Mul):
+        if _plain_signal(e):  # no sign known: sympy's queries all answer None
+            return sp.Abs(e, evaluate=False)
+        return sp.Abs(e)
+    return _abs_of(e)
+
+
+def _plain_signal(e: sp.Expr) -> bool:
+    """A signal ``y(t)`` of a function without assumptions, or a derivative of one by t."""
+    if isinstance(e, sp.Derivative):
+        if not all(isinstance(v, sp.Symbol) for v, _ in e.variable_count):
+            return False
+        e = e.expr
+    return (
+        isinstance(e, sp.core.function.AppliedUndef)
+        and not e.func.default_assumptions
+        and e.args == (t,)
+    )
+
+
+@memo
+def _abs_of(arg: sp.Expr) -> sp.Expr:
+    """:func:`abs_of` of a sum or product: ``Abs.eval``'s steps, in its order."""
+    b = signsimp(arg, evaluate=False)
+    if not isinstance(b, sp.Add | sp.Mul):
+        return sp.Abs(arg)
+    n, d = b.as_numer_denom()
+    if d.free_symbols and not n.free_symbols:
+        return sp.Abs(arg)
+    if isinstance(b, sp.Mul):  # each factor's |.|, the unknown ones under one Abs
+        known, unk = [], []
+        for f in b.args:
+            if f.is_Pow and f.exp.is_integer and f.exp.is_negative:
+                bnew = abs_of(f.base)
+                if isinstance(bnew, sp.Abs):
+                    unk.append(f)
+                else:
+                    known.append(sp.Pow(bnew, f.exp))
+            else:
+                fnew = abs_of(f)
+                if isinstance(fnew, sp.Abs):
+                    unk.append(f)
+                else:
+                    known.append(fnew)
+        return sp.Mul(*known) * (sp.Abs(sp.Mul(*unk), evaluate=False) if unk else sp.S.One)
+    if _takes_both_signs(b):
+        return sp.Abs(arg, evaluate=False)
+    return sp.Abs(arg)
+
+
+#: Sample points per sign test of :func:`abs_of`.
+_SAMPLES = 24
+
+_NUMERIC = {
+    sp.sin: np.sin,
+    sp.cos: np.cos,
+    sp.tan: np.tan,
+    sp.exp: np.exp,
+    sp.log: np.log,
+    sp.tanh: np.tanh,
+    sp.atan: np.arctan,
+    sp.sinh: np.sinh,
+    sp.cosh: np.cosh,
+    sp.asinh: np.arcsinh,
+    sp.sign: np.sign,
+    sp.Abs: np.abs,
+}
+
+
+class _NotSampledError(BondGraphError):
+    """A node the sampler of :func:`abs_of` does not evaluate."""
+
+
+def _takes_both_signs(b: sp.Expr) -> bool:
+    """True when b is clearly positive at one sample point and negative at another.
+
+    Every symbol, signal and derivative is sampled as a real (positive where it is
+    declared positive): values it can take, so that a sign query, which must hold for all
+    of them, cannot be proved either way.  Also requires what makes sympy's conjugate test
+    give up: every leaf real, or a non-real one outside any ``|.|``.
+    """
+    rng = np.random.default_rng(20261216)
+    leaves: dict[sp.Expr, np.ndarray] = {}
+    flags = {"complex_outside": False, "all_real": True}
+    try:
+        with np.errstate(all="ignore"):
+            v = _sample(b, leaves, rng, {}, False, flags)
+    except _NotSampledError:
+        return False
+    if not (flags["all_real"] or flags["complex_outside"]):
+        return False
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return False
+    tol = 1e-6 * float(np.max(np.abs(v)))
+    return bool(np.any(v > tol) and np.any(v < -tol))
+
+
+def _sample(e, leaves, rng, done, inside_abs, flags) -> np.ndarray:
+    """The values of e at the sample points (leaves drawn as met, in tree order)."""
+    got = done.get(e)
+    if got is not None:
+        return got
+    if isinstance(e, sp.Add):
+        v = sum(_sample(a, leaves, rng, done, inside_abs, flags) for a in e.args)
+    elif isinstance(e, sp.Mul):
+        v = np.ones(_SAMPLES)
+        for a in e.args:
+            v = v * _sample(a, leaves, rng, done, inside_abs, flags)
+    elif isinstance(e, sp.Pow):
+        if not e.exp.is_Number:
+            raise _NotSampledError
+        v = np.power(_sample(e.base, leaves, rng, done, inside_abs, flags), float(e.exp))
+    elif isinstance(e, sp.Number):
+        if not e.is_finite:
+            raise _NotSampledError
+        v = np.full(_SAMPLES, float(e))
+    elif e is sp.pi or e is sp.E:
+        v = np.full(_SAMPLES, float(e))
+    elif isinstance(e, sp.Symbol | sp.Derivative | sp.core.function.AppliedUndef):
+        v = leaves.get(e)
+        if v is None:
+            if isinstance(e, sp.Symbol) and (e.is_integer or e.is_rational or e.is_negative):
+                raise _NotSampledError
+            if e.is_extended_real is not True:
+                flags["all_real"] = False
+            if e.is_positive:
+                v = rng.uniform(0.05, 5.0, _SAMPLES)
+            else:
+                v = rng.normal(0.0, 1.0, _SAMPLES) * np.exp(rng.normal(0.0, 1.0, _SAMPLES))
+            leaves[e] = v
+        if not inside_abs and e.is_extended_real is not True:
+            flags["complex_outside"] = True
+    elif type(e) in _NUMERIC or isinstance(e, sp.Abs):
+        inner = inside_abs or isinstance(e, sp.Abs)
+        fn = _NUMERIC[sp.Abs if isinstance(e, sp.Abs) else type(e)]
+        v = fn(_sample(e.args[0], leaves, rng, done, inner, flags))
+    else:
+        raise _NotSampledError
+    done[e] = v
+    return v
+
+
+def abs_xreplace(e: sp.Expr, rule: Mapping[sp.Expr, sp.Expr]) -> sp.Expr:
+    """``e.xreplace(rule)``, the same expression, each sympy ``Abs`` rebuilt by :func:`abs_of`.
+
+    Examples
+    --------
+    >>> x, m = sp.Symbol("x", real=True), sp.Dummy("m", positive=True)
+    >>> e = sp.Abs(m * x - 1)
+    >>> abs_xreplace(e, {m: sp.Symbol("M")}) == e.xreplace({m: sp.Symbol("M")})
+    True
+    """
+    return _abs_xreplace(e, rule)[0]
+
+
+def _abs_xreplace(e: sp.Expr, rule: Mapping[sp.Expr, sp.Expr]) -> tuple[sp.Expr, bool]:
+    """``Basic._xreplace`` with sympy's ``Abs`` nodes evaluated by :func:`abs_of`."""
+    if e in rule:
+        return rule[e], True
+    if type(e) is sp.Abs:
+        a, changed = _abs_xreplace(e.args[0], rule)
+        return (abs_of(a), True) if changed else (e, False)
+    if isinstance(e, sp.Add | sp.Mul | sp.Pow):
+        args, changed = [], False
+        for a in e.args:
+            x, c = _abs_xreplace(a, rule)
+            args.append(x)
+            changed |= c
+        return (e.func(*args), True) if changed else (e, False)
+    return e._xreplace(rule) if rule else (e, False)
+
+
 def positive_abs(expr: sp.Expr, positive: Mapping[sp.Symbol, sp.Symbol]) -> sp.Expr:
     """|expr| simplified: the mapped parameters are positive and signals are real.
 
     The result depends only on ``expr`` and on which of its symbols are mapped (the
     dummies of ``positive`` are all positive), so it is memoised on those: the same terms
-    recur across the ARRs of one model and across derivations.  The memo is one of
-    sympy's caches (:func:`sympy.core.cache.clear_cache` empties it).
+    recur across the ARRs of one model and across derivations.  The memo is the
+    project's own (:func:`memo`; :func:`sympy.core.cache.clear_cache` empties it).
 
     Examples
     --------
@@ -92,7 +348,7 @@ def positive_abs(expr: sp.Expr, positive: Mapping[sp.Symbol, sp.Symbol]) -> sp.E
     return _positive_abs(expr, mapped)
 
 
-@cacheit
+@memo
 def _positive_abs(expr: sp.Expr, mapped: tuple[sp.Symbol, ...]) -> sp.Expr:
     positive = {s: sp.Dummy(s.name, positive=True) for s in mapped}
     real = {
@@ -104,7 +360,8 @@ def _positive_abs(expr: sp.Expr, mapped: tuple[sp.Symbol, ...]) -> sp.Expr:
     e = expr.xreplace(ders).xreplace(plain).xreplace(positive)
     back = {v: k for k, v in positive.items()}
     back.update({d: a for a, d in real.items()})
-    return sp.Abs(e).xreplace(back)
+    # sympy's Abs(e).xreplace(back), the same expression (abs_of, abs_xreplace)
+    return abs_xreplace(abs_of(e), back)
 
 
 def frozen_abs(e: sp.Expr) -> sp.Expr:
@@ -123,7 +380,7 @@ def frozen_abs(e: sp.Expr) -> sp.Expr:
     return _frozen_abs(e)
 
 
-@cacheit
+@memo
 def _frozen_abs(e: sp.Expr) -> sp.Expr:
     if not e.has(sp.Abs):
         return e
@@ -160,9 +417,9 @@ def real_gradient(r: sp.Expr, atoms) -> dict[sp.Expr, sp.Expr]:
     return dict(zip(atoms, _real_gradient(r, atoms), strict=True))
 
 
-@cacheit
+@memo
 def _real_gradient(r: sp.Expr, atoms: tuple[sp.Expr, ...]) -> tuple[sp.Expr, ...]:
-    """:func:`real_gradient` memoised per residual and atoms (one of sympy's caches)."""
+    """:func:`real_gradient` memoised per residual and atoms (:func:`memo`)."""
     real = {a: sp.Dummy(f"y{k}", real=True) for k, a in enumerate(signal_atoms(r).values())}
     ders = {a: d for a, d in real.items() if isinstance(a, sp.Derivative)}
     plain = {a: d for a, d in real.items() if not isinstance(a, sp.Derivative)}
