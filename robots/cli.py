@@ -695,10 +695,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     return run_command(_PROG, parse, run, errors=(BondGraphError, ValueError, OSError))
 
 
-if __name__ == "__main__":
-    sys.exit(main())
-
-
 # imported on first use, not with this module (matplotlib alone costs ~0.3 s at start-up);
 # still this module's attributes, as they were: robots.cli.write_figures and the rest
 _LAZY = {
@@ -723,3 +719,6 @@ def _lazy(name: str) -> Any:
     """This module's ``name`` (a test may have replaced it), imported on first use."""
     return getattr(sys.modules[__name__], name)
 
+
+if __name__ == "__main__":
+    sys.exit(main())
