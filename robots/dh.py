@@ -513,14 +513,24 @@ class DHChain:
         return frames
 
     def mass_matrix(
-        self, links: Sequence[Link], q: Sequence[sp.Expr] | None = None
+        self,
+        links: Sequence[Link],
+        q: Sequence[sp.Expr] | None = None,
+        *,
+        simplify: Literal["fourier", "trigsimp"] = "fourier",
     ) -> sp.Matrix:
         """The mass matrix M(q) of the links carried by the frames: sum m Jv^T Jv + Jw^T I Jw.
 
         ``Jv`` is the Jacobian of a link's centre of mass, ``Jw`` its angular-velocity
         Jacobian (the z axes of the revolute joints before its frame), ``I`` its inertia
         about the centre of mass turned into the base frame.  The result is exact and
-        simplified (``trigsimp`` of the expanded entries).
+        simplified: each entry is a polynomial in the sines and cosines of the joint
+        angles, which :func:`_fourier_form` rewrites exactly as a sum of sines and cosines
+        of sums of angles (``cos(q1)**2 + sin(q1)**2`` becomes 1), and ``trigsimp`` then
+        tidies that short sum (``simplify="fourier"``, the default).
+        ``simplify="trigsimp"`` is the former path, ``trigsimp`` of the expanded entries
+        (5-15 times slower, the same result on the robots of this package; kept as the
+        reference the tests compare against).
 
         Parameters
         ----------
@@ -528,6 +538,8 @@ class DHChain:
             Each on a frame 1..n of the chain; a mass may be a sympy expression.
         q : sequence of sympy.Expr, optional
             The joint coordinates (default :meth:`coordinates`).
+        simplify : {"fourier", "trigsimp"}
+            How the entries are simplified (above).
 
         Returns
         -------
@@ -537,15 +549,23 @@ class DHChain:
         Raises
         ------
         DHError
-            A link is on a frame the chain does not have (the link is named by index).
+            A link is on a frame the chain does not have (the link is named by index), or
+            ``simplify`` is neither method.
 
         Examples
         --------
         >>> DHChain([revolute(a=1.0)]).mass_matrix([Link.point(1, 2.0)])
         Matrix([[2]])
+        >>> arm = DHChain([revolute(a=1.0), revolute(a=1.0)])
+        >>> arm.mass_matrix([Link.point(1, 1.0), Link.point(2, 1.0)])[0, 0]
+        2*cos(q2) + 3
         """
         import sympy as sp
 
+        if simplify not in ("fourier", "trigsimp"):
+            raise DHError(
+                f"chain {self.name!r}: simplify must be 'fourier' or 'trigsimp', got {simplify!r}"
+            )
         q = self.coordinates() if q is None else list(q)
         frames = self.symbolic_frames(q)
         n = self.ndof
@@ -566,7 +586,9 @@ class DHChain:
             Rm = T[:3, :3]
             Ic = sp.Matrix(link.inertia).applyfunc(_exact_any)
             M += _exact_any(link.mass) * Jv.T * Jv + Jw.T * Rm * Ic * Rm.T * Jw
-        return M.applyfunc(lambda e: sp.trigsimp(sp.expand(e)))
+        if simplify == "trigsimp":
+            return M.applyfunc(lambda e: sp.trigsimp(sp.expand(e)))
+        return M.applyfunc(lambda e: sp.trigsimp(_fourier_form(e)))
 
     @classmethod
     def from_rows(
@@ -631,6 +653,90 @@ class DHChain:
             t, dd, aa, al = (float(x) for x in others)
             joints.append(DHJoint(t, dd, aa, al, kind, float(sign), str(var)))  # type: ignore[arg-type]
         return cls(joints, name=name)
+
+
+def _power_terms(a: int, b: int) -> dict[int, sp.Expr]:
+    """``cos(u)**a sin(u)**b`` as ``{k: c_k}`` with ``sum c_k exp(i k u)`` (exact)."""
+    key = (a, b)
+    if key not in _POWERS:
+        import sympy as sp
+
+        z = sp.Dummy("z")
+        e = sp.expand(((z + 1 / z) / 2) ** a * ((z - 1 / z) / (2 * sp.I)) ** b)
+        out: dict[int, sp.Expr] = {}
+        for term in sp.Add.make_args(e):
+            c, k = term.as_coeff_exponent(z)
+            out[int(k)] = out.get(int(k), sp.S.Zero) + c
+        _POWERS[key] = out
+    return _POWERS[key]
+
+
+_POWERS: dict[tuple[int, int], dict[int, sp.Expr]] = {}
+
+
+def _fourier_form(expr: sp.Expr) -> sp.Expr:
+    """``expr``, a polynomial in sines and cosines, as a sum of sines and cosines of sums.
+
+    Each product of powers of ``cos(u)`` and ``sin(u)`` (for the arguments u of the
+    expanded ``expr``) is written with ``exp(i k u)`` (:func:`_power_terms`), the terms of
+    each frequency vector are collected, and each pair of opposite frequencies is put back
+    as ``A cos(k . u) + B sin(k . u)``: an exact identity, what ``trigsimp`` of the
+    expanded entries finds by search, and much faster.  Factors that are not such powers
+    (masses, a prismatic joint's coordinate) stay in the coefficients.
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> q1, q2 = sp.symbols("q1 q2")
+    >>> _fourier_form(3 * sp.cos(q1)**2 + 3 * sp.sin(q1)**2)
+    3
+    >>> _fourier_form(sp.cos(q1)*sp.cos(q2) - sp.sin(q1)*sp.sin(q2))
+    cos(q1 + q2)
+    """
+    import sympy as sp
+
+    acc: dict[tuple, sp.Expr] = {}
+    for term in sp.Add.make_args(sp.expand(expr)):
+        rest = []
+        powers: dict[sp.Expr, list[int]] = {}
+        for f in sp.Mul.make_args(term):
+            base, ex = f.as_base_exp()
+            if isinstance(base, (sp.cos, sp.sin)) and ex.is_Integer and ex > 0:
+                powers.setdefault(base.args[0], [0, 0])[isinstance(base, sp.sin)] += int(ex)
+            else:
+                rest.append(f)
+        combos: dict[tuple, sp.Expr] = {(): sp.S.One}
+        for u in sorted(powers, key=sp.default_sort_key):
+            a, b = powers[u]
+            combos = _times_powers(combos, u, _power_terms(a, b))
+        coeff = sp.Mul(*rest)
+        for k, v in combos.items():
+            acc[k] = acc.get(k, sp.S.Zero) + coeff * v
+    out = []
+    seen: set[tuple] = set()
+    for k, v in acc.items():
+        if k in seen:
+            continue
+        opposite = tuple((u, -n) for u, n in k)
+        seen.update((k, opposite))
+        if not k:
+            out.append(v)
+            continue
+        w = acc.get(opposite, sp.S.Zero)
+        arg = sp.Add(*[n * u for u, n in k])
+        # v exp(i arg) + w exp(-i arg) = (v + w) cos(arg) + i (v - w) sin(arg)
+        out.append(sp.expand(v + w) * sp.cos(arg) + sp.expand(sp.I * (v - w)) * sp.sin(arg))
+    return sp.expand(sp.Add(*out))
+
+
+def _times_powers(combos: dict[tuple, sp.Expr], u: sp.Expr, terms: dict[int, sp.Expr]):
+    """The frequency vectors of ``combos`` times ``sum c_k exp(i k u)``."""
+    out: dict[tuple, sp.Expr] = {}
+    for key, v in combos.items():
+        for k, c in terms.items():
+            nk = (*key, (u, k)) if k else key
+            out[nk] = out.get(nk, 0) + v * c
+    return out
 
 
 def _exact_any(x: object) -> sp.Expr:
