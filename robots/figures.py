@@ -42,6 +42,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import sympy as sp
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
@@ -54,6 +55,8 @@ from bondgraph.detectability import (
     detectability_map,
     overlay_detections,
 )
+from bondgraph.estimation import _B, _with_fault
+from bondgraph.evaluation import evaluate_expressions
 from robots.scenarios import ESTIMATION_DELAY, ScenarioResult
 from robots.system import ScaraSystem
 from robots.trajectory_plots import band_decimate, columns_of, peak_indices, save_png
@@ -443,19 +446,14 @@ def running_estimate(
         raise ValueError(f"scenario {result.scenario!r} has no fault estimate")
     ev = result.evaluation
     run = result.run
-    data = {"t": run.t, **run.signals("measured")}
-    moved = dict(data)
     if ev.method != "filter":
         raise ValueError(f"scenario {result.scenario!r} was not evaluated with the filter")
-    params = None
-    if est.kind == "sensor":
-        moved[est.fault] = data[est.fault] - 1.0  # the sensor reads y + b: y - b undoes it
-    elif est.kind == "actuator":
-        moved[est.fault] = data[est.fault] + 1.0
-    else:
-        params = {est.fault: float(est.nominal) + 1.0}
-    # the residuals at b = 0 are the scenario's own; those at b = 1 give g = dr/db
-    unit = system.arrs.evaluate(moved, method="filter", params=params)
+    # g = dr/db on the data, filtered: the expressions of the batch estimate at b = 0, so
+    # that the set the scenario's estimate compiled is reused (equal to the residuals at
+    # b = 1 minus those at b = 0, the fault entering linearly, to rounding)
+    extra = _sensitivities(system, est.fault)
+    data = {"t": run.t, **run.signals("measured")}
+    _, out, _ = evaluate_expressions(system.arrs, data, method="filter", extra=extra)
     t_fault = result.fault.at
     first = [ev.first_alarm(n, after=t_fault) for n, f in ev.fired(start=t_fault).items() if f]
     start = (min(first) if first else t_fault) + ESTIMATION_DELAY  # as run_scenario does
@@ -466,7 +464,7 @@ def running_estimate(
     rr = np.zeros_like(gr)
     for name in est.arrs:
         r0 = ev.residuals[name][m]
-        g = unit.residuals[name][m] - r0
+        g = out[f"est_g_{name}"][m]
         gr += g * r0
         gg += g * g
         ga += np.abs(g) * ev.thresholds[name][m]
@@ -487,6 +485,17 @@ def running_estimate(
     return RunningEstimate(
         est.fault, start, ev.t[m], value, bound, std, sliding, window, sliding_bound
     )
+
+
+def _sensitivities(system: ScaraSystem, fault: str) -> dict[str, sp.Expr]:
+    """The extra expressions :func:`bondgraph.estimation.estimate` evaluates at b = 0:
+    ``est_r_<arr>`` and ``est_g_<arr>`` (dr/db) of every ARR the fault enters."""
+    _, faulty, _ = _with_fault(system.arrs, fault)
+    extra = {}
+    for name, r in faulty.items():
+        extra[f"est_r_{name}"] = r.xreplace({_B: sp.Float(0.0)})
+        extra[f"est_g_{name}"] = sp.diff(r, _B).xreplace({_B: sp.Float(0.0)})
+    return extra
 
 
 def _sliding_sum(cumulative: np.ndarray, w: int) -> np.ndarray:

@@ -76,3 +76,22 @@ def test_detectability_map_of_joint_2_shades_its_rest(resistance):
     assert 9.9 <= x0 < 10.5 and x1 == pytest.approx(res.run.t[-1])
     still = system.trajectory.joints(np.linspace(x0 + 0.01, x1, 101)).qdot[:, 1]
     assert np.all(np.abs(still) < 1e-3)
+
+
+def test_running_estimate_sensitivity_is_the_unit_change_of_the_residuals(resistance):
+    """The growing-window estimate from the batch estimator's dr/dRa2 (the set the
+    scenario compiled) equals the former computation: the residuals with Ra2 one ohm
+    higher minus the scenario's own, the fault entering linearly."""
+    system, res = resistance
+    run_est = running_estimate(system, res)
+    data = {"t": res.run.t, **res.run.signals("measured")}
+    nominal = float(res.estimate.nominal)
+    unit = system.arrs.evaluate(data, method="filter", params={"Ra2": nominal + 1.0})
+    ev = res.evaluation
+    m = ev.t >= run_est.start
+    gr = gg = 0.0
+    for name in res.estimate.arrs:
+        g = unit.residuals[name][m] - ev.residuals[name][m]
+        gr = gr + np.cumsum(g * ev.residuals[name][m])
+        gg = gg + np.cumsum(g * g)
+    np.testing.assert_allclose(run_est.value, -gr / gg, rtol=1e-9)
