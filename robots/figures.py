@@ -36,6 +36,7 @@ follow from cumulative sums.  At the end of the run they equal the batch estimat
 from __future__ import annotations
 
 import csv
+import itertools
 import textwrap
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -114,8 +115,39 @@ _FAULT_UNITS = {
 _RESIDUAL_UNITS = {"electrical": "V", "mechanical": "N m", "kinematic": "rad/s"}
 
 
-def _figure(size: tuple[float, float]) -> Figure:
-    fig = Figure(figsize=size, layout="constrained")
+@dataclass(frozen=True)
+class _Margins:
+    """A fixed layout of a figure's grid of axes, in inches: the space right of it and
+    between its columns (what sits there does not depend on the data), and at least
+    ``hgap`` between its rows; ``left`` and ``top`` are first guesses (the paper's).
+
+    Left of the grid, above it, below it and between its rows, :func:`_note` measures what
+    sits there: the y axes' tick labels and labels of the first column, what rises above
+    the first row (legends, titles) and the title, what rises above and drops below the
+    axes of the first column, the note below.  That is what matplotlib's
+    constrained layout does for these figures (the same margins, checked on both
+    presets), at a fraction of its cost: it measures every axes' tick labels, titles and
+    legends twice before drawing, about half of a figure's drawing time.
+    """
+
+    right: float
+    wgap: float = 0.0
+    hgap: float = 0.0
+    left: float = 0.7
+    top: float = 0.3
+
+
+#: Below the lowest axes, above the note: its tick labels and x label (in).
+_XBAND = 0.475
+#: The constrained layout's padding around the axes and the title (in).
+_PAD = 0.04167
+
+
+def _figure(size: tuple[float, float], fixed: bool = False) -> Figure:
+    """A figure on its own Agg canvas: constrained layout, or none when ``fixed`` (its
+    :class:`_Margins` then given to :func:`_caption`)."""
+    # a fixed layout is measured at the dpi it is drawn at
+    fig = Figure(figsize=size, dpi=_DPI) if fixed else Figure(figsize=size, layout="constrained")
     FigureCanvasAgg(fig)
     return fig
 
@@ -141,18 +173,66 @@ def _band(ax, x, low, high, **style):
     return ax.fill_between(*band_decimate(x, low, high, columns_of(ax.get_figure(), _DPI)), **style)
 
 
-def _caption(fig: Figure, number: int, caption: str, note: str) -> None:
+def _caption(
+    fig: Figure, number: int, caption: str, note: str, margins: _Margins | None = None
+) -> None:
     title = textwrap.fill(f"Fig. {number}. {caption}", width=int(9 * fig.get_figwidth()))
-    fig.suptitle(title, fontsize=12, fontweight="bold")
-    _note(fig, note)
+    where = {}
+    if margins is not None:  # where the constrained layout puts it: its padding below the top
+        where["y"] = 1.0 - _PAD / fig.get_figheight()
+    fig.suptitle(title, fontsize=12, fontweight="bold", **where)
+    _note(fig, note, margins)
 
 
-def _note(fig: Figure, note: str) -> None:
-    """The small grey note below a figure, with room made for it."""
+def _note(fig: Figure, note: str, margins: _Margins | None = None) -> None:
+    """The small grey note below a figure, with room made for it; with ``margins``, the
+    axes grid laid out by them (the figure has no layout engine)."""
     lines = textwrap.wrap(note, width=int(15.5 * fig.get_figwidth()))
     fig.text(0.5, 0.006, "\n".join(lines), ha="center", va="bottom", fontsize=8, color="0.25")
-    bottom = (0.16 * len(lines) + 0.06) / fig.get_figheight()
-    fig.get_layout_engine().set(rect=(0.0, bottom, 1.0, 1.0 - bottom))
+    bottom = 0.16 * len(lines) + 0.06
+    width, height = fig.get_size_inches()
+    if margins is None:
+        fig.get_layout_engine().set(rect=(0.0, bottom / height, 1.0, 1.0 - bottom / height))
+        return
+    grid = fig.axes[0].get_subplotspec().get_gridspec()
+    rows, cols = grid.get_geometry()
+    low = bottom + _XBAND
+
+    def place(left: float, top: float, hgap: float) -> None:
+        inner_h = height - low - top
+        inner_w = width - left - margins.right
+        fig.subplots_adjust(
+            left=left / width,
+            right=1.0 - margins.right / width,
+            bottom=low / height,
+            top=1.0 - top / height,
+            hspace=hgap / ((inner_h - (rows - 1) * hgap) / rows),
+            wspace=margins.wgap / ((inner_w - (cols - 1) * margins.wgap) / cols),
+        )
+
+    # a first guess (the y ticks, and so the tick labels' width, depend on the axes' size)
+    place(margins.left, margins.top, max(0.132, margins.hgap))
+    renderer = fig.canvas.get_renderer()
+    dpi = fig.dpi
+    grid_axes = [ax for ax in fig.axes if ax.get_subplotspec() is not None]
+    first_col = [ax for ax in grid_axes if ax.get_subplotspec().colspan.start == 0]
+    first_row = [ax for ax in grid_axes if ax.get_subplotspec().rowspan.start == 0]
+    # left of the first column: its tick labels and labels; what rises above an axes (a
+    # title, a legend above it, a top tick label) and drops below it (tick marks, a
+    # text): above the first row it goes below the title; between two rows (of the first
+    # column) it makes the gap
+    measured = {*first_row, *first_col}
+    boxes = {ax: ax.get_tightbbox(renderer, for_layout_only=True) for ax in measured}
+    left = max(ax.bbox.x0 - boxes[ax].x0 for ax in first_col) / dpi
+    rise = max(boxes[ax].y1 - ax.bbox.y1 for ax in first_row) / dpi
+    column = sorted(first_col, key=lambda ax: ax.get_subplotspec().rowspan.start)
+    gaps = [
+        max(upper.bbox.y0 - boxes[upper].y0, 0.0) + max(boxes[lower].y1 - lower.bbox.y1, 0.0)
+        for upper, lower in itertools.pairwise(column)
+    ]
+    title = fig._suptitle.get_window_extent(renderer).height / dpi if fig._suptitle else 0.0
+    hgap = max(max(gaps, default=0.0) / dpi + 2 * _PAD, margins.hgap)
+    place(left + _PAD, max(rise, 0.0) + title + 3 * _PAD, hgap)
 
 
 def _unit(name: str) -> str:
@@ -253,7 +333,7 @@ def fig_tool_position(system: ScaraSystem, healthy: ScenarioResult) -> Figure:
     t = healthy.run.t
     p = healthy.tool_path
     ref, _ = _reference(system, t)
-    fig = _figure((7.5, 6.5))
+    fig = _figure((7.5, 6.5), fixed=True)
     axes = fig.subplots(3, 1, sharex=True)
     for k, (ax, label) in enumerate(zip(axes, ("$p_x$", "$p_y$", "$p_z$"), strict=True)):
         _line(ax, t, p[:, k] * 1e3, color="C3", lw=1.6, label="simulated")
@@ -269,6 +349,7 @@ def fig_tool_position(system: ScaraSystem, healthy: ScenarioResult) -> Figure:
         "End effector trajectory positions according to time.",
         f"Healthy run, {_preset_note(system)}: tool position from the simulated joints, "
         "the reference dashed.",
+        _Margins(right=0.042),
     )
     return fig
 
@@ -289,7 +370,7 @@ def fig_joint_positions(system: ScaraSystem, healthy: ScenarioResult) -> Figure:
     q = _joints(healthy.run)
     _, qref = _reference(system, t)
     scale = (1.0, 1.0, 1.0, 1e3)
-    fig = _figure((7.5, 7.5))
+    fig = _figure((7.5, 7.5), fixed=True)
     axes = fig.subplots(4, 1, sharex=True)
     for k, (ax, label) in enumerate(zip(axes, _JOINT_LABELS, strict=True)):
         _line(ax, t, q[:, k] * scale[k], color="C3", lw=1.6, label="simulated")
@@ -305,6 +386,7 @@ def fig_joint_positions(system: ScaraSystem, healthy: ScenarioResult) -> Figure:
         "Angular positions of the controlled joints.",
         f"Healthy run, {_preset_note(system)}: simulated joint positions (d4 is the "
         "quill's stroke, prismatic), the inverse-kinematics references dashed.",
+        _Margins(right=0.042),
     )
     return fig
 
@@ -332,7 +414,7 @@ def fig_residuals(
     ev = result.evaluation
     t = ev.t
     fault = result.fault
-    fig = _figure((8.0, 6.5))
+    fig = _figure((8.0, 6.5), fixed=True)
     axes = fig.subplots(2, 1, sharex=True)
     for label, kind, ax in zip(("$r_1$", "$r_2$"), ("electrical", "mechanical"), axes, strict=True):
         name = _joint_arr(system, joint, kind)
@@ -378,6 +460,7 @@ def fig_residuals(
         "ARR2), r2: the mechanical ARR with the arm's coupling and gravity (paper's ARR7); "
         "thresholds from the BG-LFT bounds, derivatives by the derivative-free filter "
         "(the wide start is the filters' start-up bound).",
+        _Margins(right=0.042),
     )
     return fig
 
@@ -574,7 +657,7 @@ def fig_estimate(system: ScaraSystem, result: ScenarioResult, number: int, capti
     est, fault = result.estimate, result.fault
     unit = _unit(est.fault)
     t, v, b = run_est.t, run_est.value, run_est.bound
-    fig = _figure((8.0, 7.0))
+    fig = _figure((8.0, 7.0), fixed=True)
     ax, dev = fig.subplots(2, 1, sharex=True, height_ratios=(3, 2))
     every = max(1, round(0.5 * system.rate))  # a marker every 0.5 s
     styles = {
@@ -675,6 +758,7 @@ def fig_estimate(system: ScaraSystem, result: ScenarioResult, number: int, capti
         f"window after the first alarm (+{ESTIMATION_DELAY:g} s settling); the band is the "
         "guaranteed error bound sum|g|a / sum g² that follows from |r| <= a when healthy. "
         "Lower panel: the same estimates minus the injected magnitude." + note,
+        _Margins(right=0.133, top=0.93),
     )
     return fig
 
@@ -758,7 +842,7 @@ def fig_normalised_residuals(system: ScaraSystem, healthy: ScenarioResult) -> Fi
     dec = healthy.decoupled
     kinds = ("electrical", "kinematic", "mechanical")
     ncols = 4 if dec is not None else 3
-    fig = _figure((13.0, 8.5))
+    fig = _figure((13.0, 8.5), fixed=True)
     axes = fig.subplots(4, ncols, sharex=True, squeeze=False)
     by_label = {v: k for k, v in healthy.decoupled_names.items()}
 
@@ -812,6 +896,7 @@ def fig_normalised_residuals(system: ScaraSystem, healthy: ScenarioResult) -> Fi
         "decoupled mechanical ARRs (constant inertia, no coupling, no gravity) on the same "
         "data: joint 4 ignores the quill's weight, and with a lighter motor (catalog) the "
         "arm's coupling dominates joints 1-2.",
+        _Margins(right=0.179, wgap=0.526, hgap=0.307, left=0.544, top=0.618),
     )
     return fig
 
