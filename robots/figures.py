@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import csv
 import itertools
+import os
 import textwrap
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -1042,12 +1043,22 @@ def fig_campaign_resistance(
 
 
 def write_figures(
-    results: Mapping[str, ScenarioResult], system: ScaraSystem, out_dir: str | Path
+    results: Mapping[str, ScenarioResult],
+    system: ScaraSystem,
+    out_dir: str | Path,
+    *,
+    processes: int | None = None,
 ) -> list[Path]:
     """Write Figs. 4-13 and the joints' detectability maps as PNG files into ``out_dir``.
 
     The folder is created if needed; the maps (:data:`DETECTABILITY_FIGURES`) come from
     the healthy scenario's run and evaluation.
+
+    Drawing is matplotlib's work in one thread: with ``processes=2`` (the default where
+    the platform forks and has two cores or more) a forked copy of this process draws
+    about half of the figures (Fig. 13, the maps and Fig. 4) while this one draws the
+    rest, from the same results in memory (nothing is pickled); each PNG is the one the
+    serial path writes.  Should the copy fail, this process draws its figures too.
 
     Parameters
     ----------
@@ -1056,6 +1067,8 @@ def write_figures(
         ones with their estimates).
     system : ScaraSystem
     out_dir : str or Path
+    processes : int, optional
+        1: draw every figure here; 2: share them with a forked process (above).
 
     Returns
     -------
@@ -1085,12 +1098,59 @@ def write_figures(
         12: lambda: fig_estimate(system, ra, 12, "Estimated parameter fault magnitude."),
         13: lambda: fig_normalised_residuals(system, h),
     }
-    paths = []
-    for number, build in builders.items():
-        path = out / FIGURES[number]
-        paths.append(save_png(build(), path, _DPI))
-    faults = [f"{x}{k}" for k in DETECTABILITY_FIGURES for x in _MOTOR_FAULTS]
-    dmap = detectability_map(system.arrs, h.run, faults, evaluation=h.evaluation)
-    for joint, name in DETECTABILITY_FIGURES.items():
-        paths.append(save_png(fig_detectability(system, h, joint, dmap), out / name, _DPI))
-    return paths
+    paths = [out / FIGURES[number] for number in builders]
+    maps = [out / name for name in DETECTABILITY_FIGURES.values()]
+
+    def draw(numbers: tuple[int, ...], with_maps: bool) -> None:
+        for number in numbers:
+            save_png(builders[number](), out / FIGURES[number], _DPI)
+        if with_maps:
+            faults = [f"{x}{k}" for k in DETECTABILITY_FIGURES for x in _MOTOR_FAULTS]
+            dmap = detectability_map(system.arrs, h.run, faults, evaluation=h.evaluation)
+            for joint, name in DETECTABILITY_FIGURES.items():
+                save_png(fig_detectability(system, h, joint, dmap), out / name, _DPI)
+
+    if processes is None:
+        processes = 2 if _can_fork() and (os.cpu_count() or 1) > 1 else 1
+    if processes < 2 or not _can_fork():
+        draw(tuple(builders), True)
+        return paths + maps
+    # about half of the drawing time each (Fig. 13 and the maps are the longest)
+    theirs = (13, 4)
+    ours = tuple(n for n in builders if n not in theirs)
+    child = _forked(lambda: draw(theirs, True))
+    draw(ours, False)
+    if child is None or _failed(child):
+        draw(theirs, True)
+    return paths + maps
+
+
+def _can_fork() -> bool:
+    """The platform forks, and this process runs one thread (a fork copies no other)."""
+    import multiprocessing
+    import threading
+
+    return "fork" in multiprocessing.get_all_start_methods() and threading.active_count() == 1
+
+
+def _forked(work) -> int | None:
+    """The pid of a forked copy of this process that runs ``work`` and exits (0 when it
+    succeeded), or None when the fork fails."""
+    try:
+        pid = os.fork()
+    except OSError:
+        return None
+    if pid == 0:  # the copy: never returns into the caller
+        status = 1
+        try:
+            work()
+            status = 0
+        finally:
+            os._exit(status)
+    return pid
+
+
+def _failed(pid: int) -> bool:
+    """Wait for the forked copy ``pid``; True unless it exited with status 0."""
+    _, status = os.waitpid(pid, 0)
+    return not (os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0)

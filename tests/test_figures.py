@@ -95,3 +95,18 @@ def test_running_estimate_sensitivity_is_the_unit_change_of_the_residuals(resist
         gr = gr + np.cumsum(g * ev.residuals[name][m])
         gg = gg + np.cumsum(g * g)
     np.testing.assert_allclose(run_est.value, -gr / gg, rtol=1e-9)
+
+
+def test_forked_copy_reports_its_status(tmp_path):
+    """write_figures' forked copy: its work done and status 0, or a failure seen (the
+    caller then draws its figures itself)."""
+    from robots.figures import _can_fork, _failed, _forked
+
+    if not _can_fork():
+        pytest.skip("no fork here (platform, or threads running)")
+    done = tmp_path / "done.txt"
+    pid = _forked(lambda: done.write_text("drawn"))
+    assert pid is not None and not _failed(pid)
+    assert done.read_text() == "drawn"
+    pid = _forked(lambda: 1 / 0)
+    assert pid is not None and _failed(pid)
