@@ -156,14 +156,15 @@ def _figure(size: tuple[float, float], fixed: bool = False) -> Figure:
 def _line(ax, x, y, *fmt, **style):
     """``ax.plot`` of a long series, decimated for display with no peak lost.
 
-    The samples kept are each pixel column's minimum and maximum
-    (:func:`robots.trajectory_plots.peak_decimate`) and, for a ``markevery=k`` style,
-    every k-th sample, where its markers sit.
+    The samples kept are each pixel column's minimum and maximum and its first and last
+    sample (:func:`robots.trajectory_plots.peak_indices` with ``edges``: the line spans
+    the same values over every column as the full series) and, for a ``markevery=k``
+    style, every k-th sample, where its markers sit.
     """
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     every = style.get("markevery")
     marks = np.arange(0, len(x), every) if isinstance(every, int) else ()
-    idx = peak_indices(x, y, columns_of(ax.get_figure(), _DPI), keep=marks)
+    idx = peak_indices(x, y, columns_of(ax.get_figure(), _DPI), keep=marks, edges=True)
     if len(marks):
         style["markevery"] = list(np.searchsorted(idx, marks))
     return ax.plot(x[idx], y[idx], *fmt, **style)

@@ -138,8 +138,13 @@ def peak_decimate(x, y, columns: int) -> tuple[NDArray[np.float64], NDArray[np.f
     return x[idx], y[idx]
 
 
-def peak_indices(x, y, columns: int, keep=()) -> NDArray[np.int64]:
+def peak_indices(x, y, columns: int, keep=(), *, edges: bool = False) -> NDArray[np.int64]:
     """The indices :func:`peak_decimate` keeps, and those of ``keep`` (markers), sorted.
+
+    With ``edges``, also each bin's first and last sample (four per bin at most, the
+    "M4" decimation): the line then leaves each pixel column and enters the next through
+    the same segment as the full series, so that it inks the same top and bottom pixel in
+    every column, not only reaches the same minimum and maximum.
 
     Examples
     --------
@@ -147,6 +152,8 @@ def peak_indices(x, y, columns: int, keep=()) -> NDArray[np.int64]:
     >>> idx = peak_indices(x, x**2, 10, keep=[500])
     >>> 500 in idx, len(idx) <= 2 * 10 + 3
     (True, True)
+    >>> len(peak_indices(x, np.sin(40 * x), 10, edges=True)) <= 4 * 10
+    True
     """
     x = np.asarray(x, dtype=float)
     y = np.asarray(y, dtype=float)
@@ -158,6 +165,10 @@ def peak_indices(x, y, columns: int, keep=()) -> NDArray[np.int64]:
     first = np.flatnonzero(np.r_[True, sb[1:] != sb[:-1]])
     last = np.r_[first[1:] - 1, len(sb) - 1]
     extra = np.asarray(keep, dtype=np.int64)
+    if edges:  # the samples are in time order: a bin's first and last by position
+        starts = np.flatnonzero(np.r_[True, b[1:] != b[:-1]])
+        ends = np.r_[starts[1:] - 1, len(b) - 1]
+        extra = np.r_[extra, starts, ends]
     return np.unique(np.r_[0, order[first], order[last], len(x) - 1, extra])
 
 

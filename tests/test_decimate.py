@@ -73,3 +73,76 @@ def test_band_covers_every_sample(columns):
             continue
         inside = (xd >= x[idx[0]]) & (xd <= x[idx[-1]])
         assert lo[inside].min() == low[idx].min() and hi[inside].max() == high[idx].max()
+
+
+def _path_envelope(x, y, columns):
+    """The least and greatest value of the polyline through (x, y) over each of
+    ``columns`` equal x-intervals: its vertices inside, and where it crosses the edges
+    (a by-hand loop over the columns)."""
+    edges = np.linspace(x[0], x[-1], columns + 1)
+    at_edges = np.interp(edges, x, y)
+    low, high = np.empty(columns), np.empty(columns)
+    for k in range(columns):
+        inside = y[(x >= edges[k]) & (x <= edges[k + 1])]
+        values = np.r_[inside, at_edges[k], at_edges[k + 1]]
+        low[k], high[k] = values.min(), values.max()
+    return low, high
+
+
+def _drawn_envelope(x, y, width_px=400, height_px=200, dpi=100):
+    """The topmost and bottommost inked row of each pixel column of the line drawn over the
+    whole axes (Agg, no antialiasing, no path simplification): what the eye sees of the
+    series."""
+    from matplotlib import rc_context
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    with rc_context({"path.simplify": False}):
+        fig = Figure(figsize=(width_px / dpi, height_px / dpi), dpi=dpi)
+        canvas = FigureCanvasAgg(fig)
+        ax = fig.add_axes((0, 0, 1, 1))
+        ax.set_axis_off()
+        ax.plot(x, y, color="k", lw=1.0, antialiased=False, solid_joinstyle="round")
+        ax.set_xlim(x[0], x[-1])
+        ax.set_ylim(y.min() - 0.1, y.max() + 0.1)
+        canvas.draw()
+    ink = np.asarray(canvas.buffer_rgba())[..., 0] < 128
+    rows = np.arange(ink.shape[0])[:, None]
+    top = np.where(ink, rows, ink.shape[0]).min(axis=0)
+    bottom = np.where(ink, rows, -1).max(axis=0)
+    return top, bottom
+
+
+@pytest.mark.parametrize("seed", [5, 6])
+def test_drawn_envelope_equals_the_raw_one(seed):
+    """Decimated with each column's first and last sample too (edges, as the figures draw
+    it), the line spans exactly the raw line's range of values over every pixel column
+    (it enters and leaves each column through the raw line's own segments), spikes
+    included.  Rasterised at 400 pixel columns (no antialiasing), its top and bottom
+    pixels are the raw line's in most columns and within one pixel in nearly all: Agg
+    covers a steep stroke's pixels by their centres, and the raw line's many short
+    segments next to a spike are not the decimated line's one long one."""
+    x, y, spikes = _series(seed)
+    idx = peak_indices(x, y, 400, edges=True)
+    xd, yd = x[idx], y[idx]
+    assert len(xd) <= 4 * 400 < len(x) / 7
+    assert set(y[spikes]) <= set(yd)
+    raw_low, raw_high = _path_envelope(x, y, 400)
+    low, high = _path_envelope(xd, yd, 400)
+    assert np.array_equal(low, raw_low) and np.array_equal(high, raw_high)
+    raw_top, raw_bottom = _drawn_envelope(x, y)
+    top, bottom = _drawn_envelope(xd, yd)
+    assert top.min() == raw_top.min() and bottom.max() == raw_bottom.max()  # the spikes
+    assert np.mean(top == raw_top) > 0.9 and np.mean(bottom == raw_bottom) > 0.9
+    assert np.mean(np.abs(top - raw_top) <= 1) > 0.98
+    assert np.mean(np.abs(bottom - raw_bottom) <= 1) > 0.98
+
+
+def test_min_max_alone_misses_the_edges():
+    """Without the edges the line can cross a column's edge elsewhere than the raw line:
+    its range over some column then differs (why the figures keep the edges)."""
+    x, y, _ = _series(5)
+    idx = peak_indices(x, y, 400)
+    raw = _path_envelope(x, y, 400)
+    got = _path_envelope(x[idx], y[idx], 400)
+    assert not (np.array_equal(got[0], raw[0]) and np.array_equal(got[1], raw[1]))
