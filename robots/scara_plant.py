@@ -93,8 +93,9 @@ def payload_parameter(payload_range: tuple[float, float] = PAYLOAD_RANGE) -> Unc
     return Uncertain((lo + hi) / 2, (hi - lo) / 2)
 
 
-def _arm(robot: Scara, payload: Uncertain | None = None) -> IField:
-    """The arm's I-field: its mass matrix from the links along ``robot.chain``."""
+def _links(robot: Scara, payload: bool = True) -> list[Link]:
+    """The links along ``robot.chain``; with ``payload`` a point mass ``m_payload`` at the
+    quill's tip (frame 4's origin)."""
     links = [
         Link.rod(1, ARM["m1"], robot.r1),
         Link.rod(2, ARM["m2"], robot.r2),
@@ -102,10 +103,15 @@ def _arm(robot: Scara, payload: Uncertain | None = None) -> IField:
         Link.point(3, 0.0, ARM["I_tool"]),
         Link.point(4, ARM["m_quill"], ARM["I_quill"]),
     ]
-    params = {}
-    if payload is not None:  # a point mass at the quill's tip (frame 4's origin)
+    if payload:
         links.append(Link.point(4, sp.Symbol(PAYLOAD)))
-        params[PAYLOAD] = payload
+    return links
+
+
+def _arm(robot: Scara, payload: Uncertain | None = None) -> IField:
+    """The arm's I-field: its mass matrix from the links along ``robot.chain``."""
+    params = {} if payload is None else {PAYLOAD: payload}
+    links = _links(robot, payload is not None)
     return arm_ifield("arm", ["q1", "q2", "q3", "q4"], robot.chain, None, links, params)
 
 

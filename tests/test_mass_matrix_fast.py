@@ -19,20 +19,12 @@ import sympy as sp
 
 from robots.dh import DHChain, DHError, Link, _fourier_form, prismatic, revolute
 from robots.scara import Scara
-from robots.scara_plant import ARM
+from robots.scara_plant import _links
 
 
 def _scara_links():
     robot = Scara()
-    links = [
-        Link.rod(1, ARM["m1"], robot.r1),
-        Link.rod(2, ARM["m2"], robot.r2),
-        Link.point(2, ARM["m_wrist"]),
-        Link.point(3, 0.0, ARM["I_tool"]),
-        Link.point(4, ARM["m_quill"], ARM["I_quill"]),
-        Link.point(4, sp.Symbol("m_payload")),
-    ]
-    return robot.chain, links
+    return robot.chain, _links(robot)
 
 
 def _spatial():
