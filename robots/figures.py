@@ -39,7 +39,7 @@ import csv
 import itertools
 import os
 import textwrap
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -1134,7 +1134,7 @@ def _can_fork() -> bool:
     return "fork" in multiprocessing.get_all_start_methods() and threading.active_count() == 1
 
 
-def _forked(work) -> int | None:
+def _forked(work: Callable[[], object]) -> int | None:
     """The pid of a forked copy of this process that runs ``work`` and exits (0 when it
     succeeded), or None when the fork fails."""
     try:

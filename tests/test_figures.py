@@ -100,10 +100,12 @@ def test_running_estimate_sensitivity_is_the_unit_change_of_the_residuals(resist
 def test_forked_copy_reports_its_status(tmp_path):
     """write_figures' forked copy: its work done and status 0, or a failure seen (the
     caller then draws its figures itself)."""
-    from robots.figures import _can_fork, _failed, _forked
+    import multiprocessing
 
-    if not _can_fork():
-        pytest.skip("no fork here (platform, or threads running)")
+    from robots.figures import _failed, _forked
+
+    if "fork" not in multiprocessing.get_all_start_methods():
+        pytest.skip("the platform does not fork")
     done = tmp_path / "done.txt"
     pid = _forked(lambda: done.write_text("drawn"))
     assert pid is not None and not _failed(pid)
