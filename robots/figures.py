@@ -36,12 +36,15 @@ follow from cumulative sums.  At the end of the run they equal the batch estimat
 from __future__ import annotations
 
 import csv
+import itertools
+import os
 import textwrap
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import sympy as sp
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
@@ -54,6 +57,8 @@ from bondgraph.detectability import (
     detectability_map,
     overlay_detections,
 )
+from bondgraph.estimation import _B, _with_fault
+from bondgraph.evaluation import evaluate_expressions
 from robots.scenarios import ESTIMATION_DELAY, ScenarioResult
 from robots.system import ScaraSystem
 from robots.trajectory_plots import band_decimate, columns_of, peak_indices, save_png
@@ -111,8 +116,39 @@ _FAULT_UNITS = {
 _RESIDUAL_UNITS = {"electrical": "V", "mechanical": "N m", "kinematic": "rad/s"}
 
 
-def _figure(size: tuple[float, float]) -> Figure:
-    fig = Figure(figsize=size, layout="constrained")
+@dataclass(frozen=True)
+class _Margins:
+    """A fixed layout of a figure's grid of axes, in inches: the space right of it and
+    between its columns (what sits there does not depend on the data), and at least
+    ``hgap`` between its rows; ``left`` and ``top`` are first guesses (the paper's).
+
+    Left of the grid, above it, below it and between its rows, :func:`_note` measures what
+    sits there: the y axes' tick labels and labels of the first column, what rises above
+    the first row (legends, titles) and the title, what rises above and drops below the
+    axes of the first column, the note below.  That is what matplotlib's
+    constrained layout does for these figures (the same margins, checked on both
+    presets), at a fraction of its cost: it measures every axes' tick labels, titles and
+    legends twice before drawing, about half of a figure's drawing time.
+    """
+
+    right: float
+    wgap: float = 0.0
+    hgap: float = 0.0
+    left: float = 0.7
+    top: float = 0.3
+
+
+#: Below the lowest axes, above the note: its tick labels and x label (in).
+_XBAND = 0.475
+#: The constrained layout's padding around the axes and the title (in).
+_PAD = 0.04167
+
+
+def _figure(size: tuple[float, float], fixed: bool = False) -> Figure:
+    """A figure on its own Agg canvas: constrained layout, or none when ``fixed`` (its
+    :class:`_Margins` then given to :func:`_caption`)."""
+    # a fixed layout is measured at the dpi it is drawn at
+    fig = Figure(figsize=size, dpi=_DPI) if fixed else Figure(figsize=size, layout="constrained")
     FigureCanvasAgg(fig)
     return fig
 
@@ -120,14 +156,15 @@ def _figure(size: tuple[float, float]) -> Figure:
 def _line(ax, x, y, *fmt, **style):
     """``ax.plot`` of a long series, decimated for display with no peak lost.
 
-    The samples kept are each pixel column's minimum and maximum
-    (:func:`robots.trajectory_plots.peak_decimate`) and, for a ``markevery=k`` style,
-    every k-th sample, where its markers sit.
+    The samples kept are each pixel column's minimum and maximum and its first and last
+    sample (:func:`robots.trajectory_plots.peak_indices` with ``edges``: the line spans
+    the same values over every column as the full series) and, for a ``markevery=k``
+    style, every k-th sample, where its markers sit.
     """
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     every = style.get("markevery")
     marks = np.arange(0, len(x), every) if isinstance(every, int) else ()
-    idx = peak_indices(x, y, columns_of(ax.get_figure(), _DPI), keep=marks)
+    idx = peak_indices(x, y, columns_of(ax.get_figure(), _DPI), keep=marks, edges=True)
     if len(marks):
         style["markevery"] = list(np.searchsorted(idx, marks))
     return ax.plot(x[idx], y[idx], *fmt, **style)
@@ -138,18 +175,66 @@ def _band(ax, x, low, high, **style):
     return ax.fill_between(*band_decimate(x, low, high, columns_of(ax.get_figure(), _DPI)), **style)
 
 
-def _caption(fig: Figure, number: int, caption: str, note: str) -> None:
+def _caption(
+    fig: Figure, number: int, caption: str, note: str, margins: _Margins | None = None
+) -> None:
     title = textwrap.fill(f"Fig. {number}. {caption}", width=int(9 * fig.get_figwidth()))
-    fig.suptitle(title, fontsize=12, fontweight="bold")
-    _note(fig, note)
+    where = {}
+    if margins is not None:  # where the constrained layout puts it: its padding below the top
+        where["y"] = 1.0 - _PAD / fig.get_figheight()
+    fig.suptitle(title, fontsize=12, fontweight="bold", **where)
+    _note(fig, note, margins)
 
 
-def _note(fig: Figure, note: str) -> None:
-    """The small grey note below a figure, with room made for it."""
+def _note(fig: Figure, note: str, margins: _Margins | None = None) -> None:
+    """The small grey note below a figure, with room made for it; with ``margins``, the
+    axes grid laid out by them (the figure has no layout engine)."""
     lines = textwrap.wrap(note, width=int(15.5 * fig.get_figwidth()))
     fig.text(0.5, 0.006, "\n".join(lines), ha="center", va="bottom", fontsize=8, color="0.25")
-    bottom = (0.16 * len(lines) + 0.06) / fig.get_figheight()
-    fig.get_layout_engine().set(rect=(0.0, bottom, 1.0, 1.0 - bottom))
+    bottom = 0.16 * len(lines) + 0.06
+    width, height = fig.get_size_inches()
+    if margins is None:
+        fig.get_layout_engine().set(rect=(0.0, bottom / height, 1.0, 1.0 - bottom / height))
+        return
+    grid = fig.axes[0].get_subplotspec().get_gridspec()
+    rows, cols = grid.get_geometry()
+    low = bottom + _XBAND
+
+    def place(left: float, top: float, hgap: float) -> None:
+        inner_h = height - low - top
+        inner_w = width - left - margins.right
+        fig.subplots_adjust(
+            left=left / width,
+            right=1.0 - margins.right / width,
+            bottom=low / height,
+            top=1.0 - top / height,
+            hspace=hgap / ((inner_h - (rows - 1) * hgap) / rows),
+            wspace=margins.wgap / ((inner_w - (cols - 1) * margins.wgap) / cols),
+        )
+
+    # a first guess (the y ticks, and so the tick labels' width, depend on the axes' size)
+    place(margins.left, margins.top, max(0.132, margins.hgap))
+    renderer = fig.canvas.get_renderer()
+    dpi = fig.dpi
+    grid_axes = [ax for ax in fig.axes if ax.get_subplotspec() is not None]
+    first_col = [ax for ax in grid_axes if ax.get_subplotspec().colspan.start == 0]
+    first_row = [ax for ax in grid_axes if ax.get_subplotspec().rowspan.start == 0]
+    # left of the first column: its tick labels and labels; what rises above an axes (a
+    # title, a legend above it, a top tick label) and drops below it (tick marks, a
+    # text): above the first row it goes below the title; between two rows (of the first
+    # column) it makes the gap
+    measured = {*first_row, *first_col}
+    boxes = {ax: ax.get_tightbbox(renderer, for_layout_only=True) for ax in measured}
+    left = max(ax.bbox.x0 - boxes[ax].x0 for ax in first_col) / dpi
+    rise = max(boxes[ax].y1 - ax.bbox.y1 for ax in first_row) / dpi
+    column = sorted(first_col, key=lambda ax: ax.get_subplotspec().rowspan.start)
+    gaps = [
+        max(upper.bbox.y0 - boxes[upper].y0, 0.0) + max(boxes[lower].y1 - lower.bbox.y1, 0.0)
+        for upper, lower in itertools.pairwise(column)
+    ]
+    title = fig._suptitle.get_window_extent(renderer).height / dpi if fig._suptitle else 0.0
+    hgap = max(max(gaps, default=0.0) / dpi + 2 * _PAD, margins.hgap)
+    place(left + _PAD, max(rise, 0.0) + title + 3 * _PAD, hgap)
 
 
 def _unit(name: str) -> str:
@@ -250,7 +335,7 @@ def fig_tool_position(system: ScaraSystem, healthy: ScenarioResult) -> Figure:
     t = healthy.run.t
     p = healthy.tool_path
     ref, _ = _reference(system, t)
-    fig = _figure((7.5, 6.5))
+    fig = _figure((7.5, 6.5), fixed=True)
     axes = fig.subplots(3, 1, sharex=True)
     for k, (ax, label) in enumerate(zip(axes, ("$p_x$", "$p_y$", "$p_z$"), strict=True)):
         _line(ax, t, p[:, k] * 1e3, color="C3", lw=1.6, label="simulated")
@@ -266,6 +351,7 @@ def fig_tool_position(system: ScaraSystem, healthy: ScenarioResult) -> Figure:
         "End effector trajectory positions according to time.",
         f"Healthy run, {_preset_note(system)}: tool position from the simulated joints, "
         "the reference dashed.",
+        _Margins(right=0.042),
     )
     return fig
 
@@ -286,7 +372,7 @@ def fig_joint_positions(system: ScaraSystem, healthy: ScenarioResult) -> Figure:
     q = _joints(healthy.run)
     _, qref = _reference(system, t)
     scale = (1.0, 1.0, 1.0, 1e3)
-    fig = _figure((7.5, 7.5))
+    fig = _figure((7.5, 7.5), fixed=True)
     axes = fig.subplots(4, 1, sharex=True)
     for k, (ax, label) in enumerate(zip(axes, _JOINT_LABELS, strict=True)):
         _line(ax, t, q[:, k] * scale[k], color="C3", lw=1.6, label="simulated")
@@ -302,6 +388,7 @@ def fig_joint_positions(system: ScaraSystem, healthy: ScenarioResult) -> Figure:
         "Angular positions of the controlled joints.",
         f"Healthy run, {_preset_note(system)}: simulated joint positions (d4 is the "
         "quill's stroke, prismatic), the inverse-kinematics references dashed.",
+        _Margins(right=0.042),
     )
     return fig
 
@@ -329,7 +416,7 @@ def fig_residuals(
     ev = result.evaluation
     t = ev.t
     fault = result.fault
-    fig = _figure((8.0, 6.5))
+    fig = _figure((8.0, 6.5), fixed=True)
     axes = fig.subplots(2, 1, sharex=True)
     for label, kind, ax in zip(("$r_1$", "$r_2$"), ("electrical", "mechanical"), axes, strict=True):
         name = _joint_arr(system, joint, kind)
@@ -375,6 +462,7 @@ def fig_residuals(
         "ARR2), r2: the mechanical ARR with the arm's coupling and gravity (paper's ARR7); "
         "thresholds from the BG-LFT bounds, derivatives by the derivative-free filter "
         "(the wide start is the filters' start-up bound).",
+        _Margins(right=0.042),
     )
     return fig
 
@@ -443,19 +531,14 @@ def running_estimate(
         raise ValueError(f"scenario {result.scenario!r} has no fault estimate")
     ev = result.evaluation
     run = result.run
-    data = {"t": run.t, **run.signals("measured")}
-    moved = dict(data)
     if ev.method != "filter":
         raise ValueError(f"scenario {result.scenario!r} was not evaluated with the filter")
-    params = None
-    if est.kind == "sensor":
-        moved[est.fault] = data[est.fault] - 1.0  # the sensor reads y + b: y - b undoes it
-    elif est.kind == "actuator":
-        moved[est.fault] = data[est.fault] + 1.0
-    else:
-        params = {est.fault: float(est.nominal) + 1.0}
-    # the residuals at b = 0 are the scenario's own; those at b = 1 give g = dr/db
-    unit = system.arrs.evaluate(moved, method="filter", params=params)
+    # g = dr/db on the data, filtered: the expressions of the batch estimate at b = 0, so
+    # that the set the scenario's estimate compiled is reused (equal to the residuals at
+    # b = 1 minus those at b = 0, the fault entering linearly, to rounding)
+    extra = _sensitivities(system, est.fault)
+    data = {"t": run.t, **run.signals("measured")}
+    _, out, _ = evaluate_expressions(system.arrs, data, method="filter", extra=extra)
     t_fault = result.fault.at
     first = [ev.first_alarm(n, after=t_fault) for n, f in ev.fired(start=t_fault).items() if f]
     start = (min(first) if first else t_fault) + ESTIMATION_DELAY  # as run_scenario does
@@ -466,7 +549,7 @@ def running_estimate(
     rr = np.zeros_like(gr)
     for name in est.arrs:
         r0 = ev.residuals[name][m]
-        g = unit.residuals[name][m] - r0
+        g = out[f"est_g_{name}"][m]
         gr += g * r0
         gg += g * g
         ga += np.abs(g) * ev.thresholds[name][m]
@@ -487,6 +570,17 @@ def running_estimate(
     return RunningEstimate(
         est.fault, start, ev.t[m], value, bound, std, sliding, window, sliding_bound
     )
+
+
+def _sensitivities(system: ScaraSystem, fault: str) -> dict[str, sp.Expr]:
+    """The extra expressions :func:`bondgraph.estimation.estimate` evaluates at b = 0:
+    ``est_r_<arr>`` and ``est_g_<arr>`` (dr/db) of every ARR the fault enters."""
+    _, faulty, _ = _with_fault(system.arrs, fault)
+    extra = {}
+    for name, r in faulty.items():
+        extra[f"est_r_{name}"] = r.xreplace({_B: sp.Float(0.0)})
+        extra[f"est_g_{name}"] = sp.diff(r, _B).xreplace({_B: sp.Float(0.0)})
+    return extra
 
 
 def _sliding_sum(cumulative: np.ndarray, w: int) -> np.ndarray:
@@ -565,7 +659,7 @@ def fig_estimate(system: ScaraSystem, result: ScenarioResult, number: int, capti
     est, fault = result.estimate, result.fault
     unit = _unit(est.fault)
     t, v, b = run_est.t, run_est.value, run_est.bound
-    fig = _figure((8.0, 7.0))
+    fig = _figure((8.0, 7.0), fixed=True)
     ax, dev = fig.subplots(2, 1, sharex=True, height_ratios=(3, 2))
     every = max(1, round(0.5 * system.rate))  # a marker every 0.5 s
     styles = {
@@ -666,6 +760,7 @@ def fig_estimate(system: ScaraSystem, result: ScenarioResult, number: int, capti
         f"window after the first alarm (+{ESTIMATION_DELAY:g} s settling); the band is the "
         "guaranteed error bound sum|g|a / sum g² that follows from |r| <= a when healthy. "
         "Lower panel: the same estimates minus the injected magnitude." + note,
+        _Margins(right=0.133, top=0.93),
     )
     return fig
 
@@ -749,7 +844,7 @@ def fig_normalised_residuals(system: ScaraSystem, healthy: ScenarioResult) -> Fi
     dec = healthy.decoupled
     kinds = ("electrical", "kinematic", "mechanical")
     ncols = 4 if dec is not None else 3
-    fig = _figure((13.0, 8.5))
+    fig = _figure((13.0, 8.5), fixed=True)
     axes = fig.subplots(4, ncols, sharex=True, squeeze=False)
     by_label = {v: k for k, v in healthy.decoupled_names.items()}
 
@@ -803,6 +898,7 @@ def fig_normalised_residuals(system: ScaraSystem, healthy: ScenarioResult) -> Fi
         "decoupled mechanical ARRs (constant inertia, no coupling, no gravity) on the same "
         "data: joint 4 ignores the quill's weight, and with a lighter motor (catalog) the "
         "arm's coupling dominates joints 1-2.",
+        _Margins(right=0.179, wgap=0.526, hgap=0.307, left=0.544, top=0.618),
     )
     return fig
 
@@ -948,12 +1044,22 @@ def fig_campaign_resistance(
 
 
 def write_figures(
-    results: Mapping[str, ScenarioResult], system: ScaraSystem, out_dir: str | Path
+    results: Mapping[str, ScenarioResult],
+    system: ScaraSystem,
+    out_dir: str | Path,
+    *,
+    processes: int | None = None,
 ) -> list[Path]:
     """Write Figs. 4-13 and the joints' detectability maps as PNG files into ``out_dir``.
 
     The folder is created if needed; the maps (:data:`DETECTABILITY_FIGURES`) come from
     the healthy scenario's run and evaluation.
+
+    Drawing is matplotlib's work in one thread: with ``processes=2`` (the default where
+    the platform forks and has two cores or more) a forked copy of this process draws
+    about half of the figures (Fig. 13, the maps and Fig. 4) while this one draws the
+    rest, from the same results in memory (nothing is pickled); each PNG is the one the
+    serial path writes.  Should the copy fail, this process draws its figures too.
 
     Parameters
     ----------
@@ -962,6 +1068,8 @@ def write_figures(
         ones with their estimates).
     system : ScaraSystem
     out_dir : str or Path
+    processes : int, optional
+        1: draw every figure here; 2: share them with a forked process (above).
 
     Returns
     -------
@@ -991,12 +1099,59 @@ def write_figures(
         12: lambda: fig_estimate(system, ra, 12, "Estimated parameter fault magnitude."),
         13: lambda: fig_normalised_residuals(system, h),
     }
-    paths = []
-    for number, build in builders.items():
-        path = out / FIGURES[number]
-        paths.append(save_png(build(), path, _DPI))
-    faults = [f"{x}{k}" for k in DETECTABILITY_FIGURES for x in _MOTOR_FAULTS]
-    dmap = detectability_map(system.arrs, h.run, faults, evaluation=h.evaluation)
-    for joint, name in DETECTABILITY_FIGURES.items():
-        paths.append(save_png(fig_detectability(system, h, joint, dmap), out / name, _DPI))
-    return paths
+    paths = [out / FIGURES[number] for number in builders]
+    maps = [out / name for name in DETECTABILITY_FIGURES.values()]
+
+    def draw(numbers: tuple[int, ...], with_maps: bool) -> None:
+        for number in numbers:
+            save_png(builders[number](), out / FIGURES[number], _DPI)
+        if with_maps:
+            faults = [f"{x}{k}" for k in DETECTABILITY_FIGURES for x in _MOTOR_FAULTS]
+            dmap = detectability_map(system.arrs, h.run, faults, evaluation=h.evaluation)
+            for joint, name in DETECTABILITY_FIGURES.items():
+                save_png(fig_detectability(system, h, joint, dmap), out / name, _DPI)
+
+    if processes is None:
+        processes = 2 if _can_fork() and (os.cpu_count() or 1) > 1 else 1
+    if processes < 2 or not _can_fork():
+        draw(tuple(builders), True)
+        return paths + maps
+    # about half of the drawing time each (Fig. 13 and the maps are the longest)
+    theirs = (13, 4)
+    ours = tuple(n for n in builders if n not in theirs)
+    child = _forked(lambda: draw(theirs, True))
+    draw(ours, False)
+    if child is None or _failed(child):
+        draw(theirs, True)
+    return paths + maps
+
+
+def _can_fork() -> bool:
+    """The platform forks, and this process runs one thread (a fork copies no other)."""
+    import multiprocessing
+    import threading
+
+    return "fork" in multiprocessing.get_all_start_methods() and threading.active_count() == 1
+
+
+def _forked(work: Callable[[], object]) -> int | None:
+    """The pid of a forked copy of this process that runs ``work`` and exits (0 when it
+    succeeded), or None when the fork fails."""
+    try:
+        pid = os.fork()
+    except OSError:
+        return None
+    if pid == 0:  # the copy: never returns into the caller
+        status = 1
+        try:
+            work()
+            status = 0
+        finally:
+            os._exit(status)
+    return pid
+
+
+def _failed(pid: int) -> bool:
+    """Wait for the forked copy ``pid``; True unless it exited with status 0."""
+    _, status = os.waitpid(pid, 0)
+    return not (os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0)
