@@ -85,6 +85,7 @@ __all__ = [
     "TAU_SAMPLES",
     "DerivedSignal",
     "Evaluation",
+    "RawTerms",
     "compile_arrs",
     "default_tau",
     "derivative_estimator",
@@ -263,11 +264,53 @@ class DerivedSignal:
     inputs: tuple[sp.Expr, ...]
     function: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
     owner: str = ""
+    raw: RawTerms | None = field(default=None, compare=False)
 
     @property
     def deviations(self) -> tuple[str, ...]:
         """The raw inputs carrying the deviation bounds: ``<name>_dev``."""
         return tuple(f"{n}_dev" for n in self.names)
+
+
+@dataclass(frozen=True)
+class RawTerms:
+    """A derived signal made of terms computed on the raw samples (the commuting form).
+
+    Each placeholder ``names[i]`` of the :class:`DerivedSignal` is ``sum_k signs[k]
+    d^orders[k]/dt^orders[k] x_ik`` with terms ``x_ik`` that are functions of the raw
+    samples of derivative-free ``inputs`` (a rigid arm's momentum, ``tau = d/dt p - c +
+    g``).  With method ``"filter"`` (``commute``), ``"savgol"`` and ``"diff"`` the
+    evaluation computes the terms on the raw samples and filters them as signals of their
+    own (the filter's order-k output for a term of order k): the relation is then linear
+    in its signals and the filter commutes with it, as :func:`_lti_form` does for
+    derivative-free nonlinear terms.
+
+    ``function(values, zetas)`` takes the inputs' raw samples and their sensor bounds, two
+    ``(n, len(inputs))`` arrays, and returns ``(value, dev, reg)``: ``value`` and ``dev``
+    ``(K, n, len(names))`` (the terms and bounds of their raw sensor errors), ``reg`` ``(K,
+    n, len(names), len(halfwidths))`` (the terms' derivative along each uncertain parameter
+    direction, per unit).  In an ARR's bounds (``c = |dr/d placeholder|``): ``c (sum_k
+    G_k[dev_ik] + sum_j halfwidths[j] |sum_k signs[k] d^k reg_ikj|)``, the regressor terms
+    filtered like the terms and ``G_k`` the filter for order 0 (a positive impulse
+    response) and, for order k > 0, the running maximum of ``dev`` times the L1 norm of
+    the order-k impulse response (the noise gain).
+
+    Examples
+    --------
+    >>> x = sp.Function("x")(t_sym)
+    >>> raw = RawTerms(("p",), (1,), (1.0,), (x,), lambda v, z: (v.T[:, :, None] * 2,
+    ...                0 * v.T[:, :, None], np.zeros((1, len(v), 1, 0))))
+    >>> d = DerivedSignal(("y",), (x,), lambda v, z: (2 * v, 0 * z), raw=raw)
+    >>> d.raw.orders
+    (1,)
+    """
+
+    labels: tuple[str, ...]
+    orders: tuple[int, ...]
+    signs: tuple[float, ...]
+    inputs: tuple[sp.Expr, ...]
+    function: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
+    halfwidths: tuple[float, ...] = ()
 
 
 def derived_signals(arrs: ARRSet) -> list[DerivedSignal]:
@@ -336,13 +379,16 @@ def _derived_samples(
     return out
 
 
-def _derived_inputs(arrs: ARRSet, d: DerivedSignal) -> tuple[list[sp.Expr], ExpressionSet]:
-    """The inputs of ``d`` with the nominal parameters in, and their set ``in<k>``."""
+def _derived_inputs(
+    arrs: ARRSet, d: DerivedSignal, raw: bool = False
+) -> tuple[list[sp.Expr], ExpressionSet]:
+    """The inputs of ``d`` (``raw``: of its raw terms) with the nominal parameters in, and
+    their set ``in<k>``."""
     values: dict[sp.Symbol, float] = {}
     for a in arrs:
         values.update(a.values)
     nums = {k: sp.Float(v) for k, v in values.items() if not isinstance(v, Uncertain)}
-    inputs = [sp.sympify(e).xreplace(nums) for e in d.inputs]
+    inputs = [sp.sympify(e).xreplace(nums) for e in (d.raw.inputs if raw else d.inputs)]
     exprs = {f"in{k}": e for k, e in enumerate(inputs)}
     plain, sigs = _sampled_symbols(exprs, {str(s) for s in values})
     return inputs, ExpressionSet(f"{arrs.model}_derived", plain, sigs, {})
@@ -401,18 +447,177 @@ def _derived_term(arrs: ARRSet, arr, derived: Mapping[str, str]):
             continue
         if k:
             raise DataError(f"{arrs.model}: {arr.name} reads a derivative of {sig!r}")
-        g = real_diff(arr.residual, atom)
-        if signal_atoms(g):
-            coeff = positive_abs(g, _POSITIVE)
-        else:
-            unc = sorted((s for s in g.free_symbols if isinstance(params.get(s), Uncertain)),
-                         key=str)
-            fixed = {s: sp.Float(arr.values[s]) for s in g.free_symbols - set(unc)}
-            box = {s: params[s].interval for s in unc}
-            lo, hi, _ = range_of(g.xreplace(fixed), unc, box, f"{arrs.model}: {arr.name}")
-            coeff = sp.Float(max(abs(lo), abs(hi)))
+        coeff = _coefficient_bound(arrs, arr, real_diff(arr.residual, atom), params)
         term += sp.Function(derived[sig])(t_sym) * coeff
     return term
+
+
+def _coefficient_bound(arrs: ARRSet, arr, g: sp.Expr, params) -> sp.Expr:
+    """``sup |g|``: over the parameter box when ``g`` is free of signals, else ``|g|``."""
+    if signal_atoms(g):
+        return positive_abs(g, _POSITIVE)
+    unc = sorted((s for s in g.free_symbols if isinstance(params.get(s), Uncertain)), key=str)
+    fixed = {s: sp.Float(arr.values[s]) for s in g.free_symbols - set(unc)}
+    box = {s: params[s].interval for s in unc}
+    lo, hi, _ = range_of(g.xreplace(fixed), unc, box, f"{arrs.model}: {arr.name}")
+    return sp.Float(max(abs(lo), abs(hi)))
+
+
+@dataclass(frozen=True)
+class _RawPlan:
+    """The signals of one derived signal's raw terms in the commuting form (_raw_form)."""
+
+    derived: DerivedSignal
+    terms: Mapping[tuple[int, int], str]  # (placeholder i, term k) -> signal x_ik
+    devs: Mapping[tuple[int, int], str]  # its sensor bound (order 0) or bound's sup (k > 0)
+    regs: Mapping[tuple[int, int, int], str]  # (i, k, direction j) -> regressor signal
+    sampled: frozenset  # the terms reading a signal without an error bound
+
+    @property
+    def unfiltered(self) -> tuple[str, ...]:
+        """The sup signals of the terms of order > 0: bounds the compiled set takes as
+        they are (the running maximum times the noise gain)."""
+        orders = self.derived.raw.orders
+        return tuple(n for (i, k), n in self.devs.items() if orders[k] > 0)
+
+
+def _raw_form(arrs: ARRSet):
+    """The ARR set with the placeholders of raw-form derived signals as their terms.
+
+    Each placeholder ``y_i`` (:class:`RawTerms`) becomes ``sum_k s_k d^k x_ik`` in the
+    residual and the thresholds, and every bound of an ARR reading it gets ``c (sum_k
+    dev_ik + sum_j delta_j |sum_k s_k d^k reg_ikj|)`` with ``c`` the bound of ``|dr/d
+    y_i|`` (see RawTerms).  Returns ``(arrs_r, plans, swap)``: the set, one
+    :class:`_RawPlan` per derived signal, the substitution (for extra expressions).
+    """
+    cache = arrs.cache.setdefault("raw", {})
+    if "form" in cache:
+        return cache["form"]
+    raws = [d for d in derived_signals(arrs) if d.raw is not None]
+    if not raws:
+        cache["form"] = (arrs, (), {})
+        return cache["form"]
+    bg = arrs.graph
+    params = bg.parameters()
+    bounded = {x.name for x in bg.of_type(_sensor_type()) if x.bound}
+    taken = set(bg.elements) | {x.name for x in params} | {n for a in arrs for n in a.signals}
+
+    def new_name(base):
+        name, k = base, 2
+        while name in taken:
+            name, k = f"{base}_{k}", k + 1
+        taken.add(name)
+        return name
+
+    plans, swap, index = [], {}, {}
+    for d in raws:
+        R = d.raw
+        ins = {n for e in R.inputs for n, _ in signal_atoms(sp.sympify(e))}
+        unbounded = bool(ins - bounded)
+        terms, devs, regs = {}, {}, {}
+        for i, base in enumerate(d.names):
+            combo = sp.S.Zero
+            for k, (lab, order, sign) in enumerate(zip(R.labels, R.orders, R.signs, strict=True)):
+                nm = new_name(f"{base}_{lab}")
+                terms[i, k] = nm
+                devs[i, k] = new_name(f"{nm}_dev" if order == 0 else f"{nm}_sup")
+                for j in range(len(R.halfwidths)):
+                    regs[i, k, j] = new_name(f"{nm}_u{j + 1}")
+                combo += sp.Float(sign) * _dt(sp.Function(nm)(t_sym), order)
+            swap[sp.Function(base)(t_sym)] = combo
+            index[base] = (len(plans), i)
+        sampled = frozenset(terms.values()) if unbounded else frozenset()
+        plans.append(_RawPlan(d, terms, devs, regs, sampled))
+    out = []
+    for a in arrs:
+        read = [(sig, k, atom) for (sig, k), atom in sorted(signal_atoms(a.residual).items())
+                if sig in index]
+        if not read:
+            out.append(a)
+            continue
+        extra = sp.S.Zero
+        for sig, k, atom in read:
+            if k:
+                raise DataError(f"{arrs.model}: {a.name} reads a derivative of {sig!r}")
+            p, i = index[sig]
+            plan, R = plans[p], plans[p].derived.raw
+            part = sp.Add(*[sp.Function(plan.devs[i, kk])(t_sym) for kk in range(len(R.labels))])
+            for j, h in enumerate(R.halfwidths):
+                if h:
+                    lin = sp.Add(*[sp.Float(s) * _dt(sp.Function(plan.regs[i, kk, j])(t_sym), o)
+                                   for kk, (o, s) in enumerate(zip(R.orders, R.signs,
+                                                                   strict=True))])
+                    part += sp.Float(abs(h)) * sp.Abs(lin)
+            extra += _coefficient_bound(arrs, a, real_diff(a.residual, atom), params) * part
+        out.append(
+            dataclasses.replace(
+                a,
+                residual=a.residual.xreplace(swap),
+                threshold=a.threshold.xreplace(swap) + extra,
+                threshold_low=a.threshold_low.xreplace(swap) - extra,
+                threshold_high=a.threshold_high.xreplace(swap) + extra,
+            )
+        )
+    form = (dataclasses.replace(arrs, arrs=out), tuple(plans), swap)
+    cache["form"] = form
+    return form
+
+
+def _dt(f: sp.Expr, order: int) -> sp.Expr:
+    return sp.Derivative(f, (t_sym, order)) if order else f
+
+
+def _raw_terms(arrs: ARRSet, plan: _RawPlan, signals: Mapping[str, np.ndarray], compiled=None):
+    """``(value, dev, reg)`` of a plan's raw terms on the raw samples ``signals``."""
+    d = plan.derived
+    inputs, es_in = _derived_inputs(arrs, d, raw=True)
+    bounds = {s.name: s.bound for s in arrs.graph.of_type(_sensor_type()) if s.bound}
+    feed = {}
+    n = None
+    for sname, syms in es_in.signals.items():
+        if sname not in signals:
+            raise DataError(
+                f"{arrs.model}: signal {sname!r} (read by {d.owner or d.names[0]}) is "
+                "missing from the data"
+            )
+        feed[syms[0].name] = y = np.asarray(signals[sname], dtype=float)
+        n = y.shape[0]
+    res = (compiled or es_in.compile())(feed)
+    vals = np.column_stack(
+        [np.broadcast_to(np.asarray(res[f"in{k}"], float), (n,)) for k in range(len(inputs))]
+    )
+    zetas = np.zeros_like(vals)
+    for k, sig, _order, c in _derived_coefficients(arrs, d, inputs):
+        zetas[:, k] += c * bounds.get(sig, 0.0)
+    return d.raw.function(vals, zetas)
+
+
+def _raw_outputs(
+    plan: _RawPlan, value, dev, reg, gains: Mapping[int, float], sup=None, causal=True
+) -> dict[str, np.ndarray]:
+    """The plan's signals from its raw terms; ``sup`` (a dict, updated) carries the
+    running maxima of the order > 0 bounds from earlier samples (the online monitor)."""
+    R = plan.derived.raw
+    out: dict[str, np.ndarray] = {}
+    for (i, k), name in plan.terms.items():
+        out[name] = np.ascontiguousarray(value[k, :, i], dtype=float)
+        e = np.ascontiguousarray(dev[k, :, i], dtype=float)
+        dname = plan.devs[i, k]
+        if R.orders[k] == 0:
+            out[dname] = e
+            continue
+        if causal:
+            run = np.maximum.accumulate(e)
+        else:
+            run = np.full_like(e, e.max() if e.size else 0.0)
+        if sup is not None:
+            run = np.maximum(run, sup.get(dname, 0.0))
+            if run.size:
+                sup[dname] = float(run[-1])
+        out[dname] = gains.get(R.orders[k], 0.0) * run
+    for (i, k, j), name in plan.regs.items():
+        out[name] = np.ascontiguousarray(reg[k, :, i, j], dtype=float)
+    return out
 
 
 def derivative_estimator(
@@ -455,6 +660,7 @@ def compile_arrs(
     extra: Mapping[str, sp.Expr] | None = None,
     sampling: Sequence[str] | None = None,
     derived: Mapping[str, str] | None = None,
+    unfiltered: Sequence[str] = (),
 ) -> ExpressionSet:
     """The ARR set as one :class:`codegen.expressions.ExpressionSet`.
 
@@ -470,7 +676,8 @@ def compile_arrs(
 
     ``derived`` maps each derived signal (:class:`DerivedSignal`) to the raw input of its
     deviation bound: both are taken unfiltered and every ARR reading one gets the term
-    ``|dr/d signal| deviation`` in its bounds.
+    ``|dr/d signal| deviation`` in its bounds.  ``unfiltered`` names more signals the
+    compiled set takes as they are (the bounds of raw terms of order > 0, :class:`RawTerms`).
 
     Examples
     --------
@@ -521,6 +728,7 @@ def compile_arrs(
         tuple(samp.items()),
         tuple(sorted(gains.items())) if samp else (),
         tuple(sorted(derived.items())),
+        tuple(unfiltered),
     )
     cache = arrs.cache.setdefault("exprsets", {})
     if key not in cache:
@@ -545,7 +753,8 @@ def compile_arrs(
                 arrs.model, plain, signals, values, startup=startup, alarms=alarms,
                 alarm_rtol=ALARM_RTOL,
                 unfiltered=tuple(
-                    n for n in (*samp.values(), *derived, *derived.values()) if n in signals
+                    n for n in (*samp.values(), *derived, *derived.values(), *unfiltered)
+                    if n in signals
                 ),
             )
         except CodegenError as exc:
@@ -940,12 +1149,18 @@ def _phi_samples(model: str, phis: Mapping[str, sp.Expr], signals) -> dict[str, 
     return out
 
 
-def _needs_sampling(name: str, phis: Mapping[str, sp.Expr], arrs: ARRSet) -> bool:
+def _needs_sampling(
+    name: str, phis: Mapping[str, sp.Expr], arrs: ARRSet, plans: Sequence[_RawPlan] = ()
+) -> bool:
     """A signal's interpolation bound enters unless a sensor bound covers it.
 
     A new signal ``phi`` of :func:`_lti_form` needs one when it reads a signal without an
-    error bound; its ``phi_dev`` (a bound, not a signal) never does.
+    error bound; its ``phi_dev`` (a bound, not a signal) never does; a raw term
+    (:class:`RawTerms`) when its inputs read a signal without an error bound.
     """
+    for plan in plans:
+        if name in plan.terms.values():
+            return name in plan.sampled
     if name not in phis:
         return True
     if any(name == f"{p}_dev" for p in phis):
@@ -966,6 +1181,7 @@ class FilterPlan:
     eps: Mapping[str, str]
     derived: tuple[DerivedSignal, ...] = ()
     gains: Mapping[int, float] = dataclasses.field(default_factory=dict)
+    raw: tuple[_RawPlan, ...] = ()
 
     def phi_samples(self, signals: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         """The raw samples of the new signals ``phis`` from the data's signals."""
@@ -1003,16 +1219,21 @@ def filter_plan(
     est = derivative_estimator("filter", tau, None, max_order, dt, arrs.model)
     gains = {k: est.noise_gain(k, dt) for k in range(0, max_order + 1)}
     phis: dict[str, sp.Expr] = {}
+    plans: tuple[_RawPlan, ...] = ()
     if commute:
         arrs, phis = _lti_form(arrs)
+        if derived:
+            arrs, plans, _ = _raw_form(arrs)
     bounded = {s.name for s in arrs.graph.of_type(_sensor_type()) if s.bound}
     ds = tuple(derived_signals(arrs)) if derived else ()
     dnames = {n: dv for d in ds for n, dv in zip(d.names, d.deviations, strict=True)}
     read = sorted({n for a in arrs for n in a.signals} - bounded - set(dnames))
-    sampled = tuple(n for n in read if _needs_sampling(n, phis, arrs))
+    sampled = tuple(n for n in read if _needs_sampling(n, phis, arrs, plans))
     es = compile_arrs(arrs, gains, params, None, sampling=list(sampled),
-                      derived=dnames if ds else None)
-    return FilterPlan(arrs, es, est, phis, sampled, sampling_inputs(arrs, sampled), ds, gains)
+                      derived=dnames if ds else None,
+                      unfiltered=[n for p in plans for n in p.unfiltered])
+    return FilterPlan(arrs, es, est, phis, sampled, sampling_inputs(arrs, sampled), ds, gains,
+                      plans)
 
 
 def _raw_inputs(
@@ -1030,19 +1251,32 @@ def _raw_inputs(
     est = derivative_estimator(method, tau, window, max_order, dt, arrs.model)
     gains = {k: est.noise_gain(k, dt) for k in range(0, max_order + 1)}
     phis: dict[str, sp.Expr] = {}
+    plans: tuple[_RawPlan, ...] = ()
     if method == "filter" and commute:
         # nonlinear terms free of derivatives are filtered as signals of their own
         arrs, phis = _lti_form(arrs)
         signals = {**signals, **_phi_samples(arrs.model, phis, signals)}
+    if method != "filter" or commute:
+        # derived signals of raw terms (a rigid arm's momentum form): the terms computed
+        # on the raw samples, filtered as signals of their own
+        arrs, plans, swap = _raw_form(arrs)
+        if plans:
+            extra = {k: sp.sympify(e).xreplace(swap) for k, e in (extra or {}).items()}
+            causal = method == "filter" and sampling == "causal"
+            for plan in plans:
+                value, dev, reg = _raw_terms(arrs, plan, signals)
+                signals = {**signals, **_raw_outputs(plan, value, dev, reg, gains,
+                                                     causal=causal)}
     samp = {}
     if method == "filter" and sampling_bound:
         samp = sampling_bounds(arrs, t, signals, causal=sampling == "causal")
-        samp = {k: v for k, v in samp.items() if _needs_sampling(k, phis, arrs)}
+        samp = {k: v for k, v in samp.items() if _needs_sampling(k, phis, arrs, plans)}
     eps = sampling_inputs(arrs, list(samp))
     derived = derived_signals(arrs)
     dnames = {n: dv for d in derived for n, dv in zip(d.names, d.deviations, strict=True)}
     # the order-0 noise bounds scale by the estimator's own gain too (gains[0])
-    es = compile_arrs(arrs, gains, params, extra, sampling=list(samp), derived=dnames)
+    es = compile_arrs(arrs, gains, params, extra or None, sampling=list(samp), derived=dnames,
+                      unfiltered=[n for p in plans for n in p.unfiltered])
     raw = {eps[s]: np.full(t.shape, v) for s, v in samp.items()}
     if derived:
         raw.update(_derived_samples(arrs, t, signals, est, gains, samp, derived))

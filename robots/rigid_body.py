@@ -51,7 +51,7 @@ import sympy as sp
 from bondgraph.elements import IField
 from bondgraph.elements import t as t_sym
 from bondgraph.errors import ModelError
-from bondgraph.evaluation import DerivedSignal
+from bondgraph.evaluation import DerivedSignal, RawTerms
 from bondgraph.uncertainty import Uncertain
 from robots.dh import DHChain, Link
 
@@ -304,6 +304,235 @@ class RigidBody:
         down = pin.computeJointTorqueRegressor(fm, fd, q - h * delta, zero, v)
         return (up - down) / (2 * h)
 
+    # -- the momentum form -----------------------------------------------------------------
+    def _direction_models(self) -> list:
+        """Per uncertain direction u: the model without gravity whose inertial parameters
+        are ``pi0 + s u``, and s (``C(q, v)^T v`` is linear in pi: its regressor along u is
+        the difference of the two models' values over s, exact to rounding)."""
+        cache = self.__dict__.setdefault("_dir_models", None)
+        if cache is not None:
+            return cache
+        pin = _pin()
+        fm = self._flat[0]
+        out = []
+        for j, u in enumerate(self.directions):
+            pert = pin.Model(fm)
+            s = 1.0
+            for b in range(self.nv):
+                du = u[10 * b : 10 * b + 10]
+                if not np.any(du):
+                    continue
+                mass = fm.inertias[b + 1].mass
+                if du[0] < 0 and mass + s * du[0] <= 0:
+                    s = min(s, 0.5 * mass / -du[0])
+            for b in range(self.nv):
+                du = u[10 * b : 10 * b + 10]
+                if not np.any(du):
+                    continue
+                pi = fm.inertias[b + 1].toDynamicParameters() + s * du
+                if not pi[0] > 0:
+                    raise ModelError(
+                        f"rigid body {self.model.name!r}: uncertain direction {j} changes "
+                        f"the inertia of massless body {self.names[b]!r}; give it a mass"
+                    )
+                pert.inertias[b + 1] = pin.Inertia.FromDynamicParameters(pi)
+            out.append((pert, pert.createData(), s))
+        self.__dict__["_dir_models"] = out
+        return out
+
+    def momentum_terms(
+        self,
+        q: np.ndarray,
+        v: np.ndarray,
+        zeta_q: np.ndarray | None = None,
+        zeta_v: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The momentum form's raw terms, their sensor bounds and their regressors.
+
+        The port force is ``tau = d/dt p - c + g`` with ``p = M(q) v`` the generalised
+        momentum, ``c = dT/dq = C(q, v)^T v`` and ``g = g(q)`` (none without gravity), all
+        free of derivatives.  At every sample of ``q`` and ``v`` (n, nv) this computes, in
+        one loop over the samples (Pinocchio's CRBA, Coriolis matrix and gravity):
+
+        ``value`` (3, n, nv)
+            p, c and g;
+        ``dev`` (3, n, nv)
+            bounds of ``|f(q_m, v_m) - f(q, v)|`` for f = p, c, g over the sensor box
+            ``|q - q_m| <= zeta_q``, ``|v - v_m| <= zeta_v`` (per sample, (n, nv)): the
+            first-order term ``|J| zeta`` plus a proven bound of the rest (module
+            docstring, :meth:`remainder_bounds`); zeros without sensor bounds;
+        ``reg`` (3, n, nv, p)
+            ``Y_p u_j``, ``Y_c u_j`` and ``Y_g u_j`` for each uncertain direction ``u_j``.
+
+        Examples
+        --------
+        >>> rb = RigidBody.from_dh([(0.0, 0.0, 1.0, 0.0)], [point_link(1, 2.0)])
+        >>> val, dev, reg = rb.momentum_terms(np.zeros((1, 1)), np.full((1, 1), 3.0))
+        >>> float(val[0, 0, 0])   # p = m l^2 v = 2 x 1 x 3
+        6.0
+        """
+        pin = _pin()
+        q = np.asarray(q, dtype=float)
+        v = np.asarray(v, dtype=float)
+        n, nv = q.shape[0], self.nv
+        m, d = self.model, self._data
+        fm, fd = self._flat
+        ndir = self.directions.shape[0]
+        value = np.zeros((3, n, nv))
+        dev = np.zeros((3, n, nv))
+        reg = np.zeros((3, n, nv, ndir))
+        zq = np.zeros((n, nv)) if zeta_q is None else np.broadcast_to(zeta_q, (n, nv))
+        zv = np.zeros((n, nv)) if zeta_v is None else np.broadcast_to(zeta_v, (n, nv))
+        sensors = bool(np.any(zq > 0) or np.any(zv > 0))
+        if sensors:
+            self._check_enclosure(zq)
+        crba, coriolis = pin.crba, pin.computeCoriolisMatrix
+        gravity = pin.computeGeneralizedGravity
+        regressor = pin.computeJointTorqueRegressor
+        grav = self.gravity
+        UT = self.directions.T
+        dmodels = self._direction_models() if ndir else []
+        zero = np.zeros(nv)
+        p_, c_, g_ = value
+        for s in range(n):
+            qs, vs = q[s], v[s]
+            M = crba(fm, fd, qs)
+            M = np.triu(M) + np.triu(M, 1).T
+            p_[s] = M @ vs
+            cs = coriolis(fm, fd, qs, vs).T @ vs
+            c_[s] = cs
+            if grav:
+                g_[s] = gravity(m, d, qs)
+            if ndir:
+                reg[0, s] = regressor(fm, fd, qs, zero, vs) @ UT
+                if grav:
+                    reg[2, s] = regressor(m, d, qs, zero, zero) @ UT
+                for j, (pm, pd, scale) in enumerate(dmodels):
+                    reg[1, s, :, j] = (coriolis(pm, pd, qs, vs).T @ vs - cs) / scale
+            if sensors:
+                dev[:, s] = self._first_order(M, qs, vs, zq[s], zv[s], cs)
+        if sensors:
+            dev += self.remainder_bounds(v, zq, zv)
+        return value, dev, reg
+
+    #: central-difference step (rad) of dc/dq in the first-order sensor term
+    FD_STEP: ClassVar[float] = 1e-4
+
+    def _first_order(self, M, q, v, zq, zv, c) -> np.ndarray:
+        """``|J| zeta`` of p, c, g at one sample (3, nv), with dc/dq's difference error."""
+        pin = _pin()
+        m, d = self.model, self._data
+        fm, fd = self._flat
+        nv = self.nv
+        dpdq = pin.computeRNEADerivatives(fm, fd, q, np.zeros(nv), v)[0].copy()
+        out = np.empty((3, nv))
+        out[0] = np.abs(dpdq) @ zq + np.abs(M) @ zv
+        # dc/dv = (dp/dq)^T exactly; dc/dq by central differences of C(q, v)^T v
+        h = self.FD_STEP
+        dcdq = np.empty((nv, nv))
+        mag = np.abs(c).copy()
+        for k in range(nv):
+            e = np.zeros(nv)
+            e[k] = h
+            up = pin.computeCoriolisMatrix(fm, fd, q + e, v).T @ v
+            down = pin.computeCoriolisMatrix(fm, fd, q - e, v).T @ v
+            dcdq[:, k] = (up - down) / (2 * h)
+            mag = np.maximum(mag, np.maximum(np.abs(up), np.abs(down)))
+        # the difference's error: h^2/6 sup|d^3 c/dq_k^3| (<= 8 v^T Mb v, module docstring)
+        # plus the rounding of the two values over 2 h
+        va = np.abs(v)
+        fd_err = h * h / 6.0 * 8.0 * float(va @ self._sup_mass @ va)
+        fd_err = fd_err + 4.0 * np.finfo(float).eps * mag / h
+        out[1] = (np.abs(dcdq) + fd_err[:, None]) @ zq + np.abs(dpdq.T) @ zv
+        if self.gravity:
+            dgdq = pin.computeGeneralizedGravityDerivatives(m, d, q)
+            out[2] = np.abs(dgdq) @ zq
+        else:
+            out[2] = 0.0
+        return out
+
+    def _check_enclosure(self, zq: np.ndarray) -> None:
+        kinds = [self.model.joints[i].shortname() for i in range(1, self.model.njoints)]
+        for name, kind in zip(self.names, kinds, strict=True):
+            if "Prismatic" in kind or kind.startswith("JointModelP"):
+                raise ModelError(
+                    f"rigid body {self.model.name!r}: joint {name!r} is prismatic; the "
+                    "momentum form's sensor bound is proven for revolute joints only (give "
+                    "its sensors no bound, or use the symbolic rigid body)"
+                )
+
+    @property
+    def _sup_mass(self) -> np.ndarray:
+        """``Mb[a, b] >= sup_q |M_ab(q)|`` over every pose (revolute joints, docstring)."""
+        cache = self.__dict__.get("_mb")
+        if cache is None:
+            cache = self._sup_bounds()
+            self.__dict__["_mb"] = cache
+        return cache[0]
+
+    @property
+    def _sup_gravity(self) -> np.ndarray:
+        """``Gb[i] >= sup_q |g_i(q)|`` over every pose."""
+        self._sup_mass  # noqa: B018 - fills the cache
+        return self.__dict__["_mb"][1]
+
+    def _sup_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(Mb, Gb)``: ``M_aa <= sum_j m_j r_aj^2 + lambda_max(Ic_j)`` over the bodies j
+        the joint a carries, ``r_aj`` the chain's lengths from joint a to body j's centre
+        of mass (triangle inequality), ``|M_ab| <= sqrt(M_aa M_bb)`` (M is positive
+        semi-definite) and ``|g_a| <= |g0| sum_j m_j r_aj``."""
+        m = self.model
+        nv = self.nv
+        parents = list(m.parents)
+        step = [float(np.linalg.norm(m.jointPlacements[i].translation)) for i in range(m.njoints)]
+        diag = np.zeros(nv)
+        gb = np.zeros(nv)
+        g0 = float(np.linalg.norm(m.gravity.linear)) if self.gravity else 0.0
+        for a in range(1, m.njoints):
+            for j in range(1, m.njoints):
+                path, k = 0.0, j
+                while k not in (a, 0):
+                    path += step[k]
+                    k = parents[k]
+                if k != a:
+                    continue  # body j is not carried by joint a
+                body = m.inertias[j]
+                r = path + float(np.linalg.norm(body.lever))
+                lam = float(np.max(np.linalg.eigvalsh(np.asarray(body.inertia))))
+                diag[a - 1] += body.mass * r * r + max(lam, 0.0)
+                gb[a - 1] += g0 * body.mass * r
+            diag[a - 1] += float(m.armature[a - 1])
+        return np.sqrt(np.outer(diag, diag)), gb
+
+    def remainder_bounds(self, v: np.ndarray, zeta_q: np.ndarray, zeta_v: np.ndarray):
+        """Bounds of the second-order rests of p, c and g over the sensor box (3, n, nv).
+
+        Every entry of M(q) is a trigonometric polynomial of degree at most 2 in each
+        revolute coordinate, and g(q) of degree 1 (docs/robots.md, section 2); Bernstein's
+        inequality bounds their derivatives by the degree times the sup, which
+        :meth:`_sup_bounds` bounds.  With ``Z = sum_k zeta_q,k`` and ``V = |v| + zeta_v``:
+        ``R_p <= 2 Z^2 Mb V + 2 Z Mb zeta_v``, ``R_c <= zeta_v^T Mb zeta_v + 4 Z zeta_v^T
+        Mb V + 2 Z^2 V^T Mb V`` and ``R_g <= Z^2 Gb / 2``.
+
+        Examples
+        --------
+        >>> rb = RigidBody.from_dh([(0.0, 0.0, 1.0, 0.0)], [point_link(1, 2.0)])
+        >>> rb.remainder_bounds(np.ones((1, 1)), np.zeros((1, 1)), np.full((1, 1), 0.1))[:, 0, 0]
+        array([0.  , 0.02, 0.  ])
+        """
+        Mb, Gb = self._sup_mass, self._sup_gravity
+        v = np.asarray(v, dtype=float)
+        zq = np.broadcast_to(zeta_q, v.shape)
+        zv = np.broadcast_to(zeta_v, v.shape)
+        Z = zq.sum(axis=1, keepdims=True)
+        V = np.abs(v) + zv
+        out = np.empty((3, *v.shape))
+        out[0] = 2 * Z**2 * (V @ Mb.T) + 2 * Z * (zv @ Mb.T)
+        quad = lambda x, y: np.einsum("na,ab,nb->n", x, Mb, y)[:, None]  # noqa: E731
+        out[1] = quad(zv, zv) + 4 * Z * quad(zv, V) + 2 * Z**2 * quad(V, V)
+        out[2] = 0.5 * Z**2 * Gb[None, :]
+        return out
+
 
 def _rz(a: float) -> np.ndarray:
     c, s = np.cos(a), np.sin(a)
@@ -386,8 +615,23 @@ class NumericIField(IField):
             def fn(values, zetas, mixed=mixed):
                 return self.dynamics.evaluate(values, zetas, mixed)
 
-            out.append(DerivedSignal(self._names(idx), inputs, fn, owner=self.name))
+            out.append(DerivedSignal(self._names(idx), inputs, fn, owner=self.name,
+                                     raw=self._raw_terms(q, v)))
         return out
+
+    def _raw_terms(self, q, v) -> RawTerms:
+        """The momentum form ``tau = d/dt p - c + g`` on the raw samples of ``q``, ``v``."""
+        rb = self.dynamics
+        nv = rb.nv
+        k = 3 if rb.gravity else 2
+
+        def fn(values, zetas):
+            val, dev, reg = rb.momentum_terms(values[:, :nv], values[:, nv:], zetas[:, :nv],
+                                              zetas[:, nv:])
+            return val[:k], dev[:k], reg[:k]
+
+        return RawTerms(("p", "c", "g")[:k], (1, 0, 0)[:k], (1.0, -1.0, 1.0)[:k], (*q, *v), fn,
+                        tuple(float(h) for h in rb.halfwidths))
 
     def renamed(self, names: Mapping[str, str]) -> NumericIField:
         return NumericIField(
