@@ -567,28 +567,34 @@ def _dt(f: sp.Expr, order: int) -> sp.Expr:
     return sp.Derivative(f, (t_sym, order)) if order else f
 
 
-def _raw_terms(arrs: ARRSet, plan: _RawPlan, signals: Mapping[str, np.ndarray], compiled=None):
+def _raw_terms(arrs: ARRSet, plan: _RawPlan, signals: Mapping[str, np.ndarray]):
     """``(value, dev, reg)`` of a plan's raw terms on the raw samples ``signals``."""
     d = plan.derived
-    inputs, es_in = _derived_inputs(arrs, d, raw=True)
-    bounds = {s.name: s.bound for s in arrs.graph.of_type(_sensor_type()) if s.bound}
+    prep = arrs.cache.setdefault("raw_prep", {})
+    if d.names not in prep:
+        inputs, es_in = _derived_inputs(arrs, d, raw=True)
+        bounds = {s.name: s.bound for s in arrs.graph.of_type(_sensor_type()) if s.bound}
+        coefs = [(k, c * bounds.get(sig, 0.0))
+                 for k, sig, _order, c in _derived_coefficients(arrs, d, inputs)]
+        prep[d.names] = (len(inputs), es_in.signals, es_in.compile(), coefs)
+    count, sigs, compiled, coefs = prep[d.names]
     feed = {}
-    n = None
-    for sname, syms in es_in.signals.items():
+    n = 0
+    for sname, syms in sigs.items():
         if sname not in signals:
             raise DataError(
                 f"{arrs.model}: signal {sname!r} (read by {d.owner or d.names[0]}) is "
                 "missing from the data"
             )
-        feed[syms[0].name] = y = np.asarray(signals[sname], dtype=float)
+        feed[syms[0].name] = y = np.atleast_1d(np.asarray(signals[sname], dtype=float))
         n = y.shape[0]
-    res = (compiled or es_in.compile())(feed)
+    res = compiled(feed)
     vals = np.column_stack(
-        [np.broadcast_to(np.asarray(res[f"in{k}"], float), (n,)) for k in range(len(inputs))]
+        [np.broadcast_to(np.asarray(res[f"in{k}"], float), (n,)) for k in range(count)]
     )
     zetas = np.zeros_like(vals)
-    for k, sig, _order, c in _derived_coefficients(arrs, d, inputs):
-        zetas[:, k] += c * bounds.get(sig, 0.0)
+    for k, z in coefs:
+        zetas[:, k] += z
     return d.raw.function(vals, zetas)
 
 

@@ -25,14 +25,16 @@ from robots.describe import with_numeric_arm
 
 @pytest.fixture(scope="module")
 def arm():
-    """(symbolic set, numeric set, healthy simulated record, synthetic record)."""
+    """(symbolic set, numeric set, healthy simulated record, synthetic record, the healthy
+    record's true signals)."""
     bg = planar_arm()
     run = simulate(
         bg, 0.3, {"U1": 6.0 * (1 + sp.sin(15 * t) / 2), "U2": 4.0 * sp.cos(10 * t)}, 1000.0
     )
     sym = bg.arrs()
     num = with_numeric_arm(bg, planar_body()).arrs()
-    return sym, num, {"t": run.t, **run.signals()}, synthetic(sym, 3, n=300)
+    clean = {"t": run.t, **run.inputs, **run.true}
+    return sym, num, {"t": run.t, **run.signals()}, synthetic(sym, 3, n=300), clean
 
 
 @pytest.fixture(scope="module")
@@ -70,15 +72,33 @@ def test_sample_by_sample_equals_batch(arm, monitor):
     assert_equal_to_batch(run_blocks(monitor, head, range(n)), ev)
 
 
-def test_residuals_match_the_symbolic_arm(arm, monitor):
-    """The numeric rigid body's residuals against the symbolic I-field's, both online."""
-    sym, num, data, _ = arm
-    out = run_blocks(monitor, data, [37, 38, 150])
-    ref = run_blocks(Monitor(sym, dt=1e-3, diagnose=False), data, [10, 200])
+def test_residuals_match_the_symbolic_arm(arm):
+    """The numeric rigid body's residuals against the symbolic I-field's, both online, in
+    the form both have: the laws applied to the filtered signals (``commute=False``; the
+    numeric path's default, the momentum form, is checked below)."""
+    sym, num, data = arm[:3]
+    out = run_blocks(Monitor(num, dt=1e-3, diagnose=False, commute=False), data, [37, 38, 150])
+    ref = run_blocks(Monitor(sym, dt=1e-3, diagnose=False, commute=False), data, [10, 200])
     for a in sym.names:
         r, s = ref["residuals"][a], out["residuals"][a]
         assert np.abs(r - s).max() <= 1e-9 * max(1.0, np.abs(r).max()), a
     assert max(np.abs(ref["residuals"][a]).max() for a in _mech(num)) > 1e-6
+
+
+def test_the_momentum_form_removes_the_commutation_error_online(arm, monitor):
+    """On the noise-free simulated run the true residuals are zero: what the filtered
+    law M(Fq) F[vd] + ... leaves is the filter's commutation error; the momentum form
+    (sF[p] - F[c], the monitor's default) leaves interpolation and integration error only,
+    far below it (after the filters' start-up transient, which both share: 15 tau)."""
+    num, data = arm[1], arm[4]
+    law = run_blocks(Monitor(num, dt=1e-3, diagnose=False, commute=False), data, [300])
+    out = run_blocks(monitor, data, [37, 38, 150])
+    late = data["t"] >= 0.15
+    for a in _mech(num):
+        old = np.abs(law["residuals"][a][late]).max()
+        new = np.abs(out["residuals"][a][late]).max()
+        print(f"{a}: max |r| filtered law {old:.3g}, momentum form {new:.3g}")
+        assert new < 0.01 * old, a
 
 
 def test_method_exact_still_refuses_the_numeric_field(arm):

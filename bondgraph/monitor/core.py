@@ -69,6 +69,8 @@ from bondgraph.evaluation import (
     _derived_apply,
     _derived_coefficients,
     _derived_inputs,
+    _raw_outputs,
+    _raw_terms,
     _sensor_type,
     compile_arrs,
     filter_plan,
@@ -181,6 +183,7 @@ class Monitor:
             self._est = None
             self._plan = None
             self._derived: tuple = ()
+            self._raw: tuple = ()
         else:
             plan = filter_plan(
                 arrs, self.dt, tau=tau, params=self.params, commute=commute, derived=True
@@ -190,13 +193,24 @@ class Monitor:
             self._samp, self._eps = list(plan.sampled), plan.eps
             self.tau = plan.estimator.tau
             self._derived = plan.derived
+            self._raw = plan.raw
         es = self._es
         eps_names = set(self._eps.values())
         # the derived signals and their bounds: computed here, fed unfiltered (as batch)
         self._dnames = [n for d in self._derived for n in (*d.names, *d.deviations)]
         eps_names |= set(self._dnames)
+        # raw terms (RawTerms): computed from the raw samples per block, then filtered as
+        # channels; the sup bounds of their order > 0 terms fed unfiltered (as batch)
+        self._unames = [n for p in self._raw for n in p.unfiltered]
+        eps_names |= set(self._unames)
+        computed = {n for p in self._raw
+                    for n in (*p.terms.values(), *p.devs.values(), *p.regs.values())}
         # the signals every block must carry: the raw ones, and those the new signals read
-        needed = {n for n in es.signals if n not in eps_names and n not in self._phis}
+        needed = {n for n in es.signals
+                  if n not in eps_names and n not in self._phis and n not in computed}
+        for p in self._raw:
+            _, es_in = _derived_inputs(self._plan.arrs, p.derived, raw=True)
+            needed |= set(es_in.signals)
         self._build_derived(needed)
         for expr in self._phis.values():
             needed |= {str(f.func) for f in expr.atoms(sp.Function) if f.args == (time_symbol,)}
@@ -210,9 +224,10 @@ class Monitor:
         self._vector = es.compile()
         subs = {k: sp.Float(v) for k, v in es.params.items()}
         self._dsyms = [es.signals[n][0] for n in self._dnames]
+        self._usyms = [es.signals[n][0] for n in self._unames]
         self._scalar = compile_scalar(
             [es.expressions[n].xreplace(subs) for n in self._exprs],
-            [*self._syms, *self._eps_syms, *self._dsyms],
+            [*self._syms, *self._eps_syms, *self._dsyms, *self._usyms],
         )
         self._phi_scalar = {
             name: phi_function(expr) for name, expr in self._phis.items()
@@ -236,7 +251,7 @@ class Monitor:
             (idx[f"r_{a}"], idx[f"lo_{a}"], idx[f"hi_{a}"], idx[f"a_{a}"]) for a in self.names
         ]
         # a set with derived signals takes the general path sample by sample (no _fast)
-        general = self._est is None or bool(self._derived)
+        general = self._est is None or bool(self._derived) or bool(self._raw)
         self._fast = None if general else generate_sample(self, subs)
 
     def _build_derived(self, needed: set[str]) -> None:
@@ -276,6 +291,7 @@ class Monitor:
         self._eps_state = [0.0] * (4 * len(self._samp))
         self._pending: tuple | None = None
         self._dstate: np.ndarray | None = None  # the derived inputs' filter states
+        self._rsup: dict[str, float] = {}  # the raw terms' running maxima of their bounds
         self._pers = [deque(maxlen=self.persistence.n) for _ in self.names] \
             if self.persistence else []
         self._pers_count = [0] * len(self.names)
@@ -393,12 +409,16 @@ class Monitor:
             return self._finish(t, self._exact_block(t, vals), [])
         # the derived signals' inputs: their filters run over the whole block at once
         dout = self._dfilter(vals, n) if self._derived else None
+        if self._raw:  # the raw terms over the whole block at once (before filtering)
+            vals = {**vals, **self._raw_block(vals)}
         rows: list[tuple] = []
         start = 0
         # the first samples one by one (the start, the held sample 1), short blocks too
         while start < n and (self.samples < 3 or n - start < _VECTOR_MIN):
             one = {k: float(v[start]) for k, v in vals.items()}
             dcol = None if dout is None else dout[:, :, start : start + 1]
+            if self._raw:
+                dcol = (dcol, [one[u] for u in self._unames])
             rows.extend(self._sample(float(t[start]), one, dcol))
             start += 1
         if start < n:
@@ -514,10 +534,13 @@ class Monitor:
         first = {s.name: v for s, v in zip(self._syms, feed, strict=False)}
         for s in self._eps_syms:
             first[s.name] = 0.0
+        dcol, ucol = dcol if self._raw else (dcol, [])
         if self._derived:
             dv = self._derived_values(dcol, {})
             for name, s in zip(self._dnames, self._dsyms, strict=True):
                 first[s.name] = float(dv[name][0])
+        for s, u in zip(self._usyms, ucol, strict=True):
+            first[s.name] = u
         static = self._vector(first)
         self._static = [
             abs(float(static[f"r_{a}"])) + float(static[f"a_{a}"]) for a in self.names
@@ -546,10 +569,11 @@ class Monitor:
     def _row(self, t: float, feed: list[float], eps: list[float], dcol=None) -> tuple:
         """(t, r..., lo..., hi..., a..., alarm..., raw alarm...) of one sample."""
         dv: list[float] = []
+        dcol, ucol = dcol if self._raw else (dcol, [])
         if self._derived:
             got = self._derived_values(dcol, dict(zip(self._samp, eps, strict=True)))
             dv = [float(got[name][0]) for name in self._dnames]
-        v = self._scalar(*feed[:-1], *eps, *dv)
+        v = self._scalar(*feed[:-1], *eps, *dv, *ucol)
         phi = 1.0 - feed[-1]
         r_, lo_, hi_, a_, al_, raw_ = [], [], [], [], [], []
         for j, (ir, ilo, ihi, ia) in enumerate(self._iout):
@@ -640,6 +664,15 @@ class Monitor:
                     out[c, k, i0:] = self._output(xs, c, k)
         return out
 
+    def _raw_block(self, vals: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """The raw terms of a block (RawTerms) and their bounds, the running maxima of the
+        order > 0 bounds carried over from the earlier blocks (batch's _raw_outputs)."""
+        out: dict[str, np.ndarray] = {}
+        for plan in self._raw:
+            value, dev, reg = _raw_terms(self._plan.arrs, plan, vals)
+            out.update(_raw_outputs(plan, value, dev, reg, self._plan.gains, self._rsup))
+        return out
+
     def _derived_values(self, dout: np.ndarray, eps: Mapping[str, Any]) -> dict[str, Any]:
         """The derived signals and their ``_dev`` from their filtered inputs ``dout`` and
         the sampling bounds ``eps`` by signal: batch's ``_derived_samples`` arithmetic."""
@@ -702,6 +735,8 @@ class Monitor:
             got = self._derived_values(dout, epsd)
             for name, sym in zip(self._dnames, self._dsyms, strict=True):
                 feed[sym.name] = got[name]
+        for name, sym in zip(self._unames, self._usyms, strict=True):
+            feed[sym.name] = vals[name]
         self.samples = k0 + n
         self._t_last = float(t[-1])
         out = self._vector(feed)
