@@ -413,7 +413,32 @@ class RigidBody:
                 dev[:, s] = self._first_order(M, qs, vs, zq[s], zv[s], cs)
         if sensors:
             dev += self.remainder_bounds(v, zq, zv)
+        dev += self.rounding_bounds(v)
         return value, dev, reg
+
+    #: relative rounding of the recursions behind p, c and g, on the sup bounds of their
+    #: intermediate quantities (the ``sum |M_ab| |v_b|``...): ~100 operations of
+    #: u = 1.1e-16, times 100 for margin (as :data:`bondgraph.evaluation.ROUNDING_RTOL`)
+    RAW_RTOL: ClassVar[float] = 1e-12
+
+    def rounding_bounds(self, v: np.ndarray) -> np.ndarray:
+        """Bounds of the rounding of p, c and g (3, n, nv): :data:`RAW_RTOL` times ``Mb |v|``,
+        ``|v|^T Mb |v|`` and ``Gb``.  Without them exact data at rest alarms on rounding
+        (a pose where g vanishes and Pinocchio's g is 1e-15).
+
+        Examples
+        --------
+        >>> rb = RigidBody.from_dh([(0.0, 0.0, 1.0, 0.0)], [point_link(1, 2.0)])
+        >>> rb.rounding_bounds(np.ones((1, 1)))[:, 0, 0].tolist()
+        [2e-12, 2e-12, 0.0]
+        """
+        Mb, Gb = self._sup_mass, self._sup_gravity
+        va = np.abs(np.asarray(v, dtype=float))
+        out = np.empty((3, *va.shape))
+        out[0] = va @ Mb.T
+        out[1] = np.einsum("na,ab,nb->n", va, Mb, va)[:, None]
+        out[2] = Gb[None, :]
+        return self.RAW_RTOL * out
 
     #: central-difference step (rad) of dc/dq in the first-order sensor term
     FD_STEP: ClassVar[float] = 1e-4

@@ -4,7 +4,7 @@ The same robot two ways: the symbolic I-field (the mass matrix from the links al
 chain, Lagrange's equations in sympy) and :class:`robots.rigid_body.NumericIField` (a
 Pinocchio model built from the same DH rows and links, its port forces by RNEA on the
 filtered samples).  Checks: M(q), C(q, qd) qd and g(q) agree at random poses; the residuals
-agree on the same data; the thresholds agree where the I-field's inputs carry no sensor
+agree on the same data (both as laws on the filtered signals); the thresholds agree where the I-field's inputs carry no sensor
 error (the numeric sensor part is first order, the symbolic one adds second-order
 products); the payload's threshold term is exactly the change of the torques between the
 payload's extremes (a second Pinocchio model, not the regressor).
@@ -155,8 +155,12 @@ def scara_pair():
 
 
 def _compare(pair, seed, **options):
+    """Both sets on the same data in the form both have, the laws applied to the filtered
+    signals (``commute=False``); the numeric path's default, the momentum form, is
+    tests/test_momentum_form.py's."""
     sym, num = pair
     data = synthetic(sym, seed)
+    options.setdefault("commute", False)
     _, a, _ = evaluate_expressions(sym, data, method="filter", **options)
     _, b, _ = evaluate_expressions(num, data, method="filter", **options)
     return a, b

@@ -96,10 +96,10 @@ def synthetic(arrs, seed: int, n: int = 400):
     return data
 
 
-def _same_residuals(a, b, seed=0):
+def _same_residuals(a, b, seed=0, **options):
     data = synthetic(a, seed)
-    _, x, _ = evaluate_expressions(a, data, method="filter")
-    _, y, _ = evaluate_expressions(b, data, method="filter")
+    _, x, _ = evaluate_expressions(a, data, method="filter", **options)
+    _, y, _ = evaluate_expressions(b, data, method="filter", **options)
     worst = 0.0
     for n in a.names:
         scale = max(1.0, np.abs(x[f"r_{n}"]).max())
@@ -130,7 +130,9 @@ def test_symbolic_dh_and_numeric_urdf_agree_on_a_horizontal_arm():
     body += _joint("joint1", "base", "l1", "0 0 0") + _joint("joint2", "l1", "l2", "0.4 0 0")
     num = from_urdf(f'<robot name="flat">{body}</robot>', motors=EXAMPLE_TABLE)
     assert sym.dynamics == "symbolic" and num.dynamics == "numeric"
-    worst, x = _same_residuals(sym.arrs(), num.arrs(), seed=1)
+    # the form both paths have: the laws on the filtered signals (the numeric default, the
+    # momentum form, does not commute the symbolic M(q) q'' terms: tests/test_momentum_form.py)
+    worst, x = _same_residuals(sym.arrs(), num.arrs(), seed=1, commute=False)
     assert worst < 1e-9
     assert np.abs(x["r_ARR5"]).max() > 0.1
 
