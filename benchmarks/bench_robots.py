@@ -18,6 +18,8 @@ With ``--write-docs`` the section ``## Any serial robot: the six-axis arm`` of
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import platform
 import subprocess
 import sys
@@ -40,12 +42,19 @@ SECTION = "## Any serial robot: the six-axis arm"
 
 
 def _best(fn, repeat: int = 3) -> float:
-    out = []
+    return _times(fn, repeat)["wall_min"]
+
+
+def _times(fn, repeat: int = 5) -> dict[str, float]:
+    """Wall and CPU (``time.process_time``) seconds of ``fn``: min and median of repeats."""
+    wall, cpu = [], []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        out.append(time.perf_counter() - t0)
-    return min(out)
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return {"wall_min": min(wall), "wall_med": float(np.median(wall)),
+            "cpu_min": min(cpu), "cpu_med": float(np.median(cpu))}
 
 
 def arrs_seconds() -> float:
@@ -56,8 +65,14 @@ def arrs_seconds() -> float:
     return _best(once)
 
 
-def numeric_term(n: int = 20000) -> dict[str, float]:
-    """Samples per second of each way of computing the rigid body on n samples."""
+#: the UR5's sensor box in the rigid body's inputs: half an encoder step, 0.2 rad/s of
+#: motor speed behind the 100:1 gear
+UR5_ZETA = (math.pi / 2**18, 0.2 / 100.0)
+
+
+def numeric_term(n: int = 5000) -> dict[str, dict[str, float]]:
+    """Samples per second (CPU and wall, min and median of 5) of each way of computing the
+    rigid body on n samples, the RNEA loop first (the baseline of the ratios)."""
     rb = from_urdf(ur5_urdf(), motors=UR5_DRIVES).rigid_body
     rng = np.random.default_rng(0)
     q, v, a = (rng.uniform(-1, 1, (n, rb.nv)) for _ in range(3))
@@ -69,17 +84,25 @@ def numeric_term(n: int = 20000) -> dict[str, float]:
 
     vals = np.hstack([q, v, a])
     zetas = np.full_like(vals, 1e-3)
-    m = 2000  # the bounds are slower: fewer samples
-    return {
-        "Pinocchio's RNEA loop": n / _best(pinocchio_loop),
-        "port forces (RigidBody.torques)": n / _best(lambda: rb.torques(q, v, a)),
-        "port forces, mixed velocities (+ K(q, v)(qd - v))": m / _best(
-            lambda: rb.torques(q[:m], v[:m], a[:m], v[:m] + 1e-3)
-        ),
-        "forces and bounds (payload regressor, sensor terms)": m / _best(
-            lambda: rb.evaluate(vals[:m], zetas[:m], mixed=False)
-        ),
+    zq, zv = np.full_like(q, UR5_ZETA[0]), np.full_like(v, UR5_ZETA[1])
+    m = 1000  # the bounds are slower: fewer samples
+    cases = {
+        "Pinocchio's RNEA loop": (n, pinocchio_loop),
+        "momentum form: p, c, g and the payload's regressors": (
+            n, lambda: rb.momentum_terms(q, v)),
+        "momentum form with the sensor bounds (UR5 box)": (
+            m, lambda: rb.momentum_terms(q[:m], v[:m], zq[:m], zv[:m])),
+        "filtered law: port forces (RigidBody.torques)": (n, lambda: rb.torques(q, v, a)),
+        "filtered law, mixed velocities (+ K(q, v)(qd - v))": (
+            m, lambda: rb.torques(q[:m], v[:m], a[:m], v[:m] + 1e-3)),
+        "filtered law: forces and bounds (regressor, first-order sensor terms)": (
+            m, lambda: rb.evaluate(vals[:m], zetas[:m], mixed=False)),
     }
+    out = {}
+    for name, (count, fn) in cases.items():
+        t = _times(fn)
+        out[name] = {k: count / x for k, x in t.items()}
+    return out
 
 
 def job() -> dict[str, float]:

@@ -306,10 +306,11 @@ class RigidBody:
 
     # -- the momentum form -----------------------------------------------------------------
     def _direction_models(self) -> list:
-        """Per uncertain direction u: the model without gravity whose inertial parameters
-        are ``pi0 + s u``, and s (``C(q, v)^T v`` is linear in pi: its regressor along u is
-        the difference of the two models' values over s, exact to rounding)."""
-        cache = self.__dict__.setdefault("_dir_models", None)
+        """Per uncertain direction u: models whose inertial parameters are ``pi0 + s u``,
+        without and with gravity, and s.  p, ``C(q, v)^T v`` and g are linear in pi, so
+        their regressors along u are the differences of the two models' values over s,
+        exact to rounding (no derivative, no difference quotient)."""
+        cache = self.__dict__.get("_dir_models")
         if cache is not None:
             return cache
         pin = _pin()
@@ -320,8 +321,6 @@ class RigidBody:
             s = 1.0
             for b in range(self.nv):
                 du = u[10 * b : 10 * b + 10]
-                if not np.any(du):
-                    continue
                 mass = fm.inertias[b + 1].mass
                 if du[0] < 0 and mass + s * du[0] <= 0:
                     s = min(s, 0.5 * mass / -du[0])
@@ -336,7 +335,9 @@ class RigidBody:
                         f"the inertia of massless body {self.names[b]!r}; give it a mass"
                     )
                 pert.inertias[b + 1] = pin.Inertia.FromDynamicParameters(pi)
-            out.append((pert, pert.createData(), s))
+            heavy = pin.Model(pert)
+            heavy.gravity.linear = np.array(self.model.gravity.linear)
+            out.append((pert, pert.createData(), heavy, heavy.createData(), s))
         self.__dict__["_dir_models"] = out
         return out
 
@@ -386,31 +387,38 @@ class RigidBody:
         sensors = bool(np.any(zq > 0) or np.any(zv > 0))
         if sensors:
             self._check_enclosure(zq)
-        crba, coriolis = pin.crba, pin.computeCoriolisMatrix
+        crba, coriolis, rnea = pin.crba, pin.computeCoriolisMatrix, pin.rnea
         gravity = pin.computeGeneralizedGravity
-        regressor = pin.computeJointTorqueRegressor
         grav = self.gravity
-        UT = self.directions.T
         dmodels = self._direction_models() if ndir else []
         zero = np.zeros(nv)
         p_, c_, g_ = value
-        for s in range(n):
+        rp, rc, rg = reg
+        for s in range(n):  # one loop: every Pinocchio call of a sample together
             qs, vs = q[s], v[s]
-            M = crba(fm, fd, qs)
-            M = np.triu(M) + np.triu(M, 1).T
-            p_[s] = M @ vs
+            if sensors:
+                M = crba(fm, fd, qs)
+                M = np.triu(M) + np.triu(M, 1).T
+                p_[s] = M @ vs
+            else:
+                p_[s] = rnea(fm, fd, qs, zero, vs)  # M(q) v
             cs = coriolis(fm, fd, qs, vs).T @ vs
             c_[s] = cs
             if grav:
                 g_[s] = gravity(m, d, qs)
-            if ndir:
-                reg[0, s] = regressor(fm, fd, qs, zero, vs) @ UT
+            for j, (pm, pd, hm, hd, _scale) in enumerate(dmodels):
+                rp[s, :, j] = rnea(pm, pd, qs, zero, vs)
+                rc[s, :, j] = coriolis(pm, pd, qs, vs).T @ vs
                 if grav:
-                    reg[2, s] = regressor(m, d, qs, zero, zero) @ UT
-                for j, (pm, pd, scale) in enumerate(dmodels):
-                    reg[1, s, :, j] = (coriolis(pm, pd, qs, vs).T @ vs - cs) / scale
+                    rg[s, :, j] = gravity(hm, hd, qs)
             if sensors:
                 dev[:, s] = self._first_order(M, qs, vs, zq[s], zv[s], cs)
+        if ndir:
+            scale = np.array([dm[-1] for dm in dmodels])
+            reg -= value[..., None]
+            reg /= scale
+            if not grav:
+                reg[2] = 0.0
         if sensors:
             dev += self.remainder_bounds(v, zq, zv)
         dev += self.rounding_bounds(v)
@@ -449,29 +457,29 @@ class RigidBody:
         m, d = self.model, self._data
         fm, fd = self._flat
         nv = self.nv
-        dpdq = pin.computeRNEADerivatives(fm, fd, q, np.zeros(nv), v)[0].copy()
+        dpdq = pin.computeRNEADerivatives(fm, fd, q, np.zeros(nv), v)[0]
         out = np.empty((3, nv))
         out[0] = np.abs(dpdq) @ zq + np.abs(M) @ zv
         # dc/dv = (dp/dq)^T exactly; dc/dq by central differences of C(q, v)^T v
         h = self.FD_STEP
-        dcdq = np.empty((nv, nv))
-        mag = np.abs(c).copy()
-        for k in range(nv):
-            e = np.zeros(nv)
-            e[k] = h
-            up = pin.computeCoriolisMatrix(fm, fd, q + e, v).T @ v
-            down = pin.computeCoriolisMatrix(fm, fd, q - e, v).T @ v
-            dcdq[:, k] = (up - down) / (2 * h)
-            mag = np.maximum(mag, np.maximum(np.abs(up), np.abs(down)))
+        coriolis = pin.computeCoriolisMatrix
+        steps = self.__dict__.get("_fd_steps")
+        if steps is None:
+            steps = self.__dict__["_fd_steps"] = list(h * np.eye(nv))
+        ends = np.empty((2, nv, nv))
+        for k, e in enumerate(steps):
+            ends[0, k] = coriolis(fm, fd, q + e, v).T @ v
+            ends[1, k] = coriolis(fm, fd, q - e, v).T @ v
+        dcdq = (ends[0] - ends[1]).T / (2 * h)
         # the difference's error: h^2/6 sup|d^3 c/dq_k^3| (<= 8 v^T Mb v, module docstring)
         # plus the rounding of the two values over 2 h
         va = np.abs(v)
+        mag = np.maximum(np.abs(c), np.abs(ends).max(axis=(0, 1)))
         fd_err = h * h / 6.0 * 8.0 * float(va @ self._sup_mass @ va)
         fd_err = fd_err + 4.0 * np.finfo(float).eps * mag / h
-        out[1] = (np.abs(dcdq) + fd_err[:, None]) @ zq + np.abs(dpdq.T) @ zv
+        out[1] = np.abs(dcdq) @ zq + fd_err * zq.sum() + np.abs(dpdq.T) @ zv
         if self.gravity:
-            dgdq = pin.computeGeneralizedGravityDerivatives(m, d, q)
-            out[2] = np.abs(dgdq) @ zq
+            out[2] = np.abs(pin.computeGeneralizedGravityDerivatives(m, d, q)) @ zq
         else:
             out[2] = 0.0
         return out
