@@ -612,10 +612,8 @@ def _raw_outputs(
         if R.orders[k] == 0:
             out[dname] = e
             continue
-        if causal:
-            run = np.maximum.accumulate(e)
-        else:
-            run = np.full_like(e, e.max() if e.size else 0.0)
+        top = e.max() if e.size else 0.0
+        run = np.maximum.accumulate(e) if causal else np.full_like(e, top)
         if sup is not None:
             run = np.maximum(run, sup.get(dname, 0.0))
             if run.size:

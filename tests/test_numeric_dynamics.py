@@ -4,9 +4,9 @@ The same robot two ways: the symbolic I-field (the mass matrix from the links al
 chain, Lagrange's equations in sympy) and :class:`robots.rigid_body.NumericIField` (a
 Pinocchio model built from the same DH rows and links, its port forces by RNEA on the
 filtered samples).  Checks: M(q), C(q, qd) qd and g(q) agree at random poses; the residuals
-agree on the same data (both as laws on the filtered signals); the thresholds agree where the I-field's inputs carry no sensor
-error (the numeric sensor part is first order, the symbolic one adds second-order
-products); the payload's threshold term is exactly the change of the torques between the
+agree on the same data (both as laws on the filtered signals); the thresholds agree where
+the I-field's inputs carry no sensor error (in that form the numeric sensor part is first
+order, the symbolic one adds second-order products); the payload's threshold term is exactly the change of the torques between the
 payload's extremes (a second Pinocchio model, not the regressor).
 """
 
