@@ -6,8 +6,8 @@ Pinocchio model built from the same DH rows and links, its port forces by RNEA o
 filtered samples).  Checks: M(q), C(q, qd) qd and g(q) agree at random poses; the residuals
 agree on the same data (both as laws on the filtered signals); the thresholds agree where
 the I-field's inputs carry no sensor error (in that form the numeric sensor part is first
-order, the symbolic one adds second-order products); the payload's threshold term is exactly the change of the torques between the
-payload's extremes (a second Pinocchio model, not the regressor).
+order, the symbolic one adds second-order products); the payload's threshold term is
+exactly the change of the torques between the payload's extremes (a second Pinocchio model, not the regressor).
 """
 
 from __future__ import annotations
