@@ -7,7 +7,8 @@ filtered samples).  Checks: M(q), C(q, qd) qd and g(q) agree at random poses; th
 agree on the same data (both as laws on the filtered signals); the thresholds agree where
 the I-field's inputs carry no sensor error (in that form the numeric sensor part is first
 order, the symbolic one adds second-order products); the payload's threshold term is
-exactly the change of the torques between the payload's extremes (a second Pinocchio model, not the regressor).
+exactly the change of the torques between the payload's extremes (a second Pinocchio
+model, not the regressor).
 """
 
 from __future__ import annotations
