@@ -5,9 +5,10 @@ Run ``python benchmarks/bench_robots.py [--write-docs]`` (about a minute).  Meas
 * the UR5's bond graph from its URDF and its 18 ARRs (``robots.from_urdf``, ``arrs()``),
   sympy's cache cleared first, best of 3 (target: < 2 s);
 * the numeric term alone, per sample and per joint, against Pinocchio's own RNEA loop
-  over the same samples (the floor of a per-sample Python loop over Pinocchio): the port
-  forces only (``RigidBody.torques``), and with the deviation bounds (regressor and RNEA
-  derivatives) as the evaluation computes them (target: >= 1e6 joint samples/s);
+  over the same samples (the floor of a per-sample Python loop over Pinocchio): the
+  momentum form's raw terms and payload regressors (``RigidBody.momentum_terms``), with
+  the sensor bounds, and the former form on filtered signals (``RigidBody.torques``,
+  ``evaluate``) (target: >= 1e6 joint samples/s), CPU and wall time;
 * one evaluation of the 18 ARRs on a run, the simulation of the task, the whole
   ``robot-fdi ur5`` job in a subprocess.
 
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import platform
 import subprocess
 import sys
@@ -111,17 +113,20 @@ def job() -> dict[str, float]:
     run = arm.run(seed=0)
     sim = time.perf_counter() - t0
     first = _best(lambda: arm.evaluate(run), repeat=1)  # compiles the set
-    ev = _best(lambda: arm.evaluate(run))
+    ev = _times(lambda: arm.evaluate(run), repeat=3)
+    _best(lambda: arm.evaluate(run, commute=False), repeat=1)
+    law = _times(lambda: arm.evaluate(run, commute=False), repeat=3)
     t0 = time.perf_counter()
     exe = Path(sys.executable).with_name("robot-fdi")
     cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "robots.robot_cli"]
     subprocess.run([*cmd, "ur5", "--fault", "K2*0.7", "--json"], capture_output=True)
     whole = time.perf_counter() - t0
     return {"sim": sim, "duration": arm.duration, "samples": run.t.size, "eval": ev,
-            "first": first, "job": whole}
+            "law": law, "first": first, "job": whole}
 
 
 def report() -> str:
+    load = os.getloadavg()[0]
     t_arrs = arrs_seconds()
     rates = numeric_term()
     j = job()
@@ -131,43 +136,57 @@ def report() -> str:
         "Measured by `python benchmarks/bench_robots.py --write-docs` on "
         f"{platform.processor() or platform.machine()}, Python {platform.python_version()}, "
         f"Pinocchio {pin.__version__}, sympy {sp.__version__}; a shared 2-core machine, "
-        "best of 3."
+        f"load average {load:.1f} when the run started.  Rates from CPU time "
+        "(`time.process_time`) and wall time, min and median of 5 repeats; ratios from the "
+        "CPU minima against Pinocchio's own RNEA loop in the same process."
     )
     lines += [
         "",
         f"The UR5 (URDF of `example-robot-data`, 6 joints) to its bond graph and 18 ARRs: "
-        f"{t_arrs:.2f} s (target < 2 s: {'met' if t_arrs < 2 else 'not met'}).  The "
-        "rigid body is a placeholder per joint in the ARRs, so the derivation does not grow "
-        "with the arm's dynamics.",
+        f"{t_arrs:.2f} s wall, best of 3 (target < 2 s: {'met' if t_arrs < 2 else 'not met'}). "
+        " The rigid body is a placeholder per joint in the ARRs, so the derivation does not "
+        "grow with the arm's dynamics.",
         "",
-        "The numeric term (Pinocchio inside a Python loop over the samples):",
+        "The numeric term (Pinocchio inside a Python loop over the samples, or its batched "
+        "RNEA):",
         "",
-        "| computation | samples/s | joint samples/s | ratio to the RNEA loop |",
+        "| computation | joint samples/s, CPU min (median) | wall min (median) "
+        "| ratio to the RNEA loop |",
         "| --- | ---: | ---: | ---: |",
     ]
     for k, r in rates.items():
-        lines.append(f"| {k} | {r:,.0f} | {6 * r:,.0f} | {r / base:.2f} |")
-    per_joint = 6 * rates["port forces (RigidBody.torques)"]
-    mixed = rates["port forces, mixed velocities (+ K(q, v)(qd - v))"]
-    bounded = rates["forces and bounds (payload regressor, sensor terms)"]
+        lines.append(
+            f"| {k} | {6 * r['cpu_min'] / 1e6:.2f} M ({6 * r['cpu_med'] / 1e6:.2f} M) "
+            f"| {6 * r['wall_min'] / 1e6:.2f} M ({6 * r['wall_med'] / 1e6:.2f} M) "
+            f"| {r['cpu_min'] / base['cpu_min']:.3f} |"
+        )
+    mom = rates["momentum form: p, c, g and the payload's regressors"]
+    sens = rates["momentum form with the sensor bounds (UR5 box)"]
+    per_joint = 6 * mom["cpu_min"]
+    ev, law = j["eval"], j["law"]
     lines += [
         "",
-        f"Port forces alone: {per_joint / 1e6:.2f} million joint samples per second (target "
-        f">= 1: {'met' if per_joint >= 1e6 else 'not met'}), at the speed of Pinocchio's own "
-        "loop.  The mixed-velocity term (the ARRs read the ports' velocities from the motor "
-        "speeds and the coordinates' rates from the encoders, as the UR5's do) adds one "
-        f"Coriolis-matrix call and two products a sample, {base / mixed:.1f} times the RNEA "
-        f"loop's time ({6 * mixed / 1e6:.2f} million joint samples/s: target "
-        f"{'met' if 6 * mixed >= 1e6 else 'not met'}); the bounds (the regressor for the "
-        "payload, the RNEA derivatives for the sensors, a central difference of the regressor "
-        f"for the mixed term) several more calls, {base / bounded:.0f} times "
-        "the RNEA loop's time: still far faster than real time at 1 kHz.",
+        f"The momentum form (the default of method `\"filter\"`): {per_joint / 1e6:.2f} "
+        f"million joint samples per second of CPU (target >= 1: "
+        f"{'met' if per_joint >= 1e6 else 'not met'}), {base['cpu_min'] / mom['cpu_min']:.1f} "
+        "times the RNEA loop's time.  It batches p = M(q) v and g(q) (and the payload "
+        "direction's models') through Pinocchio's `rneaInParallel` (one thread) and loops "
+        "over the samples for the Coriolis matrix, two calls a sample (the model's and the "
+        "payload direction's), which no batched Pinocchio function gives: that loop is the "
+        "cost.  With the sensor bounds (RNEA and gravity derivatives, CRBA and a central "
+        "difference of `C^T v` in each angle, 12 more Coriolis calls) "
+        f"{base['cpu_min'] / sens['cpu_min']:.0f} times the RNEA loop's time: a 1 kHz record "
+        "of the six joints is still evaluated faster than real time.",
         "",
         f"The task ({j['duration']:g} s, {j['samples']} samples at 1 kHz): simulated in "
         f"{j['sim']:.2f} s (RK4, 4 steps a sample, `pinocchio.aba`); the 18 ARRs evaluated "
         f"with the filter in {j['first']:.2f} s the first time (compiling the set), "
-        f"{j['eval']:.2f} s after; the whole `robot-fdi ur5 --fault K2*0.7` "
-        f"job (import, ARRs, simulation, diagnosis) in {j['job']:.1f} s.",
+        f"{ev['wall_min']:.2f} s wall ({ev['cpu_min']:.2f} s CPU) after, against "
+        f"{law['wall_min']:.2f} s wall ({law['cpu_min']:.2f} s CPU) for the former form, the "
+        "law on the filtered signals (`commute=False`; ratio "
+        f"{ev['cpu_min'] / law['cpu_min']:.2f} in CPU); the whole "
+        f"`robot-fdi ur5 --fault K2*0.7` job (import, ARRs, simulation, diagnosis) in "
+        f"{j['job']:.1f} s.",
     ]
     return "\n".join(lines) + "\n"
 

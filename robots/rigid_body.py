@@ -387,31 +387,40 @@ class RigidBody:
         sensors = bool(np.any(zq > 0) or np.any(zv > 0))
         if sensors:
             self._check_enclosure(zq)
-        crba, coriolis, rnea = pin.crba, pin.computeCoriolisMatrix, pin.rnea
-        gravity = pin.computeGeneralizedGravity
+        crba, coriolis = pin.crba, pin.computeCoriolisMatrix
         grav = self.gravity
         dmodels = self._direction_models() if ndir else []
-        zero = np.zeros(nv)
         p_, c_, g_ = value
         rp, rc, rg = reg
-        for s in range(n):  # one loop: every Pinocchio call of a sample together
+        # p = M(q) v and g(q) (and the directions' models' ones): RNEA over every sample in
+        # one call each (Pinocchio's batch, one thread), in Fortran order
+        Q = np.asfortranarray(q.T)
+        V = np.asfortranarray(v.T)
+        Z = np.zeros_like(Q, order="F")
+        T = np.empty_like(Q, order="F")
+        pools = self._pools()
+        batch = pin.rneaInParallel
+        batch(1, pools[0][0], Q, Z, V, T)
+        p_[:] = T.T
+        if grav:
+            batch(1, pools[0][1], Q, Z, Z, T)
+            g_[:] = T.T
+        for j, (flat_pool, heavy_pool) in enumerate(pools[1:]):
+            batch(1, flat_pool, Q, Z, V, T)
+            rp[:, :, j] = T.T
+            if grav:
+                batch(1, heavy_pool, Q, Z, Z, T)
+                rg[:, :, j] = T.T
+        # c = C(q, v)^T v per sample (no batch of the Coriolis matrix), the sensor terms
+        for s in range(n):
             qs, vs = q[s], v[s]
+            cs = vs @ coriolis(fm, fd, qs, vs)
+            c_[s] = cs
+            for j, (pm, pd, _hm, _hd, _scale) in enumerate(dmodels):
+                rc[s, :, j] = vs @ coriolis(pm, pd, qs, vs)
             if sensors:
                 M = crba(fm, fd, qs)
                 M = np.triu(M) + np.triu(M, 1).T
-                p_[s] = M @ vs
-            else:
-                p_[s] = rnea(fm, fd, qs, zero, vs)  # M(q) v
-            cs = coriolis(fm, fd, qs, vs).T @ vs
-            c_[s] = cs
-            if grav:
-                g_[s] = gravity(m, d, qs)
-            for j, (pm, pd, hm, hd, _scale) in enumerate(dmodels):
-                rp[s, :, j] = rnea(pm, pd, qs, zero, vs)
-                rc[s, :, j] = coriolis(pm, pd, qs, vs).T @ vs
-                if grav:
-                    rg[s, :, j] = gravity(hm, hd, qs)
-            if sensors:
                 dev[:, s] = self._first_order(M, qs, vs, zq[s], zv[s], cs)
         if ndir:
             scale = np.array([dm[-1] for dm in dmodels])
@@ -447,6 +456,18 @@ class RigidBody:
         out[1] = np.einsum("na,ab,nb->n", va, Mb, va)[:, None]
         out[2] = Gb[None, :]
         return self.RAW_RTOL * out
+
+    def _pools(self) -> list:
+        """Pinocchio model pools (one thread) for the batched RNEA: (without gravity, with
+        gravity) for the model, then for each direction's models."""
+        cache = self.__dict__.get("_pool_list")
+        if cache is None:
+            pin = _pin()
+            cache = [(pin.ModelPool(self._flat[0], 1), pin.ModelPool(self.model, 1))]
+            for pm, _pd, hm, _hd, _s in self._direction_models():
+                cache.append((pin.ModelPool(pm, 1), pin.ModelPool(hm, 1)))
+            self.__dict__["_pool_list"] = cache
+        return cache
 
     #: central-difference step (rad) of dc/dq in the first-order sensor term
     FD_STEP: ClassVar[float] = 1e-4
