@@ -21,9 +21,11 @@ the filter's time constant defaults to :data:`TAU_SAMPLES` sample periods.  Ever
 bound carries the rounding bound of its residual (:data:`ROUNDING_RTOL`), and an alarm is a
 residual outside its bounds by more than :data:`ALARM_RTOL` of them (:func:`exceeds`).
 
-Signals that no sensor measures but an element of the graph computes numerically from the
-filtered ones (a rigid arm's port forces by Pinocchio, :class:`DerivedSignal`) are computed
-before the compiled set runs, and their error bounds enter the ARRs' bounds.
+Signals that no sensor measures but an element of the graph computes numerically (a rigid
+arm's port forces by Pinocchio, :class:`DerivedSignal`) are computed before the compiled
+set runs, and their error bounds enter the ARRs' bounds: from terms computed on the raw
+samples and filtered as signals (:class:`RawTerms`, the commuting form: a rigid arm's
+momentum), or from the filtered signals.
 
 Examples
 --------
@@ -249,7 +251,9 @@ class DerivedSignal:
     every bound of an ARR as ``|dr/d placeholder| deviation``.  The placeholders go to
     the compiled set as they are (not filtered again): the residual is the relation
     applied to the filtered signals, as for every ARR whose nonlinear terms hold
-    derivatives (``commute`` does not apply to them).
+    derivatives.  With ``raw`` (:class:`RawTerms`) the evaluation uses the commuting form
+    instead where it can (methods ``"filter"`` with ``commute``, ``"savgol"``, ``"diff"``),
+    and this form otherwise.
 
     Examples
     --------

@@ -3,32 +3,43 @@
 A serial arm of more than three coupled revolute joints has a symbolic mass matrix too
 large to derive or compile.  :class:`NumericIField` is an I-field whose port relation is
 not written in sympy: in the ARRs each port's generalised force is a placeholder signal
-``tau_<field>_<coordinate>`` that the evaluation computes from the filtered signals with
-Pinocchio's recursive Newton-Euler algorithm (RNEA), through the derived-signal hook of
-:mod:`bondgraph.evaluation` (:class:`bondgraph.evaluation.DerivedSignal`).  The motor side
-of every ARR stays symbolic.
+``tau_<field>_<coordinate>`` that the evaluation computes numerically through the
+derived-signal hook of :mod:`bondgraph.evaluation` (:class:`bondgraph.evaluation.DerivedSignal`).
+The motor side of every ARR stays symbolic.
 
 The port relation is Lagrange's equation as the symbolic I-field writes it, with the
 velocities ``v`` of the ports (the flows the ARR computes, say ``omega_k / N_k``) and the
-rates ``qd`` of the coordinates (the derivatives of the displacements, the encoders)::
+coordinates ``q`` (the encoders)::
 
-    tau = d/dt (M(q) v) - 1/2 v^T dM/dq v + g(q)
-        = RNEA(q, v, vd) + (dM/dt along qd - v) v
-        = RNEA(q, v, vd) + K(q, v) (qd - v),     K[:, j] = dM/dq_j v,
+    tau = d/dt p - c + g,   p = M(q) v,   c = dT/dq = 1/2 v^T dM/dq v = C(q, v)^T v
 
-the last term computed as ``(C(q, qd - v) + C(q, qd - v)^T) v`` with Pinocchio's
-Coriolis matrix C (``dM/dt = C + C^T``), so that on the same filtered data both paths
-give the same residual to rounding.
+(Pinocchio's Coriolis matrix C, ``dM/dt = C + C^T``).  **The momentum form** (the
+default of the filter, :class:`bondgraph.evaluation.RawTerms`): p, c and g hold no
+derivative, so :meth:`RigidBody.momentum_terms` computes them on the raw samples and the
+evaluation filters them as signals, p through ``sF``: the filtered port force is
+``F[tau]`` exactly and the filter commutes with the mechanical ARRs.  Their bounds:
 
-Thresholds: the dynamics are linear in the inertial parameters, ``tau = Y(q, v, vd) pi``
-(Pinocchio's ``computeJointTorqueRegressor``).  An uncertain physical parameter (a link's
-mass, a payload) moves pi along a direction ``u`` by at most ``delta``, ``pi = pi0 + u
-theta`` with ``|theta| <= delta``, so tau moves by at most ``|Y u| delta``, exactly.  The
-term ``K(q, v)(qd - v)`` is linear in pi too; its regressor is the derivative of that of
-``M(q) v`` along ``qd - v``, taken by a central difference (relative error ~1e-10).  Sensor errors
-enter to first order, ``sum_j |dtau/dx_j| zeta_j`` over the inputs x (q, v, vd, qd), with
-``dtau/dq`` and ``dtau/dv`` from ``computeRNEADerivatives`` and ``dtau/dvd = M(q)``: a
-linearisation (the symbolic path adds the second-order products of sensor bounds).
+* parameters: the terms are linear in the inertial parameters pi; an uncertain physical
+  parameter (a link's mass, a payload) moves pi along ``u`` by at most ``delta``; the
+  regressor signals ``Y_p u``, ``Y_c u``, ``Y_g u`` (differences to a model with ``pi + s
+  u``) are filtered the same way, and the part ``|sF[Y_p u] - F[Y_c u] + F[Y_g u]| delta``
+  is exact;
+* sensors: the raw error of each term over the sensor box, first order (``dp/dq`` from
+  the RNEA derivatives, ``dp/dv = M``, ``dc/dv = (dp/dq)^T``, ``dc/dq`` by central
+  differences with their error, ``dg/dq``) plus a proven bound of the rest
+  (:meth:`RigidBody.remainder_bounds`: Bernstein's inequality on M(q) and g(q),
+  trigonometric polynomials of degree 2 and 1 in each revolute angle), plus rounding;
+  the evaluation carries them through F (filtered) and ``sF`` (noise gain times running
+  maximum).
+
+**The filtered-law form** (``commute=False``, and method ``"exact"``)::
+
+    tau = RNEA(q, v, vd) + (dM/dt along qd - v) v = RNEA(q, v, vd) + K(q, v) (qd - v)
+
+on the filtered signals (the last term as ``(C(q, qd - v) + C(q, qd - v)^T) v``), its
+bounds ``|Y u| delta`` with Pinocchio's torque regressor (``K``'s by a central
+difference) and first-order sensor terms: the form of the symbolic path, which the
+filter does not commute with.
 
 Examples
 --------
@@ -376,7 +387,6 @@ class RigidBody:
         q = np.asarray(q, dtype=float)
         v = np.asarray(v, dtype=float)
         n, nv = q.shape[0], self.nv
-        m, d = self.model, self._data
         fm, fd = self._flat
         ndir = self.directions.shape[0]
         value = np.zeros((3, n, nv))
@@ -605,9 +615,10 @@ class NumericIField(IField):
     In the ARRs port k's force is the placeholder signal ``tau_<name>_<coordinate>``
     (a suffix ``_v2``... when an ARR reads the ports' velocities through other sensors);
     :meth:`derived_signals` tells :func:`bondgraph.evaluation.evaluate` how to compute
-    it.  The bond-graph :class:`~bondgraph.Simulator` cannot run this element (its mass
-    matrix is a placeholder identity): simulate with the rigid body itself
-    (:mod:`robots.six_axis` uses ``pinocchio.aba``).
+    it: in the momentum form on the raw samples (its ``raw`` terms p, c, g) and on the
+    filtered signals otherwise.  The bond-graph :class:`~bondgraph.Simulator` cannot run
+    this element (its mass matrix is a placeholder identity): simulate with the rigid body
+    itself (:mod:`robots.six_axis` uses ``pinocchio.aba``).
 
     Parameters
     ----------

@@ -27,10 +27,13 @@ handles them so:
   below 1.5e-14 of the signal's magnitude (a rounding-level term of the thresholds).
 
 ARR sets with derived signals (:class:`~bondgraph.evaluation.DerivedSignal`, a numeric
-rigid body) run too: per block the monitor filters the signals their inputs read on
-channels of their own, calls the derived signal's function and feeds its values and
-``<name>_dev`` to the compiled set unfiltered, as batch does; such sets take the general
-path for single samples (no generated one-sample function).
+rigid body) run too: with raw terms (:class:`~bondgraph.evaluation.RawTerms`, the rigid
+body's momentum form, with ``commute``) the monitor computes them per block from the raw
+samples and filters them on channels of its own like signals, the running maxima of
+their order > 0 bounds carried between blocks; otherwise it filters the signals their
+inputs read on channels of their own, calls the derived signal's function and feeds its
+values and ``<name>_dev`` to the compiled set unfiltered; both as batch does.  Such sets
+take the general path for single samples (no generated one-sample function).
 
 Methods ``"savgol"`` and ``"diff"`` read samples after each one (a centred window, central
 differences): the monitor refuses them.  Method ``"exact"`` takes the derivatives with
