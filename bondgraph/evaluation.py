@@ -504,15 +504,7 @@ def _raw_form(arrs: ARRSet):
     bg = arrs.graph
     params = bg.parameters()
     bounded = {x.name for x in bg.of_type(_sensor_type()) if x.bound}
-    taken = set(bg.elements) | {x.name for x in params} | {n for a in arrs for n in a.signals}
-
-    def new_name(base):
-        name, k = base, 2
-        while name in taken:
-            name, k = f"{base}_{k}", k + 1
-        taken.add(name)
-        return name
-
+    new_name = _fresh_names(arrs)
     plans, swap, index = [], {}, {}
     for d in raws:
         R = d.raw
@@ -565,6 +557,23 @@ def _raw_form(arrs: ARRSet):
     form = (dataclasses.replace(arrs, arrs=out), tuple(plans), swap)
     cache["form"] = form
     return form
+
+
+def _fresh_names(arrs: ARRSet) -> Callable[[str], str]:
+    """A namer of new signals: ``base``, else ``base_2``, ``base_3``... not yet taken by an
+    element, a parameter, a signal of ``arrs`` or an earlier call."""
+    bg = arrs.graph
+    taken = set(bg.elements) | {x.name for x in bg.parameters()}
+    taken |= {n for a in arrs for n in a.signals}
+
+    def new_name(base: str) -> str:
+        name, k = base, 2
+        while name in taken:
+            name, k = f"{base}_{k}", k + 1
+        taken.add(name)
+        return name
+
+    return new_name
 
 
 def _dt(f: sp.Expr, order: int) -> sp.Expr:
@@ -1062,17 +1071,10 @@ def _lti_form(arrs: ARRSet):
     positive = positive_parameters(params)
     sensors = bg.of_type(_sensor_type())
     bounded = {x.name: x.bound for x in sensors if x.bound}
-    taken = set(bg.elements) | {x.name for x in params} | {n for a in arrs for n in a.signals}
+    new_name = _fresh_names(arrs)
     namer = graph_namer(bg)
     phis: dict[str, sp.Expr] = {}
     out = []
-
-    def new_name(base):
-        name, k = base, 2
-        while name in taken:
-            name, k = f"{base}_{k}", k + 1
-        taken.add(name)
-        return name
 
     for a in arrs:
         split = []  # (c(theta), h(y)) per term of the expanded residual
