@@ -1442,10 +1442,13 @@ def _orders(expr: sp.Expr):
 
 
 def _max_order(arrs: ARRSet, extra=()) -> int:
-    """The highest derivative the residuals, ``extra`` and the derived signals' inputs read."""
+    """The highest derivative the residuals, ``extra`` and the derived signals' inputs (and
+    raw terms) read."""
     exprs = [a.residual for a in arrs] + list(extra)
-    exprs += [sp.sympify(e) for d in derived_signals(arrs) for e in d.inputs]
-    return max((k for e in exprs for (_, k) in _orders(e)), default=0)
+    derived = derived_signals(arrs)
+    exprs += [sp.sympify(e) for d in derived for e in d.inputs]
+    raw = max((k for d in derived if d.raw is not None for k in d.raw.orders), default=0)
+    return max(raw, max((k for e in exprs for (_, k) in _orders(e)), default=0))
 
 
 def evaluate(

@@ -26,6 +26,7 @@ import pinocchio as pin
 import pytest
 from test_numeric_dynamics import exact_sensors, scara_links, synthetic
 
+from bondgraph.elements import Df
 from bondgraph.evaluation import evaluate_expressions
 from robots.describe import with_numeric_arm
 from robots.rigid_body import RigidBody
@@ -158,3 +159,27 @@ def test_a_noise_free_ur5_run_leaves_a_small_multiple_of_the_interpolation_bound
         assert np.all(r <= on[f"a_{n}"][late])
     print(f"UR5 noise-free: max |r| / max interpolation bound = {worst:.3g}")
     assert worst < 2.0
+
+
+@pytest.mark.parametrize("payload", [0.0, 1.0])
+def test_payload_corners_with_sensor_errors_at_the_bounds_raise_no_alarm(ur5, payload):
+    """The plant's payload at an end of its box (0 or 1 kg, the ARRs at 0.5), the first
+    move of the task without noise, every sensor off by its full bound, in two sign
+    patterns (all +, and alternating by joint and sensor): the mechanical ARRs hold."""
+    run = ur5.run(seed=None, params={**ur5.nominal_params(), "m_payload": payload},
+                  t_end=0.5)
+    bounds = {s.name: float(s.bound) for s in ur5.robot.graph.of_type(Df) if s.bound}
+    mech = [a.name for a in ur5.arrs if any(s.startswith("tau_") for s in a.signals)]
+    clean = ur5.arrs.evaluate({"t": run.t, **run.signals()}, method="filter")
+    alone = max(clean.max_ratio(n) for n in mech)  # the payload's corner alone
+    worst = 0.0
+    for pattern in ("plus", "alternating"):
+        data = {"t": run.t, **run.signals()}
+        for k, (name, b) in enumerate(sorted(bounds.items())):
+            sign = 1.0 if pattern == "plus" else (-1.0) ** k
+            data[name] = data[name] + sign * b
+        ev = ur5.arrs.evaluate(data, method="filter")
+        worst = max(worst, max(ev.max_ratio(n) for n in mech))
+        assert not any(ev.alarms[n].any() for n in mech), pattern
+    print(f"payload {payload} kg: max |r|/a = {alone:.3f}, sensors at +-bound {worst:.3f}")
+    assert alone > 0.01  # the corner shows
