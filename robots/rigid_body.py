@@ -25,7 +25,7 @@ evaluation filters them as signals, p through ``sF``: the filtered port force is
   u``) are filtered the same way, and the part ``|sF[Y_p u] - F[Y_c u] + F[Y_g u]| delta``
   is exact;
 * sensors: the raw error of each term over the sensor box, first order (``dp/dq`` from
-  the RNEA derivatives, ``dp/dv = M``, ``dc/dv = (dp/dq)^T``, ``dc/dq`` by central
+  the RNEA derivatives, ``dp/dv = M``, ``dc/dv = (dp/dq)^T``, ``dc/dq`` by forward
   differences with their error, ``dg/dq``) plus a proven bound of the rest
   (:meth:`RigidBody.remainder_bounds`: Bernstein's inequality on M(q) and g(q),
   trigonometric polynomials of degree 2 and 1 in each revolute angle), plus rounding;
@@ -479,8 +479,9 @@ class RigidBody:
             self.__dict__["_pool_list"] = cache
         return cache
 
-    #: central-difference step (rad) of dc/dq in the first-order sensor term
-    FD_STEP: ClassVar[float] = 1e-4
+    #: forward-difference step (rad) of dc/dq in the first-order sensor term: its error
+    #: 2 h |v|^T Mb |v| and the rounding's 2e-12 |v|^T Mb |v| / h balance near 1e-6
+    FD_STEP: ClassVar[float] = 1e-6
 
     def _first_order(self, M, q, v, zq, zv, c) -> np.ndarray:
         """``|J| zeta`` of p, c, g at one sample (3, nv), with dc/dq's difference error."""
@@ -491,23 +492,21 @@ class RigidBody:
         dpdq = pin.computeRNEADerivatives(fm, fd, q, np.zeros(nv), v)[0]
         out = np.empty((3, nv))
         out[0] = np.abs(dpdq) @ zq + np.abs(M) @ zv
-        # dc/dv = (dp/dq)^T exactly; dc/dq by central differences of C(q, v)^T v
+        # dc/dv = (dp/dq)^T exactly; dc/dq by forward differences of C(q, v)^T v
         h = self.FD_STEP
         coriolis = pin.computeCoriolisMatrix
         steps = self.__dict__.get("_fd_steps")
         if steps is None:
             steps = self.__dict__["_fd_steps"] = list(h * np.eye(nv))
-        ends = np.empty((2, nv, nv))
+        ends = np.empty((nv, nv))
         for k, e in enumerate(steps):
-            ends[0, k] = coriolis(fm, fd, q + e, v).T @ v
-            ends[1, k] = coriolis(fm, fd, q - e, v).T @ v
-        dcdq = (ends[0] - ends[1]).T / (2 * h)
-        # the difference's error: h^2/6 sup|d^3 c/dq_k^3| (<= 8 v^T Mb v, module docstring)
-        # plus the rounding of the two values over 2 h
+            ends[k] = v @ coriolis(fm, fd, q + e, v)
+        dcdq = (ends - c).T / h
+        # the difference's error: h/2 sup|d^2 c/dq_k^2| <= 2 h |v|^T Mb |v| (Bernstein,
+        # remainder_bounds), plus the two values' rounding (rounding_bounds) over h
         va = np.abs(v)
-        mag = np.maximum(np.abs(c), np.abs(ends).max(axis=(0, 1)))
-        fd_err = h * h / 6.0 * 8.0 * float(va @ self._sup_mass @ va)
-        fd_err = fd_err + 4.0 * np.finfo(float).eps * mag / h
+        vmv = float(va @ self._sup_mass @ va)
+        fd_err = 2.0 * h * vmv + 2.0 * self.RAW_RTOL * vmv / h
         out[1] = np.abs(dcdq) @ zq + fd_err * zq.sum() + np.abs(dpdq.T) @ zv
         if self.gravity:
             out[2] = np.abs(pin.computeGeneralizedGravityDerivatives(m, d, q)) @ zq
