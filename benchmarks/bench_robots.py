@@ -173,8 +173,8 @@ def report() -> str:
         "direction's models') through Pinocchio's `rneaInParallel` (one thread) and loops "
         "over the samples for the Coriolis matrix, two calls a sample (the model's and the "
         "payload direction's), which no batched Pinocchio function gives: that loop is the "
-        "cost.  With the sensor bounds (RNEA and gravity derivatives, CRBA and a central "
-        "difference of `C^T v` in each angle, 12 more Coriolis calls) "
+        "cost.  With the sensor bounds (RNEA and gravity derivatives, CRBA and a forward "
+        "difference of `C^T v` in each angle, 6 more Coriolis calls) "
         f"{base['cpu_min'] / sens['cpu_min']:.0f} times the RNEA loop's time: a 1 kHz record "
         "of the six joints is still evaluated faster than real time.",
         "",
