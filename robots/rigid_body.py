@@ -521,7 +521,8 @@ class RigidBody:
                 raise ModelError(
                     f"rigid body {self.model.name!r}: joint {name!r} is prismatic; the "
                     "momentum form's sensor bound is proven for revolute joints only (give "
-                    "its sensors no bound, or use the symbolic rigid body)"
+                    "its sensors no bound, use the symbolic rigid body, or evaluate with "
+                    "commute=False: the law on the filtered signals, first-order sensor terms)"
                 )
 
     @property

@@ -27,6 +27,7 @@ import pytest
 from test_numeric_dynamics import exact_sensors, scara_links, synthetic
 
 from bondgraph.elements import Df
+from bondgraph.errors import ModelError
 from bondgraph.evaluation import evaluate_expressions
 from robots.describe import with_numeric_arm
 from robots.rigid_body import RigidBody
@@ -113,6 +114,16 @@ def test_bernsteins_premise_the_degrees_in_each_angle(ur5):
     mb = rb._sup_mass
     for _ in range(20):
         assert np.all(np.abs(_mass(rb, rng.uniform(-3, 3, 6))) <= mb)
+
+
+def test_a_prismatic_joint_with_sensor_bounds_is_refused_by_name():
+    """The enclosure's proof is for revolute joints: the SCARA's quill (prismatic d4) with a
+    sensor bound is refused, naming the joint; with exact sensors the terms are computed."""
+    rb = RigidBody.from_dh(Scara().chain, scara_links(0.5), gravity=GRAVITY)
+    q, v = np.full((1, 4), 0.1), np.full((1, 4), 0.2)
+    with pytest.raises(ModelError, match=r"joint 'd4' is prismatic"):
+        rb.momentum_terms(q, v, np.full((1, 4), 1e-4), np.zeros((1, 4)))
+    assert np.isfinite(rb.momentum_terms(q, v)[0]).all()
 
 
 def test_the_payload_part_is_the_change_of_the_residual_to_the_box_corner():
