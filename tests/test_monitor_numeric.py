@@ -104,3 +104,20 @@ def test_the_momentum_form_removes_the_commutation_error_online(arm, monitor):
 def test_method_exact_still_refuses_the_numeric_field(arm):
     with pytest.raises(DataError, match=r"tau_arm_q1, tau_arm_q2\) that 'arm' computes"):
         Monitor(arm[1], dt=1e-3, method="exact", diagnose=False)
+
+
+def test_the_ur5_online_equals_batch():
+    """The six-axis arm: gravity, a payload direction (regressor channels), bounded
+    sensors (the sF bounds' running maxima carried between blocks); a short noisy record in
+    random blocks, single samples among them, against batch."""
+    from robots.six_axis import SixAxisArm
+
+    arm = SixAxisArm()
+    run = arm.run(seed=3, t_end=0.25)
+    data = {"t": run.t, **run.signals()}
+    ev = arm.arrs.evaluate(data, method="filter", sampling="causal")
+    mon = Monitor(arm.arrs, dt=float(run.t[1] - run.t[0]), diagnose=False)
+    assert mon._raw, "the momentum form runs online"
+    n = len(run.t)
+    cuts = np.cumsum(np.random.default_rng(2).integers(1, 60, size=n))
+    assert_equal_to_batch(run_blocks(mon, data, [int(c) for c in cuts if c < n]), ev)
