@@ -680,8 +680,11 @@ class NumericIField(IField):
             def fn(values, zetas, mixed=mixed):
                 return self.dynamics.evaluate(values, zetas, mixed)
 
-            out.append(DerivedSignal(self._names(idx), inputs, fn, owner=self.name,
-                                     raw=self._raw_terms(q, v)))
+            # the momentum form needs q and v free of derivatives (encoders, motor speeds);
+            # a variant whose velocities are an encoder's rate (a joint read through its
+            # torque sensor) keeps the law on the filtered signals
+            raw = None if any(x.has(sp.Derivative) for x in (*q, *v)) else self._raw_terms(q, v)
+            out.append(DerivedSignal(self._names(idx), inputs, fn, owner=self.name, raw=raw))
         return out
 
     def _raw_terms(self, q, v) -> RawTerms:
