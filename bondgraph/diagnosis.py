@@ -468,6 +468,7 @@ class Diagnoser:
             if terms:
                 self._terms[h.name] = terms
                 self._affine[h.name] = affine
+        self._numeric_gains = self._through_derived(arrs)
         self._by_name = {h.name: h for h in self.hypotheses}
         # parameter changes whose sensitivity is a sum of constant multiples of signals and
         # their derivatives: for a transient alarm their step goes through the filter too
@@ -535,7 +536,76 @@ class Diagnoser:
         raw = {u: np.asarray(signals[u], dtype=float) for u in wanted if u in signals}
         self._estimator = est
         self._data = (t, signals, getattr(data, "true_derivatives", None))
+        if self._numeric_gains:
+            self._fill_numeric_gains(out, ev.method)
         return ev, out, settle, (steps, raw)
+
+    def _through_derived(self, arrs: ARRSet) -> dict[str, tuple[str, dict, dict]]:
+        """Sensor biases that a derived signal reads (the encoders and motor speeds of a
+        numeric rigid body): ``{hypothesis: (signal, terms, parts)}``.
+
+        The compiled sensitivities differentiate the residual's own expression and cannot
+        follow a bias through the numeric term (``tau_arm_q2`` depends on ``q2``).  For
+        these hypotheses :meth:`_fill_numeric_gains` adds that path numerically, from the
+        ARRs evaluated again with the signal moved: the whole ``dr/db`` of a constant bias
+        for the settled window, and its part through the term (as a step seen through the
+        filter's order-0 response) for a step at a trial onset.  The term is nonlinear in
+        the signal and its transient is approximated, so such a hypothesis never gets a
+        guaranteed bound.  ``terms`` and ``parts`` map each ARR to the keys of the new
+        columns and to the compiled ones they add to.
+        """
+        from bondgraph.evaluation import derived_signals
+
+        readers: dict[str, set[str]] = {}
+        for d in derived_signals(arrs):
+            exprs = [*d.inputs, *(getattr(getattr(d, "raw", None), "inputs", None) or ())]
+            for x in exprs:
+                for f in sp.sympify(x).atoms(sp.core.function.AppliedUndef):
+                    readers.setdefault(f.func.__name__, set()).update(d.names)
+        found: dict[str, tuple[str, dict, dict]] = {}
+        for index, h in enumerate(self.hypotheses):
+            if h.mode != "bias" or h.target not in readers:
+                continue
+            terms = self._terms.setdefault(h.name, {})
+            parts = self._partials.setdefault(h.name, {})
+            new_terms, new_parts = {}, {}
+            for a in arrs:
+                if not (a.name in terms or set(a.signals) & readers[h.target]):
+                    continue
+                old = terms[a.name][0] if a.name in terms else None
+                terms[a.name] = (f"g{index}_{a.name}_n", None)
+                new_terms[a.name] = (terms[a.name][0], old)
+                keys = parts.setdefault(a.name, {})
+                old0 = keys.get(0)
+                keys[0] = f"p{index}_{a.name}_0n"
+                new_parts[a.name] = (keys[0], old0, old)
+            self._affine[h.name] = False
+            found[h.name] = (h.target, new_terms, new_parts)
+        return found
+
+    #: Relative step of the numeric dr/db of a bias read by a derived signal.
+    NUMERIC_STEP = 1e-6
+
+    def _fill_numeric_gains(self, out: dict[str, np.ndarray], method: str) -> None:
+        """The columns of :meth:`_through_derived`, by a one-sided difference: the ARRs
+        evaluated with the signal moved by ``-step`` (``y -> y - b``)."""
+        t, signals, derivatives = self._data
+        base = {k: np.asarray(v, dtype=float) for k, v in signals.items()}
+        for target, terms, parts in self._numeric_gains.values():
+            y = base[target]
+            step = self.NUMERIC_STEP * max(1.0, float(np.max(np.abs(y))) if y.size else 1.0)
+            moved = {"t": t, **base, target: y - step}
+            _, o2, _ = evaluate_expressions(
+                self.arrs, moved, method=method, tau=self.tau, params=self.params,
+                derivatives=derivatives if method == "exact" else None,
+            )
+            zero = np.zeros(len(t))
+            for a, (key, _old) in terms.items():
+                out[key] = (np.asarray(o2[f"r_{a}"]) - np.asarray(out[f"r_{a}"])) / step
+            for a, (key, old0, old) in parts.items():
+                # the term's part: the whole dr/db less what the compiled one has of it
+                through = out[terms[a][0]] - (out[old] if old else zero)
+                out[key] = (out[old0] if old0 else zero) + through
 
     def _rebanded(self, h: Hypothesis, cand: Candidate, ev: Evaluation) -> Evaluation:
         """The bands of every ARR evaluated on the data with the bias taken out.
@@ -1044,7 +1114,7 @@ class Diagnoser:
         bound = None
         if consistent and settled and interval is not None and affine and (
             fixed_out == 0 and violation == 0.0
-        ):
+        ) and h.name not in self._numeric_gains:
             bound = interval
         return Candidate(
             h.name, h.kind, float(estimate), bound, bool(consistent), fit, float(violation),

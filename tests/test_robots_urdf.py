@@ -312,6 +312,12 @@ def test_sensor_and_drive_faults_are_isolated_with_a_guaranteed_interval(ur5, sp
     assert d.status == "isolated" and d.isolated == name, d.candidates
     assert d.first_alarm >= fault.at
     best = d.diagnosis.best
-    lo, hi = best.bound
+    lo, hi = best.interval
     assert lo <= magnitude <= hi
     assert d.joints == [int(name[-1])]
+    # an encoder's bias reaches the rigid body's term, whose dependence on it the
+    # diagnosis takes numerically: its interval is reported, never as guaranteed
+    if name.startswith("q"):
+        assert best.bound is None
+    else:
+        assert best.bound == best.interval
