@@ -61,10 +61,14 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
+from bondgraph import evaluation as _ev
 from bondgraph.arr import ARRSet
 from bondgraph.elements import GY, TF, C, I, R, Source, signal
 from bondgraph.errors import DataError, DerivationError
 from bondgraph.evaluation import Evaluation, derivative_estimator, evaluate_expressions
+from codegen.errors import CodegenError
+from codegen.filters import check_time
+from codegen.raw import compile_raw
 
 __all__ = [
     "Candidate",
@@ -365,6 +369,53 @@ class Diagnosis:
         return "\n".join(lines)
 
 
+class _FilterPlan:
+    """:func:`~bondgraph.evaluation.evaluate_expressions` with method ``"filter"`` of one ARR
+    set and its extra expressions, the compiled set and raw evaluator kept between runs.
+
+    ``evaluate_expressions`` builds its cache key from the expressions on every call (for
+    the SCARA's 143 sensitivities ~40 ms of sympy printing, twice the evaluation itself):
+    here the set compiled by the first call of a sample time and sampled signals is
+    reused.  The raw inputs are those of ``evaluate_expressions`` (the interpolation bounds
+    ``eps_<signal>`` of :func:`~bondgraph.evaluation.sampling_bounds`, the signals as
+    sampled), the outputs the same bits (``tests/test_diagnosis_fast.py``).  Sets that
+    need more (derivative-free nonlinear terms filtered as signals, derived signals) are
+    left to ``evaluate_expressions`` (``ok`` is False for them).
+    """
+
+    def __init__(self, arrs: ARRSet, tau, params, extra) -> None:
+        self.arrs, self.tau, self.params, self.extra = arrs, tau, params, extra
+        self.max_order = _ev._max_order(arrs, (extra or {}).values())
+        _, phis = _ev._lti_form(arrs)
+        self.ok = not phis and not _ev.derived_signals(arrs)
+        self._sets: dict[tuple, tuple] = {}
+
+    def __call__(self, t: np.ndarray, signals) -> dict[str, np.ndarray]:
+        arrs = self.arrs
+        dt = check_time(t)
+        samp = _ev.sampling_bounds(arrs, t, signals, causal=True)
+        samp = {k: v for k, v in samp.items() if _ev._needs_sampling(k, {}, arrs)}
+        key = (dt, tuple(samp))
+        if key not in self._sets:
+            _, est, es, _ = _ev._raw_inputs(
+                arrs, t, signals, "filter", self.tau, None, self.max_order, self.params,
+                self.extra, True,
+            )
+            self._sets[key] = (es, compile_raw(es, est), _ev.sampling_inputs(arrs, list(samp)))
+        es, kernel, eps = self._sets[key]
+        raw = {eps[s]: np.full(t.shape, v) for s, v in samp.items()}
+        for sname in es.signals:
+            if sname not in signals and sname not in raw:
+                raise DataError(f"{arrs.model}: signal {sname!r} is missing from the data")
+            raw.setdefault(sname, signals.get(sname))
+        out, _ = kernel(dt, raw, startup=True, alarms=False)
+        n = len(t)
+        return {
+            k: (np.broadcast_to(v, (n,)).copy() if np.shape(v) != (n,) else np.asarray(v))
+            for k, v in out.items()
+        }
+
+
 class Diagnoser:
     """The diagnosis of an ARR set, compiled once, applied to many runs.
 
@@ -430,6 +481,8 @@ class Diagnoser:
         self._data = None
         self._steps: dict[tuple, dict] = {}
         self._window: tuple | None = None
+        self._plans: dict[str, _FilterPlan] = {}
+        self._evaluated: tuple | None = None
         for index, h in enumerate(self.hypotheses):
             if h.mode in ("bias", "offset") and h.nominal is None:
                 sign = -1 if h.mode == "bias" else 1
@@ -499,11 +552,54 @@ class Diagnoser:
             self._affine.setdefault(h.name, True)
 
     # --------------------------------------------------------------------- evaluation
-    def _evaluate(self, data) -> tuple[Evaluation, dict[str, np.ndarray], float]:
-        t, out, method = evaluate_expressions(
-            self.arrs, data, method=self.method, tau=self.tau, params=self.params,
-            extra=self._extra,
+    def _outputs(self, data, extra, method, derivatives=None) -> tuple[np.ndarray, dict, str]:
+        """``evaluate_expressions(self.arrs, data, ...)`` with ``extra``: through a kept
+        :class:`_FilterPlan` where the method is the filter (not on the reference path)."""
+        given = method
+        if not self.reference and method in ("filter", "auto") and derivatives is None:
+            from bondgraph.evaluation import _split_data
+
+            t, signals, exact_d, run = _split_data(self.arrs, data)
+            if method == "auto":
+                noisy = run is None or any(b > 0 for b in run.sensor_bounds.values())
+                method = "filter" if noisy or exact_d is None else "exact"
+            key = "extra" if extra else "arrs"
+            if method == "filter" and len(t) > 1:
+                if key not in self._plans:
+                    self._plans[key] = _FilterPlan(self.arrs, self.tau, self.params, extra)
+                plan = self._plans[key]
+                if plan.ok:
+                    try:
+                        return t, plan(t, signals), "filter"
+                    except CodegenError as exc:
+                        raise DataError(f"{self.arrs.model}: {exc}") from exc
+        return evaluate_expressions(
+            self.arrs, data, method=given, tau=self.tau, params=self.params, extra=extra,
+            derivatives=derivatives,
         )
+
+    def evaluate(self, data) -> Evaluation:
+        """The ARRs on ``data``, as :meth:`__call__` evaluates them (the sensitivities too).
+
+        Pass the result to :meth:`__call__` (``evaluation=``) with the same data to diagnose
+        without evaluating again, e.g. when the alarms are also wanted on their own.
+
+        Examples
+        --------
+        >>> from bondgraph.examples.dc_motor import dc_motor_joint
+        >>> from bondgraph import simulate
+        >>> bg = dc_motor_joint()
+        >>> run = simulate(bg, 1.0, {"U": 24.0}, 1000.0, seed=1)
+        >>> dg = Diagnoser(bg.arrs())
+        >>> ev = dg.evaluate(run)
+        >>> dg(run, evaluation=ev).status
+        'healthy'
+        """
+        self._evaluated = self._evaluate(data)
+        return self._evaluated[0]
+
+    def _evaluate(self, data) -> tuple[Evaluation, dict[str, np.ndarray], float]:
+        t, out, method = self._outputs(data, self._extra, self.method)
         names = self.arrs.names
         ev = Evaluation(
             t=t,
@@ -551,9 +647,8 @@ class Diagnoser:
         y = data[h.target].copy()
         y[m:] -= cand.estimate
         data[h.target] = y
-        _, out, method = evaluate_expressions(
-            self.arrs, data, method=ev.method, tau=self.tau, params=self.params,
-            derivatives=derivatives if ev.method == "exact" else None,
+        _, out, method = self._outputs(
+            data, None, ev.method, derivatives if ev.method == "exact" else None
         )
         names = ev.names
         return Evaluation(
@@ -565,12 +660,21 @@ class Diagnoser:
         )
 
     # ---------------------------------------------------------------------- diagnosis
-    def __call__(self, data, *, start: float | None = None) -> Diagnosis:
+    def __call__(
+        self, data, *, start: float | None = None, evaluation: Evaluation | None = None
+    ) -> Diagnosis:
         """Diagnose ``data`` (a Trajectory or a mapping of signals with ``"t"``).
 
         ``start``: ignore alarms before this time (e.g. a run-in the user trusts).
+        ``evaluation``: what :meth:`evaluate` returned for the same ``data`` just before
+        (the data is then not evaluated again).
         """
-        ev, out, settle, steps = self._evaluate(data)
+        last = self._evaluated
+        self._evaluated = None
+        if evaluation is not None and last is not None and last[0] is evaluation:
+            ev, out, settle, steps = last
+        else:
+            ev, out, settle, steps = self._evaluate(data)
         t = ev.t
         names = ev.names
         tol = {a: BAND_TOLERANCE * (np.abs(ev.lower[a]) + np.abs(ev.upper[a]) + 1e-300)

@@ -152,8 +152,11 @@ def scara_system(preset: str = "paper") -> ScaraSystem:
     return _SYSTEMS[preset]
 
 
-def diagnose(system: ScaraSystem, run) -> dict[str, Any]:
+def diagnose(system: ScaraSystem, run, evaluation=None) -> dict[str, Any]:
     """The diagnosis of one run from its data alone, as :func:`robots.scenarios.diagnose`.
+
+    ``evaluation``: what ``system.diagnoser.evaluate(run)`` just returned (not evaluated
+    again).
 
     Returns
     -------
@@ -165,7 +168,7 @@ def diagnose(system: ScaraSystem, run) -> dict[str, Any]:
         ``estimate_bound`` (half the width of its guaranteed interval, None when the bound
         is not guaranteed), ``bound_lo``, ``bound_hi``.
     """
-    verdict = system.diagnoser(run)
+    verdict = system.diagnoser(run, evaluation=evaluation)
     best = verdict.best
     bound = best.bound if best is not None else None
     return {
@@ -206,11 +209,13 @@ class ScaraWorker:
         t0 = time.perf_counter()
         run = system.run(spec.faults, seed=spec.seed, params=spec.params)
         t1 = time.perf_counter()
-        ev = system.evaluate(run)
+        # one evaluation serves the alarm columns and the diagnosis (the diagnoser's, with
+        # the sensitivities: the residuals and bands agree with system.evaluate's to rounding)
+        ev = system.diagnoser.evaluate(run)
         t2 = time.perf_counter()
         f = spec.fault
         row = alarm_summary(ev, None if f is None else f.at)
-        diag = diagnose(system, run)  # the data alone: the onset is only for scoring
+        diag = diagnose(system, run, ev)  # the data alone: the onset is only for scoring
         row.update(diag)
         err = injected_err = None
         if f is not None and diag["estimate_fault"] == f.target:
