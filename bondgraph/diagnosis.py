@@ -814,10 +814,14 @@ class Diagnoser:
                 if h.mode == "bias" and m >= 2 and self._input_keys:
                     shifts.append(self._input_jumps(out, raw, jump, m, k0, stop))
                 for shift in shifts:
-                    c = self._single(h, ev, out, near, tol, True, given=g, shift=shift)
-                    if c.interval is None or c.violation > 0.0:
+                    if self.reference:
+                        c = self._single(h, ev, out, near, tol, True, given=g, shift=shift)
+                        found_iv = None if c.violation > 0.0 else c.interval
+                    else:
+                        found_iv = self._trial_interval(h, ev, out, near, tol, g, shift)
+                    if found_iv is None:
                         continue
-                    iv = (max(c.interval[0], far_iv[0]), min(c.interval[1], far_iv[1]))
+                    iv = (max(found_iv[0], far_iv[0]), min(found_iv[1], far_iv[1]))
                     if iv[0] <= iv[1]:
                         lo, hi = min(lo, iv[0]), max(hi, iv[1])
         return (lo, hi)
@@ -1067,15 +1071,16 @@ class Diagnoser:
         self._window = (ev, w, tol, found)
         return found
 
-    def _single(
-        self, h: Hypothesis, ev, out, window, tol, settled: bool, given=None, shift=None
-    ) -> Candidate:
+    def _setup(self, h: Hypothesis, ev, out, window, tol, given=None, shift=None):
+        """(r, lo, hi, scale, terms, g, c2, b) of hypothesis h on the window: the data, the
+        bands, the sensitivities and the weighted least-squares magnitude."""
         names = ev.names
         w = window
-        n = int(w.sum())
         r, lo, hi, scale = self._on_window(ev, w, tol)
-        if shift:
+        if shift and self.reference:
             r = {a: r[a] + shift.get(a, 0.0) for a in names}
+        elif shift:  # r + 0.0 is r (but for the sign of a zero, which no test reads)
+            r = {a: r[a] + shift[a] if a in shift else r[a] for a in names}
         if given is not None:
             terms = {a: (None, None) for a in given}
             g = given
@@ -1100,6 +1105,44 @@ class Diagnoser:
             b += step
             if abs(step) <= 1e-12 * max(1.0, abs(b)):
                 break
+        return r, lo, hi, scale, terms, g, c2, b
+
+    def _trial_interval(self, h: Hypothesis, ev, out, window, tol, given, shift=None):
+        """``c.interval`` of ``c = self._single(...)`` when ``c.violation`` is 0, else None.
+
+        The same magnitude and sample bounds as :meth:`_single` (:func:`_arr_bounds`), to
+        the bit, without what only an inconsistent or reported candidate needs (the sweep
+        for the most samples, the fit, the worst ARR); it stops at the first ARR that leaves
+        no magnitude (the bounds met so far already exclude each other, or a sample no
+        magnitude brings inside): :meth:`_single` finds no interval there either.
+        """
+        r, lo, hi, _, terms, g, c2, b = self._setup(h, ev, out, window, tol, given, shift)
+        top, bottom = [], []
+        for a in ev.names:
+            if a not in terms:
+                if np.any((r[a] < lo[a]) | (r[a] > hi[a])):
+                    return None
+                continue
+            low, high, fixed = _arr_bounds(g[a], c2[a], r[a], lo[a], hi[a], b)
+            if fixed:
+                return None
+            if low.size:
+                top.append(np.max(low))
+                bottom.append(np.min(high))
+                if top[-1] > bottom[-1] or max(top) > min(bottom):
+                    return None
+        lo_p, hi_p = h.physical
+        if not top:
+            return (max(lo_p, -math.inf), min(hi_p, math.inf))
+        return _feasible(float(np.max(top)), float(np.min(bottom)), lo_p, hi_p)
+
+    def _single(
+        self, h: Hypothesis, ev, out, window, tol, settled: bool, given=None, shift=None
+    ) -> Candidate:
+        names = ev.names
+        n = int(window.sum())
+        r, lo, hi, scale, terms, g, c2, b = self._setup(h, ev, out, window, tol, given, shift)
+        affine = given is not None or self._affine[h.name]
         # set membership: each sample bounds b (linearised at b where not affine)
         fixed_out = 0  # samples outside their band whatever b is
         lows, highs = [], []
@@ -1107,18 +1150,10 @@ class Diagnoser:
             if a not in terms:
                 fixed_out += int(np.count_nonzero((r[a] < lo[a]) | (r[a] > hi[a])))
                 continue
-            ga = g[a] + (2 * c2[a] * b if c2[a] is not None else 0.0)
-            ra = r[a] + g[a] * b + (c2[a] * b * b if c2[a] is not None else 0.0)
-            # lo <= ra + ga (x - b) <= hi
-            with np.errstate(divide="ignore", invalid="ignore"):
-                e1 = b + (lo[a] - ra) / ga
-                e2 = b + (hi[a] - ra) / ga
-            zero = ga == 0
-            inside0 = (ra >= lo[a]) & (ra <= hi[a])
-            fixed_out += int(np.count_nonzero(zero & ~inside0))
-            nz = ~zero
-            lows.append(np.minimum(e1, e2)[nz])
-            highs.append(np.maximum(e1, e2)[nz])
+            low, high, fixed = _arr_bounds(g[a], c2[a], r[a], lo[a], hi[a], b)
+            fixed_out += fixed
+            lows.append(low)
+            highs.append(high)
         lows_a = np.concatenate(lows) if lows else np.zeros(0)
         highs_a = np.concatenate(highs) if highs else np.zeros(0)
         total = n * len(names)
@@ -1375,6 +1410,30 @@ def _stepped_sensitivity(
     return g
 
 
+def _arr_bounds(g, c2, r, lo, hi, b: float) -> tuple[np.ndarray, np.ndarray, int]:
+    """One ARR's sample bounds on the magnitude: ``lo <= r(x) <= hi`` linearised at ``b``
+    (exact where r is affine in x), as the low and high ends of every sample with a
+    nonzero sensitivity, and the count of samples with none that are outside their band."""
+    ga = g + (2 * c2 * b if c2 is not None else 0.0)
+    ra = r + g * b + (c2 * b * b if c2 is not None else 0.0)
+    # lo <= ra + ga (x - b) <= hi
+    with np.errstate(divide="ignore", invalid="ignore"):
+        e1 = b + (lo - ra) / ga
+        e2 = b + (hi - ra) / ga
+    zero = ga == 0
+    inside0 = (ra >= lo) & (ra <= hi)
+    fixed = int(np.count_nonzero(zero & ~inside0))
+    nz = ~zero
+    return np.minimum(e1, e2)[nz], np.maximum(e1, e2)[nz], fixed
+
+
+def _feasible(a: float, b: float, lo_p: float, hi_p: float) -> tuple[float, float] | None:
+    """The magnitudes in every sample interval, ``[a, b]`` (the largest low end, the
+    smallest high end) within the physical range, or None when empty."""
+    lo_all, hi_all = max(a, lo_p), min(b, hi_p)
+    return (lo_all, hi_all) if lo_all <= hi_all else None
+
+
 def _max_consensus(lows, highs, lo_p, hi_p):
     """The magnitude inside (lo_p, hi_p) that most sample intervals contain.
 
@@ -1384,11 +1443,9 @@ def _max_consensus(lows, highs, lo_p, hi_p):
     if lows.size == 0:
         mid = 0.0 if lo_p < 0.0 < hi_p else (lo_p + hi_p) / 2
         return mid, 0, (max(lo_p, -math.inf), min(hi_p, math.inf))
-    a, b = float(np.max(lows)), float(np.min(highs))
-    lo_all, hi_all = max(a, lo_p), min(b, hi_p)
-    feas = (lo_all, hi_all) if lo_all <= hi_all else None
+    feas = _feasible(float(np.max(lows)), float(np.min(highs)), lo_p, hi_p)
     if feas is not None:
-        return (lo_all + hi_all) / 2, lows.size, feas
+        return (feas[0] + feas[1]) / 2, lows.size, feas
     # sweep: +1 at each low end, -1 after each high end; clip to the physical range
     ends = np.concatenate([lows, highs])
     kinds = np.concatenate([np.ones(lows.size), -np.ones(highs.size)])
