@@ -1056,19 +1056,20 @@ class Diagnoser:
         """The residuals, the bands widened by ``tol`` and the least-squares scales on the
         window ``w``: kept for the next call on the same (unchanged) objects, as every
         hypothesis is tried on one window and every trial step of a hull on another."""
-        last = self._window
+        last, last_w = self._window, w
         if not self.reference and last is not None and last[0] is ev and last[1] is w and (
             last[2] is tol
         ):
             return last[3]
         names = ev.names
+        w = w if self.reference else _as_slice(w)
         found = (
             {a: ev.residuals[a][w] for a in names},
             {a: ev.lower[a][w] - tol[a][w] for a in names},
             {a: ev.upper[a][w] + tol[a][w] for a in names},
             {a: _weights_scale(ev.thresholds[a][w]) for a in names},
         )
-        self._window = (ev, w, tol, found)
+        self._window = (ev, last_w, tol, found, w)
         return found
 
     def _setup(self, h: Hypothesis, ev, out, window, tol, given=None, shift=None):
@@ -1086,6 +1087,7 @@ class Diagnoser:
             g = given
             c2 = {a: None for a in given}
         else:
+            w = w if self.reference else self._window[4]  # the slice _on_window took
             terms = self._terms[h.name]
             g = {a: out[k][w] for a, (k, _) in terms.items()}
             c2 = {a: (0.5 * out[c][w] if c else None) for a, (_, c) in terms.items()}
@@ -1158,7 +1160,9 @@ class Diagnoser:
         highs_a = np.concatenate(highs) if highs else np.zeros(0)
         total = n * len(names)
         lo_p, hi_p = h.physical
-        best_b, best_in, feas = _max_consensus(lows_a, highs_a, lo_p, hi_p)
+        # the magnitude itself is needed only where it may become the estimate
+        point = self.reference or self.max_violation > 0.0
+        best_b, best_in, feas = _max_consensus(lows_a, highs_a, lo_p, hi_p, point)
         # outside: the sample intervals the best magnitude misses, and the samples no
         # magnitude brings inside (insensitive ARRs outside their band, g = 0 outside)
         violation = max(0.0, (lows_a.size - best_in + fixed_out) / total)
@@ -1410,6 +1414,15 @@ def _stepped_sensitivity(
     return g
 
 
+def _as_slice(w: np.ndarray):
+    """The boolean mask ``w`` as a slice where its samples are contiguous (a view of the
+    arrays, not a copy: the same values), else ``w`` itself."""
+    k = np.flatnonzero(w)
+    if k.size and k[-1] - k[0] + 1 == k.size:
+        return slice(int(k[0]), int(k[-1]) + 1)
+    return w
+
+
 def _arr_bounds(g, c2, r, lo, hi, b: float) -> tuple[np.ndarray, np.ndarray, int]:
     """One ARR's sample bounds on the magnitude: ``lo <= r(x) <= hi`` linearised at ``b``
     (exact where r is affine in x), as the low and high ends of every sample with a
@@ -1434,11 +1447,13 @@ def _feasible(a: float, b: float, lo_p: float, hi_p: float) -> tuple[float, floa
     return (lo_all, hi_all) if lo_all <= hi_all else None
 
 
-def _max_consensus(lows, highs, lo_p, hi_p):
+def _max_consensus(lows, highs, lo_p, hi_p, point: bool = True):
     """The magnitude inside (lo_p, hi_p) that most sample intervals contain.
 
     Returns (that magnitude, how many intervals contain it, the interval of magnitudes
-    contained in all of them (within the physical range) or None).
+    contained in all of them (within the physical range) or None).  With ``point`` False
+    and no magnitude in all of them, the count alone (the magnitude is None): the same
+    count as the sweep's, from the sorted ends (:func:`_sweep_count`).
     """
     if lows.size == 0:
         mid = 0.0 if lo_p < 0.0 < hi_p else (lo_p + hi_p) / 2
@@ -1446,6 +1461,8 @@ def _max_consensus(lows, highs, lo_p, hi_p):
     feas = _feasible(float(np.max(lows)), float(np.min(highs)), lo_p, hi_p)
     if feas is not None:
         return (feas[0] + feas[1]) / 2, lows.size, feas
+    if not point:
+        return None, _sweep_count(lows, highs, lo_p, hi_p), None
     # sweep: +1 at each low end, -1 after each high end; clip to the physical range
     ends = np.concatenate([lows, highs])
     kinds = np.concatenate([np.ones(lows.size), -np.ones(highs.size)])
@@ -1457,6 +1474,26 @@ def _max_consensus(lows, highs, lo_p, hi_p):
         return None, 0, None
     k = int(np.argmax(np.where(ok, counts, -1)))
     return float(xs[k]), int(counts[k]), None
+
+
+def _sweep_count(lows, highs, lo_p, hi_p) -> int:
+    """The largest running count of :func:`_max_consensus`' sweep over the ends in
+    [lo_p, hi_p], without the sweep.
+
+    The sweep adds 1 at each low end and takes 1 at each high end, the low ends of a tie
+    first.  Its count at the last low end at x is ``L(x) - H(x)`` (L: low ends <= x, H:
+    high ends < x, i.e. the intervals containing x), at the first high end at x one less;
+    the other ends of a tie count less.  So its maximum over the ends in range is the
+    larger of those two over the low and the high ends in range (0 when none is).
+    """
+    ls, hs = np.sort(lows), np.sort(highs)
+    best = 0
+    for ends, less in ((lows, 0), (highs, 1)):
+        x = ends[(ends >= lo_p) & (ends <= hi_p)]
+        if x.size:
+            c = np.searchsorted(ls, x, "right") - np.searchsorted(hs, x, "left") - less
+            best = max(best, int(c.max()))
+    return best
 
 
 def _compensated(a, terms, r, g, c2, b):
