@@ -52,6 +52,7 @@ Examples
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -550,6 +551,24 @@ class Diagnoser:
         for h in self.hypotheses:
             self._terms.setdefault(h.name, {})
             self._affine.setdefault(h.name, True)
+
+    def as_reference(self) -> Diagnoser:
+        """This diagnoser on the reference path (``reference=True``), sharing what was
+        derived and compiled (the hypotheses and their sensitivities), not the caches.
+
+        Examples
+        --------
+        >>> from bondgraph.examples.dc_motor import dc_motor_joint
+        >>> dg = Diagnoser(dc_motor_joint().arrs())
+        >>> ref = dg.as_reference()
+        >>> ref.reference, ref.hypotheses == dg.hypotheses
+        (True, True)
+        """
+        ref = copy.copy(self)
+        ref.reference = True
+        ref._steps, ref._window, ref._plans, ref._evaluated = {}, None, {}, None
+        ref._estimator = ref._data = None
+        return ref
 
     # --------------------------------------------------------------------- evaluation
     def _outputs(self, data, extra, method, derivatives=None) -> tuple[np.ndarray, dict, str]:
