@@ -483,6 +483,8 @@ class Diagnoser:
         self._steps: dict[tuple, dict] = {}
         self._window: tuple | None = None
         self._plans: dict[str, _FilterPlan] = {}
+        #: Trial step times screened by the fast path, and those costed exactly.
+        self.screened = [0, 0]
         self._evaluated: tuple | None = None
         for index, h in enumerate(self.hypotheses):
             if h.mode in ("bias", "offset") and h.nominal is None:
@@ -896,17 +898,47 @@ class Diagnoser:
             tried[(m, shape)] = found
             return found
 
+        screen = None
+        if not self.reference:
+            screen = _TrialScreen(self, h, out, k0, local.stop, cost_of, raw, jump_a)
+
+        def chosen(ms) -> set | None:
+            """The trials of ``ms`` the search may take (all on the reference path): not
+            those that cost more than another one for sure (:class:`_TrialScreen`)."""
+            if screen is None:
+                return None
+            found = {}
+            for shape in shapes:
+                costs = screen.costs(steps[shape], list(ms))
+                for i, m in enumerate(ms):
+                    found[(m, shape)] = [(costs[0][i], costs[1][i]), (costs[2][i], costs[3][i])]
+            tau = min((c + e for items in found.values() for c, e in items
+                       if math.isfinite(c)), default=math.inf)
+            keep = {key for key, items in found.items()
+                    if any(math.isnan(c) or c - e <= tau for c, e in items[:1])
+                    or (math.isfinite(items[1][0]) and items[1][0] - items[1][1] <= tau)}
+            self.screened[0] += len(found)
+            self.screened[1] += len(keep)
+            return keep
+
         step = max(1, (k_alarm - k0) // 12)
         coarse = range(k0, k_alarm + 1, step)
+        kept = chosen(coarse)
         best = None
         for m in coarse:
             for shape in shapes:
+                if kept is not None and (m, shape) not in kept:
+                    continue
                 found = trial(m, shape)
                 if found is not None and (best is None or found[0] < best[0]):
                     best = found
         if best is not None and step > 1:
-            for m in range(max(k0, best[1] - step), min(k_alarm, best[1] + step) + 1):
+            fine = range(max(k0, best[1] - step), min(k_alarm, best[1] + step) + 1)
+            kept = chosen(fine)
+            for m in fine:
                 for shape in shapes:
+                    if kept is not None and (m, shape) not in kept:
+                        continue
                     found = trial(m, shape)
                     if found is not None and found[0] < best[0]:
                         best = found
@@ -1321,6 +1353,160 @@ def _least_squares_cost(g, r, scale) -> float | None:
     return sum(
         float(np.sum(((r[a] + (b * g[a] if a in g else 0.0)) / scale[a]) ** 2)) for a in r
     )
+
+
+class _TrialScreen:
+    """Every trial step time's least-squares cost at once, with a bound on its error, to
+    leave out of :meth:`Diagnoser._stepped`'s search the trials that cannot be chosen.
+
+    A trial's cost is ``sum_a sum_j ((r_j + sh_j + b g_j) / s_j)^2`` at its least-squares
+    ``b``, that is ``R - num^2 / den`` with ``R = sum (r + sh)^2 / s^2``, ``num = sum g (r +
+    sh) / s^2``, ``den = sum g^2 / s^2``.  Past each trial's response (a filter's step
+    response of ``span`` samples, then 1 or 0) these sums are suffix sums, before it the
+    terms are 0, and on it they are products with the response: so each is one short dot
+    product per trial instead of a pass over the window.  The value differs from the exact
+    cost (:class:`_CostOf`, a pass over the window) by rounding only: both are within
+    ``n eps (R + num^2 / den)`` times a small factor of the true one (n samples; the sums
+    of products bounded by Cauchy-Schwarz, ``|num| <= sqrt(R den)``), and :data:`margin`
+    takes 64 times that.  A trial whose cost minus its margin exceeds some trial's cost
+    plus its margin costs more than that trial exactly, so the search, which takes the
+    first trial of least cost, never takes it: only the others are costed exactly.
+    """
+
+    #: Factor on n eps in the margin (the rounding above is a few n eps at most).
+    SAFETY = 64.0
+
+    def __init__(self, dg: Diagnoser, h: Hypothesis, out, k0: int, stop: int, cost_of,
+                 raw, jump) -> None:
+        self.parts = dg._partials[h.name]
+        self.k0, self.n = k0, stop - k0
+        self.cost_of, self.raw = cost_of, raw
+        self.jump = np.asarray(jump, dtype=float)
+        self.out = {key: out[key][k0:stop] for keys in self.parts.values()
+                    for key in keys.values()}
+        self.inputs = {}
+        if h.mode == "bias" and dg._input_keys:
+            self.inputs = {u: keys for u, keys in dg._input_keys.items() if raw.get(u) is not None}
+            for keys in self.inputs.values():
+                self.out.update({key: out[key][k0:stop] for key in keys.values()})
+        self.eps = self.SAFETY * max(self.n, 1) * np.finfo(float).eps
+
+    def _dots(self, x: np.ndarray, starts: np.ndarray, weights: np.ndarray):
+        """``sum_i x[st + i] weights[i]`` for each start st >= -1 (x is 0 outside), and
+        the same of the absolute values (for the margin)."""
+        m = len(weights)
+        pad = np.concatenate([np.zeros(1), x, np.zeros(m)])
+        win = np.lib.stride_tricks.sliding_window_view(pad, m)[starts + 1]
+        return win @ weights, np.abs(win) @ np.abs(weights)
+
+    @staticmethod
+    def _suffix(x: np.ndarray, at: np.ndarray):
+        """``sum_{j >= at} x[j]`` for each at (clipped to the samples), and of |x|."""
+        out = []
+        for v in (x, np.abs(x)):
+            suf = np.concatenate([np.cumsum(v[::-1])[::-1], np.zeros(1)])
+            out.append(suf[np.clip(at, 0, len(x))])
+        return out
+
+    def _sum(self, x, st, weights, tail, at):
+        """dot over the response plus ``tail`` times the suffix sum, and its magnitude."""
+        d, dm = self._dots(x, st, weights)
+        if tail:
+            sv, sm = self._suffix(x, at)
+            return d + tail * sv, dm + abs(tail) * sm
+        return d, dm
+
+    def costs(self, resp, ms) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(cost, margin, cost with the inputs' jumps, its margin)`` per step time.
+
+        NaN where a cost may not be defined (its ``den`` not clear of its rounding): such
+        a trial is costed exactly; the jumps' cost is +inf where no input jumps (the trial
+        is then costed as without: never taken), NaN without inputs to jump.
+        """
+        ms = np.asarray(ms)
+        st = ms - 1 - self.k0
+        res, scale2, alone = self.cost_of.res, self.cost_of.scale2, self.cost_of.alone
+        orders = {k for keys in self.parts.values() for k in keys}
+        length = max([len(resp[k]) if k < len(resp) else 1 for k in orders]
+                     + [len(self.jump)])
+        ext = {}  # each order's response over [0, length) (its tail after it), the tail
+        for k in orders:
+            r = resp[k] if k < len(resp) else np.zeros(1)
+            tail = 1.0 if k == 0 else 0.0
+            ext[k] = (np.concatenate([r, np.full(length - len(r), tail)]), tail)
+        jump = np.concatenate([self.jump, np.zeros(length - len(self.jump))])
+        after = st + length
+        zeros = np.zeros(len(ms))
+        num, num_m, den, den_m = zeros.copy(), zeros.copy(), zeros.copy(), zeros.copy()
+        total = sum(alone.values())  # sum (r/s)^2 over every ARR: those of the exact cost
+        cross = {}  # per ARR in g and input u: sum g o_u J / s^2
+        for a, keys in self.parts.items():
+            w = res[a] / scale2[a]
+            for k, key in keys.items():
+                o = self.out[key]
+                sk, tk = ext[k]
+                v, vm = self._sum(o * w, st, sk, tk, after)
+                num, num_m = num + v, num_m + vm
+                for k2, key2 in keys.items():
+                    sl, tl = ext[k2]
+                    v, vm = self._sum(o * self.out[key2] / scale2[a], st, sk * sl, tk * tl,
+                                      after)
+                    den, den_m = den + v, den_m + vm
+            for u, ukeys in self.inputs.items():
+                if a in ukeys:
+                    ou = self.out[ukeys[a]] / scale2[a]
+                    parts = [self._dots(self.out[key] * ou, st, ext[k][0] * jump)
+                             for k, key in keys.items()]
+                    cross[(a, u)] = (sum(x for x, _ in parts), sum(x for _, x in parts))
+        eps = self.eps
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            ok = np.isfinite(den) & (den > 2 * eps * den_m)
+            cost, margin = self._cost(total, total, num, num_m, den, den_m, ok)
+        if not self.inputs:
+            nan = np.full(len(ms), np.nan)
+            return cost, margin, nan, nan
+        # the inputs' jumps: sh = sum_u c_u o_u J(j - st), c_u the jump beyond the trend
+        mm = np.maximum(ms, 2)
+        c = {}
+        for u in self.inputs:
+            y = self.raw[u]
+            c[u] = np.where(ms >= 2, (y[mm] - y[mm - 1]) - (y[mm - 1] - y[mm - 2]), 0.0)
+        moved = np.zeros(len(ms), dtype=bool)
+        for cu in c.values():
+            moved |= cu != 0.0
+        total2, total2_m = np.full(len(ms), total), np.full(len(ms), total)
+        num2, num2_m = num.copy(), num_m.copy()
+        for a in {a for keys in self.inputs.values() for a in keys}:
+            us = [u for u, keys in self.inputs.items() if a in keys]
+            w = res[a] / scale2[a]
+            for u in us:
+                ou = self.out[self.inputs[u][a]]
+                x, xm = self._dots(ou * w, st, jump)
+                total2, total2_m = total2 + 2 * c[u] * x, total2_m + 2 * np.abs(c[u]) * xm
+                for v in us:
+                    ov = self.out[self.inputs[v][a]]
+                    y2, ym = self._dots(ou * ov / scale2[a], st, jump * jump)
+                    total2 = total2 + c[u] * c[v] * y2
+                    total2_m = total2_m + np.abs(c[u] * c[v]) * ym
+                if (a, u) in cross:
+                    z, zm = cross[(a, u)]
+                    num2, num2_m = num2 + c[u] * z, num2_m + np.abs(c[u]) * zm
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            cost2, margin2 = self._cost(total2, total2_m, num2, num2_m, den, den_m, ok)
+        cost2[~moved] = np.inf
+        return cost, margin, cost2, margin2
+
+    def _cost(self, total, total_m, num, num_m, den, den_m, ok):
+        """``total - num^2 / den`` and its margin: 64 n eps times the magnitudes summed,
+        carried through the quotient (first order, ``den`` clear of its own error)."""
+        eps = self.eps
+        fit = num * num / den
+        cost = total - fit
+        d_low = den - eps * den_m  # > den / 2 where ok
+        err_fit = (2 * np.abs(num) * eps * num_m + fit * eps * den_m) / d_low
+        margin = eps * (total_m + np.abs(fit)) + 2 * err_fit + 1e-300
+        bad = ~ok | ~np.isfinite(cost) | ~np.isfinite(margin)
+        return np.where(bad, np.nan, cost), np.where(bad, np.nan, margin)
 
 
 class _CostOf:
