@@ -483,8 +483,9 @@ class Diagnoser:
         self._steps: dict[tuple, dict] = {}
         self._window: tuple | None = None
         self._plans: dict[str, _FilterPlan] = {}
-        #: Trial step times screened by the fast path, and those costed exactly.
-        self.screened = [0, 0]
+        #: Trials screened by the fast path and those computed exactly: the step-time
+        #: search's costs (0, 1), the hull's intervals (2, 3).
+        self.screened = [0, 0, 0, 0]
         self._evaluated: tuple | None = None
         for index, h in enumerate(self.hypotheses):
             if h.mode in ("bias", "offset") and h.nominal is None:
@@ -827,14 +828,37 @@ class Diagnoser:
             far_iv = c.interval
         near = np.zeros(n_all, dtype=bool)
         near[k0:stop] = True
-        for m in range(max(k0, 1), k_alarm + 1):
+        ms = list(range(max(k0, 1), k_alarm + 1))
+        boxes = {}
+        if not self.reference:
             for shape in shapes:
+                boxes[shape] = self._hull_boxes(h, ev, out, near, tol, steps_[shape], ms, k0,
+                                                stop, raw, jump)
+        for i, m in enumerate(ms):
+            for shape in shapes:
+                shifted = h.mode == "bias" and m >= 2 and self._input_keys
+                if boxes:
+                    # the trial's interval lies in its box: skip it where the box, within
+                    # the far part's interval, adds nothing to the hull (or is empty)
+                    todo = []
+                    for which in (0, 1) if shifted else (0,):
+                        a_, b_ = boxes[shape][which][0][i], boxes[shape][which][1][i]
+                        a_, b_ = max(a_, far_iv[0], h.physical[0]), min(b_, far_iv[1],
+                                                                         h.physical[1])
+                        if not (a_ > b_ or (lo <= a_ and b_ <= hi)):  # NaN: not skipped
+                            todo.append(which)
+                    self.screened[2] += 2 if shifted else 1
+                    self.screened[3] += len(todo)
+                    if not todo:
+                        continue
                 g = {a: _stepped_sensitivity(keys, out, steps_[shape], m, k0, stop)
                      for a, keys in parts.items()}
                 shifts = [None]
-                if h.mode == "bias" and m >= 2 and self._input_keys:
+                if shifted:
                     shifts.append(self._input_jumps(out, raw, jump, m, k0, stop))
-                for shift in shifts:
+                for which, shift in enumerate(shifts):
+                    if boxes and which not in todo:
+                        continue
                     if self.reference:
                         c = self._single(h, ev, out, near, tol, True, given=g, shift=shift)
                         found_iv = None if c.violation > 0.0 else c.interval
@@ -846,6 +870,99 @@ class Diagnoser:
                     if iv[0] <= iv[1]:
                         lo, hi = min(lo, iv[0]), max(hi, iv[1])
         return (lo, hi)
+
+    #: Stride of the samples the hull's boxes are taken on.
+    HULL_STRIDE = 4
+
+    def _hull_boxes(self, h, ev, out, near, tol, resp, ms, k0: int, stop: int, raw, jump):
+        """Boxes ``(low, high)`` holding each trial's interval of :meth:`_step_hull`,
+        without the inputs' jumps (``[0]``) and with them (``[1]``).
+
+        On every :data:`HULL_STRIDE`-th sample of the window: the trial's sensitivity and
+        shifted residual (the same products and sums as :func:`_stepped_sensitivity` and
+        :meth:`_input_jumps`: the same numbers), each sample's ends ``(lo - r) / g`` and
+        ``(hi - r) / g``.  The exact interval's ends are the largest low and the smallest
+        high end over *every* sample (a subset can only widen it), each computed as ``b +
+        (lo - (r + g b)) / g`` at the least-squares b, which differs from ``(lo - r) / g``
+        by rounding: at most a few eps times ``|b| + (|r| + |lo|) / |g| + |end|``, with
+        ``|b| <= sqrt(sum r^2/s^2 / sum g^2/s^2)`` (Cauchy-Schwarz; the denominator's sum
+        over the subset is smaller, the numerator's taken twice, with the jumps').  The
+        box widens each end by 64 times that.  A sample with g = 0 outside its band leaves
+        no magnitude (the exact test finds it too): the box is then empty.  NaN where a
+        number is not finite (the trial is then computed exactly).
+        """
+        parts = self._partials[h.name]
+        r, lo, hi, scale = self._on_window(ev, near, tol)
+        n = stop - k0
+        sub = np.arange(0, n, self.HULL_STRIDE)
+        ms = np.asarray(ms)
+        st = ms - 1 - k0
+        rel = sub[None, :] - st[:, None]  # each sample's place in each trial's response
+        eps = 64 * 4 * np.finfo(float).eps
+
+        def placed(x: np.ndarray, tail: float) -> np.ndarray:
+            """x placed at each trial's start: 0 before, ``tail`` after (the same values)."""
+            v = x[np.clip(rel, 0, len(x) - 1)]
+            return np.where(rel < 0, 0.0, np.where(rel < len(x), v, tail))
+
+        g = {}
+        for a, keys in parts.items():
+            ga = np.zeros((len(ms), len(sub)))
+            for k, key in keys.items():
+                rk = resp[k] if k < len(resp) else np.zeros(1)
+                ga += out[key][k0:stop][sub][None, :] * placed(rk, 1.0 if k == 0 else 0.0)
+            g[a] = ga
+        total = sum(float(np.sum((r[a] / scale[a]) ** 2)) for a in parts)
+        jr = placed(np.asarray(jump, dtype=float), 0.0)
+        out_boxes = []
+        for which in (0, 1):
+            shift: dict[str, np.ndarray] = {}
+            extra = np.zeros(len(ms))  # sum sh^2 / s^2 over the jumps' support (bounds b)
+            if which:
+                if not (h.mode == "bias" and self._input_keys):
+                    out_boxes.append(None)
+                    continue
+                mm = np.maximum(ms, 2)
+                for u, keys in self._input_keys.items():
+                    y = raw.get(u)
+                    if y is None:
+                        continue
+                    step = (y[mm] - y[mm - 1]) - (y[mm - 1] - y[mm - 2])
+                    for a, key in keys.items():
+                        add = out[key][k0:stop][sub][None, :] * step[:, None] * jr
+                        shift[a] = shift[a] + add if a in shift else 0.0 + add
+                        peak = np.abs(out[key][k0:stop]).max() / max(float(scale[a].min()),
+                                                                     1e-300)
+                        extra += (np.abs(step) * peak) ** 2 * float(np.sum(np.square(jump)))
+                extra *= len(self._input_keys) + 1
+            low_end = np.full(len(ms), -np.inf)
+            high_end = np.full(len(ms), np.inf)
+            den = np.zeros(len(ms))
+            empty = np.zeros(len(ms), dtype=bool)
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                for a in parts:
+                    ra = r[a][sub][None, :] + shift[a] if a in shift else r[a][sub][None, :]
+                    den += np.sum(g[a] ** 2 / (scale[a][sub] ** 2)[None, :], axis=1)
+                    zero = g[a] == 0
+                    outside = (ra < lo[a][sub][None, :]) | (ra > hi[a][sub][None, :])
+                    empty |= np.any(zero & outside, axis=1)
+                    e1 = (lo[a][sub][None, :] - ra) / g[a]
+                    e2 = (hi[a][sub][None, :] - ra) / g[a]
+                    size = (np.abs(ra) + np.abs(lo[a][sub]) + np.abs(hi[a][sub])) / np.abs(g[a])
+                    b_max = 2 * np.sqrt(2 * (total + extra) / den)
+                    d = eps * (b_max[:, None] + size + np.abs(e1) + np.abs(e2))
+                    low = np.where(zero, -np.inf, np.minimum(e1, e2) - d)
+                    high = np.where(zero, np.inf, np.maximum(e1, e2) + d)
+                    low_end = np.maximum(low_end, np.max(low, axis=1))
+                    high_end = np.minimum(high_end, np.min(high, axis=1))
+                b_max = 2 * np.sqrt(2 * (total + extra) / den)
+            unsure = ~np.isfinite(b_max) | np.isnan(low_end) | np.isnan(high_end)
+            low_end = np.where(empty, np.inf, low_end)
+            high_end = np.where(empty, -np.inf, high_end)
+            low_end[unsure & ~empty] = np.nan
+            high_end[unsure & ~empty] = np.nan
+            out_boxes.append((low_end, high_end))
+        return out_boxes
 
     def _stepped(self, h: Hypothesis, ev, out, k0: int, k_alarm: int, tol, steps) -> Candidate:
         """A signal fault stepping at a trial onset between ``k0`` and the alarm.
