@@ -871,33 +871,42 @@ class Diagnoser:
                         lo, hi = min(lo, iv[0]), max(hi, iv[1])
         return (lo, hi)
 
-    #: Stride of the samples the hull's boxes are taken on.
-    HULL_STRIDE = 4
+    #: Stride of the samples the hull's boxes are taken on (besides every other sample of
+    #: each trial's response).
+    HULL_STRIDE = 16
 
     def _hull_boxes(self, h, ev, out, near, tol, resp, ms, k0: int, stop: int, raw, jump):
         """Boxes ``(low, high)`` holding each trial's interval of :meth:`_step_hull`,
         without the inputs' jumps (``[0]``) and with them (``[1]``).
 
-        On every :data:`HULL_STRIDE`-th sample of the window: the trial's sensitivity and
-        shifted residual (the same products and sums as :func:`_stepped_sensitivity` and
+        On a subset of the window's samples (every other one of the trial's response,
+        every :data:`HULL_STRIDE`-th of the rest): the trial's sensitivity and shifted
+        residual (the same products and sums as :func:`_stepped_sensitivity` and
         :meth:`_input_jumps`: the same numbers), each sample's ends ``(lo - r) / g`` and
         ``(hi - r) / g``.  The exact interval's ends are the largest low and the smallest
         high end over *every* sample (a subset can only widen it), each computed as ``b +
         (lo - (r + g b)) / g`` at the least-squares b, which differs from ``(lo - r) / g``
         by rounding: at most a few eps times ``|b| + (|r| + |lo|) / |g| + |end|``, with
-        ``|b| <= sqrt(sum r^2/s^2 / sum g^2/s^2)`` (Cauchy-Schwarz; the denominator's sum
-        over the subset is smaller, the numerator's taken twice, with the jumps').  The
-        box widens each end by 64 times that.  A sample with g = 0 outside its band leaves
-        no magnitude (the exact test finds it too): the box is then empty.  NaN where a
-        number is not finite (the trial is then computed exactly).
+        ``|b| <= sqrt(sum r^2/s^2 / sum g^2/s^2)`` (Cauchy-Schwarz; the denominator summed
+        over distinct samples of the subset is smaller, the numerator taken twice, with a
+        bound of the jumps').  The box widens each end by 256 eps times that.  A sample with
+        g = 0 outside its band leaves no magnitude (the exact test finds it too): the box
+        is then empty.  NaN where a number is not finite (the trial is computed exactly).
         """
         parts = self._partials[h.name]
         r, lo, hi, scale = self._on_window(ev, near, tol)
         n = stop - k0
-        sub = np.arange(0, n, self.HULL_STRIDE)
         ms = np.asarray(ms)
         st = ms - 1 - k0
-        rel = sub[None, :] - st[:, None]  # each sample's place in each trial's response
+        # per trial: every other sample of its response's span, every HULL_STRIDE-th
+        # sample of the whole window
+        span = max(len(x) for x in resp)
+        near_step = st[:, None] + np.arange(0, 2 * span, 2)[None, :]
+        every = np.arange(0, n, self.HULL_STRIDE)
+        every = np.broadcast_to(every, (len(ms), len(every)))
+        sub = np.clip(np.concatenate([near_step, every], axis=1), 0, n - 1)
+        once = slice(near_step.shape[1], None)  # distinct samples: for the bound on |b|
+        rel = sub - st[:, None]  # each sample's place in each trial's response
         eps = 64 * 4 * np.finfo(float).eps
 
         def placed(x: np.ndarray, tail: float) -> np.ndarray:
@@ -907,10 +916,10 @@ class Diagnoser:
 
         g = {}
         for a, keys in parts.items():
-            ga = np.zeros((len(ms), len(sub)))
+            ga = np.zeros(sub.shape)
             for k, key in keys.items():
                 rk = resp[k] if k < len(resp) else np.zeros(1)
-                ga += out[key][k0:stop][sub][None, :] * placed(rk, 1.0 if k == 0 else 0.0)
+                ga += out[key][k0:stop][sub] * placed(rk, 1.0 if k == 0 else 0.0)
             g[a] = ga
         total = sum(float(np.sum((r[a] / scale[a]) ** 2)) for a in parts)
         jr = placed(np.asarray(jump, dtype=float), 0.0)
@@ -929,7 +938,7 @@ class Diagnoser:
                         continue
                     step = (y[mm] - y[mm - 1]) - (y[mm - 1] - y[mm - 2])
                     for a, key in keys.items():
-                        add = out[key][k0:stop][sub][None, :] * step[:, None] * jr
+                        add = out[key][k0:stop][sub] * step[:, None] * jr
                         shift[a] = shift[a] + add if a in shift else 0.0 + add
                         peak = np.abs(out[key][k0:stop]).max() / max(float(scale[a].min()),
                                                                      1e-300)
@@ -941,13 +950,13 @@ class Diagnoser:
             empty = np.zeros(len(ms), dtype=bool)
             with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
                 for a in parts:
-                    ra = r[a][sub][None, :] + shift[a] if a in shift else r[a][sub][None, :]
-                    den += np.sum(g[a] ** 2 / (scale[a][sub] ** 2)[None, :], axis=1)
+                    ra = r[a][sub] + shift[a] if a in shift else r[a][sub]
+                    den += np.sum((g[a] ** 2 / scale[a][sub] ** 2)[:, once], axis=1)
                     zero = g[a] == 0
-                    outside = (ra < lo[a][sub][None, :]) | (ra > hi[a][sub][None, :])
+                    outside = (ra < lo[a][sub]) | (ra > hi[a][sub])
                     empty |= np.any(zero & outside, axis=1)
-                    e1 = (lo[a][sub][None, :] - ra) / g[a]
-                    e2 = (hi[a][sub][None, :] - ra) / g[a]
+                    e1 = (lo[a][sub] - ra) / g[a]
+                    e2 = (hi[a][sub] - ra) / g[a]
                     size = (np.abs(ra) + np.abs(lo[a][sub]) + np.abs(hi[a][sub])) / np.abs(g[a])
                     b_max = 2 * np.sqrt(2 * (total + extra) / den)
                     d = eps * (b_max[:, None] + size + np.abs(e1) + np.abs(e2))
