@@ -390,12 +390,33 @@ class _FilterPlan:
         _, phis = _ev._lti_form(arrs)
         self.ok = not phis and not _ev.derived_signals(arrs)
         self._sets: dict[tuple, tuple] = {}
+        # the signals sampling_bounds reads (those without a sensor bound): equal samples
+        # give the same bounds (the rebanded data of a sensor bias changes a sensor only)
+        bounded = {x.name for x in arrs.graph.of_type(_ev._sensor_type()) if x.bound}
+        self._read = sorted({n for a in arrs for n in a.signals} - bounded)
+        self._bounds: tuple | None = None
+
+    def _sampling(self, t: np.ndarray, signals) -> dict:
+        """:func:`~bondgraph.evaluation.sampling_bounds` (those that enter), kept for the
+        next call on equal samples (a function of the values alone)."""
+        key = (t, *(signals.get(n) for n in self._read))
+        last = self._bounds
+        if last is not None and len(last[0]) == len(key) and all(
+            (x is None and y is None) or (
+                x is not None and y is not None and np.array_equal(x, y)
+            )
+            for x, y in zip(last[0], key, strict=True)
+        ):
+            return last[1]
+        samp = _ev.sampling_bounds(self.arrs, t, signals, causal=True)
+        samp = {k: v for k, v in samp.items() if _ev._needs_sampling(k, {}, self.arrs)}
+        self._bounds = (key, samp)
+        return samp
 
     def __call__(self, t: np.ndarray, signals) -> dict[str, np.ndarray]:
         arrs = self.arrs
         dt = check_time(t)
-        samp = _ev.sampling_bounds(arrs, t, signals, causal=True)
-        samp = {k: v for k, v in samp.items() if _ev._needs_sampling(k, {}, arrs)}
+        samp = self._sampling(t, signals)
         key = (dt, tuple(samp))
         if key not in self._sets:
             _, est, es, _ = _ev._raw_inputs(
