@@ -1840,7 +1840,7 @@ def _sweep_count(lows, highs, lo_p, hi_p) -> int:
     """
     ls, hs = np.sort(lows), np.sort(highs)
     best = 0
-    for ends, less in ((lows, 0), (highs, 1)):
+    for ends, less in ((ls, 0), (hs, 1)):  # sorted queries: searchsorted runs in order
         x = ends[(ends >= lo_p) & (ends <= hi_p)]
         if x.size:
             c = np.searchsorted(ls, x, "right") - np.searchsorted(hs, x, "left") - less
