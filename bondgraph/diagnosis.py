@@ -301,6 +301,17 @@ class Candidate:
         return f"{head}, fit {self.fit:.3g}, {state}"
 
 
+def _close(a, b, rtol: float) -> bool:
+    """Numbers (or tuples of them, or None) equal to ``rtol`` relative; NaN equals NaN."""
+    if a is None or b is None:
+        return a is b
+    if isinstance(a, tuple | list):
+        return len(a) == len(b) and all(_close(x, y, rtol) for x, y in zip(a, b, strict=True))
+    if not (math.isfinite(a) and math.isfinite(b)):
+        return a == b or (math.isnan(a) and math.isnan(b))
+    return abs(a - b) <= rtol * max(abs(a), abs(b), 1e-300)
+
+
 def _finite(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
@@ -348,6 +359,38 @@ class Diagnosis:
     def best(self) -> Candidate | None:
         """The best consistent candidate (None when there is none)."""
         return self.consistent[0] if self.consistent else None
+
+    def differences(self, other: Diagnosis, rtol: float = 1e-9) -> list[str]:
+        """What differs between this diagnosis and ``other`` (empty when nothing does).
+
+        The verdict, first alarm, settling and fired ARRs exactly; the onset and the
+        window, and each candidate's estimate, bound, interval, violation and fit to
+        ``rtol`` relative; the candidates' order, consistency, step time and reason
+        exactly.  For comparing a fast path with a reference one.
+
+        Examples
+        --------
+        >>> from bondgraph.examples.dc_motor import dc_motor_joint
+        >>> from bondgraph import SensorBias, simulate
+        >>> bg = dc_motor_joint()
+        >>> run = simulate(bg, 3.0, {"U": 24.0}, 1000.0, faults=[SensorBias("i", 0.5, at=1.0)])
+        >>> dg = Diagnoser(bg.arrs())
+        >>> dg(run).differences(dg.as_reference()(run))
+        []
+        """
+        out = [k for k in ("status", "first_alarm_time", "settled", "fired")
+               if getattr(self, k) != getattr(other, k)]
+        out += [k for k in ("onset_estimate", "window")
+                if not _close(getattr(self, k), getattr(other, k), rtol)]
+        if [c.fault for c in self.candidates] != [c.fault for c in other.candidates]:
+            return [*out, "candidates"]
+        for a, b in zip(self.candidates, other.candidates, strict=True):
+            if (a.consistent, a.onset, a.reason) != (b.consistent, b.onset, b.reason):
+                out.append(f"{a.fault}: consistent, onset or reason")
+            out += [f"{a.fault}: {k}"
+                    for k in ("estimate", "bound", "interval", "violation", "fit", "estimates")
+                    if not _close(getattr(a, k), getattr(b, k), rtol)]
+        return out
 
     def to_json(self) -> dict[str, Any]:
         """The ``"diagnosis"`` object of the command line's JSON."""

@@ -20,46 +20,19 @@ from bondgraph import ActuatorFault, ParameterChange, SensorBias, simulate
 from bondgraph.diagnosis import Diagnoser, _max_consensus, _sweep_count
 from bondgraph.evaluation import evaluate_expressions
 
-RTOL = 1e-9
-
-
-def _close(a, b) -> bool:
-    if a is None or b is None:
-        return a is b
-    if isinstance(a, tuple):
-        return len(a) == len(b) and all(_close(x, y) for x, y in zip(a, b, strict=True))
-    if not (math.isfinite(a) and math.isfinite(b)):
-        return a == b or (math.isnan(a) and math.isnan(b))
-    return abs(a - b) <= RTOL * max(abs(a), abs(b), 1e-300)
-
 
 def same_diagnosis(fast, ref) -> list[str]:
     """What differs between two diagnoses (an empty list when nothing does)."""
-    out = []
-    head = ("status", "first_alarm_time", "settled", "fired")
-    for k in head:
-        if getattr(fast, k) != getattr(ref, k):
-            out.append(k)
-    for k in ("onset_estimate", "window"):
-        if not _close(getattr(fast, k), getattr(ref, k)):
-            out.append(k)
-    if [c.fault for c in fast.candidates] != [c.fault for c in ref.candidates]:
-        out.append("candidates")
-        return out
-    for a, b in zip(fast.candidates, ref.candidates, strict=True):
-        if a.consistent != b.consistent or a.onset != b.onset or a.reason != b.reason:
-            out.append(f"{a.fault}: consistent/onset/reason")
-        for k in ("estimate", "bound", "interval", "violation", "fit", "estimates"):
-            if not _close(getattr(a, k), getattr(b, k)):
-                out.append(f"{a.fault}: {k}")
-    return out
+    return fast.differences(ref, rtol=1e-9)
 
 
 @pytest.fixture(scope="module")
 def shaft():
     bg = flexible_shaft()
     arrs = bg.arrs()
-    return bg, Diagnoser(arrs, method="filter"), Diagnoser(arrs, method="filter", reference=True)
+    dg = Diagnoser(arrs, method="filter")
+    # built on its own (not as_reference): the reference derives its sensitivities too
+    return bg, dg, Diagnoser(arrs, method="filter", reference=True)
 
 
 @pytest.fixture(scope="module")
