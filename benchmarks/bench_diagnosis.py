@@ -16,6 +16,13 @@ The table of every run goes to ``--out`` (JSON); ``--figures`` also writes the f
 the Markdown tables for ``docs/diagnosis.md``.  Runs go to ``--workers`` processes.
 
 Run: ``python benchmarks/bench_diagnosis.py --workers 2 --figures``.
+
+``--check-reference``: instead, the matrix's runs at the families' starting magnitudes
+(no bisection: the magnitude each bisection starts from, times 1, 2 and 5), at both onsets,
+and the healthy corners, each diagnosed by the default diagnoser and by its reference path
+(``Diagnoser.as_reference()``, the code the fast path's shortcuts replaced): the runs
+whose diagnoses differ (:meth:`bondgraph.diagnosis.Diagnosis.differences`, intervals and
+estimates to 1e-9 relative) and the CPU time of each path.
 """
 
 from __future__ import annotations
@@ -159,6 +166,78 @@ def run_job(job: Job) -> dict:
     return row
 
 
+_REFERENCES: dict = {}
+
+
+def check_job(job: Job) -> dict:
+    """One run diagnosed on the default path and on the reference path, CPU-timed."""
+    system = _system(job.preset)
+    if job.preset not in _REFERENCES:
+        _REFERENCES[job.preset] = system.diagnoser.as_reference()
+    faults = [] if job.family == "healthy" else [
+        make_fault(job.family, job.joint, job.magnitude, job.onset)
+    ]
+    run = system.run(faults, seed=job.seed, params=dict(job.params) or None)
+    c0 = time.process_time()
+    fast = system.diagnoser(run)
+    c1 = time.process_time()
+    ref = _REFERENCES[job.preset](run)
+    c2 = time.process_time()
+    row = asdict(job)
+    row.pop("params")
+    row.update(status=fast.status, consistent=[c.fault for c in fast.consistent],
+               differences=fast.differences(ref), cpu_fast=c1 - c0, cpu_reference=c2 - c1)
+    return row
+
+
+def check_reference(args) -> int:
+    """``--check-reference``: the fast and the reference diagnoses of the matrix' runs."""
+    rng = np.random.default_rng(2026)
+    jobs = []
+    for preset in args.presets:
+        system = _system(preset)
+        for joint in args.joints:
+            ons = onsets(system, joint)
+            for _label, fam, guess in FAMILIES:
+                if fam not in args.families:
+                    continue
+                for mult in MULTIPLES:
+                    mag = -0.9 if fam in ("K", "Ugain") and guess * mult <= -0.95 else guess * mult
+                    for situation, at in ons.items():
+                        jobs.append(Job(preset, fam, joint, mag, at, situation, mult,
+                                        seed=len(jobs)))
+        limits = positive_limits(system.graph)
+        unc = {str(k): v for k, v in system.graph.parameters().items()
+               if isinstance(v, Uncertain)}
+        for c in range(args.corners):
+            params = tuple(
+                (name, float(limits.get(name, (v.lower, v.upper))[rng.random() < 0.5]))
+                for name, v in sorted(unc.items())
+            )
+            jobs.append(Job(preset, "healthy", 0, 0.0, 0.0, "corner", 0.0, seed=10_000 + c,
+                            params=params))
+    load = os.getloadavg()
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(args.workers) as pool:
+        rows = list(pool.map(check_job, jobs, chunksize=2))
+    wall = time.perf_counter() - t0
+    bad = [r for r in rows if r["differences"]]
+    fast, ref = sum(r["cpu_fast"] for r in rows), sum(r["cpu_reference"] for r in rows)
+    doc = {"rows": rows, "wall_s": wall, "load_before": load, "load_after": os.getloadavg(),
+           "workers": args.workers}
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(doc, indent=1))
+    print(f"{len(rows)} runs ({Counter(r['status'] for r in rows)}), {len(bad)} differing "
+          f"from the reference; diagnosis CPU {fast:.1f} s fast, {ref:.1f} s reference "
+          f"(ratio {ref / fast:.2f}); wall {wall:.0f} s on {args.workers} workers, load "
+          f"{'/'.join(f'{x:.1f}' for x in load)} before")
+    for r in bad:
+        print(f"  {r['preset']} {r['family']}{r['joint']} x{r['multiple']} {r['situation']}: "
+              f"{r['differences'][:4]}")
+    return 1 if bad else 0
+
+
 def _nominals(system: ScaraSystem) -> dict[str, float]:
     out = {}
     for a in system.arrs:
@@ -211,7 +290,13 @@ def main(argv=None) -> int:
     p.add_argument("--joints", nargs="+", type=int, default=[1, 2, 3, 4])
     p.add_argument("--figures", action="store_true")
     p.add_argument("--report", metavar="JSON", help="only report (and draw) a saved run")
+    p.add_argument("--check-reference", action="store_true",
+                   help="compare the fast diagnosis with its reference path (see above)")
     args = p.parse_args(argv)
+    if args.check_reference:
+        if args.out == p.get_default("out"):
+            args.out = str(ROOT / "benchmarks" / "out" / "diagnosis_check.json")
+        return check_reference(args)
     if args.report:
         doc = json.loads(Path(args.report).read_text())
         print(report(doc))
