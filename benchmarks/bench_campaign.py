@@ -202,16 +202,173 @@ def _full_campaign(table: CampaignTable | None, report: dict) -> list[str]:
 
 
 def write_docs(lines: list[str], path: Path = DOC) -> None:
-    """Replace (or append at the end) this section of ``path``, keeping the others intact."""
+    """Replace (or append at the end) the section ``lines`` starts with (its heading) in
+    ``path``, keeping the others intact."""
     text = path.read_text() if path.exists() else "# Benchmarks\n"
     block = "\n".join(lines).rstrip() + "\n"
-    pattern = re.compile(rf"^{re.escape(SECTION)}\n.*?(?=^## |\Z)", re.S | re.M)
+    heading = lines[0]
+    pattern = re.compile(rf"^{re.escape(heading)}\n.*?(?=^## |\Z)", re.S | re.M)
     if pattern.search(text):
         text = pattern.sub(lambda _: block + "\n", text).rstrip() + "\n"
     else:
         text = text.rstrip() + "\n\n" + block
     path.write_text(text)
-    print(f"wrote {SECTION!r} to {path}")
+    print(f"wrote {heading!r} to {path}")
+
+
+SPEED_SECTION = "## Campaign runs: the diagnosis' exact shortcuts (issue 13)"
+
+#: Where a run's CPU goes: the profiled functions, by the name the table shows.
+BUCKETS = (
+    ("simulate (`ScaraSystem.run`)", "system.py", "run"),
+    ("evaluate the ARRs and sensitivities (`Diagnoser.evaluate`)", "diagnosis.py", "evaluate"),
+    ("step-time search of the signal faults (`Diagnoser._stepped`)", "diagnosis.py", "_stepped"),
+    ("their bands without the bias (`Diagnoser._rebanded`: one ARR evaluation each)",
+     "diagnosis.py", "_rebanded"),
+    ("hull of the bound over the step times (`Diagnoser._step_hull`)", "diagnosis.py",
+     "_step_hull"),
+    ("the other hypotheses on the window (`Diagnoser._single` from `__call__`)",
+     "diagnosis.py", "_single"),
+)
+
+
+def speed(runs: int, seed: int = 0) -> dict:
+    """A sample of the default campaign's specs: the worker's CPU per run, the diagnosis
+    on its reference path (CPU, and whether it differs), and a profile per kind of run."""
+    import cProfile
+    import pstats
+    import random
+
+    out = {"load_before": _load()}
+    t0 = time.process_time()
+    system = scara_system("paper")
+    out["compile_cpu"] = time.process_time() - t0
+    specs = default_specs(1000, seed=seed)
+    rng = random.Random(13)
+    healthy = [x for x in specs if x.fault is None]
+    faulty = [x for x in specs if x.fault is not None]
+    k = max(1, runs // 5)
+    sample = rng.sample(healthy, k) + rng.sample(faulty, runs - k)
+    worker = ScaraWorker("paper")
+    worker(sample[0])  # warm-up: compiles the diagnosis' sets once
+    reference = system.diagnoser.as_reference()
+    rows = []
+    for spec in sample:
+        c0 = time.process_time()
+        row = worker(spec)
+        c1 = time.process_time()
+        run = system.run(spec.faults, seed=spec.seed, params=spec.params)
+        c2 = time.process_time()
+        fast = system.diagnoser(run)
+        c3 = time.process_time()
+        ref = reference(run)
+        c4 = time.process_time()
+        rows.append({"healthy": spec.fault is None, "cpu_run": c1 - c0,
+                     "cpu_diagnose": c3 - c2, "cpu_reference": c4 - c3,
+                     "status": row["status"], "differences": fast.differences(ref),
+                     **{k: row[k] for k in ("t_simulate", "t_evaluate", "t_diagnose")}})
+    out["rows"] = rows
+    out["screened"] = list(system.diagnoser.screened)
+    # where the CPU goes, under cProfile (slower than without: the shares are what counts)
+    for label, keep in (("healthy", True), ("faulty", False)):
+        sub = [x for x in sample if (x.fault is None) == keep]
+        prof = cProfile.Profile(time.process_time)  # CPU time, as the rest
+        c0 = time.process_time()
+        prof.enable()
+        for spec in sub:
+            worker(spec)
+        prof.disable()
+        total = time.process_time() - c0
+        stats = pstats.Stats(prof).stats
+        parts = {}
+        for name, file, func in BUCKETS:
+            found = 0.0
+            for (fname, _line, fn), (_cc, _nc, _tt, ct, callers) in stats.items():
+                if fn != func or not fname.endswith(file):
+                    continue
+                if func == "_single":  # only its calls from __call__ (not nested ones)
+                    found += sum(v[3] for c, v in callers.items() if c[2] == "__call__")
+                else:
+                    found += ct
+            parts[name] = found
+        out[f"profile_{label}"] = {"runs": len(sub), "total": total, "parts": parts}
+    out["load_after"] = _load()
+    return out
+
+
+def speed_section(m: dict, campaign: dict | None) -> list[str]:
+    """The markdown of the speed section."""
+    rows = m["rows"]
+    mean = statistics.fmean
+    h = [r for r in rows if r["healthy"]]
+    f = [r for r in rows if not r["healthy"]]
+    bad = sum(bool(r["differences"]) for r in rows)
+    cpu_run = mean([r["cpu_run"] for r in rows])
+    L = [
+        SPEED_SECTION,
+        "",
+        "Measured by `python benchmarks/bench_campaign.py --speed --write-docs` on this "
+        f"machine (2 cores shared with six other sessions: load average {m['load_before']} "
+        f"before, {m['load_after']} after). A sample of {len(rows)} specs of the default "
+        f"campaign (`default_specs(1000, seed=0)`: {len(h)} healthy, {len(f)} faulty), each "
+        "run by `ScaraWorker('paper')` and its data diagnosed again on the reference path "
+        "(`Diagnoser.as_reference()`, the code before the shortcuts), in one process.",
+        "",
+        "| CPU per run (s, mean) | healthy | faulty | all |",
+        "| --- | ---: | ---: | ---: |",
+        f"| whole run in the worker (simulate, evaluate once, diagnose) | "
+        f"{mean([r['cpu_run'] for r in h]):.3f} | {mean([r['cpu_run'] for r in f]):.3f} | "
+        f"{cpu_run:.3f} |",
+        f"| diagnosis (evaluation included), default path | "
+        f"{mean([r['cpu_diagnose'] for r in h]):.3f} | "
+        f"{mean([r['cpu_diagnose'] for r in f]):.3f} | "
+        f"{mean([r['cpu_diagnose'] for r in rows]):.3f} |",
+        f"| diagnosis (evaluation included), reference path | "
+        f"{mean([r['cpu_reference'] for r in h]):.3f} | "
+        f"{mean([r['cpu_reference'] for r in f]):.3f} | "
+        f"{mean([r['cpu_reference'] for r in rows]):.3f} |",
+        "",
+        f"Diagnoses differing from the reference: **{bad} of {len(rows)}** (verdict, "
+        "candidates and their order, estimates, bounds, intervals, violations and fits "
+        "compared to 1e-9 relative by `Diagnosis.differences`; they are the same bits). "
+        f"The step-time search screened {m['screened'][0]} trials and costed "
+        f"{m['screened'][1]} exactly; the hull screened {m['screened'][2]} and computed "
+        f"{m['screened'][3]} exactly. Compiling the SCARA once per process: "
+        f"{m['compile_cpu']:.1f} s CPU.",
+        "",
+        "Where a run's CPU goes (under cProfile, which slows Python calls: read the shares; "
+        "the diagnosis parts nest: the search includes its re-runs on the rebanded data):",
+        "",
+        "| part | healthy (s per run) | faulty (s per run) |",
+        "| --- | ---: | ---: |",
+    ]
+    ph, pf = m["profile_healthy"], m["profile_faulty"]
+    for name, _, _ in BUCKETS:
+        L.append(f"| {name} | {ph['parts'][name] / ph['runs']:.3f} | "
+                 f"{pf['parts'][name] / pf['runs']:.3f} |")
+    L.append(f"| whole run (profiled) | {ph['total'] / ph['runs']:.3f} | "
+             f"{pf['total'] / pf['runs']:.3f} |")
+    proj = 10_000 * cpu_run / 2
+    L += [
+        "",
+        f"Projected from this sample (the default campaign's 1:4 healthy to faulty): 10^4 "
+        f"runs x {cpu_run:.3f} CPU-s / 2 cores = {proj / 60:.1f} min on two otherwise idle "
+        f"cores, against the 10-min target (**{'met' if proj <= 600 else 'not met'}**).",
+    ]
+    if campaign is not None:
+        c = campaign
+        per = c["cpu_children"] / c["runs"]
+        L += [
+            "",
+            f"Measured: `scara-fdi campaign --runs {c['runs']} --seed 0 --workers 2` (at "
+            f"`nice 19`, load average {c['load']} when it started): {c['wall'] / 60:.1f} min "
+            f"of wall time, {c['cpu_children'] / 60:.1f} CPU-minutes in the workers "
+            f"({per:.3f} CPU-s per run, {c['cpu_self']:.1f} s in the parent: compiling, "
+            f"the statistics and the figures). Projected to 10^4 runs: "
+            f"{10_000 * per / 2 / 60:.1f} min on two idle cores from the CPU time, "
+            f"{c['wall'] * 10 / 60:.0f} min at the wall time of this load.",
+        ]
+    return L
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -222,7 +379,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--report", help="its scara-fdi campaign --json report")
     parser.add_argument("--figures", help="write the full campaign's figures here (dpi 90)")
     parser.add_argument("--write-docs", action="store_true", help=f"write {DOC}")
+    parser.add_argument("--speed", type=int, nargs="?", const=60, metavar="RUNS",
+                        help="the diagnosis' shortcuts on a sample of RUNS specs (60)")
+    parser.add_argument("--campaign", help="with --speed: a full campaign's timing JSON "
+                        "(runs, wall, cpu_children, cpu_self, load)")
     args = parser.parse_args(argv)
+    if args.speed:
+        m = speed(args.speed)
+        campaign = json.loads(Path(args.campaign).read_text()) if args.campaign else None
+        lines = speed_section(m, campaign)
+        print("\n".join(lines))
+        bad = sum(bool(r["differences"]) for r in m["rows"])
+        if args.write_docs:
+            write_docs(lines)
+        return 1 if bad else 0
     m = measure(args.runs)
     table = CampaignTable.from_csv(args.table) if args.table else None
     report = json.loads(Path(args.report).read_text()) if args.report else None

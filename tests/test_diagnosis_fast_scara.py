@@ -6,7 +6,8 @@ default :class:`~bondgraph.diagnosis.Diagnoser` and by its ``as_reference()``, t
 code the shortcuts replaced; and the worker's alarm columns, now from the diagnoser's one
 evaluation, against :func:`~bondgraph.campaign.alarm_summary` of the ARRs evaluated on
 their own as before.  (The fault-matrix and the larger sample are in
-``benchmarks/bench_campaign.py --check``.)
+``benchmarks/bench_diagnosis.py --check-reference`` and
+``benchmarks/bench_campaign.py --speed``.)
 """
 
 from __future__ import annotations
