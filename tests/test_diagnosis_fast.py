@@ -154,3 +154,56 @@ def test_trial_interval_is_the_interval_of_a_violation_free_single(shaft):
                 assert got == (None if c.violation > 0.0 else c.interval)
                 seen[got is None] += 1
     assert seen[True] and seen[False]
+
+
+def test_screened_costs_and_boxes_hold_the_exact_ones(shaft):
+    # the two pruning shortcuts' premises, trial by trial against the exact computation:
+    # the search's screened cost is within its margin of the exact cost (and the margin is
+    # far below the costs' differences), the hull's box holds the exact interval
+    from bondgraph.diagnosis import _CostOf, _stepped_sensitivity, _TrialScreen, _weights_scale
+
+    bg, dg, _ = shaft
+    run = _shaft_run(bg, [SensorBias("wl", 2.0, at=1.0)])
+    ev, out, _, (steps, raw) = dg._evaluate(run)
+    h = next(x for x in dg.hypotheses if x.name == "wl")
+    k0, stop = 950, 1400
+    local = slice(k0, stop)
+    cost_of = _CostOf({a: ev.residuals[a][local] for a in ev.names},
+                      {a: _weights_scale(ev.thresholds[a][local]) for a in ev.names})
+    jump = np.asarray(steps[0.0][0]) - np.asarray(steps["data"][0])
+    ms = list(range(k0, 1100))
+    screen = _TrialScreen(dg, h, out, k0, stop, cost_of, raw, jump)
+    cost, margin, cost2, margin2 = screen.costs(steps["data"], ms)
+    parts = dg._partials[h.name]
+    shifted = 0
+    exacts = []
+    for i, m in enumerate(ms):
+        g = {a: _stepped_sensitivity(keys, out, steps["data"], m, k0, stop)
+             for a, keys in parts.items()}
+        exact = cost_of(g, None)
+        exacts.append(exact)
+        assert abs(cost[i] - exact) <= margin[i]
+        shift = dg._input_jumps(out, raw, jump, m, k0, stop)
+        if shift and np.isfinite(cost2[i]):
+            shifted += 1
+            assert abs(cost2[i] - cost_of(g, shift)) <= margin2[i]
+    assert shifted > 0
+    # a rounding margin, far below the trials' differences: it separates them
+    assert np.max(margin) < 1e-6 * (max(exacts) - min(exacts))
+    # the hull's boxes on its window around the onset
+    tol = {a: 1e-9 * (np.abs(ev.lower[a]) + np.abs(ev.upper[a]) + 1e-300) for a in ev.names}
+    near = np.zeros(len(ev.t), dtype=bool)
+    near[k0:stop] = True
+    boxes = dg._hull_boxes(h, ev, out, near, tol, steps["data"], ms, k0, stop, raw, jump)
+    inside = 0
+    for i, m in enumerate(ms):
+        g = {a: _stepped_sensitivity(keys, out, steps["data"], m, k0, stop)
+             for a, keys in parts.items()}
+        shift = dg._input_jumps(out, raw, jump, m, k0, stop) if m >= 2 else None
+        for which, sh in ((0, None), (1, shift)):
+            iv = dg._trial_interval(h, ev, out, near, tol, g, sh)
+            low, high = boxes[which][0][i], boxes[which][1][i]
+            if iv is not None:  # (an empty box: no interval; the converse need not hold)
+                inside += 1
+                assert low <= iv[0] and iv[1] <= high
+    assert inside > 0
