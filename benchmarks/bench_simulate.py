@@ -40,7 +40,6 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 import bondgraph.simulate  # noqa: E402, F401  (the module, shadowed by the function)
-from bondgraph.diagnosis import Diagnoser  # noqa: E402
 from robots.campaign import ScaraWorker, default_specs, scara_system  # noqa: E402
 
 SECTION = "## Simulator speed: grouped Jacobian and shared references"
@@ -210,7 +209,7 @@ def campaign_run(runs: int, seed: int = 1) -> dict:
     picked = specs[: runs // 3] + specs[300 : 300 + runs - runs // 3]
     worker = ScaraWorker("paper")
     worker(picked[0])  # warm-up: compiles the diagnosis' expression sets once
-    reference = Diagnoser(system.arrs, method="filter", reference=True)
+    reference = system.diagnoser.as_reference()
     rows, t_ref, cpu = [], [], []
     for spec in picked:
         c0 = time.process_time()
@@ -317,6 +316,10 @@ def report(repeats: int, runs: int) -> str:
         f"### One campaign run (`ScaraWorker('paper')`, {camp['runs']} default specs: "
         "healthy, current-sensor and resistance faults)",
         "",
+        "*The diagnosis' own figures (its exact shortcuts, a sample of the default campaign, "
+        "a 1000-run campaign) are in [Campaign runs: the diagnosis' exact shortcuts]"
+        "(#campaign-runs-the-diagnosis-exact-shortcuts-issue-13).*",
+        "",
         "| part | median (s) | mean (s) |",
         "| --- | ---: | ---: |",
     ]
@@ -324,7 +327,7 @@ def report(repeats: int, runs: int) -> str:
                        ("t_diagnose", "diagnose (optimised)")]:
         lines.append(f"| {label} | {camp['median'][key]:.3f} | {camp['mean'][key]:.3f} |")
     lines += [
-        f"| diagnose, reference path (`Diagnoser(reference=True)`) | | "
+        f"| diagnose, reference path (`Diagnoser.as_reference()`) | | "
         f"{camp['diagnose_reference_mean']:.3f} |",
         f"| whole run | {camp['whole_median']:.3f} | {camp['whole_mean']:.3f} |",
         f"| whole run, CPU time of the process | | {camp['cpu_mean']:.3f} |",
