@@ -427,7 +427,7 @@ class _FilterPlan:
     left to ``evaluate_expressions`` (``ok`` is False for them).
     """
 
-    def __init__(self, arrs: ARRSet, tau, params, extra) -> None:
+    def __init__(self, arrs: ARRSet, tau, params, extra, bounds: list | None = None) -> None:
         self.arrs, self.tau, self.params, self.extra = arrs, tau, params, extra
         self.max_order = _ev._max_order(arrs, (extra or {}).values())
         _, phis = _ev._lti_form(arrs)
@@ -437,13 +437,14 @@ class _FilterPlan:
         # give the same bounds (the rebanded data of a sensor bias changes a sensor only)
         bounded = {x.name for x in arrs.graph.of_type(_ev._sensor_type()) if x.bound}
         self._read = sorted({n for a in arrs for n in a.signals} - bounded)
-        self._bounds: tuple | None = None
+        # the last sampling bounds, [(samples, bounds)] (shared by the plans of one set)
+        self._bounds = [None] if bounds is None else bounds
 
     def _sampling(self, t: np.ndarray, signals) -> dict:
         """:func:`~bondgraph.evaluation.sampling_bounds` (those that enter), kept for the
         next call on equal samples (a function of the values alone)."""
         key = (t, *(signals.get(n) for n in self._read))
-        last = self._bounds
+        last = self._bounds[0]
         if last is not None and len(last[0]) == len(key) and all(
             (x is None and y is None) or (
                 x is not None and y is not None and np.array_equal(x, y)
@@ -453,7 +454,7 @@ class _FilterPlan:
             return last[1]
         samp = _ev.sampling_bounds(self.arrs, t, signals, causal=True)
         samp = {k: v for k, v in samp.items() if _ev._needs_sampling(k, {}, self.arrs)}
-        self._bounds = (key, samp)
+        self._bounds[0] = (key, samp)
         return samp
 
     def __call__(self, t: np.ndarray, signals) -> dict[str, np.ndarray]:
@@ -652,7 +653,9 @@ class Diagnoser:
             key = "extra" if extra else "arrs"
             if method == "filter" and len(t) > 1:
                 if key not in self._plans:
-                    self._plans[key] = _FilterPlan(self.arrs, self.tau, self.params, extra)
+                    shared = next(iter(self._plans.values()))._bounds if self._plans else None
+                    self._plans[key] = _FilterPlan(self.arrs, self.tau, self.params, extra,
+                                                   shared)
                 plan = self._plans[key]
                 if plan.ok:
                     try:
@@ -1310,7 +1313,8 @@ class Diagnoser:
             {a: ev.upper[a][w] + tol[a][w] for a in names},
             {a: _weights_scale(ev.thresholds[a][w]) for a in names},
         )
-        self._window = (ev, last_w, tol, found, w)
+        # per ARR, on the unshifted residuals: samples outside the band, sum of (r/s)^2
+        self._window = (ev, last_w, tol, found, w, {})
         return found
 
     def _setup(self, h: Hypothesis, ev, out, window, tol, given=None, shift=None):
@@ -1389,9 +1393,12 @@ class Diagnoser:
         # set membership: each sample bounds b (linearised at b where not affine)
         fixed_out = 0  # samples outside their band whatever b is
         lows, highs = [], []
+        # the ARRs the hypothesis leaves alone give the same numbers to every hypothesis
+        # on this window (without a shift): counted once
+        alone = self._window[5] if not (shift or self.reference) else None
         for a in names:
             if a not in terms:
-                fixed_out += int(np.count_nonzero((r[a] < lo[a]) | (r[a] > hi[a])))
+                fixed_out += _alone(alone, a, r, lo, hi, scale)[0]
                 continue
             low, high, fixed = _arr_bounds(g[a], c2[a], r[a], lo[a], hi[a], b)
             fixed_out += fixed
@@ -1422,9 +1429,9 @@ class Diagnoser:
             value = (h.nominal or 0.0) + estimate
             reason = f"{h.target} would be {value:.4g}: not physical"
         elif not consistent:
-            worst = _worst_arr(names, terms, r, lo, hi, g, c2, estimate)
+            worst = _worst_arr(names, terms, r, lo, hi, g, c2, estimate, alone, scale)
             reason = f"{100 * violation:.2g} % of the samples outside, most in {worst}"
-        fit = _fit(names, terms, r, scale, g, c2, estimate)
+        fit = _fit(names, terms, r, scale, g, c2, estimate, alone, lo, hi)
         bound = None
         if consistent and settled and interval is not None and affine and (
             fixed_out == 0 and violation == 0.0
@@ -1900,21 +1907,40 @@ def _compensated(a, terms, r, g, c2, b):
     return out
 
 
-def _fit(names, terms, r, scale, g, c2, b) -> float:
+def _alone(known: dict | None, a: str, r, lo, hi, scale) -> tuple[int, float]:
+    """(samples of ARR a outside its band, sum of (r/scale)^2), kept in ``known`` (None:
+    computed each time): what every hypothesis that leaves ARR a alone computes."""
+    if known is not None and a in known:
+        return known[a]
+    found = (int(np.count_nonzero((r[a] < lo[a]) | (r[a] > hi[a]))),
+             float(np.sum((r[a] / scale[a]) ** 2)))
+    if known is not None:
+        known[a] = found
+    return found
+
+
+def _fit(names, terms, r, scale, g, c2, b, known=None, lo=None, hi=None) -> float:
     total = 0.0
     count = 0
     for a in names:
+        if known is not None and a not in terms:
+            total += _alone(known, a, r, lo, hi, scale)[1]
+            count += r[a].size
+            continue
         ra = _compensated(a, terms, r, g, c2, b)
         total += float(np.sum((ra / scale[a]) ** 2))
         count += ra.size
     return total / max(1, count)
 
 
-def _worst_arr(names, terms, r, lo, hi, g, c2, b) -> str:
+def _worst_arr(names, terms, r, lo, hi, g, c2, b, known=None, scale=None) -> str:
     worst, most = names[0], -1
     for a in names:
-        ra = _compensated(a, terms, r, g, c2, b)
-        k = int(np.count_nonzero((ra < lo[a]) | (ra > hi[a])))
+        if known is not None and a not in terms:
+            k = _alone(known, a, r, lo, hi, scale)[0]
+        else:
+            ra = _compensated(a, terms, r, g, c2, b)
+            k = int(np.count_nonzero((ra < lo[a]) | (ra > hi[a])))
         if k > most:
             worst, most = a, k
     return worst
