@@ -166,6 +166,42 @@ def run_job(job: Job) -> dict:
     return row
 
 
+def matrix_jobs(args, magnitude, rng) -> list[Job]:
+    """The matrix' runs: per preset, each joint, family (``magnitude(preset, family, joint,
+    guess)``, None to leave it out) times :data:`MULTIPLES` at both onsets, then
+    ``args.corners`` healthy runs at random corners of the motor parameters' box (clipped
+    to positive values where it reaches 0)."""
+    jobs = []
+    for preset in args.presets:
+        system = _system(preset)
+        for joint in args.joints:
+            ons = onsets(system, joint)
+            for _label, fam, guess in FAMILIES:
+                if fam not in args.families:
+                    continue
+                base = magnitude(preset, fam, joint, guess)
+                if base is None:
+                    continue
+                for mult in MULTIPLES:
+                    mag = base * mult
+                    if fam in ("K", "Ugain") and mag <= -0.95:
+                        mag = -0.9
+                    for situation, at in ons.items():
+                        jobs.append(Job(preset, fam, joint, mag, at, situation, mult,
+                                        seed=len(jobs)))
+        limits = positive_limits(system.graph)
+        unc = {str(k): v for k, v in system.graph.parameters().items()
+               if isinstance(v, Uncertain)}
+        for c in range(args.corners):
+            params = []
+            for name, v in sorted(unc.items()):
+                lo, hi = limits.get(name, (v.lower, v.upper))  # absolute bounds
+                params.append((name, float(hi if rng.random() < 0.5 else lo)))
+            jobs.append(Job(preset, "healthy", 0, 0.0, 0.0, "corner", 0.0,
+                            seed=10_000 + c, params=tuple(params)))
+    return jobs
+
+
 _REFERENCES: dict = {}
 
 
@@ -192,30 +228,7 @@ def check_job(job: Job) -> dict:
 
 def check_reference(args) -> int:
     """``--check-reference``: the fast and the reference diagnoses of the matrix' runs."""
-    rng = np.random.default_rng(2026)
-    jobs = []
-    for preset in args.presets:
-        system = _system(preset)
-        for joint in args.joints:
-            ons = onsets(system, joint)
-            for _label, fam, guess in FAMILIES:
-                if fam not in args.families:
-                    continue
-                for mult in MULTIPLES:
-                    mag = -0.9 if fam in ("K", "Ugain") and guess * mult <= -0.95 else guess * mult
-                    for situation, at in ons.items():
-                        jobs.append(Job(preset, fam, joint, mag, at, situation, mult,
-                                        seed=len(jobs)))
-        limits = positive_limits(system.graph)
-        unc = {str(k): v for k, v in system.graph.parameters().items()
-               if isinstance(v, Uncertain)}
-        for c in range(args.corners):
-            params = tuple(
-                (name, float(limits.get(name, (v.lower, v.upper))[rng.random() < 0.5]))
-                for name, v in sorted(unc.items())
-            )
-            jobs.append(Job(preset, "healthy", 0, 0.0, 0.0, "corner", 0.0, seed=10_000 + c,
-                            params=params))
+    jobs = matrix_jobs(args, lambda _p, _f, _j, guess: guess, np.random.default_rng(2026))
     load = os.getloadavg()
     t0 = time.perf_counter()
     with ProcessPoolExecutor(args.workers) as pool:
@@ -322,36 +335,9 @@ def main(argv=None) -> int:
                     )
         mdm = {k: f.result() for k, f in mdm_jobs.items()}
         t_mdm = time.perf_counter() - t_start
-        # 2. the matrix
-        jobs = []
-        for preset in args.presets:
-            system = _system(preset)
-            for joint in args.joints:
-                ons = onsets(system, joint)
-                for _label, fam, _guess in FAMILIES:
-                    if fam not in args.families:
-                        continue
-                    base = mdm[(preset, fam, joint)]
-                    if base is None:
-                        continue
-                    for mult in MULTIPLES:
-                        mag = base * mult
-                        if fam in ("K", "Ugain") and mag <= -0.95:
-                            mag = -0.9
-                        for situation, at in ons.items():
-                            jobs.append(Job(preset, fam, joint, mag, at, situation, mult,
-                                            seed=len(jobs)))
-            # 3. healthy runs at corners of the motor parameters' box
-            limits = positive_limits(system.graph)
-            unc = {str(k): v for k, v in system.graph.parameters().items()
-                   if isinstance(v, Uncertain)}
-            for c in range(args.corners):
-                params = []
-                for name, v in sorted(unc.items()):
-                    lo, hi = limits.get(name, (v.lower, v.upper))  # absolute bounds
-                    params.append((name, float(hi if rng.random() < 0.5 else lo)))
-                jobs.append(Job(preset, "healthy", 0, 0.0, 0.0, "corner", 0.0,
-                                seed=10_000 + c, params=tuple(params)))
+        # 2. the matrix, 3. healthy runs at corners of the motor parameters' box
+        jobs = matrix_jobs(args, lambda preset, fam, joint, _guess: mdm[(preset, fam, joint)],
+                           rng)
         rows = list(pool.map(run_job, jobs, chunksize=4))
     elapsed = time.perf_counter() - t_start
     doc = {
