@@ -360,8 +360,9 @@ def speed_section(m: dict, campaign: dict | None) -> list[str]:
         per = c["cpu_children"] / c["runs"]
         L += [
             "",
-            f"Measured: `scara-fdi campaign --runs {c['runs']} --seed 0 --workers 2` (at "
-            f"`nice 19`, load average {c['load']} when it started): {c['wall'] / 60:.1f} min "
+            f"Measured: `scara-fdi campaign --runs {c['runs']} --seed 0 --workers 2` "
+            f"({c.get('note', '')}load average {c['load']} when it started): "
+            f"{c['wall'] / 60:.1f} min "
             f"of wall time, {c['cpu_children'] / 60:.1f} CPU-minutes in the workers "
             f"({per:.3f} CPU-s per run, {c['cpu_self']:.1f} s in the parent: compiling, "
             f"the statistics and the figures). Projected to 10^4 runs: "
