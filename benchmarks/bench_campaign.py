@@ -307,7 +307,8 @@ def speed_section(m: dict, campaign: dict | None) -> list[str]:
     L = [
         SPEED_SECTION,
         "",
-        "Measured by `python benchmarks/bench_campaign.py --speed --write-docs` on this "
+        "Measured by `python benchmarks/bench_campaign.py --speed 60 --campaign TIMING.json` "
+        "on this "
         f"machine (2 cores shared with six other sessions: load average {m['load_before']} "
         f"before, {m['load_after']} after). A sample of {len(rows)} specs of the default "
         f"campaign (`default_specs(1000, seed=0)`: {len(h)} healthy, {len(f)} faulty), each "
