@@ -684,8 +684,9 @@ class Diagnoser:
         >>> dg(run, evaluation=ev).status
         'healthy'
         """
-        self._evaluated = self._evaluate(data)
-        return self._evaluated[0]
+        found = self._evaluate(data)
+        self._evaluated = (*found, data)
+        return found[0]
 
     def _evaluate(self, data) -> tuple[Evaluation, dict[str, np.ndarray], float]:
         t, out, method = self._outputs(data, self._extra, self.method)
@@ -755,13 +756,15 @@ class Diagnoser:
         """Diagnose ``data`` (a Trajectory or a mapping of signals with ``"t"``).
 
         ``start``: ignore alarms before this time (e.g. a run-in the user trusts).
-        ``evaluation``: what :meth:`evaluate` returned for the same ``data`` just before
-        (the data is then not evaluated again).
+        ``evaluation``: what :meth:`evaluate` returned for the same ``data`` object just
+        before (the data is then not evaluated again; otherwise it is).
         """
         last = self._evaluated
         self._evaluated = None
-        if evaluation is not None and last is not None and last[0] is evaluation:
-            ev, out, settle, steps = last
+        if evaluation is not None and last is not None and last[0] is evaluation and (
+            last[4] is data
+        ):
+            ev, out, settle, steps, _ = last
         else:
             ev, out, settle, steps = self._evaluate(data)
         t = ev.t

@@ -109,6 +109,10 @@ def test_evaluate_then_diagnose_evaluates_once(shaft):
     assert same_diagnosis(d, dg(run)) == []
     # an evaluation not just made by evaluate() is not taken: the data is evaluated
     assert dg(run, evaluation=ev).evaluation is not ev
+    # nor one made for other data
+    other = _shaft_run(bg, [])
+    ev = dg.evaluate(run)
+    assert dg(other, evaluation=ev).status == "healthy"
 
 
 def test_sweep_count_is_the_sweeps_count():
