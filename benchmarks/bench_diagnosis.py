@@ -126,14 +126,19 @@ class Job:
     params: tuple = ()
 
 
+def _simulate(system: ScaraSystem, job: Job):
+    """The job's fault (a list of at most one) and its simulated run."""
+    faults = [] if job.family == "healthy" else [
+        make_fault(job.family, job.joint, job.magnitude, job.onset)
+    ]
+    return faults, system.run(faults, seed=job.seed, params=dict(job.params) or None)
+
+
 def run_job(job: Job) -> dict:
     """One run, diagnosed from its data; the truth is used only to score it."""
     system = _system(job.preset)
     t0 = time.perf_counter()
-    faults = [] if job.family == "healthy" else [
-        make_fault(job.family, job.joint, job.magnitude, job.onset)
-    ]
-    run = system.run(faults, seed=job.seed, params=dict(job.params) or None)
+    faults, run = _simulate(system, job)
     t1 = time.perf_counter()
     d = system.diagnoser(run)
     t2 = time.perf_counter()
@@ -166,6 +171,18 @@ def run_job(job: Job) -> dict:
     return row
 
 
+def _cells(args, preset: str | None = None):
+    """``(preset, joint, onsets, family, guess)`` of the matrix, in its order (one
+    preset, or every preset of ``args``)."""
+    for p in [preset] if preset else args.presets:
+        system = _system(p)
+        for joint in args.joints:
+            ons = onsets(system, joint)
+            for _label, fam, guess in FAMILIES:
+                if fam in args.families:
+                    yield p, joint, ons, fam, guess
+
+
 def matrix_jobs(args, magnitude, rng) -> list[Job]:
     """The matrix' runs: per preset, each joint, family (``magnitude(preset, family, joint,
     guess)``, None to leave it out) times :data:`MULTIPLES` at both onsets, then
@@ -174,21 +191,17 @@ def matrix_jobs(args, magnitude, rng) -> list[Job]:
     jobs = []
     for preset in args.presets:
         system = _system(preset)
-        for joint in args.joints:
-            ons = onsets(system, joint)
-            for _label, fam, guess in FAMILIES:
-                if fam not in args.families:
-                    continue
-                base = magnitude(preset, fam, joint, guess)
-                if base is None:
-                    continue
-                for mult in MULTIPLES:
-                    mag = base * mult
-                    if fam in ("K", "Ugain") and mag <= -0.95:
-                        mag = -0.9
-                    for situation, at in ons.items():
-                        jobs.append(Job(preset, fam, joint, mag, at, situation, mult,
-                                        seed=len(jobs)))
+        for _, joint, ons, fam, guess in _cells(args, preset):
+            base = magnitude(preset, fam, joint, guess)
+            if base is None:
+                continue
+            for mult in MULTIPLES:
+                mag = base * mult
+                if fam in ("K", "Ugain") and mag <= -0.95:
+                    mag = -0.9
+                for situation, at in ons.items():
+                    jobs.append(Job(preset, fam, joint, mag, at, situation, mult,
+                                    seed=len(jobs)))
         limits = positive_limits(system.graph)
         unc = {str(k): v for k, v in system.graph.parameters().items()
                if isinstance(v, Uncertain)}
@@ -210,10 +223,7 @@ def check_job(job: Job) -> dict:
     system = _system(job.preset)
     if job.preset not in _REFERENCES:
         _REFERENCES[job.preset] = system.diagnoser.as_reference()
-    faults = [] if job.family == "healthy" else [
-        make_fault(job.family, job.joint, job.magnitude, job.onset)
-    ]
-    run = system.run(faults, seed=job.seed, params=dict(job.params) or None)
+    _, run = _simulate(system, job)
     c0 = time.process_time()
     fast = system.diagnoser(run)
     c1 = time.process_time()
@@ -322,17 +332,12 @@ def main(argv=None) -> int:
     rng = np.random.default_rng(2026)
     with ProcessPoolExecutor(args.workers) as pool:
         # 1. minimum detectable magnitudes
-        mdm_jobs = {}
-        for preset in args.presets:
-            system = _system(preset)
-            for joint in args.joints:
-                ons = onsets(system, joint)
-                for _label, fam, guess in FAMILIES:
-                    if fam not in args.families:
-                        continue
-                    mdm_jobs[(preset, fam, joint)] = pool.submit(
-                        minimum_detectable, preset, fam, joint, guess, ons["moving"]
-                    )
+        mdm_jobs = {
+            (preset, fam, joint): pool.submit(
+                minimum_detectable, preset, fam, joint, guess, ons["moving"]
+            )
+            for preset, joint, ons, fam, guess in _cells(args)
+        }
         mdm = {k: f.result() for k, f in mdm_jobs.items()}
         t_mdm = time.perf_counter() - t_start
         # 2. the matrix, 3. healthy runs at corners of the motor parameters' box

@@ -371,10 +371,11 @@ class Diagnosis:
         Examples
         --------
         >>> from bondgraph.examples.dc_motor import dc_motor_joint
-        >>> from bondgraph import SensorBias, simulate
+        >>> from bondgraph import ParameterChange, simulate
         >>> bg = dc_motor_joint()
-        >>> run = simulate(bg, 3.0, {"U": 24.0}, 1000.0, faults=[SensorBias("i", 0.5, at=1.0)])
+        >>> fault = ParameterChange("Ra", factor=1.5, at=1.0)
         >>> dg = Diagnoser(bg.arrs())
+        >>> run = simulate(bg, 2.0, {"U": 24.0}, 1000.0, faults=[fault])
         >>> dg(run).differences(dg.as_reference()(run))
         []
         """
