@@ -28,7 +28,7 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from bondgraph.campaign import (
     CampaignTable,
@@ -44,6 +44,9 @@ from bondgraph.uncertainty import Uncertain, nominal_value
 from robots.scara import PAYLOAD, scara_bond_graph
 from robots.scenarios import SCENARIOS
 from robots.system import ScaraSystem
+
+if TYPE_CHECKING:
+    from bondgraph.evaluation import Evaluation
 
 __all__ = [
     "COMPLIANCE_DAMPING",
@@ -152,7 +155,9 @@ def scara_system(preset: str = "paper") -> ScaraSystem:
     return _SYSTEMS[preset]
 
 
-def diagnose(system: ScaraSystem, run, evaluation=None) -> dict[str, Any]:
+def diagnose(
+    system: ScaraSystem, run, evaluation: Evaluation | None = None
+) -> dict[str, Any]:
     """The diagnosis of one run from its data alone, as :func:`robots.scenarios.diagnose`.
 
     ``evaluation``: what ``system.diagnoser.evaluate(run)`` just returned (not evaluated
