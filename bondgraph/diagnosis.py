@@ -52,6 +52,7 @@ Examples
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -61,10 +62,14 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
+from bondgraph import evaluation as _ev
 from bondgraph.arr import ARRSet
 from bondgraph.elements import GY, TF, C, I, R, Source, signal
 from bondgraph.errors import DataError, DerivationError
 from bondgraph.evaluation import Evaluation, derivative_estimator, evaluate_expressions
+from codegen.errors import CodegenError
+from codegen.filters import check_time
+from codegen.raw import compile_raw
 
 __all__ = [
     "Candidate",
@@ -296,6 +301,17 @@ class Candidate:
         return f"{head}, fit {self.fit:.3g}, {state}"
 
 
+def _close(a, b, rtol: float) -> bool:
+    """Numbers (or tuples of them, or None) equal to ``rtol`` relative; NaN equals NaN."""
+    if a is None or b is None:
+        return a is b
+    if isinstance(a, tuple | list):
+        return len(a) == len(b) and all(_close(x, y, rtol) for x, y in zip(a, b, strict=True))
+    if not (math.isfinite(a) and math.isfinite(b)):
+        return a == b or (math.isnan(a) and math.isnan(b))
+    return abs(a - b) <= rtol * max(abs(a), abs(b), 1e-300)
+
+
 def _finite(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
@@ -344,6 +360,39 @@ class Diagnosis:
         """The best consistent candidate (None when there is none)."""
         return self.consistent[0] if self.consistent else None
 
+    def differences(self, other: Diagnosis, rtol: float = 1e-9) -> list[str]:
+        """What differs between this diagnosis and ``other`` (empty when nothing does).
+
+        The verdict, first alarm, settling and fired ARRs exactly; the onset and the
+        window, and each candidate's estimate, bound, interval, violation and fit to
+        ``rtol`` relative; the candidates' order, consistency, step time and reason
+        exactly.  For comparing a fast path with a reference one.
+
+        Examples
+        --------
+        >>> from bondgraph.examples.dc_motor import dc_motor_joint
+        >>> from bondgraph import ParameterChange, simulate
+        >>> bg = dc_motor_joint()
+        >>> fault = ParameterChange("Ra", factor=1.5, at=1.0)
+        >>> dg = Diagnoser(bg.arrs())
+        >>> run = simulate(bg, 2.0, {"U": 24.0}, 1000.0, faults=[fault])
+        >>> dg(run).differences(dg.as_reference()(run))
+        []
+        """
+        out = [k for k in ("status", "first_alarm_time", "settled", "fired")
+               if getattr(self, k) != getattr(other, k)]
+        out += [k for k in ("onset_estimate", "window")
+                if not _close(getattr(self, k), getattr(other, k), rtol)]
+        if [c.fault for c in self.candidates] != [c.fault for c in other.candidates]:
+            return [*out, "candidates"]
+        for a, b in zip(self.candidates, other.candidates, strict=True):
+            if (a.consistent, a.onset, a.reason) != (b.consistent, b.onset, b.reason):
+                out.append(f"{a.fault}: consistent, onset or reason")
+            out += [f"{a.fault}: {k}"
+                    for k in ("estimate", "bound", "interval", "violation", "fit", "estimates")
+                    if not _close(getattr(a, k), getattr(b, k), rtol)]
+        return out
+
     def to_json(self) -> dict[str, Any]:
         """The ``"diagnosis"`` object of the command line's JSON."""
         return {
@@ -363,6 +412,75 @@ class Diagnosis:
         )
         lines = [head] + [f"  {c}" for c in self.candidates if c.consistent]
         return "\n".join(lines)
+
+
+class _FilterPlan:
+    """:func:`~bondgraph.evaluation.evaluate_expressions` with method ``"filter"`` of one ARR
+    set and its extra expressions, the compiled set and raw evaluator kept between runs.
+
+    ``evaluate_expressions`` builds its cache key from the expressions on every call (for
+    the SCARA's 143 sensitivities ~40 ms of sympy printing, twice the evaluation itself):
+    here the set compiled by the first call of a sample time and sampled signals is
+    reused.  The raw inputs are those of ``evaluate_expressions`` (the interpolation bounds
+    ``eps_<signal>`` of :func:`~bondgraph.evaluation.sampling_bounds`, the signals as
+    sampled), the outputs the same bits (``tests/test_diagnosis_fast.py``).  Sets that
+    need more (derivative-free nonlinear terms filtered as signals, derived signals) are
+    left to ``evaluate_expressions`` (``ok`` is False for them).
+    """
+
+    def __init__(self, arrs: ARRSet, tau, params, extra, bounds: list | None = None) -> None:
+        self.arrs, self.tau, self.params, self.extra = arrs, tau, params, extra
+        self.max_order = _ev._max_order(arrs, (extra or {}).values())
+        _, phis = _ev._lti_form(arrs)
+        self.ok = not phis and not _ev.derived_signals(arrs)
+        self._sets: dict[tuple, tuple] = {}
+        # the signals sampling_bounds reads (those without a sensor bound): equal samples
+        # give the same bounds (the rebanded data of a sensor bias changes a sensor only)
+        bounded = {x.name for x in arrs.graph.of_type(_ev._sensor_type()) if x.bound}
+        self._read = sorted({n for a in arrs for n in a.signals} - bounded)
+        # the last sampling bounds, [(samples, bounds)] (shared by the plans of one set)
+        self._bounds = [None] if bounds is None else bounds
+
+    def _sampling(self, t: np.ndarray, signals) -> dict:
+        """:func:`~bondgraph.evaluation.sampling_bounds` (those that enter), kept for the
+        next call on equal samples (a function of the values alone)."""
+        key = (t, *(signals.get(n) for n in self._read))
+        last = self._bounds[0]
+        if last is not None and len(last[0]) == len(key) and all(
+            (x is None and y is None) or (
+                x is not None and y is not None and np.array_equal(x, y)
+            )
+            for x, y in zip(last[0], key, strict=True)
+        ):
+            return last[1]
+        samp = _ev.sampling_bounds(self.arrs, t, signals, causal=True)
+        samp = {k: v for k, v in samp.items() if _ev._needs_sampling(k, {}, self.arrs)}
+        self._bounds[0] = (key, samp)
+        return samp
+
+    def __call__(self, t: np.ndarray, signals) -> dict[str, np.ndarray]:
+        arrs = self.arrs
+        dt = check_time(t)
+        samp = self._sampling(t, signals)
+        key = (dt, tuple(samp))
+        if key not in self._sets:
+            _, est, es, _ = _ev._raw_inputs(
+                arrs, t, signals, "filter", self.tau, None, self.max_order, self.params,
+                self.extra, True,
+            )
+            self._sets[key] = (es, compile_raw(es, est), _ev.sampling_inputs(arrs, list(samp)))
+        es, kernel, eps = self._sets[key]
+        raw = {eps[s]: np.full(t.shape, v) for s, v in samp.items()}
+        for sname in es.signals:
+            if sname not in signals and sname not in raw:
+                raise DataError(f"{arrs.model}: signal {sname!r} is missing from the data")
+            raw.setdefault(sname, signals.get(sname))
+        out, _ = kernel(dt, raw, startup=True, alarms=False)
+        n = len(t)
+        return {
+            k: (np.broadcast_to(v, (n,)).copy() if np.shape(v) != (n,) else np.asarray(v))
+            for k, v in out.items()
+        }
 
 
 class Diagnoser:
@@ -430,6 +548,11 @@ class Diagnoser:
         self._data = None
         self._steps: dict[tuple, dict] = {}
         self._window: tuple | None = None
+        self._plans: dict[str, _FilterPlan] = {}
+        #: Trials screened by the fast path and those computed exactly: the step-time
+        #: search's costs (0, 1), the hull's intervals (2, 3).
+        self.screened = [0, 0, 0, 0]
+        self._evaluated: tuple | None = None
         for index, h in enumerate(self.hypotheses):
             if h.mode in ("bias", "offset") and h.nominal is None:
                 sign = -1 if h.mode == "bias" else 1
@@ -499,12 +622,76 @@ class Diagnoser:
             self._terms.setdefault(h.name, {})
             self._affine.setdefault(h.name, True)
 
+    def as_reference(self) -> Diagnoser:
+        """This diagnoser on the reference path (``reference=True``), sharing what was
+        derived and compiled (the hypotheses and their sensitivities), not the caches.
+
+        Examples
+        --------
+        >>> from bondgraph.examples.dc_motor import dc_motor_joint
+        >>> dg = Diagnoser(dc_motor_joint().arrs())
+        >>> ref = dg.as_reference()
+        >>> ref.reference, ref.hypotheses == dg.hypotheses
+        (True, True)
+        """
+        ref = copy.copy(self)
+        ref.reference = True
+        ref._steps, ref._window, ref._plans, ref._evaluated = {}, None, {}, None
+        ref._estimator = ref._data = None
+        return ref
+
     # --------------------------------------------------------------------- evaluation
-    def _evaluate(self, data) -> tuple[Evaluation, dict[str, np.ndarray], float]:
-        t, out, method = evaluate_expressions(
-            self.arrs, data, method=self.method, tau=self.tau, params=self.params,
-            extra=self._extra,
+    def _outputs(self, data, extra, method, derivatives=None) -> tuple[np.ndarray, dict, str]:
+        """``evaluate_expressions(self.arrs, data, ...)`` with ``extra``: through a kept
+        :class:`_FilterPlan` where the method is the filter (not on the reference path)."""
+        given = method
+        if not self.reference and method in ("filter", "auto") and derivatives is None:
+            from bondgraph.evaluation import _split_data
+
+            t, signals, exact_d, run = _split_data(self.arrs, data)
+            if method == "auto":
+                noisy = run is None or any(b > 0 for b in run.sensor_bounds.values())
+                method = "filter" if noisy or exact_d is None else "exact"
+            key = "extra" if extra else "arrs"
+            if method == "filter" and len(t) > 1:
+                if key not in self._plans:
+                    shared = next(iter(self._plans.values()))._bounds if self._plans else None
+                    self._plans[key] = _FilterPlan(self.arrs, self.tau, self.params, extra,
+                                                   shared)
+                plan = self._plans[key]
+                if plan.ok:
+                    try:
+                        return t, plan(t, signals), "filter"
+                    except CodegenError as exc:
+                        raise DataError(f"{self.arrs.model}: {exc}") from exc
+        return evaluate_expressions(
+            self.arrs, data, method=given, tau=self.tau, params=self.params, extra=extra,
+            derivatives=derivatives,
         )
+
+    def evaluate(self, data) -> Evaluation:
+        """The ARRs on ``data``, as :meth:`__call__` evaluates them (the sensitivities too).
+
+        Pass the result to :meth:`__call__` (``evaluation=``) with the same data to diagnose
+        without evaluating again, e.g. when the alarms are also wanted on their own.
+
+        Examples
+        --------
+        >>> from bondgraph.examples.dc_motor import dc_motor_joint
+        >>> from bondgraph import simulate
+        >>> bg = dc_motor_joint()
+        >>> run = simulate(bg, 1.0, {"U": 24.0}, 1000.0, seed=1)
+        >>> dg = Diagnoser(bg.arrs())
+        >>> ev = dg.evaluate(run)
+        >>> dg(run, evaluation=ev).status
+        'healthy'
+        """
+        found = self._evaluate(data)
+        self._evaluated = (*found, data)
+        return found[0]
+
+    def _evaluate(self, data) -> tuple[Evaluation, dict[str, np.ndarray], float]:
+        t, out, method = self._outputs(data, self._extra, self.method)
         names = self.arrs.names
         ev = Evaluation(
             t=t,
@@ -621,9 +808,8 @@ class Diagnoser:
         y = data[h.target].copy()
         y[m:] -= cand.estimate
         data[h.target] = y
-        _, out, method = evaluate_expressions(
-            self.arrs, data, method=ev.method, tau=self.tau, params=self.params,
-            derivatives=derivatives if ev.method == "exact" else None,
+        _, out, method = self._outputs(
+            data, None, ev.method, derivatives if ev.method == "exact" else None
         )
         names = ev.names
         return Evaluation(
@@ -635,12 +821,23 @@ class Diagnoser:
         )
 
     # ---------------------------------------------------------------------- diagnosis
-    def __call__(self, data, *, start: float | None = None) -> Diagnosis:
+    def __call__(
+        self, data, *, start: float | None = None, evaluation: Evaluation | None = None
+    ) -> Diagnosis:
         """Diagnose ``data`` (a Trajectory or a mapping of signals with ``"t"``).
 
         ``start``: ignore alarms before this time (e.g. a run-in the user trusts).
+        ``evaluation``: what :meth:`evaluate` returned for the same ``data`` object just
+        before (the data is then not evaluated again; otherwise it is).
         """
-        ev, out, settle, steps = self._evaluate(data)
+        last = self._evaluated
+        self._evaluated = None
+        if evaluation is not None and last is not None and last[0] is evaluation and (
+            last[4] is data
+        ):
+            ev, out, settle, steps, _ = last
+        else:
+            ev, out, settle, steps = self._evaluate(data)
         t = ev.t
         names = ev.names
         tol = {a: BAND_TOLERANCE * (np.abs(ev.lower[a]) + np.abs(ev.upper[a]) + 1e-300)
@@ -772,21 +969,150 @@ class Diagnoser:
             far_iv = c.interval
         near = np.zeros(n_all, dtype=bool)
         near[k0:stop] = True
-        for m in range(max(k0, 1), k_alarm + 1):
+        ms = list(range(max(k0, 1), k_alarm + 1))
+        boxes = {}
+        if not self.reference:
             for shape in shapes:
+                boxes[shape] = self._hull_boxes(h, ev, out, near, tol, steps_[shape], ms, k0,
+                                                stop, raw, jump)
+        for i, m in enumerate(ms):
+            for shape in shapes:
+                shifted = h.mode == "bias" and m >= 2 and self._input_keys
+                if boxes:
+                    # the trial's interval lies in its box: skip it where the box, within
+                    # the far part's interval, adds nothing to the hull (or is empty)
+                    todo = []
+                    for which in (0, 1) if shifted else (0,):
+                        a_, b_ = boxes[shape][which][0][i], boxes[shape][which][1][i]
+                        a_, b_ = max(a_, far_iv[0], h.physical[0]), min(b_, far_iv[1],
+                                                                         h.physical[1])
+                        if not (a_ > b_ or (lo <= a_ and b_ <= hi)):  # NaN: not skipped
+                            todo.append(which)
+                    self.screened[2] += 2 if shifted else 1
+                    self.screened[3] += len(todo)
+                    if not todo:
+                        continue
                 g = {a: _stepped_sensitivity(keys, out, steps_[shape], m, k0, stop)
                      for a, keys in parts.items()}
                 shifts = [None]
-                if h.mode == "bias" and m >= 2 and self._input_keys:
+                if shifted:
                     shifts.append(self._input_jumps(out, raw, jump, m, k0, stop))
-                for shift in shifts:
-                    c = self._single(h, ev, out, near, tol, True, given=g, shift=shift)
-                    if c.interval is None or c.violation > 0.0:
+                for which, shift in enumerate(shifts):
+                    if boxes and which not in todo:
                         continue
-                    iv = (max(c.interval[0], far_iv[0]), min(c.interval[1], far_iv[1]))
+                    if self.reference:
+                        c = self._single(h, ev, out, near, tol, True, given=g, shift=shift)
+                        found_iv = None if c.violation > 0.0 else c.interval
+                    else:
+                        found_iv = self._trial_interval(h, ev, out, near, tol, g, shift)
+                    if found_iv is None:
+                        continue
+                    iv = (max(found_iv[0], far_iv[0]), min(found_iv[1], far_iv[1]))
                     if iv[0] <= iv[1]:
                         lo, hi = min(lo, iv[0]), max(hi, iv[1])
         return (lo, hi)
+
+    #: Stride of the samples the hull's boxes are taken on (besides every other sample of
+    #: each trial's response).
+    HULL_STRIDE = 16
+
+    def _hull_boxes(self, h, ev, out, near, tol, resp, ms, k0: int, stop: int, raw, jump):
+        """Boxes ``(low, high)`` holding each trial's interval of :meth:`_step_hull`,
+        without the inputs' jumps (``[0]``) and with them (``[1]``).
+
+        On a subset of the window's samples (every other one of the trial's response,
+        every :data:`HULL_STRIDE`-th of the rest): the trial's sensitivity and shifted
+        residual (the same products and sums as :func:`_stepped_sensitivity` and
+        :meth:`_input_jumps`: the same numbers), each sample's ends ``(lo - r) / g`` and
+        ``(hi - r) / g``.  The exact interval's ends are the largest low and the smallest
+        high end over *every* sample (a subset can only widen it), each computed as ``b +
+        (lo - (r + g b)) / g`` at the least-squares b, which differs from ``(lo - r) / g``
+        by rounding: at most a few eps times ``|b| + (|r| + |lo|) / |g| + |end|``, with
+        ``|b| <= sqrt(sum r^2/s^2 / sum g^2/s^2)`` (Cauchy-Schwarz; the denominator summed
+        over distinct samples of the subset is smaller, the numerator taken twice, with a
+        bound of the jumps').  The box widens each end by 256 eps times that.  A sample with
+        g = 0 outside its band leaves no magnitude (the exact test finds it too): the box
+        is then empty.  NaN where a number is not finite (the trial is computed exactly).
+        """
+        parts = self._partials[h.name]
+        r, lo, hi, scale = self._on_window(ev, near, tol)
+        n = stop - k0
+        ms = np.asarray(ms)
+        st = ms - 1 - k0
+        # per trial: every other sample of its response's span, every HULL_STRIDE-th
+        # sample of the whole window
+        span = max(len(x) for x in resp)
+        near_step = st[:, None] + np.arange(0, 2 * span, 2)[None, :]
+        every = np.arange(0, n, self.HULL_STRIDE)
+        every = np.broadcast_to(every, (len(ms), len(every)))
+        sub = np.clip(np.concatenate([near_step, every], axis=1), 0, n - 1)
+        once = slice(near_step.shape[1], None)  # distinct samples: for the bound on |b|
+        rel = sub - st[:, None]  # each sample's place in each trial's response
+        eps = 64 * 4 * np.finfo(float).eps
+
+        def placed(x: np.ndarray, tail: float) -> np.ndarray:
+            """x placed at each trial's start: 0 before, ``tail`` after (the same values)."""
+            v = x[np.clip(rel, 0, len(x) - 1)]
+            return np.where(rel < 0, 0.0, np.where(rel < len(x), v, tail))
+
+        g = {}
+        for a, keys in parts.items():
+            ga = np.zeros(sub.shape)
+            for k, key in keys.items():
+                rk = resp[k] if k < len(resp) else np.zeros(1)
+                ga += out[key][k0:stop][sub] * placed(rk, 1.0 if k == 0 else 0.0)
+            g[a] = ga
+        total = sum(float(np.sum((r[a] / scale[a]) ** 2)) for a in parts)
+        jr = placed(np.asarray(jump, dtype=float), 0.0)
+        out_boxes = []
+        for which in (0, 1):
+            shift: dict[str, np.ndarray] = {}
+            extra = np.zeros(len(ms))  # sum sh^2 / s^2 over the jumps' support (bounds b)
+            if which:
+                if not (h.mode == "bias" and self._input_keys):
+                    out_boxes.append(None)
+                    continue
+                mm = np.maximum(ms, 2)
+                for u, keys in self._input_keys.items():
+                    y = raw.get(u)
+                    if y is None:
+                        continue
+                    step = (y[mm] - y[mm - 1]) - (y[mm - 1] - y[mm - 2])
+                    for a, key in keys.items():
+                        add = out[key][k0:stop][sub] * step[:, None] * jr
+                        shift[a] = shift[a] + add if a in shift else 0.0 + add
+                        peak = np.abs(out[key][k0:stop]).max() / max(float(scale[a].min()),
+                                                                     1e-300)
+                        extra += (np.abs(step) * peak) ** 2 * float(np.sum(np.square(jump)))
+                extra *= len(self._input_keys) + 1
+            low_end = np.full(len(ms), -np.inf)
+            high_end = np.full(len(ms), np.inf)
+            den = np.zeros(len(ms))
+            empty = np.zeros(len(ms), dtype=bool)
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                for a in parts:
+                    ra = r[a][sub] + shift[a] if a in shift else r[a][sub]
+                    den += np.sum((g[a] ** 2 / scale[a][sub] ** 2)[:, once], axis=1)
+                    zero = g[a] == 0
+                    outside = (ra < lo[a][sub]) | (ra > hi[a][sub])
+                    empty |= np.any(zero & outside, axis=1)
+                    e1 = (lo[a][sub] - ra) / g[a]
+                    e2 = (hi[a][sub] - ra) / g[a]
+                    size = (np.abs(ra) + np.abs(lo[a][sub]) + np.abs(hi[a][sub])) / np.abs(g[a])
+                    b_max = 2 * np.sqrt(2 * (total + extra) / den)
+                    d = eps * (b_max[:, None] + size + np.abs(e1) + np.abs(e2))
+                    low = np.where(zero, -np.inf, np.minimum(e1, e2) - d)
+                    high = np.where(zero, np.inf, np.maximum(e1, e2) + d)
+                    low_end = np.maximum(low_end, np.max(low, axis=1))
+                    high_end = np.minimum(high_end, np.min(high, axis=1))
+                b_max = 2 * np.sqrt(2 * (total + extra) / den)
+            unsure = ~np.isfinite(b_max) | np.isnan(low_end) | np.isnan(high_end)
+            low_end = np.where(empty, np.inf, low_end)
+            high_end = np.where(empty, -np.inf, high_end)
+            low_end[unsure & ~empty] = np.nan
+            high_end[unsure & ~empty] = np.nan
+            out_boxes.append((low_end, high_end))
+        return out_boxes
 
     def _stepped(self, h: Hypothesis, ev, out, k0: int, k_alarm: int, tol, steps) -> Candidate:
         """A signal fault stepping at a trial onset between ``k0`` and the alarm.
@@ -839,17 +1165,47 @@ class Diagnoser:
             tried[(m, shape)] = found
             return found
 
+        screen = None
+        if not self.reference:
+            screen = _TrialScreen(self, h, out, k0, local.stop, cost_of, raw, jump_a)
+
+        def chosen(ms) -> set | None:
+            """The trials of ``ms`` the search may take (all on the reference path): not
+            those that cost more than another one for sure (:class:`_TrialScreen`)."""
+            if screen is None:
+                return None
+            found = {}
+            for shape in shapes:
+                costs = screen.costs(steps[shape], list(ms))
+                for i, m in enumerate(ms):
+                    found[(m, shape)] = [(costs[0][i], costs[1][i]), (costs[2][i], costs[3][i])]
+            tau = min((c + e for items in found.values() for c, e in items
+                       if math.isfinite(c)), default=math.inf)
+            keep = {key for key, items in found.items()
+                    if any(math.isnan(c) or c - e <= tau for c, e in items[:1])
+                    or (math.isfinite(items[1][0]) and items[1][0] - items[1][1] <= tau)}
+            self.screened[0] += len(found)
+            self.screened[1] += len(keep)
+            return keep
+
         step = max(1, (k_alarm - k0) // 12)
         coarse = range(k0, k_alarm + 1, step)
+        kept = chosen(coarse)
         best = None
         for m in coarse:
             for shape in shapes:
+                if kept is not None and (m, shape) not in kept:
+                    continue
                 found = trial(m, shape)
                 if found is not None and (best is None or found[0] < best[0]):
                     best = found
         if best is not None and step > 1:
-            for m in range(max(k0, best[1] - step), min(k_alarm, best[1] + step) + 1):
+            fine = range(max(k0, best[1] - step), min(k_alarm, best[1] + step) + 1)
+            kept = chosen(fine)
+            for m in fine:
                 for shape in shapes:
+                    if kept is not None and (m, shape) not in kept:
+                        continue
                     found = trial(m, shape)
                     if found is not None and found[0] < best[0]:
                         best = found
@@ -1018,35 +1374,39 @@ class Diagnoser:
         """The residuals, the bands widened by ``tol`` and the least-squares scales on the
         window ``w``: kept for the next call on the same (unchanged) objects, as every
         hypothesis is tried on one window and every trial step of a hull on another."""
-        last = self._window
+        last, last_w = self._window, w
         if not self.reference and last is not None and last[0] is ev and last[1] is w and (
             last[2] is tol
         ):
             return last[3]
         names = ev.names
+        w = w if self.reference else _as_slice(w)
         found = (
             {a: ev.residuals[a][w] for a in names},
             {a: ev.lower[a][w] - tol[a][w] for a in names},
             {a: ev.upper[a][w] + tol[a][w] for a in names},
             {a: _weights_scale(ev.thresholds[a][w]) for a in names},
         )
-        self._window = (ev, w, tol, found)
+        # per ARR, on the unshifted residuals: samples outside the band, sum of (r/s)^2
+        self._window = (ev, last_w, tol, found, w, {})
         return found
 
-    def _single(
-        self, h: Hypothesis, ev, out, window, tol, settled: bool, given=None, shift=None
-    ) -> Candidate:
+    def _setup(self, h: Hypothesis, ev, out, window, tol, given=None, shift=None):
+        """(r, lo, hi, scale, terms, g, c2, b) of hypothesis h on the window: the data, the
+        bands, the sensitivities and the weighted least-squares magnitude."""
         names = ev.names
         w = window
-        n = int(w.sum())
         r, lo, hi, scale = self._on_window(ev, w, tol)
-        if shift:
+        if shift and self.reference:
             r = {a: r[a] + shift.get(a, 0.0) for a in names}
+        elif shift:  # r + 0.0 is r (but for the sign of a zero, which no test reads)
+            r = {a: r[a] + shift[a] if a in shift else r[a] for a in names}
         if given is not None:
             terms = {a: (None, None) for a in given}
             g = given
             c2 = {a: None for a in given}
         else:
+            w = w if self.reference else self._window[4]  # the slice _on_window took
             terms = self._terms[h.name]
             g = {a: out[k][w] for a, (k, _) in terms.items()}
             c2 = {a: (0.5 * out[c][w] if c else None) for a, (_, c) in terms.items()}
@@ -1066,30 +1426,65 @@ class Diagnoser:
             b += step
             if abs(step) <= 1e-12 * max(1.0, abs(b)):
                 break
+        return r, lo, hi, scale, terms, g, c2, b
+
+    def _trial_interval(self, h: Hypothesis, ev, out, window, tol, given, shift=None):
+        """``c.interval`` of ``c = self._single(...)`` when ``c.violation`` is 0, else None.
+
+        The same magnitude and sample bounds as :meth:`_single` (:func:`_arr_bounds`), to
+        the bit, without what only an inconsistent or reported candidate needs (the sweep
+        for the most samples, the fit, the worst ARR); it stops at the first ARR that leaves
+        no magnitude (the bounds met so far already exclude each other, or a sample no
+        magnitude brings inside): :meth:`_single` finds no interval there either.
+        """
+        r, lo, hi, _, terms, g, c2, b = self._setup(h, ev, out, window, tol, given, shift)
+        top, bottom = [], []
+        for a in ev.names:
+            if a not in terms:
+                if np.any((r[a] < lo[a]) | (r[a] > hi[a])):
+                    return None
+                continue
+            low, high, fixed = _arr_bounds(g[a], c2[a], r[a], lo[a], hi[a], b)
+            if fixed:
+                return None
+            if low.size:
+                top.append(np.max(low))
+                bottom.append(np.min(high))
+                if top[-1] > bottom[-1] or max(top) > min(bottom):
+                    return None
+        lo_p, hi_p = h.physical
+        if not top:
+            return (max(lo_p, -math.inf), min(hi_p, math.inf))
+        return _feasible(float(np.max(top)), float(np.min(bottom)), lo_p, hi_p)
+
+    def _single(
+        self, h: Hypothesis, ev, out, window, tol, settled: bool, given=None, shift=None
+    ) -> Candidate:
+        names = ev.names
+        n = int(window.sum())
+        r, lo, hi, scale, terms, g, c2, b = self._setup(h, ev, out, window, tol, given, shift)
+        affine = given is not None or self._affine[h.name]
         # set membership: each sample bounds b (linearised at b where not affine)
         fixed_out = 0  # samples outside their band whatever b is
         lows, highs = [], []
+        # the ARRs the hypothesis leaves alone give the same numbers to every hypothesis
+        # on this window (without a shift): counted once
+        alone = self._window[5] if not (shift or self.reference) else None
         for a in names:
             if a not in terms:
-                fixed_out += int(np.count_nonzero((r[a] < lo[a]) | (r[a] > hi[a])))
+                fixed_out += _alone(alone, a, r, lo, hi, scale)[0]
                 continue
-            ga = g[a] + (2 * c2[a] * b if c2[a] is not None else 0.0)
-            ra = r[a] + g[a] * b + (c2[a] * b * b if c2[a] is not None else 0.0)
-            # lo <= ra + ga (x - b) <= hi
-            with np.errstate(divide="ignore", invalid="ignore"):
-                e1 = b + (lo[a] - ra) / ga
-                e2 = b + (hi[a] - ra) / ga
-            zero = ga == 0
-            inside0 = (ra >= lo[a]) & (ra <= hi[a])
-            fixed_out += int(np.count_nonzero(zero & ~inside0))
-            nz = ~zero
-            lows.append(np.minimum(e1, e2)[nz])
-            highs.append(np.maximum(e1, e2)[nz])
+            low, high, fixed = _arr_bounds(g[a], c2[a], r[a], lo[a], hi[a], b)
+            fixed_out += fixed
+            lows.append(low)
+            highs.append(high)
         lows_a = np.concatenate(lows) if lows else np.zeros(0)
         highs_a = np.concatenate(highs) if highs else np.zeros(0)
         total = n * len(names)
         lo_p, hi_p = h.physical
-        best_b, best_in, feas = _max_consensus(lows_a, highs_a, lo_p, hi_p)
+        # the magnitude itself is needed only where it may become the estimate
+        point = self.reference or self.max_violation > 0.0
+        best_b, best_in, feas = _max_consensus(lows_a, highs_a, lo_p, hi_p, point)
         # outside: the sample intervals the best magnitude misses, and the samples no
         # magnitude brings inside (insensitive ARRs outside their band, g = 0 outside)
         violation = max(0.0, (lows_a.size - best_in + fixed_out) / total)
@@ -1108,9 +1503,9 @@ class Diagnoser:
             value = (h.nominal or 0.0) + estimate
             reason = f"{h.target} would be {value:.4g}: not physical"
         elif not consistent:
-            worst = _worst_arr(names, terms, r, lo, hi, g, c2, estimate)
+            worst = _worst_arr(names, terms, r, lo, hi, g, c2, estimate, alone, scale)
             reason = f"{100 * violation:.2g} % of the samples outside, most in {worst}"
-        fit = _fit(names, terms, r, scale, g, c2, estimate)
+        fit = _fit(names, terms, r, scale, g, c2, estimate, alone, lo, hi)
         bound = None
         if consistent and settled and interval is not None and affine and (
             fixed_out == 0 and violation == 0.0
@@ -1231,6 +1626,160 @@ def _least_squares_cost(g, r, scale) -> float | None:
     )
 
 
+class _TrialScreen:
+    """Every trial step time's least-squares cost at once, with a bound on its error, to
+    leave out of :meth:`Diagnoser._stepped`'s search the trials that cannot be chosen.
+
+    A trial's cost is ``sum_a sum_j ((r_j + sh_j + b g_j) / s_j)^2`` at its least-squares
+    ``b``, that is ``R - num^2 / den`` with ``R = sum (r + sh)^2 / s^2``, ``num = sum g (r +
+    sh) / s^2``, ``den = sum g^2 / s^2``.  Past each trial's response (a filter's step
+    response of ``span`` samples, then 1 or 0) these sums are suffix sums, before it the
+    terms are 0, and on it they are products with the response: so each is one short dot
+    product per trial instead of a pass over the window.  The value differs from the exact
+    cost (:class:`_CostOf`, a pass over the window) by rounding only: both are within
+    ``n eps (R + num^2 / den)`` times a small factor of the true one (n samples; the sums
+    of products bounded by Cauchy-Schwarz, ``|num| <= sqrt(R den)``), and :data:`margin`
+    takes 64 times that.  A trial whose cost minus its margin exceeds some trial's cost
+    plus its margin costs more than that trial exactly, so the search, which takes the
+    first trial of least cost, never takes it: only the others are costed exactly.
+    """
+
+    #: Factor on n eps in the margin (the rounding above is a few n eps at most).
+    SAFETY = 64.0
+
+    def __init__(self, dg: Diagnoser, h: Hypothesis, out, k0: int, stop: int, cost_of,
+                 raw, jump) -> None:
+        self.parts = dg._partials[h.name]
+        self.k0, self.n = k0, stop - k0
+        self.cost_of, self.raw = cost_of, raw
+        self.jump = np.asarray(jump, dtype=float)
+        self.out = {key: out[key][k0:stop] for keys in self.parts.values()
+                    for key in keys.values()}
+        self.inputs = {}
+        if h.mode == "bias" and dg._input_keys:
+            self.inputs = {u: keys for u, keys in dg._input_keys.items() if raw.get(u) is not None}
+            for keys in self.inputs.values():
+                self.out.update({key: out[key][k0:stop] for key in keys.values()})
+        self.eps = self.SAFETY * max(self.n, 1) * np.finfo(float).eps
+
+    def _dots(self, x: np.ndarray, starts: np.ndarray, weights: np.ndarray):
+        """``sum_i x[st + i] weights[i]`` for each start st >= -1 (x is 0 outside), and
+        the same of the absolute values (for the margin)."""
+        m = len(weights)
+        pad = np.concatenate([np.zeros(1), x, np.zeros(m)])
+        win = np.lib.stride_tricks.sliding_window_view(pad, m)[starts + 1]
+        return win @ weights, np.abs(win) @ np.abs(weights)
+
+    @staticmethod
+    def _suffix(x: np.ndarray, at: np.ndarray):
+        """``sum_{j >= at} x[j]`` for each at (clipped to the samples), and of |x|."""
+        out = []
+        for v in (x, np.abs(x)):
+            suf = np.concatenate([np.cumsum(v[::-1])[::-1], np.zeros(1)])
+            out.append(suf[np.clip(at, 0, len(x))])
+        return out
+
+    def _sum(self, x, st, weights, tail, at):
+        """dot over the response plus ``tail`` times the suffix sum, and its magnitude."""
+        d, dm = self._dots(x, st, weights)
+        if tail:
+            sv, sm = self._suffix(x, at)
+            return d + tail * sv, dm + abs(tail) * sm
+        return d, dm
+
+    def costs(self, resp, ms) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(cost, margin, cost with the inputs' jumps, its margin)`` per step time.
+
+        NaN where a cost may not be defined (its ``den`` not clear of its rounding): such
+        a trial is costed exactly; the jumps' cost is +inf where no input jumps (the trial
+        is then costed as without: never taken), NaN without inputs to jump.
+        """
+        ms = np.asarray(ms)
+        st = ms - 1 - self.k0
+        res, scale2, alone = self.cost_of.res, self.cost_of.scale2, self.cost_of.alone
+        orders = {k for keys in self.parts.values() for k in keys}
+        length = max([len(resp[k]) if k < len(resp) else 1 for k in orders]
+                     + [len(self.jump)])
+        ext = {}  # each order's response over [0, length) (its tail after it), the tail
+        for k in orders:
+            r = resp[k] if k < len(resp) else np.zeros(1)
+            tail = 1.0 if k == 0 else 0.0
+            ext[k] = (np.concatenate([r, np.full(length - len(r), tail)]), tail)
+        jump = np.concatenate([self.jump, np.zeros(length - len(self.jump))])
+        after = st + length
+        zeros = np.zeros(len(ms))
+        num, num_m, den, den_m = zeros.copy(), zeros.copy(), zeros.copy(), zeros.copy()
+        total = sum(alone.values())  # sum (r/s)^2 over every ARR: those of the exact cost
+        cross = {}  # per ARR in g and input u: sum g o_u J / s^2
+        for a, keys in self.parts.items():
+            w = res[a] / scale2[a]
+            for k, key in keys.items():
+                o = self.out[key]
+                sk, tk = ext[k]
+                v, vm = self._sum(o * w, st, sk, tk, after)
+                num, num_m = num + v, num_m + vm
+                for k2, key2 in keys.items():
+                    sl, tl = ext[k2]
+                    v, vm = self._sum(o * self.out[key2] / scale2[a], st, sk * sl, tk * tl,
+                                      after)
+                    den, den_m = den + v, den_m + vm
+            for u, ukeys in self.inputs.items():
+                if a in ukeys:
+                    ou = self.out[ukeys[a]] / scale2[a]
+                    parts = [self._dots(self.out[key] * ou, st, ext[k][0] * jump)
+                             for k, key in keys.items()]
+                    cross[(a, u)] = (sum(x for x, _ in parts), sum(x for _, x in parts))
+        eps = self.eps
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            ok = np.isfinite(den) & (den > 2 * eps * den_m)
+            cost, margin = self._cost(total, total, num, num_m, den, den_m, ok)
+        if not self.inputs:
+            nan = np.full(len(ms), np.nan)
+            return cost, margin, nan, nan
+        # the inputs' jumps: sh = sum_u c_u o_u J(j - st), c_u the jump beyond the trend
+        mm = np.maximum(ms, 2)
+        c = {}
+        for u in self.inputs:
+            y = self.raw[u]
+            c[u] = np.where(ms >= 2, (y[mm] - y[mm - 1]) - (y[mm - 1] - y[mm - 2]), 0.0)
+        moved = np.zeros(len(ms), dtype=bool)
+        for cu in c.values():
+            moved |= cu != 0.0
+        total2, total2_m = np.full(len(ms), total), np.full(len(ms), total)
+        num2, num2_m = num.copy(), num_m.copy()
+        for a in {a for keys in self.inputs.values() for a in keys}:
+            us = [u for u, keys in self.inputs.items() if a in keys]
+            w = res[a] / scale2[a]
+            for u in us:
+                ou = self.out[self.inputs[u][a]]
+                x, xm = self._dots(ou * w, st, jump)
+                total2, total2_m = total2 + 2 * c[u] * x, total2_m + 2 * np.abs(c[u]) * xm
+                for v in us:
+                    ov = self.out[self.inputs[v][a]]
+                    y2, ym = self._dots(ou * ov / scale2[a], st, jump * jump)
+                    total2 = total2 + c[u] * c[v] * y2
+                    total2_m = total2_m + np.abs(c[u] * c[v]) * ym
+                if (a, u) in cross:
+                    z, zm = cross[(a, u)]
+                    num2, num2_m = num2 + c[u] * z, num2_m + np.abs(c[u]) * zm
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            cost2, margin2 = self._cost(total2, total2_m, num2, num2_m, den, den_m, ok)
+        cost2[~moved] = np.inf
+        return cost, margin, cost2, margin2
+
+    def _cost(self, total, total_m, num, num_m, den, den_m, ok):
+        """``total - num^2 / den`` and its margin: 64 n eps times the magnitudes summed,
+        carried through the quotient (first order, ``den`` clear of its own error)."""
+        eps = self.eps
+        fit = num * num / den
+        cost = total - fit
+        d_low = den - eps * den_m  # > den / 2 where ok
+        err_fit = (2 * np.abs(num) * eps * num_m + fit * eps * den_m) / d_low
+        margin = eps * (total_m + np.abs(fit)) + 2 * err_fit + 1e-300
+        bad = ~ok | ~np.isfinite(cost) | ~np.isfinite(margin)
+        return np.where(bad, np.nan, cost), np.where(bad, np.nan, margin)
+
+
 class _CostOf:
     """:func:`_least_squares_cost` of many trials on the same residuals and scales, to the
     bit: the terms of the ARRs a trial leaves alone (no sensitivity, no shift) are summed
@@ -1341,20 +1890,55 @@ def _stepped_sensitivity(
     return g
 
 
-def _max_consensus(lows, highs, lo_p, hi_p):
+def _as_slice(w: np.ndarray):
+    """The boolean mask ``w`` as a slice where its samples are contiguous (a view of the
+    arrays, not a copy: the same values), else ``w`` itself."""
+    k = np.flatnonzero(w)
+    if k.size and k[-1] - k[0] + 1 == k.size:
+        return slice(int(k[0]), int(k[-1]) + 1)
+    return w
+
+
+def _arr_bounds(g, c2, r, lo, hi, b: float) -> tuple[np.ndarray, np.ndarray, int]:
+    """One ARR's sample bounds on the magnitude: ``lo <= r(x) <= hi`` linearised at ``b``
+    (exact where r is affine in x), as the low and high ends of every sample with a
+    nonzero sensitivity, and the count of samples with none that are outside their band."""
+    ga = g + (2 * c2 * b if c2 is not None else 0.0)
+    ra = r + g * b + (c2 * b * b if c2 is not None else 0.0)
+    # lo <= ra + ga (x - b) <= hi
+    with np.errstate(divide="ignore", invalid="ignore"):
+        e1 = b + (lo - ra) / ga
+        e2 = b + (hi - ra) / ga
+    zero = ga == 0
+    inside0 = (ra >= lo) & (ra <= hi)
+    fixed = int(np.count_nonzero(zero & ~inside0))
+    nz = ~zero
+    return np.minimum(e1, e2)[nz], np.maximum(e1, e2)[nz], fixed
+
+
+def _feasible(a: float, b: float, lo_p: float, hi_p: float) -> tuple[float, float] | None:
+    """The magnitudes in every sample interval, ``[a, b]`` (the largest low end, the
+    smallest high end) within the physical range, or None when empty."""
+    lo_all, hi_all = max(a, lo_p), min(b, hi_p)
+    return (lo_all, hi_all) if lo_all <= hi_all else None
+
+
+def _max_consensus(lows, highs, lo_p, hi_p, point: bool = True):
     """The magnitude inside (lo_p, hi_p) that most sample intervals contain.
 
     Returns (that magnitude, how many intervals contain it, the interval of magnitudes
-    contained in all of them (within the physical range) or None).
+    contained in all of them (within the physical range) or None).  With ``point`` False
+    and no magnitude in all of them, the count alone (the magnitude is None): the same
+    count as the sweep's, from the sorted ends (:func:`_sweep_count`).
     """
     if lows.size == 0:
         mid = 0.0 if lo_p < 0.0 < hi_p else (lo_p + hi_p) / 2
         return mid, 0, (max(lo_p, -math.inf), min(hi_p, math.inf))
-    a, b = float(np.max(lows)), float(np.min(highs))
-    lo_all, hi_all = max(a, lo_p), min(b, hi_p)
-    feas = (lo_all, hi_all) if lo_all <= hi_all else None
+    feas = _feasible(float(np.max(lows)), float(np.min(highs)), lo_p, hi_p)
     if feas is not None:
-        return (lo_all + hi_all) / 2, lows.size, feas
+        return (feas[0] + feas[1]) / 2, lows.size, feas
+    if not point:
+        return None, _sweep_count(lows, highs, lo_p, hi_p), None
     # sweep: +1 at each low end, -1 after each high end; clip to the physical range
     ends = np.concatenate([lows, highs])
     kinds = np.concatenate([np.ones(lows.size), -np.ones(highs.size)])
@@ -1368,6 +1952,26 @@ def _max_consensus(lows, highs, lo_p, hi_p):
     return float(xs[k]), int(counts[k]), None
 
 
+def _sweep_count(lows, highs, lo_p, hi_p) -> int:
+    """The largest running count of :func:`_max_consensus`' sweep over the ends in
+    [lo_p, hi_p], without the sweep.
+
+    The sweep adds 1 at each low end and takes 1 at each high end, the low ends of a tie
+    first.  Its count at the last low end at x is ``L(x) - H(x)`` (L: low ends <= x, H:
+    high ends < x, i.e. the intervals containing x), at the first high end at x one less;
+    the other ends of a tie count less.  So its maximum over the ends in range is the
+    larger of those two over the low and the high ends in range (0 when none is).
+    """
+    ls, hs = np.sort(lows), np.sort(highs)
+    best = 0
+    for ends, less in ((ls, 0), (hs, 1)):  # sorted queries: searchsorted runs in order
+        x = ends[(ends >= lo_p) & (ends <= hi_p)]
+        if x.size:
+            c = np.searchsorted(ls, x, "right") - np.searchsorted(hs, x, "left") - less
+            best = max(best, int(c.max()))
+    return best
+
+
 def _compensated(a, terms, r, g, c2, b):
     if a not in terms:
         return r[a]
@@ -1377,21 +1981,40 @@ def _compensated(a, terms, r, g, c2, b):
     return out
 
 
-def _fit(names, terms, r, scale, g, c2, b) -> float:
+def _alone(known: dict | None, a: str, r, lo, hi, scale) -> tuple[int, float]:
+    """(samples of ARR a outside its band, sum of (r/scale)^2), kept in ``known`` (None:
+    computed each time): what every hypothesis that leaves ARR a alone computes."""
+    if known is not None and a in known:
+        return known[a]
+    found = (int(np.count_nonzero((r[a] < lo[a]) | (r[a] > hi[a]))),
+             float(np.sum((r[a] / scale[a]) ** 2)))
+    if known is not None:
+        known[a] = found
+    return found
+
+
+def _fit(names, terms, r, scale, g, c2, b, known=None, lo=None, hi=None) -> float:
     total = 0.0
     count = 0
     for a in names:
+        if known is not None and a not in terms:
+            total += _alone(known, a, r, lo, hi, scale)[1]
+            count += r[a].size
+            continue
         ra = _compensated(a, terms, r, g, c2, b)
         total += float(np.sum((ra / scale[a]) ** 2))
         count += ra.size
     return total / max(1, count)
 
 
-def _worst_arr(names, terms, r, lo, hi, g, c2, b) -> str:
+def _worst_arr(names, terms, r, lo, hi, g, c2, b, known=None, scale=None) -> str:
     worst, most = names[0], -1
     for a in names:
-        ra = _compensated(a, terms, r, g, c2, b)
-        k = int(np.count_nonzero((ra < lo[a]) | (ra > hi[a])))
+        if known is not None and a not in terms:
+            k = _alone(known, a, r, lo, hi, scale)[0]
+        else:
+            ra = _compensated(a, terms, r, g, c2, b)
+            k = int(np.count_nonzero((ra < lo[a]) | (ra > hi[a])))
         if k > most:
             worst, most = a, k
     return worst
