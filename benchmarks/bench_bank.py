@@ -29,13 +29,13 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import re
 import statistics
 import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
 
+from doc_section import write_section
 from sympy.core.cache import clear_cache
 
 from bondgraph import BondGraph
@@ -202,13 +202,7 @@ def main(argv: list[str] | None = None) -> int:
     text = "\n".join([SECTION, "", head, *lines, ""])
     print(text)
     if args.write_docs:
-        doc = DOC.read_text()
-        pattern = re.compile(re.escape(SECTION) + r"\n.*?(?=\n## |\Z)", re.S)
-        if SECTION in doc:
-            doc = pattern.sub(lambda _: text.rstrip("\n"), doc)
-        else:
-            doc = doc.rstrip() + "\n\n" + text
-        DOC.write_text(doc)
+        write_section(DOC, SECTION, text)
     return 0
 
 

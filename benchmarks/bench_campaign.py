@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import statistics
 import sys
 import time
@@ -34,6 +33,8 @@ from pathlib import Path
 _ROOT = Path(__file__).resolve().parent.parent
 if str(_ROOT) not in sys.path:
     sys.path.insert(0, str(_ROOT))
+
+from doc_section import write_section  # noqa: E402  (benchmarks/ is on the path)
 
 from bondgraph.campaign import CampaignTable, run_campaign, save_figures  # noqa: E402
 from robots.campaign import ScaraWorker, default_specs, scara_system  # noqa: E402
@@ -199,21 +200,6 @@ def _full_campaign(table: CampaignTable | None, report: dict) -> list[str]:
         )
     L += ["", "Details, method and figures: [campaign.md](campaign.md)."]
     return L
-
-
-def write_docs(lines: list[str], path: Path = DOC) -> None:
-    """Replace (or append at the end) the section ``lines`` starts with (its heading) in
-    ``path``, keeping the others intact."""
-    text = path.read_text() if path.exists() else "# Benchmarks\n"
-    block = "\n".join(lines).rstrip() + "\n"
-    heading = lines[0]
-    pattern = re.compile(rf"^{re.escape(heading)}\n.*?(?=^## |\Z)", re.S | re.M)
-    if pattern.search(text):
-        text = pattern.sub(lambda _: block + "\n", text).rstrip() + "\n"
-    else:
-        text = text.rstrip() + "\n\n" + block
-    path.write_text(text)
-    print(f"wrote {heading!r} to {path}")
 
 
 SPEED_SECTION = "## Campaign runs: the diagnosis' exact shortcuts (issue 13)"
@@ -393,7 +379,7 @@ def main(argv: list[str] | None = None) -> int:
         print("\n".join(lines))
         bad = sum(bool(r["differences"]) for r in m["rows"])
         if args.write_docs:
-            write_docs(lines)
+            write_section(DOC, SECTION, "\n".join(lines))
         return 1 if bad else 0
     m = measure(args.runs)
     table = CampaignTable.from_csv(args.table) if args.table else None
@@ -404,7 +390,7 @@ def main(argv: list[str] | None = None) -> int:
     lines = section(m, table, report)
     print("\n".join(lines))
     if args.write_docs:
-        write_docs(lines)
+        write_section(DOC, SECTION, "\n".join(lines))
     return 0
 
 

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import platform
-import re
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -30,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 import sympy as sp
+from doc_section import write_section
 
 from codegen import ExpressionSet, available_backends
 from codegen.numeric import default_threads
@@ -431,17 +431,6 @@ def raw_table(res: dict, n: int) -> str:
     return "\n".join(lines)
 
 
-def write_section(path: Path, section: str, title: str = SECTION) -> None:
-    """Replace (or append) this benchmark's section of *path*, leaving the rest alone."""
-    text = path.read_text() if path.exists() else "# Benchmarks\n"
-    pattern = re.compile(re.escape(title) + r"\n.*?(?=^## |\Z)", re.S | re.M)
-    if pattern.search(text):
-        text = pattern.sub(lambda _m: section, text)
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    path.write_text(text)
-
-
 def main(argv: list[str] | None = None) -> None:
     """Run the benchmark, print the table, optionally write the markdown section."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -457,7 +446,7 @@ def main(argv: list[str] | None = None) -> None:
         section, title = table(measure(args.samples, args.repeat), args.samples), SECTION
     print(section)
     if args.write is not None:
-        write_section(args.write, section, title)
+        write_section(args.write, title, section)
 
 
 if __name__ == "__main__":

@@ -44,6 +44,7 @@ from sympy.core.cache import clear_cache
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from doc_section import write_section
 from models import dc_motor_joint, expected_counts, motor_chains
 
 from bondgraph import GY, TF, BondGraph, Df, I, MSe, One, R, Simulator, simulate
@@ -699,24 +700,6 @@ def render(
     return L
 
 
-def write_docs(lines: list[str], path: Path = DOC) -> None:
-    """Replace (or append) this section of ``path``, keeping the other sections intact."""
-    intro = (
-        "# Benchmarks\n\nPerformance figures of bondgraph-fdi, measured by the plain scripts "
-        "in `benchmarks/`.\n"
-    )
-    text = path.read_text() if path.exists() else intro
-    block = "\n".join(lines).rstrip() + "\n"
-    pattern = re.compile(rf"^{re.escape(SECTION)}\n.*?(?=^## |\Z)", re.S | re.M)
-    if pattern.search(text):
-        text = pattern.sub(lambda _: block + "\n", text).rstrip() + "\n"
-    else:
-        text = text.rstrip() + "\n\n" + block
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text)
-    print(f"wrote {SECTION!r} to {path}")
-
-
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmarks; with ``--write-docs`` write the section to docs/benchmarks.md."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -724,7 +707,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     lines = run_all()
     if args.write_docs:
-        write_docs(lines)
+        write_section(DOC, SECTION, "\n".join(lines))
     else:
         print("\n".join(lines))
     return 0

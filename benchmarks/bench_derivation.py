@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import re
 import statistics
 import sys
 import time
@@ -33,6 +32,7 @@ from sympy.core.cache import clear_cache
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from doc_section import write_section
 from models import motor_chains
 
 import bondgraph.arr as arr_module
@@ -200,14 +200,7 @@ def main(argv=None) -> str:
     text = "\n".join(lines) + "\n"
     print(text)
     if args.write_docs:
-        doc = DOC.read_text()
-        pat = re.compile(re.escape(SECTION) + r"\n.*?(?=\n## |\Z)", re.S)
-        doc = (
-            pat.sub(lambda m: text.rstrip("\n") + "\n", doc)
-            if pat.search(doc)
-            else (doc.rstrip("\n") + "\n\n" + text)
-        )
-        DOC.write_text(doc)
+        write_section(DOC, SECTION, text)
     return text
 
 

@@ -33,6 +33,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from doc_section import write_section
+
 __all__ = ["Job", "job", "main", "run"]
 
 SECTION = "## SCARA main job: where the time goes (issue 13)"
@@ -155,13 +157,7 @@ def main(argv=None) -> str:
     text = "\n".join(lines) + "\n"
     print(text)
     if args.write_docs:
-        doc = DOC.read_text()
-        pat = re.compile(re.escape(SECTION) + r"\n.*?(?=\n## |\Z)", re.S)
-        if pat.search(doc):
-            doc = pat.sub(lambda m: text.rstrip("\n") + "\n", doc)
-        else:
-            doc = doc.rstrip("\n") + "\n\n" + text
-        DOC.write_text(doc)
+        write_section(DOC, SECTION, text)
     return text
 
 

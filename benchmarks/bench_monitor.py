@@ -29,7 +29,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import re
 import resource
 import shutil
 import statistics
@@ -42,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 import sympy as sp
+from doc_section import write_section
 
 from bondgraph import simulate, t
 from bondgraph.examples.dc_motor import dc_motor_joint
@@ -282,19 +282,6 @@ def run_all() -> list[str]:
     ]
 
 
-def write_docs(lines: list[str], path: Path = DOC) -> None:
-    """Replace (or append) this section of ``path``, keeping the other sections intact."""
-    text = path.read_text() if path.exists() else "# Benchmarks\n"
-    block = "\n".join(lines).rstrip() + "\n"
-    pattern = re.compile(rf"^{re.escape(SECTION)}\n.*?(?=^## |\Z)", re.S | re.M)
-    if pattern.search(text):
-        text = pattern.sub(lambda _: block + "\n", text).rstrip() + "\n"
-    else:
-        text = text.rstrip() + "\n\n" + block
-    path.write_text(text)
-    print(f"wrote {SECTION!r} to {path}")
-
-
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark; with ``--write-docs`` write its section of docs/benchmarks.md."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -303,7 +290,7 @@ def main(argv: list[str] | None = None) -> int:
     lines = run_all()
     print("\n".join(lines))
     if args.write_docs:
-        write_docs(lines)
+        write_section(DOC, SECTION, "\n".join(lines))
     return 0
 
 

@@ -34,7 +34,7 @@ import sympy as sp
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bench_codegen import write_section  # noqa: E402  (the same section writer)
+from doc_section import write_section  # noqa: E402  (the shared section writer)
 
 from robots import from_urdf  # noqa: E402
 from robots.six_axis import UR5_DRIVES, SixAxisArm, ur5_urdf  # noqa: E402
@@ -198,4 +198,4 @@ if __name__ == "__main__":
     section = report()
     print(section)
     if args.write_docs:
-        write_section(ROOT / "docs" / "benchmarks.md", section, SECTION)
+        write_section(ROOT / "docs" / "benchmarks.md", SECTION, section)

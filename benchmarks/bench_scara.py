@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import platform
-import re
 import subprocess
 import sys
 import tempfile
@@ -22,6 +21,8 @@ import sympy as sp
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from doc_section import write_section  # noqa: E402  (benchmarks/ is on the path)
 
 from robots.scenarios import SCENARIOS, run_scenario  # noqa: E402
 from robots.system import ScaraSystem  # noqa: E402
@@ -99,17 +100,6 @@ def report() -> str:
     return "\n".join(lines) + "\n"
 
 
-def _write(section: str) -> None:
-    path = ROOT / "docs" / "benchmarks.md"
-    text = path.read_text() if path.exists() else "# Benchmarks\n"
-    pattern = re.compile(r"## SCARA main job\n.*?(?=\n## |\Z)", flags=re.S)
-    if pattern.search(text):
-        text = pattern.sub(section.rstrip("\n"), text)
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    path.write_text(text)
-
-
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--write-docs", action="store_true")
@@ -117,4 +107,4 @@ if __name__ == "__main__":
     section = report()
     print(section)
     if args.write_docs:
-        _write(section)
+        write_section(ROOT / "docs" / "benchmarks.md", "## SCARA main job", section)

@@ -27,7 +27,6 @@ import argparse
 import dataclasses
 import os
 import platform
-import re
 import statistics
 import sys
 import time
@@ -38,6 +37,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
+
+from doc_section import write_section  # noqa: E402  (benchmarks/ is on the path)
 
 import bondgraph.simulate  # noqa: E402, F401  (the module, shadowed by the function)
 from robots.campaign import ScaraWorker, default_specs, scara_system  # noqa: E402
@@ -343,16 +344,6 @@ def report(repeats: int, runs: int) -> str:
     return "\n".join(lines)
 
 
-def _write(section: str) -> None:
-    text = DOC.read_text() if DOC.exists() else "# Benchmarks\n"
-    pattern = re.compile(re.escape(SECTION) + r"\n.*?(?=\n## |\Z)", flags=re.S)
-    if pattern.search(text):
-        text = pattern.sub(lambda _m: section.rstrip("\n"), text)
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    DOC.write_text(text)
-
-
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=7)
@@ -362,4 +353,4 @@ if __name__ == "__main__":
     section = report(args.repeats, args.runs)
     print(section)
     if args.write_docs:
-        _write(section)
+        write_section(DOC, SECTION, section)
