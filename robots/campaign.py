@@ -719,9 +719,13 @@ def _text(report: dict[str, Any]) -> str:
     for name in report["missed_detection_rate"]:
         r = report["at_reference"][name] or {}
         mdm = report["minimum_detectable"][name]
+        reference = (
+            f"at the paper's magnitude {r.get('detected')}/{r.get('runs')} detected, "
+            f"median delay {_fmt(r.get('median_delay'))} s"
+            if r.get("runs") else "no run at the paper's magnitude"
+        )
         lines.append(
-            f"{name}: at the paper's magnitude {r.get('detected')}/{r.get('runs')} detected, "
-            f"median delay {_fmt(r.get('median_delay'))} s; over the sweep missed "
+            f"{name}: {reference}; over the sweep missed "
             f"{_fmt(report['missed_detection_rate'][name])}, median delay "
             f"{_fmt(report['median_detection_delay'][name])} s, minimum detectable "
             f"{_fmt(mdm['relative'] if mdm else None)} x, isolation "

@@ -380,3 +380,24 @@ def test_scara_campaign_cli_errors(tmp_path, capsys):
     parser = add_campaign_arguments(argparse.ArgumentParser())
     assert campaign_main(parser.parse_args(["--runs", "0", "--out", str(tmp_path)])) == 2
     assert "--runs must be >= 1" in capsys.readouterr().err
+
+
+def test_the_summary_says_when_no_run_was_at_the_papers_magnitude():
+    from robots.campaign import _text
+
+    def report(at_reference):
+        return {
+            "preset": "paper", "runs": 10, "seed": 1, "wall_time": 2.0, "errors": 0,
+            "statistics": {"healthy": {"false_alarms": 0}}, "healthy_runs": 5,
+            "false_alarm_rate": 0.0, "false_alarm_ci95": [0.0, 0.52],
+            "missed_detection_rate": {"resistance": 0.2},
+            "at_reference": {"resistance": at_reference},
+            "minimum_detectable": {"resistance": None},
+            "median_detection_delay": {"resistance": None},
+            "isolation_accuracy": {"resistance": None},
+            "table": "t.csv", "figures": [],
+        }
+
+    assert "resistance: no run at the paper's magnitude; over the sweep" in _text(report(None))
+    text = _text(report({"runs": 4, "detected": 3, "median_delay": 0.5}))
+    assert "resistance: at the paper's magnitude 3/4 detected, median delay 0.5 s" in text
