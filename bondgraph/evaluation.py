@@ -1155,7 +1155,10 @@ def _phi_samples(model: str, phis: Mapping[str, sp.Expr], signals) -> dict[str, 
         args = [np.asarray(signals[n], dtype=float) for (n, _) in atoms]
         with np.errstate(all="ignore"):
             v = np.asarray(f(*args), dtype=float)
-        out[name] = np.broadcast_to(v, args[0].shape).copy()
+        # a term free of signals (a constant bound of a nonlinear term's sensor error)
+        # has the length of the record
+        shape = args[0].shape if args else np.shape(next(iter(signals.values())))
+        out[name] = np.broadcast_to(v, shape).copy()
     return out
 
 

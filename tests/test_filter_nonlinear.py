@@ -92,3 +92,51 @@ def test_a_valve_fault_still_alarms():
     ev = arrs.evaluate(run, method="filter")
     assert ev.fired(end=100.0) == dict.fromkeys(arrs.names, False)
     assert all(ev.fired(start=100.0).values())
+
+
+def test_a_coulomb_term_of_nominal_zero_is_evaluated_and_diagnosed():
+    """A friction law ``fm w + Fc tanh(w / 0.05)`` with ``Fc = 0`` known: the bound of the
+    nonlinear term's sensor error is a constant (no signal in it), which crashed the
+    evaluation (IndexError); the Coulomb term is a hypothesis of its own, estimated near the
+    injected 0.2 N m."""
+    import sympy as sp
+
+    from bondgraph import (
+        GY,
+        BondGraph,
+        Df,
+        I,
+        MSe,
+        One,
+        ParameterChange,
+        R,
+        Uncertain,
+        flow,
+        simulate,
+    )
+    from bondgraph.diagnosis import diagnose
+
+    def motor(name):
+        bg = BondGraph(name)
+        fm, fc = sp.symbols("fm Fc")
+        els = [MSe("U"), One("je"), R("Ra", Uncertain(8.13, 0.5)),
+               I("La", Uncertain(0.085, 0.005)), GY("K", Uncertain(0.043, 0.004)), One("jm"),
+               I("Jm", Uncertain(0.03, 0.03)),
+               R("fric", effort_law=fm * flow + fc * sp.tanh(flow / 0.05),
+                 params={"fm": Uncertain(0.4, 0.04), "Fc": 0.0}),
+               Df("i", 0.01), Df("omega", 0.01)]
+        for el in els:
+            bg.add(el)
+        for a, b in [("U", "je"), ("je", "Ra"), ("je", "La"), ("je", "K"), ("K", "jm"),
+                     ("jm", "Jm"), ("jm", "fric"), ("je", "i"), ("jm", "omega")]:
+            bg.connect(a, b)
+        return bg
+
+    run = simulate(motor("plant"), 4.0, {"U": lambda t: 12.0 * np.sin(2 * t)}, 1000.0,
+                   faults=[ParameterChange("Fc", delta=0.2, at=2.0)], seed=1)
+    arrs = motor("model").arrs()
+    ev = arrs.evaluate(run)
+    assert all(np.isfinite(ev.thresholds[a]).all() for a in ev.names)
+    d = diagnose(arrs, run)
+    fc = [c for c in d.consistent if c.fault == "Fc"]
+    assert fc and abs(fc[0].estimate - 0.2) < 0.01
