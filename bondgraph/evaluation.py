@@ -59,6 +59,7 @@ from bondgraph.elements import t as t_sym
 from bondgraph.errors import DataError
 from bondgraph.symbols import (
     SensorBound,
+    fresh_namer,
     graph_namer,
     positive_abs,
     positive_parameters,
@@ -565,15 +566,7 @@ def _fresh_names(arrs: ARRSet) -> Callable[[str], str]:
     bg = arrs.graph
     taken = set(bg.elements) | {x.name for x in bg.parameters()}
     taken |= {n for a in arrs for n in a.signals}
-
-    def new_name(base: str) -> str:
-        name, k = base, 2
-        while name in taken:
-            name, k = f"{base}_{k}", k + 1
-        taken.add(name)
-        return name
-
-    return new_name
+    return fresh_namer(taken)
 
 
 def _dt(f: sp.Expr, order: int) -> sp.Expr:

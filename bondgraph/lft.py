@@ -79,7 +79,7 @@ from bondgraph.elements import (
 )
 from bondgraph.errors import DerivationError
 from bondgraph.graph import Bond, Graph
-from bondgraph.symbols import BoundNamer, graph_namer
+from bondgraph.symbols import BoundNamer, fresh_namer, graph_namer
 from bondgraph.uncertainty import Uncertain
 
 __all__ = ["LFTARR", "FictitiousInput", "LFTError", "LFTGraph", "lft", "lft_arrs"]
@@ -314,14 +314,7 @@ def lft(bg: Graph) -> LFTGraph:
     uncertain = {el.name: _uncertain_parameters(el) for el in bg}
     uncertain = {k: v for k, v in uncertain.items() if v}
     caus = assign_causality(bg, "derivative") if uncertain else None
-    taken = set(bg.elements)
-
-    def fresh(base: str) -> str:
-        name, k = base, 2
-        while name in taken:
-            name, k = f"{base}_{k}", k + 1
-        taken.add(name)
-        return name
+    fresh = fresh_namer(set(bg.elements))
 
     splits: dict[tuple[int, str], _Split] = {}  # (original bond index, side) -> split
     out = LFTGraph(f"{bg.name}_lft", bg)

@@ -42,6 +42,7 @@ __all__ = [
     "SensorBound",
     "abs_of",
     "abs_xreplace",
+    "fresh_namer",
     "frozen_abs",
     "graph_namer",
     "memo",
@@ -584,6 +585,27 @@ def _function_name(g: sp.Expr) -> str:
         name = b.name if k > 0 else f"inv_{b.name}"
         parts.append(name if abs(k) == 1 else f"{name}_pow{abs(k)}")
     return "_".join(parts)
+
+
+def fresh_namer(taken: set[str]) -> Callable[[str], str]:
+    """A namer of new names: ``base``, else ``base_2``, ``base_3``... not in ``taken`` nor
+    given by an earlier call (``taken`` is updated).
+
+    Examples
+    --------
+    >>> new = fresh_namer({"w"})
+    >>> new("w"), new("w"), new("x")
+    ('w_2', 'w_3', 'x')
+    """
+
+    def new_name(base: str) -> str:
+        name, k = base, 2
+        while name in taken:
+            name, k = f"{base}_{k}", k + 1
+        taken.add(name)
+        return name
+
+    return new_name
 
 
 def graph_namer(bg: Graph) -> BoundNamer:
